@@ -1,0 +1,77 @@
+# SATF Hair: `make demo` and `make test` do all set-up themselves on a fresh machine.
+PYTHON311 ?= python3.11
+VENV      := .venv
+PY        := $(VENV)/bin/python
+DEPS      := $(VENV)/.deps-stamp
+NATIVE    := $(VENV)/.native-stamp
+WHEEL     := wheels/satf_hair_native-0.1.0-cp311-abi3-linux_x86_64.whl
+NATIVE_SRC := $(wildcard native/src/*.c native/src/*.h native/binding/*.c) native/setup.py native/pyproject.toml \
+              native/satf_hair_native/__init__.py
+CFLAGS_C  := -std=c11 -Wall -Wextra -Werror -g
+BENCH     ?=
+
+.PHONY: demo test bench setup native ctest ctest-asan lint format pytest extension clean
+
+demo: $(NATIVE)
+	$(PY) -m hrir.demo
+
+test: $(NATIVE) ctest ctest-asan lint pytest
+
+bench: $(NATIVE)
+	$(PY) bench/run.py $(BENCH)
+
+setup: $(NATIVE)
+
+$(DEPS): requirements-dev.txt
+	test -x $(PY) || $(PYTHON311) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements-dev.txt
+	touch $@
+
+$(WHEEL): $(NATIVE_SRC) $(DEPS)
+	rm -rf native/build native/*.egg-info
+	$(PY) -m pip wheel -q --disable-pip-version-check --no-build-isolation --no-deps -w wheels ./native
+	rm -rf native/build native/*.egg-info
+	touch $@
+
+$(NATIVE): $(WHEEL)
+	$(PY) -m pip install -q --disable-pip-version-check --force-reinstall --no-deps $(WHEEL)
+	touch $@
+
+native: $(NATIVE)
+
+build/ctest/test_hrirdb: native/tests/test_hrirdb.c $(NATIVE_SRC)
+	mkdir -p $(@D)
+	cc $(CFLAGS_C) -O2 native/src/*.c $< -lm -lpthread -o $@
+
+build/ctest-asan/test_hrirdb: native/tests/test_hrirdb.c $(NATIVE_SRC)
+	mkdir -p $(@D)
+	cc $(CFLAGS_C) -O1 -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer \
+	   native/src/*.c $< -lm -lpthread -o $@
+
+ctest: build/ctest/test_hrirdb
+	build/ctest/test_hrirdb
+
+ctest-asan: build/ctest-asan/test_hrirdb
+	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 build/ctest-asan/test_hrirdb
+
+lint: $(DEPS)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: $(DEPS)
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
+
+pytest: $(NATIVE)
+	$(PY) -m pytest
+
+# The installable extension zip, made by Blender's own extension tool.
+BLENDER_EXT = $(shell $(PY) -c "import importlib.util as u, pathlib as p; \
+  d = p.Path(u.find_spec('bpy').origin).parent; print(next(d.glob('*/scripts/addons_core/bl_pkg/cli/blender_ext.py')))")
+
+extension: $(NATIVE)
+	$(PY) $(BLENDER_EXT) validate .
+	$(PY) $(BLENDER_EXT) build --source-dir . --output-dir build/extension
+
+clean:
+	rm -rf build wheels out native/build native/*.egg-info $(NATIVE)

@@ -1,0 +1,278 @@
+"""The HRIR-DB's Python face: parameters, build, cache, load, look-up (NOTES §4–6).
+
+The only module that imports the native extension. Arrays in and out are
+numpy; the native side checks every shape and value again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from satf_hair_native import _hrirdb
+
+FORMAT_VERSION = _hrirdb.FORMAT_VERSION
+LOOKUP_MODES = {"nearest": _hrirdb.LOOKUP_NEAREST, "blend": _hrirdb.LOOKUP_BLEND}
+_DEFAULTS = _hrirdb.default_params()
+
+
+class DBError(Exception):
+    """Anything that went wrong with an HRIR-DB."""
+
+
+class DBFileError(DBError, ValueError):
+    """A file that is not a usable HRIR-DB; `reason` says why in one word."""
+
+    reason = "corrupt"
+
+
+class NotADatabase(DBFileError):
+    reason = "not-a-database"
+
+
+class TruncatedDatabase(DBFileError):
+    reason = "truncated"
+
+
+class CorruptDatabase(DBFileError):
+    reason = "corrupt"
+
+
+class WrongVersion(DBFileError):
+    reason = "version"
+
+
+class WrongEndian(DBFileError):
+    reason = "endian"
+
+
+class BuildCancelled(DBError):
+    """The user (or a progress callback) stopped a build; nothing was written."""
+
+
+# native status code -> exception (codes of native/src/hrirdb.h)
+_FILE_ERRORS = {4: CorruptDatabase, 5: WrongVersion, 6: WrongEndian, 7: TruncatedDatabase, 8: CorruptDatabase}
+
+
+def _file_error(exc: Exception) -> DBFileError:
+    message, code = exc.args
+    kind = _FILE_ERRORS.get(code, CorruptDatabase)
+    if kind is CorruptDatabase and "not an HRIR-DB" in message:
+        kind = NotADatabase
+    return kind(message)
+
+
+@dataclasses.dataclass(frozen=True)
+class DBParams:
+    """Every build parameter of an HRIR-DB; its content hash names the cache file."""
+
+    grid: int = _DEFAULTS["grid"]
+    pixels: int = _DEFAULTS["pixels"]
+    samples: int = _DEFAULTS["samples"]
+    view_bins: int = _DEFAULTS["view_bins"]
+    light_bins: int = _DEFAULTS["light_bins"]
+    max_strands: int = _DEFAULTS["max_strands"]
+    seed: int = _DEFAULTS["seed"]
+    sigma_min: float = _DEFAULTS["sigma_min"]
+    sigma_max: float = _DEFAULTS["sigma_max"]
+    c_alpha: float = _DEFAULTS["c_alpha"]
+    k_diffuse: float = _DEFAULTS["k_diffuse"]
+    k_specular: float = _DEFAULTS["k_specular"]
+    phong_exponent: float = _DEFAULTS["phong_exponent"]
+    epsilon: float = _DEFAULTS["epsilon"]
+    smooth_ratio: float = _DEFAULTS["smooth_ratio"]
+
+    def __post_init__(self):
+        # Normalize types so that equal settings hash equally (16 == 16.0).
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.type == "int":
+                if isinstance(value, float) and not value.is_integer():
+                    raise ValueError(f"DB parameter {f.name} = {value!r} must be a whole number")
+                object.__setattr__(self, f.name, int(value))
+            else:
+                object.__setattr__(self, f.name, float(value))
+        _hrirdb.check_params(self.as_dict())
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def content_hash(self) -> str:
+        """A stable key of these parameters and the file format: the cache file's name."""
+        text = json.dumps({"format": FORMAT_VERSION, **self.as_dict()}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+    def record_bytes(self) -> int:
+        """Size of the file these parameters make, in bytes (exact)."""
+        s = self.samples
+        return 160 + 4 * (3 * s + 4 + s + (s & 1) + s * self.view_bins * self.light_bins * 2 * self.pixels)
+
+    def replace(self, **changes) -> DBParams:
+        return dataclasses.replace(self, **changes)
+
+
+def _wrap_native(call):
+    try:
+        return call()
+    except _hrirdb.FormatError as exc:
+        raise _file_error(exc) from None
+    except _hrirdb.Cancelled as exc:
+        raise BuildCancelled(str(exc.args[0])) from None
+
+
+class HRIRDB:
+    """A built or loaded database: records indexed by (τ, φ_v, φ_l)."""
+
+    def __init__(self, native, path: Path | None = None):
+        self._native = native
+        self.params = DBParams(**native.params())
+        self.path = path
+
+    @property
+    def checksum(self) -> int:
+        return self._native.info()["checksum"]
+
+    @property
+    def build_steps(self) -> int:
+        """Ray steps of the build (0 for a loaded DB), counted per record."""
+        return self._native.info()["build_steps"]
+
+    def features(self) -> np.ndarray:
+        out = np.empty((self.params.samples, 3), np.float32)
+        self._native.copy_features(out)
+        return out
+
+    def feature_weights(self) -> np.ndarray:
+        out = np.empty(3, np.float32)
+        self._native.copy_weights(out)
+        return out
+
+    def sigma(self) -> np.ndarray:
+        out = np.empty(self.params.samples, np.float32)
+        self._native.copy_sigma(out)
+        return out
+
+    def records(self) -> np.ndarray:
+        """A copy of all records: samples x view_bins x light_bins x 2 (e, alpha) x pixels."""
+        p = self.params
+        out = np.empty((p.samples, p.view_bins, p.light_bins, 2, p.pixels), np.float32)
+        self._native.copy_records(out)
+        return out
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write atomically (temporary name, then rename); returns the path."""
+        self._native.save(os.fspath(path))
+        return Path(path)
+
+    def nearest(self, tau) -> np.ndarray:
+        """Index of the nearest sample for each τ (n x 3); exact, ties to the lower index."""
+        tau = _queries(tau)
+        out = np.empty(len(tau), np.int64)
+        self._native.nearest(tau, out)
+        return out
+
+    def lookup(self, tau, phi_v, phi_l, mode: str = "blend", threads: int = 0):
+        """Records for n queries: (e, alpha), each n x pixels float32.
+
+        `mode` "nearest" takes the nearest sample and angle bins; "blend" mixes
+        the 4 nearest samples (inverse square distance) and the two nearest
+        bins of each angle (linear), which is smooth in all five inputs.
+        """
+        if mode not in LOOKUP_MODES:
+            raise ValueError(f"mode must be one of {sorted(LOOKUP_MODES)}, not {mode!r}")
+        tau = _queries(tau)
+        n = len(tau)
+        phi_v = np.ascontiguousarray(np.broadcast_to(np.asarray(phi_v, np.float32), (n,)))
+        phi_l = np.ascontiguousarray(np.broadcast_to(np.asarray(phi_l, np.float32), (n,)))
+        e = np.empty((n, self.params.pixels), np.float32)
+        a = np.empty((n, self.params.pixels), np.float32)
+        self._native.lookup(tau, phi_v, phi_l, e, a, LOOKUP_MODES[mode], threads)
+        return e, a
+
+
+def _queries(tau) -> np.ndarray:
+    tau = np.ascontiguousarray(tau, dtype=np.float32)
+    if tau.ndim == 1:
+        tau = tau.reshape(1, -1)
+    if tau.ndim != 2 or tau.shape[1] != 3:
+        raise ValueError(f"tau must be n x 3, not {tau.shape}")
+    return tau
+
+
+def build(
+    params: DBParams | None = None,
+    progress: Callable[[int, int], object] | None = None,
+    threads: int = 0,
+) -> HRIRDB:
+    """Trace a new DB on `threads` threads (0: all cores).
+
+    `progress(done, total)` is called from this thread between chunks; a
+    truthy return or an exception (KeyboardInterrupt included) cancels, and
+    BuildCancelled (or that exception) is raised.
+    """
+    params = params or DBParams()
+    return HRIRDB(_wrap_native(lambda: _hrirdb.build(params.as_dict(), threads, progress)))
+
+
+def load(path: str | os.PathLike) -> HRIRDB:
+    """Map a DB file; a bad one raises a DBFileError subclass naming the problem."""
+    path = Path(path)
+    return HRIRDB(_wrap_native(lambda: _hrirdb.load(os.fspath(path))), path)
+
+
+def save(db: HRIRDB, path: str | os.PathLike) -> Path:
+    return db.save(path)
+
+
+def cache_path(folder: str | os.PathLike, params: DBParams) -> Path:
+    return Path(folder) / f"hrir-{params.content_hash()}.hrirdb"
+
+
+def cached(
+    folder: str | os.PathLike,
+    params: DBParams | None = None,
+    progress: Callable[[int, int], object] | None = None,
+    threads: int = 0,
+) -> HRIRDB:
+    """Load the DB for `params` from `folder`, building and saving it when absent
+    or unusable (a bad cache file is replaced, never trusted)."""
+    params = params or DBParams()
+    path = cache_path(folder, params)
+    if path.exists():
+        try:
+            db = load(path)
+            if db.params == params:
+                return db
+        except DBFileError:
+            pass
+    db = build(params, progress, threads)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    db.save(path)
+    db.path = path
+    return db
+
+
+# Native sampling and tracing of single sectors, for tests and the reference check.
+def sample(params: DBParams, index: int) -> tuple[np.ndarray, float, np.ndarray]:
+    """Random sector `index` of the DB: density (G x G), mean strand width, τ."""
+    out = np.empty((params.grid, params.grid), np.float64)
+    sigma, tau = _hrirdb.sample(params.as_dict(), index, out)
+    return out, sigma, np.array(tau)
+
+
+def features_of(density) -> np.ndarray:
+    """τ of a G x G density grid, by the native code."""
+    return np.array(_hrirdb.features_of(np.ascontiguousarray(density, np.float64)))
+
+
+def trace(params: DBParams, density, sigma_mean: float, phi_v: float, phi_l: float):
+    """One record of any density grid, by the native tracer: (e, alpha)."""
+    e = np.empty(params.pixels, np.float32)
+    a = np.empty(params.pixels, np.float32)
+    _hrirdb.trace(params.as_dict(), np.ascontiguousarray(density, np.float64), sigma_mean, phi_v, phi_l, e, a)
+    return e, a

@@ -1,0 +1,689 @@
+/* _hrirdb.c — the CPython binding of hrirdb, on the limited API (abi3, 3.11+).
+ *
+ * Modelled on CPython's Modules/xxlimited.c: module state, multi-phase init,
+ * a heap type. Arrays cross through the buffer protocol (no numpy C API):
+ * the caller passes C-contiguous float32 / float64 / int64 buffers, output
+ * buffers included, and every shape is checked here. The GIL is released
+ * around builds and look-ups. Errors: ValueError for bad arguments, OSError
+ * for the file system, FormatError (a ValueError) for a bad DB file, with the
+ * native status code as args[1].
+ */
+#ifndef Py_LIMITED_API
+#define Py_LIMITED_API 0x030B0000
+#endif
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+#include "hrirdb.h"
+
+typedef struct {
+    PyObject *db_type;
+    PyObject *format_error;
+    PyObject *cancelled;
+} module_state;
+
+typedef struct {
+    PyObject_HEAD
+    hrirdb *db;
+} DBObject;
+
+static module_state *state_of(PyObject *module) { return PyModule_GetState(module); }
+
+/* --- parameters ------------------------------------------------------- */
+
+typedef struct {
+    const char *name;
+    char kind; /* 'u' uint32, 'U' uint64, 'd' double */
+    size_t offset;
+} field;
+
+static const field FIELDS[] = {
+    {"grid", 'u', offsetof(hrirdb_params, grid)},
+    {"pixels", 'u', offsetof(hrirdb_params, pixels)},
+    {"samples", 'u', offsetof(hrirdb_params, samples)},
+    {"view_bins", 'u', offsetof(hrirdb_params, view_bins)},
+    {"light_bins", 'u', offsetof(hrirdb_params, light_bins)},
+    {"max_strands", 'u', offsetof(hrirdb_params, max_strands)},
+    {"seed", 'U', offsetof(hrirdb_params, seed)},
+    {"sigma_min", 'd', offsetof(hrirdb_params, sigma_min)},
+    {"sigma_max", 'd', offsetof(hrirdb_params, sigma_max)},
+    {"c_alpha", 'd', offsetof(hrirdb_params, c_alpha)},
+    {"k_diffuse", 'd', offsetof(hrirdb_params, k_diffuse)},
+    {"k_specular", 'd', offsetof(hrirdb_params, k_specular)},
+    {"phong_exponent", 'd', offsetof(hrirdb_params, phong_exponent)},
+    {"epsilon", 'd', offsetof(hrirdb_params, epsilon)},
+    {"smooth_ratio", 'd', offsetof(hrirdb_params, smooth_ratio)},
+};
+#define NFIELDS (sizeof FIELDS / sizeof *FIELDS)
+
+static PyObject *params_to_dict(const hrirdb_params *p)
+{
+    PyObject *d = PyDict_New();
+    if (!d)
+        return NULL;
+    for (size_t i = 0; i < NFIELDS; ++i) {
+        const char *at = (const char *)p + FIELDS[i].offset;
+        PyObject *v;
+        if (FIELDS[i].kind == 'u')
+            v = PyLong_FromUnsignedLong(*(const uint32_t *)at);
+        else if (FIELDS[i].kind == 'U')
+            v = PyLong_FromUnsignedLongLong(*(const uint64_t *)at);
+        else
+            v = PyFloat_FromDouble(*(const double *)at);
+        if (!v || PyDict_SetItemString(d, FIELDS[i].name, v) < 0) {
+            Py_XDECREF(v);
+            Py_DECREF(d);
+            return NULL;
+        }
+        Py_DECREF(v);
+    }
+    return d;
+}
+
+/* Defaults, overridden by the dict's entries; unknown keys are an error. */
+static int params_from_dict(PyObject *d, hrirdb_params *p)
+{
+    hrirdb_params_default(p);
+    if (d == NULL || d == Py_None)
+        return 0;
+    if (!PyDict_Check(d)) {
+        PyErr_SetString(PyExc_TypeError, "params must be a dict");
+        return -1;
+    }
+    Py_ssize_t pos = 0;
+    PyObject *key, *value;
+    while (PyDict_Next(d, &pos, &key, &value)) {
+        const char *name = PyUnicode_Check(key) ? PyUnicode_AsUTF8AndSize(key, NULL) : NULL;
+        if (!name) {
+            PyErr_Clear();
+            PyErr_SetString(PyExc_ValueError, "params keys must be strings");
+            return -1;
+        }
+        size_t i = 0;
+        while (i < NFIELDS && strcmp(FIELDS[i].name, name) != 0)
+            ++i;
+        if (i == NFIELDS) {
+            PyErr_Format(PyExc_ValueError, "unknown DB parameter %R", key);
+            return -1;
+        }
+        char *at = (char *)p + FIELDS[i].offset;
+        if (FIELDS[i].kind == 'd') {
+            const double v = PyFloat_AsDouble(value);
+            if (v == -1.0 && PyErr_Occurred())
+                return -1;
+            *(double *)at = v;
+        } else {
+            if (!PyLong_Check(value)) {
+                PyErr_Format(PyExc_ValueError, "DB parameter %s must be an int", name);
+                return -1;
+            }
+            const unsigned long long v = PyLong_AsUnsignedLongLong(value);
+            if (PyErr_Occurred() || (FIELDS[i].kind == 'u' && v > 0xffffffffull)) {
+                PyErr_Clear();
+                PyErr_Format(PyExc_ValueError, "DB parameter %s = %R is out of range", name,
+                             value);
+                return -1;
+            }
+            if (FIELDS[i].kind == 'u')
+                *(uint32_t *)at = (uint32_t)v;
+            else
+                *(uint64_t *)at = (uint64_t)v;
+        }
+    }
+    return 0;
+}
+
+/* --- errors ------------------------------------------------------------ */
+
+static PyObject *raise_status(PyObject *module, const hrirdb_error *err)
+{
+    module_state *st = state_of(module);
+    PyObject *type;
+    switch (err->code) {
+    case HRIRDB_EINVAL:
+        type = PyExc_ValueError;
+        break;
+    case HRIRDB_ENOMEM:
+        return PyErr_NoMemory();
+    case HRIRDB_EIO:
+        type = PyExc_OSError;
+        break;
+    case HRIRDB_ECANCELLED:
+        type = st->cancelled;
+        break;
+    case HRIRDB_ESTATE:
+        type = PyExc_RuntimeError;
+        break;
+    default:
+        type = st->format_error;
+    }
+    if (type != st->format_error) {
+        PyErr_SetString(type, err->message);
+        return NULL;
+    }
+    PyObject *args = Py_BuildValue("(si)", err->message, err->code);
+    if (args) {
+        PyErr_SetObject(type, args);
+        Py_DECREF(args);
+    }
+    return NULL;
+}
+
+/* --- buffers ----------------------------------------------------------- */
+
+/* Get a C-contiguous buffer of `kind` ('f' float32, 'd' float64, 'q' int64)
+ * with `ndim` dimensions; shape[i] < 0 means any. */
+static int get_array(PyObject *obj, Py_buffer *view, const char *name, char kind,
+                     int writable, int ndim, const Py_ssize_t *shape)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, view, flags) < 0) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous%s array", name,
+                     writable ? " writable" : "");
+        return -1;
+    }
+    const char *fmt = view->format ? view->format : "B";
+    if (*fmt == '<' || *fmt == '=' || *fmt == '@')
+        ++fmt;
+    const Py_ssize_t size = kind == 'f' ? 4 : 8;
+    int ok = view->itemsize == size && fmt[1] == '\0' &&
+             (fmt[0] == kind || (kind == 'q' && fmt[0] == 'l' && size == sizeof(long)));
+    if (!ok) {
+        PyErr_Format(PyExc_ValueError, "%s must hold %s, not format '%s'", name,
+                     kind == 'f' ? "float32" : (kind == 'd' ? "float64" : "int64"),
+                     view->format ? view->format : "B");
+        PyBuffer_Release(view);
+        return -1;
+    }
+    if (view->ndim != ndim) {
+        PyErr_Format(PyExc_ValueError, "%s must have %d dimensions, not %d", name, ndim,
+                     view->ndim);
+        PyBuffer_Release(view);
+        return -1;
+    }
+    for (int i = 0; i < ndim; ++i)
+        if (shape[i] >= 0 && view->shape[i] != shape[i]) {
+            PyErr_Format(PyExc_ValueError, "%s has %zd along axis %d; expected %zd", name,
+                         view->shape[i], i, shape[i]);
+            PyBuffer_Release(view);
+            return -1;
+        }
+    return 0;
+}
+
+static int all_finite_f(const Py_buffer *v, const char *name)
+{
+    const float *x = v->buf;
+    const Py_ssize_t n = v->len / 4;
+    for (Py_ssize_t i = 0; i < n; ++i)
+        if (!isfinite(x[i])) {
+            PyErr_Format(PyExc_ValueError, "%s holds NaN or Inf (element %zd)", name, i);
+            return 0;
+        }
+    return 1;
+}
+
+/* --- the DB type --------------------------------------------------------- */
+
+static PyObject *wrap_db(PyObject *module, hrirdb *db)
+{
+    module_state *st = state_of(module);
+    PyTypeObject *tp = (PyTypeObject *)st->db_type;
+    allocfunc alloc = (allocfunc)PyType_GetSlot(tp, Py_tp_alloc);
+    DBObject *self = (DBObject *)alloc(tp, 0);
+    if (!self) {
+        hrirdb_release(db);
+        return NULL;
+    }
+    self->db = db;
+    return (PyObject *)self;
+}
+
+static void db_dealloc(PyObject *op)
+{
+    DBObject *self = (DBObject *)op;
+    PyTypeObject *tp = Py_TYPE(op);
+    hrirdb_release(self->db);
+    self->db = NULL;
+    freefunc tp_free = (freefunc)PyType_GetSlot(tp, Py_tp_free);
+    tp_free(op);
+    Py_DECREF(tp);
+}
+
+static PyObject *module_of(PyObject *self) { return PyType_GetModule(Py_TYPE(self)); }
+
+static PyObject *db_params(PyObject *self, PyObject *unused)
+{
+    (void)unused;
+    return params_to_dict(hrirdb_get_params(((DBObject *)self)->db));
+}
+
+static PyObject *db_save(PyObject *self, PyObject *arg)
+{
+    PyObject *bytes = NULL;
+    if (!PyUnicode_FSConverter(arg, &bytes))
+        return NULL;
+    hrirdb_error err;
+    int rc;
+    const char *path = PyBytes_AsString(bytes);
+    Py_BEGIN_ALLOW_THREADS
+    rc = hrirdb_save(((DBObject *)self)->db, path, &err);
+    Py_END_ALLOW_THREADS
+    Py_DECREF(bytes);
+    if (rc)
+        return raise_status(module_of(self), &err);
+    Py_RETURN_NONE;
+}
+
+/* copy_features(out f32[S,3]), copy_sigma(out f32[S]), copy_records(out
+ * f32[S,V,L,2,P]), copy_weights(out f32[3]): copies for the Python side. */
+static PyObject *copy_out(PyObject *self, PyObject *arg, int which)
+{
+    const hrirdb *db = ((DBObject *)self)->db;
+    const hrirdb_params *p = hrirdb_get_params(db);
+    const Py_ssize_t S = p->samples;
+    Py_ssize_t shape[5] = {S, p->view_bins, p->light_bins, 2, p->pixels};
+    Py_ssize_t fshape[2] = {S, 3}, three = 3;
+    const char *names[] = {"features", "sigma", "records", "weights"};
+    const int ndims[] = {2, 1, 5, 1};
+    const Py_ssize_t *shapes[] = {fshape, &shape[0], shape, &three};
+    Py_buffer v;
+    if (get_array(arg, &v, names[which], 'f', 1, ndims[which], shapes[which]) < 0)
+        return NULL;
+    const float *src = which == 0 ? hrirdb_features(db)
+                       : which == 1 ? hrirdb_sigma(db)
+                       : which == 2 ? hrirdb_records(db)
+                                    : hrirdb_feature_weights(db);
+    memcpy(v.buf, src, (size_t)v.len);
+    PyBuffer_Release(&v);
+    Py_RETURN_NONE;
+}
+
+static PyObject *db_copy_features(PyObject *s, PyObject *a) { return copy_out(s, a, 0); }
+static PyObject *db_copy_sigma(PyObject *s, PyObject *a) { return copy_out(s, a, 1); }
+static PyObject *db_copy_records(PyObject *s, PyObject *a) { return copy_out(s, a, 2); }
+static PyObject *db_copy_weights(PyObject *s, PyObject *a) { return copy_out(s, a, 3); }
+
+static PyObject *db_info(PyObject *self, PyObject *unused)
+{
+    (void)unused;
+    const hrirdb *db = ((DBObject *)self)->db;
+    return Py_BuildValue("{sKsK}", "checksum", (unsigned long long)hrirdb_checksum(db),
+                         "build_steps", (unsigned long long)hrirdb_build_steps(db));
+}
+
+/* nearest(tau f32[n,3], out i64[n]) */
+static PyObject *db_nearest(PyObject *self, PyObject *args)
+{
+    PyObject *otau, *oout;
+    if (!PyArg_ParseTuple(args, "OO:nearest", &otau, &oout))
+        return NULL;
+    Py_buffer tau, out;
+    Py_ssize_t s3[2] = {-1, 3};
+    if (get_array(otau, &tau, "tau", 'f', 0, 2, s3) < 0)
+        return NULL;
+    Py_ssize_t sn[1] = {tau.shape[0]};
+    if (get_array(oout, &out, "out", 'q', 1, 1, sn) < 0) {
+        PyBuffer_Release(&tau);
+        return NULL;
+    }
+    PyObject *result = NULL;
+    if (all_finite_f(&tau, "tau")) {
+        hrirdb_error err;
+        int rc;
+        Py_BEGIN_ALLOW_THREADS
+        rc = hrirdb_nearest(((DBObject *)self)->db, (size_t)sn[0], tau.buf, out.buf, &err);
+        Py_END_ALLOW_THREADS
+        if (rc)
+            raise_status(module_of(self), &err);
+        else
+            result = Py_NewRef(Py_None);
+    }
+    PyBuffer_Release(&tau);
+    PyBuffer_Release(&out);
+    return result;
+}
+
+/* lookup(tau f32[n,3], phi_v f32[n], phi_l f32[n], out_e f32[n,P],
+ *        out_alpha f32[n,P], mode=0, threads=0) */
+static PyObject *db_lookup(PyObject *self, PyObject *args)
+{
+    PyObject *o[5];
+    int mode = 0, threads = 0;
+    if (!PyArg_ParseTuple(args, "OOOOO|ii:lookup", &o[0], &o[1], &o[2], &o[3], &o[4], &mode,
+                          &threads))
+        return NULL;
+    const hrirdb *db = ((DBObject *)self)->db;
+    const Py_ssize_t P = hrirdb_get_params(db)->pixels;
+    Py_buffer v[5];
+    Py_ssize_t s3[2] = {-1, 3};
+    int got = 0;
+    PyObject *result = NULL;
+    if (get_array(o[0], &v[0], "tau", 'f', 0, 2, s3) < 0)
+        return NULL;
+    got = 1;
+    const Py_ssize_t n = v[0].shape[0];
+    Py_ssize_t sn[1] = {n}, snp[2] = {n, P};
+    const char *names[] = {"tau", "phi_v", "phi_l", "out_e", "out_alpha"};
+    for (; got < 5; ++got)
+        if (get_array(o[got], &v[got], names[got], 'f', got >= 3, got >= 3 ? 2 : 1,
+                      got >= 3 ? snp : sn) < 0)
+            goto done;
+    if (!all_finite_f(&v[0], "tau") || !all_finite_f(&v[1], "phi_v") ||
+        !all_finite_f(&v[2], "phi_l"))
+        goto done;
+    hrirdb_error err;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = hrirdb_lookup(db, (size_t)n, v[0].buf, v[1].buf, v[2].buf, mode, threads, v[3].buf,
+                       v[4].buf, &err);
+    Py_END_ALLOW_THREADS
+    if (rc)
+        raise_status(module_of(self), &err);
+    else
+        result = Py_NewRef(Py_None);
+done:
+    for (int i = 0; i < got; ++i)
+        PyBuffer_Release(&v[i]);
+    return result;
+}
+
+static PyMethodDef db_methods[] = {
+    {"params", db_params, METH_NOARGS, "The build parameters as a dict."},
+    {"info", db_info, METH_NOARGS, "checksum and build_steps."},
+    {"save", db_save, METH_O, "save(path): write atomically (temporary name, rename)."},
+    {"copy_features", db_copy_features, METH_O, "copy_features(out f32[S,3])"},
+    {"copy_sigma", db_copy_sigma, METH_O, "copy_sigma(out f32[S])"},
+    {"copy_records", db_copy_records, METH_O, "copy_records(out f32[S,V,L,2,P])"},
+    {"copy_weights", db_copy_weights, METH_O, "copy_weights(out f32[3])"},
+    {"nearest", db_nearest, METH_VARARGS, "nearest(tau f32[n,3], out i64[n])"},
+    {"lookup", db_lookup, METH_VARARGS,
+     "lookup(tau, phi_v, phi_l, out_e, out_alpha, mode=0, threads=0)"},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyType_Slot db_slots[] = {
+    {Py_tp_doc, "A built or loaded HRIR-DB (made by build() or load())."},
+    {Py_tp_dealloc, db_dealloc},
+    {Py_tp_methods, db_methods},
+    {0, NULL},
+};
+
+static PyType_Spec db_spec = {
+    "satf_hair_native._hrirdb.DB", sizeof(DBObject), 0, Py_TPFLAGS_DEFAULT, db_slots,
+};
+
+/* --- module functions ---------------------------------------------------- */
+
+typedef struct {
+    PyObject *callable;
+    int raised;
+} progress_ctx;
+
+/* Runs on the calling thread with the GIL released: take it for the call. */
+static int call_progress(uint64_t done, uint64_t total, void *user)
+{
+    progress_ctx *c = user;
+    PyGILState_STATE g = PyGILState_Ensure();
+    int stop = 0;
+    if (PyErr_CheckSignals() < 0) {
+        stop = c->raised = 1;
+    } else if (c->callable) {
+        PyObject *r = PyObject_CallFunction(c->callable, "KK", (unsigned long long)done,
+                                            (unsigned long long)total);
+        if (!r)
+            stop = c->raised = 1;
+        else
+            stop = PyObject_IsTrue(r) == 1;
+        Py_XDECREF(r);
+    }
+    PyGILState_Release(g);
+    return stop;
+}
+
+static PyObject *mod_build(PyObject *module, PyObject *args, PyObject *kwargs)
+{
+    static char *kw[] = {"params", "threads", "progress", NULL};
+    PyObject *pd = NULL, *progress = Py_None;
+    int threads = 0;
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "|OiO:build", kw, &pd, &threads,
+                                     &progress))
+        return NULL;
+    if (progress != Py_None && !PyCallable_Check(progress)) {
+        PyErr_SetString(PyExc_TypeError, "progress must be callable or None");
+        return NULL;
+    }
+    if (threads < 0) {
+        PyErr_SetString(PyExc_ValueError, "threads must be >= 0 (0: all cores)");
+        return NULL;
+    }
+    hrirdb_params p;
+    if (params_from_dict(pd, &p) < 0)
+        return NULL;
+    hrirdb *db = NULL;
+    hrirdb_error err;
+    if (hrirdb_new(&p, &db, &err))
+        return raise_status(module, &err);
+    progress_ctx ctx = {progress == Py_None ? NULL : progress, 0};
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = hrirdb_build(db, threads, call_progress, &ctx, &err);
+    Py_END_ALLOW_THREADS
+    if (rc) {
+        hrirdb_release(db);
+        if (ctx.raised && PyErr_Occurred())
+            return NULL;
+        return raise_status(module, &err);
+    }
+    return wrap_db(module, db);
+}
+
+static PyObject *mod_load(PyObject *module, PyObject *arg)
+{
+    PyObject *bytes = NULL;
+    if (!PyUnicode_FSConverter(arg, &bytes))
+        return NULL;
+    hrirdb *db = NULL;
+    hrirdb_error err;
+    int rc;
+    const char *path = PyBytes_AsString(bytes);
+    Py_BEGIN_ALLOW_THREADS
+    rc = hrirdb_load(path, &db, &err);
+    Py_END_ALLOW_THREADS
+    Py_DECREF(bytes);
+    if (rc)
+        return raise_status(module, &err);
+    return wrap_db(module, db);
+}
+
+static PyObject *mod_default_params(PyObject *module, PyObject *unused)
+{
+    (void)module;
+    (void)unused;
+    hrirdb_params p;
+    hrirdb_params_default(&p);
+    return params_to_dict(&p);
+}
+
+static PyObject *mod_check_params(PyObject *module, PyObject *arg)
+{
+    hrirdb_params p;
+    hrirdb_error err;
+    if (params_from_dict(arg, &p) < 0)
+        return NULL;
+    if (hrirdb_params_check(&p, &err))
+        return raise_status(module, &err);
+    return params_to_dict(&p);
+}
+
+/* sample(params, index, out_density f64[G,G]) -> (sigma_mean, (tau_a, tau_s, tau_t)) */
+static PyObject *mod_sample(PyObject *module, PyObject *args)
+{
+    PyObject *pd, *out;
+    unsigned long index;
+    if (!PyArg_ParseTuple(args, "OkO:sample", &pd, &index, &out))
+        return NULL;
+    hrirdb_params p;
+    hrirdb_error err;
+    if (params_from_dict(pd, &p) < 0)
+        return NULL;
+    if (hrirdb_params_check(&p, &err))
+        return raise_status(module, &err);
+    if (index > 0xffffffffUL) {
+        PyErr_SetString(PyExc_ValueError, "index must fit in 32 bits");
+        return NULL;
+    }
+    Py_ssize_t sg[2] = {p.grid, p.grid};
+    Py_buffer v;
+    if (get_array(out, &v, "out_density", 'd', 1, 2, sg) < 0)
+        return NULL;
+    double sigma;
+    float tau[3];
+    int rc = hrirdb_sample(&p, (uint32_t)index, v.buf, &sigma, tau, &err);
+    PyBuffer_Release(&v);
+    if (rc)
+        return raise_status(module, &err);
+    return Py_BuildValue("d(ddd)", sigma, (double)tau[0], (double)tau[1], (double)tau[2]);
+}
+
+/* features_of(density f64[G,G]) -> (tau_a, tau_s, tau_t) */
+static PyObject *mod_features_of(PyObject *module, PyObject *arg)
+{
+    Py_buffer v;
+    Py_ssize_t any[2] = {-1, -1};
+    if (get_array(arg, &v, "density", 'd', 0, 2, any) < 0)
+        return NULL;
+    if (v.shape[0] != v.shape[1]) {
+        PyErr_Format(PyExc_ValueError, "density must be square, not %zd x %zd", v.shape[0],
+                     v.shape[1]);
+        PyBuffer_Release(&v);
+        return NULL;
+    }
+    hrirdb_error err;
+    float tau[3];
+    int rc = hrirdb_features_of((uint32_t)v.shape[0], v.buf, tau, &err);
+    PyBuffer_Release(&v);
+    if (rc)
+        return raise_status(module, &err);
+    return Py_BuildValue("(ddd)", (double)tau[0], (double)tau[1], (double)tau[2]);
+}
+
+/* trace(params, density f64[G,G], sigma_mean, phi_v, phi_l, out_e f32[P], out_alpha f32[P]) */
+static PyObject *mod_trace(PyObject *module, PyObject *args)
+{
+    PyObject *pd, *od, *oe, *oa;
+    double sigma, pv, pl;
+    if (!PyArg_ParseTuple(args, "OOdddOO:trace", &pd, &od, &sigma, &pv, &pl, &oe, &oa))
+        return NULL;
+    hrirdb_params p;
+    hrirdb_error err;
+    if (params_from_dict(pd, &p) < 0)
+        return NULL;
+    if (hrirdb_params_check(&p, &err))
+        return raise_status(module, &err);
+    Py_ssize_t sg[2] = {p.grid, p.grid}, sp[1] = {p.pixels};
+    Py_buffer d, e, a;
+    if (get_array(od, &d, "density", 'd', 0, 2, sg) < 0)
+        return NULL;
+    if (get_array(oe, &e, "out_e", 'f', 1, 1, sp) < 0) {
+        PyBuffer_Release(&d);
+        return NULL;
+    }
+    if (get_array(oa, &a, "out_alpha", 'f', 1, 1, sp) < 0) {
+        PyBuffer_Release(&d);
+        PyBuffer_Release(&e);
+        return NULL;
+    }
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = hrirdb_trace(&p, d.buf, sigma, pv, pl, e.buf, a.buf, &err);
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&d);
+    PyBuffer_Release(&e);
+    PyBuffer_Release(&a);
+    if (rc)
+        return raise_status(module, &err);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef module_methods[] = {
+    {"build", (PyCFunction)(void (*)(void))mod_build, METH_VARARGS | METH_KEYWORDS,
+     "build(params=None, threads=0, progress=None) -> DB"},
+    {"load", mod_load, METH_O, "load(path) -> DB (mmap, verified)"},
+    {"default_params", mod_default_params, METH_NOARGS, "The default build parameters."},
+    {"check_params", mod_check_params, METH_O, "Validate; returns the full dict."},
+    {"sample", mod_sample, METH_VARARGS, "sample(params, index, out_density)"},
+    {"features_of", mod_features_of, METH_O, "features_of(density) -> tau"},
+    {"trace", mod_trace, METH_VARARGS, "trace(params, density, sigma, phi_v, phi_l, e, a)"},
+    {NULL, NULL, 0, NULL},
+};
+
+static int module_exec(PyObject *module)
+{
+    module_state *st = state_of(module);
+    st->db_type = PyType_FromModuleAndSpec(module, &db_spec, NULL);
+    if (!st->db_type)
+        return -1;
+    st->format_error =
+        PyErr_NewException("satf_hair_native._hrirdb.FormatError", PyExc_ValueError, NULL);
+    if (!st->format_error)
+        return -1;
+    st->cancelled =
+        PyErr_NewException("satf_hair_native._hrirdb.Cancelled", PyExc_Exception, NULL);
+    if (!st->cancelled)
+        return -1;
+    if (PyModule_AddObjectRef(module, "DB", st->db_type) < 0 ||
+        PyModule_AddObjectRef(module, "FormatError", st->format_error) < 0 ||
+        PyModule_AddObjectRef(module, "Cancelled", st->cancelled) < 0 ||
+        PyModule_AddIntConstant(module, "FORMAT_VERSION", HRIRDB_FORMAT_VERSION) < 0 ||
+        PyModule_AddIntConstant(module, "LOOKUP_NEAREST", HRIRDB_LOOKUP_NEAREST) < 0 ||
+        PyModule_AddIntConstant(module, "LOOKUP_BLEND", HRIRDB_LOOKUP_BLEND) < 0)
+        return -1;
+    PyObject *names = PyTuple_New(NFIELDS);
+    if (!names)
+        return -1;
+    for (size_t i = 0; i < NFIELDS; ++i)
+        PyTuple_SetItem(names, (Py_ssize_t)i, PyUnicode_FromString(FIELDS[i].name));
+    const int rc = PyModule_AddObjectRef(module, "PARAM_FIELDS", names);
+    Py_DECREF(names);
+    return rc;
+}
+
+static int module_traverse(PyObject *module, visitproc visit, void *arg)
+{
+    module_state *st = state_of(module);
+    Py_VISIT(st->db_type);
+    Py_VISIT(st->format_error);
+    Py_VISIT(st->cancelled);
+    return 0;
+}
+
+static int module_clear(PyObject *module)
+{
+    module_state *st = state_of(module);
+    Py_CLEAR(st->db_type);
+    Py_CLEAR(st->format_error);
+    Py_CLEAR(st->cancelled);
+    return 0;
+}
+
+static void module_free(void *module) { module_clear((PyObject *)module); }
+
+static PyModuleDef_Slot module_slots[] = {
+    {Py_mod_exec, module_exec},
+    {0, NULL},
+};
+
+static struct PyModuleDef module_def = {
+    PyModuleDef_HEAD_INIT, "_hrirdb",
+    "The native HRIR-DB: planar ray tracing, threaded build, index, file format.",
+    sizeof(module_state), module_methods, module_slots, module_traverse, module_clear,
+    module_free,
+};
+
+PyMODINIT_FUNC PyInit__hrirdb(void) { return PyModuleDef_Init(&module_def); }

@@ -1,0 +1,1 @@
+"""The native HRIR-DB; reached from Python only through ``hrir/db.py``."""

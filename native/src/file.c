@@ -1,0 +1,238 @@
+/* file.c — the HRIR-DB file: checksum, atomic save, verified mmap load. */
+#define _DEFAULT_SOURCE /* MAP_POPULATE */
+#define _POSIX_C_SOURCE 200809L
+#include "internal.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+static uint64_t rotl(uint64_t x, int r) { return (x << r) | (x >> (64 - r)); }
+
+#define P1 0x9E3779B185EBCA87ull
+#define P2 0xC2B2AE3D27D4EB4Full
+
+/* A Fletcher-style sum over 64-bit words in four lanes (a += w; b += a, so
+ * order matters), then an avalanche: cheap enough to verify 32 MiB in a few
+ * milliseconds. Not cryptographic: it catches corruption, not malice. When
+ * `nonfinite` is not NULL the data is also read as float32s and it is set to 1
+ * if any is NaN or Inf, in the same pass. */
+uint64_t hrirdb_hash_checked(const void *data, size_t n, int *nonfinite)
+{
+    const unsigned char *b = data;
+    uint64_t a[4] = {1, 2, 3, 4}, s[4] = {0, 0, 0, 0}, bad[4] = {0, 0, 0, 0};
+    const uint64_t mask = 0x7f8000007f800000ull;
+    size_t i = 0;
+    for (; i + 32 <= n; i += 32)
+        for (int k = 0; k < 4; ++k) {
+            uint64_t w;
+            memcpy(&w, b + i + 8 * k, 8);
+            a[k] += w;
+            s[k] += a[k];
+            /* a half is all ones in its exponent iff that float is not finite */
+            const uint64_t e = (w & mask) ^ mask;
+            bad[k] |= ((e & 0xffffffffull) == 0) | ((e >> 32) == 0);
+        }
+    uint64_t acc = (uint64_t)n * P1;
+    for (int k = 0; k < 4; ++k) {
+        acc = rotl(acc ^ a[k], 27) * P1 + P2;
+        acc = rotl(acc ^ s[k], 31) * P2 + P1;
+    }
+    int any = (bad[0] | bad[1] | bad[2] | bad[3]) != 0;
+    for (; i + 4 <= n; i += 4) {
+        uint32_t w;
+        memcpy(&w, b + i, 4);
+        any |= (w & 0x7f800000u) == 0x7f800000u;
+        acc = rotl(acc ^ (w * P1), 23) * P2;
+    }
+    for (; i < n; ++i)
+        acc = rotl(acc ^ (b[i] * P1), 11) * P2;
+    acc ^= acc >> 33;
+    acc *= P2;
+    acc ^= acc >> 29;
+    acc *= P1;
+    if (nonfinite)
+        *nonfinite = any;
+    return acc ^ (acc >> 32);
+}
+
+uint64_t hrirdb_hash(const void *data, size_t n) { return hrirdb_hash_checked(data, n, NULL); }
+
+void hrirdb_release(hrirdb *db)
+{
+    if (!db)
+        return;
+    hrirdb_index_free(db);
+    if (db->mapped)
+        munmap(db->base, db->size);
+    else
+        free(db->base);
+    free(db);
+}
+
+int hrirdb_save(const hrirdb *db, const char *path, hrirdb_error *err)
+{
+    if (!db || !path)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "db or path is NULL");
+    if (!db->built)
+        return hrirdb_fail(err, HRIRDB_ESTATE, "the DB is not built; nothing to save");
+    size_t len = strlen(path);
+    char *tmp = malloc(len + 32);
+    if (!tmp)
+        return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory");
+    snprintf(tmp, len + 32, "%s.tmp-%ld", path, (long)getpid());
+    FILE *f = fopen(tmp, "wb");
+    if (!f) {
+        int e = errno;
+        free(tmp);
+        return hrirdb_fail(err, HRIRDB_EIO, "cannot create %s: %s", path, strerror(e));
+    }
+    int ok = fwrite(db->base, 1, db->size, f) == db->size;
+    ok = ok && fflush(f) == 0 && fsync(fileno(f)) == 0;
+    int e = errno;
+    ok = (fclose(f) == 0) && ok;
+    if (ok && rename(tmp, path) != 0) {
+        e = errno;
+        ok = 0;
+    }
+    if (!ok) {
+        unlink(tmp);
+        free(tmp);
+        return hrirdb_fail(err, HRIRDB_EIO, "cannot write %s: %s", path, strerror(e));
+    }
+    free(tmp);
+    return HRIRDB_OK;
+}
+
+static uint32_t swap32(uint32_t x)
+{
+    return (x >> 24) | ((x >> 8) & 0xff00u) | ((x << 8) & 0xff0000u) | (x << 24);
+}
+
+/* Check a header against the file's size; code and message on failure. */
+static int check_header(const hrirdb_header *h, size_t file_size, const char *path,
+                        hrirdb_error *err)
+{
+    int rc;
+    if (memcmp(h->magic, "HRIRDB\r\n", 8) != 0)
+        return hrirdb_fail(err, HRIRDB_EFORMAT, "%s is not an HRIR-DB file (bad magic)",
+                           path);
+    if (h->byte_order == swap32(HRIRDB_BYTE_ORDER_TAG))
+        return hrirdb_fail(err, HRIRDB_EENDIAN,
+                           "%s was written with the other byte order", path);
+    if (h->byte_order != HRIRDB_BYTE_ORDER_TAG)
+        return hrirdb_fail(err, HRIRDB_EFORMAT, "%s has a corrupt byte-order tag", path);
+    if (h->version != HRIRDB_FORMAT_VERSION)
+        return hrirdb_fail(err, HRIRDB_EVERSION,
+                           "%s has format version %u; this build reads version %u", path,
+                           h->version, HRIRDB_FORMAT_VERSION);
+    if (h->header_bytes != sizeof(hrirdb_header))
+        return hrirdb_fail(err, HRIRDB_EFORMAT, "%s has a header of %u bytes, not %zu",
+                           path, h->header_bytes, sizeof(hrirdb_header));
+    hrirdb_header copy = *h;
+    copy.header_checksum = 0;
+    if (hrirdb_hash(&copy, sizeof copy) != h->header_checksum)
+        return hrirdb_fail(err, HRIRDB_ECHECKSUM, "%s: the header checksum does not match",
+                           path);
+    hrirdb_error inner;
+    if ((rc = hrirdb_params_check(&h->params, &inner)))
+        return hrirdb_fail(err, HRIRDB_EFORMAT, "%s: bad build parameters: %s", path,
+                           inner.message);
+    hrirdb_layout lay;
+    hrirdb_layout_of(&h->params, &lay);
+    const hrirdb_params *p = &h->params;
+    if (h->payload_bytes != lay.end ||
+        h->record_count != (uint64_t)p->samples * p->view_bins * p->light_bins)
+        return hrirdb_fail(err, HRIRDB_EFORMAT,
+                           "%s: the record counts disagree with the parameters", path);
+    if (file_size < sizeof(hrirdb_header) + lay.end)
+        return hrirdb_fail(err, HRIRDB_ETRUNCATED,
+                           "%s is truncated: %zu bytes of %zu", path, file_size,
+                           sizeof(hrirdb_header) + lay.end);
+    if (file_size > sizeof(hrirdb_header) + lay.end)
+        return hrirdb_fail(err, HRIRDB_EFORMAT, "%s has %zu bytes after its records", path,
+                           file_size - sizeof(hrirdb_header) - lay.end);
+    return HRIRDB_OK;
+}
+
+/* Feature weights positive: a file that passes its checksum can still be
+ * crafted, and the index divides by nothing but relies on these. */
+static int weights_are_positive(const hrirdb_header *h)
+{
+    const unsigned char *payload = (const unsigned char *)h + sizeof *h;
+    hrirdb_layout lay;
+    hrirdb_layout_of(&h->params, &lay);
+    float wt[3];
+    memcpy(wt, payload + lay.weights, sizeof wt);
+    return wt[0] > 0.0f && wt[1] > 0.0f && wt[2] > 0.0f;
+}
+
+int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
+{
+    if (!out || !path)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "out or path is NULL");
+    *out = NULL;
+    int fd = open(path, O_RDONLY);
+    if (fd < 0)
+        return hrirdb_fail(err, HRIRDB_EIO, "cannot open %s: %s", path, strerror(errno));
+    struct stat st;
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+        close(fd);
+        return hrirdb_fail(err, HRIRDB_EIO, "%s is not a regular file", path);
+    }
+    const size_t size = (size_t)st.st_size;
+    if (size < sizeof(hrirdb_header)) {
+        char magic[8] = {0};
+        ssize_t got = read(fd, magic, sizeof magic);
+        close(fd);
+        if (got > 0 && memcmp(magic, "HRIRDB\r\n", (size_t)got) == 0)
+            return hrirdb_fail(err, HRIRDB_ETRUNCATED,
+                               "%s is truncated inside its header (%zu bytes)", path, size);
+        return hrirdb_fail(err, HRIRDB_EFORMAT, "%s is not an HRIR-DB file (%zu bytes)",
+                           path, size);
+    }
+    #ifdef MAP_POPULATE
+    const int flags = MAP_PRIVATE | MAP_POPULATE; /* one fault pass, not 8 K */
+#else
+    const int flags = MAP_PRIVATE;
+#endif
+    void *map = mmap(NULL, size, PROT_READ, flags, fd, 0);
+    close(fd);
+    if (map == MAP_FAILED)
+        return hrirdb_fail(err, HRIRDB_EIO, "cannot map %s: %s", path, strerror(errno));
+    const hrirdb_header *h = map;
+    int rc = check_header(h, size, path, err);
+    int nonfinite = 0;
+    if (!rc && hrirdb_hash_checked((const unsigned char *)map + sizeof(hrirdb_header),
+                                   h->payload_bytes, &nonfinite) != h->payload_checksum)
+        rc = hrirdb_fail(err, HRIRDB_ECHECKSUM,
+                         "%s is corrupt: the records do not match their checksum", path);
+    if (!rc && (nonfinite || !weights_are_positive(h)))
+        rc = hrirdb_fail(err, HRIRDB_EFORMAT,
+                         "%s holds NaN, Inf or out-of-range values", path);
+    hrirdb *db = rc ? NULL : calloc(1, sizeof *db);
+    if (!rc && !db)
+        rc = hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the DB handle");
+    if (rc) {
+        munmap(map, size);
+        return rc;
+    }
+    db->base = map;
+    db->size = size;
+    db->mapped = 1;
+    hrirdb_layout lay;
+    hrirdb_layout_of(&h->params, &lay);
+    hrirdb_bind_pointers(db, &lay);
+    if (hrirdb_index_build(db)) {
+        hrirdb_release(db);
+        return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the index");
+    }
+    db->built = 1;
+    *out = db;
+    return HRIRDB_OK;
+}

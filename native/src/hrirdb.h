@@ -1,0 +1,148 @@
+/* hrirdb.h — the HRIR database of pre-traced hair cross sections (NOTES §4–6).
+ *
+ * Pure C11. Caller-owned buffers, one opaque handle with a clear lifecycle:
+ *
+ *     hrirdb_params p; hrirdb_params_default(&p);
+ *     hrirdb *db; hrirdb_error err;
+ *     if (hrirdb_new(&p, &db, &err)) ...            -- validates p, allocates
+ *     if (hrirdb_build(db, 0, NULL, NULL, &err)) ... -- traces every record
+ *     hrirdb_lookup(db, n, tau, phi_v, phi_l, HRIRDB_LOOKUP_BLEND, 0, e, a, &err);
+ *     hrirdb_save(db, "cache.hrirdb", &err);
+ *     hrirdb_release(db);
+ *
+ * Every function that can fail returns an hrirdb_status and fills `err` (which
+ * may be NULL) with the same code and a message naming the problem. Nothing
+ * here calls exit or abort, whatever the input.
+ */
+#ifndef HRIRDB_H
+#define HRIRDB_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define HRIRDB_FORMAT_VERSION 1u
+
+typedef enum hrirdb_status {
+    HRIRDB_OK = 0,
+    HRIRDB_EINVAL = 1,     /* a parameter or input value is out of range      */
+    HRIRDB_ENOMEM = 2,     /* an allocation failed                            */
+    HRIRDB_EIO = 3,        /* the operating system refused a file operation   */
+    HRIRDB_EFORMAT = 4,    /* not an HRIR-DB file, or a corrupt one           */
+    HRIRDB_EVERSION = 5,   /* an HRIR-DB file of another format version       */
+    HRIRDB_EENDIAN = 6,    /* an HRIR-DB file written with the other byte order */
+    HRIRDB_ETRUNCATED = 7, /* the file is shorter than its header says        */
+    HRIRDB_ECHECKSUM = 8,  /* the payload does not match its checksum         */
+    HRIRDB_ECANCELLED = 9, /* the progress callback asked to stop             */
+    HRIRDB_ESTATE = 10     /* the handle is not in a state for this call      */
+} hrirdb_status;
+
+typedef struct hrirdb_error {
+    int code;             /* an hrirdb_status */
+    char message[256];
+} hrirdb_error;
+
+/* Build parameters. Every field is stored in the file header. */
+typedef struct hrirdb_params {
+    uint32_t grid;           /* G: density grid is G x G over (s, t), 2..256        */
+    uint32_t pixels;         /* P: pixels per record, 1..256                        */
+    uint32_t samples;        /* random sectors, 1..1<<20                            */
+    uint32_t view_bins;      /* V: view azimuth bins over [0, 2pi), 1..720          */
+    uint32_t light_bins;     /* L: light azimuth bins over [0, 2pi), 1..720         */
+    uint32_t max_strands;    /* strands per sample drawn from 0..max, 0..256        */
+    uint64_t seed;           /* the same seed gives bit-identical records           */
+    double sigma_min;        /* strand Gaussian width range, sector units, (0, 1]   */
+    double sigma_max;
+    double c_alpha;          /* opacity per unit density per grid step (eq. 5)      */
+    double k_diffuse;        /* Phong diffuse weight of re(h)                       */
+    double k_specular;       /* Phong specular weight of re(h)                      */
+    double phong_exponent;   /* Phong exponent of re(h), 0..1e4                     */
+    double epsilon;          /* early stop once alpha >= 1 - epsilon, (0, 0.5)      */
+    double smooth_ratio;     /* 1-D smoothing width / strand width (paper: 1.5)     */
+} hrirdb_params;
+
+/* The defaults: a DB of about 16 MiB that builds in seconds on two cores. */
+void hrirdb_params_default(hrirdb_params *p);
+
+/* Check every field; HRIRDB_EINVAL with the field's name when one is off. */
+int hrirdb_params_check(const hrirdb_params *p, hrirdb_error *err);
+
+typedef struct hrirdb hrirdb;
+
+/* Validate `p` and allocate an empty DB (records not yet traced). */
+int hrirdb_new(const hrirdb_params *p, hrirdb **out, hrirdb_error *err);
+
+/* Progress: called from the calling thread between chunks of work with the
+ * number of samples done and the total. Return nonzero to cancel. */
+typedef int (*hrirdb_progress_fn)(uint64_t done, uint64_t total, void *user);
+
+/* Trace every record of a DB made by hrirdb_new on `threads` threads
+ * (0: all cores). The records are bit-identical for a seed whatever the
+ * thread count. On cancel returns HRIRDB_ECANCELLED and the DB stays unbuilt. */
+int hrirdb_build(hrirdb *db, int threads, hrirdb_progress_fn progress,
+                 void *user, hrirdb_error *err);
+
+/* Map a file written by hrirdb_save; header, sizes and checksum verified. */
+int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err);
+
+/* Write to "<path>.tmp-<pid>", flush, then rename over `path`. */
+int hrirdb_save(const hrirdb *db, const char *path, hrirdb_error *err);
+
+/* Free a DB (NULL is fine). */
+void hrirdb_release(hrirdb *db);
+
+int hrirdb_is_built(const hrirdb *db);
+const hrirdb_params *hrirdb_get_params(const hrirdb *db);
+/* samples x 3 floats: tau = (mean density, centroid s, centroid t). */
+const float *hrirdb_features(const hrirdb *db);
+/* 3 floats: the per-axis weights of the feature distance used by look-ups. */
+const float *hrirdb_feature_weights(const hrirdb *db);
+/* samples floats: the mean strand width of each sample (0: empty). */
+const float *hrirdb_sigma(const hrirdb *db);
+/* samples x view_bins x light_bins x (e[P], alpha[P]) floats. */
+const float *hrirdb_records(const hrirdb *db);
+uint64_t hrirdb_checksum(const hrirdb *db);
+
+typedef enum hrirdb_lookup_mode {
+    HRIRDB_LOOKUP_NEAREST = 0, /* nearest sample, nearest angle bins            */
+    HRIRDB_LOOKUP_BLEND = 1    /* 4 nearest samples (inverse square distance) x
+                                  bilinear in the two angles                    */
+} hrirdb_lookup_mode;
+
+/* For n queries: the index of the sample whose weighted tau is nearest
+ * (ties to the lower index). tau is n x 3. */
+int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau,
+                   int64_t *out_index, hrirdb_error *err);
+
+/* For n queries (tau n x 3, phi_v n, phi_l n, radians, any finite value):
+ * the record, into out_e and out_alpha (n x P each). */
+int hrirdb_lookup(const hrirdb *db, size_t n, const float *tau,
+                  const float *phi_v, const float *phi_l, int mode, int threads,
+                  float *out_e, float *out_alpha, hrirdb_error *err);
+
+/* Sample `index` of the DB's random sectors: density grid (G x G doubles,
+ * row t, column s), the mean strand width (0 when the sector is empty), tau. */
+int hrirdb_sample(const hrirdb_params *p, uint32_t index, double *density,
+                  double *sigma_mean, float tau[3], hrirdb_error *err);
+
+/* tau of any G x G density grid (NOTES §4). */
+int hrirdb_features_of(uint32_t grid, const double *density, float tau[3],
+                       hrirdb_error *err);
+
+/* One record of any G x G density grid (NOTES §5, eq. 5) into e[P], alpha[P]. */
+int hrirdb_trace(const hrirdb_params *p, const double *density,
+                 double sigma_mean, double phi_v, double phi_l, float *out_e,
+                 float *out_alpha, hrirdb_error *err);
+
+/* Ray steps of the last build, counted per record: a view is marched once
+ * for all its light bins but counted once for each (for throughput figures
+ * comparable with a tracer that marches every record). */
+uint64_t hrirdb_build_steps(const hrirdb *db);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,284 @@
+/* index.c — the look-up of records by (tau, phi_v, phi_l) (NOTES §4, §6).
+ *
+ * tau is found in an implicit k-d tree over the weighted features: the node of
+ * a range [lo, hi) is its middle element, split on the axis of widest spread.
+ * Nearest queries are exact and break ties toward the lower sample index, so
+ * they equal a brute-force search. Angles index a uniform grid of bins. */
+#include "internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define LEAF 8
+#define KMAX 4
+
+typedef struct tree {
+    const double *pt;   /* S x 3 weighted points, kd order */
+    const uint32_t *id; /* sample index of each point */
+    const uint8_t *axis;
+} tree;
+
+static int less_on(const double *pts, const uint32_t *ids, uint32_t a, uint32_t b, int ax)
+{
+    const double x = pts[3 * a + ax], y = pts[3 * b + ax];
+    return x < y || (x == y && ids[a] < ids[b]);
+}
+
+static void swap_at(double *pts, uint32_t *ids, uint32_t a, uint32_t b)
+{
+    double t[3];
+    memcpy(t, pts + 3 * a, sizeof t);
+    memcpy(pts + 3 * a, pts + 3 * b, sizeof t);
+    memcpy(pts + 3 * b, t, sizeof t);
+    uint32_t i = ids[a];
+    ids[a] = ids[b];
+    ids[b] = i;
+}
+
+/* Quickselect: put the k-th smallest on axis ax at k, smaller before it. */
+static void select_kth(double *pts, uint32_t *ids, uint32_t lo, uint32_t hi, uint32_t k,
+                       int ax)
+{
+    while (hi - lo > 1) {
+        swap_at(pts, ids, (lo + hi) / 2, hi - 1); /* middle as pivot */
+        uint32_t store = lo;
+        for (uint32_t i = lo; i + 1 < hi; ++i)
+            if (less_on(pts, ids, i, hi - 1, ax))
+                swap_at(pts, ids, i, store++);
+        swap_at(pts, ids, store, hi - 1);
+        if (store == k)
+            return;
+        if (k < store)
+            hi = store;
+        else
+            lo = store + 1;
+    }
+}
+
+static void build_range(double *pts, uint32_t *ids, uint8_t *axis, uint32_t lo, uint32_t hi)
+{
+    if (hi - lo <= LEAF)
+        return;
+    double mn[3] = {INFINITY, INFINITY, INFINITY}, mx[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (uint32_t i = lo; i < hi; ++i)
+        for (int a = 0; a < 3; ++a) {
+            const double v = pts[3 * i + a];
+            mn[a] = v < mn[a] ? v : mn[a];
+            mx[a] = v > mx[a] ? v : mx[a];
+        }
+    int ax = 0;
+    for (int a = 1; a < 3; ++a)
+        if (mx[a] - mn[a] > mx[ax] - mn[ax])
+            ax = a;
+    const uint32_t mid = lo + (hi - lo) / 2;
+    select_kth(pts, ids, lo, hi, mid, ax);
+    axis[mid] = (uint8_t)ax;
+    build_range(pts, ids, axis, lo, mid);
+    build_range(pts, ids, axis, mid + 1, hi);
+}
+
+int hrirdb_index_build(hrirdb *db)
+{
+    const uint32_t S = db->header->params.samples;
+    double *pts = malloc(sizeof(double) * 3 * S);
+    uint32_t *ids = malloc(sizeof(uint32_t) * S);
+    uint8_t *axis = calloc(S, 1);
+    if (!pts || !ids || !axis) {
+        free(pts);
+        free(ids);
+        free(axis);
+        return HRIRDB_ENOMEM;
+    }
+    for (uint32_t i = 0; i < S; ++i) {
+        ids[i] = i;
+        for (int a = 0; a < 3; ++a)
+            pts[3 * i + a] = (double)db->features[3 * i + a] * (double)db->weights[a];
+    }
+    build_range(pts, ids, axis, 0, S);
+    db->kd_points = pts;
+    db->kd_perm = ids;
+    db->kd_axis = axis;
+    return HRIRDB_OK;
+}
+
+void hrirdb_index_free(hrirdb *db)
+{
+    free(db->kd_points);
+    free(db->kd_perm);
+    free(db->kd_axis);
+    db->kd_points = NULL;
+    db->kd_perm = NULL;
+    db->kd_axis = NULL;
+}
+
+typedef struct best {
+    int k, n;
+    double d[KMAX];
+    uint32_t id[KMAX];
+} best;
+
+static double worst(const best *b) { return b->n < b->k ? INFINITY : b->d[b->n - 1]; }
+
+static void offer(best *b, double d, uint32_t id)
+{
+    if (b->n == b->k && (d > b->d[b->n - 1] || (d == b->d[b->n - 1] && id > b->id[b->n - 1])))
+        return;
+    int at = b->n < b->k ? b->n++ : b->n - 1;
+    while (at > 0 && (b->d[at - 1] > d || (b->d[at - 1] == d && b->id[at - 1] > id))) {
+        b->d[at] = b->d[at - 1];
+        b->id[at] = b->id[at - 1];
+        --at;
+    }
+    b->d[at] = d;
+    b->id[at] = id;
+}
+
+static double dist2(const double *p, const double q[3])
+{
+    const double a = p[0] - q[0], b = p[1] - q[1], c = p[2] - q[2];
+    return a * a + b * b + c * c;
+}
+
+static void search(const tree *t, uint32_t lo, uint32_t hi, const double q[3], best *b)
+{
+    if (hi - lo <= LEAF) {
+        for (uint32_t i = lo; i < hi; ++i)
+            offer(b, dist2(t->pt + 3 * i, q), t->id[i]);
+        return;
+    }
+    const uint32_t mid = lo + (hi - lo) / 2;
+    const int ax = t->axis[mid];
+    const double diff = q[ax] - t->pt[3 * mid + ax];
+    offer(b, dist2(t->pt + 3 * mid, q), t->id[mid]);
+    if (diff < 0.0) {
+        search(t, lo, mid, q, b);
+        if (diff * diff <= worst(b))
+            search(t, mid + 1, hi, q, b);
+    } else {
+        search(t, mid + 1, hi, q, b);
+        if (diff * diff <= worst(b))
+            search(t, lo, mid, q, b);
+    }
+}
+
+static void knn(const hrirdb *db, const float *tau, best *b)
+{
+    const tree t = {(const double *)db->kd_points, db->kd_perm, db->kd_axis};
+    double q[3];
+    for (int a = 0; a < 3; ++a)
+        q[a] = (double)tau[a] * (double)db->weights[a];
+    b->n = 0;
+    search(&t, 0, db->header->params.samples, q, b);
+}
+
+static int check_queries(const hrirdb *db, size_t n, const float *tau, const float *phi_v,
+                         const float *phi_l, hrirdb_error *err)
+{
+    if (!db || !db->built)
+        return hrirdb_fail(err, HRIRDB_ESTATE, "the DB is not built");
+    if (n && !tau)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "tau is NULL");
+    for (size_t i = 0; i < n; ++i) {
+        if (!isfinite(tau[3 * i]) || !isfinite(tau[3 * i + 1]) || !isfinite(tau[3 * i + 2]))
+            return hrirdb_fail(err, HRIRDB_EINVAL, "tau of query %zu is not finite", i);
+        if (phi_v && (!isfinite(phi_v[i]) || !isfinite(phi_l[i])))
+            return hrirdb_fail(err, HRIRDB_EINVAL, "an angle of query %zu is not finite", i);
+    }
+    return HRIRDB_OK;
+}
+
+int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau, int64_t *out_index,
+                   hrirdb_error *err)
+{
+    int rc = check_queries(db, n, tau, NULL, NULL, err);
+    if (rc)
+        return rc;
+    if (n && !out_index)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "out_index is NULL");
+    best b = {1, 0, {0}, {0}};
+    for (size_t i = 0; i < n; ++i) {
+        knn(db, tau + 3 * i, &b);
+        out_index[i] = b.id[0];
+    }
+    return HRIRDB_OK;
+}
+
+/* phi in radians to a position in [0, bins) on the bin grid (bin b at 2 pi b / bins). */
+static double bin_position(float phi, uint32_t bins)
+{
+    double u = fmod((double)phi, HRIRDB_TWO_PI);
+    if (u < 0.0)
+        u += HRIRDB_TWO_PI;
+    double x = u * bins / HRIRDB_TWO_PI;
+    return x >= bins ? x - bins : x;
+}
+
+typedef struct lookup_ctx {
+    const hrirdb *db;
+    const float *tau, *phi_v, *phi_l;
+    int mode;
+    float *out_e, *out_a;
+} lookup_ctx;
+
+static int lookup_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
+{
+    (void)worker;
+    const lookup_ctx *c = arg;
+    const hrirdb_params *p = &c->db->header->params;
+    const uint32_t P = p->pixels, V = p->view_bins, L = p->light_bins;
+    const size_t rec = 2u * P;
+    const int k = c->mode == HRIRDB_LOOKUP_BLEND ? (p->samples < KMAX ? (int)p->samples : KMAX) : 1;
+    for (uint64_t i = begin; i < end; ++i) {
+        best b = {k, 0, {0}, {0}};
+        knn(c->db, c->tau + 3 * i, &b);
+        const double xv = bin_position(c->phi_v[i], V), xl = bin_position(c->phi_l[i], L);
+        float *oe = c->out_e + i * P, *oa = c->out_a + i * P;
+        if (c->mode != HRIRDB_LOOKUP_BLEND) {
+            const uint32_t bv = (uint32_t)floor(xv + 0.5) % V, bl = (uint32_t)floor(xl + 0.5) % L;
+            const float *r = c->db->records + (((size_t)b.id[0] * V + bv) * L + bl) * rec;
+            memcpy(oe, r, sizeof(float) * P);
+            memcpy(oa, r + P, sizeof(float) * P);
+            continue;
+        }
+        double ws[KMAX], total = 0.0;
+        for (int s = 0; s < b.n; ++s)
+            total += (ws[s] = 1.0 / (b.d[s] + 1e-12));
+        const uint32_t v0 = (uint32_t)xv % V, l0 = (uint32_t)xl % L;
+        const double fv = xv - floor(xv), fl = xl - floor(xl);
+        const uint32_t bv[2] = {v0, (v0 + 1) % V}, bl[2] = {l0, (l0 + 1) % L};
+        const double wv[2] = {1.0 - fv, fv}, wl[2] = {1.0 - fl, fl};
+        for (uint32_t j = 0; j < P; ++j) {
+            double e = 0.0, a = 0.0;
+            for (int s = 0; s < b.n; ++s)
+                for (int x = 0; x < 2; ++x)
+                    for (int y = 0; y < 2; ++y) {
+                        const double w = ws[s] / total * wv[x] * wl[y];
+                        const float *r =
+                            c->db->records + (((size_t)b.id[s] * V + bv[x]) * L + bl[y]) * rec;
+                        e += w * r[j];
+                        a += w * r[P + j];
+                    }
+            oe[j] = (float)e;
+            oa[j] = (float)(a > 1.0 ? 1.0 : a);
+        }
+    }
+    return HRIRDB_OK;
+}
+
+int hrirdb_lookup(const hrirdb *db, size_t n, const float *tau, const float *phi_v,
+                  const float *phi_l, int mode, int threads, float *out_e, float *out_alpha,
+                  hrirdb_error *err)
+{
+    if (n && (!phi_v || !phi_l || !out_e || !out_alpha))
+        return hrirdb_fail(err, HRIRDB_EINVAL, "an angle or output buffer is NULL");
+    int rc = check_queries(db, n, tau, phi_v, phi_l, err);
+    if (rc)
+        return rc;
+    if (mode != HRIRDB_LOOKUP_NEAREST && mode != HRIRDB_LOOKUP_BLEND)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "mode = %d is not a look-up mode", mode);
+    lookup_ctx c = {db, tau, phi_v, phi_l, mode, out_e, out_alpha};
+    if (threads == 1 || n < 4096)
+        return lookup_chunk(0, n, &c, 0);
+    return hrirdb_parallel(n, 1024, threads, lookup_chunk, &c, NULL, NULL);
+}

@@ -1,0 +1,98 @@
+/* internal.h — what the native modules share; not part of the public API. */
+#ifndef HRIRDB_INTERNAL_H
+#define HRIRDB_INTERNAL_H
+
+#include "hrirdb.h"
+
+#include <stdarg.h>
+
+#define HRIRDB_TWO_PI 6.283185307179586476925286766559
+
+/* The file layout, which is also the in-memory layout of a built DB, so that
+ * save is one write and load is one mmap. Fields in the writer's byte order,
+ * tagged by byte_order so that a reader of the other order refuses the file. */
+typedef struct hrirdb_header {
+    char magic[8];            /* "HRIRDB\r\n" */
+    uint32_t version;         /* HRIRDB_FORMAT_VERSION */
+    uint32_t byte_order;      /* 0x01020304 as written by the writer */
+    uint32_t header_bytes;    /* sizeof(hrirdb_header) */
+    uint32_t reserved0;
+    hrirdb_params params;
+    uint64_t record_count;    /* samples * view_bins * light_bins */
+    uint64_t payload_bytes;   /* everything after the header */
+    uint64_t payload_checksum;
+    uint64_t header_checksum; /* of the header with this field zero */
+} hrirdb_header;
+
+#define HRIRDB_BYTE_ORDER_TAG 0x01020304u
+
+struct hrirdb {
+    unsigned char *base;   /* header, then payload */
+    size_t size;
+    int mapped;            /* 1: base is an mmap of a file; 0: malloc */
+    int built;
+    hrirdb_header *header;
+    float *features;       /* samples x 3 */
+    float *weights;        /* 3 (padded to 4) */
+    float *sigma;          /* samples (padded to even) */
+    float *records;        /* samples x V x L x 2P */
+    uint64_t steps;
+    /* the index over weighted features (built on new/load) */
+    uint32_t *kd_perm;     /* samples: sample index of each kd point */
+    void *kd_points;       /* samples x 3 doubles, weighted, in kd order */
+    uint8_t *kd_axis;      /* samples: split axis of each node */
+};
+
+int hrirdb_fail(hrirdb_error *err, int code, const char *fmt, ...);
+
+/* Offsets of the payload blocks for parameters p (bytes from payload start). */
+typedef struct hrirdb_layout {
+    size_t features, weights, sigma, records, end;
+} hrirdb_layout;
+int hrirdb_layout_of(const hrirdb_params *p, hrirdb_layout *lay);
+void hrirdb_bind_pointers(hrirdb *db, const hrirdb_layout *lay);
+
+/* sector.c */
+uint64_t hrirdb_splitmix64(uint64_t *state);
+void hrirdb_sample_into(const hrirdb_params *p, uint32_t index, double *density,
+                        double *sigma_mean);
+void hrirdb_tau(uint32_t grid, const double *density, float tau[3]);
+
+/* trace.c: the scratch space one tracer needs, caller-allocated. */
+typedef struct hrirdb_tracer {
+    const hrirdb_params *p;
+    double *grad_s, *grad_t;   /* G x G */
+    double *weight;            /* per ray-step: (1 - alpha_R) * alpha_h */
+    double *nx, *ny, *nw;      /* per ray-step: normal and its gradient weight */
+    uint32_t *step_count;      /* per ray */
+    size_t max_steps;          /* per ray */
+    double *acc_e, *acc_a;     /* P */
+    double *kernel;            /* smoothing kernel, 2P+1 */
+    double *tmp;               /* P */
+} hrirdb_tracer;
+int hrirdb_tracer_init(hrirdb_tracer *t, const hrirdb_params *p);
+void hrirdb_tracer_free(hrirdb_tracer *t);
+/* All V x L records of one sector into out (V x L x 2P floats); returns steps. */
+uint64_t hrirdb_trace_sector(hrirdb_tracer *t, const double *density,
+                             double sigma_mean, float *out);
+/* One record at arbitrary angles. */
+uint64_t hrirdb_trace_one(hrirdb_tracer *t, const double *density,
+                          double sigma_mean, double phi_v, double phi_l,
+                          float *out_e, float *out_a);
+
+/* index.c */
+int hrirdb_index_build(hrirdb *db);
+void hrirdb_index_free(hrirdb *db);
+
+/* threads.c: run fn(i, ctx) for i in [0, n) on `threads` threads in chunks,
+ * polling `progress` from the calling thread. */
+typedef int (*hrirdb_chunk_fn)(uint64_t begin, uint64_t end, void *ctx, int worker);
+int hrirdb_parallel(uint64_t n, uint64_t chunk, int threads, hrirdb_chunk_fn fn,
+                    void *ctx, hrirdb_progress_fn progress, void *user);
+int hrirdb_thread_count(int requested);
+
+/* file.c */
+uint64_t hrirdb_hash(const void *data, size_t n);
+uint64_t hrirdb_hash_checked(const void *data, size_t n, int *nonfinite);
+
+#endif

@@ -1,0 +1,446 @@
+/* test_hrirdb.c — the native library's own tests, hard cases of NOTES §5 first.
+ * Prints "N passed, N failed" and exits nonzero on any failure. */
+#define _POSIX_C_SOURCE 200809L
+#include "../src/hrirdb.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+
+static int passed, failed;
+static const char *current;
+
+#define CHECK(cond)                                                                     \
+    do {                                                                                \
+        if (cond) {                                                                     \
+            ++passed;                                                                   \
+        } else {                                                                        \
+            ++failed;                                                                   \
+            fprintf(stderr, "FAIL %s (%s:%d): %s\n", current, __FILE__, __LINE__, #cond); \
+        }                                                                               \
+    } while (0)
+
+static hrirdb_params small(void)
+{
+    hrirdb_params p;
+    hrirdb_params_default(&p);
+    p.samples = 48;
+    p.view_bins = 6;
+    p.light_bins = 5;
+    p.pixels = 12;
+    p.grid = 10;
+    return p;
+}
+
+static hrirdb *built(const hrirdb_params *p, int threads)
+{
+    hrirdb *db = NULL;
+    hrirdb_error err;
+    if (hrirdb_new(p, &db, &err) || hrirdb_build(db, threads, NULL, NULL, &err)) {
+        fprintf(stderr, "build failed: %s\n", err.message);
+        hrirdb_release(db);
+        return NULL;
+    }
+    return db;
+}
+
+static size_t record_floats(const hrirdb_params *p)
+{
+    return (size_t)p->samples * p->view_bins * p->light_bins * 2u * p->pixels;
+}
+
+static int all_in_range(const float *e, const float *a, size_t n)
+{
+    for (size_t i = 0; i < n; ++i)
+        if (!isfinite(e[i]) || !isfinite(a[i]) || e[i] < 0.0f || a[i] < 0.0f || a[i] > 1.0f)
+            return 0;
+    return 1;
+}
+
+static void test_params(void)
+{
+    current = "params";
+    hrirdb_params p;
+    hrirdb_error err;
+    hrirdb_params_default(&p);
+    CHECK(hrirdb_params_check(&p, &err) == HRIRDB_OK);
+    p.grid = 1;
+    CHECK(hrirdb_params_check(&p, &err) == HRIRDB_EINVAL && strstr(err.message, "grid"));
+    hrirdb_params_default(&p);
+    p.c_alpha = NAN;
+    CHECK(hrirdb_params_check(&p, &err) == HRIRDB_EINVAL && strstr(err.message, "c_alpha"));
+    hrirdb_params_default(&p);
+    p.sigma_min = 0.5;
+    p.sigma_max = 0.1;
+    CHECK(hrirdb_params_check(&p, &err) == HRIRDB_EINVAL && strstr(err.message, "sigma_min"));
+    hrirdb_params_default(&p);
+    p.samples = 1u << 20;
+    p.view_bins = p.light_bins = 720;
+    CHECK(hrirdb_params_check(&p, &err) == HRIRDB_EINVAL && strstr(err.message, "MiB"));
+    hrirdb *db = (hrirdb *)1;
+    CHECK(hrirdb_new(&p, &db, &err) == HRIRDB_EINVAL && db == NULL);
+}
+
+static void test_threads_bit_identical(void)
+{
+    current = "threads";
+    hrirdb_params p = small();
+    hrirdb *one = built(&p, 1), *three = built(&p, 3);
+    CHECK(one && three);
+    if (!one || !three)
+        return;
+    CHECK(memcmp(hrirdb_records(one), hrirdb_records(three),
+                 record_floats(&p) * sizeof(float)) == 0);
+    CHECK(hrirdb_checksum(one) == hrirdb_checksum(three));
+    const float *r = hrirdb_records(one);
+    const size_t P = p.pixels, n = record_floats(&p) / (2 * P);
+    int ok = 1;
+    for (size_t i = 0; i < n; ++i)
+        ok &= all_in_range(r + 2 * P * i, r + 2 * P * i + P, P);
+    CHECK(ok);
+    hrirdb_release(one);
+    hrirdb_release(three);
+}
+
+static void trace(const hrirdb_params *p, const double *rho, double sigma, double pv,
+                  double pl, float *e, float *a, int *rc)
+{
+    hrirdb_error err;
+    *rc = hrirdb_trace(p, rho, sigma, pv, pl, e, a, &err);
+}
+
+static void test_hard_sectors(void)
+{
+    current = "hard sectors";
+    hrirdb_params p = small();
+    const uint32_t G = p.grid, P = p.pixels;
+    double rho[256 * 256];
+    float e[256], a[256], e2[256], a2[256];
+    int rc;
+    /* empty: nothing reflects, nothing occludes */
+    memset(rho, 0, sizeof rho);
+    trace(&p, rho, 0.0, 0.3, 1.0, e, a, &rc);
+    CHECK(rc == 0);
+    int zero = 1;
+    for (uint32_t j = 0; j < P; ++j)
+        zero &= e[j] == 0.0f && a[j] == 0.0f;
+    CHECK(zero);
+    /* flat: grad rho = 0 everywhere, the normal falls back to the diffuse mean */
+    for (uint32_t i = 0; i < G * G; ++i)
+        rho[i] = 0.5;
+    trace(&p, rho, 0.05, 0.3, 1.0, e, a, &rc);
+    CHECK(rc == 0 && all_in_range(e, a, P));
+    CHECK(fabsf(e[P / 2] / a[P / 2] - (float)(p.k_diffuse / M_PI)) < 1e-5f);
+    /* saturated: alpha reaches 1 at the very first step */
+    hrirdb_params sat = p;
+    sat.c_alpha = 1e6;
+    trace(&sat, rho, 0.05, 0.3, 1.0, e, a, &rc);
+    CHECK(rc == 0 && all_in_range(e, a, P));
+    int ones = 1;
+    for (uint32_t j = 0; j < P; ++j)
+        ones &= fabsf(a[j] - 1.0f) < 1e-6f;
+    CHECK(ones);
+    /* one strand; rays along both axes and both diagonals; phi at 0 and 2 pi */
+    memset(rho, 0, sizeof rho);
+    for (uint32_t j = 0; j < G; ++j)
+        for (uint32_t i = 0; i < G; ++i) {
+            double ds = (i + 0.5) / G - 0.4, dt = (j + 0.5) / G - 0.6;
+            rho[j * G + i] = exp(-(ds * ds + dt * dt) / (2 * 0.08 * 0.08));
+        }
+    const double angles[] = {0.0, M_PI / 4, M_PI / 2, M_PI, 3 * M_PI / 4, 3 * M_PI / 2};
+    int fine = 1;
+    for (size_t k = 0; k < sizeof angles / sizeof *angles; ++k) {
+        trace(&p, rho, 0.08, angles[k], angles[(k + 2) % 6], e, a, &rc);
+        fine &= rc == 0 && all_in_range(e, a, P);
+        float peak = 0;
+        for (uint32_t j = 0; j < P; ++j)
+            peak = a[j] > peak ? a[j] : peak;
+        fine &= peak > 0.1f;
+    }
+    CHECK(fine);
+    trace(&p, rho, 0.08, 0.0, 0.0, e, a, &rc);
+    trace(&p, rho, 0.08, 2 * M_PI, 2 * M_PI, e2, a2, &rc);
+    float diff = 0;
+    for (uint32_t j = 0; j < P; ++j)
+        diff = fmaxf(diff, fmaxf(fabsf(e[j] - e2[j]), fabsf(a[j] - a2[j])));
+    CHECK(diff < 1e-5f);
+    /* bad input is refused, not traced */
+    rho[3] = NAN;
+    trace(&p, rho, 0.08, 0.0, 0.0, e, a, &rc);
+    CHECK(rc == HRIRDB_EINVAL);
+    rho[3] = -1.0;
+    trace(&p, rho, 0.08, 0.0, 0.0, e, a, &rc);
+    CHECK(rc == HRIRDB_EINVAL);
+    rho[3] = 0.0;
+    trace(&p, rho, 0.08, INFINITY, 0.0, e, a, &rc);
+    CHECK(rc == HRIRDB_EINVAL);
+}
+
+static void test_tiny(void)
+{
+    current = "tiny";
+    hrirdb_params p;
+    hrirdb_params_default(&p);
+    p.pixels = 1;
+    p.grid = 2;
+    p.samples = 1;
+    p.view_bins = 1;
+    p.light_bins = 1;
+    hrirdb *db = built(&p, 2);
+    CHECK(db != NULL);
+    if (!db)
+        return;
+    const float *r = hrirdb_records(db);
+    CHECK(all_in_range(r, r + 1, 1));
+    float tau[3] = {0.1f, 0.5f, 0.5f}, pv = 7.0f, pl = -3.0f, e, a;
+    hrirdb_error err;
+    CHECK(hrirdb_lookup(db, 1, tau, &pv, &pl, HRIRDB_LOOKUP_BLEND, 1, &e, &a, &err) == 0);
+    CHECK(e == r[0] && a == r[1]);
+    hrirdb_release(db);
+}
+
+static double wdist(const hrirdb *db, const float *tau, uint32_t i)
+{
+    const float *f = hrirdb_features(db), *w = hrirdb_feature_weights(db);
+    double d = 0;
+    for (int a = 0; a < 3; ++a) {
+        double x = (double)tau[a] * w[a] - (double)f[3 * i + a] * w[a];
+        d += x * x;
+    }
+    return d;
+}
+
+static void test_lookup(void)
+{
+    current = "lookup";
+    hrirdb_params p = small();
+    p.samples = 300;
+    hrirdb *db = built(&p, 2);
+    CHECK(db != NULL);
+    if (!db)
+        return;
+    hrirdb_error err;
+    enum { N = 2000 };
+    static float tau[N * 3], pv[N], pl[N];
+    static int64_t idx[N];
+    uint64_t s = 12345;
+    for (int i = 0; i < N * 3; ++i) {
+        s = s * 6364136223846793005ull + 1442695040888963407ull;
+        tau[i] = (float)((s >> 40) / 16777216.0) * (i % 3 == 0 ? 0.3f : 1.0f);
+    }
+    memcpy(tau, hrirdb_features(db) + 3 * 7, sizeof(float) * 3); /* exact hit */
+    CHECK(hrirdb_nearest(db, N, tau, idx, &err) == 0);
+    int same = 1;
+    for (int i = 0; i < N; ++i) {
+        uint32_t bi = 0;
+        double bd = INFINITY;
+        for (uint32_t k = 0; k < p.samples; ++k) {
+            double d = wdist(db, tau + 3 * i, k);
+            if (d < bd) {
+                bd = d;
+                bi = k;
+            }
+        }
+        same &= (uint32_t)idx[i] == bi || wdist(db, tau + 3 * i, (uint32_t)idx[i]) == bd;
+    }
+    CHECK(same);
+    CHECK(idx[0] == 7 || wdist(db, tau, (uint32_t)idx[0]) == 0.0);
+    /* nearest mode at a bin angle returns the stored record itself */
+    const uint32_t P = p.pixels, V = p.view_bins, L = p.light_bins;
+    float e[256], a[256];
+    pv[0] = (float)(2 * M_PI * 2 / V) - 1e-4f + (float)(4 * M_PI);
+    pl[0] = (float)(2 * M_PI * 3 / L) - (float)(2 * M_PI);
+    CHECK(hrirdb_lookup(db, 1, tau, pv, pl, HRIRDB_LOOKUP_NEAREST, 1, e, a, &err) == 0);
+    const float *r = hrirdb_records(db) + (((size_t)idx[0] * V + 2) * L + 3) * 2 * P;
+    CHECK(memcmp(e, r, sizeof(float) * P) == 0 && memcmp(a, r + P, sizeof(float) * P) == 0);
+    /* blend mode agrees with the record at an exact sample and bin */
+    pv[0] = (float)(2 * M_PI * 2 / V);
+    pl[0] = (float)(2 * M_PI * 3 / L);
+    CHECK(hrirdb_lookup(db, 1, tau, pv, pl, HRIRDB_LOOKUP_BLEND, 1, e, a, &err) == 0);
+    float diff = 0;
+    for (uint32_t j = 0; j < P; ++j)
+        diff = fmaxf(diff, fmaxf(fabsf(e[j] - r[j]), fabsf(a[j] - r[P + j])));
+    CHECK(diff < 1e-4f);
+    /* threaded batched look-ups equal single-threaded ones */
+    static float e1[N * 12], a1[N * 12], e2[N * 12], a2[N * 12];
+    for (int i = 0; i < N; ++i) {
+        pv[i] = (float)i * 0.37f;
+        pl[i] = (float)i * -0.91f;
+    }
+    static float bt[8192 * 3], bv[8192], bl[8192], be1[8192 * 12], ba1[8192 * 12],
+        be2[8192 * 12], ba2[8192 * 12];
+    for (int i = 0; i < 8192; ++i) {
+        memcpy(bt + 3 * i, tau + 3 * (i % N), sizeof(float) * 3);
+        bv[i] = pv[i % N];
+        bl[i] = pl[i % N];
+    }
+    CHECK(hrirdb_lookup(db, 8192, bt, bv, bl, HRIRDB_LOOKUP_BLEND, 1, be1, ba1, &err) == 0);
+    CHECK(hrirdb_lookup(db, 8192, bt, bv, bl, HRIRDB_LOOKUP_BLEND, 2, be2, ba2, &err) == 0);
+    CHECK(memcmp(be1, be2, sizeof be1) == 0 && memcmp(ba1, ba2, sizeof ba1) == 0);
+    CHECK(all_in_range(be1, ba1, 8192 * 12));
+    (void)e1; (void)a1; (void)e2; (void)a2;
+    /* NaN queries are refused with the query's number */
+    tau[3 * 5 + 1] = NAN;
+    CHECK(hrirdb_nearest(db, N, tau, idx, &err) == HRIRDB_EINVAL && strstr(err.message, "5"));
+    CHECK(hrirdb_lookup(db, 1, tau, pv, pl, 7, 1, e, a, &err) == HRIRDB_EINVAL);
+    hrirdb_release(db);
+}
+
+static int cancel_at_once(uint64_t done, uint64_t total, void *user)
+{
+    (void)done;
+    (void)total;
+    ++*(int *)user;
+    return 1;
+}
+
+static int count_calls(uint64_t done, uint64_t total, void *user)
+{
+    int *calls = user;
+    ++calls[0];
+    if (done == total)
+        ++calls[1];
+    return 0;
+}
+
+static void test_progress_and_cancel(void)
+{
+    current = "progress";
+    hrirdb_params p = small();
+    p.samples = 2000;
+    hrirdb *db = NULL;
+    hrirdb_error err;
+    int calls = 0;
+    CHECK(hrirdb_new(&p, &db, &err) == 0);
+    CHECK(hrirdb_build(db, 2, cancel_at_once, &calls, &err) == HRIRDB_ECANCELLED);
+    CHECK(calls >= 1 && !hrirdb_is_built(db));
+    CHECK(hrirdb_save(db, "/tmp/never.hrirdb", &err) == HRIRDB_ESTATE);
+    hrirdb_release(db);
+    int seen[2] = {0, 0};
+    p.samples = 64;
+    CHECK(hrirdb_new(&p, &db, &err) == 0);
+    CHECK(hrirdb_build(db, 2, count_calls, seen, &err) == 0);
+    CHECK(seen[0] >= 1 && seen[1] >= 1);
+    CHECK(hrirdb_build(db, 2, NULL, NULL, &err) == HRIRDB_ESTATE);
+    hrirdb_release(db);
+}
+
+static int write_bytes(const char *path, const void *data, size_t n)
+{
+    FILE *f = fopen(path, "wb");
+    if (!f)
+        return -1;
+    size_t w = fwrite(data, 1, n, f);
+    fclose(f);
+    return w == n ? 0 : -1;
+}
+
+static unsigned char *read_all(const char *path, size_t *n)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    fseek(f, 0, SEEK_END);
+    *n = (size_t)ftell(f);
+    fseek(f, 0, SEEK_SET);
+    unsigned char *b = malloc(*n);
+    if (b && fread(b, 1, *n, f) != *n) {
+        free(b);
+        b = NULL;
+    }
+    fclose(f);
+    return b;
+}
+
+static int load_code(const char *path, const void *data, size_t n, hrirdb_error *err)
+{
+    hrirdb *db = NULL;
+    if (write_bytes(path, data, n))
+        return -1;
+    int rc = hrirdb_load(path, &db, err);
+    hrirdb_release(db);
+    return rc;
+}
+
+static void test_file(void)
+{
+    current = "file";
+    hrirdb_params p = small();
+    hrirdb *db = built(&p, 2);
+    CHECK(db != NULL);
+    if (!db)
+        return;
+    char path[256], bad[256];
+    snprintf(path, sizeof path, "/tmp/hrirdb-test-%ld.hrirdb", (long)getpid());
+    snprintf(bad, sizeof bad, "/tmp/hrirdb-test-%ld-bad.hrirdb", (long)getpid());
+    hrirdb_error err;
+    CHECK(hrirdb_save(db, path, &err) == 0);
+    hrirdb *back = NULL;
+    CHECK(hrirdb_load(path, &back, &err) == 0);
+    if (back) {
+        CHECK(memcmp(hrirdb_records(db), hrirdb_records(back),
+                     record_floats(&p) * sizeof(float)) == 0);
+        CHECK(memcmp(hrirdb_get_params(back), &p, sizeof p) == 0);
+        CHECK(hrirdb_build(back, 1, NULL, NULL, &err) == HRIRDB_ESTATE);
+    }
+    hrirdb_release(back);
+    size_t n = 0;
+    unsigned char *good = read_all(path, &n);
+    CHECK(good != NULL && n > 200);
+    if (!good)
+        return;
+    unsigned char *b = malloc(n + 16);
+    CHECK(load_code(bad, good, n - 1, &err) == HRIRDB_ETRUNCATED);
+    CHECK(load_code(bad, good, 100, &err) == HRIRDB_ETRUNCATED);
+    CHECK(load_code(bad, good, 0, &err) == HRIRDB_EFORMAT);
+    memcpy(b, good, n);
+    memset(b + n, 0, 16);
+    CHECK(load_code(bad, b, n + 16, &err) == HRIRDB_EFORMAT && strstr(err.message, "after"));
+    b[n - 5] ^= 0x40;
+    CHECK(load_code(bad, b, n, &err) == HRIRDB_ECHECKSUM);
+    memcpy(b, good, n);
+    b[0] = 'X';
+    CHECK(load_code(bad, b, n, &err) == HRIRDB_EFORMAT && strstr(err.message, "magic"));
+    memcpy(b, good, n);
+    b[8] = 2; /* version */
+    CHECK(load_code(bad, b, n, &err) == HRIRDB_EVERSION);
+    memcpy(b, good, n);
+    unsigned char t = b[12]; /* byte order tag, reversed */
+    b[12] = b[15];
+    b[15] = t;
+    t = b[13];
+    b[13] = b[14];
+    b[14] = t;
+    CHECK(load_code(bad, b, n, &err) == HRIRDB_EENDIAN);
+    memcpy(b, good, n);
+    b[40] ^= 1; /* a build parameter */
+    CHECK(load_code(bad, b, n, &err) == HRIRDB_ECHECKSUM && strstr(err.message, "header"));
+    hrirdb *none = NULL;
+    CHECK(hrirdb_load("/nonexistent/x.hrirdb", &none, &err) == HRIRDB_EIO && none == NULL);
+    CHECK(hrirdb_save(db, "/nonexistent/x.hrirdb", &err) == HRIRDB_EIO);
+    CHECK(access("/nonexistent/x.hrirdb.tmp", F_OK) != 0);
+    free(b);
+    free(good);
+    unlink(path);
+    unlink(bad);
+    hrirdb_release(db);
+}
+
+int main(void)
+{
+    test_params();
+    test_threads_bit_identical();
+    test_hard_sectors();
+    test_tiny();
+    test_lookup();
+    test_progress_and_cancel();
+    test_file();
+    printf("%d passed, %d failed\n", passed, failed);
+    return failed ? 1 : 0;
+}

@@ -1,0 +1,92 @@
+"""satf.build_database: build (or load from the cache) the scene's HRIR-DB.
+
+Interactive: the build runs on a worker thread while a modal timer shows
+progress in the status bar; Esc cancels and nothing is written. In background
+mode (batch, scripts) it runs to the end in execute().
+"""
+
+import threading
+import time
+
+import bpy
+
+from ..hrir import db as hrir_db
+from . import cache
+
+
+class SATF_OT_build_database(bpy.types.Operator):
+    """Build the HRIR database for the scene's resolution, or load it from the cache"""
+
+    bl_idname = "satf.build_database"
+    bl_label = "Build HRIR Database"
+    bl_options = {"REGISTER"}
+
+    _thread = None
+    _timer = None
+
+    def _start(self, context):
+        self._params = cache.scene_params(context.scene)
+        self._folder = cache.cache_folder()
+        self._done = [0, 1]
+        self._cancel = False
+        self._result = None
+        self._error = None
+        self._started = time.perf_counter()
+
+    def _progress(self, done, total):
+        self._done[:] = [done, total]
+        return self._cancel
+
+    def _work(self):
+        try:
+            self._result = hrir_db.cached(self._folder, self._params, progress=self._progress)
+        except Exception as exc:  # reported on the main thread by _finish
+            self._error = exc
+
+    def _finish(self, context):
+        seconds = time.perf_counter() - self._started
+        if isinstance(self._error, hrir_db.BuildCancelled):
+            self.report({"WARNING"}, "HRIR database build cancelled; nothing was written")
+            return {"CANCELLED"}
+        if self._error is not None:
+            self.report({"ERROR"}, f"HRIR database failed: {self._error}")
+            return {"CANCELLED"}
+        db = self._result
+        context.scene.satf.db_path = str(db.path)
+        self.report({"INFO"}, f"HRIR database ready: {db.path.name}, {db.params.samples} samples, {seconds:.1f} s")
+        return {"FINISHED"}
+
+    def execute(self, context):
+        self._start(context)
+        self._work()
+        return self._finish(context)
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        self._start(context)
+        self._thread = threading.Thread(target=self._work, daemon=True)
+        self._thread.start()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.progress_begin(0, 100)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        wm = context.window_manager
+        if event.type == "ESC":
+            self._cancel = True
+        if event.type == "TIMER":
+            done, total = self._done
+            wm.progress_update(int(100 * done / max(total, 1)))
+            context.workspace.status_text_set(f"HRIR database: {done} / {total} samples (Esc cancels)")
+            if not self._thread.is_alive():
+                wm.event_timer_remove(self._timer)
+                wm.progress_end()
+                context.workspace.status_text_set(None)
+                return self._finish(context)
+        return {"RUNNING_MODAL"}
+
+
+CLASSES = (SATF_OT_build_database,)

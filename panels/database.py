@@ -1,0 +1,35 @@
+"""The HRIR database section of the 3D viewport sidebar."""
+
+from pathlib import Path
+
+import bpy
+
+from ..operators import cache
+
+
+class SATF_PT_database(bpy.types.Panel):
+    bl_label = "HRIR Database"
+    bl_idname = "SATF_PT_database"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "SATF Hair"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.satf
+        col = layout.column(align=True)
+        for name in ("db_samples", "db_angle_bins", "db_pixels", "db_grid"):
+            col.prop(settings, name)
+        try:
+            params = cache.scene_params(context.scene)
+        except ValueError as exc:
+            layout.label(text=str(exc), icon="ERROR")
+            return
+        path = cache.cache_folder() / f"hrir-{params.content_hash()}.hrirdb"
+        layout.label(text=f"Size: {params.record_bytes() / 2**20:.1f} MiB")
+        cached = Path(path).exists()
+        layout.label(text="Cached" if cached else "Not built yet", icon="CHECKMARK" if cached else "INFO")
+        layout.operator("satf.build_database", icon="FILE_REFRESH")
+
+
+CLASSES = (SATF_PT_database,)
