@@ -71,6 +71,7 @@ BLENDER_EXT = $(shell $(PY) -c "import importlib.util as u, pathlib as p; \
 
 extension: $(NATIVE)
 	$(PY) $(BLENDER_EXT) validate .
+	mkdir -p build/extension
 	$(PY) $(BLENDER_EXT) build --source-dir . --output-dir build/extension
 
 clean:

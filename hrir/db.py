@@ -110,7 +110,9 @@ class DBParams:
     def record_bytes(self) -> int:
         """Size of the file these parameters make, in bytes (exact)."""
         s = self.samples
-        return 160 + 4 * (3 * s + 4 + s + (s & 1) + s * self.view_bins * self.light_bins * 2 * self.pixels)
+        return _hrirdb.HEADER_BYTES + 4 * (
+            3 * s + 4 + s + (s & 1) + s * self.view_bins * self.light_bins * 2 * self.pixels
+        )
 
     def replace(self, **changes) -> DBParams:
         return dataclasses.replace(self, **changes)

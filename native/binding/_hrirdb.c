@@ -641,6 +641,7 @@ static int module_exec(PyObject *module)
         PyModule_AddObjectRef(module, "FormatError", st->format_error) < 0 ||
         PyModule_AddObjectRef(module, "Cancelled", st->cancelled) < 0 ||
         PyModule_AddIntConstant(module, "FORMAT_VERSION", HRIRDB_FORMAT_VERSION) < 0 ||
+        PyModule_AddIntConstant(module, "HEADER_BYTES", (long)hrirdb_header_bytes()) < 0 ||
         PyModule_AddIntConstant(module, "LOOKUP_NEAREST", HRIRDB_LOOKUP_NEAREST) < 0 ||
         PyModule_AddIntConstant(module, "LOOKUP_BLEND", HRIRDB_LOOKUP_BLEND) < 0)
         return -1;

@@ -149,3 +149,4 @@ const float *hrirdb_records(const hrirdb *db) { return db->records; }
 const float *hrirdb_sigma(const hrirdb *db) { return db->sigma; }
 uint64_t hrirdb_checksum(const hrirdb *db) { return db->header->payload_checksum; }
 uint64_t hrirdb_build_steps(const hrirdb *db) { return db->steps; }
+size_t hrirdb_header_bytes(void) { return sizeof(hrirdb_header); }

@@ -105,6 +105,8 @@ const float *hrirdb_sigma(const hrirdb *db);
 /* samples x view_bins x light_bins x (e[P], alpha[P]) floats. */
 const float *hrirdb_records(const hrirdb *db);
 uint64_t hrirdb_checksum(const hrirdb *db);
+/* Bytes of the file header (the payload follows it). */
+size_t hrirdb_header_bytes(void);
 
 typedef enum hrirdb_lookup_mode {
     HRIRDB_LOOKUP_NEAREST = 0, /* nearest sample, nearest angle bins            */

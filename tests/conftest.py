@@ -1,0 +1,28 @@
+"""Shared fixtures. The numpy tier needs only numpy and the native wheel; tests
+marked `bpy` import Blender's module."""
+
+import os
+import tempfile
+from pathlib import Path
+
+import pytest
+
+# Before bpy is first imported: nothing a test does reaches the user's Blender config.
+os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="satf-blender-user-"))
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED_DATA = ROOT.parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def small_params():
+    from hrir import db
+
+    return db.DBParams(samples=40, view_bins=6, light_bins=5, pixels=12, grid=10)
+
+
+@pytest.fixture(scope="session")
+def small_db(small_params):
+    from hrir import db
+
+    return db.build(small_params, threads=2)
