@@ -41,7 +41,7 @@ native: $(NATIVE)
 
 build/ctest/test_hrirdb: native/tests/test_hrirdb.c $(NATIVE_SRC)
 	mkdir -p $(@D)
-	cc $(CFLAGS_C) -O2 native/src/*.c $< -lm -lpthread -o $@
+	cc $(CFLAGS_C) -O3 native/src/*.c $< -lm -lpthread -o $@
 
 build/ctest-asan/test_hrirdb: native/tests/test_hrirdb.c $(NATIVE_SRC)
 	mkdir -p $(@D)

@@ -171,11 +171,11 @@ class HRIRDB:
         self._native.save(os.fspath(path))
         return Path(path)
 
-    def nearest(self, tau) -> np.ndarray:
+    def nearest(self, tau, threads: int = 0) -> np.ndarray:
         """Index of the nearest sample for each τ (n x 3); exact, ties to the lower index."""
         tau = _queries(tau)
         out = np.empty(len(tau), np.int64)
-        self._native.nearest(tau, out)
+        self._native.nearest(tau, out, threads)
         return out
 
     def lookup(self, tau, phi_v, phi_l, mode: str = "blend", threads: int = 0):

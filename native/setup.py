@@ -12,7 +12,7 @@ setup(
             sources=["binding/_hrirdb.c", *SOURCES],
             include_dirs=["src"],
             define_macros=[("Py_LIMITED_API", "0x030B0000")],
-            extra_compile_args=["-std=c11", "-O2", "-Wall", "-Wextra", "-Werror"],
+            extra_compile_args=["-std=c11", "-O3", "-Wall", "-Wextra", "-Werror"],
             libraries=["m", "pthread"],
             py_limited_api=True,
         )

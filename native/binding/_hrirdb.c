@@ -317,11 +317,12 @@ static PyObject *db_info(PyObject *self, PyObject *unused)
                          "build_steps", (unsigned long long)hrirdb_build_steps(db));
 }
 
-/* nearest(tau f32[n,3], out i64[n]) */
+/* nearest(tau f32[n,3], out i64[n], threads=0) */
 static PyObject *db_nearest(PyObject *self, PyObject *args)
 {
     PyObject *otau, *oout;
-    if (!PyArg_ParseTuple(args, "OO:nearest", &otau, &oout))
+    int threads = 0;
+    if (!PyArg_ParseTuple(args, "OO|i:nearest", &otau, &oout, &threads))
         return NULL;
     Py_buffer tau, out;
     Py_ssize_t s3[2] = {-1, 3};
@@ -337,7 +338,7 @@ static PyObject *db_nearest(PyObject *self, PyObject *args)
         hrirdb_error err;
         int rc;
         Py_BEGIN_ALLOW_THREADS
-        rc = hrirdb_nearest(((DBObject *)self)->db, (size_t)sn[0], tau.buf, out.buf, &err);
+        rc = hrirdb_nearest(((DBObject *)self)->db, (size_t)sn[0], tau.buf, threads, out.buf, &err);
         Py_END_ALLOW_THREADS
         if (rc)
             raise_status(module_of(self), &err);
@@ -401,7 +402,7 @@ static PyMethodDef db_methods[] = {
     {"copy_sigma", db_copy_sigma, METH_O, "copy_sigma(out f32[S])"},
     {"copy_records", db_copy_records, METH_O, "copy_records(out f32[S,V,L,2,P])"},
     {"copy_weights", db_copy_weights, METH_O, "copy_weights(out f32[3])"},
-    {"nearest", db_nearest, METH_VARARGS, "nearest(tau f32[n,3], out i64[n])"},
+    {"nearest", db_nearest, METH_VARARGS, "nearest(tau f32[n,3], out i64[n], threads=0)"},
     {"lookup", db_lookup, METH_VARARGS,
      "lookup(tau, phi_v, phi_l, out_e, out_alpha, mode=0, threads=0)"},
     {NULL, NULL, 0, NULL},

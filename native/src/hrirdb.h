@@ -115,8 +115,8 @@ typedef enum hrirdb_lookup_mode {
 } hrirdb_lookup_mode;
 
 /* For n queries: the index of the sample whose weighted tau is nearest
- * (ties to the lower index). tau is n x 3. */
-int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau,
+ * (ties to the lower index), on `threads` threads (0: all cores). tau is n x 3. */
+int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau, int threads,
                    int64_t *out_index, hrirdb_error *err);
 
 /* For n queries (tau n x 3, phi_v n, phi_l n, radians, any finite value):

@@ -10,11 +10,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define LEAF 8
+#define LEAF 16
 #define KMAX 4
 
 typedef struct tree {
-    const double *pt;   /* S x 3 weighted points, kd order */
+    const double *xyz[3]; /* the weighted points in kd order, one array per axis */
     const uint32_t *id; /* sample index of each point */
     const uint8_t *axis;
 } tree;
@@ -96,7 +96,18 @@ int hrirdb_index_build(hrirdb *db)
             pts[3 * i + a] = (double)db->features[3 * i + a] * (double)db->weights[a];
     }
     build_range(pts, ids, axis, 0, S);
-    db->kd_points = pts;
+    double *soa = malloc(sizeof(double) * 3 * S); /* per-axis arrays: leaf scans vectorize */
+    if (!soa) {
+        free(pts);
+        free(ids);
+        free(axis);
+        return HRIRDB_ENOMEM;
+    }
+    for (uint32_t i = 0; i < S; ++i)
+        for (int a = 0; a < 3; ++a)
+            soa[(size_t)a * S + i] = pts[3 * i + a];
+    free(pts);
+    db->kd_points = soa;
     db->kd_perm = ids;
     db->kd_axis = axis;
     return HRIRDB_OK;
@@ -118,11 +129,11 @@ typedef struct best {
     uint32_t id[KMAX];
 } best;
 
-static double worst(const best *b) { return b->n < b->k ? INFINITY : b->d[b->n - 1]; }
+static inline double worst(const best *b) { return b->n < b->k ? INFINITY : b->d[b->n - 1]; }
 
-static void offer(best *b, double d, uint32_t id)
+static void insert(best *b, double d, uint32_t id)
 {
-    if (b->n == b->k && (d > b->d[b->n - 1] || (d == b->d[b->n - 1] && id > b->id[b->n - 1])))
+    if (b->n == b->k && d == b->d[b->n - 1] && id > b->id[b->n - 1])
         return;
     int at = b->n < b->k ? b->n++ : b->n - 1;
     while (at > 0 && (b->d[at - 1] > d || (b->d[at - 1] == d && b->id[at - 1] > id))) {
@@ -134,42 +145,75 @@ static void offer(best *b, double d, uint32_t id)
     b->id[at] = id;
 }
 
-static double dist2(const double *p, const double q[3])
+/* Most candidates are farther than the k-th best: reject those inline. */
+static inline void offer(best *b, double d, uint32_t id)
 {
-    const double a = p[0] - q[0], b = p[1] - q[1], c = p[2] - q[2];
+    if (d <= worst(b))
+        insert(b, d, id);
+}
+
+static inline double dist2(const tree *t, uint32_t i, const double q[3])
+{
+    const double a = t->xyz[0][i] - q[0], b = t->xyz[1][i] - q[1], c = t->xyz[2][i] - q[2];
     return a * a + b * b + c * c;
 }
 
-static void search(const tree *t, uint32_t lo, uint32_t hi, const double q[3], best *b)
+/* Depth-first search with an explicit stack. Each pending range carries the
+ * per-axis offsets from q to its cell and their squared sum (incremental
+ * distance, Arya & Mount), a lower bound of any distance inside; a range is
+ * skipped only when that bound exceeds the k-th best, so ties are still seen. */
+typedef struct pending {
+    uint32_t lo, hi;
+    double off[3];
+    double bound;
+} pending;
+
+static void search(const tree *t, uint32_t n, const double q[3], best *b)
 {
-    if (hi - lo <= LEAF) {
-        for (uint32_t i = lo; i < hi; ++i)
-            offer(b, dist2(t->pt + 3 * i, q), t->id[i]);
-        return;
-    }
-    const uint32_t mid = lo + (hi - lo) / 2;
-    const int ax = t->axis[mid];
-    const double diff = q[ax] - t->pt[3 * mid + ax];
-    offer(b, dist2(t->pt + 3 * mid, q), t->id[mid]);
-    if (diff < 0.0) {
-        search(t, lo, mid, q, b);
-        if (diff * diff <= worst(b))
-            search(t, mid + 1, hi, q, b);
-    } else {
-        search(t, mid + 1, hi, q, b);
-        if (diff * diff <= worst(b))
-            search(t, lo, mid, q, b);
+    pending stack[128];
+    int sp = 0;
+    stack[sp++] = (pending){0, n, {0.0, 0.0, 0.0}, 0.0};
+    while (sp) {
+        pending cur = stack[--sp];
+        if (cur.bound > worst(b))
+            continue;
+        while (cur.hi - cur.lo > LEAF) {
+            const uint32_t mid = cur.lo + (cur.hi - cur.lo) / 2;
+            const int ax = t->axis[mid];
+            const double diff = q[ax] - t->xyz[ax][mid];
+            offer(b, dist2(t, mid, q), t->id[mid]);
+            pending far = cur;
+            far.bound = cur.bound - cur.off[ax] * cur.off[ax] + diff * diff;
+            far.off[ax] = diff;
+            if (diff < 0.0) {
+                far.lo = mid + 1;
+                cur.hi = mid;
+            } else {
+                far.hi = mid;
+                cur.lo = mid + 1;
+            }
+            if (far.bound <= worst(b) && far.hi > far.lo && sp < 128)
+                stack[sp++] = far;
+        }
+        double d[LEAF];
+        const uint32_t m = cur.hi - cur.lo;
+        for (uint32_t i = 0; i < m; ++i)
+            d[i] = dist2(t, cur.lo + i, q);
+        for (uint32_t i = 0; i < m; ++i)
+            offer(b, d[i], t->id[cur.lo + i]);
     }
 }
 
 static void knn(const hrirdb *db, const float *tau, best *b)
 {
-    const tree t = {(const double *)db->kd_points, db->kd_perm, db->kd_axis};
+    const uint32_t S = db->header->params.samples;
+    const double *soa = db->kd_points;
+    const tree t = {{soa, soa + S, soa + 2 * (size_t)S}, db->kd_perm, db->kd_axis};
     double q[3];
     for (int a = 0; a < 3; ++a)
         q[a] = (double)tau[a] * (double)db->weights[a];
     b->n = 0;
-    search(&t, 0, db->header->params.samples, q, b);
+    search(&t, S, q, b);
 }
 
 static int check_queries(const hrirdb *db, size_t n, const float *tau, const float *phi_v,
@@ -188,20 +232,36 @@ static int check_queries(const hrirdb *db, size_t n, const float *tau, const flo
     return HRIRDB_OK;
 }
 
-int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau, int64_t *out_index,
-                   hrirdb_error *err)
+typedef struct nearest_ctx {
+    const hrirdb *db;
+    const float *tau;
+    int64_t *out;
+} nearest_ctx;
+
+static int nearest_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
+{
+    (void)worker;
+    const nearest_ctx *c = arg;
+    best b = {1, 0, {0}, {0}};
+    for (uint64_t i = begin; i < end; ++i) {
+        knn(c->db, c->tau + 3 * i, &b);
+        c->out[i] = b.id[0];
+    }
+    return HRIRDB_OK;
+}
+
+int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau, int threads,
+                   int64_t *out_index, hrirdb_error *err)
 {
     int rc = check_queries(db, n, tau, NULL, NULL, err);
     if (rc)
         return rc;
     if (n && !out_index)
         return hrirdb_fail(err, HRIRDB_EINVAL, "out_index is NULL");
-    best b = {1, 0, {0}, {0}};
-    for (size_t i = 0; i < n; ++i) {
-        knn(db, tau + 3 * i, &b);
-        out_index[i] = b.id[0];
-    }
-    return HRIRDB_OK;
+    nearest_ctx c = {db, tau, out_index};
+    if (threads == 1 || n < 4096)
+        return nearest_chunk(0, n, &c, 0);
+    return hrirdb_parallel(n, 2048, threads, nearest_chunk, &c, NULL, NULL);
 }
 
 /* phi in radians to a position in [0, bins) on the bin grid (bin b at 2 pi b / bins). */

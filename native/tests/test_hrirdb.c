@@ -235,7 +235,7 @@ static void test_lookup(void)
         tau[i] = (float)((s >> 40) / 16777216.0) * (i % 3 == 0 ? 0.3f : 1.0f);
     }
     memcpy(tau, hrirdb_features(db) + 3 * 7, sizeof(float) * 3); /* exact hit */
-    CHECK(hrirdb_nearest(db, N, tau, idx, &err) == 0);
+    CHECK(hrirdb_nearest(db, N, tau, 0, idx, &err) == 0);
     int same = 1;
     for (int i = 0; i < N; ++i) {
         uint32_t bi = 0;
@@ -287,7 +287,7 @@ static void test_lookup(void)
     (void)e1; (void)a1; (void)e2; (void)a2;
     /* NaN queries are refused with the query's number */
     tau[3 * 5 + 1] = NAN;
-    CHECK(hrirdb_nearest(db, N, tau, idx, &err) == HRIRDB_EINVAL && strstr(err.message, "5"));
+    CHECK(hrirdb_nearest(db, N, tau, 0, idx, &err) == HRIRDB_EINVAL && strstr(err.message, "5"));
     CHECK(hrirdb_lookup(db, 1, tau, pv, pl, 7, 1, e, a, &err) == HRIRDB_EINVAL);
     hrirdb_release(db);
 }
