@@ -1,8 +1,8 @@
 """lookup: 100 K batched exact-nearest look-ups against scipy.spatial.cKDTree on
 identical data (the weighted features), same answers; then full record look-ups."""
 
-import numpy as np
 import common
+import numpy as np
 from scipy.spatial import cKDTree
 
 from hrir import db
