@@ -1,3 +1,4 @@
+SHELL := /bin/bash
 # SATF Hair: `make demo` and `make test` do all set-up themselves on a fresh machine.
 PYTHON311 ?= python3.11
 VENV      := .venv
@@ -10,12 +11,12 @@ NATIVE_SRC := $(wildcard native/src/*.c native/src/*.h native/binding/*.c) nativ
 CFLAGS_C  := -std=c11 -Wall -Wextra -Werror -g
 BENCH     ?=
 
-.PHONY: demo test bench setup native ctest ctest-asan lint format pytest extension clean
+.PHONY: demo test bench setup native ctest ctest-asan fuzz-smoke fuzz clang lint format pytest extension clean
 
 demo: $(NATIVE)
 	$(PY) -m hrir.demo
 
-test: $(NATIVE) ctest ctest-asan lint pytest
+test: $(NATIVE) ctest ctest-asan fuzz-smoke lint pytest
 
 bench: $(NATIVE)
 	$(PY) bench/run.py $(BENCH)
@@ -53,6 +54,26 @@ ctest: build/ctest/test_hrirdb
 
 ctest-asan: build/ctest-asan/test_hrirdb
 	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 build/ctest-asan/test_hrirdb
+
+# libFuzzer over the DB loader (and the look-ups behind it): a short run in `make test`,
+# a long one in `make fuzz` (or the `fuzz` benchmark). native/tests/fuzz_corpus holds the
+# seeds and every input that ever crashed it (regress-*), all re-run each time.
+FUZZ_SECONDS ?= 20
+
+clang:
+	command -v clang >/dev/null || (apt-get update -q && apt-get install -y -q clang)
+
+build/fuzz/fuzz_load: native/tests/fuzz_load.c $(NATIVE_SRC) | clang
+	mkdir -p $(@D)
+	clang $(CFLAGS_C) -O1 -DHRIRDB_FUZZING -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
+	   native/src/*.c $< -lm -lpthread -o $@
+
+fuzz-smoke fuzz: build/fuzz/fuzz_load
+	rm -rf build/fuzz/corpus && mkdir -p build/fuzz/corpus
+	build/fuzz/fuzz_load -max_total_time=$(if $(filter fuzz,$@),600,$(FUZZ_SECONDS)) -max_len=4096 \
+	   -print_final_stats=1 -artifact_prefix=build/fuzz/ build/fuzz/corpus native/tests/fuzz_corpus 2>&1 | \
+	   grep -E "^(stat::number_of_executed_units|stat::new_units_added|==|SUMMARY|Done)" ; \
+	   test $${PIPESTATUS[0]} -eq 0
 
 lint: $(DEPS)
 	$(VENV)/bin/ruff check .

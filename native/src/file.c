@@ -12,6 +12,14 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+/* A fuzzing build (-DHRIRDB_FUZZING) does not insist on checksums, so that
+ * mutated files reach the checks behind them. Never in a release build. */
+#ifdef HRIRDB_FUZZING
+#define FUZZING 1
+#else
+#define FUZZING 0
+#endif
+
 static uint64_t rotl(uint64_t x, int r) { return (x << r) | (x >> (64 - r)); }
 
 #define P1 0x9E3779B185EBCA87ull
@@ -136,7 +144,7 @@ static int check_header(const hrirdb_header *h, size_t file_size, const char *pa
                            path, h->header_bytes, sizeof(hrirdb_header));
     hrirdb_header copy = *h;
     copy.header_checksum = 0;
-    if (hrirdb_hash(&copy, sizeof copy) != h->header_checksum)
+    if (hrirdb_hash(&copy, sizeof copy) != h->header_checksum && !FUZZING)
         return hrirdb_fail(err, HRIRDB_ECHECKSUM, "%s: the header checksum does not match",
                            path);
     hrirdb_error inner;
@@ -172,6 +180,57 @@ static int weights_are_positive(const hrirdb_header *h)
     return wt[0] > 0.0f && wt[1] > 0.0f && wt[2] > 0.0f;
 }
 
+/* Verify a whole file image and wrap it in a handle that owns it (an mmap or
+ * a malloc block); on failure the image is released here. */
+static int adopt(unsigned char *base, size_t size, int mapped, const char *name, hrirdb **out,
+                 hrirdb_error *err)
+{
+    int rc = HRIRDB_OK;
+    const hrirdb_header *h = (const hrirdb_header *)(void *)base;
+    if (size < sizeof(hrirdb_header)) {
+        const size_t n = size < 8 ? size : 8;
+        if (n > 0 && memcmp(base, "HRIRDB\r\n", n) == 0)
+            rc = hrirdb_fail(err, HRIRDB_ETRUNCATED,
+                             "%s is truncated inside its header (%zu bytes)", name, size);
+        else
+            rc = hrirdb_fail(err, HRIRDB_EFORMAT, "%s is not an HRIR-DB file (%zu bytes)",
+                             name, size);
+    }
+    if (!rc)
+        rc = check_header(h, size, name, err);
+    int nonfinite = 0;
+    if (!rc && hrirdb_hash_checked(base + sizeof(hrirdb_header), h->payload_bytes,
+                                   &nonfinite) != h->payload_checksum && !FUZZING)
+        rc = hrirdb_fail(err, HRIRDB_ECHECKSUM,
+                         "%s is corrupt: the records do not match their checksum", name);
+    if (!rc && (nonfinite || !weights_are_positive(h)))
+        rc = hrirdb_fail(err, HRIRDB_EFORMAT,
+                         "%s holds NaN, Inf or out-of-range values", name);
+    hrirdb *db = rc ? NULL : calloc(1, sizeof *db);
+    if (!rc && !db)
+        rc = hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the DB handle");
+    if (rc) {
+        if (mapped)
+            munmap(base, size);
+        else
+            free(base);
+        return rc;
+    }
+    db->base = base;
+    db->size = size;
+    db->mapped = mapped;
+    hrirdb_layout lay;
+    hrirdb_layout_of(&h->params, &lay);
+    hrirdb_bind_pointers(db, &lay);
+    if (hrirdb_index_build(db)) {
+        hrirdb_release(db);
+        return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the index");
+    }
+    db->built = 1;
+    *out = db;
+    return HRIRDB_OK;
+}
+
 int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
 {
     if (!out || !path)
@@ -186,17 +245,17 @@ int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
         return hrirdb_fail(err, HRIRDB_EIO, "%s is not a regular file", path);
     }
     const size_t size = (size_t)st.st_size;
-    if (size < sizeof(hrirdb_header)) {
-        char magic[8] = {0};
-        ssize_t got = read(fd, magic, sizeof magic);
+    if (size < sizeof(hrirdb_header)) { /* too short to map usefully: read it */
+        unsigned char *small = malloc(sizeof(hrirdb_header));
+        ssize_t got = small ? read(fd, small, size) : -1;
         close(fd);
-        if (got > 0 && memcmp(magic, "HRIRDB\r\n", (size_t)got) == 0)
-            return hrirdb_fail(err, HRIRDB_ETRUNCATED,
-                               "%s is truncated inside its header (%zu bytes)", path, size);
-        return hrirdb_fail(err, HRIRDB_EFORMAT, "%s is not an HRIR-DB file (%zu bytes)",
-                           path, size);
+        if (got < 0 || (size_t)got != size) {
+            free(small);
+            return hrirdb_fail(err, HRIRDB_EIO, "cannot read %s", path);
+        }
+        return adopt(small, size, 0, path, out, err);
     }
-    #ifdef MAP_POPULATE
+#ifdef MAP_POPULATE
     const int flags = MAP_PRIVATE | MAP_POPULATE; /* one fault pass, not 8 K */
 #else
     const int flags = MAP_PRIVATE;
@@ -205,34 +264,18 @@ int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
     close(fd);
     if (map == MAP_FAILED)
         return hrirdb_fail(err, HRIRDB_EIO, "cannot map %s: %s", path, strerror(errno));
-    const hrirdb_header *h = map;
-    int rc = check_header(h, size, path, err);
-    int nonfinite = 0;
-    if (!rc && hrirdb_hash_checked((const unsigned char *)map + sizeof(hrirdb_header),
-                                   h->payload_bytes, &nonfinite) != h->payload_checksum)
-        rc = hrirdb_fail(err, HRIRDB_ECHECKSUM,
-                         "%s is corrupt: the records do not match their checksum", path);
-    if (!rc && (nonfinite || !weights_are_positive(h)))
-        rc = hrirdb_fail(err, HRIRDB_EFORMAT,
-                         "%s holds NaN, Inf or out-of-range values", path);
-    hrirdb *db = rc ? NULL : calloc(1, sizeof *db);
-    if (!rc && !db)
-        rc = hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the DB handle");
-    if (rc) {
-        munmap(map, size);
-        return rc;
-    }
-    db->base = map;
-    db->size = size;
-    db->mapped = 1;
-    hrirdb_layout lay;
-    hrirdb_layout_of(&h->params, &lay);
-    hrirdb_bind_pointers(db, &lay);
-    if (hrirdb_index_build(db)) {
-        hrirdb_release(db);
-        return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the index");
-    }
-    db->built = 1;
-    *out = db;
-    return HRIRDB_OK;
+    return adopt(map, size, 1, path, out, err);
+}
+
+int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error *err)
+{
+    if (!out || (!data && size))
+        return hrirdb_fail(err, HRIRDB_EINVAL, "out or data is NULL");
+    *out = NULL;
+    unsigned char *copy = malloc(size ? size : 1);
+    if (!copy)
+        return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for %zu bytes", size);
+    if (size)
+        memcpy(copy, data, size);
+    return adopt(copy, size, 0, "the buffer", out, err);
 }

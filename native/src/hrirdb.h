@@ -88,6 +88,9 @@ int hrirdb_build(hrirdb *db, int threads, hrirdb_progress_fn progress,
 /* Map a file written by hrirdb_save; header, sizes and checksum verified. */
 int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err);
 
+/* The same from a file image in memory (copied; the caller keeps `data`). */
+int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error *err);
+
 /* Write to "<path>.tmp-<pid>", flush, then rename over `path`. */
 int hrirdb_save(const hrirdb *db, const char *path, hrirdb_error *err);
 
