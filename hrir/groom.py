@@ -1,0 +1,260 @@
+"""Grooms: strands as points and curve offsets, from arrays, Blender Curves data,
+Cem Yuksel's `.hair` files and AMD TressFX `.tfx` files (../shared/data/README.md).
+
+A Groom is always valid: finite float32 points, at least two points and a
+nonzero length per strand, points root to tip, Z up. Readers check every size
+against the file before reading, so a malformed file raises GroomError naming
+the file and the problem instead of reading past its end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import struct
+from pathlib import Path
+
+import numpy as np
+
+
+class GroomError(ValueError):
+    """A groom that cannot be used as given; the message names the file or strand."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Groom:
+    points: np.ndarray  # float32, N x 3, strands back to back, root first
+    offsets: np.ndarray  # int64, strands + 1: strand i is points[offsets[i]:offsets[i + 1]]
+    radii: np.ndarray | None = None  # float32, N, or None
+    source: str = "arrays"
+    skipped: int = 0  # bad strands left out when asked to skip them
+
+    @property
+    def strand_count(self) -> int:
+        return len(self.offsets) - 1
+
+    @property
+    def counts(self) -> np.ndarray:
+        return np.diff(self.offsets)
+
+    def strand(self, i: int) -> np.ndarray:
+        return self.points[self.offsets[i] : self.offsets[i + 1]]
+
+    def roots(self) -> np.ndarray:
+        return self.points[self.offsets[:-1]]
+
+    def lengths(self) -> np.ndarray:
+        """Arc length of every strand."""
+        seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        inner = np.ones(len(self.points) - 1, bool)
+        inner[self.offsets[1:-1] - 1] = False  # the jumps between strands
+        cum = np.concatenate([[0.0], np.cumsum(np.where(inner, seg, 0.0))])
+        return cum[self.offsets[1:] - 1] - cum[self.offsets[:-1]]
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.points.min(axis=0), self.points.max(axis=0)
+
+
+def _strand_problems(points: np.ndarray, offsets: np.ndarray) -> list[tuple[int, str]]:
+    """(strand, problem) for every strand that cannot be used."""
+    counts = np.diff(offsets)
+    finite = np.isfinite(points).all(axis=1)
+    bad_point = np.add.reduceat(~finite, offsets[:-1]) if len(points) else np.zeros(len(counts), int)
+    bad_point = np.where(counts > 0, bad_point, 0)
+    spread = np.zeros(len(counts))
+    if len(points):
+        safe = np.where(finite[:, None], points, 0.0)
+        lo = np.minimum.reduceat(safe, offsets[:-1].clip(max=len(points) - 1), axis=0)
+        hi = np.maximum.reduceat(safe, offsets[:-1].clip(max=len(points) - 1), axis=0)
+        spread = (hi - lo).max(axis=1)
+    problems = []
+    for i in np.flatnonzero((counts < 2) | (bad_point > 0) | (spread <= 0)):
+        if counts[i] < 2:
+            problems.append((int(i), f"has {counts[i]} point(s); a strand needs at least 2"))
+        elif bad_point[i]:
+            problems.append((int(i), "has NaN or Inf coordinates"))
+        else:
+            problems.append((int(i), "has zero length (all its points coincide)"))
+    return problems
+
+
+def from_arrays(points, offsets, radii=None, *, skip_bad: bool = False, source: str = "arrays") -> Groom:
+    """A Groom from N x 3 points and strands + 1 offsets (optional N radii).
+
+    Bad strands (fewer than two points, NaN/Inf, zero length) raise GroomError
+    naming the first one, or with `skip_bad` are left out and counted.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    offsets = np.asarray(offsets)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise GroomError(f"{source}: points must be N x 3, not {points.shape}")
+    if offsets.ndim != 1 or len(offsets) < 1 or not np.issubdtype(offsets.dtype, np.integer):
+        raise GroomError(f"{source}: offsets must be a 1-D integer array of strands + 1 entries")
+    offsets = offsets.astype(np.int64)
+    if offsets[0] != 0 or offsets[-1] != len(points) or np.any(np.diff(offsets) < 0):
+        raise GroomError(f"{source}: offsets must rise from 0 to the point count {len(points)}")
+    if radii is not None:
+        radii = np.asarray(radii, dtype=np.float64)
+        if radii.shape != (len(points),):
+            raise GroomError(f"{source}: radii must have one value per point ({len(points)}), not {radii.shape}")
+        radii = np.where(np.isfinite(radii) & (radii > 0), radii, np.nan)
+    if len(offsets) == 1:
+        raise GroomError(f"{source}: the groom has no strands")
+    problems = _strand_problems(points, offsets)
+    skipped = 0
+    if problems:
+        if not skip_bad:
+            strand, what = problems[0]
+            more = f" ({len(problems) - 1} more bad strands)" if len(problems) > 1 else ""
+            raise GroomError(f"{source}: strand {strand} {what}{more}; choose to skip bad strands to use the rest")
+        keep = np.ones(len(offsets) - 1, bool)
+        keep[[s for s, _ in problems]] = False
+        if not keep.any():
+            raise GroomError(f"{source}: none of its {len(keep)} strands is usable")
+        counts = np.diff(offsets)
+        mask = np.repeat(keep, counts)
+        points = points[mask]
+        radii = radii[mask] if radii is not None else None
+        offsets = np.concatenate([[0], np.cumsum(counts[keep])])
+        skipped = len(problems)
+    if radii is not None and np.isnan(radii).any():
+        fill = np.nanmedian(radii) if not np.isnan(radii).all() else None
+        radii = None if fill is None else np.where(np.isnan(radii), fill, radii)
+    return Groom(
+        points=np.ascontiguousarray(points, np.float32),
+        offsets=offsets,
+        radii=None if radii is None else radii.astype(np.float32),
+        source=source,
+        skipped=skipped,
+    )
+
+
+def from_strands(strands, *, skip_bad: bool = False, source: str = "strands") -> Groom:
+    """A Groom from a list of (n_i x 3) arrays, root first."""
+    strands = [np.asarray(s, np.float64).reshape(-1, 3) for s in strands]
+    offsets = np.concatenate([[0], np.cumsum([len(s) for s in strands])]).astype(np.int64)
+    points = np.concatenate(strands) if strands else np.zeros((0, 3))
+    return from_arrays(points, offsets, skip_bad=skip_bad, source=source)
+
+
+def from_curves(positions, curve_offsets, radii=None, matrix=None, *, skip_bad: bool = False, source="Curves"):
+    """A Groom from Blender Curves data (positions, curve offsets, optional radius
+    attribute) moved to world space by the object's 4 x 4 `matrix`."""
+    positions = np.asarray(positions, np.float64).reshape(-1, 3)
+    if matrix is not None:
+        m = np.asarray(matrix, np.float64).reshape(4, 4)
+        positions = positions @ m[:3, :3].T + m[:3, 3]
+        if radii is not None:
+            radii = np.asarray(radii, np.float64) * abs(np.linalg.det(m[:3, :3])) ** (1.0 / 3.0)
+    return from_arrays(positions, curve_offsets, radii, skip_bad=skip_bad, source=source)
+
+
+# --- files -------------------------------------------------------------------------
+
+HAIR_HEADER = struct.Struct("<4sIIIIff3f88s")  # 128 bytes
+
+
+def read_hair(path, *, skip_bad: bool = False) -> Groom:
+    """Cem Yuksel's HAIR format: 128-byte header, then the arrays its bits announce."""
+    path = Path(path)
+    data = path.read_bytes()
+    name = str(path)
+    if len(data) < HAIR_HEADER.size:
+        raise GroomError(f"{name}: {len(data)} bytes is shorter than the 128-byte HAIR header")
+    magic, hairs, npoints, bits, dseg, dthick, _dtrans, *_ = HAIR_HEADER.unpack_from(data)
+    if magic != b"HAIR":
+        raise GroomError(f"{name}: not a HAIR file (bad magic {magic!r})")
+    if not bits & 2:
+        raise GroomError(f"{name}: the file has no points array")
+    sizes = [(1, hairs * 2), (2, npoints * 12), (4, npoints * 4), (8, npoints * 4), (16, npoints * 12)]
+    expected = HAIR_HEADER.size + sum(n for bit, n in sizes if bits & bit)
+    if len(data) != expected:
+        raise GroomError(
+            f"{name}: {len(data)} bytes, but the header announces {hairs} strands and {npoints} points "
+            f"({expected} bytes)" + (" — truncated" if len(data) < expected else "")
+        )
+    at = HAIR_HEADER.size
+    if bits & 1:
+        segments = np.frombuffer(data, "<u2", hairs, at).astype(np.int64)
+        at += hairs * 2
+    else:
+        segments = np.full(hairs, dseg, np.int64)
+    counts = segments + 1
+    if counts.sum() != npoints:
+        raise GroomError(f"{name}: the strands' segments add up to {counts.sum()} points, the header says {npoints}")
+    points = np.frombuffer(data, "<f4", npoints * 3, at).reshape(-1, 3)
+    at += npoints * 12
+    if bits & 4:
+        radii = np.frombuffer(data, "<f4", npoints, at) * 0.5
+    else:
+        radii = np.full(npoints, dthick * 0.5) if dthick > 0 else None
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    return from_arrays(points, offsets, radii, skip_bad=skip_bad, source=name)
+
+
+TFX3_HEADER = 296
+TFX4_HEADER = 160
+
+
+def read_tfx(path, *, skip_bad: bool = False) -> Groom:
+    """AMD TressFX 3 (float3 positions) or 4 (float4, w a pin flag); Y up turned Z up."""
+    path = Path(path)
+    data = path.read_bytes()
+    name = str(path)
+    if len(data) < 12:
+        raise GroomError(f"{name}: {len(data)} bytes is too short for a TressFX header")
+    (version,) = struct.unpack_from("<f", data)
+    strands, per = struct.unpack_from("<II", data, 4)
+    if not np.isfinite(version) or int(version) not in (3, 4):
+        raise GroomError(f"{name}: TressFX version {version!r} is not 3.x or 4.x")
+    if int(version) == 4:
+        header, stride = TFX4_HEADER, 4
+        if len(data) < header:
+            raise GroomError(f"{name}: truncated inside its 160-byte TressFX 4 header")
+        (offset,) = struct.unpack_from("<I", data, 12)
+    else:
+        header, stride = TFX3_HEADER, 3
+        if len(data) < header:
+            raise GroomError(f"{name}: truncated inside its 296-byte TressFX 3 header")
+        (offset,) = struct.unpack_from("<I", data, 144)
+        offset = offset or header
+    if strands == 0:
+        raise GroomError(f"{name}: the header says the groom has no strands")
+    if per < 2:
+        raise GroomError(f"{name}: {per} vertices per strand; a strand needs at least 2")
+    need = offset + strands * per * stride * 4
+    if offset < header or need > len(data):
+        raise GroomError(
+            f"{name}: {strands} strands x {per} vertices at byte {offset} need {need} bytes, the file has {len(data)}"
+            " — truncated or corrupt"
+        )
+    if int(version) == 4:  # every block the header places must fit in the file too
+        blocks = zip(
+            struct.unpack_from("<4I", data, 16),
+            (8 * strands, 8 * strands * per, 4 * strands, 16 * strands * per),
+            strict=True,
+        )
+        for at, size in blocks:
+            if at and at + size > len(data):
+                raise GroomError(
+                    f"{name}: a block at byte {at} of {size} bytes runs past the end ({len(data)})"
+                    " — truncated or corrupt"
+                )
+    raw = np.frombuffer(data, "<f4", strands * per * stride, offset).reshape(-1, stride)[:, :3].astype(np.float64)
+    points = np.column_stack([raw[:, 0], -raw[:, 2], raw[:, 1]])  # Y up -> Z up
+    offsets = np.arange(strands + 1, dtype=np.int64) * per
+    return from_arrays(points, offsets, skip_bad=skip_bad, source=name)
+
+
+READERS = {".hair": read_hair, ".tfx": read_tfx}
+
+
+def load(path: str | os.PathLike, *, skip_bad: bool = False) -> Groom:
+    """A groom file, its format from its name (`.hair` or `.tfx`)."""
+    path = Path(path)
+    reader = READERS.get(path.suffix.lower())
+    if reader is None:
+        raise GroomError(f"{path}: unknown groom format {path.suffix!r}; expected one of {sorted(READERS)}")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such groom file")
+    return reader(path, skip_bad=skip_bad)
