@@ -14,7 +14,7 @@ import common
 from hrir import db, tracer
 
 REFERENCE_SAMPLES = 2  # the numpy reference is slow: a few sectors are enough
-RUNS = 3
+RUNS = 5
 
 
 def numpy_rate(params) -> float:

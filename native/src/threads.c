@@ -106,7 +106,7 @@ int hrirdb_parallel(uint64_t n, uint64_t chunk, int threads, hrirdb_chunk_fn fn,
             cancelled = 1;
             atomic_store(&j.cancel, 1);
         }
-        nap(5 * 1000 * 1000);
+        nap(1000 * 1000); /* 1 ms: a late wake-up costs little */
     }
     for (int i = 0; i < started; ++i)
         pthread_join(ids[i], NULL);
