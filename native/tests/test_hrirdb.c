@@ -268,7 +268,6 @@ static void test_lookup(void)
         diff = fmaxf(diff, fmaxf(fabsf(e[j] - r[j]), fabsf(a[j] - r[P + j])));
     CHECK(diff < 1e-4f);
     /* threaded batched look-ups equal single-threaded ones */
-    static float e1[N * 12], a1[N * 12], e2[N * 12], a2[N * 12];
     for (int i = 0; i < N; ++i) {
         pv[i] = (float)i * 0.37f;
         pl[i] = (float)i * -0.91f;
@@ -284,7 +283,6 @@ static void test_lookup(void)
     CHECK(hrirdb_lookup(db, 8192, bt, bv, bl, HRIRDB_LOOKUP_BLEND, 2, be2, ba2, &err) == 0);
     CHECK(memcmp(be1, be2, sizeof be1) == 0 && memcmp(ba1, ba2, sizeof ba1) == 0);
     CHECK(all_in_range(be1, ba1, 8192 * 12));
-    (void)e1; (void)a1; (void)e2; (void)a2;
     /* NaN queries are refused with the query's number */
     tau[3 * 5 + 1] = NAN;
     CHECK(hrirdb_nearest(db, N, tau, 0, idx, &err) == HRIRDB_EINVAL && strstr(err.message, "5"));
