@@ -52,13 +52,16 @@ def _kmeans(x: np.ndarray, k: int, seed: int, iterations: int = 25) -> np.ndarra
     rng = np.random.default_rng(seed)
     n = len(x)
     k = max(1, min(k, n))
-    centres = [x[rng.integers(n)]]
-    d2 = ((x - centres[0]) ** 2).sum(1)
+    # k-means++ seeding on a random subsample of 8 k points: the same spread of
+    # seeds at a fraction of the cost on large grooms
+    pool = x[rng.choice(n, 8 * k, replace=False)] if n > 8 * k else x
+    centres = [pool[rng.integers(len(pool))]]
+    d2 = ((pool - centres[0]) ** 2).sum(1)
     for _ in range(1, k):
         total = d2.sum()
-        pick = rng.choice(n, p=d2 / total) if total > 0 else rng.integers(n)
-        centres.append(x[pick])
-        d2 = np.minimum(d2, ((x - x[pick]) ** 2).sum(1))
+        pick = rng.choice(len(pool), p=d2 / total) if total > 0 else rng.integers(len(pool))
+        centres.append(pool[pick])
+        d2 = np.minimum(d2, ((pool - pool[pick]) ** 2).sum(1))
     c = np.array(centres)
     labels = np.zeros(n, int)
     for _ in range(iterations):
