@@ -4,6 +4,7 @@ same sectors, thread scaling, and the default DB's build time, size and load tim
 Ray steps are counted per record on both sides (the native tracer marches a view
 once for all its light bins, and counts it once per record)."""
 
+import math
 import statistics
 import tempfile
 import time
@@ -24,8 +25,8 @@ def numpy_rate(params) -> float:
         density, sigma = tracer.sample_sector(params, index)
         for bv in range(params.view_bins):
             for bl in range(params.light_bins):
-                phi_v = 2 * 3.141592653589793 * bv / params.view_bins
-                phi_l = 2 * 3.141592653589793 * bl / params.light_bins
+                phi_v = 2 * math.pi * bv / params.view_bins
+                phi_l = 2 * math.pi * bl / params.light_bins
                 steps += tracer.trace_counted(params, density, sigma, phi_v, phi_l)[2]
     return steps / (time.perf_counter() - start)
 

@@ -64,10 +64,10 @@ def _kmeans(x: np.ndarray, k: int, seed: int, iterations: int = 25) -> np.ndarra
         d2 = np.minimum(d2, ((pool - pool[pick]) ** 2).sum(1))
     c = np.array(centres)
     labels = np.zeros(n, int)
-    for _ in range(iterations):
+    for iteration in range(iterations):
         dist = (x * x).sum(1)[:, None] - 2 * x @ c.T + (c * c).sum(1)[None, :]
         new = dist.argmin(1)
-        if np.array_equal(new, labels) and _ > 0:
+        if iteration > 0 and np.array_equal(new, labels):
             break
         labels = new
         counts = np.bincount(labels, minlength=k)

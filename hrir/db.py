@@ -55,16 +55,20 @@ class BuildCancelled(DBError):
     """The user (or a progress callback) stopped a build; nothing was written."""
 
 
-# native status code -> exception (codes of native/src/hrirdb.h)
-_FILE_ERRORS = {4: CorruptDatabase, 5: WrongVersion, 6: WrongEndian, 7: TruncatedDatabase, 8: CorruptDatabase}
+# native status code -> exception
+_FILE_ERRORS = {
+    _hrirdb.STATUS_EFORMAT: CorruptDatabase,
+    _hrirdb.STATUS_ECHECKSUM: CorruptDatabase,
+    _hrirdb.STATUS_EVERSION: WrongVersion,
+    _hrirdb.STATUS_EENDIAN: WrongEndian,
+    _hrirdb.STATUS_ETRUNCATED: TruncatedDatabase,
+    _hrirdb.STATUS_ENOTDB: NotADatabase,
+}
 
 
 def _file_error(exc: Exception) -> DBFileError:
     message, code = exc.args
-    kind = _FILE_ERRORS.get(code, CorruptDatabase)
-    if kind is CorruptDatabase and "not an HRIR-DB" in message:
-        kind = NotADatabase
-    return kind(message)
+    return _FILE_ERRORS.get(code, CorruptDatabase)(message)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,10 +113,7 @@ class DBParams:
 
     def record_bytes(self) -> int:
         """Size of the file these parameters make, in bytes (exact)."""
-        s = self.samples
-        return _hrirdb.HEADER_BYTES + 4 * (
-            3 * s + 4 + s + (s & 1) + s * self.view_bins * self.light_bins * 2 * self.pixels
-        )
+        return _hrirdb.file_bytes(self.as_dict())
 
     def replace(self, **changes) -> DBParams:
         return dataclasses.replace(self, **changes)

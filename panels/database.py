@@ -1,9 +1,8 @@
 """The HRIR database section of the 3D viewport sidebar."""
 
-from pathlib import Path
-
 import bpy
 
+from ..hrir import db as hrir_db
 from ..operators import cache
 
 
@@ -25,9 +24,9 @@ class SATF_PT_database(bpy.types.Panel):
         except ValueError as exc:
             layout.label(text=str(exc), icon="ERROR")
             return
-        path = cache.cache_folder() / f"hrir-{params.content_hash()}.hrirdb"
+        path = hrir_db.cache_path(cache.cache_folder(), params)
         layout.label(text=f"Size: {params.record_bytes() / 2**20:.1f} MiB")
-        cached = Path(path).exists()
+        cached = path.exists()
         layout.label(text="Cached" if cached else "Not built yet", icon="CHECKMARK" if cached else "INFO")
         layout.operator("satf.build_database", icon="FILE_REFRESH")
 

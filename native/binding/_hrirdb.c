@@ -552,6 +552,18 @@ static PyObject *mod_sample(PyObject *module, PyObject *args)
     return Py_BuildValue("d(ddd)", sigma, (double)tau[0], (double)tau[1], (double)tau[2]);
 }
 
+/* file_bytes(params) -> the size of the file these parameters make */
+static PyObject *mod_file_bytes(PyObject *module, PyObject *arg)
+{
+    hrirdb_params p;
+    hrirdb_error err;
+    if (params_from_dict(arg, &p) < 0)
+        return NULL;
+    if (hrirdb_params_check(&p, &err))
+        return raise_status(module, &err);
+    return PyLong_FromSize_t(hrirdb_file_bytes(&p));
+}
+
 /* features_of(density f64[G,G]) -> (tau_a, tau_s, tau_t) */
 static PyObject *mod_features_of(PyObject *module, PyObject *arg)
 {
@@ -618,6 +630,7 @@ static PyMethodDef module_methods[] = {
     {"load", mod_load, METH_O, "load(path) -> DB (mmap, verified)"},
     {"default_params", mod_default_params, METH_NOARGS, "The default build parameters."},
     {"check_params", mod_check_params, METH_O, "Validate; returns the full dict."},
+    {"file_bytes", mod_file_bytes, METH_O, "file_bytes(params) -> bytes of the DB file"},
     {"sample", mod_sample, METH_VARARGS, "sample(params, index, out_density)"},
     {"features_of", mod_features_of, METH_O, "features_of(density) -> tau"},
     {"trace", mod_trace, METH_VARARGS, "trace(params, density, sigma, phi_v, phi_l, e, a)"},
@@ -642,7 +655,12 @@ static int module_exec(PyObject *module)
         PyModule_AddObjectRef(module, "FormatError", st->format_error) < 0 ||
         PyModule_AddObjectRef(module, "Cancelled", st->cancelled) < 0 ||
         PyModule_AddIntConstant(module, "FORMAT_VERSION", HRIRDB_FORMAT_VERSION) < 0 ||
-        PyModule_AddIntConstant(module, "HEADER_BYTES", (long)hrirdb_header_bytes()) < 0 ||
+        PyModule_AddIntConstant(module, "STATUS_EFORMAT", HRIRDB_EFORMAT) < 0 ||
+        PyModule_AddIntConstant(module, "STATUS_EVERSION", HRIRDB_EVERSION) < 0 ||
+        PyModule_AddIntConstant(module, "STATUS_EENDIAN", HRIRDB_EENDIAN) < 0 ||
+        PyModule_AddIntConstant(module, "STATUS_ETRUNCATED", HRIRDB_ETRUNCATED) < 0 ||
+        PyModule_AddIntConstant(module, "STATUS_ECHECKSUM", HRIRDB_ECHECKSUM) < 0 ||
+        PyModule_AddIntConstant(module, "STATUS_ENOTDB", HRIRDB_ENOTDB) < 0 ||
         PyModule_AddIntConstant(module, "LOOKUP_NEAREST", HRIRDB_LOOKUP_NEAREST) < 0 ||
         PyModule_AddIntConstant(module, "LOOKUP_BLEND", HRIRDB_LOOKUP_BLEND) < 0)
         return -1;

@@ -149,4 +149,9 @@ const float *hrirdb_records(const hrirdb *db) { return db->records; }
 const float *hrirdb_sigma(const hrirdb *db) { return db->sigma; }
 uint64_t hrirdb_checksum(const hrirdb *db) { return db->header->payload_checksum; }
 uint64_t hrirdb_build_steps(const hrirdb *db) { return db->steps; }
-size_t hrirdb_header_bytes(void) { return sizeof(hrirdb_header); }
+size_t hrirdb_file_bytes(const hrirdb_params *p)
+{
+    hrirdb_layout lay;
+    hrirdb_layout_of(p, &lay);
+    return sizeof(hrirdb_header) + lay.end;
+}

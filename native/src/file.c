@@ -128,7 +128,7 @@ static int check_header(const hrirdb_header *h, size_t file_size, const char *pa
 {
     int rc;
     if (memcmp(h->magic, "HRIRDB\r\n", 8) != 0)
-        return hrirdb_fail(err, HRIRDB_EFORMAT, "%s is not an HRIR-DB file (bad magic)",
+        return hrirdb_fail(err, HRIRDB_ENOTDB, "%s is not an HRIR-DB file (bad magic)",
                            path);
     if (h->byte_order == swap32(HRIRDB_BYTE_ORDER_TAG))
         return hrirdb_fail(err, HRIRDB_EENDIAN,
@@ -193,7 +193,7 @@ static int adopt(unsigned char *base, size_t size, int mapped, const char *name,
             rc = hrirdb_fail(err, HRIRDB_ETRUNCATED,
                              "%s is truncated inside its header (%zu bytes)", name, size);
         else
-            rc = hrirdb_fail(err, HRIRDB_EFORMAT, "%s is not an HRIR-DB file (%zu bytes)",
+            rc = hrirdb_fail(err, HRIRDB_ENOTDB, "%s is not an HRIR-DB file (%zu bytes)",
                              name, size);
     }
     if (!rc)

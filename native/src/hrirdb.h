@@ -37,7 +37,8 @@ typedef enum hrirdb_status {
     HRIRDB_ETRUNCATED = 7, /* the file is shorter than its header says        */
     HRIRDB_ECHECKSUM = 8,  /* the payload does not match its checksum         */
     HRIRDB_ECANCELLED = 9, /* the progress callback asked to stop             */
-    HRIRDB_ESTATE = 10     /* the handle is not in a state for this call      */
+    HRIRDB_ESTATE = 10,    /* the handle is not in a state for this call      */
+    HRIRDB_ENOTDB = 11     /* not an HRIR-DB file at all (magic, size)        */
 } hrirdb_status;
 
 typedef struct hrirdb_error {
@@ -108,8 +109,8 @@ const float *hrirdb_sigma(const hrirdb *db);
 /* samples x view_bins x light_bins x (e[P], alpha[P]) floats. */
 const float *hrirdb_records(const hrirdb *db);
 uint64_t hrirdb_checksum(const hrirdb *db);
-/* Bytes of the file header (the payload follows it). */
-size_t hrirdb_header_bytes(void);
+/* Bytes of the file that valid parameters `p` make (header and payload). */
+size_t hrirdb_file_bytes(const hrirdb_params *p);
 
 typedef enum hrirdb_lookup_mode {
     HRIRDB_LOOKUP_NEAREST = 0, /* nearest sample, nearest angle bins            */

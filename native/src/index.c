@@ -170,6 +170,8 @@ typedef struct pending {
 
 static void search(const tree *t, uint32_t n, const double q[3], best *b)
 {
+    /* holds at most one pending sibling per tree level: at most 1 << 20 samples
+     * in leaves of 16 make 17 levels, far below 128 */
     pending stack[128];
     int sp = 0;
     stack[sp++] = (pending){0, n, {0.0, 0.0, 0.0}, 0.0};

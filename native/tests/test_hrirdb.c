@@ -396,7 +396,7 @@ static void test_file(void)
     unsigned char *b = malloc(n + 16);
     CHECK(load_code(bad, good, n - 1, &err) == HRIRDB_ETRUNCATED);
     CHECK(load_code(bad, good, 100, &err) == HRIRDB_ETRUNCATED);
-    CHECK(load_code(bad, good, 0, &err) == HRIRDB_EFORMAT);
+    CHECK(load_code(bad, good, 0, &err) == HRIRDB_ENOTDB);
     memcpy(b, good, n);
     memset(b + n, 0, 16);
     CHECK(load_code(bad, b, n + 16, &err) == HRIRDB_EFORMAT && strstr(err.message, "after"));
@@ -404,7 +404,7 @@ static void test_file(void)
     CHECK(load_code(bad, b, n, &err) == HRIRDB_ECHECKSUM);
     memcpy(b, good, n);
     b[0] = 'X';
-    CHECK(load_code(bad, b, n, &err) == HRIRDB_EFORMAT && strstr(err.message, "magic"));
+    CHECK(load_code(bad, b, n, &err) == HRIRDB_ENOTDB && strstr(err.message, "magic"));
     memcpy(b, good, n);
     b[8] = 2; /* version */
     CHECK(load_code(bad, b, n, &err) == HRIRDB_EVERSION);
