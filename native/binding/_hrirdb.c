@@ -502,6 +502,19 @@ static PyObject *mod_load(PyObject *module, PyObject *arg)
     return wrap_db(module, db);
 }
 
+/* params_from_dict, then the native check: 0, or -1 with the exception set. */
+static int valid_params(PyObject *module, PyObject *d, hrirdb_params *p)
+{
+    hrirdb_error err;
+    if (params_from_dict(d, p) < 0)
+        return -1;
+    if (hrirdb_params_check(p, &err)) {
+        raise_status(module, &err);
+        return -1;
+    }
+    return 0;
+}
+
 static PyObject *mod_default_params(PyObject *module, PyObject *unused)
 {
     (void)module;
@@ -514,11 +527,8 @@ static PyObject *mod_default_params(PyObject *module, PyObject *unused)
 static PyObject *mod_check_params(PyObject *module, PyObject *arg)
 {
     hrirdb_params p;
-    hrirdb_error err;
-    if (params_from_dict(arg, &p) < 0)
+    if (valid_params(module, arg, &p) < 0)
         return NULL;
-    if (hrirdb_params_check(&p, &err))
-        return raise_status(module, &err);
     return params_to_dict(&p);
 }
 
@@ -531,10 +541,8 @@ static PyObject *mod_sample(PyObject *module, PyObject *args)
         return NULL;
     hrirdb_params p;
     hrirdb_error err;
-    if (params_from_dict(pd, &p) < 0)
+    if (valid_params(module, pd, &p) < 0)
         return NULL;
-    if (hrirdb_params_check(&p, &err))
-        return raise_status(module, &err);
     if (index > 0xffffffffUL) {
         PyErr_SetString(PyExc_ValueError, "index must fit in 32 bits");
         return NULL;
@@ -556,11 +564,8 @@ static PyObject *mod_sample(PyObject *module, PyObject *args)
 static PyObject *mod_file_bytes(PyObject *module, PyObject *arg)
 {
     hrirdb_params p;
-    hrirdb_error err;
-    if (params_from_dict(arg, &p) < 0)
+    if (valid_params(module, arg, &p) < 0)
         return NULL;
-    if (hrirdb_params_check(&p, &err))
-        return raise_status(module, &err);
     return PyLong_FromSize_t(hrirdb_file_bytes(&p));
 }
 
@@ -595,10 +600,8 @@ static PyObject *mod_trace(PyObject *module, PyObject *args)
         return NULL;
     hrirdb_params p;
     hrirdb_error err;
-    if (params_from_dict(pd, &p) < 0)
+    if (valid_params(module, pd, &p) < 0)
         return NULL;
-    if (hrirdb_params_check(&p, &err))
-        return raise_status(module, &err);
     Py_ssize_t sg[2] = {p.grid, p.grid}, sp[1] = {p.pixels};
     Py_buffer d, e, a;
     if (get_array(od, &d, "density", 'd', 0, 2, sg) < 0)
