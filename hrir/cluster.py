@@ -63,13 +63,17 @@ def _kmeans(x: np.ndarray, k: int, seed: int, iterations: int = 25) -> np.ndarra
         centres.append(pool[pick])
         d2 = np.minimum(d2, ((pool - pool[pick]) ** 2).sum(1))
     c = np.array(centres)
+    # float32 distances (argmin needs no |x|² term): twice the speed of float64;
+    # stop once fewer than 1 in 1000 labels change (the tail moves almost nothing)
+    x32 = x.astype(np.float32)
     labels = np.zeros(n, int)
     for iteration in range(iterations):
-        dist = (x * x).sum(1)[:, None] - 2 * x @ c.T + (c * c).sum(1)[None, :]
-        new = dist.argmin(1)
-        if iteration > 0 and np.array_equal(new, labels):
-            break
+        c32 = c.astype(np.float32)
+        new = ((c32 * c32).sum(1)[None, :] - 2.0 * (x32 @ c32.T)).argmin(1)
+        changed = int((new != labels).sum())
         labels = new
+        if iteration > 0 and changed * 1000 < n:
+            break
         counts = np.bincount(labels, minlength=k)
         sums = np.stack([np.bincount(labels, weights=x[:, d], minlength=k) for d in range(x.shape[1])], axis=1)
         filled = counts > 0
@@ -83,32 +87,65 @@ def _kmeans(x: np.ndarray, k: int, seed: int, iterations: int = 25) -> np.ndarra
 
 
 def reference_normal(tangent: np.ndarray) -> np.ndarray:
-    """A unit vector normal to `tangent`, from the world axis least aligned with it."""
-    axis = np.eye(3)[np.argmin(np.abs(tangent))]
+    """Unit vectors normal to `tangent` (... x 3), from the world axis least aligned with each."""
+    tangent = np.asarray(tangent, np.float64)
+    axis = np.eye(3)[np.argmin(np.abs(tangent), axis=-1)]
     r = np.cross(tangent, axis)
-    return r / np.linalg.norm(r)
+    return r / np.linalg.norm(r, axis=-1, keepdims=True)
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", a, b)[..., None]
 
 
 def rotation_minimizing_frames(points: np.ndarray, tangents: np.ndarray):
-    """(r, s) along a curve by double reflection; no flips on straight or inflecting curves."""
-    n = len(points)
-    r = np.empty((n, 3))
-    r[0] = reference_normal(tangents[0])
+    """(r, s) along curves by double reflection (Wang et al. 2008); no flips on
+    straight or inflecting curves. points, tangents: n x 3, or C x n x 3 for C
+    curves at once (the loop runs along n, vectorized over the curves)."""
+    points = np.asarray(points, np.float64)
+    tangents = np.asarray(tangents, np.float64)
+    single = points.ndim == 2
+    if single:
+        points, tangents = points[None], tangents[None]
+    n = points.shape[1]
+    r = np.empty_like(points)
+    r[:, 0] = reference_normal(tangents[:, 0])
     for i in range(n - 1):
-        v1 = points[i + 1] - points[i]
-        c1 = v1 @ v1
-        if c1 < 1e-30:
-            r[i + 1] = r[i]
-            continue
-        rl = r[i] - (2 / c1) * (v1 @ r[i]) * v1
-        tl = tangents[i] - (2 / c1) * (v1 @ tangents[i]) * v1
-        v2 = tangents[i + 1] - tl
-        c2 = v2 @ v2
-        r[i + 1] = rl if c2 < 1e-30 else rl - (2 / c2) * (v2 @ rl) * v2
-        r[i + 1] -= (r[i + 1] @ tangents[i + 1]) * tangents[i + 1]
-        r[i + 1] /= np.linalg.norm(r[i + 1])
+        v1 = points[:, i + 1] - points[:, i]
+        c1 = _dot(v1, v1)
+        moved = c1 >= 1e-30
+        c1 = np.where(moved, c1, 1.0)
+        rl = r[:, i] - (2 / c1) * _dot(v1, r[:, i]) * v1
+        tl = tangents[:, i] - (2 / c1) * _dot(v1, tangents[:, i]) * v1
+        v2 = tangents[:, i + 1] - tl
+        c2 = _dot(v2, v2)
+        turned = c2 >= 1e-30
+        nxt = np.where(turned, rl - (2 / np.where(turned, c2, 1.0)) * _dot(v2, rl) * v2, rl)
+        nxt = np.where(moved, nxt, r[:, i])
+        nxt -= _dot(nxt, tangents[:, i + 1]) * tangents[:, i + 1]
+        r[:, i + 1] = nxt / np.linalg.norm(nxt, axis=-1, keepdims=True)
     s = np.cross(tangents, r)
-    return r, s
+    return (r[0], s[0]) if single else (r, s)
+
+
+def frames(trajectories: np.ndarray, orientation: np.ndarray, t):
+    """Positions, unit tangents and the normal-plane axes (r, s) of C trajectories
+    (C x CTRL x 3 control points) at t: each C x len(t) x 3. The frame is
+    rotation-minimizing, marched on a dense grid that contains t, then turned by
+    each cylinder's orientation ψ."""
+    t = np.atleast_1d(np.asarray(t, np.float64))
+    dense = np.linspace(0, 1, max(64, 4 * len(t)))
+    grid = np.union1d(dense, t)
+    ctrl = np.asarray(trajectories, np.float64)
+    pos = np.einsum("gk,ckd->cgd", bspline.basis(grid, ctrl.shape[1]), ctrl)
+    tan = np.gradient(pos, grid, axis=1)
+    tan /= np.maximum(np.linalg.norm(tan, axis=2, keepdims=True), 1e-300)
+    r, s = rotation_minimizing_frames(pos, tan)
+    at = np.searchsorted(grid, t)
+    c = np.cos(orientation)[:, None, None]
+    sn = np.sin(orientation)[:, None, None]
+    r, s = r[:, at], s[:, at]
+    return pos[:, at], tan[:, at], c * r + sn * s, -sn * r + c * s
 
 
 @dataclasses.dataclass
@@ -123,17 +160,8 @@ class Cylinder:
 
     def frame(self, t):
         """Positions, unit tangents and the rotation-minimizing normals r, s at t."""
-        t = np.atleast_1d(np.asarray(t, np.float64))
-        dense = np.linspace(0, 1, max(64, 4 * len(t)))
-        grid = np.union1d(dense, t)
-        pos = bspline.evaluate(self.trajectory, grid)
-        tan = np.gradient(pos, grid, axis=0)
-        tan /= np.maximum(np.linalg.norm(tan, axis=1, keepdims=True), 1e-300)
-        r, s = rotation_minimizing_frames(pos, tan)
-        c, sn = np.cos(self.orientation), np.sin(self.orientation)
-        r, s = c * r + sn * s, -sn * r + c * s
-        at = np.searchsorted(grid, t)
-        return pos[at], tan[at], r[at], s[at]
+        pos, tan, r, s = frames(self.trajectory[None], np.array([self.orientation]), t)
+        return pos[0], tan[0], r[0], s[0]
 
     def profile(self, t):
         """A(t), B(t), θ(t)."""
@@ -144,8 +172,14 @@ class Cylinder:
         )
 
 
-def fit_cylinder(strands: np.ndarray, floor: float) -> Cylinder:
-    """Fit {T, A, B, θ} to strands resampled at the same t (k x m x 3), eq. 1–2.
+def _per_cluster(values: np.ndarray, order: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Sums of per-strand values over each cluster (strands sorted by `order`)."""
+    return np.add.reduceat(values[order], starts, axis=0)
+
+
+def fit_cylinders(strands: np.ndarray, labels: np.ndarray, floor: float) -> list[Cylinder]:
+    """Fit {T, A, B, θ} (eq. 1–2) to every cluster at once; strands resampled at
+    the same t (S x m x 3), labels dense from 0.
 
     In eq. 1 the ellipse's axes lie along the normal-plane frame and θ is a
     phase: it turns each strand around the ellipse along t (the twist), which
@@ -158,30 +192,35 @@ def fit_cylinder(strands: np.ndarray, floor: float) -> Cylinder:
     still get a thin tube)."""
     m = strands.shape[1]
     t = np.linspace(0.0, 1.0, m)
-    ctrl = bspline.fit(t, strands.mean(axis=0), CTRL_T)
-    cyl = Cylinder(ctrl, np.zeros(2), np.zeros(2), np.zeros(2))
-    pos, _, r, s = cyl.frame(t)
-    d = strands - pos[None]
-    x = np.einsum("kmi,mi->km", d, r)
-    y = np.einsum("kmi,mi->km", d, s)
-    cxx, cyy, cxy = (x * x).mean(0), (y * y).mean(0), (x * y).mean(0)
-    psi = 0.5 * np.arctan2(2 * cxy.sum(), (cxx - cyy).sum())
-    c, sn = np.cos(psi), np.sin(psi)
+    order = np.argsort(labels, kind="stable")
+    counts = np.bincount(labels)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    paths = _per_cluster(strands, order, starts) / counts[:, None, None]
+    ctrl = bspline.fit(t, paths.transpose(1, 0, 2), CTRL_T).transpose(1, 0, 2)  # C x CTRL x 3
+    pos, _, r, s = frames(ctrl, np.zeros(len(ctrl)), t)
+    d = strands - pos[labels]
+    x = np.einsum("kmi,kmi->km", d, r[labels])
+    y = np.einsum("kmi,kmi->km", d, s[labels])
+    moments = _per_cluster(np.stack([x * x, y * y, x * y], axis=2), order, starts) / counts[:, None, None]
+    cxx, cyy, cxy = moments[..., 0], moments[..., 1], moments[..., 2]
+    psi = 0.5 * np.arctan2(2 * cxy.sum(1), (cxx - cyy).sum(1))
+    c, sn = np.cos(psi)[labels, None], np.sin(psi)[labels, None]
     x, y = c * x + sn * y, -sn * x + c * y
-    half_a = np.maximum(2 * np.sqrt((x * x).mean(0)), floor)
-    half_b = np.maximum(2 * np.sqrt((y * y).mean(0)), floor)
-    phase = np.arctan2(y / half_b, x / half_a)  # k x m
+    spread = _per_cluster(np.stack([x * x, y * y], axis=2), order, starts) / counts[:, None, None]
+    half_a = np.maximum(2 * np.sqrt(spread[..., 0]), floor)  # C x m
+    half_b = np.maximum(2 * np.sqrt(spread[..., 1]), floor)
+    xa, yb = x / half_a[labels], y / half_b[labels]
+    phase = np.arctan2(yb, xa)  # S x m
     advance = np.unwrap(phase - phase[:, :1], axis=1)
-    weight = ((x / half_a) ** 2 + (y / half_b) ** 2).mean(1) + 1e-12
-    theta = np.angle((weight[:, None] * np.exp(1j * advance)).sum(0))
-    theta = np.unwrap(theta)
-    return Cylinder(
-        ctrl,
-        bspline.fit(t, half_a, CTRL_PROFILE),
-        bspline.fit(t, half_b, CTRL_PROFILE),
-        bspline.fit(t, theta, CTRL_PROFILE),
-        float(psi),
-    )
+    weight = (xa**2 + yb**2).mean(1) + 1e-12
+    theta = np.unwrap(np.angle(_per_cluster(weight[:, None] * np.exp(1j * advance), order, starts)), axis=1)
+    fits = [bspline.fit(t, v.T, CTRL_PROFILE).T for v in (half_a, half_b, theta)]  # each C x CTRL_PROFILE
+    return [Cylinder(ctrl[k], fits[0][k], fits[1][k], fits[2][k], float(psi[k])) for k in range(len(ctrl))]
+
+
+def fit_cylinder(strands: np.ndarray, floor: float) -> Cylinder:
+    """The generalized cylinder of one cluster's strands (k x m x 3): fit_cylinders for one."""
+    return fit_cylinders(strands, np.zeros(len(strands), np.int64), floor)[0]
 
 
 @dataclasses.dataclass
@@ -200,17 +239,18 @@ class Clusters:
         return np.flatnonzero(self.labels == c)
 
 
-def _macro_groups(clusters: list[np.ndarray], tolerance: float) -> np.ndarray:
-    """Clusters whose mean paths agree after the best rigid motion (Kabsch) share a
-    macro id: the index of the first such cluster. A rigid motion keeps each
-    sample's distance to the path's centroid, so only clusters whose distance
-    profiles already agree are aligned."""
-    paths = np.array([c.mean(axis=0) for c in clusters])
-    centred = paths - paths.mean(axis=1, keepdims=True)
+def _macro_groups(paths: np.ndarray, sizes: np.ndarray, tolerance: float):
+    """Clusters whose mean paths (C x m x 3) agree after the best rigid motion
+    (Kabsch) share a macro id: the index of the first such cluster. Returns the
+    ids and, per member, the rotation R with (path_rep − c_rep)·Rᵀ + c_member ≈
+    path_member. A rigid motion keeps each sample's distance to the path's
+    centroid, so only clusters whose distance profiles already agree are aligned."""
+    centroid = paths.mean(axis=1, keepdims=True)
+    centred = paths - centroid
     profile = np.linalg.norm(centred, axis=2)
     lengths = np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(1)
-    sizes = np.array([len(c) for c in clusters])
     macro = np.arange(len(paths))
+    motions: dict[int, np.ndarray] = {}
     reps: list[int] = []
     for i in range(len(paths)):
         if reps:
@@ -222,10 +262,35 @@ def _macro_groups(clusters: list[np.ndarray], tolerance: float) -> np.ndarray:
                 rot = u @ np.diag([1, 1, np.sign(np.linalg.det(u @ vt))]) @ vt
                 if np.sqrt(((centred[i] @ rot - centred[j]) ** 2).sum(1).mean()) < tolerance * lengths[j]:
                     macro[i] = j
+                    motions[i] = rot
                     break
         if macro[i] == i:
             reps.append(i)
-    return macro
+    return macro, motions
+
+
+def _share_fits(cylinders: list[Cylinder], macro: np.ndarray, motions: dict, centroid: np.ndarray) -> None:
+    """Replace each macro member's cylinder by its representative's moved rigidly
+    onto it (NOTES §1: one fit per macro-cluster). Control points move with the
+    motion; the frame's start normal comes from world axes, so ψ becomes the
+    angle from the member's own start normal to the moved one (the rest of the
+    RMF moves with the curve). All members at once."""
+    if not motions:
+        return
+    members = np.array(sorted(motions))
+    reps = macro[members]
+    rots = np.array([motions[i] for i in members])
+    ctrl = np.array([cylinders[j].trajectory for j in reps])
+    shift = centroid[members] - np.einsum("cd,ced->ce", centroid[reps], rots)
+    moved = np.einsum("ckd,ced->cke", ctrl, rots) + shift[:, None]
+    _, _, r0, s0 = frames(moved, np.zeros(len(members)), [0.0])
+    orient = np.array([cylinders[j].orientation for j in reps])
+    _, _, want, _ = frames(ctrl, orient, [0.0])
+    w = np.einsum("cd,ced->ce", want[:, 0], rots)
+    delta = np.arctan2(np.einsum("ci,ci->c", w, s0[:, 0]), np.einsum("ci,ci->c", w, r0[:, 0]))
+    for n, (i, j) in enumerate(zip(members, reps, strict=True)):
+        rep = cylinders[j]
+        cylinders[i] = Cylinder(moved[n], rep.half_a, rep.half_b, rep.twist, float(delta[n]))
 
 
 def build(
@@ -257,9 +322,13 @@ def build(
     shape = (res[:, :: max(1, SAMPLES_T // 8)] - res[:, :1]).reshape(n, -1) / scale
     features = np.hstack([roots, shape_weight * shape / np.sqrt(shape.shape[1] / 3)])
     labels = _kmeans(features, clusters, seed)
-    groups = [res[labels == c] for c in range(labels.max() + 1)]
     lengths = groom.lengths()
     radius = float(np.median(groom.radii)) if groom.radii is not None else 0.0
     floor = max(radius, 1e-3 * float(np.median(lengths)))
-    cylinders = [fit_cylinder(g, floor) for g in groups]
-    return Clusters(groom, labels, cylinders, _macro_groups(groups, macro_tolerance), res)
+    cylinders = fit_cylinders(res, labels, floor)
+    sizes = np.bincount(labels)
+    paths = np.array([cyl.trajectory for cyl in cylinders])  # affine-equivariant stand-in for the mean paths
+    paths = np.einsum("mk,ckd->cmd", bspline.basis(np.linspace(0, 1, SAMPLES_T), CTRL_T), paths)
+    macro, motions = _macro_groups(paths, sizes, macro_tolerance)
+    _share_fits(cylinders, macro, motions, paths.mean(axis=1))
+    return Clusters(groom, labels, cylinders, macro, res)

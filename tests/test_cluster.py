@@ -129,6 +129,19 @@ def test_rigid_copies_share_a_macro_cluster():
         strands += list(base @ rot.T + [100 * k, 0, 0])
     fit = cluster.build(groom.from_strands(strands), clusters=4)
     assert fit.macro.tolist() == [0, 0, 0, 0]
+    # one fit shared: each member is the representative moved rigidly onto it
+    t = np.linspace(0, 1, 7)
+    rep_pos, _, rep_r, _ = fit.cylinders[0].frame(t)
+    for c in range(1, 4):
+        cyl = fit.cylinders[c]
+        k = round(float(np.median(np.array(strands)[fit.members(c), 0, 0])) / 100)
+        cs, sn = np.cos(k), np.sin(k)
+        rot = np.array([[cs, -sn, 0], [sn, cs, 0], [0, 0, 1]])
+        pos, _, r, _ = cyl.frame(t)
+        np.testing.assert_allclose(pos, rep_pos @ rot.T + [100 * k, 0, 0], atol=1e-4)
+        np.testing.assert_allclose(r, rep_r @ rot.T, atol=1e-5)  # float32 strands
+        for a, b in zip(cyl.profile(t), fit.cylinders[0].profile(t), strict=True):
+            np.testing.assert_allclose(a, b)
     other = cluster.build(
         groom.from_strands(strands[:10] + [s * [1, 1, 2] + [50, 0, 0] for s in strands[:10]]), clusters=2
     )
