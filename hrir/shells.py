@@ -1,0 +1,317 @@
+"""Layered shell meshes over the generalized cylinders, their hair shell volumes
+(HSV) and the density features τ of every generalized sector (NOTES §2–4).
+
+Sampling (eq. 3): `sections` cross sections t_i = i / (sections − 1), `sectors`
+arcs u_k = 2πk / sectors, and the ring v ∈ [v_core, 1] split into `layers`
+shells. Layer j's mesh is the tube at its outer radius v_{j+1} [choice: the
+outermost shell is the cluster's surface v = 1]; every quad of it, between
+t_i, t_{i+1} and u_k, u_{k+1}, is one HSV, whose two boundary sectors are the
+layer-j arcs k of sections i and i + 1. The transparent core v < v_core gets no
+mesh: eq. 14's background term is what shows through it.
+
+Sector features τ follow the DB's definition exactly (`hrir.tracer.features`,
+native `hrirdb_tau`): the mean and the density-weighted centroids along s and t
+of the strands' Gaussians summed on a G x G grid at cell centres (i + 0.5)/G.
+A Gaussian is separable, so the grid is never built: per strand the sums of
+its 1-D factors along s and t give every moment exactly, in O(G) instead of
+O(G²) (native and numpy agree to float rounding, tests/test_shells.py).
+Clusters of one macro-cluster share their representative's τ (NOTES §1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from . import bspline
+from .cluster import Clusters, frames
+
+LAYERS = 4
+SECTORS = 8
+SECTIONS = 32
+V_CORE = 0.25
+STRAND_WIDTH = 0.05  # Gaussian σ of a strand in sector units (s, t ∈ [0, 1])
+GRID = 16
+
+
+@dataclasses.dataclass(eq=False)
+class Shells:
+    """Shell meshes (one tube per cluster and layer) and sector data, as arrays.
+
+    Geometry arrays are C x L x S x (U + 1) x ...: cluster, layer (innermost
+    first), section along t, vertex around u (the last repeats the first, so
+    the UV seam has its own vertices). Faces are quads, one per HSV, ordered
+    cluster, layer (innermost first), section, sector, wound outward."""
+
+    layers: int
+    sections: int
+    sectors: int
+    v_core: float
+    strand_width: float  # the strands' mean Gaussian σ in sector units
+    grid: int
+    positions: np.ndarray  # float32 C x L x S x (U+1) x 3
+    tangents: np.ndarray  # float32, unit hair direction (root to tip) at each vertex
+    normals: np.ndarray  # float32, unit outward cluster-surface normal, ⟂ tangent
+    uv: np.ndarray  # float32 C x L x S x (U+1) x 2, atlas coordinates (see `atlas`)
+    faces: np.ndarray  # int32 HSVs x 4 vertex indices into positions.reshape(-1, 3)
+    tau: np.ndarray  # float32 C x S x L x U x 3: τ of every generalized sector
+    crossings: np.ndarray  # int32 C x S x L x U: strands counted in each sector
+    section_points: np.ndarray  # float64 C x S x 3: T(t_i)
+    section_frames: np.ndarray  # float64 C x S x 3 x 3: tangent, r, s at t_i (rows)
+    section_profile: np.ndarray  # float64 C x S x 3: A, B, θ at t_i
+    atlas: tuple[int, int]  # (columns, rows) of cluster tiles; each tile is L layer tiles wide
+    clamped: int  # strand crossings outside the ellipse (v > 1), counted in the outer layer
+
+    @property
+    def clusters(self) -> int:
+        return self.positions.shape[0]
+
+    @property
+    def hsv_count(self) -> int:
+        return len(self.faces)
+
+    @property
+    def vertex_count(self) -> int:
+        return int(np.prod(self.positions.shape[:-1]))
+
+    def face_cluster(self) -> np.ndarray:
+        """The cluster of every face (HSV)."""
+        per = self.layers * (self.sections - 1) * self.sectors
+        return np.repeat(np.arange(self.clusters, dtype=np.int32), per)
+
+    def face_layer(self) -> np.ndarray:
+        """The layer (0 innermost) of every face (HSV)."""
+        per = (self.sections - 1) * self.sectors
+        return np.tile(np.repeat(np.arange(self.layers, dtype=np.int32), per), self.clusters)
+
+
+def layer_radii(layers: int, v_core: float) -> np.ndarray:
+    """The L + 1 layer boundaries in v, from v_core to 1 (eq. 3's v_j on the ring)."""
+    return np.linspace(v_core, 1.0, layers + 1)
+
+
+def _check(layers: int, sections: int, sectors: int, v_core: float, strand_width: float, grid: int) -> None:
+    problems = []
+    if not 1 <= layers <= 64:
+        problems.append(f"layers = {layers} is outside [1, 64]")
+    if not 2 <= sections <= 1024:
+        problems.append(f"sections = {sections} is outside [2, 1024]")
+    if not 3 <= sectors <= 256:
+        problems.append(f"sectors = {sectors} is outside [3, 256]")
+    if not (np.isfinite(v_core) and 0.0 <= v_core < 1.0):
+        problems.append(f"v_core = {v_core} is outside [0, 1)")
+    if not (np.isfinite(strand_width) and 1e-3 <= strand_width <= 1.0):
+        problems.append(f"strand_width = {strand_width} is outside [0.001, 1]")
+    if not 2 <= grid <= 256:
+        problems.append(f"grid = {grid} is outside [2, 256]")
+    if problems:
+        raise ValueError("; ".join(problems))
+
+
+def _strands_at(resampled: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Resampled strands (S x m x 3, at m equal steps of t) linearly interpolated at t."""
+    m = resampled.shape[1]
+    x = t * (m - 1)
+    lo = np.minimum(x.astype(int), m - 2)
+    w = (x - lo)[None, :, None]
+    return resampled[:, lo] * (1.0 - w) + resampled[:, lo + 1] * w
+
+
+def sector_coordinates(clusters: Clusters, t: np.ndarray, strands: np.ndarray | None = None):
+    """Every strand's crossing of every cross section t_i in ellipse coordinates:
+    (v, u) each strands x len(t), v = 1 on the ellipse, u ∈ [0, 2π) measured from
+    the phase θ(t_i) as in eq. 1. `strands` limits it to those strand ids."""
+    ids = np.arange(clusters.groom.strand_count) if strands is None else np.asarray(strands)
+    labels = clusters.labels[ids]
+    cyl = clusters.cylinders
+    pos, _, r, s = frames(np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl], np.float64), t)
+    a, b, theta = _profiles(clusters, t)
+    d = _strands_at(clusters.resampled[ids], t) - pos[labels]
+    x = np.einsum("kmi,kmi->km", d, r[labels]) / a[labels]
+    y = np.einsum("kmi,kmi->km", d, s[labels]) / b[labels]
+    v = np.hypot(x, y)
+    u = np.mod(np.arctan2(y, x) - theta[labels], 2.0 * np.pi)
+    return v, u
+
+
+def _profiles(clusters: Clusters, t: np.ndarray):
+    """A, B, θ of every cluster at t: three C x len(t) arrays (one basis for all)."""
+    cyl = clusters.cylinders
+    m = bspline.basis(t, len(cyl[0].half_a))
+    return tuple(np.array([getattr(c, name) for c in cyl]) @ m.T for name in ("half_a", "half_b", "twist"))
+
+
+def gaussian_moments(grid: int, centre: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Σ_i g(x_i) and Σ_i x_i g(x_i) of 1-D Gaussians (peak 1) at the cell centres
+    x_i = (i + 0.5)/G: the factors of a separable strand Gaussian (NOTES §3)."""
+    x = (np.arange(grid) + 0.5) / grid
+    g = np.exp(-((x[None, :] - centre[:, None]) ** 2) / (2.0 * sigma[:, None] ** 2))
+    return g.sum(1), g @ x
+
+
+def features_from_strands(grid: int, cs, ct, sigma, sector, sectors: int) -> np.ndarray:
+    """τ (sectors x 3, float32) of strands at (cs, ct) of width sigma, each in its
+    sector id: the same values as the DB's τ of the summed density grid."""
+    cs, ct, sigma = (np.asarray(a, np.float64) for a in (cs, ct, sigma))
+    g0s, g1s = gaussian_moments(grid, cs, sigma)
+    g0t, g1t = gaussian_moments(grid, ct, sigma)
+    total = np.bincount(sector, g0s * g0t, minlength=sectors)
+    ms = np.bincount(sector, g1s * g0t, minlength=sectors)
+    mt = np.bincount(sector, g0s * g1t, minlength=sectors)
+    tau = np.empty((sectors, 3), np.float64)
+    tau[:, 0] = total / grid**2
+    full = total > 1e-12
+    tau[:, 1] = np.where(full, ms / np.where(full, total, 1.0), 0.5)
+    tau[:, 2] = np.where(full, mt / np.where(full, total, 1.0), 0.5)
+    return tau.astype(np.float32)
+
+
+def _sector_features(clusters, t, layers, sectors, v_core, width, grid):
+    """τ (C x S x L x U x 3), crossing counts, and the count of crossings beyond v = 1.
+
+    A strand's radius v ∈ [0, 1] is mapped linearly onto the ring [v_core, 1]
+    [choice: the core is empty by construction (NOTES §2), and squeezing the
+    inner strands outward keeps every strand's density instead of dropping
+    it]; crossings outside the fitted ellipse (v > 1) count at the outer
+    boundary. A strand counts in the one sector its centre falls in, as in the
+    DB, whose sectors hold only the strands centred in them."""
+    count, sections = clusters.count, len(t)
+    reps = np.flatnonzero(clusters.macro == np.arange(count))
+    ids = np.flatnonzero(np.isin(clusters.labels, reps))
+    v, u = sector_coordinates(clusters, t, ids)
+    clamped = int((v > 1.0).sum())
+    ring = v_core + (1.0 - v_core) * np.minimum(v, 1.0)
+    dv = (1.0 - v_core) / layers
+    radial = np.clip((ring - v_core) / dv, 0.0, layers - 1e-9)
+    layer = radial.astype(int)
+    around = u / (2.0 * np.pi) * sectors
+    arc = np.minimum(around.astype(int), sectors - 1)
+    sector = (
+        (clusters.labels[ids][:, None] * sections + np.arange(sections)[None, :]) * layers + layer
+    ) * sectors + arc
+    n = count * sections * layers * sectors
+    width = np.repeat(np.broadcast_to(width, (clusters.groom.strand_count,))[ids], sections)
+    tau = features_from_strands(grid, (around - arc).ravel(), (radial - layer).ravel(), width, sector.ravel(), n)
+    crossings = np.bincount(sector.ravel(), minlength=n).astype(np.int32)
+    shape = (count, sections, layers, sectors)
+    tau, crossings = tau.reshape(*shape, 3), crossings.reshape(shape)
+    tau, crossings = tau[clusters.macro], crossings[clusters.macro]  # members share their representative's
+    return tau, crossings, clamped
+
+
+def _atlas(count: int) -> tuple[int, int]:
+    cols = int(np.ceil(np.sqrt(count)))
+    return cols, int(np.ceil(count / cols))
+
+
+def atlas_uv(atlas: tuple[int, int], layers: int, cluster, layer, u, t) -> np.ndarray:
+    """Atlas coordinates of (u, t) ∈ [0, 1]² on a cluster's layer: cluster tiles on
+    a grid of `atlas` (columns, rows), each tile L layer tiles side by side, so a
+    layer m texel sits at the same place as layer j's, (m − j)/(columns·L) to
+    the right (what eq. 12 reads)."""
+    cols, rows = atlas
+    col, row = np.divmod(np.asarray(cluster), cols)[::-1]
+    uu = (col * layers + np.asarray(layer) + u) / (cols * layers)
+    vv = (row + t) / rows
+    return np.stack(np.broadcast_arrays(uu, vv), axis=-1)
+
+
+def build(
+    clusters: Clusters,
+    layers: int = LAYERS,
+    sections: int = SECTIONS,
+    sectors: int = SECTORS,
+    v_core: float = V_CORE,
+    strand_width: float = STRAND_WIDTH,
+    grid: int = GRID,
+    db_params=None,
+) -> Shells:
+    """Shell meshes, HSVs and sector features of every cluster (NOTES §2–4).
+
+    `strand_width` is the strands' Gaussian σ in sector units, one for all or
+    one per strand [choice: a guide strand stands for many hairs, so its
+    physical radius says little; a width in the DB's units keeps look-ups
+    inside the range it was built on]. With `db_params` (hrir.db.DBParams) the
+    grid is the DB's and the width is clamped to its [sigma_min, sigma_max]."""
+    width = np.asarray(strand_width, np.float64)
+    if width.ndim and width.shape != (clusters.groom.strand_count,):
+        raise ValueError(
+            f"strand_width: one value or one per strand ({clusters.groom.strand_count}), not {width.shape}"
+        )
+    if db_params is not None:
+        grid = db_params.grid
+        width = np.clip(width, db_params.sigma_min, db_params.sigma_max)
+    for w in (width.min(), width.max()):
+        _check(layers, sections, sectors, v_core, float(w), grid)
+    t = np.linspace(0.0, 1.0, sections)
+    count = clusters.count
+    cyl = clusters.cylinders
+    pos, tan, r, s = frames(np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl]), t)
+    a, b, theta = _profiles(clusters, t)
+    # vertices: C x L x S x (U+1)
+    v = layer_radii(layers, v_core)[1:]
+    u = np.linspace(0.0, 2.0 * np.pi, sectors + 1)
+    phase = theta[:, None, :, None] + u[None, None, None, :]  # C x 1 x S x U+1
+    cos, sin = np.cos(phase), np.sin(phase)
+    x = a[:, None, :, None] * v[None, :, None, None] * cos
+    y = b[:, None, :, None] * v[None, :, None, None] * sin
+    points = pos[:, None, :, None] + x[..., None] * r[:, None, :, None] + y[..., None] * s[:, None, :, None]
+    # hair tangent: along t at fixed (u, v), the way the strands run (twist
+    # included); where that line runs more across the hair than along it (a
+    # fold at a tight bend, a profile changing faster than the cluster advances)
+    # or has no length, the trajectory's own tangent stands in
+    along = np.gradient(points, t, axis=2)
+    norm = np.linalg.norm(along, axis=-1, keepdims=True)
+    axis = np.broadcast_to(tan[:, None, :, None], points.shape)
+    unit = along / np.maximum(norm, 1e-300)
+    ok = (norm > 1e-12 * (1.0 + np.abs(points).max())) & (np.einsum("...i,...i->...", unit, axis)[..., None] > 0.25)
+    tangents = np.where(ok, unit, axis)
+    # outward normal of the ellipse (gradient of x²/A² + y²/B²), made ⟂ to the tangent
+    grad = (cos / a[:, None, :, None])[..., None] * r[:, None, :, None] + (sin / b[:, None, :, None])[..., None] * s[
+        :, None, :, None
+    ]
+    grad = grad - np.einsum("...i,...i->...", grad, tangents)[..., None] * tangents
+    normals = grad / np.maximum(np.linalg.norm(grad, axis=-1, keepdims=True), 1e-300)
+    # faces: one quad per HSV, wound (u, t) -> (u + du, t) -> (u + du, t + dt) -> (u, t + dt): outward
+    ring = sectors + 1
+    base = (
+        np.arange(count * layers)[:, None, None] * (sections * ring)
+        + np.arange(sections - 1)[None, :, None] * ring
+        + np.arange(sectors)[None, None, :]
+    ).ravel()
+    faces = np.stack([base, base + 1, base + 1 + ring, base + ring], axis=1).astype(np.int32)
+    atlas = _atlas(count)
+    uv = atlas_uv(
+        atlas,
+        layers,
+        np.arange(count)[:, None, None, None],
+        np.arange(layers)[None, :, None, None],
+        (u / (2.0 * np.pi))[None, None, None, :],
+        t[None, None, :, None],
+    )
+    tau, crossings, clamped = _sector_features(clusters, t, layers, sectors, v_core, width, grid)
+    out = Shells(
+        layers,
+        sections,
+        sectors,
+        float(v_core),
+        float(width.mean()),
+        int(grid),
+        points.astype(np.float32),
+        tangents.astype(np.float32),
+        normals.astype(np.float32),
+        uv.astype(np.float32),
+        faces,
+        tau,
+        crossings,
+        pos,
+        np.stack([tan, r, s], axis=2),
+        np.stack([a, b, theta], axis=2),
+        atlas,
+        clamped,
+    )
+    for name in ("positions", "tangents", "normals", "uv", "tau"):
+        if not np.isfinite(getattr(out, name)).all():
+            raise FloatingPointError(f"shells: non-finite {name} (a cluster's fit is degenerate)")
+    return out

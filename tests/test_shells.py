@@ -1,0 +1,163 @@
+"""Shell meshes, HSVs and sector features τ (NOTES §2–4): τ of a cluster's sector
+equals the DB's τ of the same strands, the meshes are well formed, hard cases
+stay finite."""
+
+import numpy as np
+import pytest
+
+from hrir import cluster, groom, shells, synthetic, tracer
+from hrir import db as hrir_db
+
+DATA = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx"
+
+
+def straight_clusters(offsets_xy, length=10.0, points=32, widths=None):
+    """One straight cluster along +Z with hand-set A = B = 1, θ = 0 and strands at the
+    given (x, y) offsets in its frame, so every strand's ellipse coordinates are known."""
+    t = np.linspace(0.0, 1.0, points)
+    ctrl = np.column_stack([np.zeros(cluster.CTRL_T), np.zeros(cluster.CTRL_T), np.linspace(0, length, cluster.CTRL_T)])
+    cyl = cluster.Cylinder(
+        ctrl, np.ones(cluster.CTRL_PROFILE), np.ones(cluster.CTRL_PROFILE), np.zeros(cluster.CTRL_PROFILE)
+    )
+    pos, _, r, s = cyl.frame(t)
+    strands = np.array([pos + x * r + y * s for x, y in offsets_xy])
+    g = groom.from_strands(list(strands))
+    labels = np.zeros(len(strands), np.int64)
+    return cluster.Clusters(g, labels, [cyl], np.zeros(1, np.int64), strands)
+
+
+@pytest.mark.parametrize("index", [0, 3, 17, 250])
+def test_tau_of_the_separable_sums_equals_the_db(small_params, index):
+    density, _sigma, tau = hrir_db.sample(small_params, index)
+    centres, widths = tracer.sample_strands(small_params, index)
+    mine = shells.features_from_strands(
+        small_params.grid, centres[:, 0], centres[:, 1], widths, np.zeros(len(widths), int), 1
+    )
+    np.testing.assert_allclose(mine[0], tau, rtol=2e-6, atol=1e-7)
+    np.testing.assert_allclose(mine[0], tracer.features(density), rtol=2e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("index", [1, 3, 9])
+def test_a_db_sector_seen_in_a_cluster_gives_the_db_tau(small_params, index):
+    """The strands of DB sample `index` placed in sector (layer 2, arc 5) of a cluster."""
+    layers, sectors, v_core = 4, 8, 0.25
+    _, _, tau = hrir_db.sample(small_params, index)
+    centres, widths = tracer.sample_strands(small_params, index)
+    assert len(centres), "pick a sample with strands"
+    layer, arc = 2, 5
+    u = (arc + centres[:, 0]) * 2 * np.pi / sectors
+    v = (layer + centres[:, 1]) / layers  # before the ring map v -> v_core + (1 - v_core) v
+    fit = straight_clusters(np.column_stack([v * np.cos(u), v * np.sin(u)]))
+    out = shells.build(fit, layers=layers, sectors=sectors, v_core=v_core, strand_width=widths, grid=small_params.grid)
+    got = out.tau[0, :, layer, arc]
+    np.testing.assert_allclose(got, np.broadcast_to(tau, got.shape), rtol=1e-5, atol=1e-6)
+    assert (out.crossings[0, :, layer, arc] == len(centres)).all()
+    empty = np.ones((layers, sectors), bool)
+    empty[layer, arc] = False
+    np.testing.assert_array_equal(out.tau[0][:, empty], np.broadcast_to([0, 0.5, 0.5], out.tau[0][:, empty].shape))
+
+
+def test_meshes_are_well_formed():
+    g = synthetic.scalp_groom(600, 24, seed=3)
+    fit = cluster.build(g, clusters=60)  # thin enough not to fold where the hair bends down
+    out = shells.build(fit, layers=3, sections=16, sectors=6)
+    c, lay, s, u = 60, 3, 16, 6
+    assert out.positions.shape == (c, lay, s, u + 1, 3) and out.hsv_count == c * lay * (s - 1) * u
+    assert out.tau.shape == (c, s, lay, u, 3) and out.faces.max() == out.vertex_count - 1
+    for name in ("tangents", "normals"):
+        np.testing.assert_allclose(np.linalg.norm(getattr(out, name), axis=-1), 1, atol=1e-5)
+    np.testing.assert_allclose(np.einsum("...i,...i->...", out.tangents, out.normals), 0, atol=1e-5)
+    # faces are wound outward: their geometric normal agrees with the vertex normals
+    p = out.positions.reshape(-1, 3).astype(np.float64)
+    f = out.faces
+    geo = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 3]] - p[f[:, 0]])
+    nrm = out.normals.reshape(-1, 3)[f].mean(1)
+    assert (np.einsum("ij,ij->i", geo, nrm) > 0).mean() > 0.99
+    # tangents run root to tip, within 76° of the cluster's trajectory
+    tan = out.section_frames[:, None, :, None, 0]
+    assert (np.einsum("...i,...i->...", out.tangents, tan) >= 0.25 - 1e-6).all()
+    # the outermost shell is the fitted ellipse, the innermost lies inside it
+    d = out.positions[:, :, :, :-1].astype(np.float64) - out.section_points[:, None, :, None]
+    x = np.einsum("clsui,csi->clsu", d, out.section_frames[:, :, 1])
+    y = np.einsum("clsui,csi->clsu", d, out.section_frames[:, :, 2])
+    a, b = out.section_profile[..., 0][:, None, :, None], out.section_profile[..., 1][:, None, :, None]
+    level = np.sqrt((x / a) ** 2 + (y / b) ** 2)
+    np.testing.assert_allclose(level[:, -1], 1, atol=1e-4)
+    np.testing.assert_allclose(level[:, 0], shells.layer_radii(3, out.v_core)[1], atol=1e-4)
+    # the UV seam has its own vertices; layer tiles are one tile apart, so eq. 12 reads the same texel
+    uv = out.uv
+    assert (uv >= 0).all() and (uv <= 1).all()
+    cols, _ = out.atlas
+    np.testing.assert_allclose(uv[:, 1, ..., 0] - uv[:, 0, ..., 0], 1 / (cols * lay), atol=1e-6)
+    np.testing.assert_allclose(uv[:, :, :, -1, 0] - uv[:, :, :, 0, 0], 1 / (cols * lay), atol=1e-6)
+    # every strand of a representative cluster is counted once per section
+    reps = fit.macro == np.arange(fit.count)
+    assert (out.crossings[reps].sum(axis=(2, 3)) == np.bincount(fit.labels)[reps][:, None]).all()
+    assert np.isfinite(out.tau).all() and (out.tau[..., 1:] >= 0).all() and (out.tau[..., 1:] <= 1).all()
+
+
+def test_face_cluster_and_layer_follow_the_face_order():
+    out = shells.build(cluster.build(synthetic.scalp_groom(200, 12), clusters=3), layers=2, sections=5, sectors=4)
+    per_layer = 4 * 4
+    assert out.face_layer()[:per_layer].tolist() == [0] * per_layer
+    assert out.face_layer()[per_layer : 2 * per_layer].tolist() == [1] * per_layer
+    assert out.face_cluster().tolist() == sorted(out.face_cluster().tolist())
+    assert len(out.face_cluster()) == len(out.face_layer()) == out.hsv_count
+
+
+def test_macro_members_share_their_representatives_tau():
+    rng = np.random.default_rng(0)
+    base = np.cumsum(rng.normal(size=(10, 16, 3)), axis=1)
+    strands = []
+    for k in range(3):
+        c, s = np.cos(k), np.sin(k)
+        strands += list(base @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T + [100 * k, 0, 0])
+    fit = cluster.build(groom.from_strands(strands), clusters=3)
+    assert fit.macro.tolist() == [0, 0, 0]
+    out = shells.build(fit)
+    np.testing.assert_array_equal(out.tau[1], out.tau[0])
+    np.testing.assert_array_equal(out.tau[2], out.tau[0])
+
+
+@pytest.mark.parametrize("scale", [1e-4, 1.0, 1e4])
+def test_degenerate_clusters_stay_finite(scale):
+    line = np.column_stack([np.zeros(20), np.zeros(20), np.linspace(0, 1, 20)]) * scale
+    for strands, k in (([line], 1), ([line] * 5, 1), ([line + np.array([i * scale, 0, 0]) for i in range(4)], 4)):
+        out = shells.build(cluster.build(groom.from_strands(strands), clusters=k))
+        for name in ("positions", "tangents", "normals", "uv", "tau"):
+            assert np.isfinite(getattr(out, name)).all(), name
+    u = np.linspace(0, np.pi, 30)
+    turn = np.column_stack([np.cos(u), np.sin(u), 0 * u]) * scale
+    out = shells.build(cluster.build(groom.from_strands([turn * (1 + 0.01 * k) for k in range(8)]), clusters=1))
+    assert np.isfinite(out.positions).all() and np.isfinite(out.tau).all()
+
+
+def test_absurd_settings_are_refused_by_name():
+    fit = cluster.build(synthetic.scalp_groom(50, 8), clusters=2)
+    for kwargs, word in (
+        ({"layers": 0}, "layers"),
+        ({"sections": 1}, "sections"),
+        ({"sectors": 2}, "sectors"),
+        ({"v_core": 1.0}, "v_core"),
+        ({"v_core": float("nan")}, "v_core"),
+        ({"strand_width": float("inf")}, "strand_width"),
+        ({"strand_width": np.ones(3)}, "strand_width"),
+        ({"grid": 1}, "grid"),
+    ):
+        with pytest.raises(ValueError, match=word):
+            shells.build(fit, **kwargs)
+
+
+def test_db_params_set_the_grid_and_clamp_the_width(small_params):
+    fit = cluster.build(synthetic.scalp_groom(100, 8), clusters=2)
+    out = shells.build(fit, strand_width=0.5, db_params=small_params)
+    assert out.grid == small_params.grid and out.strand_width == small_params.sigma_max
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason="../shared/data is absent")
+def test_a_real_groom_becomes_shells():
+    g = groom.load(DATA / "ponytail_tail.tfx")
+    out = shells.build(cluster.build(g))
+    assert out.hsv_count == out.clusters * shells.LAYERS * (shells.SECTIONS - 1) * shells.SECTORS
+    assert np.isfinite(out.positions).all() and np.isfinite(out.tau).all()
+    assert (out.crossings > 0).mean() > 0.3  # the strands fill the shells, not just a few sectors
