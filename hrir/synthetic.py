@@ -48,3 +48,17 @@ def scalp_groom(
     offsets = np.arange(strands + 1, dtype=np.int64) * points
     radii = np.full(strands * points, 4e-5, np.float32)
     return from_arrays(pts.reshape(-1, 3).astype(np.float32), offsets, radii=radii, source="synthetic scalp")
+
+
+def turn_z(angle: float) -> np.ndarray:
+    """The rotation by `angle` radians about +Z."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rigid_copies(copies: int, strands: int = 10, points: int = 16, seed: int = 0) -> list[np.ndarray]:
+    """One random bundle of strands repeated `copies` times, copy k turned by k
+    radians about Z and moved 100 k along X: clusters that agree up to a rigid
+    motion (NOTES §1, macro-clusters)."""
+    base = np.cumsum(np.random.default_rng(seed).normal(size=(strands, points, 3)), axis=1)
+    return [s for k in range(copies) for s in base @ turn_z(k).T + [100.0 * k, 0.0, 0.0]]

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from hrir import cluster, groom
+from hrir import cluster, groom, synthetic
 
 T = np.linspace(0.0, 1.0, 400)
 
@@ -120,13 +120,7 @@ def test_clustering_is_deterministic_and_respects_counts():
 
 
 def test_rigid_copies_share_a_macro_cluster():
-    rng = np.random.default_rng(0)
-    base = np.cumsum(rng.normal(size=(10, 16, 3)), axis=1)
-    strands = []
-    for k in range(4):
-        c, s = np.cos(k), np.sin(k)
-        rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        strands += list(base @ rot.T + [100 * k, 0, 0])
+    strands = synthetic.rigid_copies(4)
     fit = cluster.build(groom.from_strands(strands), clusters=4)
     assert fit.macro.tolist() == [0, 0, 0, 0]
     # one fit shared: each member is the representative moved rigidly onto it
@@ -135,8 +129,7 @@ def test_rigid_copies_share_a_macro_cluster():
     for c in range(1, 4):
         cyl = fit.cylinders[c]
         k = round(float(np.median(np.array(strands)[fit.members(c), 0, 0])) / 100)
-        cs, sn = np.cos(k), np.sin(k)
-        rot = np.array([[cs, -sn, 0], [sn, cs, 0], [0, 0, 1]])
+        rot = synthetic.turn_z(k)
         pos, _, r, _ = cyl.frame(t)
         np.testing.assert_allclose(pos, rep_pos @ rot.T + [100 * k, 0, 0], atol=1e-4)
         np.testing.assert_allclose(r, rep_r @ rot.T, atol=1e-5)  # float32 strands

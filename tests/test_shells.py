@@ -106,13 +106,7 @@ def test_face_cluster_and_layer_follow_the_face_order():
 
 
 def test_macro_members_share_their_representatives_tau():
-    rng = np.random.default_rng(0)
-    base = np.cumsum(rng.normal(size=(10, 16, 3)), axis=1)
-    strands = []
-    for k in range(3):
-        c, s = np.cos(k), np.sin(k)
-        strands += list(base @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T + [100 * k, 0, 0])
-    fit = cluster.build(groom.from_strands(strands), clusters=3)
+    fit = cluster.build(groom.from_strands(synthetic.rigid_copies(3)), clusters=3)
     assert fit.macro.tolist() == [0, 0, 0]
     out = shells.build(fit)
     np.testing.assert_array_equal(out.tau[1], out.tau[0])
