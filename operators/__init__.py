@@ -2,9 +2,9 @@
 
 import bpy
 
-from . import build_database, clear_cache
+from . import build_clusters, build_database, clear_cache
 
-CLASSES = (*build_database.CLASSES, *clear_cache.CLASSES)
+CLASSES = (*build_database.CLASSES, *build_clusters.CLASSES, *clear_cache.CLASSES)
 
 
 def register():

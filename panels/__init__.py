@@ -2,9 +2,9 @@
 
 import bpy
 
-from . import database, preferences, properties
+from . import database, preferences, properties, shells
 
-CLASSES = (*properties.CLASSES, *preferences.CLASSES, *database.CLASSES)
+CLASSES = (*properties.CLASSES, *preferences.CLASSES, *shells.CLASSES, *database.CLASSES)
 
 
 def register():

@@ -2,8 +2,10 @@
 marked `bpy` import Blender's module."""
 
 import atexit
+import importlib
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -30,3 +32,26 @@ def small_db(small_params):
     from hrir import db
 
     return db.build(small_params, threads=2)
+
+
+@pytest.fixture(scope="module")
+def addon(tmp_path_factory):
+    """The repository imported as the package `satf_hair` and registered (bpy tier)."""
+    pytest.importorskip("bpy")
+    parent = tmp_path_factory.mktemp("addon")
+    (parent / "satf_hair").symlink_to(ROOT, target_is_directory=True)
+    sys.path.insert(0, str(parent))
+    module = importlib.import_module("satf_hair")
+    module.register()
+    yield module
+    module.unregister()
+    sys.path.remove(str(parent))
+
+
+@pytest.fixture
+def fresh_file(addon):
+    """An empty factory-startup file for every bpy test."""
+    import bpy
+
+    bpy.ops.wm.read_homefile(app_template="")
+    yield

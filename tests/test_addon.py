@@ -13,27 +13,8 @@ bpy = pytest.importorskip("bpy")
 
 from hrir import db as hrir_db  # noqa: E402
 
-pytestmark = pytest.mark.bpy
+pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
 ROOT = Path(__file__).resolve().parent.parent
-
-
-@pytest.fixture(scope="module")
-def addon(tmp_path_factory):
-    """The repository imported as the package `satf_hair` and registered."""
-    parent = tmp_path_factory.mktemp("addon")
-    (parent / "satf_hair").symlink_to(ROOT, target_is_directory=True)
-    sys.path.insert(0, str(parent))
-    module = importlib.import_module("satf_hair")
-    module.register()
-    yield module
-    module.unregister()
-    sys.path.remove(str(parent))
-
-
-@pytest.fixture(autouse=True)
-def fresh_file(addon):
-    bpy.ops.wm.read_homefile(app_template="")
-    yield
 
 
 def test_register_adds_and_unregister_removes_everything(addon):

@@ -1,0 +1,63 @@
+"""satf.build_clusters: the active hair Curves object to clusters and layered
+shell meshes (NOTES §1–3). Everything is computed before the scene is touched,
+so a failure leaves the file as it was; undo removes the result."""
+
+import time
+
+import bpy
+
+from ..hrir import cluster, shells
+from ..hrir.groom import GroomError
+from . import curves, shell_mesh
+
+STEPS = 3
+FAILURES = (curves.NotHairCurves, GroomError, ValueError, FloatingPointError)
+
+
+def build_for_object(context, obj, step=lambda done: None):
+    """Groom, clusters and shells of `obj` with its own settings (obj.satf);
+    `step(n)` is told after each of the STEPS stages."""
+    curves.check_source(obj)
+    s = obj.satf
+    groom = curves.groom_from_object(obj, context.evaluated_depsgraph_get(), skip_bad=s.skip_bad)
+    step(1)
+    fit = cluster.build(groom, strands_per_cluster=s.strands_per_cluster, seed=s.seed)
+    step(2)
+    out = shells.build(
+        fit, layers=s.layers, sections=s.sections, sectors=s.sectors, v_core=s.core_radius, strand_width=s.strand_width
+    )
+    step(3)
+    return groom, fit, out
+
+
+class SATF_OT_build_clusters(bpy.types.Operator):
+    """Fit generalized-cylinder clusters to the active hair Curves object and build its layered shell meshes"""
+
+    bl_idname = "satf.build_clusters"
+    bl_label = "Build Hair Shells"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        obj = context.active_object
+        wm = context.window_manager
+        started = time.perf_counter()
+        wm.progress_begin(0, STEPS)
+        try:
+            groom, fit, out = build_for_object(context, obj, wm.progress_update)
+        except FAILURES as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        shell_mesh.replace_shells(context, obj, out)
+        macro = int((fit.macro == range(fit.count)).sum())
+        skipped = f", {groom.skipped} bad strands skipped" if groom.skipped else ""
+        self.report(
+            {"INFO"},
+            f"'{obj.name}': {fit.count} clusters ({macro} macro-clusters), {out.layers} layers, "
+            f"{out.hsv_count} HSVs from {groom.strand_count} strands{skipped}, {time.perf_counter() - started:.2f} s",
+        )
+        return {"FINISHED"}
+
+
+CLASSES = (SATF_OT_build_clusters,)

@@ -1,0 +1,47 @@
+"""Blender hair Curves in: the bpy side of `hrir.groom.from_curves`."""
+
+import numpy as np
+
+from ..hrir import groom as hrir_groom
+
+
+class NotHairCurves(ValueError):
+    """The object is not something the pipeline can read; the message says what to do."""
+
+
+def check_source(obj) -> None:
+    """Raise NotHairCurves with a useful message unless `obj` is a hair Curves object."""
+    if obj is None:
+        raise NotHairCurves("no active object: select a hair Curves object")
+    if obj.type == "CURVES":
+        return
+    if obj.type == "MESH" and any(m.type == "PARTICLE_SYSTEM" for m in obj.modifiers):
+        raise NotHairCurves(
+            f"'{obj.name}' has legacy particle hair: convert it to a Curves object first "
+            "(Object > Convert > Curves), then build shells from that"
+        )
+    raise NotHairCurves(f"'{obj.name}' is a {obj.type.lower()} object, not a hair Curves object")
+
+
+def groom_from_object(obj, depsgraph, *, skip_bad: bool = False) -> hrir_groom.Groom:
+    """The evaluated curves of `obj` (modifiers applied) as a world-space Groom.
+
+    Reads positions, curve offsets and the `radius` point attribute when present;
+    never writes to the object."""
+    check_source(obj)
+    data = obj.evaluated_get(depsgraph).data if depsgraph is not None else obj.data
+    if len(data.curves) == 0:
+        raise hrir_groom.GroomError(f"Curves '{obj.name}': the groom has no strands")
+    points = np.empty(len(data.points) * 3, np.float32)
+    data.position_data.foreach_get("vector", points)
+    offsets = np.empty(len(data.curves) + 1, np.int32)
+    data.curve_offset_data.foreach_get("value", offsets)
+    radii = None
+    attr = data.attributes.get("radius")
+    if attr is not None and attr.domain == "POINT" and attr.data_type == "FLOAT":
+        radii = np.empty(len(data.points), np.float32)
+        attr.data.foreach_get("value", radii)
+    matrix = np.array(obj.matrix_world, np.float64)
+    return hrir_groom.from_curves(
+        points.reshape(-1, 3), offsets, radii, matrix, skip_bad=skip_bad, source=f"Curves '{obj.name}'"
+    )

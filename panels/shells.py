@@ -1,0 +1,49 @@
+"""The hair shells section: cluster and shell settings of the active hair
+Curves object and the button that builds them, in the 3D viewport sidebar and
+in the Object properties."""
+
+import bpy
+
+SETTINGS = ("strands_per_cluster", "seed", "layers", "sections", "sectors", "core_radius", "strand_width", "skip_bad")
+
+
+def draw_shells(layout, obj):
+    if obj is None or obj.type != "CURVES":
+        layout.label(text="Select a hair Curves object", icon="INFO")
+        return
+    col = layout.column(align=True)
+    for name in SETTINGS:
+        col.prop(obj.satf, name)
+    layout.operator("satf.build_clusters", icon="OUTLINER_OB_CURVES")
+    made = obj.satf.shells_collection
+    if made is not None:
+        layout.label(text=f"Shells in '{made.name}'", icon="CHECKMARK")
+
+
+class SATF_PT_shells(bpy.types.Panel):
+    bl_label = "Hair Shells"
+    bl_idname = "SATF_PT_shells"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "SATF Hair"
+
+    def draw(self, context):
+        draw_shells(self.layout, context.active_object)
+
+
+class SATF_PT_object_shells(bpy.types.Panel):
+    bl_label = "SATF Hair Shells"
+    bl_idname = "SATF_PT_object_shells"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "object"
+
+    @classmethod
+    def poll(cls, context):
+        return context.object is not None and context.object.type == "CURVES"
+
+    def draw(self, context):
+        draw_shells(self.layout, context.object)
+
+
+CLASSES = (SATF_PT_shells, SATF_PT_object_shells)

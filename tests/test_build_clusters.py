@@ -1,0 +1,145 @@
+"""bpy tier: satf.build_clusters on real Curves objects, as a user runs it."""
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from hrir import cluster, shells, synthetic  # noqa: E402
+from hrir import groom as hrir_groom  # noqa: E402
+
+pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
+
+
+def curves_object(groom, name="Hair", location=(0.0, 0.0, 0.0)):
+    """A hair Curves object holding the groom's strands, active and selected."""
+    data = bpy.data.hair_curves.new(name)
+    data.add_curves(np.diff(groom.offsets).tolist())
+    data.position_data.foreach_set("vector", groom.points.ravel())
+    obj = bpy.data.objects.new(name, data)
+    bpy.context.scene.collection.objects.link(obj)
+    obj.location = location
+    bpy.context.view_layer.objects.active = obj
+    bpy.context.view_layer.update()
+    return obj
+
+
+def positions(obj) -> np.ndarray:
+    out = np.empty(len(obj.data.points) * 3, np.float32)
+    obj.data.position_data.foreach_get("vector", out)
+    return out
+
+
+def shell_objects(source):
+    return list(source.satf.shells_collection.objects)
+
+
+def test_operator_builds_what_the_api_builds():
+    groom = synthetic.scalp_groom(300, 12, seed=1)
+    obj = curves_object(groom, location=(1.0, 2.0, 3.0))
+    obj.satf.strands_per_cluster = 30
+    obj.satf.layers = 3
+    before = positions(obj)
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    (made,) = shell_objects(obj)
+    # the same as the scripts' API on the same strands, moved by the object's matrix
+    moved = groom.points.astype(np.float64) + np.array([1.0, 2.0, 3.0])
+
+    direct = shells.build(cluster.build(hrir_groom.from_arrays(moved, groom.offsets), strands_per_cluster=30), layers=3)
+    mesh = made.data
+    assert len(mesh.vertices) == direct.vertex_count and len(mesh.polygons) == direct.hsv_count
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    world = np.array(made.matrix_world)
+    co = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+    np.testing.assert_allclose(co, direct.positions.reshape(-1, 3), atol=1e-5)
+    layer = np.empty(len(mesh.polygons), np.int32)
+    mesh.attributes["satf_layer"].data.foreach_get("value", layer)
+    np.testing.assert_array_equal(layer, direct.face_layer())
+    assert "satf_tangent" in mesh.attributes and mesh.uv_layers.get("UVMap") is not None
+    # parented to the source, the source's curves untouched
+    assert made.parent == obj
+    np.testing.assert_array_equal(positions(obj), before)
+    # moving the source moves the shells with it
+    obj.location.x += 5.0
+    bpy.context.view_layer.update()
+    assert abs(made.matrix_world.translation.x - 5.0) < 1e-6
+
+
+def test_rebuild_replaces_the_generated_collection_as_a_whole():
+    obj = curves_object(synthetic.scalp_groom(200, 10))
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    first = obj.satf.shells_collection
+    meshes = len(bpy.data.meshes)
+    obj.satf.layers = 2
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    assert obj.satf.shells_collection == first and len(first.objects) == 1
+    assert len(bpy.data.meshes) == meshes  # the old mesh went with its object
+    assert first.objects[0]["satf_layers"] == 2
+    assert sum(c.name.startswith("SATF Shells") for c in bpy.data.collections) == 1
+
+
+def test_the_operator_can_be_undone():
+    assert "UNDO" in bpy.types.SATF_OT_build_clusters.bl_options
+
+
+@pytest.mark.parametrize(
+    "setup, message",
+    [
+        ("none", "no active object"),
+        ("mesh", "not a hair Curves object"),
+        ("particles", "legacy particle hair: convert it to a Curves object"),
+        ("empty", "no strands"),
+        ("nan", "strand 3"),
+    ],
+)
+def test_bad_sources_fail_with_a_clear_error_and_change_nothing(setup, message):
+    if setup in ("mesh", "particles"):
+        bpy.ops.mesh.primitive_uv_sphere_add()
+        if setup == "particles":
+            bpy.context.active_object.modifiers.new("hair", "PARTICLE_SYSTEM")
+    elif setup == "none":
+        bpy.context.view_layer.objects.active = None
+    elif setup == "empty":
+        data = bpy.data.hair_curves.new("Empty")
+        obj = bpy.data.objects.new("Empty", data)
+        bpy.context.scene.collection.objects.link(obj)
+        bpy.context.view_layer.objects.active = obj
+    else:
+        g = synthetic.scalp_groom(20, 6)
+        pts = g.points.copy()
+        pts[3 * 6 + 2] = np.nan
+        obj = curves_object(g)
+        obj.data.position_data.foreach_set("vector", pts.ravel())
+    collections = len(bpy.data.collections)
+    objects = len(bpy.data.objects)
+    with pytest.raises(RuntimeError, match=message):
+        bpy.ops.satf.build_clusters()
+    assert len(bpy.data.collections) == collections and len(bpy.data.objects) == objects
+
+
+def test_bad_strands_can_be_skipped_and_are_counted(capfd):
+    g = synthetic.scalp_groom(40, 6)
+    pts = g.points.copy()
+    pts[[3 * 6 + 2, 7 * 6]] = np.nan
+    obj = curves_object(g)
+    obj.data.position_data.foreach_set("vector", pts.ravel())
+    obj.satf.skip_bad = True
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    out, err = capfd.readouterr()
+    assert "38 strands, 2 bad strands skipped" in out + err  # the operator's report
+    assert len(shell_objects(obj)) == 1
+
+
+def test_object_settings_and_the_shells_link_survive_save_and_reload(tmp_path):
+    obj = curves_object(synthetic.scalp_groom(100, 8))
+    obj.satf.layers = 5
+    obj.satf.core_radius = 0.4
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    path = tmp_path / "groom.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.read_homefile(app_template="")
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    obj = bpy.data.objects["Hair"]
+    assert obj.satf.layers == 5 and abs(obj.satf.core_radius - 0.4) < 1e-6
+    assert len(shell_objects(obj)) == 1 and shell_objects(obj)[0].parent == obj
