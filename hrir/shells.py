@@ -53,14 +53,14 @@ class Shells:
     positions: np.ndarray  # float32 C x L x S x (U+1) x 3
     tangents: np.ndarray  # float32, unit hair direction (root to tip) at each vertex
     normals: np.ndarray  # float32, unit outward cluster-surface normal, ⟂ tangent
-    uv: np.ndarray  # float32 C x L x S x (U+1) x 2, atlas coordinates (see `atlas`)
+    uv: np.ndarray  # float32 HSVs x 4 x 2: atlas coordinates of each face corner (see hsv_texels)
     faces: np.ndarray  # int32 HSVs x 4 vertex indices into positions.reshape(-1, 3)
     tau: np.ndarray  # float32 C x S x L x U x 3: τ of every generalized sector
     crossings: np.ndarray  # int32 C x S x L x U: strands counted in each sector
     section_points: np.ndarray  # float64 C x S x 3: T(t_i)
     section_frames: np.ndarray  # float64 C x S x 3 x 3: tangent, r, s at t_i (rows)
     section_profile: np.ndarray  # float64 C x S x 3: A, B, θ at t_i
-    atlas: tuple[int, int]  # (columns, rows) of cluster tiles; each tile is L layer tiles wide
+    atlas: tuple[int, int]  # (columns, rows) of cluster tiles; each holds L layer tiles side by side
     clamped: int  # strand crossings outside the ellipse (v > 1), counted in the outer layer
 
     @property
@@ -205,16 +205,43 @@ def _atlas(count: int) -> tuple[int, int]:
     return cols, int(np.ceil(count / cols))
 
 
-def atlas_uv(atlas: tuple[int, int], layers: int, cluster, layer, u, t) -> np.ndarray:
-    """Atlas coordinates of (u, t) ∈ [0, 1]² on a cluster's layer: cluster tiles on
-    a grid of `atlas` (columns, rows), each tile L layer tiles side by side, so a
-    layer m texel sits at the same place as layer j's, (m − j)/(columns·L) to
-    the right (what eq. 12 reads)."""
+def hsv_texels(shells: Shells, pixels: int):
+    """Where every HSV's texels sit in the map atlas, for records of `pixels`.
+
+    Cluster tiles lie on the `atlas` grid (columns, rows); a cluster tile holds
+    its L layer tiles side by side, so the same (u, t) of every layer is the
+    same place in its layer tile, one layer tile apart (what eq. 12 reads). A
+    layer tile is sectors x pixels texels wide and 2 (sections − 1) tall: each
+    HSV owns two texel rows, its top record b⊤ and its bottom record b⊥, and
+    the UVs put the HSV's ends on those rows' centres, so bilinear filtering
+    across the HSV is eq. 7's linear interpolation. Returns (width, height,
+    x0, y0): the atlas size and, per HSV in face order, its first texel."""
+    cols, rows = shells.atlas
+    c, j, i, k = np.unravel_index(
+        np.arange(shells.hsv_count), (shells.clusters, shells.layers, shells.sections - 1, shells.sectors)
+    )
+    col, row = c % cols, c // cols
+    tile_w, tile_h = shells.sectors * pixels, 2 * (shells.sections - 1)
+    x0 = (col * shells.layers + j) * tile_w + k * pixels
+    y0 = row * tile_h + 2 * i
+    return cols * shells.layers * tile_w, rows * tile_h, x0, y0
+
+
+def _corner_uv(count, layers, sections, sectors, atlas) -> np.ndarray:
+    """UVs of the four corners of every HSV (see hsv_texels): HSVs x 4 x 2."""
     cols, rows = atlas
-    col, row = np.divmod(np.asarray(cluster), cols)[::-1]
-    uu = (col * layers + np.asarray(layer) + u) / (cols * layers)
-    vv = (row + t) / rows
-    return np.stack(np.broadcast_arrays(uu, vv), axis=-1)
+    c, j, i, k = np.unravel_index(
+        np.arange(count * layers * (sections - 1) * sectors), (count, layers, sections - 1, sectors)
+    )
+    col, row = c % cols, c // cols
+    u0 = ((col * layers + j) * sectors + k) / (cols * layers * sectors)
+    du = 1.0 / (cols * layers * sectors)
+    tile_h = 2 * (sections - 1)
+    v0 = (row * tile_h + 2 * i + 0.5) / (rows * tile_h)
+    dv = 1.0 / (rows * tile_h)
+    u = np.stack([u0, u0 + du, u0 + du, u0], axis=1)
+    v = np.stack([v0, v0, v0 + dv, v0 + dv], axis=1)
+    return np.stack([u, v], axis=2)
 
 
 def build(
@@ -282,14 +309,7 @@ def build(
     ).ravel()
     faces = np.stack([base, base + 1, base + 1 + ring, base + ring], axis=1).astype(np.int32)
     atlas = _atlas(count)
-    uv = atlas_uv(
-        atlas,
-        layers,
-        np.arange(count)[:, None, None, None],
-        np.arange(layers)[None, :, None, None],
-        (u / (2.0 * np.pi))[None, None, None, :],
-        t[None, None, :, None],
-    )
+    uv = _corner_uv(count, layers, sections, sectors, atlas)
     tau, crossings, clamped = _sector_features(clusters, t, layers, sectors, v_core, width, grid)
     out = Shells(
         layers,

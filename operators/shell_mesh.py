@@ -50,7 +50,7 @@ def mesh_from_shells(name: str, shells: Shells):
     mesh.polygons.foreach_set("loop_start", np.arange(len(faces), dtype=np.int32) * 4)
     mesh.polygons.foreach_set("use_smooth", np.ones(len(faces), bool))
     mesh.update(calc_edges=True)
-    mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", shells.uv.reshape(-1, 2)[faces].ravel())
+    mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", shells.uv.ravel())
     tangent = mesh.attributes.new("satf_tangent", "FLOAT_VECTOR", "POINT")
     tangent.data.foreach_set("vector", shells.tangents.reshape(-1))
     for attr, values in (("satf_layer", shells.face_layer()), ("satf_cluster", shells.face_cluster())):

@@ -84,12 +84,21 @@ def test_meshes_are_well_formed():
     level = np.sqrt((x / a) ** 2 + (y / b) ** 2)
     np.testing.assert_allclose(level[:, -1], 1, atol=1e-4)
     np.testing.assert_allclose(level[:, 0], shells.layer_radii(3, out.v_core)[1], atol=1e-4)
-    # the UV seam has its own vertices; layer tiles are one tile apart, so eq. 12 reads the same texel
-    uv = out.uv
-    assert (uv >= 0).all() and (uv <= 1).all()
-    cols, _ = out.atlas
-    np.testing.assert_allclose(uv[:, 1, ..., 0] - uv[:, 0, ..., 0], 1 / (cols * lay), atol=1e-6)
-    np.testing.assert_allclose(uv[:, :, :, -1, 0] - uv[:, :, :, 0, 0], 1 / (cols * lay), atol=1e-6)
+    # each HSV's corners sit on the centres of its own two texel rows, at its sector's edges;
+    # layer tiles are one tile apart, so eq. 12 reads the same texel of every layer
+    pixels = 5
+    width, height, x0, y0 = shells.hsv_texels(out, pixels)
+    uv = out.uv.astype(np.float64)
+    assert uv.shape == (out.hsv_count, 4, 2) and (uv >= 0).all() and (uv <= 1).all()
+    np.testing.assert_allclose(uv[:, 0, 0] * width, x0, atol=1e-3)
+    np.testing.assert_allclose(uv[:, 1, 0] * width, x0 + pixels, atol=1e-3)
+    np.testing.assert_allclose(uv[:, 0, 1] * height, y0 + 0.5, atol=1e-3)
+    np.testing.assert_allclose(uv[:, 3, 1] * height, y0 + 1.5, atol=1e-3)
+    per_layer = (s - 1) * u
+    np.testing.assert_array_equal(x0[per_layer : 2 * per_layer] - x0[:per_layer], u * pixels)
+    np.testing.assert_array_equal(y0[per_layer : 2 * per_layer], y0[:per_layer])
+    texels = (y0[:, None] * width + x0[:, None] + np.arange(pixels)).ravel()
+    assert len(np.unique(texels)) == len(texels) and texels.max() < width * height  # no HSV overlaps another
     # every strand of a representative cluster is counted once per section
     reps = fit.macro == np.arange(fit.count)
     assert (out.crossings[reps].sum(axis=(2, 3)) == np.bincount(fit.labels)[reps][:, None]).all()
