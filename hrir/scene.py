@@ -1,0 +1,98 @@
+"""Camera and lights as plain arrays: what the on-line phase needs of a scene,
+filled from Blender by the operators or by hand in scripts and tests."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+LIGHT_KINDS = ("SUN", "POINT", "SPOT", "AREA")
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, np.float64)
+    n = np.linalg.norm(v)
+    if not np.isfinite(n) or n == 0.0:
+        raise ValueError(f"{tuple(v)} is not a usable direction")
+    return v / n
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Camera:
+    """A pinhole (or orthographic) camera looking along `forward`, `up` on screen."""
+
+    position: np.ndarray
+    forward: np.ndarray
+    up: np.ndarray
+    fov: float = np.radians(40.0)  # full vertical angle (perspective)
+    width: int = 256
+    height: int = 256
+    ortho_scale: float | None = None  # full vertical extent when orthographic
+
+    def __post_init__(self):
+        f = _unit(self.forward)
+        right = np.cross(f, np.asarray(self.up, np.float64))
+        object.__setattr__(self, "forward", f)
+        object.__setattr__(self, "up", np.cross(_unit(right), f))
+        object.__setattr__(self, "position", np.asarray(self.position, np.float64))
+        if not (0.0 < self.fov < np.pi) or self.width < 1 or self.height < 1:
+            raise ValueError(f"camera fov = {self.fov}, size {self.width} x {self.height}: not usable")
+
+    @classmethod
+    def look_at(cls, position, target, up=(0.0, 0.0, 1.0), **kwargs) -> Camera:
+        return cls(np.asarray(position, float), np.asarray(target, float) - np.asarray(position, float), up, **kwargs)
+
+    @property
+    def right(self) -> np.ndarray:
+        return np.cross(self.forward, self.up)
+
+    def to_eye(self, points: np.ndarray) -> np.ndarray:
+        """Unit vectors from points (... x 3) toward the eye (v of eq. 8–11)."""
+        if self.ortho_scale is not None:
+            return np.broadcast_to(-self.forward, np.shape(points)).copy()
+        d = self.position - points
+        return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-300)
+
+    def project(self, points: np.ndarray):
+        """Pixel coordinates (x right, y up, origin bottom-left) and view depth of points."""
+        d = points - self.position
+        depth = d @ self.forward
+        x, y = d @ self.right, d @ self.up
+        if self.ortho_scale is None:
+            scale = 0.5 * self.height / np.tan(0.5 * self.fov)
+            safe = np.where(depth > 1e-12, depth, 1e-12)
+            x, y = x / safe * scale, y / safe * scale
+        else:
+            scale = self.height / self.ortho_scale
+            x, y = x * scale, y * scale
+        return np.stack([x + 0.5 * self.width, y + 0.5 * self.height], axis=-1), depth
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Light:
+    """A Blender-like light. `direction` is where a sun, spot or area light points."""
+
+    kind: str
+    position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    direction: np.ndarray = dataclasses.field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))
+    colour: np.ndarray = dataclasses.field(default_factory=lambda: np.ones(3))
+    strength: float = 1.0  # relative; the shading is linear in it
+    shadow: bool = True
+    spot_angle: float = np.radians(45.0)  # full cone angle of a spot
+    cutoff: float | None = None  # a custom distance beyond which the light stops
+    name: str = "Light"
+
+    def __post_init__(self):
+        if self.kind not in LIGHT_KINDS:
+            raise ValueError(f"light {self.name!r}: kind {self.kind!r} is not one of {LIGHT_KINDS}")
+        object.__setattr__(self, "position", np.asarray(self.position, np.float64))
+        object.__setattr__(self, "direction", _unit(self.direction))
+        object.__setattr__(self, "colour", np.asarray(self.colour, np.float64))
+
+    def to_light(self, points: np.ndarray) -> np.ndarray:
+        """Unit vectors from points (... x 3) toward the light (l of eq. 8–11), per point."""
+        if self.kind == "SUN":
+            return np.broadcast_to(-self.direction, np.shape(points)).copy()
+        d = self.position - points
+        return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-300)
