@@ -197,6 +197,29 @@ class HRIRDB:
         self._native.lookup(tau, phi_v, phi_l, e, a, LOOKUP_MODES[mode], threads)
         return e, a
 
+    def neighbours(self, tau, threads: int = 0):
+        """The blend look-up's nearest samples of n queries and their weights:
+        (ids n x 4 int64, -1 where the DB has fewer samples; weights n x 4
+        float64). Unchanged hair keeps its τ: find these once, blend many times."""
+        tau = _queries(tau)
+        ids = np.empty((len(tau), 4), np.int64)
+        weights = np.empty((len(tau), 4), np.float64)
+        self._native.neighbours(tau, ids, weights, threads)
+        return ids, weights
+
+    def blend(self, ids, weights, phi_v, phi_l, threads: int = 0):
+        """Records from neighbours (see `neighbours`) at these angles: the same
+        values as lookup(tau, phi_v, phi_l, "blend")."""
+        ids = np.ascontiguousarray(ids, np.int64)
+        weights = np.ascontiguousarray(weights, np.float64)
+        n = len(ids)
+        phi_v = np.ascontiguousarray(np.broadcast_to(np.asarray(phi_v, np.float32), (n,)))
+        phi_l = np.ascontiguousarray(np.broadcast_to(np.asarray(phi_l, np.float32), (n,)))
+        e = np.empty((n, self.params.pixels), np.float32)
+        a = np.empty((n, self.params.pixels), np.float32)
+        self._native.blend(ids, weights, phi_v, phi_l, e, a, threads)
+        return e, a
+
 
 def _queries(tau) -> np.ndarray:
     tau = np.ascontiguousarray(tau, dtype=np.float32)

@@ -129,3 +129,41 @@ def test_binding_checks_dtypes_shapes_and_contiguity(mid_db):
 def test_empty_batch(mid_db):
     e, a = mid_db.lookup(np.zeros((0, 3), np.float32), np.zeros(0), np.zeros(0))
     assert e.shape == (0, mid_db.params.pixels) and a.shape == e.shape
+
+
+def test_neighbours_then_blend_is_the_blend_lookup(mid_db):
+    q = random_queries(mid_db, 9000, seed=4)
+    phi = np.random.default_rng(5).uniform(-7, 7, (2, len(q))).astype(np.float32)
+    ids, weights = mid_db.neighbours(q)
+    assert ids.shape == (len(q), 4) and (ids >= 0).all()
+    np.testing.assert_allclose(weights.sum(1), 1.0, rtol=1e-12)
+    for threads in (1, 2):
+        e, a = mid_db.blend(ids, weights, phi[0], phi[1], threads=threads)
+        want = mid_db.lookup(q, phi[0], phi[1], "blend")
+        assert np.array_equal(e, want[0]) and np.array_equal(a, want[1])  # bit for bit
+
+
+def test_few_samples_leave_unused_neighbour_slots():
+    tiny = db.build(db.DBParams(samples=2, view_bins=2, light_bins=2, pixels=4, grid=4))
+    ids, weights = tiny.neighbours(np.array([[0.1, 0.5, 0.5]], np.float32))
+    assert ids[0, 2:].tolist() == [-1, -1] and weights[0, 2:].tolist() == [0.0, 0.0]
+    e, a = tiny.blend(ids, weights, 0.3, 1.0)
+    want = tiny.lookup([[0.1, 0.5, 0.5]], 0.3, 1.0)
+    assert np.array_equal(e, want[0]) and np.array_equal(a, want[1])
+
+
+@pytest.mark.parametrize(
+    ("ids", "weights", "message"),
+    [
+        ([[500, 0, 0, 0]], [[1, 0, 0, 0]], "not a sample"),
+        ([[-2, 0, 0, 0]], [[1, 0, 0, 0]], "not a sample"),
+        ([[0, -1, 3, 0]], [[1, 0, 0, 0]], "not a sample"),
+        ([[0, -1, -1, -1]], [[0.5, 0.5, 0, 0]], "not a sample"),
+        ([[-1, -1, -1, -1]], [[0, 0, 0, 0]], "no neighbour"),
+        ([[0, 1, 2, 3]], [[np.nan, 0, 0, 0]], "weight 0"),
+        ([[0, 1, 2, 3]], [[2.0, 0, 0, 0]], "weight 0"),
+    ],
+)
+def test_blend_refuses_neighbours_that_are_not_the_dbs(mid_db, ids, weights, message):
+    with pytest.raises(ValueError, match=message):
+        mid_db.blend(np.array(ids), np.array(weights, float), 0.0, 0.0)

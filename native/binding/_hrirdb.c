@@ -394,6 +394,86 @@ done:
     return result;
 }
 
+/* neighbours(tau f32[n,3], out_ids i64[n,4], out_weights f64[n,4], threads=0) */
+static PyObject *db_neighbours(PyObject *self, PyObject *args)
+{
+    PyObject *o[3];
+    int threads = 0;
+    if (!PyArg_ParseTuple(args, "OOO|i:neighbours", &o[0], &o[1], &o[2], &threads))
+        return NULL;
+    Py_buffer v[3];
+    Py_ssize_t s3[2] = {-1, 3};
+    if (get_array(o[0], &v[0], "tau", 'f', 0, 2, s3) < 0)
+        return NULL;
+    Py_ssize_t s4[2] = {v[0].shape[0], 4};
+    int got = 1;
+    PyObject *result = NULL;
+    if (get_array(o[1], &v[1], "out_ids", 'q', 1, 2, s4) < 0)
+        goto done;
+    got = 2;
+    if (get_array(o[2], &v[2], "out_weights", 'd', 1, 2, s4) < 0)
+        goto done;
+    got = 3;
+    if (!all_finite_f(&v[0], "tau"))
+        goto done;
+    hrirdb_error err;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = hrirdb_neighbours(((DBObject *)self)->db, (size_t)s4[0], v[0].buf, threads, v[1].buf,
+                           v[2].buf, &err);
+    Py_END_ALLOW_THREADS
+    if (rc)
+        raise_status(module_of(self), &err);
+    else
+        result = Py_NewRef(Py_None);
+done:
+    for (int i = 0; i < got; ++i)
+        PyBuffer_Release(&v[i]);
+    return result;
+}
+
+/* blend(ids i64[n,4], weights f64[n,4], phi_v f32[n], phi_l f32[n], out_e f32[n,P],
+ *       out_alpha f32[n,P], threads=0) */
+static PyObject *db_blend(PyObject *self, PyObject *args)
+{
+    PyObject *o[6];
+    int threads = 0;
+    if (!PyArg_ParseTuple(args, "OOOOOO|i:blend", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &threads))
+        return NULL;
+    const hrirdb *db = ((DBObject *)self)->db;
+    const Py_ssize_t P = hrirdb_get_params(db)->pixels;
+    Py_buffer v[6];
+    Py_ssize_t s4[2] = {-1, 4};
+    if (get_array(o[0], &v[0], "ids", 'q', 0, 2, s4) < 0)
+        return NULL;
+    const Py_ssize_t n = v[0].shape[0];
+    Py_ssize_t sn4[2] = {n, 4}, sn[1] = {n}, snp[2] = {n, P};
+    const char *names[] = {"ids", "weights", "phi_v", "phi_l", "out_e", "out_alpha"};
+    const char kinds[] = {'q', 'd', 'f', 'f', 'f', 'f'};
+    const Py_ssize_t *shapes[] = {sn4, sn4, sn, sn, snp, snp};
+    int got = 1;
+    PyObject *result = NULL;
+    for (; got < 6; ++got)
+        if (get_array(o[got], &v[got], names[got], kinds[got], got >= 4, got == 2 || got == 3 ? 1 : 2,
+                      shapes[got]) < 0)
+            goto done;
+    hrirdb_error err;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = hrirdb_blend(db, (size_t)n, v[0].buf, v[1].buf, v[2].buf, v[3].buf, threads, v[4].buf,
+                      v[5].buf, &err);
+    Py_END_ALLOW_THREADS
+    if (rc)
+        raise_status(module_of(self), &err);
+    else
+        result = Py_NewRef(Py_None);
+done:
+    for (int i = 0; i < got; ++i)
+        PyBuffer_Release(&v[i]);
+    return result;
+}
+
 static PyMethodDef db_methods[] = {
     {"params", db_params, METH_NOARGS, "The build parameters as a dict."},
     {"info", db_info, METH_NOARGS, "checksum and build_steps."},
@@ -405,6 +485,10 @@ static PyMethodDef db_methods[] = {
     {"nearest", db_nearest, METH_VARARGS, "nearest(tau f32[n,3], out i64[n], threads=0)"},
     {"lookup", db_lookup, METH_VARARGS,
      "lookup(tau, phi_v, phi_l, out_e, out_alpha, mode=0, threads=0)"},
+    {"neighbours", db_neighbours, METH_VARARGS,
+     "neighbours(tau f32[n,3], out_ids i64[n,4], out_weights f64[n,4], threads=0)"},
+    {"blend", db_blend, METH_VARARGS,
+     "blend(ids, weights, phi_v, phi_l, out_e, out_alpha, threads=0)"},
     {NULL, NULL, 0, NULL},
 };
 

@@ -129,6 +129,21 @@ int hrirdb_lookup(const hrirdb *db, size_t n, const float *tau,
                   const float *phi_v, const float *phi_l, int mode, int threads,
                   float *out_e, float *out_alpha, hrirdb_error *err);
 
+/* For n queries (tau n x 3): the k = min(4, samples) nearest samples of each
+ * (out_ids n x 4, then -1) and their blend weights (inverse square distance,
+ * summing to 1; 0 for unused slots). Hair that does not change keeps its tau,
+ * so these are found once and blended under many angles by hrirdb_blend. */
+int hrirdb_neighbours(const hrirdb *db, size_t n, const float *tau, int threads,
+                      int64_t *out_ids, double *out_weights, hrirdb_error *err);
+
+/* Records blended from neighbours as hrirdb_neighbours gives them, bilinear in
+ * both angles: hrirdb_neighbours then hrirdb_blend gives exactly what
+ * hrirdb_lookup(HRIRDB_LOOKUP_BLEND) gives. Ids outside the DB, weights outside
+ * [0, 1] and non-finite angles are refused. */
+int hrirdb_blend(const hrirdb *db, size_t n, const int64_t *ids, const double *weights,
+                 const float *phi_v, const float *phi_l, int threads, float *out_e,
+                 float *out_alpha, hrirdb_error *err);
+
 /* Sample `index` of the DB's random sectors: density grid (G x G doubles,
  * row t, column s), the mean strand width (0 when the sector is empty), tau. */
 int hrirdb_sample(const hrirdb_params *p, uint32_t index, double *density,

@@ -276,6 +276,61 @@ static double bin_position(float phi, uint32_t bins)
     return x >= bins ? x - bins : x;
 }
 
+/* One record blended from k samples with weights w (summing to 1) and
+ * bilinear in both angles: the k x 2 x 2 records and weights are gathered and
+ * prefetched first, then each is added over its contiguous pixels. */
+static void blend_one(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
+                      float phi_l, float *oe, float *oa)
+{
+    const hrirdb_params *p = &db->header->params;
+    const uint32_t P = p->pixels, V = p->view_bins, L = p->light_bins;
+    const size_t rec = 2u * P;
+    const double xv = bin_position(phi_v, V), xl = bin_position(phi_l, L);
+    const uint32_t v0 = (uint32_t)xv % V, l0 = (uint32_t)xl % L;
+    const double fv = xv - floor(xv), fl = xl - floor(xl);
+    const uint32_t bv[2] = {v0, (v0 + 1) % V}, bl[2] = {l0, (l0 + 1) % L};
+    const double wv[2] = {1.0 - fv, fv}, wl[2] = {1.0 - fl, fl};
+    const float *r[KMAX * 4];
+    double w[KMAX * 4];
+    int m = 0;
+    for (int s = 0; s < k; ++s)
+        for (int x = 0; x < 2; ++x)
+            for (int y = 0; y < 2; ++y, ++m) {
+                w[m] = ws[s] * wv[x] * wl[y];
+                r[m] = db->records + (((size_t)ids[s] * V + bv[x]) * L + bl[y]) * rec;
+                for (size_t line = 0; line < rec; line += 16)
+                    __builtin_prefetch(r[m] + line);
+            }
+    double e[HRIRDB_MAX_PIXELS], a[HRIRDB_MAX_PIXELS];
+    memset(e, 0, sizeof(double) * P);
+    memset(a, 0, sizeof(double) * P);
+    for (int q = 0; q < m; ++q)
+        for (uint32_t j = 0; j < P; ++j) {
+            e[j] += w[q] * r[q][j];
+            a[j] += w[q] * r[q][P + j];
+        }
+    for (uint32_t j = 0; j < P; ++j) {
+        oe[j] = (float)e[j];
+        oa[j] = (float)(a[j] > 1.0 ? 1.0 : a[j]);
+    }
+}
+
+/* The blend weights of a k-nearest result: inverse square distance, normalized. */
+static void blend_weights(const best *b, double *w)
+{
+    double total = 0.0;
+    for (int s = 0; s < b->n; ++s)
+        total += (w[s] = 1.0 / (b->d[s] + 1e-12));
+    for (int s = 0; s < b->n; ++s)
+        w[s] /= total;
+}
+
+static int blend_k(const hrirdb *db)
+{
+    const uint32_t S = db->header->params.samples;
+    return S < KMAX ? (int)S : KMAX;
+}
+
 typedef struct lookup_ctx {
     const hrirdb *db;
     const float *tau, *phi_v, *phi_l;
@@ -290,42 +345,125 @@ static int lookup_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
     const hrirdb_params *p = &c->db->header->params;
     const uint32_t P = p->pixels, V = p->view_bins, L = p->light_bins;
     const size_t rec = 2u * P;
-    const int k = c->mode == HRIRDB_LOOKUP_BLEND ? (p->samples < KMAX ? (int)p->samples : KMAX) : 1;
+    const int k = c->mode == HRIRDB_LOOKUP_BLEND ? blend_k(c->db) : 1;
     for (uint64_t i = begin; i < end; ++i) {
         best b = {k, 0, {0}, {0}};
         knn(c->db, c->tau + 3 * i, &b);
-        const double xv = bin_position(c->phi_v[i], V), xl = bin_position(c->phi_l[i], L);
         float *oe = c->out_e + i * P, *oa = c->out_a + i * P;
         if (c->mode != HRIRDB_LOOKUP_BLEND) {
+            const double xv = bin_position(c->phi_v[i], V), xl = bin_position(c->phi_l[i], L);
             const uint32_t bv = (uint32_t)floor(xv + 0.5) % V, bl = (uint32_t)floor(xl + 0.5) % L;
             const float *r = c->db->records + (((size_t)b.id[0] * V + bv) * L + bl) * rec;
             memcpy(oe, r, sizeof(float) * P);
             memcpy(oa, r + P, sizeof(float) * P);
             continue;
         }
-        double ws[KMAX], total = 0.0;
-        for (int s = 0; s < b.n; ++s)
-            total += (ws[s] = 1.0 / (b.d[s] + 1e-12));
-        const uint32_t v0 = (uint32_t)xv % V, l0 = (uint32_t)xl % L;
-        const double fv = xv - floor(xv), fl = xl - floor(xl);
-        const uint32_t bv[2] = {v0, (v0 + 1) % V}, bl[2] = {l0, (l0 + 1) % L};
-        const double wv[2] = {1.0 - fv, fv}, wl[2] = {1.0 - fl, fl};
-        for (uint32_t j = 0; j < P; ++j) {
-            double e = 0.0, a = 0.0;
-            for (int s = 0; s < b.n; ++s)
-                for (int x = 0; x < 2; ++x)
-                    for (int y = 0; y < 2; ++y) {
-                        const double w = ws[s] / total * wv[x] * wl[y];
-                        const float *r =
-                            c->db->records + (((size_t)b.id[s] * V + bv[x]) * L + bl[y]) * rec;
-                        e += w * r[j];
-                        a += w * r[P + j];
-                    }
-            oe[j] = (float)e;
-            oa[j] = (float)(a > 1.0 ? 1.0 : a);
+        double w[KMAX];
+        blend_weights(&b, w);
+        blend_one(c->db, b.n, b.id, w, c->phi_v[i], c->phi_l[i], oe, oa);
+    }
+    return HRIRDB_OK;
+}
+
+typedef struct neighbours_ctx {
+    const hrirdb *db;
+    const float *tau;
+    int64_t *ids;
+    double *weights;
+} neighbours_ctx;
+
+static int neighbours_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
+{
+    (void)worker;
+    const neighbours_ctx *c = arg;
+    const int k = blend_k(c->db);
+    for (uint64_t i = begin; i < end; ++i) {
+        best b = {k, 0, {0}, {0}};
+        knn(c->db, c->tau + 3 * i, &b);
+        double w[KMAX];
+        blend_weights(&b, w);
+        for (int s = 0; s < KMAX; ++s) {
+            c->ids[KMAX * i + s] = s < b.n ? (int64_t)b.id[s] : -1;
+            c->weights[KMAX * i + s] = s < b.n ? w[s] : 0.0;
         }
     }
     return HRIRDB_OK;
+}
+
+int hrirdb_neighbours(const hrirdb *db, size_t n, const float *tau, int threads,
+                      int64_t *out_ids, double *out_weights, hrirdb_error *err)
+{
+    int rc = check_queries(db, n, tau, NULL, NULL, err);
+    if (rc)
+        return rc;
+    if (n && (!out_ids || !out_weights))
+        return hrirdb_fail(err, HRIRDB_EINVAL, "an output buffer is NULL");
+    neighbours_ctx c = {db, tau, out_ids, out_weights};
+    if (threads == 1 || n < 4096)
+        return neighbours_chunk(0, n, &c, 0);
+    return hrirdb_parallel(n, 1024, threads, neighbours_chunk, &c, NULL, NULL);
+}
+
+typedef struct blend_ctx {
+    const hrirdb *db;
+    const int64_t *ids;
+    const double *weights;
+    const float *phi_v, *phi_l;
+    float *out_e, *out_a;
+} blend_ctx;
+
+static int blend_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
+{
+    (void)worker;
+    const blend_ctx *c = arg;
+    const uint32_t P = c->db->header->params.pixels;
+    for (uint64_t i = begin; i < end; ++i) {
+        uint32_t ids[KMAX];
+        int k = 0;
+        while (k < KMAX && c->ids[KMAX * i + k] >= 0) {
+            ids[k] = (uint32_t)c->ids[KMAX * i + k];
+            ++k;
+        }
+        blend_one(c->db, k, ids, c->weights + KMAX * i, c->phi_v[i], c->phi_l[i],
+                  c->out_e + i * P, c->out_a + i * P);
+    }
+    return HRIRDB_OK;
+}
+
+int hrirdb_blend(const hrirdb *db, size_t n, const int64_t *ids, const double *weights,
+                 const float *phi_v, const float *phi_l, int threads, float *out_e,
+                 float *out_alpha, hrirdb_error *err)
+{
+    if (!db || !db->built)
+        return hrirdb_fail(err, HRIRDB_ESTATE, "the DB is not built");
+    if (n && (!ids || !weights || !phi_v || !phi_l || !out_e || !out_alpha))
+        return hrirdb_fail(err, HRIRDB_EINVAL, "an input or output buffer is NULL");
+    const int64_t S = db->header->params.samples;
+    for (size_t i = 0; i < n; ++i) {
+        if (!isfinite(phi_v[i]) || !isfinite(phi_l[i]))
+            return hrirdb_fail(err, HRIRDB_EINVAL, "an angle of query %zu is not finite", i);
+        int ended = 0, any = 0;
+        for (int s = 0; s < KMAX; ++s) {
+            const int64_t id = ids[KMAX * i + s];
+            const double w = weights[KMAX * i + s];
+            if (id < -1 || id >= S || (id == -1 && w != 0.0) || (id >= 0 && ended))
+                return hrirdb_fail(err, HRIRDB_EINVAL,
+                                   "neighbour %d of query %zu is %lld: not a sample of this DB "
+                                   "(0..%lld, then -1 with weight 0)",
+                                   s, i, (long long)id, (long long)S - 1);
+            if (!isfinite(w) || w < 0.0 || w > 1.0)
+                return hrirdb_fail(err, HRIRDB_EINVAL,
+                                   "weight %d of query %zu is %g: not in [0, 1]", s, i, w);
+            ended |= id < 0;
+            any |= id >= 0;
+        }
+        if (!any)
+            return hrirdb_fail(err, HRIRDB_EINVAL, "query %zu has no neighbour", i);
+    }
+    blend_ctx c = {db, ids, weights, phi_v, phi_l, out_e, out_alpha};
+    if (threads == 1 || n < 4096)
+        return blend_chunk(0, n, &c, 0);
+    return hrirdb_parallel(n, 1024, threads, blend_chunk, &c, NULL, NULL);
 }
 
 int hrirdb_lookup(const hrirdb *db, size_t n, const float *tau, const float *phi_v,

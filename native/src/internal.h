@@ -7,6 +7,7 @@
 #include <stdarg.h>
 
 #define HRIRDB_TWO_PI 6.283185307179586476925286766559
+#define HRIRDB_MAX_PIXELS 256 /* the largest P that params_check accepts */
 
 /* The file layout, which is also the in-memory layout of a built DB, so that
  * save is one write and load is one mmap. Fields in the writer's byte order,

@@ -63,7 +63,7 @@ int hrirdb_params_check(const hrirdb_params *p, hrirdb_error *err)
     if (!p)
         return hrirdb_fail(err, HRIRDB_EINVAL, "params is NULL");
     if ((rc = check_u32(err, "grid", p->grid, 2, 256)) ||
-        (rc = check_u32(err, "pixels", p->pixels, 1, 256)) ||
+        (rc = check_u32(err, "pixels", p->pixels, 1, HRIRDB_MAX_PIXELS)) ||
         (rc = check_u32(err, "samples", p->samples, 1, 1u << 20)) ||
         (rc = check_u32(err, "view_bins", p->view_bins, 1, 720)) ||
         (rc = check_u32(err, "light_bins", p->light_bins, 1, 720)) ||

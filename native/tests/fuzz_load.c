@@ -22,6 +22,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         hrirdb_nearest(db, 4, tau, 1, idx, &err);
         hrirdb_lookup(db, 4, tau, pv, pl, HRIRDB_LOOKUP_BLEND, 1, e, a, &err);
         hrirdb_lookup(db, 4, tau, pv, pl, HRIRDB_LOOKUP_NEAREST, 1, e, a, &err);
+        int64_t ids[4 * 4];
+        double w[4 * 4];
+        if (hrirdb_neighbours(db, 4, tau, 1, ids, w, &err) == HRIRDB_OK)
+            hrirdb_blend(db, 4, ids, w, pv, pl, 1, e, a, &err);
     }
     hrirdb_release(db);
     return 0;

@@ -283,6 +283,15 @@ static void test_lookup(void)
     CHECK(hrirdb_lookup(db, 8192, bt, bv, bl, HRIRDB_LOOKUP_BLEND, 2, be2, ba2, &err) == 0);
     CHECK(memcmp(be1, be2, sizeof be1) == 0 && memcmp(ba1, ba2, sizeof ba1) == 0);
     CHECK(all_in_range(be1, ba1, 8192 * 12));
+    /* neighbours found once, then blended: the same records, bit for bit */
+    static int64_t nid[8192 * 4];
+    static double nw[8192 * 4];
+    CHECK(hrirdb_neighbours(db, 8192, bt, 2, nid, nw, &err) == 0);
+    CHECK(hrirdb_blend(db, 8192, nid, nw, bv, bl, 2, be2, ba2, &err) == 0);
+    CHECK(memcmp(be1, be2, sizeof be1) == 0 && memcmp(ba1, ba2, sizeof ba1) == 0);
+    nid[4 * 7 + 1] = (int64_t)p.samples;
+    CHECK(hrirdb_blend(db, 8192, nid, nw, bv, bl, 1, be2, ba2, &err) == HRIRDB_EINVAL &&
+          strstr(err.message, "query 7"));
     /* NaN queries are refused with the query's number */
     tau[3 * 5 + 1] = NAN;
     CHECK(hrirdb_nearest(db, N, tau, 0, idx, &err) == HRIRDB_EINVAL && strstr(err.message, "5"));
