@@ -60,7 +60,7 @@ class Shells:
     section_points: np.ndarray  # float64 C x S x 3: T(t_i)
     section_frames: np.ndarray  # float64 C x S x 3 x 3: tangent, r, s at t_i (rows)
     section_profile: np.ndarray  # float64 C x S x 3: A, B, θ at t_i
-    atlas: tuple[int, int]  # (columns, rows) of cluster tiles; each holds L layer tiles side by side
+    atlas: tuple[int, int]  # (columns, rows) of cluster tiles in each layer plane of the map atlas
     clamped: int  # strand crossings outside the ellipse (v > 1), counted in the outer layer
 
     @property
@@ -208,23 +208,23 @@ def _atlas(count: int) -> tuple[int, int]:
 def hsv_texels(shells: Shells, pixels: int):
     """Where every HSV's texels sit in the map atlas, for records of `pixels`.
 
-    Cluster tiles lie on the `atlas` grid (columns, rows); a cluster tile holds
-    its L layer tiles side by side, so the same (u, t) of every layer is the
-    same place in its layer tile, one layer tile apart (what eq. 12 reads). A
-    layer tile is sectors x pixels texels wide and 2 (sections − 1) tall: each
-    HSV owns two texel rows, its top record b⊤ and its bottom record b⊥, and
-    the UVs put the HSV's ends on those rows' centres, so bilinear filtering
-    across the HSV is eq. 7's linear interpolation. Returns (width, height,
-    x0, y0): the atlas size and, per HSV in face order, its first texel."""
+    The atlas is L layer planes stacked bottom to top (layer 0 first); in each
+    plane the cluster tiles lie on the `atlas` grid (columns, rows), so the
+    same (u, t) of every layer is the same place in its plane, one plane apart
+    (what eq. 12 reads), and each plane is one contiguous block of memory. A
+    tile is sectors x pixels texels wide and 2 (sections − 1) tall: each HSV
+    owns two texel rows, its top record b⊤ and its bottom record b⊥, and the
+    UVs put the HSV's ends on those rows' centres, so bilinear filtering across
+    the HSV is eq. 7's linear interpolation. Returns (width, height, x0, y0):
+    the atlas size and, per HSV in face order, its first texel."""
     cols, rows = shells.atlas
     c, j, i, k = np.unravel_index(
         np.arange(shells.hsv_count), (shells.clusters, shells.layers, shells.sections - 1, shells.sectors)
     )
-    col, row = c % cols, c // cols
     tile_w, tile_h = shells.sectors * pixels, 2 * (shells.sections - 1)
-    x0 = (col * shells.layers + j) * tile_w + k * pixels
-    y0 = row * tile_h + 2 * i
-    return cols * shells.layers * tile_w, rows * tile_h, x0, y0
+    x0 = (c % cols) * tile_w + k * pixels
+    y0 = (j * rows + c // cols) * tile_h + 2 * i
+    return cols * tile_w, shells.layers * rows * tile_h, x0, y0
 
 
 def _corner_uv(count, layers, sections, sectors, atlas) -> np.ndarray:
@@ -233,12 +233,11 @@ def _corner_uv(count, layers, sections, sectors, atlas) -> np.ndarray:
     c, j, i, k = np.unravel_index(
         np.arange(count * layers * (sections - 1) * sectors), (count, layers, sections - 1, sectors)
     )
-    col, row = c % cols, c // cols
-    u0 = ((col * layers + j) * sectors + k) / (cols * layers * sectors)
-    du = 1.0 / (cols * layers * sectors)
+    u0 = ((c % cols) * sectors + k) / (cols * sectors)
+    du = 1.0 / (cols * sectors)
     tile_h = 2 * (sections - 1)
-    v0 = (row * tile_h + 2 * i + 0.5) / (rows * tile_h)
-    dv = 1.0 / (rows * tile_h)
+    v0 = ((j * rows + c // cols) * tile_h + 2 * i + 0.5) / (layers * rows * tile_h)
+    dv = 1.0 / (layers * rows * tile_h)
     u = np.stack([u0, u0 + du, u0 + du, u0], axis=1)
     v = np.stack([v0, v0, v0 + dv, v0 + dv], axis=1)
     return np.stack([u, v], axis=2)

@@ -85,7 +85,7 @@ def test_meshes_are_well_formed():
     np.testing.assert_allclose(level[:, -1], 1, atol=1e-4)
     np.testing.assert_allclose(level[:, 0], shells.layer_radii(3, out.v_core)[1], atol=1e-4)
     # each HSV's corners sit on the centres of its own two texel rows, at its sector's edges;
-    # layer tiles are one tile apart, so eq. 12 reads the same texel of every layer
+    # layer planes are one plane apart, so eq. 12 reads the same texel of every layer
     pixels = 5
     width, height, x0, y0 = shells.hsv_texels(out, pixels)
     uv = out.uv.astype(np.float64)
@@ -95,8 +95,8 @@ def test_meshes_are_well_formed():
     np.testing.assert_allclose(uv[:, 0, 1] * height, y0 + 0.5, atol=1e-3)
     np.testing.assert_allclose(uv[:, 3, 1] * height, y0 + 1.5, atol=1e-3)
     per_layer = (s - 1) * u
-    np.testing.assert_array_equal(x0[per_layer : 2 * per_layer] - x0[:per_layer], u * pixels)
-    np.testing.assert_array_equal(y0[per_layer : 2 * per_layer], y0[:per_layer])
+    np.testing.assert_array_equal(x0[per_layer : 2 * per_layer], x0[:per_layer])
+    np.testing.assert_array_equal(y0[per_layer : 2 * per_layer] - y0[:per_layer], height // lay)
     texels = (y0[:, None] * width + x0[:, None] + np.arange(pixels)).ravel()
     assert len(np.unique(texels)) == len(texels) and texels.max() < width * height  # no HSV overlaps another
     # every strand of a representative cluster is counted once per section

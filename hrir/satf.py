@@ -1,0 +1,217 @@
+"""The on-line SATF maps (NOTES §7.1–7.2, eq. 4, 6, 7): per HSV the view and
+light azimuths of its two boundary sectors, the uniformity test, one swept
+record or two interpolated ones, assembled into reflectance and α atlases.
+
+Directions are taken per sector, from the camera and from each light, so a
+point or spot light near the hair lights each HSV from its own side. A
+sector's plane is its cross section; its local axes are e_s along the arc
+(increasing u) and e_t outward along the radius, as NOTES §2 sets (s, t), and
+an azimuth is atan2(d·e_t, d·e_s) of the direction d toward the eye or light,
+the DB's convention (hrir.tracer: rays run against the view azimuth).
+
+Eq. 6's distance [choice]: ‖(w ⊙ Δτ, Δφ_v/π, Δφ_l/π)‖ with w the DB's own
+feature weights (the scale its index measures τ in) and angle differences
+wrapped to [−π, π]; the uniform record is looked up at the mean parameters
+(angles averaged on the circle). An HSV's texels hold its top record in one
+row and its bottom record in the next (hrir.shells.hsv_texels): a uniform
+HSV gets the same record in both, a non-uniform one its two sectors' records,
+and bilinear filtering between the rows is eq. 7.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import time
+
+import numpy as np
+
+from . import shadow as hrir_shadow
+from .scene import Camera, Light
+from .shells import Shells, hsv_texels, layer_radii
+
+TWO_PI = 2.0 * np.pi
+
+
+@dataclasses.dataclass(eq=False)
+class Maps:
+    """Atlases over every shell layer (H x W float32, row 0 at the bottom, as
+    Blender images and UV v = 0 are)."""
+
+    alpha: np.ndarray  # α of eq. 13–14, seen from the camera
+    reflectance: list[np.ndarray]  # re per light, in the order of `lights`
+    shadow: np.ndarray | None  # eq. 12 from the α atlas; None when no light casts shadows
+    lights: list[str]
+    uniform: float  # fraction of HSVs that passed eq. 6
+    lookups: int  # records looked up in all
+    seconds: dict  # per stage
+
+
+@dataclasses.dataclass(eq=False)
+class SectorAxes:
+    """Centres and local axes of every generalized sector: C x S x L x U x 3."""
+
+    centres: np.ndarray
+    e_s: np.ndarray
+    e_t: np.ndarray
+
+
+def sector_axes(shells: Shells) -> SectorAxes:
+    """Sector centres (mid radius of the layer, mid arc) and their (s, t) axes."""
+    radii = layer_radii(shells.layers, shells.v_core)
+    v = 0.5 * (radii[:-1] + radii[1:])  # L
+    u = (np.arange(shells.sectors) + 0.5) * TWO_PI / shells.sectors  # U
+    a, b, theta = (shells.section_profile[..., i][:, :, None, None] for i in range(3))  # C x S x 1 x 1
+    phase = theta + u[None, None, None, :]
+    cos, sin = np.cos(phase), np.sin(phase)
+    tan, r, s = (shells.section_frames[:, :, i][:, :, None, None, :] for i in range(3))
+    radial = (a * cos)[..., None] * r + (b * sin)[..., None] * s  # C x S x 1 x U x 3
+    centres = shells.section_points[:, :, None, None, :] + v[None, None, :, None, None] * radial
+    e_t = radial / np.maximum(np.linalg.norm(radial, axis=-1, keepdims=True), 1e-300)
+    e_s = np.cross(tan, e_t)
+    e_s /= np.maximum(np.linalg.norm(e_s, axis=-1, keepdims=True), 1e-300)
+    shape = (*centres.shape[:-1], 3)
+    return SectorAxes(
+        centres, np.ascontiguousarray(np.broadcast_to(e_s, shape)), np.ascontiguousarray(np.broadcast_to(e_t, shape))
+    )
+
+
+def azimuths(axes: SectorAxes, towards: np.ndarray) -> np.ndarray:
+    """φ ∈ [0, 2π) of unit directions (C x S x L x U x 3) in each sector's plane."""
+    x = np.einsum("...i,...i->...", towards, axes.e_s)
+    y = np.einsum("...i,...i->...", towards, axes.e_t)
+    return np.mod(np.arctan2(y, x), TWO_PI)
+
+
+def _wrap(d: np.ndarray) -> np.ndarray:
+    return np.mod(d + np.pi, TWO_PI) - np.pi
+
+
+def uniformity(tau_top, tau_bottom, phi_top, phi_bottom, weights) -> np.ndarray:
+    """Eq. 6's distance between the parameters of each HSV's two sectors.
+
+    phi_*: (..., k) azimuths (view first, then the lights); weights: the DB's τ weights."""
+    dt = (np.asarray(tau_bottom, np.float64) - tau_top) * weights
+    da = _wrap(np.asarray(phi_bottom, np.float64) - phi_top) / np.pi
+    return np.sqrt((dt * dt).sum(-1) + (da * da).sum(-1))
+
+
+def _hsv_pairs(a: np.ndarray):
+    """C x S x L x U [x ...] per sector -> (top, bottom) per HSV in face order (C, L, S-1, U)."""
+    t = np.moveaxis(a, 2, 1)
+    return t[:, :, :-1].reshape(-1, *a.shape[4:]), t[:, :, 1:].reshape(-1, *a.shape[4:])
+
+
+class MapBuilder:
+    """The on-line phase for one groom and DB. What does not change while the
+    hair does not is found once here: sector centres and axes, each HSV's two
+    sectors, the τ part of eq. 6, the texels, and the DB neighbours of every
+    sector's τ and of every HSV's mean τ (hrir.db.HRIRDB.neighbours), so an
+    update only finds angles, tests eq. 6 and blends records."""
+
+    def __init__(self, shells: Shells, db):
+        self.shells, self.db = shells, db
+        self.axes = sector_axes(shells)
+        n_sectors = shells.tau[..., 0].size
+        self.id_top, self.id_bot = _hsv_pairs(np.arange(n_sectors).reshape(shells.tau.shape[:-1]))
+        tau = shells.tau.reshape(-1, 3)
+        weights = db.feature_weights().astype(np.float64)
+        dtau = (tau[self.id_bot].astype(np.float64) - tau[self.id_top]) * weights
+        self.dtau2 = (dtau * dtau).sum(1)
+        self.sector_ids, self.sector_w = db.neighbours(tau)
+        self.mean_ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
+        self.width, self.height, _, _ = hsv_texels(shells, db.params.pixels)
+
+    def _atlas(self, records: np.ndarray, row_top: np.ndarray, row_bot: np.ndarray) -> np.ndarray:
+        """Records into the atlas: gathered per HSV as (cluster, layer, section,
+        sector, top/bottom, pixel), then one transpose to the planes' row-major
+        order (layer, tile row, section, top/bottom, tile column, sector, pixel)."""
+        sh = self.shells
+        cols, rows = sh.atlas
+        p = records.shape[1]
+        per = np.zeros((rows * cols, sh.layers, sh.sections - 1, sh.sectors, 2, p), np.float32)
+        flat = per.reshape(-1, 2, p)
+        n = len(row_top)
+        flat[:n, 0] = records[row_top]
+        flat[:n, 1] = records[row_bot]
+        grid = per.reshape(rows, cols, sh.layers, sh.sections - 1, sh.sectors, 2, p)
+        return np.ascontiguousarray(grid.transpose(2, 0, 3, 5, 1, 4, 6)).reshape(self.height, self.width)
+
+    def update(
+        self,
+        camera: Camera,
+        lights: list[Light],
+        kappa: float = 0.05,
+        k_shadow: float = 0.6,
+        shadow_form: str = "sum",
+        shadow: bool | None = None,
+    ) -> Maps:
+        """Reflectance (per light), α and self-shadow atlases for this camera and
+        these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
+        `shadow` (default: whether any light casts shadows) asks for eq. 12."""
+        if not (np.isfinite(kappa) and kappa >= 0):
+            raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
+        clock = {"start": time.perf_counter()}
+        centres = self.axes.centres
+        phis = [azimuths(self.axes, camera.to_eye(centres)).ravel()]
+        phis += [azimuths(self.axes, light.to_light(centres)).ravel() for light in lights] or [np.zeros_like(phis[0])]
+        clock["azimuths"] = time.perf_counter()
+        # eq. 6 and the records each HSV needs: one at the mean parameters per
+        # uniform HSV, one per sector of a non-uniform HSV (shared with its neighbour)
+        d2 = self.dtau2.copy()
+        for phi in phis:
+            d = _wrap(phi[self.id_bot] - phi[self.id_top]) / np.pi
+            d2 += d * d
+        uniform = np.sqrt(d2) < kappa
+        split = ~uniform
+        need = np.zeros(len(phis[0]), bool)
+        need[self.id_top[split]] = True
+        need[self.id_bot[split]] = True
+        need = np.flatnonzero(need)
+        slot = np.empty(len(phis[0]), np.int64)
+        n_uniform = int(uniform.sum())
+        slot[need] = n_uniform + np.arange(len(need))
+        row_top = np.empty(len(uniform), np.int64)
+        row_bot = np.empty(len(uniform), np.int64)
+        row_top[uniform] = row_bot[uniform] = np.arange(n_uniform)
+        row_top[split] = slot[self.id_top[split]]
+        row_bot[split] = slot[self.id_bot[split]]
+        ids = np.concatenate([self.mean_ids[uniform], self.sector_ids[need]])
+        wts = np.concatenate([self.mean_w[uniform], self.sector_w[need]])
+
+        def angle(phi):
+            top, bot = phi[self.id_top[uniform]], phi[self.id_bot[uniform]]
+            mean = np.mod(top + 0.5 * _wrap(bot - top), TWO_PI)
+            return np.concatenate([mean, phi[need]]).astype(np.float32)
+
+        view = angle(phis[0])
+        clock["uniformity"] = time.perf_counter()
+        reflectance, alpha = [], None
+        for n in range(max(1, len(lights))):
+            e, a = self.db.blend(ids, wts, view, angle(phis[1 + n]))
+            if alpha is None:
+                alpha = self._atlas(a, row_top, row_bot)  # α does not depend on the light (eq. 5)
+            if lights:
+                reflectance.append(self._atlas(e, row_top, row_bot))
+        clock["lookups_and_maps"] = time.perf_counter()
+        shade = None
+        if shadow if shadow is not None else any(light.shadow for light in lights):
+            shade = hrir_shadow.self_shadow(alpha, self.shells.layers, k_shadow, shadow_form)
+        clock["shadow"] = time.perf_counter()
+        stages = list(clock)
+        seconds = {b: clock[b] - clock[a] for a, b in itertools.pairwise(stages)}
+        return Maps(
+            alpha,
+            reflectance,
+            shade,
+            [light.name for light in lights],
+            float(uniform.mean()),
+            len(ids) * max(1, len(lights)),
+            seconds,
+        )
+
+
+def maps(shells: Shells, db, camera: Camera, lights: list[Light], **settings) -> Maps:
+    """One on-line update from scratch (MapBuilder(shells, db).update(...)); keep a
+    MapBuilder to update the same groom again without redoing the static part."""
+    return MapBuilder(shells, db).update(camera, lights, **settings)

@@ -1,0 +1,124 @@
+"""The on-line maps (NOTES §7.1–7.2, eq. 6, 7) and self-shadow maps (eq. 12)."""
+
+import numpy as np
+import pytest
+
+from hrir import cluster, satf, shadow, shells, synthetic
+from hrir import db as hrir_db
+from hrir.scene import Camera, Light
+
+
+@pytest.fixture(scope="module")
+def groom_shells():
+    fit = cluster.build(synthetic.scalp_groom(400, 16, seed=2), clusters=6)
+    return shells.build(fit, layers=3, sections=9, sectors=6)
+
+
+@pytest.fixture(scope="module")
+def online_db():
+    return hrir_db.build(hrir_db.DBParams(samples=120, view_bins=8, light_bins=8, pixels=6, grid=8))
+
+
+CAMERA = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0])
+SUN = Light("SUN", direction=[-0.3, 0.5, -1.0], name="Sun")
+
+
+def test_azimuths_follow_the_sectors_s_and_t_axes(groom_shells):
+    axes = satf.sector_axes(groom_shells)
+    np.testing.assert_allclose(np.einsum("...i,...i->...", axes.e_s, axes.e_t), 0, atol=1e-9)
+    for towards, want in ((axes.e_s, 0.0), (axes.e_t, np.pi / 2), (-axes.e_s, np.pi), (-axes.e_t, 1.5 * np.pi)):
+        off = np.mod(satf.azimuths(axes, towards) - want + np.pi, 2 * np.pi) - np.pi
+        np.testing.assert_allclose(off, 0, atol=1e-9)
+    # e_t points outward: from the section's axis through the sector centre
+    out = axes.centres - groom_shells.section_points[:, :, None, None]
+    assert (np.einsum("...i,...i->...", out, axes.e_t) > 0).all()
+
+
+def test_kappa_chooses_between_one_swept_record_and_two(groom_shells, online_db):
+    builder = satf.MapBuilder(groom_shells, online_db)
+    none = builder.update(CAMERA, [SUN], kappa=0.0)
+    every = builder.update(CAMERA, [SUN], kappa=1e9)
+    assert none.uniform == 0.0 and every.uniform == 1.0
+    assert every.lookups == groom_shells.hsv_count  # one record per HSV
+    assert none.lookups == groom_shells.tau[..., 0].size  # one per sector, shared by its two HSVs
+    np.testing.assert_array_equal(satf.maps(groom_shells, online_db, CAMERA, [SUN], kappa=0.0).alpha, none.alpha)
+
+
+def test_texels_hold_the_records_of_their_sectors(groom_shells, online_db):
+    """κ = 0: an HSV's top row is its top sector's record, its bottom row its bottom sector's."""
+    got = satf.MapBuilder(groom_shells, online_db).update(CAMERA, [SUN], kappa=0.0)
+    axes = satf.sector_axes(groom_shells)
+    phi_v = satf.azimuths(axes, CAMERA.to_eye(axes.centres)).ravel()
+    phi_l = satf.azimuths(axes, SUN.to_light(axes.centres)).ravel()
+    e, a = online_db.lookup(groom_shells.tau.reshape(-1, 3), phi_v, phi_l)
+    p = online_db.params.pixels
+    _, _, x0, y0 = shells.hsv_texels(groom_shells, p)
+    sector = np.arange(phi_v.size).reshape(groom_shells.tau.shape[:-1])
+    top, bottom = satf._hsv_pairs(sector)
+    for h in np.random.default_rng(0).choice(groom_shells.hsv_count, 40, replace=False):
+        cols = slice(x0[h], x0[h] + p)
+        np.testing.assert_array_equal(got.alpha[y0[h], cols], a[top[h]])
+        np.testing.assert_array_equal(got.alpha[y0[h] + 1, cols], a[bottom[h]])
+        np.testing.assert_array_equal(got.reflectance[0][y0[h] + 1, cols], e[bottom[h]])
+
+
+def test_uniform_hsvs_sweep_one_record_at_the_mean(groom_shells, online_db):
+    got = satf.MapBuilder(groom_shells, online_db).update(CAMERA, [SUN], kappa=1e9)
+    _, _, x0, y0 = shells.hsv_texels(groom_shells, online_db.params.pixels)
+    p = online_db.params.pixels
+    rows = (
+        np.stack([got.alpha[y0, x0 + j] for j in range(p)], 1),
+        np.stack([got.alpha[y0 + 1, x0 + j] for j in range(p)], 1),
+    )
+    np.testing.assert_array_equal(rows[0], rows[1])
+
+
+def test_maps_are_finite_and_in_range_and_skip_what_is_not_asked(groom_shells, online_db):
+    point = Light("POINT", position=[0.3, -0.2, 0.2], shadow=False, name="Point")
+    builder = satf.MapBuilder(groom_shells, online_db)
+    got = builder.update(CAMERA, [SUN, point])
+    assert len(got.reflectance) == 2 and got.lights == ["Sun", "Point"] and got.shadow is not None
+    for m in (got.alpha, got.shadow, *got.reflectance):
+        assert np.isfinite(m).all() and (m >= 0).all()
+    assert (got.alpha <= 1).all() and (got.shadow <= 1).all()
+    dark = builder.update(CAMERA, [])
+    assert dark.reflectance == [] and dark.shadow is None and dark.alpha.shape == got.alpha.shape
+    unshadowed = builder.update(CAMERA, [point])
+    assert unshadowed.shadow is None
+
+
+def test_a_point_light_lights_each_sector_from_its_own_side(groom_shells):
+    axes = satf.sector_axes(groom_shells)
+    centre = axes.centres.reshape(-1, 3).mean(0)
+    near = Light("POINT", position=centre)
+    d = near.to_light(axes.centres)
+    # toward the light from every sector: the directions differ, as they must
+    assert np.linalg.norm(d.reshape(-1, 3) - d.reshape(-1, 3).mean(0), axis=1).max() > 0.5
+    far_sun = SUN.to_light(axes.centres)
+    assert np.ptp(far_sun.reshape(-1, 3), axis=0).max() == 0
+
+
+def test_the_self_shadow_forms_of_eq_12():
+    layers, h, w = 3, 2, 4
+    alpha = np.zeros((layers * h, w), np.float32)
+    alpha[0:h] = 0.2  # innermost
+    alpha[h : 2 * h] = 0.5
+    alpha[2 * h :] = 0.9  # outermost
+    s = shadow.by_layer(shadow.self_shadow(alpha, layers, 0.8, "sum"), layers)
+    np.testing.assert_allclose(s[2], 1.0)  # nothing outside the outermost layer
+    np.testing.assert_allclose(s[1], 1 - 0.8 * 0.9, rtol=1e-6)
+    np.testing.assert_allclose(s[0], 0.0)  # 1 − 0.8 (0.5 + 0.9) < 0: clamped
+    p = shadow.by_layer(shadow.self_shadow(alpha, layers, 0.8, "product"), layers)
+    np.testing.assert_allclose(p[2], 1.0)
+    np.testing.assert_allclose(p[1], 1 - 0.8 * 0.9, rtol=1e-6)
+    np.testing.assert_allclose(p[0], (1 - 0.8 * 0.9) * (1 - 0.8 * 0.5), rtol=1e-6)
+    assert (p >= s - 1e-7).all()  # the product never shadows more than the clamped sum
+    with pytest.raises(ValueError, match="shadow form"):
+        shadow.self_shadow(alpha, layers, 0.8, "max")
+    with pytest.raises(ValueError, match="k_shadow"):
+        shadow.self_shadow(alpha, layers, np.nan)
+
+
+def test_absurd_kappa_is_refused(groom_shells, online_db):
+    with pytest.raises(ValueError, match="kappa"):
+        satf.maps(groom_shells, online_db, CAMERA, [SUN], kappa=-1.0)
