@@ -47,6 +47,9 @@ class Appearance:
             raise ValueError("; ".join(problems))
 
 
+DEFAULT = Appearance()
+
+
 def _dot(a, b):
     return np.einsum("...i,...i->...", a, b)
 
@@ -79,10 +82,11 @@ def shifted(t, n, xi, floor: float = 1e-3):
     return s / np.maximum(np.linalg.norm(s, axis=-1, keepdims=True), floor)
 
 
-def terms(t, n, l, v, look: Appearance = Appearance()):
+def terms(t, n, l, v, look: Appearance | None = None):
     """(Y_dif, Y_spe1, Y_spe2) without their colours (eq. 9–11), per point.
 
     t, n, l, v: ... x 3 unit vectors (tangent, outward normal, to light, to eye)."""
+    look = look or DEFAULT
     t, n, l, v = (_normalize(np.asarray(a, np.float64)) for a in (t, n, l, v))
     dif = look.k_dif * sin_between(t, l)
     spe1 = look.k_spe1 * kk(shifted(t, n, look.xi1), l, v) ** look.k_h if look.k_spe1 > 0 else np.zeros_like(dif)
@@ -90,9 +94,10 @@ def terms(t, n, l, v, look: Appearance = Appearance()):
     return dif, spe1, spe2
 
 
-def colour(t, n, l, v, light_colour, look: Appearance = Appearance()):
+def colour(t, n, l, v, light_colour, look: Appearance | None = None):
     """Y of eq. 8, RGB (... x 3): diffuse and secondary in the hair colour, the
     primary in the light's colour, all times the light's colour."""
+    look = look or DEFAULT
     dif, spe1, spe2 = terms(t, n, l, v, look)
     hair = np.asarray(look.hair_colour, np.float64)
     light = np.asarray(light_colour, np.float64)

@@ -90,6 +90,26 @@ class Light:
         object.__setattr__(self, "direction", _unit(self.direction))
         object.__setattr__(self, "colour", np.asarray(self.colour, np.float64))
 
+    def irradiance(self, points: np.ndarray) -> np.ndarray:
+        """How strongly the light reaches each point (... x 3 -> ...): its strength
+        for a sun; strength / (4π d²) for the others, zero outside a spot's cone
+        (with a soft 5 % edge), behind an area light, or past the cutoff."""
+        points = np.asarray(points, np.float64)
+        if self.kind == "SUN":
+            return np.full(points.shape[:-1], float(self.strength))
+        d = points - self.position
+        dist2 = np.maximum((d * d).sum(-1), 1e-30)
+        out = self.strength / (4.0 * np.pi * dist2)
+        cos = (d @ self.direction) / np.sqrt(dist2)
+        if self.kind == "SPOT":
+            edge = np.cos(0.5 * self.spot_angle)
+            out = out * np.clip((cos - edge) / max(0.05 * (1.0 - edge), 1e-9), 0.0, 1.0)
+        elif self.kind == "AREA":
+            out = out * np.maximum(cos, 0.0)
+        if self.cutoff is not None:
+            out = np.where(dist2 <= self.cutoff**2, out, 0.0)
+        return out
+
     def to_light(self, points: np.ndarray) -> np.ndarray:
         """Unit vectors from points (... x 3) toward the light (l of eq. 8–11), per point."""
         if self.kind == "SUN":

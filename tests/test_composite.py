@@ -1,0 +1,77 @@
+"""The CPU compositor (eq. 8–14): exact layer compositing, background, hard views."""
+
+import numpy as np
+import pytest
+
+from hrir import cluster, composite, groom, lighting, satf, shadow, shells
+from hrir.scene import Camera, Light
+
+FLAT = lighting.Appearance(hair_colour=(1.0, 1.0, 1.0), k_dif=1.0, k_spe1=0.0, k_spe2=0.0)
+SIDE_SUN = Light("SUN", direction=[-1.0, 0.0, 0.0], shadow=False)  # l ⟂ t: sin(t, l) = 1
+
+
+@pytest.fixture(scope="module")
+def tube():
+    """One straight cluster along +Z (A = B = 1), three layers."""
+    ctrl = np.column_stack([np.zeros(cluster.CTRL_T), np.zeros(cluster.CTRL_T), np.linspace(0, 10, cluster.CTRL_T)])
+    ones = np.ones(cluster.CTRL_PROFILE)
+    cyl = cluster.Cylinder(ctrl, ones, ones, np.zeros(cluster.CTRL_PROFILE))
+    t = np.linspace(0, 1, 8)
+    pos, _, r, _ = cyl.frame(t)
+    strands = np.array([pos + 0.5 * r])
+    fit = cluster.Clusters(
+        groom.from_strands(list(strands)), np.zeros(1, np.int64), [cyl], np.zeros(1, np.int64), strands
+    )
+    return shells.build(fit, layers=3, sections=8, sectors=24, v_core=0.25)
+
+
+def layered_maps(out, alpha, re, pixels=4):
+    width, height, _, _ = shells.hsv_texels(out, pixels)
+    a = np.zeros((height, width), np.float32)
+    e = np.zeros_like(a)
+    for k in range(out.layers):
+        shadow.by_layer(a, out.layers)[k] = alpha[k]
+        shadow.by_layer(e, out.layers)[k] = re[k]
+    return satf.Maps(a, [e], None, ["Sun"], 1.0, 0, {})
+
+
+def centre_pixel(img):
+    h, w = img.shape[:2]
+    return img[h // 2, w // 2]
+
+
+def test_layers_composite_as_eq_14(tube):
+    # looking at the axis between two sector edges, so the centre pixel meets each shell once
+    camera = Camera.look_at([30.0, 0.06, 5.0], [0.0, 0.06, 5.0], width=33, height=33, fov=np.radians(10))
+    # innermost emits 1, the two outside it 0, each at α 0.5: 1 · 0.5 · (1 − 0.5)² = 0.125
+    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 0, 0]), camera, [SIDE_SUN], FLAT)
+    np.testing.assert_allclose(centre_pixel(img)[:3], 0.125, rtol=2e-3)
+    np.testing.assert_allclose(centre_pixel(img)[3], 1 - 0.5**3, rtol=1e-4)
+    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [0, 0, 1]), camera, [SIDE_SUN], FLAT)
+    np.testing.assert_allclose(centre_pixel(img)[:3], 0.5, rtol=2e-3)  # the outermost, unhidden
+    # the background shows through what the layers leave
+    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [0, 0, 0]), camera, [SIDE_SUN], FLAT, (0.0, 1.0, 0.0))
+    np.testing.assert_allclose(centre_pixel(img)[:3], [0, 0.125, 0], atol=1e-3)
+    corner = img[0, 0]
+    np.testing.assert_allclose(corner, [0, 1, 0, 0])  # no hair there
+
+
+def test_opaque_layers_and_empty_views_stay_finite(tube):
+    camera = Camera.look_at([30.0, 0.0, 5.0], [0.0, 0.0, 5.0], width=17, height=17, fov=np.radians(10))
+    img = composite.render(tube, layered_maps(tube, [1.0] * 3, [1, 1, 1]), camera, [SIDE_SUN], FLAT)
+    assert np.isfinite(img).all() and centre_pixel(img)[3] > 0.999
+    away = Camera.look_at([30.0, 0.0, 5.0], [60.0, 0.0, 5.0], width=17, height=17)
+    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 1, 1]), away, [SIDE_SUN], FLAT, (0.2, 0.2, 0.2))
+    np.testing.assert_allclose(img[..., :3], 0.2)
+
+
+def test_maps_and_lights_must_agree(tube):
+    camera = Camera.look_at([30.0, 0.0, 5.0], [0.0, 0.0, 5.0], width=9, height=9)
+    with pytest.raises(ValueError, match="lights"):
+        composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 1, 1]), camera, [], FLAT)
+
+
+def test_texture_sampling_is_bilinear_between_texel_centres():
+    img = np.array([[0.0, 1.0], [2.0, 3.0]])
+    uv = np.array([[0.25, 0.25], [0.75, 0.25], [0.5, 0.25], [0.5, 0.5], [0.0, 0.0], [1.0, 1.0]])
+    np.testing.assert_allclose(composite.sample(img, uv), [0.0, 1.0, 0.5, 1.5, 0.0, 3.0])
