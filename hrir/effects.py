@@ -1,0 +1,143 @@
+"""The effects planner: from the scene and the user's toggles, which on-line
+stages and terms run, each decision with its reason (the user asked to
+simulate only the effects a scene calls for).
+
+It reads plain data (hrir.scene lights, the hair's bounding sphere, what is
+animated) so that it is tested without Blender; the operators fill it in from
+the scene and show its decisions in the panel and the log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .lighting import Appearance
+from .scene import Light
+
+MAX_LIGHTS = 4  # light slots in the node material
+
+
+@dataclasses.dataclass(frozen=True)
+class Decision:
+    effect: str
+    runs: bool
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.effect}: {'on' if self.runs else 'off'} ({self.reason})"
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    lights: list  # the lights that are simulated, at most MAX_LIGHTS
+    shadow: bool  # whether the self-shadow map is made
+    secondary: bool  # whether the secondary highlight is evaluated
+    per_frame: bool  # whether maps are remade on every frame of a range
+    appearance: Appearance  # the user's, with the terms that do not run set to 0
+    decisions: list
+
+    def report(self) -> str:
+        return "\n".join(str(d) for d in self.decisions)
+
+
+@dataclasses.dataclass(frozen=True)
+class Toggles:
+    """What the user switched on (all on by default)."""
+
+    lighting: bool = True
+    shadows: bool = True
+    secondary: bool = True
+
+
+def reaches(light: Light, centre: np.ndarray, radius: float) -> tuple[bool, str]:
+    """Whether `light` can light any point of the sphere (centre, radius), and why not."""
+    if not (light.strength > 0 and np.max(light.colour) > 0):
+        return False, "its strength or colour is zero"
+    if light.kind == "SUN":
+        return True, "a sun reaches everything"
+    d = np.asarray(centre, np.float64) - light.position
+    dist = float(np.linalg.norm(d))
+    if light.cutoff is not None and dist - radius > light.cutoff:
+        return False, f"the hair is {dist - radius:.3g} away, past its custom distance {light.cutoff:.3g}"
+    if dist <= radius:
+        return True, "it is inside the hair's bounds"
+    if light.kind == "SPOT":
+        off_axis = np.arccos(np.clip(d @ light.direction / dist, -1.0, 1.0))
+        if off_axis - np.arcsin(min(1.0, radius / dist)) > 0.5 * light.spot_angle:
+            return False, "the hair is outside its cone"
+    if light.kind == "AREA" and d @ light.direction < -radius:
+        return False, "the hair is behind it"
+    return True, "the hair is in its reach"
+
+
+def plan(
+    lights: list[Light],
+    hair_centre,
+    hair_radius: float,
+    look: Appearance | None = None,
+    toggles: Toggles | None = None,
+    animated: dict | None = None,
+) -> Plan:
+    """Decide what runs. `animated` says which of "camera", "lights", "hair" move
+    over the frame range (absent: nothing moves)."""
+    look = look or Appearance()
+    toggles = toggles or Toggles()
+    moving = sorted(k for k, v in (animated or {}).items() if v)
+    decisions = []
+    used: list[Light] = []
+    if not toggles.lighting:
+        decisions.append(Decision("lighting", False, "switched off: the hair shows its opacity only"))
+    elif not lights:
+        decisions.append(Decision("lighting", False, "no light in the scene: no lighting or shadow maps"))
+    else:
+        reach = {id(li): reaches(li, hair_centre, hair_radius) for li in lights}
+        used = [li for li in lights if reach[id(li)][0]]
+        if len(used) > MAX_LIGHTS:
+            used = sorted(used, key=lambda li: -float(li.strength * np.max(li.colour)))[:MAX_LIGHTS]
+        for light in lights:
+            ok, why = reach[id(light)]
+            if ok and light not in used:
+                ok, why = False, f"only the {MAX_LIGHTS} strongest lights are simulated"
+            decisions.append(Decision(f"light '{light.name}'", ok, why))
+        used = [li for li in lights if li in used]  # the scene's order
+        decisions.append(Decision("lighting", bool(used), f"{len(used)} light(s) reach the hair"))
+    casting = [li for li in used if li.shadow]
+    if not used:
+        shadow, why = False, "no light is simulated"
+    elif not toggles.shadows:
+        shadow, why = False, "switched off"
+    elif look.k_shadow == 0:
+        shadow, why = False, "k_shadow is 0"
+    elif not casting:
+        shadow, why = False, "no simulated light casts shadows"
+    else:
+        shadow, why = True, f"cast by {', '.join(repr(li.name) for li in casting)}"
+    decisions.append(Decision("self-shadow map", shadow, why))
+    for light in used:
+        if not light.shadow and shadow:
+            decisions.append(Decision(f"shadow of '{light.name}'", False, "its shadows are off"))
+    if not used:
+        secondary, why = False, "no light is simulated"
+    elif not toggles.secondary:
+        secondary, why = False, "switched off"
+    elif look.k_spe2 == 0:
+        secondary, why = False, "its weight k_spe2 is 0"
+    else:
+        secondary, why = True, "k_spe2 > 0"
+    decisions.append(Decision("secondary highlight", secondary, why))
+    per_frame = bool(moving)
+    decisions.append(
+        Decision(
+            "maps every frame",
+            per_frame,
+            f"{', '.join(moving)} move(s) over the frame range"
+            if moving
+            else "camera, lights and hair are static: maps made once",
+        )
+    )
+    adjusted = dataclasses.replace(
+        look, k_spe2=look.k_spe2 if secondary else 0.0, k_shadow=look.k_shadow if shadow else 0.0
+    )
+    return Plan(used, shadow, secondary, per_frame, adjusted, decisions)

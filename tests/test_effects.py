@@ -1,0 +1,70 @@
+"""The effects planner: only what the scene calls for runs, each decision with a reason."""
+
+import numpy as np
+
+from hrir import effects, lighting
+from hrir.scene import Light
+
+CENTRE, RADIUS = np.zeros(3), 1.0
+
+
+def decided(p, effect):
+    (d,) = [d for d in p.decisions if d.effect == effect]
+    return d
+
+
+def test_no_light_means_no_lighting_and_no_shadow_map():
+    p = effects.plan([], CENTRE, RADIUS)
+    assert p.lights == [] and not p.shadow and not p.secondary
+    assert "no light" in decided(p, "lighting").reason
+
+
+def test_a_light_with_shadows_off_casts_no_shadow_map():
+    p = effects.plan([Light("SUN", shadow=False, name="Key")], CENTRE, RADIUS)
+    assert not p.shadow and "casts shadows" in decided(p, "self-shadow map").reason
+    both = effects.plan([Light("SUN", shadow=False, name="Key"), Light("SUN", name="Rim")], CENTRE, RADIUS)
+    assert both.shadow and not decided(both, "shadow of 'Key'").runs
+
+
+def test_secondary_weight_zero_drops_the_secondary_term():
+    p = effects.plan([Light("SUN")], CENTRE, RADIUS, lighting.Appearance(k_spe2=0.0))
+    assert not p.secondary and p.appearance.k_spe2 == 0 and "k_spe2" in decided(p, "secondary highlight").reason
+    on = effects.plan([Light("SUN")], CENTRE, RADIUS)
+    assert on.secondary and on.appearance.k_spe2 == lighting.Appearance().k_spe2
+
+
+def test_static_scenes_make_maps_once():
+    assert not effects.plan([Light("SUN")], CENTRE, RADIUS).per_frame
+    moving = effects.plan([Light("SUN")], CENTRE, RADIUS, animated={"camera": True, "hair": False})
+    assert moving.per_frame and "camera" in decided(moving, "maps every frame").reason
+
+
+def test_lights_that_cannot_reach_the_hair_are_skipped():
+    lights = [
+        Light("SPOT", position=[0, 0, 10], direction=[0, 0, 1], spot_angle=0.3, name="Away"),
+        Light("SPOT", position=[0, 0, 10], direction=[0, 0, -1], spot_angle=0.3, name="Down"),
+        Light("AREA", position=[0, 0, 5], direction=[0, 0, 1], name="Behind"),
+        Light("POINT", position=[0, 0, 50], cutoff=10.0, name="Far"),
+        Light("POINT", position=[0, 0, 5], strength=0.0, name="Dark"),
+        Light("POINT", position=[0, 0, 5], name="Near"),
+    ]
+    p = effects.plan(lights, CENTRE, RADIUS)
+    assert [li.name for li in p.lights] == ["Down", "Near"]
+    assert "cone" in decided(p, "light 'Away'").reason and "behind" in decided(p, "light 'Behind'").reason
+    assert "custom distance" in decided(p, "light 'Far'").reason and "zero" in decided(p, "light 'Dark'").reason
+
+
+def test_at_most_four_lights_the_strongest():
+    lights = [Light("SUN", strength=float(k), name=f"L{k}") for k in range(1, 7)]
+    p = effects.plan(lights, CENTRE, RADIUS)
+    assert sorted(li.name for li in p.lights) == ["L3", "L4", "L5", "L6"]
+    assert "strongest" in decided(p, "light 'L1'").reason
+
+
+def test_toggles_and_the_report():
+    p = effects.plan([Light("SUN")], CENTRE, RADIUS, toggles=effects.Toggles(shadows=False, secondary=False))
+    assert not p.shadow and not p.secondary and p.appearance.k_shadow == 0
+    text = p.report()
+    assert "self-shadow map: off (switched off)" in text and "secondary highlight: off (switched off)" in text
+    off = effects.plan([Light("SUN")], CENTRE, RADIUS, toggles=effects.Toggles(lighting=False))
+    assert off.lights == [] and not decided(off, "lighting").runs
