@@ -121,21 +121,25 @@ class MapBuilder:
         self.sector_ids, self.sector_w = db.neighbours(tau)
         self.mean_ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
         self.width, self.height, _, _ = hsv_texels(shells, db.params.pixels)
+        self._gather = None
 
-    def _atlas(self, records: np.ndarray, row_top: np.ndarray, row_bot: np.ndarray) -> np.ndarray:
+    def _atlas(self, records: np.ndarray, rows_of_hsv: np.ndarray) -> np.ndarray:
         """Records into the atlas: gathered per HSV as (cluster, layer, section,
-        sector, top/bottom, pixel), then one transpose to the planes' row-major
-        order (layer, tile row, section, top/bottom, tile column, sector, pixel)."""
+        sector, top/bottom, pixel) into a reused buffer, then one transposed copy
+        to the planes' row-major order (layer, tile row, section, top/bottom,
+        tile column, sector, pixel)."""
         sh = self.shells
         cols, rows = sh.atlas
         p = records.shape[1]
-        per = np.zeros((rows * cols, sh.layers, sh.sections - 1, sh.sectors, 2, p), np.float32)
-        flat = per.reshape(-1, 2, p)
-        n = len(row_top)
-        flat[:n, 0] = records[row_top]
-        flat[:n, 1] = records[row_bot]
-        grid = per.reshape(rows, cols, sh.layers, sh.sections - 1, sh.sectors, 2, p)
-        return np.ascontiguousarray(grid.transpose(2, 0, 3, 5, 1, 4, 6)).reshape(self.height, self.width)
+        shape = (rows * cols, sh.layers, sh.sections - 1, sh.sectors, 2, p)
+        if self._gather is None or self._gather.shape != shape:
+            self._gather = np.zeros(shape, np.float32)  # the padding clusters stay 0
+        flat = self._gather.reshape(-1, 2, p)
+        np.take(records, rows_of_hsv, axis=0, out=flat[: len(rows_of_hsv)], mode="clip")
+        grid = self._gather.reshape(rows, cols, sh.layers, sh.sections - 1, sh.sectors, 2, p)
+        out = np.empty((sh.layers, rows, sh.sections - 1, 2, cols, sh.sectors, p), np.float32)
+        np.copyto(out, grid.transpose(2, 0, 3, 5, 1, 4, 6))
+        return out.reshape(self.height, self.width)
 
     def update(
         self,
@@ -171,11 +175,10 @@ class MapBuilder:
         slot = np.empty(len(phis[0]), np.int64)
         n_uniform = int(uniform.sum())
         slot[need] = n_uniform + np.arange(len(need))
-        row_top = np.empty(len(uniform), np.int64)
-        row_bot = np.empty(len(uniform), np.int64)
-        row_top[uniform] = row_bot[uniform] = np.arange(n_uniform)
-        row_top[split] = slot[self.id_top[split]]
-        row_bot[split] = slot[self.id_bot[split]]
+        rows_of_hsv = np.empty((len(uniform), 2), np.int64)  # the records of each HSV's top and bottom row
+        rows_of_hsv[uniform] = np.arange(n_uniform)[:, None]
+        rows_of_hsv[split, 0] = slot[self.id_top[split]]
+        rows_of_hsv[split, 1] = slot[self.id_bot[split]]
         ids = np.concatenate([self.mean_ids[uniform], self.sector_ids[need]])
         wts = np.concatenate([self.mean_w[uniform], self.sector_w[need]])
 
@@ -190,9 +193,9 @@ class MapBuilder:
         for n in range(max(1, len(lights))):
             e, a = self.db.blend(ids, wts, view, angle(phis[1 + n]))
             if alpha is None:
-                alpha = self._atlas(a, row_top, row_bot)  # α does not depend on the light (eq. 5)
+                alpha = self._atlas(a, rows_of_hsv)  # α does not depend on the light (eq. 5)
             if lights:
-                reflectance.append(self._atlas(e, row_top, row_bot))
+                reflectance.append(self._atlas(e, rows_of_hsv))
         clock["lookups_and_maps"] = time.perf_counter()
         shade = None
         if shadow if shadow is not None else any(light.shadow for light in lights):

@@ -1,0 +1,78 @@
+"""online: one on-line update (look-ups, maps, shadows) at the paper's human hair
+scale (NOTES §8: about 40 clusters, 21 K strands, 42 K HSVs), and the time the
+effects planner saves, measured side by side in this run."""
+
+import statistics
+
+import common
+import numpy as np
+
+from hrir import cluster, effects, satf, shells, synthetic
+from hrir import db as hrir_db
+from hrir.scene import Camera, Light
+
+RUNS = 15
+FRAMES = 24
+
+
+def median_ms(fn, runs=RUNS) -> float:
+    return 1e3 * statistics.median(common.seconds(fn) for _ in range(runs))
+
+
+def main():
+    groom = synthetic.scalp_groom(21000, 32)
+    fit = cluster.build(groom, clusters=40)
+    out = shells.build(fit)
+    db = hrir_db.build()
+    camera = Camera.look_at([0.6, -0.6, 0.2], [0.0, 0.0, 0.0])
+    key = Light("SUN", direction=[-0.3, 0.5, -1.0], name="Key")
+    unlit_spot = Light("SPOT", position=[0, 0, 3], direction=[0, 0, 1], spot_angle=0.5, name="Away")
+    no_shadow = Light("SUN", direction=[0.3, -0.5, -1.0], shadow=False, name="Fill")
+    static_ms = 1e3 * common.seconds(lambda: satf.MapBuilder(out, db))
+    builder = satf.MapBuilder(out, db)
+    builder.update(camera, [key])  # warm
+    stages = {}
+    for _ in range(RUNS):
+        for name, sec in builder.update(camera, [key]).seconds.items():
+            stages.setdefault(name, []).append(1e3 * sec)
+    lo, hi = groom.bounds()
+    centre, radius = (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0
+    everything = [key, unlit_spot]
+    planned = effects.plan(everything, centre, radius)
+    # side by side, interleaved: each pair differs only in what the planner decided
+    t = common.interleaved(
+        RUNS,
+        one_update=lambda: builder.update(camera, [key]),
+        unplanned_two_lights=lambda: builder.update(camera, everything),
+        planned_two_lights=lambda: builder.update(camera, planned.lights),
+        shadow_for_fill=lambda: builder.update(camera, [no_shadow], shadow=True),
+        no_shadow_for_fill=lambda: builder.update(camera, [no_shadow]),
+        no_light=lambda: builder.update(camera, []),
+    )
+    ms = {k: 1e3 * v for k, v in t.items()}
+    per_frame = FRAMES * ms["one_update"]  # a static scene re-mapped every frame, against once
+    figures = {
+        "paper_scale_update_ms": ms["one_update"],
+        "static_setup_ms": static_ms,
+        "hsvs": out.hsv_count,
+        "clusters": fit.count,
+        "strands": groom.strand_count,
+        "saved_ms_unreachable_light": ms["unplanned_two_lights"] - ms["planned_two_lights"],
+        "saved_ms_light_without_shadows": ms["shadow_for_fill"] - ms["no_shadow_for_fill"],
+        "saved_ms_no_light": ms["one_update"] - ms["no_light"],
+        "saved_ms_static_scene_over_24_frames": per_frame - ms["one_update"],
+    }
+    figures.update({f"stage_ms_{k}": statistics.median(v) for k, v in stages.items()})
+    settings = {
+        "runs": RUNS,
+        "groom": "hrir.synthetic.scalp_groom(21000, 32), cluster.build(clusters=40), shells defaults",
+        "layers": out.layers,
+        "sections": out.sections,
+        "sectors": out.sectors,
+        "db": db.params.as_dict(),
+        "kappa": 0.05,
+        "update": "MapBuilder.update: azimuths, eq. 6, blended look-ups, re and α atlases, eq. 12",
+        "uniform_fraction": builder.update(camera, [key]).uniform,
+        "planner": planned.report(),
+    }
+    common.write("online", settings, figures, {"targets": {"paper_scale_update_ms": "< 33"}, "ms": ms})
