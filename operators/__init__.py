@@ -2,16 +2,18 @@
 
 import bpy
 
-from . import build_clusters, build_database, clear_cache
+from . import build_clusters, build_database, clear_cache, online, refresh_maps
 
-CLASSES = (*build_database.CLASSES, *build_clusters.CLASSES, *clear_cache.CLASSES)
+CLASSES = (*build_database.CLASSES, *build_clusters.CLASSES, *refresh_maps.CLASSES, *clear_cache.CLASSES)
 
 
 def register():
     for cls in CLASSES:
         bpy.utils.register_class(cls)
+    online.register_handlers()
 
 
 def unregister():
+    online.unregister_handlers()
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

@@ -8,7 +8,7 @@ import bpy
 
 from ..hrir import cluster, shells
 from ..hrir.groom import GroomError
-from . import curves, shell_mesh
+from . import curves, online, shell_mesh
 
 STEPS = 3
 FAILURES = (curves.NotHairCurves, GroomError, ValueError, FloatingPointError)
@@ -49,7 +49,17 @@ class SATF_OT_build_clusters(bpy.types.Operator):
             return {"CANCELLED"}
         finally:
             wm.progress_end()
-        shell_mesh.replace_shells(context, obj, out)
+        try:
+            db = online.db_for(context.scene)
+        except (ValueError, OSError) as exc:
+            self.report({"ERROR"}, f"HRIR database: {exc}")
+            return {"CANCELLED"}
+        mat = online.attach(context, obj, out, db)
+        shell_mesh.replace_shells(context, obj, out, mat)
+        try:
+            online.refresh(context.scene, obj, force=True)
+        except ValueError as exc:
+            self.report({"WARNING"}, f"shells built, maps not made yet: {exc}")
         macro = int((fit.macro == range(fit.count)).sum())
         skipped = f", {groom.skipped} bad strands skipped" if groom.skipped else ""
         self.report(

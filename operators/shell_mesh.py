@@ -1,11 +1,12 @@
-"""Shell arrays out: one mesh object per groom in a collection of its own,
+"""Shell arrays out: one mesh object per cluster, in a collection of its own,
 parented to the source Curves object and replaced as a whole on rebuild.
 
-Faces keep hrir's order (cluster, then layer innermost first), which EEVEE's
-blended transparency composites in index order (DESIGN.md, facts checked).
-Per point: `satf_tangent` (hair direction) and custom normals (the cluster
-surface); per face: `satf_layer`, `satf_cluster`; per corner: the `UVMap`
-atlas coordinates the maps are drawn in.
+A cluster's faces keep hrir's order (layer innermost first), which EEVEE's
+blended transparency composites in index order; separate objects, each with
+its origin at its cluster's centre, are sorted back to front by EEVEE, which
+orders the clusters (DESIGN.md, facts checked). Per point: `satf_tangent`
+(hair direction) and custom normals (the cluster surface); per face:
+`satf_layer`; per corner: the `UVMap` atlas coordinates the maps are drawn in.
 """
 
 import bpy
@@ -37,11 +38,12 @@ def shell_collection(context, source):
     return collection
 
 
-def mesh_from_shells(name: str, shells: Shells):
-    """A new mesh holding every shell of `shells` (world-space coordinates)."""
+def mesh_from_shells(name: str, shells: Shells, cluster: int, origin):
+    """A new mesh of one cluster's shells, its coordinates relative to `origin`."""
     mesh = bpy.data.meshes.new(name)
-    pos = shells.positions.reshape(-1, 3)
-    faces = shells.faces
+    pos = shells.positions[cluster].reshape(-1, 3) - np.asarray(origin, np.float32)
+    per = shells.layers * (shells.sections - 1) * shells.sectors
+    faces = shells.faces[cluster * per : (cluster + 1) * per] - cluster * len(pos)
     mesh.vertices.add(len(pos))
     mesh.vertices.foreach_set("co", pos.ravel())
     mesh.loops.add(faces.size)
@@ -50,24 +52,35 @@ def mesh_from_shells(name: str, shells: Shells):
     mesh.polygons.foreach_set("loop_start", np.arange(len(faces), dtype=np.int32) * 4)
     mesh.polygons.foreach_set("use_smooth", np.ones(len(faces), bool))
     mesh.update(calc_edges=True)
-    mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", shells.uv.ravel())
+    uv = shells.uv[cluster * per : (cluster + 1) * per]
+    mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", uv.ravel())
     tangent = mesh.attributes.new("satf_tangent", "FLOAT_VECTOR", "POINT")
-    tangent.data.foreach_set("vector", shells.tangents.reshape(-1))
-    for attr, values in (("satf_layer", shells.face_layer()), ("satf_cluster", shells.face_cluster())):
-        mesh.attributes.new(attr, "INT", "FACE").data.foreach_set("value", values)
-    mesh.normals_split_custom_set_from_vertices(shells.normals.reshape(-1, 3))
+    tangent.data.foreach_set("vector", shells.tangents[cluster].reshape(-1))
+    layer = shells.face_layer()[cluster * per : (cluster + 1) * per]
+    mesh.attributes.new("satf_layer", "INT", "FACE").data.foreach_set("value", layer)
+    mesh.normals_split_custom_set_from_vertices(shells.normals[cluster].reshape(-1, 3))
     return mesh
 
 
-def replace_shells(context, source, shells: Shells):
-    """Put `shells` into the source's generated collection, replacing what was there."""
+def replace_shells(context, source, shells: Shells, material=None):
+    """Put `shells` into the source's generated collection, one object per
+    cluster, replacing what was there. Returns the collection and the objects."""
     collection = shell_collection(context, source)
-    mesh = mesh_from_shells(f"{COLLECTION_PREFIX}: {source.name}", shells)
-    obj = bpy.data.objects.new(mesh.name, mesh)
-    collection.objects.link(obj)
-    obj.parent = source
-    obj.matrix_parent_inverse = source.matrix_world.inverted()  # vertices are already in world space
-    obj["satf_source"] = source.name
-    obj["satf_layers"] = shells.layers
-    obj["satf_clusters"] = shells.clusters
-    return collection, obj
+    inverse = source.matrix_world.inverted()  # vertices are in world space
+    made = []
+    for c in range(shells.clusters):
+        origin = shells.section_points[c].mean(axis=0)
+        name = f"{COLLECTION_PREFIX}: {source.name} {c:03d}"
+        mesh = mesh_from_shells(name, shells, c, origin)
+        if material is not None:
+            mesh.materials.append(material)
+        obj = bpy.data.objects.new(name, mesh)
+        obj.location = origin
+        collection.objects.link(obj)
+        obj.parent = source
+        obj.matrix_parent_inverse = inverse
+        obj["satf_source"] = source.name
+        obj["satf_cluster"] = c
+        obj["satf_layers"] = shells.layers
+        made.append(obj)
+    return collection, made

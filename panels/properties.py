@@ -2,10 +2,42 @@
 file) and `Object.satf` (a groom's clusters and shells)."""
 
 import bpy
-from bpy.props import BoolProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (
+    BoolProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
 
 from ..hrir import db as hrir_db
+from ..hrir import lighting as hrir_lighting
 from ..hrir import shells as hrir_shells
+
+_L = hrir_lighting.Appearance()
+
+
+def _shading_changed(settings, context):
+    """A slider that only changes shading: the material's values, nothing refitted."""
+    from ..operators import online
+
+    online.appearance_changed(settings.id_data)
+
+
+def _maps_changed(settings, context):
+    """κ, k_shadow, the shadow form or a toggle: the maps are remade, not the shells."""
+    from ..operators import online
+
+    online.appearance_changed(settings.id_data, maps=True)
+
+
+def _float(name, description, default, soft_max, update=_shading_changed, **kw):
+    return FloatProperty(
+        name=name, description=description, default=default, min=0.0, soft_max=soft_max, update=update, **kw
+    )
+
 
 _D = hrir_db.DBParams()
 
@@ -85,6 +117,72 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     shells_collection: PointerProperty(
         name="Shells", description="The collection generated for this groom", type=bpy.types.Collection
     )
+    groom_key: StringProperty(
+        name="Groom Key", description="Names this groom's maps, material and light properties", default=""
+    )
+    hair_colour: FloatVectorProperty(
+        name="Hair Colour",
+        description="f_dif and f_spe2 of eq. 9 and 11 (linear)",
+        subtype="COLOR",
+        size=3,
+        min=0.0,
+        max=1.0,
+        default=_L.hair_colour,
+        update=_shading_changed,
+    )
+    k_dif: _float("Diffuse", "k_dif: weight of the Kajiya-Kay diffuse term (eq. 9)", _L.k_dif, 2.0)
+    k_spe1: _float("Primary", "k_spe1: weight of the primary highlight (eq. 10)", _L.k_spe1, 2.0)
+    k_spe2: _float("Secondary", "k_spe2: weight of the secondary highlight (eq. 11); 0 skips it", _L.k_spe2, 2.0)
+    xi1: _float("Primary Shift", "ξ1: shift of the primary highlight toward the tip", _L.xi1, 1.0)
+    xi2: _float("Secondary Shift", "ξ2: shift of the secondary highlight toward the root", _L.xi2, 1.0)
+    k_h: _float("Exponent", "k_h: Phong exponent of both highlights", _L.k_h, 500.0, max=1e4)
+    k_shadow: _float(
+        "Self-Shadow",
+        "k_shadow: strength of the layers' self-shadowing (eq. 12)",
+        _L.k_shadow,
+        2.0,
+        update=_maps_changed,
+    )
+    shadow_form: EnumProperty(
+        name="Shadow Form",
+        description="How eq. 12 combines the layers outside",
+        items=[
+            ("sum", "Clamped Sum", "The paper's form: clamp(1 − k Σ α, 0, 1)"),
+            ("product", "Product", "Π (1 − k α): never leaves [0, 1], softer where many layers overlap"),
+        ],
+        default=_L.shadow_form,
+        update=_maps_changed,
+    )
+    kappa: _float(
+        "Uniformity κ",
+        "κ of eq. 6: below it an HSV sweeps one record, above it blends two",
+        _L.kappa,
+        1.0,
+        update=_maps_changed,
+    )
+    use_lighting: BoolProperty(
+        name="Lighting", default=True, description="Simulate the scene's lights", update=_maps_changed
+    )
+    use_shadows: BoolProperty(
+        name="Self-Shadows", default=True, description="Make the self-shadow map", update=_maps_changed
+    )
+    use_secondary: BoolProperty(
+        name="Secondary Highlight", default=True, description="Evaluate the secondary highlight", update=_maps_changed
+    )
+
+    def appearance(self) -> hrir_lighting.Appearance:
+        return hrir_lighting.Appearance(
+            hair_colour=tuple(self.hair_colour),
+            k_dif=self.k_dif,
+            k_spe1=self.k_spe1,
+            k_spe2=self.k_spe2,
+            xi1=self.xi1,
+            xi2=self.xi2,
+            k_h=self.k_h,
+            k_shadow=self.k_shadow,
+            shadow_form=self.shadow_form,
+            kappa=self.kappa,
+        )
 
 
 CLASSES = (SATF_SceneSettings, SATF_ObjectSettings)

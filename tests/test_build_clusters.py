@@ -41,29 +41,32 @@ def test_operator_builds_what_the_api_builds():
     obj.satf.layers = 3
     before = positions(obj)
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
-    (made,) = shell_objects(obj)
+    made = sorted(shell_objects(obj), key=lambda o: o["satf_cluster"])
     # the same as the scripts' API on the same strands, moved by the object's matrix
     moved = groom.points.astype(np.float64) + np.array([1.0, 2.0, 3.0])
-
     direct = shells.build(cluster.build(hrir_groom.from_arrays(moved, groom.offsets), strands_per_cluster=30), layers=3)
-    mesh = made.data
-    assert len(mesh.vertices) == direct.vertex_count and len(mesh.polygons) == direct.hsv_count
-    co = np.empty(len(mesh.vertices) * 3, np.float32)
-    mesh.vertices.foreach_get("co", co)
-    world = np.array(made.matrix_world)
-    co = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
-    np.testing.assert_allclose(co, direct.positions.reshape(-1, 3), atol=1e-5)
-    layer = np.empty(len(mesh.polygons), np.int32)
-    mesh.attributes["satf_layer"].data.foreach_get("value", layer)
-    np.testing.assert_array_equal(layer, direct.face_layer())
-    assert "satf_tangent" in mesh.attributes and mesh.uv_layers.get("UVMap") is not None
-    # parented to the source, the source's curves untouched
-    assert made.parent == obj
+    assert len(made) == direct.clusters  # one object per cluster, so EEVEE sorts clusters back to front
+    assert sum(len(o.data.polygons) for o in made) == direct.hsv_count
+    for c, part in enumerate(made):
+        mesh = part.data
+        co = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        world = np.array(part.matrix_world)
+        co = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+        np.testing.assert_allclose(co, direct.positions[c].reshape(-1, 3), atol=1e-5)
+        layer = np.empty(len(mesh.polygons), np.int32)
+        mesh.attributes["satf_layer"].data.foreach_get("value", layer)
+        assert layer.tolist() == sorted(layer.tolist())  # innermost layer first
+        assert "satf_tangent" in mesh.attributes and mesh.uv_layers.get("UVMap") is not None
+        assert mesh.materials[0].name.startswith("SATF Hair")
+        assert part.parent == obj
+    # the source's curves untouched
     np.testing.assert_array_equal(positions(obj), before)
     # moving the source moves the shells with it
+    x = made[0].matrix_world.translation.x
     obj.location.x += 5.0
     bpy.context.view_layer.update()
-    assert abs(made.matrix_world.translation.x - 5.0) < 1e-6
+    assert abs(made[0].matrix_world.translation.x - x - 5.0) < 1e-6
 
 
 def test_rebuild_replaces_the_generated_collection_as_a_whole():
@@ -71,11 +74,13 @@ def test_rebuild_replaces_the_generated_collection_as_a_whole():
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
     first = obj.satf.shells_collection
     meshes = len(bpy.data.meshes)
+    count = len(first.objects)
     obj.satf.layers = 2
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
-    assert obj.satf.shells_collection == first and len(first.objects) == 1
-    assert len(bpy.data.meshes) == meshes  # the old mesh went with its object
-    assert first.objects[0]["satf_layers"] == 2
+    assert obj.satf.shells_collection == first and len(first.objects) == count
+    assert len(bpy.data.meshes) == meshes  # the old meshes went with their objects
+    assert {o["satf_layers"] for o in first.objects} == {2}
+    assert sum(m.name.startswith("SATF Hair") for m in bpy.data.materials) == 1
     assert sum(c.name.startswith("SATF Shells") for c in bpy.data.collections) == 1
 
 
@@ -128,7 +133,7 @@ def test_bad_strands_can_be_skipped_and_are_counted(capfd):
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
     out, err = capfd.readouterr()
     assert "38 strands, 2 bad strands skipped" in out + err  # the operator's report
-    assert len(shell_objects(obj)) == 1
+    assert len(shell_objects(obj)) >= 1
 
 
 def test_object_settings_and_the_shells_link_survive_save_and_reload(tmp_path):
@@ -142,4 +147,4 @@ def test_object_settings_and_the_shells_link_survive_save_and_reload(tmp_path):
     bpy.ops.wm.open_mainfile(filepath=str(path))
     obj = bpy.data.objects["Hair"]
     assert obj.satf.layers == 5 and abs(obj.satf.core_radius - 0.4) < 1e-6
-    assert len(shell_objects(obj)) == 1 and shell_objects(obj)[0].parent == obj
+    assert shell_objects(obj) and all(o.parent == obj for o in shell_objects(obj))

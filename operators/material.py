@@ -1,0 +1,249 @@
+"""The node material of a groom's shells: per pixel, eq. 8–13 from the shell's
+tangent attribute, its normal, the view vector and up to four lights, times
+the reflectance and self-shadow maps; α from the α map (eq. 14 by EEVEE's
+blended transparency: faces inner layer first, back faces culled).
+
+Built the glTF-Blender-IO way: one small function per sub-graph, each headed
+by its diagram, nodes placed on a grid. Lights come in as view-layer
+attributes (scene custom properties `satf_<groom>_l<N>_*`, see `light_props`),
+which EEVEE re-reads between frames without recompiling the shader; the
+appearance as Value nodes the panel's sliders write to.
+"""
+
+import bpy
+
+from ..hrir.effects import MAX_LIGHTS
+from ..hrir.lighting import Appearance
+
+GROUP = "SATF Hair Light"
+APPEARANCE = ("k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
+GRID = 180
+
+
+def eevee_engine() -> str:
+    """EEVEE's engine id: EEVEE Next in 4.2–4.5, BLENDER_EEVEE again from 5.0."""
+    return "BLENDER_EEVEE_NEXT" if bpy.app.version < (5, 0, 0) else "BLENDER_EEVEE"
+
+
+class Graph:
+    """Adds math nodes to a node tree left to right; inputs are sockets or constants."""
+
+    def __init__(self, tree):
+        self.tree = tree
+        self.column = 0
+        self.row = 0
+
+    def node(self, kind, **props):
+        n = self.tree.nodes.new(kind)
+        for k, v in props.items():
+            setattr(n, k, v)
+        n.location = (self.column * GRID, -self.row * 120)
+        self.row += 1
+        return n
+
+    def next_column(self):
+        self.column += 1
+        self.row = 0
+
+    def _feed(self, socket, value):
+        if isinstance(value, bpy.types.NodeSocket):
+            self.tree.links.new(value, socket)
+        else:
+            socket.default_value = value
+
+    def math(self, op, a, b=0.0):
+        n = self.node("ShaderNodeMath", operation=op)
+        self._feed(n.inputs[0], a)
+        self._feed(n.inputs[1], b)
+        return n.outputs[0]
+
+    def vmath(self, op, a, b=None):
+        n = self.node("ShaderNodeVectorMath", operation=op)
+        self._feed(n.inputs[0], a)
+        if b is not None:
+            self._feed(n.inputs[3] if op == "SCALE" else n.inputs[1], b)
+        return n.outputs["Value"] if op in ("DOT_PRODUCT", "LENGTH") else n.outputs["Vector"]
+
+    def mix_vector(self, fac, a, b):
+        n = self.node("ShaderNodeMix", data_type="VECTOR")
+        self._feed(n.inputs["Factor"], fac)
+        self._feed(n.inputs[4], a)
+        self._feed(n.inputs[5], b)
+        return n.outputs[1]
+
+    def mix_float(self, fac, a, b):
+        n = self.node("ShaderNodeMix", data_type="FLOAT")
+        self._feed(n.inputs["Factor"], fac)
+        self._feed(n.inputs[2], a)
+        self._feed(n.inputs[3], b)
+        return n.outputs[0]
+
+
+def _sin(g, c):
+    # [cos] => [1 − cos²] => [max 0] => [sqrt]
+    return g.math("SQRT", g.math("MAXIMUM", g.math("SUBTRACT", 1.0, g.math("MULTIPLY", c, c)), 0.0))
+
+
+def _kk(g, t, l, v):
+    """max(0, sin(t,l) sin(t,v) − (t·l)(t·v)) (hrir.lighting.kk, the cone sign)."""
+    # [t·l], [t·v] => [sin sin − cos cos] => [max 0]
+    tl, tv = g.vmath("DOT_PRODUCT", t, l), g.vmath("DOT_PRODUCT", t, v)
+    both = g.math("SUBTRACT", g.math("MULTIPLY", _sin(g, tl), _sin(g, tv)), g.math("MULTIPLY", tl, tv))
+    return g.math("MAXIMUM", both, 0.0)
+
+
+def _highlight(g, t, n, l, v, xi, sign, k_spe, k_h):
+    # [t ± ξ n] => [normalize] => [KK] => [^ k_h] => [× k_spe]
+    shifted = g.vmath("NORMALIZE", g.vmath("ADD", t, g.vmath("SCALE", n, g.math("MULTIPLY", xi, sign))))
+    return g.math("MULTIPLY", g.math("POWER", _kk(g, shifted, l, v), k_h), k_spe)
+
+
+def _light_vector(g, position, light_pos, light_dir, is_sun):
+    """(unit vector to the light, falloff): a sun's direction and 1, else toward
+    the light's position and 1 / (4π d²) (hrir.scene.Light.irradiance)."""
+    # [light − P] => [normalize] ⟶ [mix by is_sun with the sun's direction]
+    # [|light − P|²] => [1 / (4π d²)] ⟶ [mix by is_sun with 1]
+    d = g.vmath("SUBTRACT", light_pos, position)
+    l = g.mix_vector(is_sun, g.vmath("NORMALIZE", d), light_dir)
+    falloff = g.math(
+        "DIVIDE", 1.0, g.math("MAXIMUM", g.math("MULTIPLY", g.vmath("DOT_PRODUCT", d, d), 12.566370614359172), 1e-12)
+    )
+    return l, g.mix_float(is_sun, falloff, 1.0)
+
+
+def light_group():
+    """The node group of one light's term, eq. 8–13 (without α)."""
+    tree = bpy.data.node_groups.get(GROUP)
+    if tree is not None:
+        return tree
+    tree = bpy.data.node_groups.new(GROUP, "ShaderNodeTree")
+    sockets = [
+        ("Tangent", "NodeSocketVector"),
+        ("Normal", "NodeSocketVector"),
+        ("View", "NodeSocketVector"),
+        ("Position", "NodeSocketVector"),
+        ("Light Direction", "NodeSocketVector"),
+        ("Light Position", "NodeSocketVector"),
+        ("Light Colour", "NodeSocketColor"),
+        ("Flags", "NodeSocketVector"),  # x: is sun, y: casts shadows, z: enabled
+        ("Reflectance", "NodeSocketFloat"),
+        ("Shadow", "NodeSocketFloat"),
+        ("Hair Colour", "NodeSocketColor"),
+        *((name, "NodeSocketFloat") for name in APPEARANCE),
+    ]
+    for name, kind in sockets:
+        tree.interface.new_socket(name, in_out="INPUT", socket_type=kind)
+    tree.interface.new_socket("Colour", in_out="OUTPUT", socket_type="NodeSocketColor")
+    g = Graph(tree)
+    inp = g.node("NodeGroupInput").outputs
+    g.next_column()
+    flags = g.node("ShaderNodeSeparateXYZ")
+    tree.links.new(inp["Flags"], flags.inputs[0])
+    t = g.vmath("NORMALIZE", inp["Tangent"])
+    n = g.vmath("NORMALIZE", inp["Normal"])
+    v = g.vmath("NORMALIZE", inp["View"])
+    g.next_column()
+    l, falloff = _light_vector(g, inp["Position"], inp["Light Position"], inp["Light Direction"], flags.outputs[0])
+    g.next_column()
+    # Y = ((k_dif sin(t,l) + Y_spe2) hair + Y_spe1) × light × falloff × re × shadow (eq. 8–13)
+    dif = g.math("MULTIPLY", _sin(g, g.vmath("DOT_PRODUCT", t, l)), inp["k_dif"])
+    spe1 = _highlight(g, t, n, l, v, inp["xi1"], 1.0, inp["k_spe1"], inp["k_h"])
+    spe2 = _highlight(g, t, n, l, v, inp["xi2"], -1.0, inp["k_spe2"], inp["k_h"])
+    g.next_column()
+    hair = g.vmath("SCALE", inp["Hair Colour"], g.math("ADD", dif, spe2))
+    lit = g.vmath("ADD", hair, g.vmath("SCALE", (1.0, 1.0, 1.0), spe1))
+    shadow = g.mix_float(flags.outputs[1], 1.0, inp["Shadow"])
+    scale = g.math(
+        "MULTIPLY", g.math("MULTIPLY", falloff, inp["Reflectance"]), g.math("MULTIPLY", shadow, flags.outputs[2])
+    )
+    g.next_column()
+    out = g.vmath("SCALE", g.vmath("MULTIPLY", lit, inp["Light Colour"]), scale)
+    g.next_column()
+    tree.links.new(out, g.node("NodeGroupOutput").inputs["Colour"])
+    return tree
+
+
+def light_props(key: str, slot: int) -> dict[str, str]:
+    """The scene custom properties that feed light slot `slot` of groom `key`."""
+    return {part: f"satf_{key}_l{slot}_{part}" for part in ("dir", "pos", "col", "flags")}
+
+
+def _image_node(g, image, uv):
+    # [UV Map] => [Image (linear, extend, non-colour)] => [Separate Color]
+    tex = g.node("ShaderNodeTexImage", image=image, interpolation="Linear", extension="EXTEND")
+    g.tree.links.new(uv, tex.inputs["Vector"])
+    split = g.node("ShaderNodeSeparateColor")
+    g.tree.links.new(tex.outputs["Color"], split.inputs[0])
+    return [split.outputs[i] for i in range(3)] + [tex.outputs["Alpha"]]
+
+
+def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
+    """A new material for one groom: images `reflectance` (one channel per light
+    slot) and `opacity` (R: α, G: self-shadow)."""
+    mat = bpy.data.materials.new(name)
+    if bpy.app.version < (5, 0, 0):  # node trees are always on from 5.0 (use_nodes deprecated)
+        mat.use_nodes = True
+    mat.surface_render_method = "BLENDED"
+    mat.use_backface_culling = True
+    tree = mat.node_tree
+    tree.nodes.clear()
+    g = Graph(tree)
+    uv = g.node("ShaderNodeUVMap", uv_map="UVMap").outputs["UV"]
+    tangent = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_tangent").outputs["Vector"]
+    geometry = g.node("ShaderNodeNewGeometry").outputs
+    settings = {}
+    colour = g.node("ShaderNodeRGB", label="hair_colour", name="hair_colour")
+    colour.outputs[0].default_value = (*look.hair_colour, 1.0)
+    for field in APPEARANCE:
+        node = g.node("ShaderNodeValue", label=field, name=field)
+        node.outputs[0].default_value = float(getattr(look, field))
+        settings[field] = node.outputs[0]
+    g.next_column()
+    re = _image_node(g, reflectance, uv)
+    alpha, shadow = _image_node(g, opacity, uv)[:2]
+    g.next_column()
+    group = light_group()
+    total = None
+    for slot in range(MAX_LIGHTS):
+        attrs = {
+            part: g.node("ShaderNodeAttribute", attribute_type="VIEW_LAYER", attribute_name=prop).outputs["Vector"]
+            for part, prop in light_props(key, slot).items()
+        }
+        node = g.node("ShaderNodeGroup", node_tree=group, label=f"light {slot}")
+        links = {
+            "Tangent": tangent,
+            "Normal": geometry["Normal"],
+            "View": geometry["Incoming"],
+            "Position": geometry["Position"],
+            "Light Direction": attrs["dir"],
+            "Light Position": attrs["pos"],
+            "Light Colour": attrs["col"],
+            "Flags": attrs["flags"],
+            "Reflectance": re[slot],
+            "Shadow": shadow,
+            "Hair Colour": colour.outputs[0],
+            **settings,
+        }
+        for socket, source in links.items():
+            tree.links.new(source, node.inputs[socket])
+        total = node.outputs[0] if total is None else g.vmath("ADD", total, node.outputs[0])
+    g.next_column()
+    # [Σ lights] => [Emission] ⟶ [Mix Shader by α with Transparent] => [Output]
+    emit = g.node("ShaderNodeEmission")
+    tree.links.new(total, emit.inputs["Color"])
+    clear = g.node("ShaderNodeBsdfTransparent")
+    mix = g.node("ShaderNodeMixShader")
+    tree.links.new(alpha, mix.inputs["Fac"])
+    tree.links.new(clear.outputs[0], mix.inputs[1])
+    tree.links.new(emit.outputs[0], mix.inputs[2])
+    g.next_column()
+    tree.links.new(mix.outputs[0], g.node("ShaderNodeOutputMaterial").inputs["Surface"])
+    return mat
+
+
+def set_appearance(mat, look: Appearance) -> None:
+    """Write the shading settings into the material's Value nodes (no recompile, no refit)."""
+    nodes = mat.node_tree.nodes
+    nodes["hair_colour"].outputs[0].default_value = (*look.hair_colour, 1.0)
+    for field in APPEARANCE:
+        nodes[field].outputs[0].default_value = float(getattr(look, field))

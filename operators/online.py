@@ -1,0 +1,224 @@
+"""The on-line phase in Blender: per groom, the hrir MapBuilder kept for the
+session, the maps written into two float images, the lights into the scene
+properties the material reads, and handlers that refresh all of it when the
+camera, a light or the hair changed (viewport) and before every frame of a
+render, and only then.
+"""
+
+import contextlib
+import dataclasses
+import time
+import uuid
+
+import bpy
+import numpy as np
+from bpy.app.handlers import persistent
+
+from ..hrir import db as hrir_db
+from ..hrir import effects, satf
+from ..hrir.effects import MAX_LIGHTS
+from ..hrir.shells import Shells
+from . import cache, material, scene_read
+
+
+@dataclasses.dataclass
+class GroomState:
+    shells: Shells
+    builder: satf.MapBuilder
+    centre: np.ndarray
+    radius: float
+    last: tuple | None = None  # the key the maps were last made for
+    plan: effects.Plan | None = None
+    seconds: float = 0.0
+
+
+_STATE: dict[str, GroomState] = {}
+_BUSY = False  # a refresh writes to the scene, which must not trigger another
+
+
+def new_key() -> str:
+    return uuid.uuid4().hex[:8]
+
+
+def image_names(key: str) -> tuple[str, str]:
+    return f"SATF reflectance {key}", f"SATF opacity {key}"
+
+
+def _image(name: str, width: int, height: int):
+    img = bpy.data.images.get(name)
+    if img is not None and tuple(img.size) != (width, height):
+        bpy.data.images.remove(img)
+        img = None
+    if img is None:
+        img = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True)
+        img.colorspace_settings.name = "Non-Color"
+        img.alpha_mode = "CHANNEL_PACKED"
+    return img
+
+
+def attach(context, source, shells: Shells, db) -> list:
+    """Material, images and session state for a groom's new shells; returns the material."""
+    s = source.satf
+    if not s.groom_key:
+        s.groom_key = new_key()
+    key = s.groom_key
+    builder = satf.MapBuilder(shells, db)
+    re_name, op_name = image_names(key)
+    reflectance = _image(re_name, builder.width, builder.height)
+    opacity = _image(op_name, builder.width, builder.height)
+    old = bpy.data.materials.get(f"SATF Hair {key}")
+    if old is not None:
+        bpy.data.materials.remove(old)
+    mat = material.groom_material(f"SATF Hair {key}", key, reflectance, opacity, s.appearance())
+    lo = shells.positions.reshape(-1, 3).min(0)
+    hi = shells.positions.reshape(-1, 3).max(0)
+    _STATE[key] = GroomState(shells, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0)
+    return mat
+
+
+def state_of(source) -> GroomState | None:
+    return _STATE.get(source.satf.groom_key) if source.satf.groom_key else None
+
+
+def grooms(scene):
+    """The scene's hair Curves objects that have shells."""
+    return [o for o in scene.objects if o.type == "CURVES" and o.satf.shells_collection is not None]
+
+
+def _write_lights(scene, key: str, lights) -> None:
+    for slot in range(MAX_LIGHTS):
+        props = material.light_props(key, slot)
+        if slot < len(lights):
+            li = lights[slot]
+            scene[props["dir"]] = tuple(-li.direction)  # toward a sun
+            scene[props["pos"]] = tuple(li.position)
+            scene[props["col"]] = tuple(li.colour * li.strength)
+            scene[props["flags"]] = (float(li.kind == "SUN"), float(li.shadow), 1.0)
+        else:
+            for name in props.values():
+                scene[name] = (0.0, 0.0, 0.0)
+
+
+def _write_images(key: str, maps: satf.Maps) -> None:
+    re_name, op_name = image_names(key)
+    h, w = maps.alpha.shape
+    rgba = np.zeros((h, w, 4), np.float32)
+    for slot, re in enumerate(maps.reflectance[:MAX_LIGHTS]):
+        rgba[..., slot] = re
+    bpy.data.images[re_name].pixels.foreach_set(rgba.ravel())
+    rgba = np.zeros((h, w, 4), np.float32)
+    rgba[..., 0] = maps.alpha
+    rgba[..., 1] = maps.shadow if maps.shadow is not None else 1.0
+    rgba[..., 3] = 1.0
+    bpy.data.images[op_name].pixels.foreach_set(rgba.ravel())
+    for name in (re_name, op_name):
+        bpy.data.images[name].update()
+
+
+def animated(scene, source) -> dict:
+    """Which of camera, lights and hair have animation (the planner's 'moves')."""
+
+    def moves(obj):
+        return obj is not None and (obj.animation_data is not None and obj.animation_data.action is not None)
+
+    lights = [o for o in scene.objects if o.type == "LIGHT"]
+    return {
+        "camera": moves(scene.camera),
+        "lights": any(moves(o) or moves(o.data) for o in lights),
+        "hair": moves(source) or bool(source.modifiers),
+    }
+
+
+def refresh(scene, source, force: bool = False) -> bool:
+    """Plan the effects, set the material's shading from the plan, and remake the
+    groom's maps if the camera, its lights or the map settings changed (or
+    `force`); returns whether the maps were remade. Needs this session's shells."""
+    state = state_of(source)
+    if state is None:
+        return False
+    s = source.satf
+    camera = scene_read.camera_of(scene)
+    lights = scene_read.lights_of(scene)
+    look = s.appearance()
+    toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary)
+    plan = effects.plan(lights, state.centre, state.radius, look, toggles, animated(scene, source))
+    state.plan = plan
+    mat = bpy.data.materials.get(f"SATF Hair {s.groom_key}")
+    if mat is not None:
+        material.set_appearance(mat, plan.appearance)
+    key = (scene_read.view_key(camera, plan.lights), plan.shadow, look.kappa, look.k_shadow, look.shadow_form)
+    if key == state.last and not force:
+        return False
+    started = time.perf_counter()
+    maps = state.builder.update(
+        camera, plan.lights, kappa=look.kappa, k_shadow=look.k_shadow, shadow_form=look.shadow_form, shadow=plan.shadow
+    )
+    _write_images(s.groom_key, maps)
+    _write_lights(scene, s.groom_key, plan.lights)
+    state.last, state.seconds = key, time.perf_counter() - started
+    return True
+
+
+def appearance_changed(source, maps: bool = False) -> None:
+    """Property callbacks: a shading slider only re-plans and writes the material;
+    κ, k_shadow, the shadow form and the toggles remake the maps too."""
+    scene = bpy.context.scene
+    if scene is None or state_of(source) is None:
+        return
+    with contextlib.suppress(ValueError):  # no camera yet: the next refresh reports it
+        refresh(scene, source, force=maps)
+
+
+def db_for(scene):
+    return hrir_db.cached(cache.cache_folder(), cache.scene_params(scene))
+
+
+def _refresh_all(scene) -> None:
+    global _BUSY
+    if _BUSY:
+        return
+    _BUSY = True
+    try:
+        for source in grooms(scene):
+            try:
+                refresh(scene, source)
+            except ValueError as exc:  # no camera: nothing to see from
+                print(f"SATF Hair: maps of '{source.name}' not refreshed: {exc}")
+    finally:
+        _BUSY = False
+
+
+@persistent
+def on_depsgraph_update(scene, depsgraph):
+    _refresh_all(scene)
+
+
+@persistent
+def on_frame_change(scene, depsgraph=None):
+    _refresh_all(scene)
+
+
+@persistent
+def on_load(*_):
+    _STATE.clear()
+
+
+HANDLERS = (
+    (bpy.app.handlers.depsgraph_update_post, on_depsgraph_update),
+    (bpy.app.handlers.frame_change_pre, on_frame_change),
+    (bpy.app.handlers.render_pre, on_frame_change),
+    (bpy.app.handlers.load_post, on_load),
+)
+
+
+def register_handlers():
+    for handlers, fn in HANDLERS:
+        if fn not in handlers:
+            handlers.append(fn)
+
+
+def unregister_handlers():
+    for handlers, fn in HANDLERS:
+        while fn in handlers:
+            handlers.remove(fn)
+    _STATE.clear()

@@ -1,0 +1,70 @@
+"""The scene in: Blender's camera and lights as hrir.scene objects, and a key
+of everything the maps depend on, so maps are refreshed only when it changes."""
+
+import math
+
+import numpy as np
+
+from ..hrir.scene import Camera, Light
+
+
+def render_size(scene) -> tuple[int, int]:
+    r = scene.render
+    scale = r.resolution_percentage / 100.0
+    return max(1, round(r.resolution_x * scale)), max(1, round(r.resolution_y * scale))
+
+
+def camera_of(scene, size: tuple[int, int] | None = None) -> Camera:
+    """The scene camera (world space), its vertical field of view from the sensor fit."""
+    obj = scene.camera
+    if obj is None:
+        raise ValueError("the scene has no camera: add one, or set Scene > Camera")
+    width, height = size or render_size(scene)
+    m = np.array(obj.matrix_world, np.float64)
+    forward, up = -m[:3, 2], m[:3, 1]
+    data = obj.data
+    aspect = width / height
+    if data.type == "ORTHO":
+        extent = (
+            data.ortho_scale
+            if (data.sensor_fit == "VERTICAL" or (data.sensor_fit == "AUTO" and aspect < 1))
+            else data.ortho_scale / aspect
+        )
+        return Camera(m[:3, 3], forward, up, width=width, height=height, ortho_scale=extent)
+    half = math.atan(0.5 * (data.sensor_height if data.sensor_fit == "VERTICAL" else data.sensor_width) / data.lens)
+    fits_width = data.sensor_fit == "HORIZONTAL" or (data.sensor_fit == "AUTO" and aspect >= 1)
+    fov = 2 * half if data.sensor_fit == "VERTICAL" or not fits_width else 2 * math.atan(math.tan(half) / aspect)
+    return Camera(m[:3, 3], forward, up, fov=fov, width=width, height=height)
+
+
+def lights_of(scene) -> list[Light]:
+    """Every visible light of the scene, strength = Blender's energy (W/m² for a
+    sun, W for the others), colour linear."""
+    out = []
+    for obj in scene.objects:
+        if obj.type != "LIGHT" or obj.hide_render or not obj.visible_get():
+            continue
+        data = obj.data
+        m = np.array(obj.matrix_world, np.float64)
+        kwargs = {
+            "position": m[:3, 3],
+            "direction": -m[:3, 2],
+            "colour": np.array(data.color, np.float64),
+            "strength": float(data.energy),
+            "shadow": bool(data.use_shadow),
+            "name": obj.name,
+        }
+        if data.type == "SPOT":
+            kwargs["spot_angle"] = float(data.spot_size)
+        if data.type != "SUN" and getattr(data, "use_custom_distance", False):
+            kwargs["cutoff"] = float(data.cutoff_distance)
+        out.append(Light(data.type, **kwargs))
+    return out
+
+
+def view_key(camera: Camera, lights: list[Light]) -> tuple:
+    """What the maps depend on besides the hair, rounded so that float noise is no change."""
+    parts = [camera.position, camera.forward, camera.up, [camera.fov, camera.width, camera.height]]
+    for light in lights:
+        parts += [light.position, light.direction, light.colour, [light.strength, light.shadow, light.spot_angle]]
+    return tuple(np.round(np.concatenate([np.ravel(np.asarray(p, np.float64)) for p in parts]), 7).tolist())
