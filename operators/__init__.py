@@ -2,9 +2,15 @@
 
 import bpy
 
-from . import build_clusters, build_database, clear_cache, online, refresh_maps
+from . import build_clusters, build_database, clear_cache, online, refresh_maps, remove_shells
 
-CLASSES = (*build_database.CLASSES, *build_clusters.CLASSES, *refresh_maps.CLASSES, *clear_cache.CLASSES)
+CLASSES = (
+    *build_database.CLASSES,
+    *build_clusters.CLASSES,
+    *refresh_maps.CLASSES,
+    *remove_shells.CLASSES,
+    *clear_cache.CLASSES,
+)
 
 
 def register():

@@ -55,7 +55,14 @@ class SATF_OT_build_clusters(bpy.types.Operator):
             self.report({"ERROR"}, f"HRIR database: {exc}")
             return {"CANCELLED"}
         mat = online.attach(context, obj, out, db)
+        first = obj.satf.shells_collection is None
         shell_mesh.replace_shells(context, obj, out, mat)
+        hidden = ""
+        if obj.satf.hide_source:
+            if first:
+                obj.satf.source_was_hidden = obj.hide_render
+            obj.hide_render = True
+            hidden = "; the curves are hidden in renders (Remove Shells shows them again)"
         try:
             online.refresh(context.scene, obj, force=True)
         except ValueError as exc:
@@ -65,7 +72,8 @@ class SATF_OT_build_clusters(bpy.types.Operator):
         self.report(
             {"INFO"},
             f"'{obj.name}': {fit.count} clusters ({macro} macro-clusters), {out.layers} layers, "
-            f"{out.hsv_count} HSVs from {groom.strand_count} strands{skipped}, {time.perf_counter() - started:.2f} s",
+            f"{out.hsv_count} HSVs from {groom.strand_count} strands{skipped}, {time.perf_counter() - started:.2f} s"
+            f"{hidden}",
         )
         return {"FINISHED"}
 

@@ -76,6 +76,25 @@ def attach(context, source, shells: Shells, db) -> list:
     return mat
 
 
+def forget(source) -> None:
+    """Drop a groom's session state, material, images and light properties."""
+    key = source.satf.groom_key
+    if not key:
+        return
+    _STATE.pop(key, None)
+    mat = bpy.data.materials.get(f"SATF Hair {key}")
+    if mat is not None:
+        bpy.data.materials.remove(mat)
+    for name in image_names(key):
+        if name in bpy.data.images:
+            bpy.data.images.remove(bpy.data.images[name])
+    scene = bpy.context.scene
+    for slot in range(MAX_LIGHTS):
+        for prop in material.light_props(key, slot).values():
+            if prop in scene:
+                del scene[prop]
+
+
 def state_of(source) -> GroomState | None:
     return _STATE.get(source.satf.groom_key) if source.satf.groom_key else None
 

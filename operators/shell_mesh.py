@@ -26,6 +26,17 @@ def _remove_generated(collection) -> None:
             bpy.data.meshes.remove(mesh)
 
 
+def remove_shells(source) -> bool:
+    """Delete the source's generated collection and everything in it; False if none."""
+    collection = source.satf.shells_collection
+    if collection is None:
+        return False
+    _remove_generated(collection)
+    bpy.data.collections.remove(collection)
+    source.satf.shells_collection = None
+    return True
+
+
 def shell_collection(context, source):
     """The collection generated for `source`, emptied; created and linked on first use."""
     collection = source.satf.shells_collection

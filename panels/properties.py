@@ -117,6 +117,14 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     shells_collection: PointerProperty(
         name="Shells", description="The collection generated for this groom", type=bpy.types.Collection
     )
+    hide_source: BoolProperty(
+        name="Hide Curves in Renders",
+        description="Renders show the shells instead of the source curves (undone by Remove Shells)",
+        default=True,
+    )
+    source_was_hidden: BoolProperty(
+        name="Source Was Hidden", description="hide_render before the shells", default=False
+    )
     groom_key: StringProperty(
         name="Groom Key", description="Names this groom's maps, material and light properties", default=""
     )

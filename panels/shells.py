@@ -4,7 +4,17 @@ in the Object properties."""
 
 import bpy
 
-SETTINGS = ("strands_per_cluster", "seed", "layers", "sections", "sectors", "core_radius", "strand_width", "skip_bad")
+SETTINGS = (
+    "strands_per_cluster",
+    "seed",
+    "layers",
+    "sections",
+    "sectors",
+    "core_radius",
+    "strand_width",
+    "skip_bad",
+    "hide_source",
+)
 
 
 def draw_shells(layout, obj):
@@ -18,6 +28,9 @@ def draw_shells(layout, obj):
     made = obj.satf.shells_collection
     if made is not None:
         layout.label(text=f"Shells in '{made.name}'", icon="CHECKMARK")
+        row = layout.row(align=True)
+        row.operator("satf.refresh_maps", icon="FILE_REFRESH")
+        row.operator("satf.remove_shells", icon="TRASH")
 
 
 class SATF_PT_shells(bpy.types.Panel):

@@ -1,0 +1,33 @@
+"""satf.remove_shells: delete a groom's generated shells, material and maps,
+and show its curves in renders again if the shells had hidden them."""
+
+import bpy
+
+from . import curves, online, shell_mesh
+
+
+class SATF_OT_remove_shells(bpy.types.Operator):
+    """Delete the generated shells of the active hair Curves object and restore its render visibility"""
+
+    bl_idname = "satf.remove_shells"
+    bl_label = "Remove Hair Shells"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        obj = context.active_object
+        try:
+            curves.check_source(obj)
+        except curves.NotHairCurves as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        if not shell_mesh.remove_shells(obj):
+            self.report({"WARNING"}, f"'{obj.name}' has no shells")
+            return {"CANCELLED"}
+        online.forget(obj)
+        if obj.satf.hide_source:
+            obj.hide_render = obj.satf.source_was_hidden
+        self.report({"INFO"}, f"'{obj.name}': shells removed")
+        return {"FINISHED"}
+
+
+CLASSES = (SATF_OT_remove_shells,)

@@ -1,0 +1,109 @@
+"""bpy tier: maps, material and handlers of the on-line phase, driven as a user would."""
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from hrir import synthetic  # noqa: E402
+
+pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
+
+
+def groom_object(strands=150, points=10):
+    g = synthetic.scalp_groom(strands, points, seed=4)
+    data = bpy.data.hair_curves.new("Hair")
+    data.add_curves(np.diff(g.offsets).tolist())
+    data.position_data.foreach_set("vector", g.points.ravel())
+    obj = bpy.data.objects.new("Hair", data)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    scene = bpy.context.scene
+    scene.camera.location = (0.0, -1.2, 0.1)
+    scene.camera.rotation_euler = (1.5, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    return obj
+
+
+def state(addon, obj):
+    return addon.operators.online.state_of(obj)
+
+
+def test_build_makes_maps_material_and_light_properties(addon):
+    obj = groom_object()
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    key = obj.satf.groom_key
+    mat = bpy.data.materials[f"SATF Hair {key}"]
+    assert mat.surface_render_method == "BLENDED" and mat.use_backface_culling
+    opacity = bpy.data.images[f"SATF opacity {key}"]
+    px = np.empty(opacity.size[0] * opacity.size[1] * 4, np.float32)
+    opacity.pixels.foreach_get(px)
+    assert 0.0 < px[0::4].max() <= 1.0 and np.isfinite(px).all()  # α of eq. 14 is in the red channel
+    scene = bpy.context.scene
+    assert tuple(scene[f"satf_{key}_l0_flags"]) == (0.0, 1.0, 1.0)  # the default point light: slot 0, shadows on
+    assert obj.hide_render  # the shells stand in for the curves in renders
+
+
+def test_maps_refresh_only_when_camera_or_lights_change(addon):
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    st = state(addon, obj)
+    scene = bpy.context.scene
+    online = addon.operators.online
+    assert not online.refresh(scene, obj)  # nothing moved since the build
+    scene.camera.location.x += 0.05
+    bpy.context.view_layer.update()  # the depsgraph handler refreshes
+    first = st.last
+    assert not online.refresh(scene, obj) and first is st.last
+    light = next(o for o in scene.objects if o.type == "LIGHT")
+    light.data.energy *= 2.0
+    assert online.refresh(scene, obj)
+    scene.frame_set(scene.frame_current + 1)  # before each frame: static scene, no work
+    assert not online.refresh(scene, obj)
+
+
+def test_shading_sliders_update_the_material_without_remaking_maps(addon):
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    st = state(addon, obj)
+    last = st.last
+    mat = bpy.data.materials[f"SATF Hair {obj.satf.groom_key}"]
+    obj.satf.k_spe1 = 0.9
+    obj.satf.hair_colour = (0.1, 0.2, 0.3)
+    assert abs(mat.node_tree.nodes["k_spe1"].outputs[0].default_value - 0.9) < 1e-6
+    assert tuple(mat.node_tree.nodes["hair_colour"].outputs[0].default_value)[:3] == pytest.approx((0.1, 0.2, 0.3))
+    assert st.last is last  # the maps were not remade
+    obj.satf.k_spe2 = 0.0  # the planner drops the secondary term: 0 in the material
+    assert mat.node_tree.nodes["k_spe2"].outputs[0].default_value == 0.0
+    obj.satf.kappa = 0.5  # a map setting: remade
+    assert st.last is not last
+
+
+def test_refresh_reports_the_planners_decisions(addon, capfd):
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    for light in [o for o in bpy.context.scene.objects if o.type == "LIGHT"]:
+        light.data.use_shadow = False
+    assert bpy.ops.satf.refresh_maps() == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "self-shadow map: off (no simulated light casts shadows)" in out
+    assert state(addon, obj).plan.shadow is False
+
+
+def test_remove_shells_restores_the_curves_in_renders(addon):
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    key = obj.satf.groom_key
+    assert bpy.ops.satf.remove_shells() == {"FINISHED"}
+    assert not obj.hide_render and obj.satf.shells_collection is None
+    assert f"SATF Hair {key}" not in bpy.data.materials and f"SATF opacity {key}" not in bpy.data.images
+    assert not any(c.name.startswith("SATF Shells") for c in bpy.data.collections)
+    assert bpy.ops.satf.remove_shells() == {"CANCELLED"}  # a warning: nothing to remove
+
+
+def test_no_camera_builds_shells_and_says_the_maps_wait(addon, capfd):
+    obj = groom_object()
+    bpy.data.objects.remove(bpy.context.scene.camera)
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    assert "no camera" in "".join(capfd.readouterr())
+    assert obj.satf.shells_collection is not None
