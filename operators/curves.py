@@ -23,6 +23,17 @@ def check_source(obj) -> None:
     raise NotHairCurves(f"'{obj.name}' is a {obj.type.lower()} object, not a hair Curves object")
 
 
+def active_groom(operator, context):
+    """The active object if it is hair Curves, else None after reporting why to `operator`."""
+    obj = context.active_object
+    try:
+        check_source(obj)
+    except NotHairCurves as exc:
+        operator.report({"ERROR"}, str(exc))
+        return None
+    return obj
+
+
 def groom_from_object(obj, depsgraph, *, skip_bad: bool = False) -> hrir_groom.Groom:
     """The evaluated curves of `obj` (modifiers applied) as a world-space Groom.
 

@@ -14,11 +14,8 @@ class SATF_OT_refresh_maps(bpy.types.Operator):
     bl_options = {"REGISTER"}
 
     def execute(self, context):
-        obj = context.active_object
-        try:
-            curves.check_source(obj)
-        except curves.NotHairCurves as exc:
-            self.report({"ERROR"}, str(exc))
+        obj = curves.active_groom(self, context)
+        if obj is None:
             return {"CANCELLED"}
         if online.state_of(obj) is None:
             self.report({"ERROR"}, f"'{obj.name}' has no shells in this session: build them first")

@@ -14,11 +14,8 @@ class SATF_OT_remove_shells(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
-        obj = context.active_object
-        try:
-            curves.check_source(obj)
-        except curves.NotHairCurves as exc:
-            self.report({"ERROR"}, str(exc))
+        obj = curves.active_groom(self, context)
+        if obj is None:
             return {"CANCELLED"}
         if not shell_mesh.remove_shells(obj):
             self.report({"WARNING"}, f"'{obj.name}' has no shells")
