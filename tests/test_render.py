@@ -1,0 +1,145 @@
+"""Third tier: a small real groom rendered by EEVEE through the extension, against
+the CPU compositor (same maps, same camera and light) and against Cycles with
+the Principled Hair BSDF on the original curves, compared with OpenImageIO.
+
+Thresholds, measured on this project's machine (Mesa software GL):
+- EEVEE vs the CPU compositor, both scaled by the compositor's brightest pixel:
+  PSNR ≥ 30 dB on RGB and on coverage. Measured ~36 / ~33 dB at 160². EEVEE
+  filters the maps with mipmaps where the compositor samples the full-size
+  map bilinearly; with nearest sampling (no mipmaps) the two agree to ~40 dB,
+  so what remains is texture filtering, not shading or compositing.
+- Coverage (mean α) within 5 %: the shells, culling and eq. 14 agree.
+- Cycles renders another hair model (Chiang et al.'s Principled Hair on the
+  strands themselves, not shells): only the footprint and the hue are expected
+  to agree. Silhouette IoU ≥ 0.6 (measured ~0.8) and the mean colours'
+  directions within 10° (both the same brown); brightness is reported, not
+  asserted (Cycles is ~4x brighter under the same sun: NOTES eq. 13 has no
+  energy normalization).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+oiio = pytest.importorskip("OpenImageIO")
+
+from hrir import composite, synthetic  # noqa: E402
+from hrir import groom as hrir_groom  # noqa: E402
+
+pytestmark = [pytest.mark.bpy, pytest.mark.slow]
+DATA = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx" / "ponytail_tail.tfx"
+SIZE = 128
+
+
+def small_groom():
+    return hrir_groom.load(DATA) if DATA.exists() else synthetic.scalp_groom(300, 16, length=0.3)
+
+
+@pytest.fixture(scope="module")
+def scene(addon, tmp_path_factory):
+    from mathutils import Vector
+
+    bpy.ops.wm.read_homefile(app_template="")
+    sc = bpy.context.scene
+    for o in list(sc.objects):
+        if o.type in ("MESH", "LIGHT"):
+            bpy.data.objects.remove(o)
+    g = small_groom()
+    data = bpy.data.hair_curves.new("Hair")
+    data.add_curves(np.diff(g.offsets).tolist())
+    data.position_data.foreach_set("vector", g.points.ravel())
+    obj = bpy.data.objects.new("Hair", data)
+    sc.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    lo, hi = g.bounds()
+    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    cam = sc.camera
+    cam.data.clip_end = 100 * size
+    cam.location = Vector(centre + np.array([0, -1.6 * size, 0.2 * size]))
+    cam.rotation_euler = (Vector(centre) - cam.location).to_track_quat("-Z", "Y").to_euler()
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sc.collection.objects.link(sun)
+    sun.data.energy = 3.0
+    sun.rotation_euler = (0.8, 0.2, 0.5)
+    sc.render.resolution_x = sc.render.resolution_y = SIZE
+    sc.render.resolution_percentage = 100
+    sc.render.film_transparent = True
+    sc.render.filter_size = 0.0
+    sc.render.image_settings.file_format = "OPEN_EXR"
+    sc.world.color = (0.0, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    return sc, obj, tmp_path_factory.mktemp("renders"), size
+
+
+def render(sc, engine, folder, name):
+    sc.render.engine = engine
+    sc.render.filepath = str(folder / f"{name}.exr")
+    bpy.ops.render.render(write_still=True)
+    return oiio.ImageBuf(sc.render.filepath)
+
+
+def compositor(addon, sc, obj):
+    online, scene_read = addon.operators.online, addon.operators.scene_read
+    st = online.state_of(obj)
+    look = st.plan.appearance
+    camera = scene_read.camera_of(sc)
+    maps = st.builder.update(
+        camera,
+        st.plan.lights,
+        kappa=look.kappa,
+        k_shadow=look.k_shadow,
+        shadow_form=look.shadow_form,
+        shadow=st.plan.shadow,
+    )
+    return composite.render(st.shells, maps, camera, st.plan.lights, look)
+
+
+def as_buf(pixels):
+    buf = oiio.ImageBuf(oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2], oiio.FLOAT))
+    buf.set_pixels(oiio.ROI(0, pixels.shape[1], 0, pixels.shape[0], 0, 1, 0, pixels.shape[2]), pixels)
+    return buf
+
+
+def test_eevee_matches_the_cpu_compositor(addon, scene):
+    sc, obj, folder, _ = scene
+    sc.eevee.taa_render_samples = 1
+    eevee = render(sc, addon.operators.material.eevee_engine(), folder, "eevee").get_pixels(oiio.FLOAT)
+    cpu = compositor(addon, sc, obj)
+    peak = float(cpu[..., :3].max())
+    assert peak > 0 and eevee[..., 3].max() > 0.5  # something was drawn by both
+    rgb = oiio.ImageBufAlgo.compare(as_buf(eevee[..., :3] / peak), as_buf(cpu[..., :3] / peak), 1.0, 1.0)
+    cov = oiio.ImageBufAlgo.compare(as_buf(eevee[..., 3:]), as_buf(cpu[..., 3:]), 1.0, 1.0)
+    print(f"EEVEE vs CPU compositor: PSNR rgb {rgb.PSNR:.1f} dB, coverage {cov.PSNR:.1f} dB")
+    assert rgb.PSNR >= 30.0 and cov.PSNR >= 30.0
+    assert math.isclose(eevee[..., 3].mean(), cpu[..., 3].mean(), rel_tol=0.05)
+
+
+def test_cycles_principled_hair_agrees_in_footprint_and_hue(addon, scene):
+    sc, obj, folder, size = scene
+    obj.hide_render = False
+    obj.satf.shells_collection.hide_render = True
+    radius = obj.data.attributes.new("radius", "FLOAT", "POINT")
+    radius.data.foreach_set("value", np.full(len(obj.data.points), 1.5e-3 * size, np.float32))
+    hair = bpy.data.materials.new("Principled Hair")
+    tree = hair.node_tree
+    tree.nodes.clear()
+    bsdf = tree.nodes.new("ShaderNodeBsdfHairPrincipled")
+    bsdf.parametrization = "COLOR"
+    bsdf.inputs["Color"].default_value = (*obj.satf.hair_colour, 1.0)
+    tree.links.new(bsdf.outputs[0], tree.nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
+    obj.data.materials.append(hair)
+    sc.cycles.samples = 16
+    sc.cycles.device = "CPU"
+    cycles = render(sc, "CYCLES", folder, "cycles").get_pixels(oiio.FLOAT)
+    obj.hide_render = True
+    obj.satf.shells_collection.hide_render = False
+    ours = compositor(addon, sc, obj)
+    a, b = cycles[..., 3] > 0.05, ours[..., 3] > 0.05
+    iou = (a & b).sum() / max((a | b).sum(), 1)
+    mean_c, mean_o = cycles[..., :3][a | b].mean(0), ours[..., :3][a | b].mean(0)
+    angle = math.degrees(math.acos(min(1.0, mean_c @ mean_o / (np.linalg.norm(mean_c) * np.linalg.norm(mean_o)))))
+    print(f"Cycles vs ours: IoU {iou:.2f}, hue {angle:.1f} deg, brightness ratio {mean_c.sum() / mean_o.sum():.2f}")
+    assert iou >= 0.6 and angle <= 10.0
