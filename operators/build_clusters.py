@@ -6,28 +6,10 @@ import time
 
 import bpy
 
-from ..hrir import cluster, shells
 from ..hrir.groom import GroomError
-from . import curves, online, shell_mesh
+from . import curves, online, pipeline, shell_mesh
 
-STEPS = 3
 FAILURES = (curves.NotHairCurves, GroomError, ValueError, FloatingPointError)
-
-
-def build_for_object(context, obj, step=lambda done: None):
-    """Groom, clusters and shells of `obj` with its own settings (obj.satf);
-    `step(n)` is told after each of the STEPS stages."""
-    curves.check_source(obj)
-    s = obj.satf
-    groom = curves.groom_from_object(obj, context.evaluated_depsgraph_get(), skip_bad=s.skip_bad)
-    step(1)
-    fit = cluster.build(groom, strands_per_cluster=s.strands_per_cluster, seed=s.seed)
-    step(2)
-    out = shells.build(
-        fit, layers=s.layers, sections=s.sections, sectors=s.sectors, v_core=s.core_radius, strand_width=s.strand_width
-    )
-    step(3)
-    return groom, fit, out
 
 
 class SATF_OT_build_clusters(bpy.types.Operator):
@@ -41,9 +23,9 @@ class SATF_OT_build_clusters(bpy.types.Operator):
         obj = context.active_object
         wm = context.window_manager
         started = time.perf_counter()
-        wm.progress_begin(0, STEPS)
+        wm.progress_begin(0, pipeline.STEPS)
         try:
-            groom, fit, out = build_for_object(context, obj, wm.progress_update)
+            groom, fit, out = pipeline.build_for_object(context, obj, wm.progress_update)
         except FAILURES as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}

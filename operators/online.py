@@ -18,7 +18,7 @@ from ..hrir import db as hrir_db
 from ..hrir import effects, satf
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.shells import Shells
-from . import cache, material, scene_read
+from . import cache, material, pipeline, scene_read
 
 
 @dataclasses.dataclass
@@ -56,24 +56,48 @@ def _image(name: str, width: int, height: int):
     return img
 
 
-def attach(context, source, shells: Shells, db) -> list:
+def _track(key: str, shells: Shells, db) -> GroomState:
+    """The session state of a groom's shells, and its two images at the atlas size."""
+    builder = satf.MapBuilder(shells, db)
+    re_name, op_name = image_names(key)
+    _image(re_name, builder.width, builder.height)
+    _image(op_name, builder.width, builder.height)
+    lo = shells.positions.reshape(-1, 3).min(0)
+    hi = shells.positions.reshape(-1, 3).max(0)
+    state = GroomState(shells, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0)
+    _STATE[key] = state
+    return state
+
+
+def attach(context, source, shells: Shells, db):
     """Material, images and session state for a groom's new shells; returns the material."""
     s = source.satf
     if not s.groom_key:
         s.groom_key = new_key()
     key = s.groom_key
-    builder = satf.MapBuilder(shells, db)
-    re_name, op_name = image_names(key)
-    reflectance = _image(re_name, builder.width, builder.height)
-    opacity = _image(op_name, builder.width, builder.height)
+    _track(key, shells, db)
     old = bpy.data.materials.get(f"SATF Hair {key}")
     if old is not None:
         bpy.data.materials.remove(old)
-    mat = material.groom_material(f"SATF Hair {key}", key, reflectance, opacity, s.appearance())
-    lo = shells.positions.reshape(-1, 3).min(0)
-    hi = shells.positions.reshape(-1, 3).max(0)
-    _STATE[key] = GroomState(shells, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0)
-    return mat
+    re_name, op_name = image_names(key)
+    return material.groom_material(
+        f"SATF Hair {key}", key, bpy.data.images[re_name], bpy.data.images[op_name], s.appearance()
+    )
+
+
+def restore(scene, source) -> GroomState:
+    """After a file is opened: the shells' arrays again (the fit is deterministic
+    for the saved settings and curves), the images, the session state; the
+    meshes and the material in the file are kept as they are."""
+    _, _, shells = pipeline.build_for_object(bpy.context, source)
+    state = _track(source.satf.groom_key, shells, db_for(scene))
+    mat = bpy.data.materials.get(f"SATF Hair {source.satf.groom_key}")
+    if mat is not None:  # the images were made anew: point the material at them
+        re_name, op_name = image_names(source.satf.groom_key)
+        textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
+        for node, name in zip(textures, (re_name, op_name), strict=False):
+            node.image = bpy.data.images[name]
+    return state
 
 
 def forget(source) -> None:
@@ -154,7 +178,9 @@ def refresh(scene, source, force: bool = False) -> bool:
     `force`); returns whether the maps were remade. Needs this session's shells."""
     state = state_of(source)
     if state is None:
-        return False
+        if source.satf.shells_collection is None or not source.satf.groom_key:
+            return False
+        state = restore(scene, source)
     s = source.satf
     camera = scene_read.camera_of(scene)
     lights = scene_read.lights_of(scene)

@@ -107,3 +107,27 @@ def test_no_camera_builds_shells_and_says_the_maps_wait(addon, capfd):
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
     assert "no camera" in "".join(capfd.readouterr())
     assert obj.satf.shells_collection is not None
+
+
+def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    key = obj.satf.groom_key
+    path = tmp_path / "groom.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.read_homefile(app_template="")
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    assert addon.operators.online.state_of(bpy.data.objects["Hair"]) is None  # a new session
+    bpy.context.scene.camera.location.z += 0.01
+    bpy.context.view_layer.update()  # the handler restores the shells' arrays and remakes the maps
+    obj = bpy.data.objects["Hair"]
+    assert addon.operators.online.state_of(obj) is not None
+    opacity = bpy.data.images[f"SATF opacity {key}"]
+    px = np.empty(opacity.size[0] * opacity.size[1] * 4, np.float32)
+    opacity.pixels.foreach_get(px)
+    assert px[0::4].max() > 0.0
+    mat = bpy.data.materials[f"SATF Hair {key}"]
+    assert {n.image.name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"} == {
+        f"SATF reflectance {key}",
+        f"SATF opacity {key}",
+    }
