@@ -19,6 +19,67 @@ def median_ms(fn, runs=RUNS) -> float:
     return 1e3 * statistics.median(common.seconds(fn) for _ in range(runs))
 
 
+def blender_frames(size: int = 256) -> dict:
+    """The same groom in Blender: the time to upload one update's maps into the
+    images, and a warm EEVEE frame of the shells beside one of the plain Curves."""
+    import importlib
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    import bpy
+
+    parent = Path(tempfile.mkdtemp(prefix="satf-bench-"))
+    (parent / "satf_hair").symlink_to(Path(__file__).resolve().parents[1], target_is_directory=True)
+    sys.path.insert(0, str(parent))
+    addon = importlib.import_module("satf_hair")
+    addon.register()
+    online = addon.operators.online
+    bpy.ops.wm.read_homefile(app_template="")
+    sc = bpy.context.scene
+    for o in list(sc.objects):
+        if o.type == "MESH":
+            bpy.data.objects.remove(o)
+    g = synthetic.scalp_groom(21000, 32)
+    data = bpy.data.hair_curves.new("Hair")
+    data.add_curves(np.diff(g.offsets).tolist())
+    data.position_data.foreach_set("vector", g.points.ravel())
+    obj = bpy.data.objects.new("Hair", data)
+    sc.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    sc.camera.location = (0.0, -0.9, 0.05)
+    sc.camera.rotation_euler = (1.57, 0.0, 0.0)
+    obj.satf.strands_per_cluster = 525  # 40 clusters
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    st = online.state_of(obj)
+    look = st.plan.appearance
+    maps = st.builder.update(online.scene_read.camera_of(sc), st.plan.lights, kappa=look.kappa, shadow=st.plan.shadow)
+    upload = median_ms(lambda: online._write_images(obj.satf.groom_key, maps), runs=5)
+    sc.render.engine = addon.operators.material.eevee_engine()
+    sc.render.resolution_x = sc.render.resolution_y = size
+    sc.eevee.taa_render_samples = 1
+    sc.render.filepath = tempfile.mktemp(suffix=".png")
+
+    def frame():
+        return 1e3 * common.seconds(lambda: bpy.ops.render.render(write_still=False))
+
+    frame()  # compiles the shells' shaders
+    shells_ms = min(frame() for _ in range(2))
+    obj.hide_render = False
+    obj.satf.shells_collection.hide_render = True
+    frame()
+    curves_ms = min(frame() for _ in range(2))
+    addon.unregister()
+    return {
+        "blender_upload_ms": upload,
+        "eevee_frame_ms_shells": shells_ms,
+        "eevee_frame_ms_plain_curves": curves_ms,
+        "blender_render_size": size,
+        "blender_hsvs": st.shells.hsv_count,
+        "blender_atlas": list(maps.alpha.shape),
+    }
+
+
 def main():
     groom = synthetic.scalp_groom(21000, 32)
     fit = cluster.build(groom, clusters=40)
@@ -63,6 +124,7 @@ def main():
         "saved_ms_static_scene_over_24_frames": per_frame - ms["one_update"],
     }
     figures.update({f"stage_ms_{k}": statistics.median(v) for k, v in stages.items()})
+    figures.update(blender_frames())
     settings = {
         "runs": RUNS,
         "groom": "hrir.synthetic.scalp_groom(21000, 32), cluster.build(clusters=40), shells defaults",
@@ -74,5 +136,6 @@ def main():
         "update": "MapBuilder.update: azimuths, eq. 6, blended look-ups, re and α atlases, eq. 12",
         "uniform_fraction": builder.update(camera, [key]).uniform,
         "planner": planned.report(),
+        "blender": "bpy 5.0.1, Mesa software GL: EEVEE frames are warm (second render), min of 2, 1 TAA sample",
     }
     common.write("online", settings, figures, {"targets": {"paper_scale_update_ms": "< 33"}, "ms": ms})

@@ -77,10 +77,24 @@ def sector_axes(shells: Shells) -> SectorAxes:
 
 
 def azimuths(axes: SectorAxes, towards: np.ndarray) -> np.ndarray:
-    """φ ∈ [0, 2π) of unit directions (C x S x L x U x 3) in each sector's plane."""
-    x = np.einsum("...i,...i->...", towards, axes.e_s)
-    y = np.einsum("...i,...i->...", towards, axes.e_t)
+    """φ ∈ [0, 2π) of unit directions in each sector's plane: one per sector
+    (C x S x L x U x 3), or one direction (3,) for all (a sun, an orthographic view)."""
+    if np.ndim(towards) == 1:
+        x, y = axes.e_s @ towards, axes.e_t @ towards
+    else:
+        x = np.einsum("...i,...i->...", towards, axes.e_s)
+        y = np.einsum("...i,...i->...", towards, axes.e_t)
     return np.mod(np.arctan2(y, x), TWO_PI)
+
+
+def _towards(source, centres: np.ndarray) -> np.ndarray:
+    """Directions from the sector centres toward a camera or light; one for all
+    when it is the same everywhere (sun, orthographic)."""
+    if isinstance(source, Light) and source.kind == "SUN":
+        return -source.direction
+    if isinstance(source, Camera) and source.ortho_scale is not None:
+        return -source.forward
+    return source.to_eye(centres) if isinstance(source, Camera) else source.to_light(centres)
 
 
 def _wrap(d: np.ndarray) -> np.ndarray:
@@ -157,8 +171,9 @@ class MapBuilder:
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
         clock = {"start": time.perf_counter()}
         centres = self.axes.centres
-        phis = [azimuths(self.axes, camera.to_eye(centres)).ravel()]
-        phis += [azimuths(self.axes, light.to_light(centres)).ravel() for light in lights] or [np.zeros_like(phis[0])]
+        phis = [azimuths(self.axes, _towards(source, centres)).ravel() for source in (camera, *lights)]
+        if not lights:
+            phis.append(np.zeros_like(phis[0]))
         clock["azimuths"] = time.perf_counter()
         # eq. 6 and the records each HSV needs: one at the mean parameters per
         # uniform HSV, one per sector of a non-uniform HSV (shared with its neighbour)
