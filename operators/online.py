@@ -7,6 +7,7 @@ render, and only then.
 
 import contextlib
 import dataclasses
+import hashlib
 import time
 import uuid
 
@@ -18,7 +19,7 @@ from ..hrir import db as hrir_db
 from ..hrir import effects, satf
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.shells import Shells
-from . import cache, material, pipeline, scene_read
+from . import cache, material, pipeline, scene_read, shell_mesh
 
 
 @dataclasses.dataclass
@@ -27,6 +28,7 @@ class GroomState:
     builder: satf.MapBuilder
     centre: np.ndarray
     radius: float
+    hair: bytes = b""  # digest of the curves and matrix the shells were fitted to
     last: tuple | None = None  # the key the maps were last made for
     plan: effects.Plan | None = None
     seconds: float = 0.0
@@ -56,15 +58,37 @@ def _image(name: str, width: int, height: int):
     return img
 
 
-def _track(key: str, shells: Shells, db) -> GroomState:
+def hair_digest(source, depsgraph=None) -> bytes:
+    """A digest of the evaluated curves and the object's matrix: what the fit saw."""
+    data = source.evaluated_get(depsgraph).data if depsgraph is not None else source.data
+    points = np.empty(len(data.points) * 3, np.float32)
+    data.position_data.foreach_get("vector", points)
+    h = hashlib.blake2b(points.tobytes(), digest_size=16)
+    h.update(np.array(source.matrix_world, np.float64).tobytes())
+    h.update(len(data.curves).to_bytes(8, "little"))
+    return h.digest()
+
+
+def _relink(key: str) -> None:
+    """Point the groom's material at its current images (after they were remade)."""
+    mat = bpy.data.materials.get(f"SATF Hair {key}")
+    if mat is None:
+        return
+    textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
+    for node, name in zip(textures, image_names(key), strict=False):
+        node.image = bpy.data.images[name]
+
+
+def _track(key: str, shells: Shells, db, hair: bytes = b"") -> GroomState:
     """The session state of a groom's shells, and its two images at the atlas size."""
     builder = satf.MapBuilder(shells, db)
     re_name, op_name = image_names(key)
     _image(re_name, builder.width, builder.height)
     _image(op_name, builder.width, builder.height)
+    _relink(key)
     lo = shells.positions.reshape(-1, 3).min(0)
     hi = shells.positions.reshape(-1, 3).max(0)
-    state = GroomState(shells, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0)
+    state = GroomState(shells, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0, hair)
     _STATE[key] = state
     return state
 
@@ -75,7 +99,7 @@ def attach(context, source, shells: Shells, db):
     if not s.groom_key:
         s.groom_key = new_key()
     key = s.groom_key
-    _track(key, shells, db)
+    _track(key, shells, db, hair_digest(source, context.evaluated_depsgraph_get()))
     old = bpy.data.materials.get(f"SATF Hair {key}")
     if old is not None:
         bpy.data.materials.remove(old)
@@ -90,13 +114,18 @@ def restore(scene, source) -> GroomState:
     for the saved settings and curves), the images, the session state; the
     meshes and the material in the file are kept as they are."""
     _, _, shells = pipeline.build_for_object(bpy.context, source)
-    state = _track(source.satf.groom_key, shells, db_for(scene))
-    mat = bpy.data.materials.get(f"SATF Hair {source.satf.groom_key}")
-    if mat is not None:  # the images were made anew: point the material at them
-        re_name, op_name = image_names(source.satf.groom_key)
-        textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
-        for node, name in zip(textures, (re_name, op_name), strict=False):
-            node.image = bpy.data.images[name]
+    digest = hair_digest(source, bpy.context.evaluated_depsgraph_get())
+    return _track(source.satf.groom_key, shells, db_for(scene), digest)
+
+
+def refit(scene, source) -> GroomState:
+    """The hair moved or deformed: fit again and replace the shell meshes (the
+    material and images stay, resized if the atlas changed)."""
+    _, _, shells = pipeline.build_for_object(bpy.context, source)
+    state = _track(
+        source.satf.groom_key, shells, db_for(scene), hair_digest(source, bpy.context.evaluated_depsgraph_get())
+    )
+    shell_mesh.replace_shells(bpy.context, source, shells, bpy.data.materials.get(f"SATF Hair {source.satf.groom_key}"))
     return state
 
 
@@ -218,7 +247,9 @@ def db_for(scene):
     return hrir_db.cached(cache.cache_folder(), cache.scene_params(scene))
 
 
-def _refresh_all(scene) -> None:
+def _refresh_all(scene, moved=None) -> None:
+    """Refresh every groom of the scene; `moved(source)` says whether its hair may
+    have changed (then the digest decides whether to fit again)."""
     global _BUSY
     if _BUSY:
         return
@@ -226,21 +257,30 @@ def _refresh_all(scene) -> None:
     try:
         for source in grooms(scene):
             try:
+                state = state_of(source)
+                changed = state is not None and moved is not None and moved(source)
+                if changed and hair_digest(source, bpy.context.evaluated_depsgraph_get()) != state.hair:
+                    refit(scene, source)
                 refresh(scene, source)
-            except ValueError as exc:  # no camera: nothing to see from
-                print(f"SATF Hair: maps of '{source.name}' not refreshed: {exc}")
+            except (ValueError, FloatingPointError) as exc:  # no camera, or hair that cannot be fitted
+                print(f"SATF Hair: '{source.name}' not refreshed: {exc}")
     finally:
         _BUSY = False
 
 
 @persistent
 def on_depsgraph_update(scene, depsgraph):
-    _refresh_all(scene)
+    touched = {
+        u.id.original.name
+        for u in depsgraph.updates
+        if isinstance(u.id, bpy.types.Object) and (u.is_updated_geometry or u.is_updated_transform)
+    }
+    _refresh_all(scene, lambda source: source.name in touched)
 
 
 @persistent
 def on_frame_change(scene, depsgraph=None):
-    _refresh_all(scene)
+    _refresh_all(scene, lambda source: animated(scene, source)["hair"])
 
 
 @persistent

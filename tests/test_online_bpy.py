@@ -131,3 +131,24 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
         f"SATF reflectance {key}",
         f"SATF opacity {key}",
     }
+
+
+def test_moving_or_editing_the_hair_fits_the_shells_again(addon):
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    online = addon.operators.online
+    first = online.state_of(obj)
+    bpy.context.view_layer.update()
+    assert online.state_of(obj) is first  # nothing changed: no refit
+    obj.location.z += 0.1
+    bpy.context.view_layer.update()
+    moved = online.state_of(obj)
+    assert moved is not first  # the sector centres follow the hair
+    np.testing.assert_allclose(moved.centre - first.centre, [0.0, 0.0, 0.1], atol=1e-5)
+    pts = np.empty(len(obj.data.points) * 3, np.float32)
+    obj.data.position_data.foreach_get("vector", pts)
+    obj.data.position_data.foreach_set("vector", pts * 1.1)
+    obj.data.update_tag()
+    bpy.context.view_layer.update()
+    assert online.state_of(obj) is not moved
+    assert len(obj.satf.shells_collection.objects) == first.shells.clusters
