@@ -4,6 +4,11 @@ in the Object properties."""
 
 import bpy
 
+from ..operators import online
+
+APPEARANCE = ("hair_colour", "k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
+MAPS = ("k_shadow", "shadow_form", "kappa", "use_lighting", "use_shadows", "use_secondary")
+
 SETTINGS = (
     "strands_per_cluster",
     "seed",
@@ -31,6 +36,33 @@ def draw_shells(layout, obj):
         row = layout.row(align=True)
         row.operator("satf.refresh_maps", icon="FILE_REFRESH")
         row.operator("satf.remove_shells", icon="TRASH")
+        draw_appearance(layout, obj)
+        draw_effects(layout, obj)
+
+
+def draw_appearance(layout, obj):
+    """The shading sliders (live: no refit, no new maps) and the map settings."""
+    box = layout.box()
+    box.label(text="Appearance", icon="SHADING_RENDERED")
+    col = box.column(align=True)
+    for name in APPEARANCE:
+        col.prop(obj.satf, name)
+    col = box.column(align=True)
+    for name in MAPS:
+        col.prop(obj.satf, name)
+
+
+def draw_effects(layout, obj):
+    """What the effects planner decided at the last refresh, with its reasons."""
+    state = online.state_of(obj)
+    box = layout.box()
+    box.label(text="Effects", icon="LIGHT")
+    if state is None or state.plan is None:
+        box.label(text="Not planned yet this session")
+        return
+    for d in state.plan.decisions:
+        box.label(text=str(d), icon="CHECKMARK" if d.runs else "X")
+    box.label(text=f"Last maps: {1e3 * state.seconds:.1f} ms")
 
 
 class SATF_PT_shells(bpy.types.Panel):

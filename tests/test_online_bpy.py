@@ -152,3 +152,35 @@ def test_moving_or_editing_the_hair_fits_the_shells_again(addon):
     bpy.context.view_layer.update()
     assert online.state_of(obj) is not moved
     assert len(obj.satf.shells_collection.objects) == first.shells.clusters
+
+
+def test_the_panels_draw_for_a_groom_with_shells(addon):
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    shells_panel = addon.panels.shells
+
+    class Layout:
+        """Collects what a panel draws (a stand-in for bpy's UILayout, absent in background)."""
+
+        def __init__(self):
+            self.labels, self.props = [], []
+
+        def column(self, **_):
+            return self
+
+        row = box = column
+
+        def label(self, text="", **_):
+            self.labels.append(text)
+
+        def prop(self, data, name, **_):
+            assert hasattr(data, name), name
+            self.props.append(name)
+
+        def operator(self, idname, **_):
+            self.props.append(idname)
+
+    layout = Layout()
+    shells_panel.draw_shells(layout, obj)
+    assert "satf.build_clusters" in layout.props and "k_spe1" in layout.props and "kappa" in layout.props
+    assert any(t.startswith("self-shadow map: on") for t in layout.labels)
