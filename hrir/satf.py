@@ -20,6 +20,7 @@ and bilinear filtering between the rows is eq. 7.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import itertools
 import time
@@ -136,6 +137,13 @@ class MapBuilder:
         self.mean_ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
         self.width, self.height, _, _ = hsv_texels(shells, db.params.pixels)
         self._gather = None
+
+    def moved(self, shells: Shells) -> MapBuilder:
+        """The same groom moved rigidly (same τ, same layout): only the sector
+        centres and axes are found again; the DB neighbours are kept."""
+        new = copy.copy(self)
+        new.shells, new.axes, new._gather = shells, sector_axes(shells), None
+        return new
 
     def _atlas(self, records: np.ndarray, rows_of_hsv: np.ndarray) -> np.ndarray:
         """Records into the atlas: gathered per HSV as (cluster, layer, section,

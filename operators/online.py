@@ -28,7 +28,8 @@ class GroomState:
     builder: satf.MapBuilder
     centre: np.ndarray
     radius: float
-    hair: bytes = b""  # digest of the curves and matrix the shells were fitted to
+    hair: bytes = b""  # digest of the curves (object space) the shells were fitted to
+    matrix: np.ndarray | None = None  # the object's world matrix then
     last: tuple | None = None  # the key the maps were last made for
     plan: effects.Plan | None = None
     seconds: float = 0.0
@@ -59,14 +60,37 @@ def _image(name: str, width: int, height: int):
 
 
 def hair_digest(source, depsgraph=None) -> bytes:
-    """A digest of the evaluated curves and the object's matrix: what the fit saw."""
+    """A digest of the evaluated curves in object space: what the fit saw."""
     data = source.evaluated_get(depsgraph).data if depsgraph is not None else source.data
     points = np.empty(len(data.points) * 3, np.float32)
     data.position_data.foreach_get("vector", points)
     h = hashlib.blake2b(points.tobytes(), digest_size=16)
-    h.update(np.array(source.matrix_world, np.float64).tobytes())
     h.update(len(data.curves).to_bytes(8, "little"))
     return h.digest()
+
+
+def moved_shells(shells: Shells, delta: np.ndarray) -> Shells:
+    """The shells' arrays moved by a 4 x 4 matrix (the object was moved, the
+    curves were not): points transformed, directions turned and renormalized,
+    half-axes scaled by the mean scale. The meshes follow by their parent."""
+    lin, shift = delta[:3, :3], delta[:3, 3]
+    scale = abs(np.linalg.det(lin)) ** (1.0 / 3.0)
+
+    def turn(v):
+        w = v @ lin.T
+        return w / np.maximum(np.linalg.norm(w, axis=-1, keepdims=True), 1e-30)
+
+    profile = shells.section_profile.copy()
+    profile[..., :2] *= scale
+    return dataclasses.replace(
+        shells,
+        positions=(shells.positions @ lin.T + shift).astype(np.float32),
+        tangents=turn(shells.tangents).astype(np.float32),
+        normals=turn(shells.normals).astype(np.float32),
+        section_points=shells.section_points @ lin.T + shift,
+        section_frames=turn(shells.section_frames),
+        section_profile=profile,
+    )
 
 
 def _relink(key: str) -> None:
@@ -79,7 +103,7 @@ def _relink(key: str) -> None:
         node.image = bpy.data.images[name]
 
 
-def _track(key: str, shells: Shells, db, hair: bytes = b"") -> GroomState:
+def _track(key: str, shells: Shells, db, hair: bytes = b"", matrix=None) -> GroomState:
     """The session state of a groom's shells, and its two images at the atlas size."""
     builder = satf.MapBuilder(shells, db)
     re_name, op_name = image_names(key)
@@ -88,7 +112,7 @@ def _track(key: str, shells: Shells, db, hair: bytes = b"") -> GroomState:
     _relink(key)
     lo = shells.positions.reshape(-1, 3).min(0)
     hi = shells.positions.reshape(-1, 3).max(0)
-    state = GroomState(shells, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0, hair)
+    state = GroomState(shells, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0, hair, matrix)
     _STATE[key] = state
     return state
 
@@ -99,7 +123,7 @@ def attach(context, source, shells: Shells, db):
     if not s.groom_key:
         s.groom_key = new_key()
     key = s.groom_key
-    _track(key, shells, db, hair_digest(source, context.evaluated_depsgraph_get()))
+    _track(key, shells, db, hair_digest(source, context.evaluated_depsgraph_get()), np.array(source.matrix_world))
     old = bpy.data.materials.get(f"SATF Hair {key}")
     if old is not None:
         bpy.data.materials.remove(old)
@@ -115,18 +139,29 @@ def restore(scene, source) -> GroomState:
     meshes and the material in the file are kept as they are."""
     _, _, shells = pipeline.build_for_object(bpy.context, source)
     digest = hair_digest(source, bpy.context.evaluated_depsgraph_get())
-    return _track(source.satf.groom_key, shells, db_for(scene), digest)
+    return _track(source.satf.groom_key, shells, db_for(scene), digest, np.array(source.matrix_world))
 
 
 def refit(scene, source) -> GroomState:
-    """The hair moved or deformed: fit again and replace the shell meshes (the
-    material and images stay, resized if the atlas changed)."""
+    """The curves changed: fit again and replace the shell meshes (the material
+    and images stay, resized if the atlas changed)."""
     _, _, shells = pipeline.build_for_object(bpy.context, source)
-    state = _track(
-        source.satf.groom_key, shells, db_for(scene), hair_digest(source, bpy.context.evaluated_depsgraph_get())
-    )
+    digest = hair_digest(source, bpy.context.evaluated_depsgraph_get())
+    state = _track(source.satf.groom_key, shells, db_for(scene), digest, np.array(source.matrix_world))
     shell_mesh.replace_shells(bpy.context, source, shells, bpy.data.materials.get(f"SATF Hair {source.satf.groom_key}"))
     return state
+
+
+def follow(scene, source, state: GroomState) -> GroomState:
+    """The object moved, its curves did not: move the arrays, keep the meshes."""
+    now = np.array(source.matrix_world)
+    shells = moved_shells(state.shells, now @ np.linalg.inv(state.matrix))
+    lo, hi = shells.positions.reshape(-1, 3).min(0), shells.positions.reshape(-1, 3).max(0)
+    moved = dataclasses.replace(
+        state, shells=shells, builder=state.builder.moved(shells), centre=(lo + hi) / 2.0, matrix=now, last=None
+    )
+    _STATE[source.satf.groom_key] = moved
+    return moved
 
 
 def forget(source) -> None:
@@ -258,9 +293,11 @@ def _refresh_all(scene, moved=None) -> None:
         for source in grooms(scene):
             try:
                 state = state_of(source)
-                changed = state is not None and moved is not None and moved(source)
-                if changed and hair_digest(source, bpy.context.evaluated_depsgraph_get()) != state.hair:
-                    refit(scene, source)
+                if state is not None and moved is not None and moved(source):
+                    if hair_digest(source, bpy.context.evaluated_depsgraph_get()) != state.hair:
+                        refit(scene, source)
+                    elif not np.allclose(np.array(source.matrix_world), state.matrix, rtol=0, atol=1e-9):
+                        follow(scene, source, state)
                 refresh(scene, source)
             except (ValueError, FloatingPointError) as exc:  # no camera, or hair that cannot be fitted
                 print(f"SATF Hair: '{source.name}' not refreshed: {exc}")

@@ -145,12 +145,18 @@ def test_moving_or_editing_the_hair_fits_the_shells_again(addon):
     moved = online.state_of(obj)
     assert moved is not first  # the sector centres follow the hair
     np.testing.assert_allclose(moved.centre - first.centre, [0.0, 0.0, 0.1], atol=1e-5)
+    parts = set(obj.satf.shells_collection.objects)
+    assert moved.builder.sector_ids is first.builder.sector_ids  # a move keeps the DB neighbours
+    # and equals a fit from scratch at the new place
+    fresh = addon.operators.pipeline.build_for_object(bpy.context, obj)[2]
+    np.testing.assert_allclose(moved.shells.positions, fresh.positions, atol=1e-5)
     pts = np.empty(len(obj.data.points) * 3, np.float32)
     obj.data.position_data.foreach_get("vector", pts)
     obj.data.position_data.foreach_set("vector", pts * 1.1)
     obj.data.update_tag()
     bpy.context.view_layer.update()
     assert online.state_of(obj) is not moved
+    assert not parts & set(obj.satf.shells_collection.objects)  # new curves: new meshes
     assert len(obj.satf.shells_collection.objects) == first.shells.clusters
 
 
