@@ -54,8 +54,8 @@ def _image(name: str, width: int, height: int):
         img = None
     if img is None:
         img = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True)
-        img.colorspace_settings.name = "Non-Color"
-        img.alpha_mode = "CHANNEL_PACKED"
+    img.colorspace_settings.name = "Non-Color"
+    img.alpha_mode = "CHANNEL_PACKED"  # four data channels, not colour and opacity
     return img
 
 
@@ -325,11 +325,25 @@ def on_load(*_):
     _STATE.clear()
 
 
+@persistent
+def on_save(*_):
+    """Pack every groom's maps into the .blend as float EXR, so the file shows the
+    last maps even where the extension is not installed (it remakes them anyway)."""
+    for scene in bpy.data.scenes:
+        for source in grooms(scene):
+            for name in image_names(source.satf.groom_key):
+                img = bpy.data.images.get(name)
+                if img is not None and img.has_data:
+                    img.file_format = "OPEN_EXR"
+                    img.pack()
+
+
 HANDLERS = (
     (bpy.app.handlers.depsgraph_update_post, on_depsgraph_update),
     (bpy.app.handlers.frame_change_pre, on_frame_change),
     (bpy.app.handlers.render_pre, on_frame_change),
     (bpy.app.handlers.load_post, on_load),
+    (bpy.app.handlers.save_pre, on_save),
 )
 
 

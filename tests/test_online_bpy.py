@@ -118,6 +118,11 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
     bpy.ops.wm.read_homefile(app_template="")
     bpy.ops.wm.open_mainfile(filepath=str(path))
     assert addon.operators.online.state_of(bpy.data.objects["Hair"]) is None  # a new session
+    packed = bpy.data.images[f"SATF opacity {key}"]
+    assert packed.packed_file is not None and packed.is_float  # the last maps travel in the file, as EXR
+    saved = np.empty(packed.size[0] * packed.size[1] * 4, np.float32)
+    packed.pixels.foreach_get(saved)
+    assert saved[0::4].max() > 0.0
     bpy.context.scene.camera.location.z += 0.01
     bpy.context.view_layer.update()  # the handler restores the shells' arrays and remakes the maps
     obj = bpy.data.objects["Hair"]
