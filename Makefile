@@ -5,6 +5,7 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 DEPS      := $(VENV)/.deps-stamp
 NATIVE    := $(VENV)/.native-stamp
+PKG       := $(VENV)/.pkg-stamp
 WHEEL     := wheels/satf_hair_native-0.1.0-cp311-abi3-linux_x86_64.whl
 NATIVE_SRC := $(wildcard native/src/*.c native/src/*.h native/binding/*.c) native/setup.py native/pyproject.toml \
               native/satf_hair_native/__init__.py
@@ -13,15 +14,23 @@ BENCH     ?=
 
 .PHONY: demo test bench setup native ctest ctest-asan fuzz-smoke fuzz clang lint format pytest extension clean
 
-demo: $(NATIVE)
-	$(PY) -m hrir.demo
+demo: $(PKG)
+	$(PY) -m satf_hair demo --output out
 
 test: $(NATIVE) ctest ctest-asan fuzz-smoke lint pytest
 
-bench: $(NATIVE)
+bench: $(PKG)
 	$(PY) bench/run.py $(BENCH)
 
-setup: $(NATIVE)
+setup: $(PKG)
+
+# `python -m satf_hair` from the venv: the repository (the extension) as the package
+# satf_hair, through a link in build/pkg that a .pth file puts on the venv's path.
+$(PKG): $(NATIVE)
+	mkdir -p build/pkg
+	ln -sfn $(CURDIR) build/pkg/satf_hair
+	echo $(CURDIR)/build/pkg > $$($(PY) -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")/satf_hair_repo.pth
+	touch $@
 
 $(DEPS): requirements-dev.txt
 	test -x $(PY) || $(PYTHON311) -m venv $(VENV)
@@ -83,7 +92,7 @@ format: $(DEPS)
 	$(VENV)/bin/ruff format .
 	$(VENV)/bin/ruff check --fix .
 
-pytest: $(NATIVE)
+pytest: $(PKG)
 	$(PY) -m pytest
 
 # The installable extension zip, made by Blender's own extension tool.
@@ -96,4 +105,4 @@ extension: $(NATIVE)
 	$(PY) $(BLENDER_EXT) build --source-dir . --output-dir build/extension
 
 clean:
-	rm -rf build wheels out native/build native/*.egg-info $(NATIVE)
+	rm -rf build wheels out native/build native/*.egg-info $(NATIVE) $(PKG)

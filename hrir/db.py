@@ -255,6 +255,21 @@ def save(db: HRIRDB, path: str | os.PathLike) -> Path:
     return db.save(path)
 
 
+# Named resolutions (`python -m satf_hair bake-db --preset NAME`, the panel's preset).
+PRESETS = {
+    "draft": DBParams(samples=300, view_bins=8, light_bins=8, pixels=8, grid=12),
+    "default": DBParams(),
+    "high": DBParams(samples=2000, view_bins=24, light_bins=24, pixels=16, grid=16),
+}
+
+
+def preset(name: str) -> DBParams:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown DB preset {name!r}; known: {', '.join(PRESETS)}") from None
+
+
 def cache_path(folder: str | os.PathLike, params: DBParams) -> Path:
     return Path(folder) / f"hrir-{params.content_hash()}.hrirdb"
 

@@ -24,8 +24,12 @@ def cache_folder() -> Path:
         return Path(bpy.path.abspath(prefs.cache_dir))
     try:
         return Path(bpy.utils.extension_path_user(ADDON_PACKAGE, path="hrir-cache", create=True))
-    except (ValueError, KeyError):  # not installed as an extension (scripts, tests)
-        base = os.environ.get("BLENDER_USER_RESOURCES") or tempfile.gettempdir()
+    except (ValueError, KeyError):  # not installed as an extension (scripts, batch, tests)
+        if os.environ.get("BLENDER_USER_RESOURCES"):
+            return Path(os.environ["BLENDER_USER_RESOURCES"]) / "satf_hair" / "hrir-cache"
+        base = os.environ.get("XDG_CACHE_HOME") or (
+            Path.home() / ".cache" if Path.home().is_dir() else tempfile.gettempdir()
+        )
         return Path(base) / "satf_hair" / "hrir-cache"
 
 

@@ -33,6 +33,7 @@ class GroomState:
     last: tuple | None = None  # the key the maps were last made for
     plan: effects.Plan | None = None
     seconds: float = 0.0
+    updates: int = 0  # how many times the maps were made
 
 
 _STATE: dict[str, GroomState] = {}
@@ -265,6 +266,7 @@ def refresh(scene, source, force: bool = False) -> bool:
     _write_images(s.groom_key, maps)
     _write_lights(scene, s.groom_key, plan.lights)
     state.last, state.seconds = key, time.perf_counter() - started
+    state.updates += 1
     return True
 
 

@@ -1,0 +1,135 @@
+"""The main job (`make demo`): a real groom from ../shared/data through the whole
+pipeline (curves → clusters → shells → HRIR-DB → maps → EEVEE), written to
+out/demo.png beside the same scene rendered by EEVEE with its plain Curves
+and by Cycles with the Principled Hair BSDF, with the times printed.
+
+The four TressFX ponytail parts make one hairstyle; where ../shared/data is
+absent a procedural scalp groom (hrir.synthetic) stands in.
+"""
+
+import time
+from pathlib import Path
+
+import bpy
+import numpy as np
+import OpenImageIO as oiio
+
+from ..hrir import groom as hrir_groom
+from ..hrir import synthetic
+from . import material, online
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx"
+PARTS = ("ponytail_back", "ponytail_front_top", "ponytail_side", "ponytail_tail")
+
+
+def demo_groom(say=print) -> hrir_groom.Groom:
+    files = [DATA / f"{name}.tfx" for name in PARTS]
+    if all(f.exists() for f in files):
+        parts = [hrir_groom.load(f) for f in files]
+        say(f"groom: TressFX ponytail ({' + '.join(PARTS)}), {sum(p.strand_count for p in parts)} strands")
+        offsets = [np.asarray(p.offsets[:-1]) + sum(len(q.points) for q in parts[:k]) for k, p in enumerate(parts)]
+        points = np.concatenate([p.points for p in parts])
+        return hrir_groom.from_arrays(points, np.concatenate([*offsets, [len(points)]]), source="TressFX ponytail")
+    say(f"groom: {DATA} is absent; a procedural scalp groom stands in")
+    return synthetic.scalp_groom(4000, 24)
+
+
+def build_scene(g: hrir_groom.Groom, size: int):
+    """An empty scene with the groom as a Curves object, a camera framing it and a sun."""
+    from mathutils import Vector
+
+    bpy.ops.wm.read_homefile(app_template="")
+    sc = bpy.context.scene
+    for o in list(sc.objects):
+        if o.type in ("MESH", "LIGHT"):
+            bpy.data.objects.remove(o)
+    data = bpy.data.hair_curves.new("Hair")
+    data.add_curves(np.diff(g.offsets).tolist())
+    data.position_data.foreach_set("vector", g.points.astype(np.float32).ravel())
+    lo, hi = g.bounds()
+    extent = float(np.linalg.norm(hi - lo))
+    radius = data.attributes.new("radius", "FLOAT", "POINT")  # for the plain-curves renders
+    radius.data.foreach_set("value", np.full(len(data.points), 1.5e-3 * extent, np.float32))
+    obj = bpy.data.objects.new("Hair", data)
+    sc.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    centre = Vector((lo + hi) / 2)
+    cam = sc.camera
+    cam.data.clip_end = 100 * extent
+    cam.location = centre + Vector((0.9 * extent, -1.3 * extent, 0.25 * extent))
+    cam.rotation_euler = (centre - cam.location).to_track_quat("-Z", "Y").to_euler()
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sc.collection.objects.link(sun)
+    sun.data.energy = 3.0
+    sun.rotation_euler = (0.7, 0.3, 0.9)
+    sc.world.color = (0.05, 0.05, 0.06)
+    sc.render.resolution_x = sc.render.resolution_y = size
+    sc.render.resolution_percentage = 100
+    sc.render.image_settings.file_format = "PNG"
+    bpy.context.view_layer.update()
+    return sc, obj
+
+
+def _principled_hair(obj) -> None:
+    hair = bpy.data.materials.new("Principled Hair")
+    tree = hair.node_tree
+    tree.nodes.clear()
+    bsdf = tree.nodes.new("ShaderNodeBsdfHairPrincipled")
+    bsdf.parametrization = "COLOR"
+    bsdf.inputs["Color"].default_value = (*obj.satf.hair_colour, 1.0)
+    tree.links.new(bsdf.outputs[0], tree.nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
+    obj.data.materials.append(hair)
+
+
+def _render(sc, engine: str, path: Path) -> float:
+    sc.render.engine = engine
+    sc.render.filepath = str(path)
+    started = time.perf_counter()
+    bpy.ops.render.render(write_still=True)
+    return time.perf_counter() - started
+
+
+def run(out: Path = Path("out"), size: int = 256, say=print) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    g = demo_groom(say)
+    sc, obj = build_scene(g, size)
+    _principled_hair(obj)  # the curves' own material, for the plain renders
+    started = time.perf_counter()
+    if bpy.ops.satf.build_clusters() != {"FINISHED"}:
+        raise RuntimeError("building the shells failed")
+    state = online.state_of(obj)
+    say(
+        f"pipeline: {state.shells.clusters} clusters, {state.shells.layers} layers, {state.shells.hsv_count} HSVs, "
+        f"DB and maps in {time.perf_counter() - started:.1f} s (maps {1e3 * state.seconds:.0f} ms)"
+    )
+    for d in state.plan.decisions:
+        say(f"  planner: {d}")
+    eevee = material.eevee_engine()
+    sc.eevee.taa_render_samples = 4
+    panels = {}
+    # one frame each: on this software GL the first EEVEE frame includes compiling the shaders
+    seconds = _render(sc, eevee, out / "demo-satf.png")
+    panels["SATF shells, EEVEE"] = (out / "demo-satf.png", seconds)
+    say(f"EEVEE, SATF shells, 4 samples: {seconds:.1f} s (first frame: shaders compiled in it)")
+    obj.hide_render = False
+    obj.satf.shells_collection.hide_render = True
+    seconds = _render(sc, eevee, out / "demo-eevee-curves.png")
+    panels["plain Curves, EEVEE"] = (out / "demo-eevee-curves.png", seconds)
+    say(f"EEVEE, plain curves, 4 samples: {seconds:.1f} s (first frame)")
+    sc.cycles.samples = 32
+    sc.cycles.device = "CPU"
+    seconds = _render(sc, "CYCLES", out / "demo-cycles.png")
+    panels["Principled Hair, Cycles"] = (out / "demo-cycles.png", seconds)
+    say(f"Cycles, Principled Hair BSDF, 32 samples: {seconds:.1f} s")
+    row = [oiio.ImageBuf(str(path)) for path, _ in panels.values()]
+    width = sum(b.spec().width for b in row)
+    sheet = oiio.ImageBuf(oiio.ImageSpec(width, size, 3, oiio.UINT8))
+    x = 0
+    for b in row:
+        oiio.ImageBufAlgo.paste(sheet, x, 0, 0, 0, b, roi=oiio.ROI(0, b.spec().width, 0, size, 0, 1, 0, 3))
+        x += b.spec().width
+    target = out / "demo.png"
+    if not sheet.write(str(target)):
+        raise RuntimeError(f"{target}: {sheet.geterror()}")
+    say(f"wrote {target}: left to right " + ", ".join(f"{name} ({sec:.1f} s)" for name, (_, sec) in panels.items()))
+    return target
