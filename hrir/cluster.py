@@ -322,13 +322,29 @@ def build(
     shape = (res[:, :: max(1, SAMPLES_T // 8)] - res[:, :1]).reshape(n, -1) / scale
     features = np.hstack([roots, shape_weight * shape / np.sqrt(shape.shape[1] / 3)])
     labels = _kmeans(features, clusters, seed)
+    return _fit(groom, res, labels, macro_tolerance)
+
+
+def _fit(groom: Groom, res: np.ndarray, labels: np.ndarray, macro_tolerance: float) -> Clusters:
+    """Cylinders of the labelled strands, then macro-clusters sharing one fit."""
     lengths = groom.lengths()
     radius = float(np.median(groom.radii)) if groom.radii is not None else 0.0
     floor = max(radius, 1e-3 * float(np.median(lengths)))
     cylinders = fit_cylinders(res, labels, floor)
-    sizes = np.bincount(labels)
     paths = np.array([cyl.trajectory for cyl in cylinders])  # affine-equivariant stand-in for the mean paths
-    paths = np.einsum("mk,ckd->cmd", bspline.basis(np.linspace(0, 1, SAMPLES_T), CTRL_T), paths)
-    macro, motions = _macro_groups(paths, sizes, macro_tolerance)
+    paths = np.einsum("mk,ckd->cmd", bspline.basis(np.linspace(0, 1, res.shape[1]), CTRL_T), paths)
+    macro, motions = _macro_groups(paths, np.bincount(labels), macro_tolerance)
     _share_fits(cylinders, macro, motions, paths.mean(axis=1))
     return Clusters(groom, labels, cylinders, macro, res)
+
+
+def refit(previous: Clusters, groom: Groom, macro_tolerance: float = 0.01) -> Clusters:
+    """The same strands moved or deformed (an animated groom): keep the clusters'
+    membership and fit only the cylinders again, skipping the k-means, which is
+    most of `build`'s time. Raises ValueError when the strand count changed."""
+    if groom.strand_count != previous.groom.strand_count:
+        raise ValueError(
+            f"refit: the groom has {groom.strand_count} strands, the clusters were made for "
+            f"{previous.groom.strand_count}; build them again"
+        )
+    return _fit(groom, resample(groom, previous.resampled.shape[1]), previous.labels, macro_tolerance)

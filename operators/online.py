@@ -25,6 +25,7 @@ from . import cache, material, pipeline, scene_read, shell_mesh
 @dataclasses.dataclass
 class GroomState:
     shells: Shells
+    clusters: object  # hrir.cluster.Clusters, kept so that moved hair refits cheaply
     builder: satf.MapBuilder
     centre: np.ndarray
     radius: float
@@ -104,7 +105,7 @@ def _relink(key: str) -> None:
         node.image = bpy.data.images[name]
 
 
-def _track(key: str, shells: Shells, db, hair: bytes = b"", matrix=None) -> GroomState:
+def _track(key: str, clusters, shells: Shells, db, hair: bytes = b"", matrix=None) -> GroomState:
     """The session state of a groom's shells, and its two images at the atlas size."""
     builder = satf.MapBuilder(shells, db)
     re_name, op_name = image_names(key)
@@ -113,18 +114,20 @@ def _track(key: str, shells: Shells, db, hair: bytes = b"", matrix=None) -> Groo
     _relink(key)
     lo = shells.positions.reshape(-1, 3).min(0)
     hi = shells.positions.reshape(-1, 3).max(0)
-    state = GroomState(shells, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0, hair, matrix)
+    state = GroomState(shells, clusters, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0, hair, matrix)
     _STATE[key] = state
     return state
 
 
-def attach(context, source, shells: Shells, db):
+def attach(context, source, clusters, shells: Shells, db):
     """Material, images and session state for a groom's new shells; returns the material."""
     s = source.satf
     if not s.groom_key:
         s.groom_key = new_key()
     key = s.groom_key
-    _track(key, shells, db, hair_digest(source, context.evaluated_depsgraph_get()), np.array(source.matrix_world))
+    _track(
+        key, clusters, shells, db, hair_digest(source, context.evaluated_depsgraph_get()), np.array(source.matrix_world)
+    )
     old = bpy.data.materials.get(f"SATF Hair {key}")
     if old is not None:
         bpy.data.materials.remove(old)
@@ -138,17 +141,20 @@ def restore(scene, source) -> GroomState:
     """After a file is opened: the shells' arrays again (the fit is deterministic
     for the saved settings and curves), the images, the session state; the
     meshes and the material in the file are kept as they are."""
-    _, _, shells = pipeline.build_for_object(bpy.context, source)
+    _, clusters, shells = pipeline.build_for_object(bpy.context, source)
     digest = hair_digest(source, bpy.context.evaluated_depsgraph_get())
-    return _track(source.satf.groom_key, shells, db_for(scene), digest, np.array(source.matrix_world))
+    return _track(source.satf.groom_key, clusters, shells, db_for(scene), digest, np.array(source.matrix_world))
 
 
 def refit(scene, source) -> GroomState:
-    """The curves changed: fit again and replace the shell meshes (the material
-    and images stay, resized if the atlas changed)."""
-    _, _, shells = pipeline.build_for_object(bpy.context, source)
+    """The curves changed: fit again (only the cylinders, when the strands are the
+    same ones) and replace the shell meshes (the material and images stay,
+    resized if the atlas changed)."""
+    old = state_of(source)
+    _, clusters, shells = pipeline.build_for_object(bpy.context, source, previous=old.clusters if old else None)
     digest = hair_digest(source, bpy.context.evaluated_depsgraph_get())
-    state = _track(source.satf.groom_key, shells, db_for(scene), digest, np.array(source.matrix_world))
+    db = old.builder.db if old else db_for(scene)
+    state = _track(source.satf.groom_key, clusters, shells, db, digest, np.array(source.matrix_world))
     shell_mesh.replace_shells(bpy.context, source, shells, bpy.data.materials.get(f"SATF Hair {source.satf.groom_key}"))
     return state
 

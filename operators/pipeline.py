@@ -8,17 +8,48 @@ from . import curves
 STEPS = 3
 
 
-def build_for_object(context, obj, step=lambda done: None):
+def read_groom(context, obj):
+    """The object's evaluated curves as a Groom (on the main thread: it reads bpy data)."""
+    curves.check_source(obj)
+    return curves.groom_from_object(obj, context.evaluated_depsgraph_get(), skip_bad=obj.satf.skip_bad)
+
+
+def settings_of(obj) -> dict:
+    """The object's cluster and shell settings as plain values (safe to hand to a thread)."""
+    s = obj.satf
+    return {
+        "clusters": {
+            "clusters": s.clusters or None,
+            "strands_per_cluster": None if s.clusters else s.strands_per_cluster,
+            "seed": s.seed,
+        },
+        "shells": {
+            "layers": s.layers,
+            "sections": s.sections,
+            "sectors": s.sectors,
+            "v_core": s.core_radius,
+            "strand_width": s.strand_width,
+        },
+    }
+
+
+def fit(groom, settings: dict, step=lambda done: None, previous=None):
+    """Clusters and shells from a Groom: no bpy, so it may run on a worker thread.
+    With `previous` clusters of the same strands only the cylinders are refitted."""
+    if previous is not None and previous.groom.strand_count == groom.strand_count:
+        clusters = cluster.refit(previous, groom)
+    else:
+        clusters = cluster.build(groom, **settings["clusters"])
+    step(2)
+    out = shells.build(clusters, **settings["shells"])
+    step(3)
+    return clusters, out
+
+
+def build_for_object(context, obj, step=lambda done: None, previous=None):
     """Groom, clusters and shells of `obj` with its own settings (obj.satf);
     `step(n)` is told after each of the STEPS stages."""
-    curves.check_source(obj)
-    s = obj.satf
-    groom = curves.groom_from_object(obj, context.evaluated_depsgraph_get(), skip_bad=s.skip_bad)
+    groom = read_groom(context, obj)
     step(1)
-    fit = cluster.build(groom, strands_per_cluster=s.strands_per_cluster, seed=s.seed)
-    step(2)
-    out = shells.build(
-        fit, layers=s.layers, sections=s.sections, sectors=s.sectors, v_core=s.core_radius, strand_width=s.strand_width
-    )
-    step(3)
-    return groom, fit, out
+    clusters, out = fit(groom, settings_of(obj), step, previous)
+    return groom, clusters, out

@@ -80,6 +80,14 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
         min=1,
         soft_max=2000,
     )
+    clusters: IntProperty(
+        name="Clusters",
+        description="The number of clusters; 0 lets Strands per Cluster decide",
+        default=0,
+        min=0,
+        soft_max=2000,
+        max=100000,
+    )
     seed: IntProperty(name="Seed", description="Seed of the clustering (same seed, same clusters)", default=0, min=0)
     layers: IntProperty(
         name="Layers", description="Shell layers per cluster", default=hrir_shells.LAYERS, min=1, max=64

@@ -10,6 +10,7 @@ APPEARANCE = ("hair_colour", "k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
 MAPS = ("k_shadow", "shadow_form", "kappa", "use_lighting", "use_shadows", "use_secondary")
 
 SETTINGS = (
+    "clusters",
     "strands_per_cluster",
     "seed",
     "layers",

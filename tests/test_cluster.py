@@ -139,3 +139,17 @@ def test_rigid_copies_share_a_macro_cluster():
         groom.from_strands(strands[:10] + [s * [1, 1, 2] + [50, 0, 0] for s in strands[:10]]), clusters=2
     )
     assert other.macro.tolist() == [0, 1]
+
+
+def test_refit_keeps_membership_and_follows_the_moved_strands():
+    g = synthetic.scalp_groom(600, 16, seed=1)
+    first = cluster.build(g, clusters=12)
+    moved = groom.from_arrays(g.points.astype(np.float64) * 1.05 + np.array([0.0, 0.0, 0.02]), g.offsets)
+    again = cluster.refit(first, moved)
+    assert np.array_equal(again.labels, first.labels) and again.count == first.count
+    fresh = cluster.build(moved, clusters=12)
+    assert np.array_equal(fresh.labels, first.labels)  # a uniform scale and shift keep the k-means result
+    for a, b in zip(again.cylinders, fresh.cylinders, strict=True):
+        np.testing.assert_allclose(a.trajectory, b.trajectory, atol=1e-9)
+    with pytest.raises(ValueError, match="strands"):
+        cluster.refit(first, synthetic.scalp_groom(10, 16))
