@@ -8,7 +8,6 @@ scene is touched, so a failure or a cancel leaves the file as it was; undo
 removes the result.
 """
 
-import threading
 import time
 
 import bpy
@@ -16,19 +15,20 @@ import bpy
 from ..hrir import db as hrir_db
 from ..hrir.groom import GroomError
 from . import cache, curves, online, pipeline, shell_mesh
+from .worker import WorkerOperator
 
 FAILURES = (curves.NotHairCurves, GroomError, ValueError, FloatingPointError, hrir_db.DBError, OSError)
 STAGES = ("reading the curves", "fitting the clusters", "building the shells", "the HRIR database")
 
 
-class SATF_OT_build_clusters(bpy.types.Operator):
+class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
     """Fit generalized-cylinder clusters to the active hair Curves object and build its shaded layered shells"""
 
     bl_idname = "satf.build_clusters"
     bl_label = "Build Hair Shells"
     bl_options = {"REGISTER", "UNDO"}
 
-    _timer = None
+    _refusals = FAILURES
 
     def _prepare(self, context):
         """Main-thread part: the source, its curves and plain settings for the worker."""
@@ -38,7 +38,6 @@ class SATF_OT_build_clusters(bpy.types.Operator):
         self._settings = pipeline.settings_of(self._obj)
         self._db_args = (cache.cache_folder(), cache.scene_params(context.scene))
         self._stage = 1
-        self._cancel = False
         self._result = self._error = None
 
     def _work(self):
@@ -90,44 +89,8 @@ class SATF_OT_build_clusters(bpy.types.Operator):
         )
         return {"FINISHED"}
 
-    def execute(self, context):
-        try:
-            self._prepare(context)
-        except FAILURES as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        self._work()
-        return self._finish(context)
-
-    def invoke(self, context, event):
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        try:
-            self._prepare(context)
-        except FAILURES as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        self._thread = threading.Thread(target=self._work, daemon=True)
-        self._thread.start()
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.1, window=context.window)
-        wm.progress_begin(0, len(STAGES))
-        wm.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        wm = context.window_manager
-        if event.type == "ESC":
-            self._cancel = True
-        if event.type == "TIMER":
-            wm.progress_update(self._stage)
-            context.workspace.status_text_set(f"Hair shells: {STAGES[self._stage]}… (Esc cancels)")
-            if not self._thread.is_alive():
-                wm.event_timer_remove(self._timer)
-                wm.progress_end()
-                context.workspace.status_text_set(None)
-                return self._finish(context)
-        return {"RUNNING_MODAL"}
+    def _status(self):
+        return self._stage / len(STAGES), f"Hair shells: {STAGES[self._stage]}…"
 
 
 CLASSES = (SATF_OT_build_clusters,)

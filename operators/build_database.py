@@ -5,30 +5,28 @@ progress in the status bar; Esc cancels and nothing is written. In background
 mode (batch, scripts) it runs to the end in execute().
 """
 
-import threading
 import time
 
 import bpy
 
 from ..hrir import db as hrir_db
 from . import cache
+from .worker import WorkerOperator
 
 
-class SATF_OT_build_database(bpy.types.Operator):
+class SATF_OT_build_database(WorkerOperator, bpy.types.Operator):
     """Build the HRIR database for the scene's resolution, or load it from the cache"""
 
     bl_idname = "satf.build_database"
     bl_label = "Build HRIR Database"
     bl_options = {"REGISTER"}
 
-    _thread = None
-    _timer = None
+    _refusals = (ValueError,)
 
-    def _start(self, context):
+    def _prepare(self, context):
         self._params = cache.scene_params(context.scene)
         self._folder = cache.cache_folder()
         self._done = [0, 1]
-        self._cancel = False
         self._result = None
         self._error = None
         self._started = time.perf_counter()
@@ -56,37 +54,9 @@ class SATF_OT_build_database(bpy.types.Operator):
         self.report({"INFO"}, f"HRIR database ready: {db.path.name}, {db.params.samples} samples, {seconds:.1f} s")
         return {"FINISHED"}
 
-    def execute(self, context):
-        self._start(context)
-        self._work()
-        return self._finish(context)
-
-    def invoke(self, context, event):
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        self._start(context)
-        self._thread = threading.Thread(target=self._work, daemon=True)
-        self._thread.start()
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.1, window=context.window)
-        wm.progress_begin(0, 100)
-        wm.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        wm = context.window_manager
-        if event.type == "ESC":
-            self._cancel = True
-        if event.type == "TIMER":
-            done, total = self._done
-            wm.progress_update(int(100 * done / max(total, 1)))
-            context.workspace.status_text_set(f"HRIR database: {done} / {total} samples (Esc cancels)")
-            if not self._thread.is_alive():
-                wm.event_timer_remove(self._timer)
-                wm.progress_end()
-                context.workspace.status_text_set(None)
-                return self._finish(context)
-        return {"RUNNING_MODAL"}
+    def _status(self):
+        done, total = self._done
+        return done / max(total, 1), f"HRIR database: {done} / {total} samples"
 
 
 CLASSES = (SATF_OT_build_database,)
