@@ -255,6 +255,19 @@ def save(db: HRIRDB, path: str | os.PathLike) -> Path:
     return db.save(path)
 
 
+# Ray steps a core marches per second, and the share of the P x G steps per record
+# that rays take before leaving a sector or stopping opaque: the `db_build`
+# benchmark on the project's 2-core machine (bench/results/db_build.json).
+STEPS_PER_CORE_SECOND = 9.0e7
+STEP_SHARE = 0.8
+
+
+def estimate_seconds(params: DBParams, cores: int | None = None) -> float:
+    """A build time estimate before building, from the benchmark's throughput."""
+    steps = params.samples * params.view_bins * params.light_bins * params.pixels * params.grid * STEP_SHARE
+    return steps / (STEPS_PER_CORE_SECOND * max(1, cores or os.cpu_count() or 1))
+
+
 # Named resolutions (`python -m satf_hair bake-db --preset NAME`, the panel's preset).
 PRESETS = {
     "draft": DBParams(samples=300, view_bins=8, light_bins=8, pixels=8, grid=12),

@@ -1,9 +1,30 @@
-"""The HRIR database section of the 3D viewport sidebar."""
+"""The HRIR database section: its resolution, size and build time estimate
+before building, and the cache state (sidebar panel, and a box in the
+Object properties' hair panel)."""
 
 import bpy
 
 from ..hrir import db as hrir_db
 from ..operators import cache
+
+
+def draw_database(layout, scene):
+    """The scene's DB resolution, its size and build time before building, the cache state."""
+    settings = scene.satf
+    col = layout.column(align=True)
+    for name in ("db_samples", "db_angle_bins", "db_pixels", "db_grid"):
+        col.prop(settings, name)
+    try:
+        params = cache.scene_params(scene)
+    except ValueError as exc:
+        layout.label(text=str(exc), icon="ERROR")
+        return
+    path = hrir_db.cache_path(cache.cache_folder(), params)
+    layout.label(text=f"Size: {params.record_bytes() / 2**20:.1f} MiB")
+    layout.label(text=f"Build: about {hrir_db.estimate_seconds(params):.1f} s here")
+    cached = path.exists()
+    layout.label(text="Cached" if cached else "Not built yet", icon="CHECKMARK" if cached else "INFO")
+    layout.operator("satf.build_database", icon="FILE_REFRESH")
 
 
 class SATF_PT_database(bpy.types.Panel):
@@ -14,21 +35,7 @@ class SATF_PT_database(bpy.types.Panel):
     bl_category = "SATF Hair"
 
     def draw(self, context):
-        layout = self.layout
-        settings = context.scene.satf
-        col = layout.column(align=True)
-        for name in ("db_samples", "db_angle_bins", "db_pixels", "db_grid"):
-            col.prop(settings, name)
-        try:
-            params = cache.scene_params(context.scene)
-        except ValueError as exc:
-            layout.label(text=str(exc), icon="ERROR")
-            return
-        path = hrir_db.cache_path(cache.cache_folder(), params)
-        layout.label(text=f"Size: {params.record_bytes() / 2**20:.1f} MiB")
-        cached = path.exists()
-        layout.label(text="Cached" if cached else "Not built yet", icon="CHECKMARK" if cached else "INFO")
-        layout.operator("satf.build_database", icon="FILE_REFRESH")
+        draw_database(self.layout, context.scene)
 
 
 CLASSES = (SATF_PT_database,)

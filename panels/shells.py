@@ -5,6 +5,7 @@ in the Object properties."""
 import bpy
 
 from ..operators import online
+from .database import draw_database
 
 APPEARANCE = ("hair_colour", "k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
 MAPS = ("k_shadow", "shadow_form", "kappa", "use_lighting", "use_shadows", "use_secondary")
@@ -90,6 +91,9 @@ class SATF_PT_object_shells(bpy.types.Panel):
 
     def draw(self, context):
         draw_shells(self.layout, context.object)
+        box = self.layout.box()
+        box.label(text="HRIR Database", icon="FILE_CACHE")
+        draw_database(box, context.scene)
 
 
 CLASSES = (SATF_PT_shells, SATF_PT_object_shells)

@@ -151,3 +151,13 @@ def test_the_abi3_wheel_imports_on_python_3_13(tmp_path):
     out = subprocess.run([py313, "-c", code, str(tmp_path)], capture_output=True, text=True, check=True)
     here = db.build(db.DBParams(samples=4, view_bins=2, light_bins=2)).checksum
     assert int(out.stdout) == here
+
+
+def test_build_time_estimate_scales_with_the_work():
+    base = db.estimate_seconds(db.DBParams(), cores=2)
+    assert 0.05 < base < 2.0  # the default builds in ~0.3 s on the project's 2 cores
+    assert db.estimate_seconds(db.DBParams(samples=2000), cores=2) == pytest.approx(2 * base)
+    assert db.estimate_seconds(db.DBParams(), cores=1) == pytest.approx(2 * base)
+    assert set(db.PRESETS) == {"draft", "default", "high"}
+    with pytest.raises(ValueError, match="unknown DB preset"):
+        db.preset("ultra")

@@ -193,5 +193,7 @@ def test_the_panels_draw_for_a_groom_with_shells(addon):
 
     layout = Layout()
     shells_panel.draw_shells(layout, obj)
+    addon.panels.database.draw_database(layout, bpy.context.scene)
+    assert any(t.startswith("Build: about") for t in layout.labels) and "satf.build_database" in layout.props
     assert "satf.build_clusters" in layout.props and "k_spe1" in layout.props and "kappa" in layout.props
     assert any(t.startswith("self-shadow map: on") for t in layout.labels)
