@@ -25,10 +25,13 @@ def main(argv=None) -> int:
 
     from pathlib import Path
 
+    import bpy
+
     from . import register
     from .operators import batch
 
-    register()
+    if not hasattr(bpy.types, "SATF_OT_build_clusters"):  # not already enabled (blender -b with the extension)
+        register()
     try:
         if args.command == "render":
             frames = batch.parse_frames(args.frames) if args.frames is not None else None
