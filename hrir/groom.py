@@ -175,9 +175,15 @@ def read_hair(path, *, skip_bad: bool = False) -> Groom:
         )
     at = HAIR_HEADER.size
     if bits & 1:
-        segments = np.frombuffer(data, "<u2", hairs, at).astype(np.int64)
+        segments = np.frombuffer(data, "<u2", hairs, at).astype(np.int64)  # bounded by the file size
         at += hairs * 2
     else:
+        # no segments array: every strand has the default count; check before allocating
+        if hairs * (dseg + 1) != npoints:
+            raise GroomError(
+                f"{name}: {hairs} strands of {dseg} segments make {hairs * (dseg + 1)} points; "
+                f"the header says {npoints} (truncated or corrupt)"
+            )
         segments = np.full(hairs, dseg, np.int64)
     counts = segments + 1
     if counts.sum() != npoints:

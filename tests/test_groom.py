@@ -157,3 +157,16 @@ def test_curves_are_moved_to_world_space():
     g = groom.from_curves(pos, [0, 2, 4], radii=[0.01] * 4, matrix=m)
     np.testing.assert_allclose(g.points[3], [12, 0, 2])
     np.testing.assert_allclose(g.radii, 0.02)
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parent / "fuzz_groom_corpus").iterdir()), ids=lambda p: p.name)
+def test_fuzzer_finds_stay_fixed(path, tmp_path):
+    """Every input the groom fuzzer kept (tests/fuzz_groom.py) gives a Groom or a GroomError."""
+    data = path.read_bytes()
+    target = tmp_path / ("x.tfx" if data[0] & 1 else "x.hair")
+    target.write_bytes(data[1:])
+    try:
+        g = groom.load(target, skip_bad=bool(data[0] & 2))
+    except groom.GroomError:
+        return
+    assert np.isfinite(g.points).all()
