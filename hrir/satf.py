@@ -40,7 +40,7 @@ class Maps:
     Blender images and UV v = 0 are)."""
 
     alpha: np.ndarray  # α of eq. 13–14, seen from the camera
-    reflectance: list[np.ndarray]  # re per light, in the order of `lights`
+    reflectance: list[np.ndarray]  # re per light (e / α of the records), in the order of `lights`
     shadow: np.ndarray | None  # eq. 12 from the α atlas; None when no light casts shadows
     lights: list[str]
     uniform: float  # fraction of HSVs that passed eq. 6
@@ -109,6 +109,21 @@ def uniformity(tau_top, tau_bottom, phi_top, phi_bottom, weights) -> np.ndarray:
     dt = (np.asarray(tau_bottom, np.float64) - tau_top) * weights
     da = _wrap(np.asarray(phi_bottom, np.float64) - phi_top) / np.pi
     return np.sqrt((dt * dt).sum(-1) + (da * da).sum(-1))
+
+
+ALPHA_FLOOR = 1e-6
+
+
+def unpremultiplied(e: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """A record's reflectance per unit opacity, e / α (0 where α vanishes).
+
+    Eq. 5 accumulates e = Σ T α(h) re(h): already weighted by the opacity it
+    saw. Eq. 13–14 weigh Y_k = Y_lighting re_k s_k by α_k once more, as alpha
+    blending (and EEVEE's mix with Transparent) does, so the re-map holds e / α
+    [choice: NOTES §7 leaves it open; with e itself every layer would count its
+    opacity twice, measured ~4x darker than the exact reference]. e ≤ α max re,
+    so the ratio is bounded by the largest local reflectance."""
+    return np.where(alpha > ALPHA_FLOOR, e / np.maximum(alpha, ALPHA_FLOOR), 0.0).astype(np.float32)
 
 
 def _hsv_pairs(a: np.ndarray):
@@ -218,7 +233,7 @@ class MapBuilder:
             if alpha is None:
                 alpha = self._atlas(a, rows_of_hsv)  # α does not depend on the light (eq. 5)
             if lights:
-                reflectance.append(self._atlas(e, rows_of_hsv))
+                reflectance.append(self._atlas(unpremultiplied(e, a), rows_of_hsv))
         clock["lookups_and_maps"] = time.perf_counter()
         shade = None
         if shadow if shadow is not None else any(light.shadow for light in lights):

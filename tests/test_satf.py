@@ -59,7 +59,7 @@ def test_texels_hold_the_records_of_their_sectors(groom_shells, online_db):
         cols = slice(x0[h], x0[h] + p)
         np.testing.assert_array_equal(got.alpha[y0[h], cols], a[top[h]])
         np.testing.assert_array_equal(got.alpha[y0[h] + 1, cols], a[bottom[h]])
-        np.testing.assert_array_equal(got.reflectance[0][y0[h] + 1, cols], e[bottom[h]])
+        np.testing.assert_array_equal(got.reflectance[0][y0[h] + 1, cols], satf.unpremultiplied(e, a)[bottom[h]])
 
 
 def test_uniform_hsvs_sweep_one_record_at_the_mean(groom_shells, online_db):
