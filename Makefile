@@ -12,7 +12,7 @@ NATIVE_SRC := $(wildcard native/src/*.c native/src/*.h native/binding/*.c) nativ
 CFLAGS_C  := -std=c11 -Wall -Wextra -Werror -g
 BENCH     ?=
 
-.PHONY: demo test bench setup native ctest ctest-asan fuzz-smoke fuzz clang lint format pytest extension clean
+.PHONY: demo test bench study setup native ctest ctest-asan fuzz-smoke fuzz clang lint format pytest extension clean
 
 demo: $(PKG)
 	$(PY) -m satf_hair demo --output out
@@ -23,6 +23,10 @@ bench: $(PKG)
 	$(PY) bench/run.py $(BENCH)
 
 setup: $(PKG)
+
+# what accuracy costs in time: bench/results/study.{json,csv,png} (several minutes)
+study: $(PKG)
+	$(PY) bench/run.py study
 
 # `python -m satf_hair` from the venv: the repository (the extension) as the package
 # satf_hair, through a link in build/pkg that a .pth file puts on the venv's path.

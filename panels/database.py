@@ -4,6 +4,7 @@ Object properties' hair panel)."""
 
 import bpy
 
+from ..hrir import accuracy
 from ..hrir import db as hrir_db
 from ..operators import cache
 
@@ -11,6 +12,9 @@ from ..operators import cache
 def draw_database(layout, scene):
     """The scene's DB resolution, its size and build time before building, the cache state."""
     settings = scene.satf
+    layout.prop(settings, "accuracy_preset")
+    if settings.accuracy_preset != "custom":
+        layout.label(text=accuracy.describe(settings.accuracy_preset))
     col = layout.column(align=True)
     for name in ("db_samples", "db_angle_bins", "db_pixels", "db_grid"):
         col.prop(settings, name)

@@ -42,7 +42,32 @@ def _float(name, description, default, soft_max, update=_shading_changed, **kw):
 _D = hrir_db.DBParams()
 
 
+def _preset_chosen(settings, context):
+    """Setting an accuracy preset sets the DB resolution it names."""
+    if settings.accuracy_preset == "custom":
+        return
+    p = hrir_db.preset(settings.accuracy_preset)
+    settings.db_samples, settings.db_angle_bins, settings.db_pixels, settings.db_grid = (
+        p.samples,
+        p.view_bins,
+        p.pixels,
+        p.grid,
+    )
+
+
 class SATF_SceneSettings(bpy.types.PropertyGroup):
+    accuracy_preset: EnumProperty(
+        name="Accuracy",
+        description="A DB resolution whose cost and error the accuracy study measured",
+        items=[
+            ("draft", "Draft", "Small and fast to build"),
+            ("default", "Default", "The default resolution"),
+            ("high", "High", "More samples and angle bins"),
+            ("custom", "Custom", "The resolution set below"),
+        ],
+        default="default",
+        update=_preset_chosen,
+    )
     db_samples: IntProperty(
         name="Samples",
         description="Random cross sections traced into the database",

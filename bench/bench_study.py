@@ -1,0 +1,369 @@
+"""study: what accuracy costs in time. A real groom, two views x two lights;
+one setting changed at a time from the defaults (DB samples, angle bins,
+record length P, grid G, layers L, HSV resolution, κ, shadow form); for each:
+offline time, on-line time per update, memory, and the error against the
+exact reference (hrir/reference.py: PSNR, SSIM, FLIP). Then Cycles with the
+Principled Hair BSDF at increasing samples against its own converged image,
+and its difference to ours. Writes bench/results/study.json, study.csv and
+study.png (the Pareto front of error against on-line time).
+
+`make study` (or `make bench BENCH=study`); several minutes.
+"""
+
+import csv
+import dataclasses
+import math
+import statistics
+import time
+from pathlib import Path
+
+import common
+import numpy as np
+
+from hrir import cluster, composite, lighting, reference, satf, shells, synthetic
+from hrir import db as hrir_db
+from hrir import groom as hrir_groom
+from hrir.scene import Camera, Light
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx" / "ponytail_tail.tfx"
+SIZE = 112
+UPDATES = 5
+SHELLS_DEFAULT = {"layers": shells.LAYERS, "sections": shells.SECTIONS, "sectors": shells.SECTORS}
+MAPS_DEFAULT = {"kappa": lighting.Appearance().kappa, "shadow_form": "sum"}
+
+
+def setting(name, db=None, **changes):
+    s = {"name": name, "db": db or hrir_db.DBParams(), **SHELLS_DEFAULT, **MAPS_DEFAULT}
+    s.update(changes)
+    return s
+
+
+D = hrir_db.DBParams()
+SETTINGS = [
+    setting("default"),
+    setting("db draft preset", hrir_db.PRESETS["draft"]),
+    setting("db high preset", hrir_db.PRESETS["high"]),
+    setting("db samples 300", D.replace(samples=300)),
+    setting("db samples 3000", D.replace(samples=3000)),
+    setting("db angle bins 8", D.replace(view_bins=8, light_bins=8)),
+    setting("db angle bins 24", D.replace(view_bins=24, light_bins=24)),
+    setting("db record P 8", D.replace(pixels=8)),
+    setting("db record P 32", D.replace(pixels=32)),
+    setting("db grid G 8", D.replace(grid=8)),
+    setting("db grid G 24", D.replace(grid=24)),
+    setting("layers 2", layers=2),
+    setting("layers 6", layers=6),
+    setting("layers 8", layers=8),
+    setting("hsv coarse 16x6", sections=16, sectors=6),
+    setting("hsv fine 48x12", sections=48, sectors=12),
+    setting("kappa 0", kappa=0.0),
+    setting("kappa 0.2", kappa=0.2),
+    setting("kappa huge", kappa=1e9),
+    setting("shadow product", shadow_form="product"),
+]
+
+
+def ssim(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean SSIM (Wang et al. 2004) of two luminance images in [0, 1], Gaussian window σ 1.5."""
+    x = np.arange(-5, 6)
+    k = np.exp(-(x**2) / (2 * 1.5**2))
+    k /= k.sum()
+
+    def blur(img):
+        out = np.apply_along_axis(lambda r: np.convolve(np.pad(r, 5, mode="edge"), k, "valid"), 1, img)
+        return np.apply_along_axis(lambda c: np.convolve(np.pad(c, 5, mode="edge"), k, "valid"), 0, out)
+
+    c1, c2 = 0.01**2, 0.03**2
+    mu_a, mu_b = blur(a), blur(b)
+    va, vb, cov = blur(a * a) - mu_a**2, blur(b * b) - mu_b**2, blur(a * b) - mu_a * mu_b
+    s = ((2 * mu_a * mu_b + c1) * (2 * cov + c2)) / ((mu_a**2 + mu_b**2 + c1) * (va + vb + c2))
+    return float(s.mean())
+
+
+def display(img: np.ndarray, peak: float) -> np.ndarray:
+    """Linear RGB to a [0, 1] display image (scaled by the reference's peak, gamma 2.2)."""
+    return np.clip(img[..., :3] / peak, 0.0, 1.0) ** (1 / 2.2)
+
+
+def errors(ours: np.ndarray, ref: np.ndarray) -> dict:
+    peak = float(ref[..., :3].max()) or 1.0
+    a, b = display(ours, peak), display(ref, peak)
+    lum = np.array([0.2126, 0.7152, 0.0722])
+    out = {
+        "psnr_db": reference.psnr(ours[..., :3] / peak, ref[..., :3] / peak, 1.0),
+        "ssim": ssim(a @ lum, b @ lum),
+    }
+    try:
+        import flip_evaluator
+
+        out["flip"] = float(flip_evaluator.evaluate(b.astype(np.float32), a.astype(np.float32), "LDR")[1])
+    except ImportError:
+        pass
+    return out
+
+
+def scene():
+    g = hrir_groom.load(DATA) if DATA.exists() else synthetic.scalp_groom(600, 16)
+    lo, hi = g.bounds()
+    c, r = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    views = {
+        "side": Camera.look_at(c + np.array([0.0, -1.6 * r, 0.2 * r]), c, width=SIZE, height=SIZE),
+        "three-quarter": Camera.look_at(c + np.array([1.1 * r, -1.1 * r, 0.4 * r]), c, width=SIZE, height=SIZE),
+    }
+    lights = {
+        "key": Light("SUN", direction=[-0.3, 0.5, -1.0], strength=3.0, name="key"),
+        "rim": Light("SUN", direction=[0.4, 0.8, -0.4], strength=3.0, name="rim"),
+    }
+    return g, views, lights
+
+
+def run_setting(s, g, views, lights, refs, dbs):
+    params = s["db"]
+    key = params.content_hash()
+    started = time.perf_counter()
+    if key not in dbs:
+        dbs[key] = hrir_db.build(params)
+    db_seconds = time.perf_counter() - started
+    started = time.perf_counter()
+    fit = cluster.build(g)
+    out = shells.build(fit, layers=s["layers"], sections=s["sections"], sectors=s["sectors"], db_params=params)
+    builder = satf.MapBuilder(out, dbs[key])
+    fit_seconds = time.perf_counter() - started
+    look = dataclasses.replace(lighting.Appearance(), kappa=s["kappa"], shadow_form=s["shadow_form"])
+    online, frames, errs, maps_bytes = [], [], [], 0
+    for (vname, cam), (lname, light) in ((v, li) for v in views.items() for li in lights.items()):
+        ms = [
+            1e3
+            * common.seconds(
+                lambda c=cam, li=light: builder.update(c, [li], kappa=look.kappa, shadow_form=look.shadow_form)
+            )
+            for _ in range(UPDATES)
+        ]
+        online.append(statistics.median(ms))
+        maps = builder.update(cam, [light], kappa=look.kappa, shadow_form=look.shadow_form)
+        maps_bytes = maps.alpha.nbytes * (2 + len(maps.reflectance))
+        started = time.perf_counter()
+        img = composite.render(out, maps, cam, [light], look)
+        frames.append(time.perf_counter() - started)
+        errs.append(errors(img, refs[(vname, lname)][0]))
+    shell_bytes = sum(getattr(out, f).nbytes for f in ("positions", "tangents", "normals", "uv", "faces", "tau"))
+    row = {
+        "name": s["name"],
+        "samples": params.samples,
+        "angle_bins": params.view_bins,
+        "pixels": params.pixels,
+        "grid": params.grid,
+        "layers": s["layers"],
+        "sections": s["sections"],
+        "sectors": s["sectors"],
+        "kappa": s["kappa"],
+        "shadow_form": s["shadow_form"],
+        "hsvs": out.hsv_count,
+        "db_build_seconds": db_seconds if db_seconds > 1e-3 else None,
+        "fit_seconds": fit_seconds,
+        "online_ms": statistics.mean(online),
+        "compositor_seconds": statistics.mean(frames),
+        "memory_mib": (params.record_bytes() + maps_bytes + shell_bytes) / 2**20,
+        "db_mib": params.record_bytes() / 2**20,
+    }
+    for metric in errs[0]:
+        row[metric] = statistics.mean(e[metric] for e in errs)
+    row["psnr_db_min"] = min(e["psnr_db"] for e in errs)
+    names = [f"{v}/{li}" for v in views for li in lights]
+    row["psnr_db_by_view_light"] = {n: e["psnr_db"] for n, e in zip(names, errs, strict=True)}
+    return row
+
+
+def pareto(rows):
+    """Rows not dominated in (lower on-line time, higher PSNR)."""
+    front = []
+    for r in rows:
+        if not any(
+            o["online_ms"] <= r["online_ms"]
+            and o["psnr_db"] >= r["psnr_db"]
+            and (o["online_ms"], o["psnr_db"]) != (r["online_ms"], r["psnr_db"])
+            for o in rows
+        ):
+            front.append(r["name"])
+    return front
+
+
+def cycles_study(g, camera, light, ours_default):
+    """Cycles (Principled Hair on the curves) at increasing samples vs its own 512-sample image."""
+    try:
+        import bpy
+    except ImportError:
+        return {"skipped": "bpy is not importable"}
+    import importlib
+    import sys
+    import tempfile
+
+    import OpenImageIO as oiio
+    from mathutils import Vector
+
+    parent = Path(tempfile.mkdtemp(prefix="satf-study-"))
+    (parent / "satf_hair").symlink_to(Path(__file__).resolve().parents[1], target_is_directory=True)
+    sys.path.insert(0, str(parent))
+    addon = importlib.import_module("satf_hair")
+    addon.register()
+    try:
+        demo = importlib.import_module("satf_hair.operators.demo")
+        sc, obj = demo.build_scene(g, SIZE)
+        demo._principled_hair(obj)
+        cam = sc.camera
+        cam.location = Vector(camera.position)
+        cam.rotation_euler = Vector(camera.forward).to_track_quat("-Z", "Y").to_euler()
+        cam.data.angle = 2 * math.atan(math.tan(0.5 * camera.fov))  # square image: vertical = horizontal
+        sun = next(o for o in sc.objects if o.type == "LIGHT")
+        sun.rotation_euler = Vector(light.direction).to_track_quat("-Z", "Y").to_euler()
+        sun.data.energy = light.strength
+        sc.world.color = (0.0, 0.0, 0.0)
+        sc.render.image_settings.file_format = "OPEN_EXR"
+        sc.render.engine = "CYCLES"
+        sc.cycles.device = "CPU"
+        out = {}
+        images = {}
+        for samples in (4, 16, 64, 512):
+            sc.cycles.samples = samples
+            sc.render.filepath = str(parent / f"cycles-{samples}.exr")
+            seconds = common.seconds(lambda: bpy.ops.render.render(write_still=True))
+            images[samples] = oiio.ImageBuf(sc.render.filepath).get_pixels(oiio.FLOAT)
+            out[samples] = {"seconds": seconds}
+        converged = images[512]
+        for samples in (4, 16, 64):
+            out[samples].update(errors(images[samples], converged))
+        out["ours_vs_cycles"] = errors(ours_default, converged)
+        out["brightness_ratio_cycles_over_ours"] = float(
+            converged[..., :3].mean() / max(ours_default[..., :3].mean(), 1e-12)
+        )
+        return {str(k): v for k, v in out.items()}
+    finally:
+        addon.unregister()
+
+
+PRESET_ROWS = {"draft": "db draft preset", "default": "default", "high": "db high preset"}
+PRESETS_FILE = Path(__file__).resolve().parents[1] / "hrir" / "accuracy_presets.json"
+
+
+def write_presets(rows) -> None:
+    """The panel's accuracy presets with their measured cost and error (hrir.accuracy reads it)."""
+    import json
+
+    by_name = {r["name"]: r for r in rows}
+    table = {
+        preset: {
+            k: by_name[name][k]
+            for k in ("online_ms", "psnr_db", "ssim", "db_mib", "samples", "angle_bins", "pixels", "grid")
+        }
+        | {"db_build_seconds_estimate": hrir_db.estimate_seconds(hrir_db.PRESETS[preset])}
+        for preset, name in PRESET_ROWS.items()
+    }
+    PRESETS_FILE.write_text(
+        json.dumps({"source": "bench/bench_study.py", "machine": common.machine(), "presets": table}, indent=2) + "\n"
+    )
+
+
+def plot(rows, front, path):
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, metric, label in ((axes[0], "psnr_db", "PSNR vs exact (dB)"), (axes[1], "ssim", "SSIM vs exact")):
+        for r in rows:
+            on = r["name"] in front
+            ax.scatter(r["online_ms"], r[metric], c="C3" if on else "C0", s=30 if on else 14)
+            ax.annotate(r["name"], (r["online_ms"], r[metric]), fontsize=6, alpha=0.8)
+        pts = sorted((r["online_ms"], r[metric]) for r in rows if r["name"] in front)
+        if metric == "psnr_db":
+            ax.plot(*zip(*pts, strict=True), c="C3", lw=1)
+        ax.set_xlabel("on-line update (ms)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    fig.suptitle("SATF Hair: accuracy against on-line time (red: the Pareto front)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    return True
+
+
+def main():
+    g, views, lights = scene()
+    default_db = hrir_db.DBParams()
+    fit = cluster.build(g)
+    ref_shells = shells.build(fit)
+    refs = {}
+    for vname, cam in views.items():
+        for lname, light in lights.items():
+            img, info = reference.render(
+                fit, ref_shells, default_db, cam, [light], tolerance_db=35.0, limit=3, say=lambda *_: None
+            )
+            refs[(vname, lname)] = (img, info)
+            print(
+                f"reference {vname}/{lname}: {info['final_seconds']:.1f} s, converged {info['converged']}", flush=True
+            )
+    dbs = {}
+    rows = []
+    for s in SETTINGS:
+        row = run_setting(s, g, views, lights, refs, dbs)
+        rows.append(row)
+        print(
+            f"{row['name']:>20}: {row['online_ms']:6.1f} ms, PSNR {row['psnr_db']:5.1f} dB, SSIM {row['ssim']:.3f}",
+            flush=True,
+        )
+    front = pareto(rows)
+    default = rows[0]
+    ref_seconds = statistics.mean(info["final_seconds"] for _, info in refs.values())
+    ours_seconds = default["online_ms"] / 1e3 + default["compositor_seconds"]
+    figures = {
+        "default_psnr_vs_exact_db": default["psnr_db"],
+        "default_ssim_vs_exact": default["ssim"],
+        "default_speedup_vs_exact": ref_seconds / ours_seconds,
+        "default_online_ms": default["online_ms"],
+        "default_compositor_seconds": default["compositor_seconds"],
+        "exact_reference_seconds": ref_seconds,
+    }
+    if "flip" in default:
+        figures["default_flip_vs_exact"] = default["flip"]
+    cam0, light0 = next(iter(views.values())), next(iter(lights.values()))
+    ours0 = composite.render(
+        ref_shells, satf.maps(ref_shells, dbs[default_db.content_hash()], cam0, [light0]), cam0, [light0]
+    )
+    cyc = cycles_study(g, cam0, light0, ours0)
+    results = common.RESULTS
+    with open(results / "study.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=[k for k in rows[0] if k != "psnr_db_by_view_light"], extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    write_presets(rows)
+    plotted = plot(rows, front, results / "study.png")
+    settings = {
+        "groom": str(DATA.name if DATA.exists() else "synthetic scalp 600 x 16"),
+        "image": [SIZE, SIZE],
+        "views": list(views),
+        "lights": {n: {"direction": li.direction.tolist(), "strength": li.strength} for n, li in lights.items()},
+        "reference": {f"{v}/{li}": info for (v, li), (_, info) in refs.items()},
+        "updates": UPDATES,
+        "errors": "RGB scaled by the reference's peak; SSIM on display luminance (gamma 2.2); "
+        "FLIP (LDR) from flip-evaluator",
+        "speedup": "exact reference's converged image time over (default on-line update + CPU compositor frame)",
+        "mitsuba": "not run: not installed in the project venv (see the issue note)",
+        "plot": "study.png" if plotted else "matplotlib missing",
+    }
+    common.write(
+        "study",
+        settings,
+        figures,
+        {
+            "table": rows,
+            "pareto_front": front,
+            "cycles": cyc,
+            "targets": {
+                "default_psnr_vs_exact_db": ">= 30",
+                "default_ssim_vs_exact": ">= 0.9",
+                "default_speedup_vs_exact": ">= 100",
+            },
+        },
+    )
