@@ -20,7 +20,7 @@ from pathlib import Path
 import common
 import numpy as np
 
-from hrir import cluster, composite, lighting, reference, satf, shells, synthetic
+from hrir import cluster, composite, effects, global_shadow, lighting, reference, satf, shells, synthetic
 from hrir import db as hrir_db
 from hrir import groom as hrir_groom
 from hrir.scene import Camera, Light
@@ -29,7 +29,7 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx" / "po
 SIZE = 112
 UPDATES = 5
 SHELLS_DEFAULT = {"layers": shells.LAYERS, "sections": shells.SECTIONS, "sectors": shells.SECTORS}
-MAPS_DEFAULT = {"kappa": lighting.Appearance().kappa, "shadow_form": "sum"}
+MAPS_DEFAULT = {"kappa": lighting.Appearance().kappa, "shadow_form": "sum", "global_shadows": "auto"}
 
 
 def setting(name, db=None, **changes):
@@ -60,6 +60,8 @@ SETTINGS = [
     setting("kappa 0.2", kappa=0.2),
     setting("kappa huge", kappa=1e9),
     setting("shadow product", shadow_form="product"),
+    setting("global shadows on", global_shadows="on"),
+    setting("global shadows off (paper)", global_shadows="off"),
 ]
 
 
@@ -128,19 +130,23 @@ def run_setting(s, g, views, lights, refs, dbs):
     fit = cluster.build(g)
     out = shells.build(fit, layers=s["layers"], sections=s["sections"], sectors=s["sectors"], db_params=params)
     builder = satf.MapBuilder(out, dbs[key])
+    through = global_shadow.GlobalShadow(out, params, axes=builder.axes)
     fit_seconds = time.perf_counter() - started
+    lo, hi = g.bounds()
+    centre, radius = (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0
     look = dataclasses.replace(lighting.Appearance(), kappa=s["kappa"], shadow_form=s["shadow_form"])
     online, frames, errs, maps_bytes = [], [], [], 0
     for (vname, cam), (lname, light) in ((v, li) for v in views.items() for li in lights.items()):
-        ms = [
-            1e3
-            * common.seconds(
-                lambda c=cam, li=light: builder.update(c, [li], kappa=look.kappa, shadow_form=look.shadow_form)
+        toggles = effects.Toggles(global_shadows=s["global_shadows"])
+        chosen = effects.plan([light], centre, radius, look, toggles, eye=cam.position).through
+
+        def update(c=cam, li=light, chosen=chosen):
+            return builder.update(
+                c, [li], kappa=look.kappa, shadow_form=look.shadow_form, through=through, through_lights=chosen
             )
-            for _ in range(UPDATES)
-        ]
-        online.append(statistics.median(ms))
-        maps = builder.update(cam, [light], kappa=look.kappa, shadow_form=look.shadow_form)
+
+        online.append(statistics.median(1e3 * common.seconds(update) for _ in range(UPDATES)))
+        maps = update()
         maps_bytes = maps.alpha.nbytes * (2 + len(maps.reflectance))
         started = time.perf_counter()
         img = composite.render(out, maps, cam, [light], look)
@@ -158,6 +164,7 @@ def run_setting(s, g, views, lights, refs, dbs):
         "sectors": s["sectors"],
         "kappa": s["kappa"],
         "shadow_form": s["shadow_form"],
+        "global_shadows": s["global_shadows"],
         "hsvs": out.hsv_count,
         "db_build_seconds": db_seconds if db_seconds > 1e-3 else None,
         "fit_seconds": fit_seconds,

@@ -37,6 +37,7 @@ class Plan:
     per_frame: bool  # whether maps are remade on every frame of a range
     appearance: Appearance  # the user's, with the terms that do not run set to 0
     decisions: list
+    through: frozenset = frozenset()  # indices into `lights` that get global shadows
 
     def report(self) -> str:
         return "\n".join(str(d) for d in self.decisions)
@@ -49,6 +50,7 @@ class Toggles:
     lighting: bool = True
     shadows: bool = True
     secondary: bool = True
+    global_shadows: str = "auto"  # "auto": for lights behind the hair; "on"; "off"
 
 
 def reaches(light: Light, centre: np.ndarray, radius: float) -> tuple[bool, str]:
@@ -79,9 +81,11 @@ def plan(
     look: Appearance | None = None,
     toggles: Toggles | None = None,
     animated: dict | None = None,
+    eye=None,
 ) -> Plan:
     """Decide what runs. `animated` says which of "camera", "lights", "hair" move
-    over the frame range (absent: nothing moves)."""
+    over the frame range (absent: nothing moves); `eye` is the camera position
+    (for which lights are behind the hair)."""
     look = look or Appearance()
     toggles = toggles or Toggles()
     moving = sorted(k for k, v in (animated or {}).items() if v)
@@ -137,7 +141,29 @@ def plan(
             else "camera, lights and hair are static: maps made once",
         )
     )
+    through = set()
+    for n, light in enumerate(used):
+        if not (light.shadow and toggles.shadows and look.k_shadow > 0):
+            continue
+        is_behind = eye is not None and _behind(np.asarray(eye, np.float64), light, np.asarray(hair_centre, np.float64))
+        if toggles.global_shadows == "on" or (toggles.global_shadows == "auto" and is_behind):
+            through.add(n)
+            why = "switched on" if toggles.global_shadows == "on" else "it lights the hair from behind"
+            decisions.append(Decision(f"global shadow of '{light.name}'", True, why))
+        else:
+            why = (
+                "switched off"
+                if toggles.global_shadows == "off"
+                else "it lights the hair from the front: eq. 12 suffices"
+            )
+            decisions.append(Decision(f"global shadow of '{light.name}'", False, why))
     adjusted = dataclasses.replace(
         look, k_spe2=look.k_spe2 if secondary else 0.0, k_shadow=look.k_shadow if shadow else 0.0
     )
-    return Plan(used, shadow, secondary, per_frame, adjusted, decisions)
+    return Plan(used, shadow, secondary, per_frame, adjusted, decisions, frozenset(through))
+
+
+def _behind(eye: np.ndarray, light: Light, centre: np.ndarray) -> bool:
+    """Whether the light is on the far side of the hair from the eye."""
+    to_eye = eye - centre
+    return float(to_eye @ light.to_light(centre[None])[0]) < 0.0

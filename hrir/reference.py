@@ -117,7 +117,8 @@ def _rays(camera: Camera, sx: np.ndarray, sy: np.ndarray):
 def crossings(camera: Camera, seg: Segments, sigma: float, sub: int):
     """Every (sub-pixel ray, segment) pair passing within REACH σ of the axis:
     ray index, segment index, ray parameter of closest approach, distance to
-    the axis there, and sin of the ray–strand angle."""
+    the axis there, sin of the ray–strand angle, and the offset from the axis
+    to the ray's closest point (which side of the strand the ray passes)."""
     a = seg.a
     b = seg.a + seg.t * seg.length[:, None]
     (pa, da), (pb, db) = camera.project(a), camera.project(b)
@@ -134,7 +135,7 @@ def crossings(camera: Camera, seg: Segments, sigma: float, sub: int):
     ok = front & (hi >= lo).all(1)
     ids = np.flatnonzero(ok)
     size = (hi - lo + 1)[ids]
-    out = [[], [], [], [], []]
+    out = [[], [], [], [], [], []]
     edge = 1
     while len(ids):
         pick = (size <= edge).all(1) | (edge >= 1 << 14)
@@ -162,33 +163,26 @@ def crossings(camera: Camera, seg: Segments, sigma: float, sub: int):
             dist = np.linalg.norm(q, axis=1)
             hit = par & (u_seg >= 0) & (u_seg < seg.length[k]) & (s_ray > 0) & (dist < REACH * sigma)
             ray = y * (camera.width * sub) + x
-            for lst, v in zip(out, (ray, k, s_ray, dist, np.sqrt(np.maximum(denom, 0.0))), strict=True):
+            for lst, v in zip(out, (ray, k, s_ray, dist, np.sqrt(np.maximum(denom, 0.0)), q), strict=True):
                 lst.append(v[hit])
         ids, size = ids[~pick], size[~pick]
         edge *= 2
     if not out[0]:
-        return [np.zeros(0, np.int64)] * 2 + [np.zeros(0)] * 3
+        return [np.zeros(0, np.int64)] * 2 + [np.zeros(0)] * 3 + [np.zeros((0, 3))]
     return [np.concatenate(v) for v in out]
 
 
-def _through_strand(model: Model, dist, sin_t, d, t, l, v, s_ray, o):
+def _through_strand(model: Model, q0, sin_t, d, t, l, v):
     """(e, α) of each crossing: CROSS_STEPS steps through the strand's Gaussian
     along the ray, front to back, as eq. 5 accumulates a record."""
     half = REACH * model.sigma / np.maximum(sin_t, 1e-3)
-    n = len(dist)
+    n = len(q0)
     offs = (np.arange(CROSS_STEPS) + 0.5) / CROSS_STEPS * 2.0 - 1.0  # −1..1
     step = (2.0 * half / CROSS_STEPS)[:, None]
-    along = s_ray[:, None] + offs[None, :] * half[:, None]  # n x S
-    p = o[:, None, :] + d[:, None, :] * along[..., None]
-    # radial offset from the axis: remove the component along t (relative to the closest point)
-    c0 = o + d * s_ray[:, None]
-    rel = p - c0[:, None, :]
-    rel = rel - (rel * t[:, None, :]).sum(-1, keepdims=True) * t[:, None, :]
-    # the closest point's own radial offset is dist along (c0 − axis) ⟂ t; rebuild it from d
-    e_perp = d - (d * t).sum(1, keepdims=True) * t
-    e_perp /= np.maximum(np.linalg.norm(e_perp, axis=1, keepdims=True), 1e-12)
-    side = np.cross(t, e_perp)  # ⟂ to t and to the ray: where the closest approach lies
-    q = dist[:, None, None] * side[:, None, :] + rel
+    # the offset from the axis along the ray: the closest point's offset plus the
+    # part of the ray's advance that is ⟂ to the strand
+    d_perp = d - (d * t).sum(1, keepdims=True) * t
+    q = q0[:, None, :] + (offs[None, :] * half[:, None])[..., None] * d_perp[:, None, :]
     r2 = (q * q).sum(-1)
     rho = np.exp(-r2 / (2 * model.sigma**2))
     alpha = 1.0 - np.exp(-model.extinction * rho * step)
@@ -231,7 +225,7 @@ def _shadow_lookup(model, seg, light: Light, bounds, resolution: int, points: np
         height=resolution,
         ortho_scale=extent * 1.05,
     )
-    ray, _, s_ray, dist, sin_t = crossings(cam, seg, model.sigma, 1)
+    ray, _, s_ray, dist, sin_t, _ = crossings(cam, seg, model.sigma, 1)
     tau = _optical_depth(model, dist, sin_t)
     order = np.lexsort((s_ray, ray))
     ray, s_ray, tau = ray[order], s_ray[order], tau[order]
@@ -259,7 +253,7 @@ def _any_up(direction):
 def render_once(clusters, shells, model, camera, lights, look, sub=4, shadow_resolution=256, background=(0, 0, 0)):
     """One image with `sub` x `sub` rays per pixel (see `render` for the converged one)."""
     seg = segments_of(clusters, shells)
-    ray, k, s_ray, dist, sin_t = crossings(camera, seg, model.sigma, sub)
+    ray, k, s_ray, _, sin_t, q0 = crossings(camera, seg, model.sigma, sub)
     o, d = _rays(camera, ((ray % (camera.width * sub)) + 0.5) / sub, ((ray // (camera.width * sub)) + 0.5) / sub)
     o = np.ascontiguousarray(np.broadcast_to(o, d.shape))
     t = seg.t[k]
@@ -272,7 +266,7 @@ def render_once(clusters, shells, model, camera, lights, look, sub=4, shadow_res
     hair = np.asarray(look.hair_colour, np.float64)
     for light in lights:
         l = light.to_light(where)
-        e, a = _through_strand(model, dist, sin_t, d, t, l, v, s_ray, o)
+        e, a = _through_strand(model, q0, sin_t, d, t, l, v)
         alpha = a if alpha is None else alpha
         dif, spe1, spe2 = lighting.terms(t, seg.normal[k], l, v, look)
         strength = light.irradiance(where)[:, None] * light.colour
@@ -283,7 +277,7 @@ def render_once(clusters, shells, model, camera, lights, look, sub=4, shadow_res
             y *= np.exp(-look.k_shadow * _shadow_lookup(model, seg, light, bounds, shadow_resolution, where))[:, None]
         colour += y
     if alpha is None:
-        alpha = _through_strand(model, dist, sin_t, d, t, v, v, s_ray, o)[1]
+        alpha = _through_strand(model, q0, sin_t, d, t, v, v)[1]
     # per sub-pixel, near to far; Y above is e (= Σ T α re), so the crossing adds T_front · Y
     order = np.lexsort((s_ray, ray))
     ray, alpha, colour = ray[order], alpha[order], colour[order]

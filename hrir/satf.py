@@ -186,10 +186,15 @@ class MapBuilder:
         k_shadow: float = 0.6,
         shadow_form: str = "sum",
         shadow: bool | None = None,
+        through=None,
+        through_lights: frozenset = frozenset(),
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
-        `shadow` (default: whether any light casts shadows) asks for eq. 12."""
+        `shadow` (default: whether any light casts shadows) asks for eq. 12.
+        `through` (an hrir.global_shadow.GlobalShadow) darkens the reflectance
+        of the lights numbered in `through_lights` by the hair between each
+        sector and the light."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
         clock = {"start": time.perf_counter()}
@@ -233,7 +238,12 @@ class MapBuilder:
             if alpha is None:
                 alpha = self._atlas(a, rows_of_hsv)  # α does not depend on the light (eq. 5)
             if lights:
-                reflectance.append(self._atlas(unpremultiplied(e, a), rows_of_hsv))
+                re = unpremultiplied(e, a)
+                if through is not None and n in through_lights:
+                    t = through.transmittance(lights[n], k_shadow).ravel()
+                    mean = 0.5 * (t[self.id_top[uniform]] + t[self.id_bot[uniform]])
+                    re *= np.concatenate([mean, t[need]]).astype(np.float32)[:, None]
+                reflectance.append(self._atlas(re, rows_of_hsv))
         clock["lookups_and_maps"] = time.perf_counter()
         shade = None
         if shadow if shadow is not None else any(light.shadow for light in lights):

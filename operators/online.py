@@ -16,7 +16,7 @@ import numpy as np
 from bpy.app.handlers import persistent
 
 from ..hrir import db as hrir_db
-from ..hrir import effects, satf
+from ..hrir import effects, global_shadow, satf
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.shells import Shells
 from . import cache, material, pipeline, scene_read, shell_mesh
@@ -35,6 +35,7 @@ class GroomState:
     plan: effects.Plan | None = None
     seconds: float = 0.0
     updates: int = 0  # how many times the maps were made
+    through: object = None  # hrir.global_shadow.GlobalShadow, made when a light first needs it
 
 
 _STATE: dict[str, GroomState] = {}
@@ -165,7 +166,13 @@ def follow(scene, source, state: GroomState) -> GroomState:
     shells = moved_shells(state.shells, now @ np.linalg.inv(state.matrix))
     lo, hi = shells.positions.reshape(-1, 3).min(0), shells.positions.reshape(-1, 3).max(0)
     moved = dataclasses.replace(
-        state, shells=shells, builder=state.builder.moved(shells), centre=(lo + hi) / 2.0, matrix=now, last=None
+        state,
+        shells=shells,
+        builder=state.builder.moved(shells),
+        centre=(lo + hi) / 2.0,
+        matrix=now,
+        last=None,
+        through=None,
     )
     _STATE[source.satf.groom_key] = moved
     return moved
@@ -256,18 +263,34 @@ def refresh(scene, source, force: bool = False) -> bool:
     camera = scene_read.camera_of(scene)
     lights = scene_read.lights_of(scene)
     look = s.appearance()
-    toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary)
-    plan = effects.plan(lights, state.centre, state.radius, look, toggles, animated(scene, source))
+    toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary, s.global_shadows)
+    plan = effects.plan(lights, state.centre, state.radius, look, toggles, animated(scene, source), camera.position)
     state.plan = plan
     mat = bpy.data.materials.get(f"SATF Hair {s.groom_key}")
     if mat is not None:
         material.set_appearance(mat, plan.appearance)
-    key = (scene_read.view_key(camera, plan.lights), plan.shadow, look.kappa, look.k_shadow, look.shadow_form)
+    key = (
+        scene_read.view_key(camera, plan.lights),
+        plan.shadow,
+        plan.through,
+        look.kappa,
+        look.k_shadow,
+        look.shadow_form,
+    )
     if key == state.last and not force:
         return False
     started = time.perf_counter()
+    if plan.through and state.through is None:
+        state.through = global_shadow.GlobalShadow(state.shells, state.builder.db.params, axes=state.builder.axes)
     maps = state.builder.update(
-        camera, plan.lights, kappa=look.kappa, k_shadow=look.k_shadow, shadow_form=look.shadow_form, shadow=plan.shadow
+        camera,
+        plan.lights,
+        kappa=look.kappa,
+        k_shadow=look.k_shadow,
+        shadow_form=look.shadow_form,
+        shadow=plan.shadow,
+        through=state.through,
+        through_lights=plan.through,
     )
     _write_images(s.groom_key, maps)
     _write_lights(scene, s.groom_key, plan.lights)

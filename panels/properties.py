@@ -207,6 +207,17 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     use_shadows: BoolProperty(
         name="Self-Shadows", default=True, description="Make the self-shadow map", update=_maps_changed
     )
+    global_shadows: EnumProperty(
+        name="Global Shadows",
+        description="Shadows cast through the hair toward each light (beyond eq. 12's layers)",
+        items=[
+            ("auto", "Auto", "For lights behind the hair, where eq. 12 cannot darken it"),
+            ("on", "On", "For every shadow-casting light (~2 dB closer to the exact reference, ~10 ms a light)"),
+            ("off", "Off", "Eq. 12's layer shadows only, as the paper"),
+        ],
+        default="auto",
+        update=_maps_changed,
+    )
     use_secondary: BoolProperty(
         name="Secondary Highlight", default=True, description="Evaluate the secondary highlight", update=_maps_changed
     )

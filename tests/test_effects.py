@@ -68,3 +68,19 @@ def test_toggles_and_the_report():
     assert "self-shadow map: off (switched off)" in text and "secondary highlight: off (switched off)" in text
     off = effects.plan([Light("SUN")], CENTRE, RADIUS, toggles=effects.Toggles(lighting=False))
     assert off.lights == [] and not decided(off, "lighting").runs
+
+
+def test_global_shadows_for_lights_behind_the_hair():
+    front = Light("SUN", direction=[0.0, 1.0, 0.0], name="Front")  # travels +y: from the eye's side
+    back = Light("SUN", direction=[0.0, -1.0, 0.0], name="Back")
+    eye = [0.0, -10.0, 0.0]
+    p = effects.plan([front, back], CENTRE, RADIUS, eye=eye)
+    assert p.through == frozenset({1})
+    assert "from behind" in decided(p, "global shadow of 'Back'").reason
+    assert "front" in decided(p, "global shadow of 'Front'").reason
+    on = effects.plan([front, back], CENTRE, RADIUS, eye=eye, toggles=effects.Toggles(global_shadows="on"))
+    assert on.through == frozenset({0, 1})
+    off = effects.plan([front, back], CENTRE, RADIUS, eye=eye, toggles=effects.Toggles(global_shadows="off"))
+    assert off.through == frozenset()
+    unshadowed = effects.plan([Light("SUN", direction=[0, -1, 0], shadow=False)], CENTRE, RADIUS, eye=eye)
+    assert unshadowed.through == frozenset()

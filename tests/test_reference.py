@@ -29,9 +29,10 @@ def test_a_crossing_integrates_the_gaussian_it_crosses():
     sin_t = np.array([1.0, 0.7, 1.0, 0.4])
     d = np.tile([1.0, 0.0, 0.0], (4, 1))
     t = np.column_stack([np.sqrt(1 - sin_t**2), sin_t, np.zeros(4)])  # sin of its angle to the ray: sin_t
-    o = np.tile([-1.0, 0.0, 0.0], (4, 1))
     l = v = -d
-    _, a = reference._through_strand(model, dist, sin_t, d, t, l, v, np.ones(4), o)
+    side = np.cross(t, d)
+    q0 = dist[:, None] * side / np.linalg.norm(side, axis=1, keepdims=True)
+    _, a = reference._through_strand(model, q0, sin_t, d, t, l, v)
     want = 1 - np.exp(-reference._optical_depth(model, dist, sin_t))
     np.testing.assert_allclose(a, want, rtol=0.03)
 
@@ -65,6 +66,19 @@ def test_the_pipeline_is_close_to_the_reference(scene, small_params):
     ref, _ = reference.render(fit, out, small_params, camera, lights, limit=2, say=lambda *_: None)
     assert reference.psnr(ours[..., :3], ref[..., :3]) > 18.0
     assert abs(ours[..., :3].mean() / ref[..., :3].mean() - 1.0) < 0.6  # the same brightness, not 4x apart
+
+
+def test_the_lit_side_of_a_strand_is_the_side_the_ray_passes():
+    """A ray passing a strand on the light's side sees more light than one on the far side."""
+    model = reference.Model(
+        sigma=0.01, extinction=40.0, sector_size=0.2, k_diffuse=0.8, k_specular=0.0, phong_exponent=16
+    )
+    d = np.array([[0.0, 1.0, 0.0]] * 2)  # rays along +y past a strand along z
+    t = np.array([[0.0, 0.0, 1.0]] * 2)
+    q0 = np.array([[0.012, 0.0, 0.0], [-0.012, 0.0, 0.0]])  # passing at +x and at -x
+    light = np.array([[1.0, 0.0, 0.0]] * 2)  # from +x
+    e, _ = reference._through_strand(model, q0, np.ones(2), d, t, light, -d)
+    assert e[0] > 2 * e[1]
 
 
 def test_segments_carry_their_clusters_outward_normal(scene):

@@ -1,0 +1,41 @@
+"""Global shadows (NOTES §7.4): the hair between a sector and the light darkens it."""
+
+import numpy as np
+
+from hrir import cluster, global_shadow, groom, shells, synthetic
+from hrir.scene import Light
+
+
+def two_bundles():
+    """Two vertical bundles one behind the other along +x."""
+    rng = np.random.default_rng(0)
+    strands = []
+    for x in (0.0, 3.0):
+        for _ in range(40):
+            o = rng.normal(0, 0.3, 2)
+            z = np.linspace(0, 10, 16)
+            strands.append(np.column_stack([x + o[0] + 0 * z, o[1] + 0 * z, z]))
+    fit = cluster.build(groom.from_strands(strands), clusters=2)
+    return fit, shells.build(fit, strand_width=0.1)
+
+
+def test_the_bundle_nearer_the_light_shadows_the_other(small_params):
+    _, out = two_bundles()
+    gs = global_shadow.GlobalShadow(out, small_params)
+    light = Light("SUN", direction=[1.0, 0.0, 0.0])  # travels +x: lights x = 0 first
+    t = gs.transmittance(light, 0.6)
+    assert np.isfinite(t).all() and (t > 0).all() and (t <= 1).all()
+    x = gs.centres[:, 0].reshape(t.shape)
+    near, far = t[x < 1.5], t[x > 1.5]
+    assert near.mean() > far.mean() + 0.05  # the far bundle lies in the near one's shadow
+    flipped = gs.transmittance(Light("SUN", direction=[-1.0, 0.0, 0.0]), 0.6)
+    assert flipped[x > 1.5].mean() > flipped[x < 1.5].mean()
+    np.testing.assert_array_equal(gs.transmittance(light, 0.0), 1.0)
+
+
+def test_a_real_sized_groom_stays_finite(small_params):
+    out = shells.build(cluster.build(synthetic.scalp_groom(400, 12), clusters=8))
+    gs = global_shadow.GlobalShadow(out, small_params)
+    for light in (Light("SUN", direction=[0.2, 0.3, -1.0]), Light("POINT", position=[0.0, 0.0, 2.0])):
+        tau = gs.optical_depth(light)
+        assert np.isfinite(tau).all() and (tau >= 0).all() and tau.shape == out.tau.shape[:-1]
