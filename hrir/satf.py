@@ -160,6 +160,20 @@ class MapBuilder:
         new.shells, new.axes, new._gather = shells, sector_axes(shells), None
         return new
 
+    def _longer_paths(self, alpha, camera, uniform, need):
+        """α of a view that crosses the hair obliquely: a record is traced in the
+        sector's plane, ⟂ to the hair, but a ray at angle θ to the strands runs
+        1/sin θ longer through the layer, so α' = 1 − (1 − α)^(1/sin θ) [choice:
+        the exact reference (optical depth ∝ 1/sin θ) showed the shells ~25 %
+        too transparent without it; sin θ is floored at 0.2]."""
+        tan = np.broadcast_to(self.shells.section_frames[:, :, None, None, 0], self.axes.centres.shape).reshape(-1, 3)
+        v = _towards(camera, self.axes.centres)
+        v = np.broadcast_to(v, self.axes.centres.shape).reshape(-1, 3)
+        sin = np.sqrt(np.maximum(0.0, 1.0 - np.einsum("ij,ij->i", tan, v) ** 2))
+        power = 1.0 / np.maximum(sin, 0.2)
+        per_query = np.concatenate([0.5 * (power[self.id_top[uniform]] + power[self.id_bot[uniform]]), power[need]])
+        return (1.0 - np.power(np.clip(1.0 - alpha, 0.0, 1.0), per_query[:, None])).astype(np.float32)
+
     def _atlas(self, records: np.ndarray, rows_of_hsv: np.ndarray) -> np.ndarray:
         """Records into the atlas: gathered per HSV as (cluster, layer, section,
         sector, top/bottom, pixel) into a reused buffer, then one transposed copy
@@ -188,6 +202,7 @@ class MapBuilder:
         shadow: bool | None = None,
         through=None,
         through_lights: frozenset = frozenset(),
+        path_length: bool = True,
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
@@ -236,6 +251,8 @@ class MapBuilder:
         for n in range(max(1, len(lights))):
             e, a = self.db.blend(ids, wts, view, angle(phis[1 + n]))
             if alpha is None:
+                if path_length:
+                    a = self._longer_paths(a, camera, uniform, need)
                 alpha = self._atlas(a, rows_of_hsv)  # α does not depend on the light (eq. 5)
             if lights:
                 re = unpremultiplied(e, a)

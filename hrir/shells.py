@@ -33,6 +33,7 @@ SECTIONS = 32
 V_CORE = 0.25
 STRAND_WIDTH = 0.05  # Gaussian σ of a strand in sector units (s, t ∈ [0, 1])
 GRID = 16
+ENVELOPE = 0.0  # the share of a cluster's strands the outer shell encloses; 0: the fitted ellipse
 
 
 @dataclasses.dataclass(eq=False)
@@ -167,8 +168,27 @@ def features_from_strands(grid: int, cs, ct, sigma, sector, sectors: int) -> np.
     return tau.astype(np.float32)
 
 
-def _sector_features(clusters, t, layers, sectors, v_core, width, grid):
-    """τ (C x S x L x U x 3), crossing counts, and the count of crossings beyond v = 1.
+def _envelopes(clusters, v, ids, quantile: float) -> np.ndarray:
+    """Per cluster, how far out its strands reach in units of the fitted
+    ellipse: the `quantile` of their radii v, at least 1 (one per cluster;
+    macro members take their representative's)."""
+    out = np.ones(clusters.count)
+    if quantile <= 0:
+        return out
+    labels = clusters.labels[ids]
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], np.arange(clusters.count + 1))
+    reach = v.max(axis=1)[order]  # a strand's furthest crossing
+    for c in range(clusters.count):
+        if bounds[c + 1] > bounds[c]:
+            out[c] = max(1.0, float(np.quantile(reach[bounds[c] : bounds[c + 1]], quantile)))
+    return out[clusters.macro]
+
+
+def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile=0.0):
+    """τ (C x S x L x U x 3), crossing counts, the count of crossings beyond the
+    envelope, and the envelope (C): the shells' outer radius in units of the
+    fitted ellipse (`_envelopes`).
 
     A strand's radius v ∈ [0, 1] is mapped linearly onto the ring [v_core, 1]
     [choice: the core is empty by construction (NOTES §2), and squeezing the
@@ -180,6 +200,8 @@ def _sector_features(clusters, t, layers, sectors, v_core, width, grid):
     reps = np.flatnonzero(clusters.macro == np.arange(count))
     ids = np.flatnonzero(np.isin(clusters.labels, reps))
     v, u = sector_coordinates(clusters, t, ids)
+    envelope = _envelopes(clusters, v, ids, quantile)
+    v = v / envelope[clusters.labels[ids]][:, None]
     clamped = int((v > 1.0).sum())
     ring = v_core + (1.0 - v_core) * np.minimum(v, 1.0)
     dv = (1.0 - v_core) / layers
@@ -197,7 +219,7 @@ def _sector_features(clusters, t, layers, sectors, v_core, width, grid):
     shape = (count, sections, layers, sectors)
     tau, crossings = tau.reshape(*shape, 3), crossings.reshape(shape)
     tau, crossings = tau[clusters.macro], crossings[clusters.macro]  # members share their representative's
-    return tau, crossings, clamped
+    return tau, crossings, clamped, envelope
 
 
 def _atlas(count: int) -> tuple[int, int]:
@@ -252,6 +274,7 @@ def build(
     strand_width: float = STRAND_WIDTH,
     grid: int = GRID,
     db_params=None,
+    envelope: float = ENVELOPE,
 ) -> Shells:
     """Shell meshes, HSVs and sector features of every cluster (NOTES §2–4).
 
@@ -259,7 +282,13 @@ def build(
     one per strand [choice: a guide strand stands for many hairs, so its
     physical radius says little; a width in the DB's units keeps look-ups
     inside the range it was built on]. With `db_params` (hrir.db.DBParams) the
-    grid is the DB's and the width is clamped to its [sigma_min, sigma_max]."""
+    grid is the DB's and the width is clamped to its [sigma_min, sigma_max].
+
+    `envelope` (0 < q < 1) widens each cluster's shells to enclose that share
+    of its strands; 0 keeps the fitted ellipse (2 standard deviations), which
+    leaves real clusters' outliers outside. Measured against the exact
+    reference (bench_study): q = 0.95 brings the coverage within 5 % but costs
+    ~1.5 dB (sparser sectors), q = 0.8 is even, so the default is the ellipse."""
     width = np.asarray(strand_width, np.float64)
     if width.ndim and width.shape != (clusters.groom.strand_count,):
         raise ValueError(
@@ -275,6 +304,8 @@ def build(
     cyl = clusters.cylinders
     pos, tan, r, s = frames(np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl]), t)
     a, b, theta = _profiles(clusters, t)
+    tau, crossings, clamped, reach = _sector_features(clusters, t, layers, sectors, v_core, width, grid, envelope)
+    a, b = a * reach[:, None], b * reach[:, None]
     # vertices: C x L x S x (U+1)
     v = layer_radii(layers, v_core)[1:]
     u = np.linspace(0.0, 2.0 * np.pi, sectors + 1)
@@ -309,7 +340,6 @@ def build(
     faces = np.stack([base, base + 1, base + 1 + ring, base + ring], axis=1).astype(np.int32)
     atlas = _atlas(count)
     uv = _corner_uv(count, layers, sections, sectors, atlas)
-    tau, crossings, clamped = _sector_features(clusters, t, layers, sectors, v_core, width, grid)
     out = Shells(
         layers,
         sections,

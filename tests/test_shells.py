@@ -164,3 +164,13 @@ def test_a_real_groom_becomes_shells():
     assert out.hsv_count == out.clusters * shells.LAYERS * (shells.SECTIONS - 1) * shells.SECTORS
     assert np.isfinite(out.positions).all() and np.isfinite(out.tau).all()
     assert (out.crossings > 0).mean() > 0.3  # the strands fill the shells, not just a few sectors
+
+
+def test_an_envelope_widens_the_shells_to_enclose_the_strands():
+    fit = cluster.build(synthetic.scalp_groom(300, 12, seed=2), clusters=4)
+    tight = shells.build(fit)
+    wide = shells.build(fit, envelope=0.95)
+    ratio = wide.section_profile[..., 0] / tight.section_profile[..., 0]
+    assert (ratio >= 1 - 1e-9).all() and ratio.max() > 1.0
+    assert wide.clamped < tight.clamped  # fewer strands outside the outer shell
+    assert wide.crossings.sum() == tight.crossings.sum()  # every strand still counted once a section
