@@ -46,7 +46,7 @@ def test_kappa_chooses_between_one_swept_record_and_two(groom_shells, online_db)
 
 def test_texels_hold_the_records_of_their_sectors(groom_shells, online_db):
     """κ = 0: an HSV's top row is its top sector's record, its bottom row its bottom sector's."""
-    got = satf.MapBuilder(groom_shells, online_db).update(CAMERA, [SUN], kappa=0.0)
+    got = satf.MapBuilder(groom_shells, online_db).update(CAMERA, [SUN], kappa=0.0, path_length=False)
     axes = satf.sector_axes(groom_shells)
     phi_v = satf.azimuths(axes, CAMERA.to_eye(axes.centres)).ravel()
     phi_l = satf.azimuths(axes, SUN.to_light(axes.centres)).ravel()
@@ -122,3 +122,14 @@ def test_the_self_shadow_forms_of_eq_12():
 def test_absurd_kappa_is_refused(groom_shells, online_db):
     with pytest.raises(ValueError, match="kappa"):
         satf.maps(groom_shells, online_db, CAMERA, [SUN], kappa=-1.0)
+
+
+def test_oblique_views_see_more_opacity(groom_shells, online_db):
+    builder = satf.MapBuilder(groom_shells, online_db)
+    flat = builder.update(CAMERA, [SUN], path_length=False).alpha
+    longer = builder.update(CAMERA, [SUN]).alpha
+    assert (longer >= flat - 1e-6).all() and (longer <= 1).all() and longer.sum() > flat.sum()
+    # alpha = 1 - (1 - alpha0)^(1/sin): the layer's optical depth grows by 1/sin
+    grow = np.log1p(-np.minimum(longer, 1 - 1e-6)) / np.minimum(np.log1p(-np.minimum(flat, 1 - 1e-6)), -1e-12)
+    seen = flat > 0.05
+    assert (grow[seen] >= 1 - 1e-3).all() and (grow[seen] <= 5 + 1e-3).all()  # sin floored at 0.2
