@@ -224,7 +224,7 @@ def cycles_study(g, camera, light, ours_default):
         sun = next(o for o in sc.objects if o.type == "LIGHT")
         sun.rotation_euler = Vector(light.direction).to_track_quat("-Z", "Y").to_euler()
         sun.data.energy = light.strength
-        sc.world.color = (0.0, 0.0, 0.0)
+        sc.render.film_transparent = True  # over black, as ours (the world's background node is grey)
         sc.render.image_settings.file_format = "OPEN_EXR"
         sc.render.engine = "CYCLES"
         sc.cycles.device = "CPU"
