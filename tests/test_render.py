@@ -4,7 +4,7 @@ the Principled Hair BSDF on the original curves, compared with OpenImageIO.
 
 Thresholds, measured on this project's machine (Mesa software GL):
 - EEVEE vs the CPU compositor, both scaled by the compositor's brightest pixel:
-  PSNR ≥ 30 dB on RGB and on coverage. Measured ~36 / ~33 dB at 160². EEVEE
+  PSNR ≥ 30 dB on RGB and on coverage. Measured ~36 / ~31 dB at 128². EEVEE
   filters the maps with mipmaps where the compositor samples the full-size
   map bilinearly; with nearest sampling (no mipmaps) the two agree to ~40 dB,
   so what remains is texture filtering, not shading or compositing.
@@ -13,8 +13,7 @@ Thresholds, measured on this project's machine (Mesa software GL):
   strands themselves, not shells): only the footprint and the hue are expected
   to agree. Silhouette IoU ≥ 0.6 (measured ~0.8) and the mean colours'
   directions within 10° (both the same brown); brightness is reported, not
-  asserted (Cycles is ~4x brighter under the same sun: NOTES eq. 13 has no
-  energy normalization).
+  asserted (measured ~1.1x under the same sun, since the re-map holds e/α).
 """
 
 import math
