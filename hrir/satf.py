@@ -123,7 +123,9 @@ def unpremultiplied(e: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     [choice: NOTES §7 leaves it open; with e itself every layer would count its
     opacity twice, measured ~4x darker than the exact reference]. e ≤ α max re,
     so the ratio is bounded by the largest local reflectance."""
-    return np.where(alpha > ALPHA_FLOOR, e / np.maximum(alpha, ALPHA_FLOOR), 0.0).astype(np.float32)
+    out = np.divide(e, np.maximum(alpha, ALPHA_FLOOR), dtype=np.float32)
+    out[alpha <= ALPHA_FLOOR] = 0.0
+    return out
 
 
 def _hsv_pairs(a: np.ndarray):
@@ -163,9 +165,9 @@ class MapBuilder:
     def _longer_paths(self, alpha, camera, uniform, need):
         """α of a view that crosses the hair obliquely: a record is traced in the
         sector's plane, ⟂ to the hair, but a ray at angle θ to the strands runs
-        1/sin θ longer through the layer, so α' = 1 − (1 − α)^(1/sin θ) [choice:
-        the exact reference (optical depth ∝ 1/sin θ) showed the shells ~25 %
-        too transparent without it; sin θ is floored at 0.2]."""
+        1/sin θ longer through the layer, so α' = 1 − (1 − α)^(1/sin θ), sin θ
+        floored at 0.2. Off by default: against the exact reference it gained
+        ~0.1 dB for ~8 ms an update at the paper's scale (bench_study, online)."""
         tan = np.broadcast_to(self.shells.section_frames[:, :, None, None, 0], self.axes.centres.shape).reshape(-1, 3)
         v = _towards(camera, self.axes.centres)
         v = np.broadcast_to(v, self.axes.centres.shape).reshape(-1, 3)
@@ -202,7 +204,7 @@ class MapBuilder:
         shadow: bool | None = None,
         through=None,
         through_lights: frozenset = frozenset(),
-        path_length: bool = True,
+        path_length: bool = False,
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).

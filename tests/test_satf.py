@@ -126,8 +126,8 @@ def test_absurd_kappa_is_refused(groom_shells, online_db):
 
 def test_oblique_views_see_more_opacity(groom_shells, online_db):
     builder = satf.MapBuilder(groom_shells, online_db)
-    flat = builder.update(CAMERA, [SUN], path_length=False).alpha
-    longer = builder.update(CAMERA, [SUN]).alpha
+    flat = builder.update(CAMERA, [SUN]).alpha
+    longer = builder.update(CAMERA, [SUN], path_length=True).alpha
     assert (longer >= flat - 1e-6).all() and (longer <= 1).all() and longer.sum() > flat.sum()
     # alpha = 1 - (1 - alpha0)^(1/sin): the layer's optical depth grows by 1/sin
     grow = np.log1p(-np.minimum(longer, 1 - 1e-6)) / np.minimum(np.log1p(-np.minimum(flat, 1 - 1e-6)), -1e-12)
