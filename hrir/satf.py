@@ -78,14 +78,14 @@ def sector_axes(shells: Shells) -> SectorAxes:
 
 
 def azimuths(axes: SectorAxes, towards: np.ndarray) -> np.ndarray:
-    """φ ∈ [0, 2π) of unit directions in each sector's plane: one per sector
+    """φ ∈ (−π, π] of unit directions in each sector's plane: one per sector
     (C x S x L x U x 3), or one direction (3,) for all (a sun, an orthographic view)."""
     if np.ndim(towards) == 1:
         x, y = axes.e_s @ towards, axes.e_t @ towards
     else:
         x = np.einsum("...i,...i->...", towards, axes.e_s)
         y = np.einsum("...i,...i->...", towards, axes.e_t)
-    return np.mod(np.arctan2(y, x), TWO_PI)
+    return np.arctan2(y, x)  # the look-ups take any angle
 
 
 def _towards(source, centres: np.ndarray) -> np.ndarray:
@@ -162,7 +162,7 @@ class MapBuilder:
         new.shells, new.axes, new._gather = shells, sector_axes(shells), None
         return new
 
-    def _longer_paths(self, alpha, camera, uniform, need):
+    def _longer_paths(self, alpha, camera, top_u, bot_u, need):
         """α of a view that crosses the hair obliquely: a record is traced in the
         sector's plane, ⟂ to the hair, but a ray at angle θ to the strands runs
         1/sin θ longer through the layer, so α' = 1 − (1 − α)^(1/sin θ), sin θ
@@ -173,7 +173,7 @@ class MapBuilder:
         v = np.broadcast_to(v, self.axes.centres.shape).reshape(-1, 3)
         sin = np.sqrt(np.maximum(0.0, 1.0 - np.einsum("ij,ij->i", tan, v) ** 2))
         power = 1.0 / np.maximum(sin, 0.2)
-        per_query = np.concatenate([0.5 * (power[self.id_top[uniform]] + power[self.id_bot[uniform]]), power[need]])
+        per_query = np.concatenate([0.5 * (power[top_u] + power[bot_u]), power[need]])
         return (1.0 - np.power(np.clip(1.0 - alpha, 0.0, 1.0), per_query[:, None])).astype(np.float32)
 
     def _atlas(self, records: np.ndarray, rows_of_hsv: np.ndarray) -> np.ndarray:
@@ -224,28 +224,32 @@ class MapBuilder:
         # uniform HSV, one per sector of a non-uniform HSV (shared with its neighbour)
         d2 = self.dtau2.copy()
         for phi in phis:
-            d = _wrap(phi[self.id_bot] - phi[self.id_top]) / np.pi
-            d2 += d * d
-        uniform = np.sqrt(d2) < kappa
-        split = ~uniform
+            d = phi[self.id_bot] - phi[self.id_top]
+            d -= TWO_PI * np.round(d * (1.0 / TWO_PI))  # wrapped to [−π, π]
+            d2 += d * d * (1.0 / np.pi**2)
+        uniform = d2 < kappa * kappa
+        u_idx = np.flatnonzero(uniform)
+        s_idx = np.flatnonzero(~uniform)
+        top_u, bot_u = self.id_top[u_idx], self.id_bot[u_idx]
         need = np.zeros(len(phis[0]), bool)
-        need[self.id_top[split]] = True
-        need[self.id_bot[split]] = True
+        need[self.id_top[s_idx]] = True
+        need[self.id_bot[s_idx]] = True
         need = np.flatnonzero(need)
         slot = np.empty(len(phis[0]), np.int64)
-        n_uniform = int(uniform.sum())
+        n_uniform = len(u_idx)
         slot[need] = n_uniform + np.arange(len(need))
         rows_of_hsv = np.empty((len(uniform), 2), np.int64)  # the records of each HSV's top and bottom row
-        rows_of_hsv[uniform] = np.arange(n_uniform)[:, None]
-        rows_of_hsv[split, 0] = slot[self.id_top[split]]
-        rows_of_hsv[split, 1] = slot[self.id_bot[split]]
-        ids = np.concatenate([self.mean_ids[uniform], self.sector_ids[need]])
-        wts = np.concatenate([self.mean_w[uniform], self.sector_w[need]])
+        rows_of_hsv[u_idx] = np.arange(n_uniform)[:, None]
+        rows_of_hsv[s_idx, 0] = slot[self.id_top[s_idx]]
+        rows_of_hsv[s_idx, 1] = slot[self.id_bot[s_idx]]
+        ids = np.concatenate([self.mean_ids[u_idx], self.sector_ids[need]])
+        wts = np.concatenate([self.mean_w[u_idx], self.sector_w[need]])
 
         def angle(phi):
-            top, bot = phi[self.id_top[uniform]], phi[self.id_bot[uniform]]
-            mean = np.mod(top + 0.5 * _wrap(bot - top), TWO_PI)
-            return np.concatenate([mean, phi[need]]).astype(np.float32)
+            top, bot = phi[top_u], phi[bot_u]
+            d = bot - top
+            d -= TWO_PI * np.round(d * (1.0 / TWO_PI))
+            return np.concatenate([top + 0.5 * d, phi[need]]).astype(np.float32)
 
         view = angle(phis[0])
         clock["uniformity"] = time.perf_counter()
@@ -254,13 +258,13 @@ class MapBuilder:
             e, a = self.db.blend(ids, wts, view, angle(phis[1 + n]))
             if alpha is None:
                 if path_length:
-                    a = self._longer_paths(a, camera, uniform, need)
+                    a = self._longer_paths(a, camera, top_u, bot_u, need)
                 alpha = self._atlas(a, rows_of_hsv)  # α does not depend on the light (eq. 5)
             if lights:
                 re = unpremultiplied(e, a)
                 if through is not None and n in through_lights:
                     t = through.transmittance(lights[n], k_shadow).ravel()
-                    mean = 0.5 * (t[self.id_top[uniform]] + t[self.id_bot[uniform]])
+                    mean = 0.5 * (t[top_u] + t[bot_u])
                     re *= np.concatenate([mean, t[need]]).astype(np.float32)[:, None]
                 reflectance.append(self._atlas(re, rows_of_hsv))
         clock["lookups_and_maps"] = time.perf_counter()

@@ -31,21 +31,25 @@ def self_shadow(alpha: np.ndarray, layers: int, k_shadow: float, form: str = "su
     out = np.empty(alpha.shape, np.float32)
     o = by_layer(out, layers)
     # from the outermost layer inward, carrying the sum (or product) of the layers outside
-    carried = np.zeros(a.shape[1:], np.float32)
-    layer = np.empty_like(carried)
-    if form == "product":
-        carried += 1.0
-    for k in range(layers - 1, -1, -1):
-        np.clip(a[k], 0.0, 1.0, out=layer)
-        if form == "sum":
+    o[-1] = 1.0
+    layer = np.clip(a[-1], 0.0, 1.0)
+    if form == "sum":
+        carried = layer.copy()
+        for k in range(layers - 2, -1, -1):
             np.multiply(carried, -k_shadow, out=o[k])
             o[k] += 1.0
-            np.clip(o[k], 0.0, 1.0, out=o[k])
-            carried += layer
-        else:
+            np.maximum(o[k], 0.0, out=o[k])  # the sum is ≥ 0, so only the lower clamp can act
+            if k:
+                np.clip(a[k], 0.0, 1.0, out=layer)
+                carried += layer
+    else:
+        carried = np.clip(1.0 - k_shadow * layer, 0.0, 1.0)
+        for k in range(layers - 2, -1, -1):
             o[k] = carried
-            layer *= -k_shadow
-            layer += 1.0
-            np.clip(layer, 0.0, 1.0, out=layer)
-            carried *= layer
+            if k:
+                np.clip(a[k], 0.0, 1.0, out=layer)
+                layer *= -k_shadow
+                layer += 1.0
+                np.clip(layer, 0.0, 1.0, out=layer)
+                carried *= layer
     return out
