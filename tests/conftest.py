@@ -10,6 +10,13 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# CI runs the property tests on a fixed sequence of examples (no flaky landings);
+# elsewhere hypothesis explores new ones each run and remembers what failed.
+settings.register_profile("ci", derandomize=True, database=None)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 # Before bpy is first imported: nothing a test does reaches the user's Blender config.
 if "BLENDER_USER_RESOURCES" not in os.environ:

@@ -85,8 +85,11 @@ def test_lighting_in_float32_agrees_with_float64(t, n, l, v, look):
     args = [unit(x) for x in (t, n, l, v)]
     a = np.array(lighting.terms(*args, look))
     b = np.array(lighting.terms(*(x.astype(np.float32) for x in args), look))
-    # float32 rounding of the inputs moves KK by ~1e-7; KK^k_h amplifies by k_h at most
-    assert np.abs(a - b).max() <= 1e-4 * (1.0 + look.k_h) * max(1.0, look.k_spe1 + look.k_spe2 + look.k_dif)
+    # float32 rounding moves KK by ~1e-7: KK^k_h then moves by k_h x that where k_h >= 1, but for
+    # 0 < k_h < 1 the power is only Hölder-continuous at KK = 0 and can move by (1e-6)^k_h
+    weights = max(1.0, look.k_spe1 + look.k_spe2 + look.k_dif)
+    tolerance = max(1e-4 * (1.0 + look.k_h), 1e-6 ** min(look.k_h, 1.0) if look.k_h > 0 else 0.0) * weights
+    assert np.abs(a - b).max() <= tolerance
 
 
 # --- self-shadow (eq. 12) -----------------------------------------------------------
