@@ -1,11 +1,12 @@
 """study: what accuracy costs in time. A real groom, two views x two lights;
 one setting changed at a time from the defaults (DB samples, angle bins,
-record length P, grid G, layers L, HSV resolution, κ, shadow form); for each:
-offline time, on-line time per update, memory, and the error against the
-exact reference (hrir/reference.py: PSNR, SSIM, FLIP). Then Cycles with the
-Principled Hair BSDF at increasing samples against its own converged image,
-and its difference to ours. Writes bench/results/study.json, study.csv and
-study.png (the Pareto front of error against on-line time).
+record length P, grid G, layers L, HSV resolution, κ, shadow form, global
+shadows); for each: offline time, on-line time per update, memory, and the
+error against the exact reference (hrir/reference.py: PSNR, SSIM, FLIP). Then
+Cycles with the Principled Hair BSDF and Mitsuba 3's hair BSDF at increasing
+samples, each against its own converged image, and their difference to ours.
+Writes bench/results/study.json, study.csv and study.png (the Pareto front of
+error against on-line time).
 
 `make study` (or `make bench BENCH=study`); several minutes.
 """
@@ -270,6 +271,78 @@ def write_presets(rows) -> None:
     )
 
 
+def chiang_absorption(colour, beta_n: float = 0.3) -> list:
+    """σ_a of a hair colour for a hair BSDF (Chiang et al. 2016, eq. 9), as Cycles' COLOR mode does."""
+    c = np.clip(np.asarray(colour, np.float64), 1e-4, 1.0)
+    denom = 5.969 - 0.215 * beta_n + 2.532 * beta_n**2 - 10.73 * beta_n**3 + 5.574 * beta_n**4 + 0.245 * beta_n**5
+    return (np.log(c) / denom) ** 2
+
+
+def mitsuba_study(g, camera, light, ours_default):
+    """Mitsuba 3 (scalar_rgb, `hair` BSDF on `bsplinecurve`) at increasing samples vs its own 256."""
+    try:
+        import mitsuba as mi
+    except ImportError:
+        return {"skipped": "mitsuba is not importable"}
+    import tempfile
+
+    mi.set_variant("scalar_rgb")
+    lo, hi = g.bounds()
+    radius = 1.5e-3 * float(np.linalg.norm(hi - lo))  # as the Cycles and demo curves
+    path = Path(tempfile.mkdtemp(prefix="satf-mitsuba-")) / "strands.txt"
+    with open(path, "w") as f:
+        for i in range(g.strand_count):
+            for p in g.strand(i):
+                f.write(f"{p[0]:.6g} {p[1]:.6g} {p[2]:.6g} {radius:.6g}\n")
+            f.write("\n")
+    target = camera.position + camera.forward
+    out, images = {}, {}
+    for spp in (4, 16, 64, 256):
+        scene = mi.load_dict(
+            {
+                "type": "scene",
+                "integrator": {"type": "path", "max_depth": 8},
+                "sensor": {
+                    "type": "perspective",
+                    "fov": math.degrees(camera.fov),
+                    "fov_axis": "y",
+                    "to_world": mi.ScalarTransform4f().look_at(
+                        origin=camera.position.tolist(), target=target.tolist(), up=camera.up.tolist()
+                    ),
+                    "film": {"type": "hdrfilm", "width": SIZE, "height": SIZE, "pixel_format": "rgba"},
+                    "sampler": {"type": "independent", "sample_count": spp},
+                },
+                "hair": {
+                    "type": "bsplinecurve",
+                    "filename": str(path),
+                    "bsdf": {
+                        "type": "hair",
+                        "sigma_a": {
+                            "type": "rgb",
+                            "value": chiang_absorption(lighting.Appearance().hair_colour).tolist(),
+                        },
+                    },
+                },
+                "sun": {
+                    "type": "directional",
+                    "direction": light.direction.tolist(),
+                    "irradiance": float(light.strength),
+                },
+            }
+        )
+        started = time.perf_counter()
+        images[spp] = np.array(mi.render(scene, spp=spp), dtype=np.float32)
+        out[spp] = {"seconds": time.perf_counter() - started}
+    converged = images[256]
+    for spp in (4, 16, 64):
+        out[spp].update(errors(images[spp], converged))
+    out["ours_vs_mitsuba"] = errors(ours_default, converged)
+    out["brightness_ratio_mitsuba_over_ours"] = float(
+        converged[..., :3].mean() / max(ours_default[..., :3].mean(), 1e-12)
+    )
+    return {str(k): v for k, v in out.items()}
+
+
 def plot(rows, front, path):
     try:
         import matplotlib
@@ -339,6 +412,7 @@ def main():
         ref_shells, satf.maps(ref_shells, dbs[default_db.content_hash()], cam0, [light0]), cam0, [light0]
     )
     cyc = cycles_study(g, cam0, light0, ours0)
+    mts = mitsuba_study(g, cam0, light0, ours0)
     results = common.RESULTS
     with open(results / "study.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=[k for k in rows[0] if k != "psnr_db_by_view_light"], extrasaction="ignore")
@@ -356,7 +430,7 @@ def main():
         "errors": "RGB scaled by the reference's peak; SSIM on display luminance (gamma 2.2); "
         "FLIP (LDR) from flip-evaluator",
         "speedup": "exact reference's converged image time over (default on-line update + CPU compositor frame)",
-        "mitsuba": "not run: not installed in the project venv (see the issue note)",
+        "mitsuba": "scalar_rgb, path tracer (max depth 8), hair BSDF (σ_a from the hair colour), B-spline strands",
         "plot": "study.png" if plotted else "matplotlib missing",
     }
     common.write(
@@ -367,6 +441,7 @@ def main():
             "table": rows,
             "pareto_front": front,
             "cycles": cyc,
+            "mitsuba": mts,
             "targets": {
                 "default_psnr_vs_exact_db": ">= 30",
                 "default_ssim_vs_exact": ">= 0.9",
