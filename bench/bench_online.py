@@ -41,12 +41,7 @@ def blender_frames(size: int = 256) -> dict:
         if o.type == "MESH":
             bpy.data.objects.remove(o)
     g = synthetic.scalp_groom(21000, 32)
-    data = bpy.data.hair_curves.new("Hair")
-    data.add_curves(np.diff(g.offsets).tolist())
-    data.position_data.foreach_set("vector", g.points.ravel())
-    obj = bpy.data.objects.new("Hair", data)
-    sc.collection.objects.link(obj)
-    bpy.context.view_layer.objects.active = obj
+    obj = importlib.import_module("satf_hair.operators.curves").object_from_groom(bpy.context, g)
     sc.camera.location = (0.0, -0.9, 0.05)
     sc.camera.rotation_euler = (1.57, 0.0, 0.0)
     obj.satf.strands_per_cluster = 525  # 40 clusters

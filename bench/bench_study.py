@@ -217,7 +217,7 @@ def cycles_study(g, camera, light, ours_default):
     try:
         demo = importlib.import_module("satf_hair.operators.demo")
         sc, obj = demo.build_scene(g, SIZE)
-        demo._principled_hair(obj)
+        demo.principled_hair_material(obj)
         cam = sc.camera
         cam.location = Vector(camera.position)
         cam.rotation_euler = Vector(camera.forward).to_track_quat("-Z", "Y").to_euler()

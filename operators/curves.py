@@ -1,5 +1,7 @@
-"""Blender hair Curves in: the bpy side of `hrir.groom.from_curves`."""
+"""Blender hair Curves in and out: the bpy side of `hrir.groom.from_curves`,
+and a Curves object made from a Groom."""
 
+import bpy
 import numpy as np
 
 from ..hrir import groom as hrir_groom
@@ -56,3 +58,16 @@ def groom_from_object(obj, depsgraph, *, skip_bad: bool = False) -> hrir_groom.G
     return hrir_groom.from_curves(
         points.reshape(-1, 3), offsets, radii, matrix, skip_bad=skip_bad, source=f"Curves '{obj.name}'"
     )
+
+
+def object_from_groom(context, groom: hrir_groom.Groom, name: str = "Hair"):
+    """A new hair Curves object holding `groom`'s strands (world = object space),
+    linked to the scene and made active: the way back from files and arrays."""
+
+    data = bpy.data.hair_curves.new(name)
+    data.add_curves(np.diff(groom.offsets).tolist())
+    data.position_data.foreach_set("vector", groom.points.astype(np.float32).ravel())
+    obj = bpy.data.objects.new(name, data)
+    context.scene.collection.objects.link(obj)
+    context.view_layer.objects.active = obj
+    return obj

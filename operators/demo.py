@@ -16,7 +16,7 @@ import OpenImageIO as oiio
 
 from ..hrir import groom as hrir_groom
 from ..hrir import synthetic
-from . import material, online
+from . import curves, material, online
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx"
 PARTS = ("ponytail_back", "ponytail_front_top", "ponytail_side", "ponytail_tail")
@@ -43,16 +43,11 @@ def build_scene(g: hrir_groom.Groom, size: int):
     for o in list(sc.objects):
         if o.type in ("MESH", "LIGHT"):
             bpy.data.objects.remove(o)
-    data = bpy.data.hair_curves.new("Hair")
-    data.add_curves(np.diff(g.offsets).tolist())
-    data.position_data.foreach_set("vector", g.points.astype(np.float32).ravel())
+    obj = curves.object_from_groom(bpy.context, g)
     lo, hi = g.bounds()
     extent = float(np.linalg.norm(hi - lo))
-    radius = data.attributes.new("radius", "FLOAT", "POINT")  # for the plain-curves renders
-    radius.data.foreach_set("value", np.full(len(data.points), 1.5e-3 * extent, np.float32))
-    obj = bpy.data.objects.new("Hair", data)
-    sc.collection.objects.link(obj)
-    bpy.context.view_layer.objects.active = obj
+    radius = obj.data.attributes.new("radius", "FLOAT", "POINT")  # for the plain-curves renders
+    radius.data.foreach_set("value", np.full(len(obj.data.points), 1.5e-3 * extent, np.float32))
     centre = Vector((lo + hi) / 2)
     cam = sc.camera
     cam.data.clip_end = 100 * extent
@@ -70,7 +65,8 @@ def build_scene(g: hrir_groom.Groom, size: int):
     return sc, obj
 
 
-def _principled_hair(obj) -> None:
+def principled_hair_material(obj) -> None:
+    """The curves' own material for the plain renders: Principled Hair in the hair colour."""
     hair = bpy.data.materials.new("Principled Hair")
     tree = hair.node_tree
     tree.nodes.clear()
@@ -93,7 +89,7 @@ def run(out: Path = Path("out"), size: int = 256, say=print) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     g = demo_groom(say)
     sc, obj = build_scene(g, size)
-    _principled_hair(obj)  # the curves' own material, for the plain renders
+    principled_hair_material(obj)
     started = time.perf_counter()
     if bpy.ops.satf.build_clusters() != {"FINISHED"}:
         raise RuntimeError("building the shells failed")

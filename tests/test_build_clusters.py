@@ -13,13 +13,10 @@ pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
 
 def curves_object(groom, name="Hair", location=(0.0, 0.0, 0.0)):
     """A hair Curves object holding the groom's strands, active and selected."""
-    data = bpy.data.hair_curves.new(name)
-    data.add_curves(np.diff(groom.offsets).tolist())
-    data.position_data.foreach_set("vector", groom.points.ravel())
-    obj = bpy.data.objects.new(name, data)
-    bpy.context.scene.collection.objects.link(obj)
+    from satf_hair.operators.curves import object_from_groom
+
+    obj = object_from_groom(bpy.context, groom, name)
     obj.location = location
-    bpy.context.view_layer.objects.active = obj
     bpy.context.view_layer.update()
     return obj
 

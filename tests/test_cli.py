@@ -8,12 +8,19 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
 
 from hrir import synthetic  # noqa: E402
+
+
+def object_from_groom(context, g):
+    """The extension's own Curves writer (the addon fixture made `satf_hair` importable)."""
+    from satf_hair.operators.curves import object_from_groom as make
+
+    return make(context, g)
+
 
 pytestmark = [pytest.mark.bpy, pytest.mark.slow, pytest.mark.usefixtures("fresh_file")]
 ROOT = Path(__file__).resolve().parent.parent
@@ -38,13 +45,8 @@ def run(args, tmp_path, timeout=600):
 @pytest.fixture
 def small_blend(addon, tmp_path):
     g = synthetic.scalp_groom(120, 8, seed=5)
-    data = bpy.data.hair_curves.new("Hair")
-    data.add_curves(np.diff(g.offsets).tolist())
-    data.position_data.foreach_set("vector", g.points.ravel())
-    obj = bpy.data.objects.new("Hair", data)
+    object_from_groom(bpy.context, g)
     scene = bpy.context.scene
-    scene.collection.objects.link(obj)
-    bpy.context.view_layer.objects.active = obj
     scene.camera.location = (0.0, -1.2, 0.1)
     scene.camera.rotation_euler = (1.5, 0.0, 0.0)
     scene.render.engine = "CYCLES"  # seconds a frame on the CPU; EEVEE is tested in test_render

@@ -7,17 +7,20 @@ bpy = pytest.importorskip("bpy")
 
 from hrir import synthetic  # noqa: E402
 
+
+def object_from_groom(context, g):
+    """The extension's own Curves writer (the addon fixture made `satf_hair` importable)."""
+    from satf_hair.operators.curves import object_from_groom as make
+
+    return make(context, g)
+
+
 pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
 
 
 def groom_object(strands=150, points=10):
     g = synthetic.scalp_groom(strands, points, seed=4)
-    data = bpy.data.hair_curves.new("Hair")
-    data.add_curves(np.diff(g.offsets).tolist())
-    data.position_data.foreach_set("vector", g.points.ravel())
-    obj = bpy.data.objects.new("Hair", data)
-    bpy.context.scene.collection.objects.link(obj)
-    bpy.context.view_layer.objects.active = obj
+    obj = object_from_groom(bpy.context, g)
     scene = bpy.context.scene
     scene.camera.location = (0.0, -1.2, 0.1)
     scene.camera.rotation_euler = (1.5, 0.0, 0.0)

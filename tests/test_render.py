@@ -16,6 +16,7 @@ Thresholds, measured on this project's machine (Mesa software GL):
   asserted (measured ~1.1x under the same sun, since the re-map holds e/α).
 """
 
+import importlib
 import math
 
 import numpy as np
@@ -26,6 +27,14 @@ oiio = pytest.importorskip("OpenImageIO")
 
 from hrir import composite, synthetic  # noqa: E402
 from hrir import groom as hrir_groom  # noqa: E402
+
+
+def object_from_groom(context, g):
+    """The extension's own Curves writer (the addon fixture made `satf_hair` importable)."""
+    from satf_hair.operators.curves import object_from_groom as make
+
+    return make(context, g)
+
 
 pytestmark = [pytest.mark.bpy, pytest.mark.slow]
 DATA = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx" / "ponytail_tail.tfx"
@@ -46,12 +55,7 @@ def scene(addon, tmp_path_factory):
         if o.type in ("MESH", "LIGHT"):
             bpy.data.objects.remove(o)
     g = small_groom()
-    data = bpy.data.hair_curves.new("Hair")
-    data.add_curves(np.diff(g.offsets).tolist())
-    data.position_data.foreach_set("vector", g.points.ravel())
-    obj = bpy.data.objects.new("Hair", data)
-    sc.collection.objects.link(obj)
-    bpy.context.view_layer.objects.active = obj
+    obj = object_from_groom(bpy.context, g)
     lo, hi = g.bounds()
     centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
     cam = sc.camera
@@ -122,14 +126,7 @@ def test_cycles_principled_hair_agrees_in_footprint_and_hue(addon, scene):
     obj.satf.shells_collection.hide_render = True
     radius = obj.data.attributes.new("radius", "FLOAT", "POINT")
     radius.data.foreach_set("value", np.full(len(obj.data.points), 1.5e-3 * size, np.float32))
-    hair = bpy.data.materials.new("Principled Hair")
-    tree = hair.node_tree
-    tree.nodes.clear()
-    bsdf = tree.nodes.new("ShaderNodeBsdfHairPrincipled")
-    bsdf.parametrization = "COLOR"
-    bsdf.inputs["Color"].default_value = (*obj.satf.hair_colour, 1.0)
-    tree.links.new(bsdf.outputs[0], tree.nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
-    obj.data.materials.append(hair)
+    importlib.import_module("satf_hair.operators.demo").principled_hair_material(obj)
     sc.cycles.samples = 16
     sc.cycles.device = "CPU"
     cycles = render(sc, "CYCLES", folder, "cycles").get_pixels(oiio.FLOAT)
