@@ -63,21 +63,32 @@ def _kmeans(x: np.ndarray, k: int, seed: int, iterations: int = 25) -> np.ndarra
         centres.append(pool[pick])
         d2 = np.minimum(d2, ((pool - pool[pick]) ** 2).sum(1))
     c = np.array(centres)
+    # Lloyd's iterations on a subsample of at most max(8192, 16 k) points (16 per
+    # centre), then every point assigned once: on the 20 K-strand synthetic groom
+    # 3.3x faster than full iterations for a within-cluster spread 3.6 % larger.
     # float32 distances (argmin needs no |x|² term): twice the speed of float64;
     # stop once fewer than 1 in 1000 labels change (the tail moves almost nothing)
-    x32 = x.astype(np.float32)
-    labels = np.zeros(n, int)
+    limit = max(8192, 16 * k)
+    fit = x[np.sort(rng.choice(n, limit, replace=False))] if n > limit else x
+    fit32 = fit.astype(np.float32)
+
+    def assign(points32, centres):
+        c32 = centres.astype(np.float32)
+        return ((c32 * c32).sum(1)[None, :] - 2.0 * (points32 @ c32.T)).argmin(1)
+
+    labels = np.zeros(len(fit), int)
     for iteration in range(iterations):
-        c32 = c.astype(np.float32)
-        new = ((c32 * c32).sum(1)[None, :] - 2.0 * (x32 @ c32.T)).argmin(1)
+        new = assign(fit32, c)
         changed = int((new != labels).sum())
         labels = new
-        if iteration > 0 and changed * 1000 < n:
+        if iteration > 0 and changed * 1000 < len(fit):
             break
         counts = np.bincount(labels, minlength=k)
-        sums = np.stack([np.bincount(labels, weights=x[:, d], minlength=k) for d in range(x.shape[1])], axis=1)
+        sums = np.stack([np.bincount(labels, weights=fit[:, d], minlength=k) for d in range(x.shape[1])], axis=1)
         filled = counts > 0
         c[filled] = sums[filled] / counts[filled, None]
+    if len(fit) < n:
+        labels = assign(x.astype(np.float32), c)
     # relabel densely in order of first appearance, dropping empty clusters
     _, first = np.unique(labels, return_index=True)
     order = np.argsort(first)
