@@ -22,18 +22,16 @@ def median_ms(fn, runs=RUNS) -> float:
 def blender_frames(size: int = 256) -> dict:
     """The same groom in Blender: the time to upload one update's maps into the
     images, and a warm EEVEE frame of the shells beside one of the plain Curves."""
-    import importlib
-    import sys
-    import tempfile
-    from pathlib import Path
-
     import bpy
 
-    parent = Path(tempfile.mkdtemp(prefix="satf-bench-"))
-    (parent / "satf_hair").symlink_to(Path(__file__).resolve().parents[1], target_is_directory=True)
-    sys.path.insert(0, str(parent))
-    addon = importlib.import_module("satf_hair")
-    addon.register()
+    with common.registered_addon() as addon:
+        return _blender_frames(bpy, addon, size)
+
+
+def _blender_frames(bpy, addon, size):
+    import importlib
+    import tempfile
+
     online = addon.operators.online
     bpy.ops.wm.read_homefile(app_template="")
     sc = bpy.context.scene
@@ -64,7 +62,6 @@ def blender_frames(size: int = 256) -> dict:
     obj.satf.shells_collection.hide_render = True
     frame()
     curves_ms = min(frame() for _ in range(2))
-    addon.unregister()
     return {
         "blender_upload_ms": upload,
         "eevee_frame_ms_shells": shells_ms,

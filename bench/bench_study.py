@@ -203,18 +203,13 @@ def cycles_study(g, camera, light, ours_default):
     except ImportError:
         return {"skipped": "bpy is not importable"}
     import importlib
-    import sys
     import tempfile
 
     import OpenImageIO as oiio
     from mathutils import Vector
 
     parent = Path(tempfile.mkdtemp(prefix="satf-study-"))
-    (parent / "satf_hair").symlink_to(Path(__file__).resolve().parents[1], target_is_directory=True)
-    sys.path.insert(0, str(parent))
-    addon = importlib.import_module("satf_hair")
-    addon.register()
-    try:
+    with common.registered_addon():
         demo = importlib.import_module("satf_hair.operators.demo")
         sc, obj = demo.build_scene(g, SIZE)
         demo.principled_hair_material(obj)
@@ -245,8 +240,6 @@ def cycles_study(g, camera, light, ours_default):
             converged[..., :3].mean() / max(ours_default[..., :3].mean(), 1e-12)
         )
         return {str(k): v for k, v in out.items()}
-    finally:
-        addon.unregister()
 
 
 PRESET_ROWS = {"draft": "db draft preset", "default": "default", "high": "db high preset"}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -55,3 +56,22 @@ def write(name: str, settings: dict, figures: dict, extra: dict | None = None) -
     path.write_text(json.dumps(doc, indent=2) + "\n")
     print(json.dumps({"bench": name, "figures": figures}, indent=2))
     return path
+
+
+@contextlib.contextmanager
+def registered_addon():
+    """The repository imported as the package `satf_hair` (through a link in a
+    temporary folder) and registered for the block, unregistered after."""
+    import importlib
+    import tempfile
+
+    parent = Path(tempfile.mkdtemp(prefix="satf-bench-"))
+    (parent / "satf_hair").symlink_to(Path(__file__).resolve().parents[1], target_is_directory=True)
+    sys.path.insert(0, str(parent))
+    addon = importlib.import_module("satf_hair")
+    addon.register()
+    try:
+        yield addon
+    finally:
+        addon.unregister()
+        sys.path.remove(str(parent))

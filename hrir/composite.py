@@ -142,24 +142,29 @@ def render(
         if light.shadow and shade is not None:
             y *= shade[:, None]
         colour += y
-    # near to far in every pixel; transmittance in front of each fragment by a
-    # segmented cumulative sum of log(1 − α)
     depth = (where - camera.position) @ camera.forward
-    order = np.lexsort((depth, pix))
-    pix, alpha, colour = pix[order], alpha[order], colour[order]
-    log_t = np.log1p(-np.minimum(alpha, ALPHA_CEILING))
-    run = np.cumsum(log_t)
-    start = np.r_[True, pix[1:] != pix[:-1]]
-    first = np.flatnonzero(start)
-    group = np.cumsum(start) - 1
-    before = np.r_[0.0, run][first][group]  # run up to the pixel's first fragment (exclusive)
-    front = np.exp(run - log_t - before)
-    size = camera.width * camera.height
-    out = np.zeros((size, 4))
-    for c in range(3):
-        out[:, c] = np.bincount(pix, colour[:, c] * alpha * front, minlength=size)
-    behind = np.exp(np.bincount(pix, log_t, minlength=size))
-    out[:, :3] += behind[:, None] * np.asarray(background, np.float64)
-    out[:, 3] = 1.0 - behind
+    out = front_to_back(pix, depth, alpha, colour * alpha[:, None], camera.width * camera.height, background)
     image = out.reshape(camera.height, camera.width, 4)[::-1]
     return np.ascontiguousarray(image, dtype=np.float32)
+
+
+def front_to_back(pixel, depth, alpha, contribution, size, background, ceiling=ALPHA_CEILING) -> np.ndarray:
+    """Eq. 14 for fragments in any order: per pixel near to far, each adds its
+    contribution (colour already weighted by its α) times the transmittance in
+    front of it, found by a segmented cumulative sum of log(1 − α); the
+    background shows through what is left. Returns size x 4 (RGB, coverage)."""
+    order = np.lexsort((depth, pixel))
+    pixel, alpha, contribution = pixel[order], alpha[order], contribution[order]
+    log_t = np.log1p(-np.minimum(alpha, ceiling))
+    run = np.cumsum(log_t)
+    start = np.r_[True, pixel[1:] != pixel[:-1]] if len(pixel) else np.zeros(0, bool)
+    group = np.cumsum(start) - 1
+    before = np.r_[0.0, run][np.flatnonzero(start)][group]  # the run up to the pixel's first fragment
+    front = np.exp(run - log_t - before)
+    out = np.zeros((size, 4))
+    for c in range(3):
+        out[:, c] = np.bincount(pixel, contribution[:, c] * front, minlength=size)
+    behind = np.exp(np.bincount(pixel, log_t, minlength=size))
+    out[:, :3] += behind[:, None] * np.asarray(background, np.float64)
+    out[:, 3] = 1.0 - behind
+    return out

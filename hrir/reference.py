@@ -36,6 +36,7 @@ import time
 import numpy as np
 
 from . import lighting
+from .composite import front_to_back
 from .scene import Camera, Light
 from .tracer import GRAD_FLOOR
 
@@ -278,23 +279,9 @@ def render_once(clusters, shells, model, camera, lights, look, sub=4, shadow_res
         colour += y
     if alpha is None:
         alpha = _through_strand(model, q0, sin_t, d, t, v, v)[1]
-    # per sub-pixel, near to far; Y above is e (= Σ T α re), so the crossing adds T_front · Y
-    order = np.lexsort((s_ray, ray))
-    ray, alpha, colour = ray[order], alpha[order], colour[order]
-    log_t = np.log1p(-np.minimum(alpha, 1.0 - 1e-9))
-    run = np.cumsum(log_t)
-    start = np.r_[True, ray[1:] != ray[:-1]] if len(ray) else np.zeros(0, bool)
-    first = np.flatnonzero(start)
-    group = np.cumsum(start) - 1
-    before = np.r_[0.0, run][first][group] if len(ray) else np.zeros(0)
-    front = np.exp(run - log_t - before)
+    # per sub-pixel, near to far; Y above is e (= Σ T α re): already weighted by its α
     n_rays = camera.width * sub * camera.height * sub
-    out = np.zeros((n_rays, 4))
-    for c in range(3):
-        out[:, c] = np.bincount(ray, colour[:, c] * front, minlength=n_rays)
-    behind = np.exp(np.bincount(ray, log_t, minlength=n_rays))
-    out[:, :3] += behind[:, None] * np.asarray(background, np.float64)
-    out[:, 3] = 1.0 - behind
+    out = front_to_back(ray, s_ray, alpha, colour, n_rays, background, ceiling=1.0 - 1e-9)
     img = out.reshape(camera.height, sub, camera.width, sub, 4).mean(axis=(1, 3))
     return np.ascontiguousarray(img[::-1], dtype=np.float32)
 

@@ -99,16 +99,28 @@ def _towards(source, centres: np.ndarray) -> np.ndarray:
 
 
 def _wrap(d: np.ndarray) -> np.ndarray:
-    return np.mod(d + np.pi, TWO_PI) - np.pi
+    """Angle differences wrapped to [−π, π]."""
+    return d - TWO_PI * np.round(d * (1.0 / TWO_PI))
+
+
+def _tau_distance2(tau_top, tau_bottom, weights) -> np.ndarray:
+    """The τ part of eq. 6, squared, in the DB's weighted units."""
+    dt = (np.asarray(tau_bottom, np.float64) - tau_top) * weights
+    return (dt * dt).sum(-1)
+
+
+def _angle_distance2(phi_top, phi_bottom) -> np.ndarray:
+    """One angle's part of eq. 6, squared: the wrapped difference over π."""
+    da = _wrap(np.asarray(phi_bottom, np.float64) - phi_top) * (1.0 / np.pi)
+    return da * da
 
 
 def uniformity(tau_top, tau_bottom, phi_top, phi_bottom, weights) -> np.ndarray:
-    """Eq. 6's distance between the parameters of each HSV's two sectors.
+    """Eq. 6's distance between the parameters of each HSV's two sectors
+    (MapBuilder sums the same parts, the τ part found once).
 
     phi_*: (..., k) azimuths (view first, then the lights); weights: the DB's τ weights."""
-    dt = (np.asarray(tau_bottom, np.float64) - tau_top) * weights
-    da = _wrap(np.asarray(phi_bottom, np.float64) - phi_top) / np.pi
-    return np.sqrt((dt * dt).sum(-1) + (da * da).sum(-1))
+    return np.sqrt(_tau_distance2(tau_top, tau_bottom, weights) + _angle_distance2(phi_top, phi_bottom).sum(-1))
 
 
 ALPHA_FLOOR = 1e-6
@@ -148,8 +160,7 @@ class MapBuilder:
         self.id_top, self.id_bot = _hsv_pairs(np.arange(n_sectors).reshape(shells.tau.shape[:-1]))
         tau = shells.tau.reshape(-1, 3)
         weights = db.feature_weights().astype(np.float64)
-        dtau = (tau[self.id_bot].astype(np.float64) - tau[self.id_top]) * weights
-        self.dtau2 = (dtau * dtau).sum(1)
+        self.dtau2 = _tau_distance2(tau[self.id_top], tau[self.id_bot], weights)
         self.sector_ids, self.sector_w = db.neighbours(tau)
         self.mean_ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
         self.width, self.height, _, _ = hsv_texels(shells, db.params.pixels)
@@ -224,9 +235,7 @@ class MapBuilder:
         # uniform HSV, one per sector of a non-uniform HSV (shared with its neighbour)
         d2 = self.dtau2.copy()
         for phi in phis:
-            d = phi[self.id_bot] - phi[self.id_top]
-            d -= TWO_PI * np.round(d * (1.0 / TWO_PI))  # wrapped to [−π, π]
-            d2 += d * d * (1.0 / np.pi**2)
+            d2 += _angle_distance2(phi[self.id_top], phi[self.id_bot])
         uniform = d2 < kappa * kappa
         u_idx = np.flatnonzero(uniform)
         s_idx = np.flatnonzero(~uniform)
@@ -247,9 +256,7 @@ class MapBuilder:
 
         def angle(phi):
             top, bot = phi[top_u], phi[bot_u]
-            d = bot - top
-            d -= TWO_PI * np.round(d * (1.0 / TWO_PI))
-            return np.concatenate([top + 0.5 * d, phi[need]]).astype(np.float32)
+            return np.concatenate([top + 0.5 * _wrap(bot - top), phi[need]]).astype(np.float32)
 
         view = angle(phis[0])
         clock["uniformity"] = time.perf_counter()

@@ -364,3 +364,27 @@ def build(
         if not np.isfinite(getattr(out, name)).all():
             raise FloatingPointError(f"shells: non-finite {name} (a cluster's fit is degenerate)")
     return out
+
+
+def transformed(shells: Shells, delta: np.ndarray) -> Shells:
+    """The shells' arrays moved by a 4 x 4 matrix (the hair object moved, its
+    curves did not): points transformed, directions turned and renormalized,
+    half-axes scaled by the mean scale; τ and the layout stay."""
+    lin, shift = delta[:3, :3], delta[:3, 3]
+    scale = abs(np.linalg.det(lin)) ** (1.0 / 3.0)
+
+    def turn(v):
+        w = v @ lin.T
+        return w / np.maximum(np.linalg.norm(w, axis=-1, keepdims=True), 1e-30)
+
+    profile = shells.section_profile.copy()
+    profile[..., :2] *= scale
+    return dataclasses.replace(
+        shells,
+        positions=(shells.positions @ lin.T + shift).astype(np.float32),
+        tangents=turn(shells.tangents).astype(np.float32),
+        normals=turn(shells.normals).astype(np.float32),
+        section_points=shells.section_points @ lin.T + shift,
+        section_frames=turn(shells.section_frames),
+        section_profile=profile,
+    )

@@ -17,6 +17,7 @@ from bpy.app.handlers import persistent
 
 from ..hrir import db as hrir_db
 from ..hrir import effects, global_shadow, satf
+from ..hrir import shells as hrir_shells
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.shells import Shells
 from . import cache, material, pipeline, scene_read, shell_mesh
@@ -50,6 +51,19 @@ def image_names(key: str) -> tuple[str, str]:
     return f"SATF reflectance {key}", f"SATF opacity {key}"
 
 
+def material_name(key: str) -> str:
+    return f"SATF Hair {key}"
+
+
+def _state(key, clusters, shells, builder, hair, matrix) -> GroomState:
+    """A groom's session state; its centre and radius are its shells' bounds."""
+    pts = shells.positions.reshape(-1, 3)
+    lo, hi = pts.min(0), pts.max(0)
+    state = GroomState(shells, clusters, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0, hair, matrix)
+    _STATE[key] = state
+    return state
+
+
 def _image(name: str, width: int, height: int):
     img = bpy.data.images.get(name)
     if img is not None and tuple(img.size) != (width, height):
@@ -72,33 +86,9 @@ def hair_digest(source, depsgraph=None) -> bytes:
     return h.digest()
 
 
-def moved_shells(shells: Shells, delta: np.ndarray) -> Shells:
-    """The shells' arrays moved by a 4 x 4 matrix (the object was moved, the
-    curves were not): points transformed, directions turned and renormalized,
-    half-axes scaled by the mean scale. The meshes follow by their parent."""
-    lin, shift = delta[:3, :3], delta[:3, 3]
-    scale = abs(np.linalg.det(lin)) ** (1.0 / 3.0)
-
-    def turn(v):
-        w = v @ lin.T
-        return w / np.maximum(np.linalg.norm(w, axis=-1, keepdims=True), 1e-30)
-
-    profile = shells.section_profile.copy()
-    profile[..., :2] *= scale
-    return dataclasses.replace(
-        shells,
-        positions=(shells.positions @ lin.T + shift).astype(np.float32),
-        tangents=turn(shells.tangents).astype(np.float32),
-        normals=turn(shells.normals).astype(np.float32),
-        section_points=shells.section_points @ lin.T + shift,
-        section_frames=turn(shells.section_frames),
-        section_profile=profile,
-    )
-
-
 def _relink(key: str) -> None:
     """Point the groom's material at its current images (after they were remade)."""
-    mat = bpy.data.materials.get(f"SATF Hair {key}")
+    mat = bpy.data.materials.get(material_name(key))
     if mat is None:
         return
     textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
@@ -113,11 +103,7 @@ def _track(key: str, clusters, shells: Shells, db, hair: bytes = b"", matrix=Non
     _image(re_name, builder.width, builder.height)
     _image(op_name, builder.width, builder.height)
     _relink(key)
-    lo = shells.positions.reshape(-1, 3).min(0)
-    hi = shells.positions.reshape(-1, 3).max(0)
-    state = GroomState(shells, clusters, builder, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0, hair, matrix)
-    _STATE[key] = state
-    return state
+    return _state(key, clusters, shells, builder, hair, matrix)
 
 
 def attach(context, source, clusters, shells: Shells, db):
@@ -129,52 +115,50 @@ def attach(context, source, clusters, shells: Shells, db):
     _track(
         key, clusters, shells, db, hair_digest(source, context.evaluated_depsgraph_get()), np.array(source.matrix_world)
     )
-    old = bpy.data.materials.get(f"SATF Hair {key}")
+    old = bpy.data.materials.get(material_name(key))
     if old is not None:
         bpy.data.materials.remove(old)
     re_name, op_name = image_names(key)
     return material.groom_material(
-        f"SATF Hair {key}", key, bpy.data.images[re_name], bpy.data.images[op_name], s.appearance()
+        material_name(key), key, bpy.data.images[re_name], bpy.data.images[op_name], s.appearance()
     )
+
+
+def _fit(scene, source, previous: GroomState | None = None) -> GroomState:
+    """The shells' arrays of `source` as its settings and curves give them, and
+    its session state (with `previous`, only the cylinders are fitted again)."""
+    _, clusters, shells = pipeline.build_for_object(
+        bpy.context, source, previous=previous.clusters if previous else None
+    )
+    digest = hair_digest(source, bpy.context.evaluated_depsgraph_get())
+    db = previous.builder.db if previous else db_for(scene)
+    return _track(source.satf.groom_key, clusters, shells, db, digest, np.array(source.matrix_world))
 
 
 def restore(scene, source) -> GroomState:
     """After a file is opened: the shells' arrays again (the fit is deterministic
     for the saved settings and curves), the images, the session state; the
     meshes and the material in the file are kept as they are."""
-    _, clusters, shells = pipeline.build_for_object(bpy.context, source)
-    digest = hair_digest(source, bpy.context.evaluated_depsgraph_get())
-    return _track(source.satf.groom_key, clusters, shells, db_for(scene), digest, np.array(source.matrix_world))
+    return _fit(scene, source)
 
 
 def refit(scene, source) -> GroomState:
     """The curves changed: fit again (only the cylinders, when the strands are the
     same ones) and replace the shell meshes (the material and images stay,
     resized if the atlas changed)."""
-    old = state_of(source)
-    _, clusters, shells = pipeline.build_for_object(bpy.context, source, previous=old.clusters if old else None)
-    digest = hair_digest(source, bpy.context.evaluated_depsgraph_get())
-    db = old.builder.db if old else db_for(scene)
-    state = _track(source.satf.groom_key, clusters, shells, db, digest, np.array(source.matrix_world))
-    shell_mesh.replace_shells(bpy.context, source, shells, bpy.data.materials.get(f"SATF Hair {source.satf.groom_key}"))
+    state = _fit(scene, source, state_of(source))
+    shell_mesh.replace_shells(
+        bpy.context, source, state.shells, bpy.data.materials.get(material_name(source.satf.groom_key))
+    )
     return state
 
 
 def follow(scene, source, state: GroomState) -> GroomState:
     """The object moved, its curves did not: move the arrays, keep the meshes."""
     now = np.array(source.matrix_world)
-    shells = moved_shells(state.shells, now @ np.linalg.inv(state.matrix))
-    lo, hi = shells.positions.reshape(-1, 3).min(0), shells.positions.reshape(-1, 3).max(0)
-    moved = dataclasses.replace(
-        state,
-        shells=shells,
-        builder=state.builder.moved(shells),
-        centre=(lo + hi) / 2.0,
-        matrix=now,
-        last=None,
-        through=None,
-    )
-    _STATE[source.satf.groom_key] = moved
+    shells = hrir_shells.transformed(state.shells, now @ np.linalg.inv(state.matrix))
+    moved = _state(source.satf.groom_key, state.clusters, shells, state.builder.moved(shells), state.hair, now)
+    moved.plan, moved.updates = state.plan, state.updates
     return moved
 
 
@@ -184,7 +168,7 @@ def forget(source) -> None:
     if not key:
         return
     _STATE.pop(key, None)
-    mat = bpy.data.materials.get(f"SATF Hair {key}")
+    mat = bpy.data.materials.get(material_name(key))
     if mat is not None:
         bpy.data.materials.remove(mat)
     for name in image_names(key):
@@ -266,7 +250,7 @@ def refresh(scene, source, force: bool = False) -> bool:
     toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary, s.global_shadows)
     plan = effects.plan(lights, state.centre, state.radius, look, toggles, animated(scene, source), camera.position)
     state.plan = plan
-    mat = bpy.data.materials.get(f"SATF Hair {s.groom_key}")
+    mat = bpy.data.materials.get(material_name(s.groom_key))
     if mat is not None:
         material.set_appearance(mat, plan.appearance)
     key = (

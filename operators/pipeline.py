@@ -5,8 +5,6 @@ phase when a file is opened, and by batch renders)."""
 from ..hrir import cluster, shells
 from . import curves
 
-STEPS = 3
-
 
 def read_groom(context, obj):
     """The object's evaluated curves as a Groom (on the main thread: it reads bpy data)."""
@@ -48,7 +46,7 @@ def fit(groom, settings: dict, step=lambda done: None, previous=None):
 
 def build_for_object(context, obj, step=lambda done: None, previous=None):
     """Groom, clusters and shells of `obj` with its own settings (obj.satf);
-    `step(n)` is told after each of the STEPS stages."""
+    `step(n)` is told after each stage (1: curves read, 2: clusters, 3: shells)."""
     groom = read_groom(context, obj)
     step(1)
     clusters, out = fit(groom, settings_of(obj), step, previous)

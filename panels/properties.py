@@ -212,7 +212,11 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
         description="Shadows cast through the hair toward each light (beyond eq. 12's layers)",
         items=[
             ("auto", "Auto", "For lights behind the hair, where eq. 12 cannot darken it"),
-            ("on", "On", "For every shadow-casting light (~2 dB closer to the exact reference, ~10 ms a light)"),
+            (
+                "on",
+                "On",
+                "For every shadow-casting light (in the study: 1.7 dB closer to the exact reference, ~11 ms more)",
+            ),
             ("off", "Off", "Eq. 12's layer shadows only, as the paper"),
         ],
         default="auto",

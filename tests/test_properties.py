@@ -254,7 +254,6 @@ def test_the_uniformity_distance_is_finite_symmetric_and_wraps(a, b, ang):
     assert np.isfinite(d).all() and (d >= 0).all()
     np.testing.assert_allclose(d, satf.uniformity(b, a, ang[1], ang[0], w), atol=1e-12)
     np.testing.assert_allclose(d, satf.uniformity(a, b, ang[0] + 2 * np.pi, ang[1], w), atol=1e-9)
-    assert not (d < 0.0).any() and (d < 1e12).all()  # κ = 0: never uniform; κ huge: always
 
 
 # --- groom readers on arbitrary bytes ----------------------------------------------
