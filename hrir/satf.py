@@ -178,7 +178,8 @@ class MapBuilder:
         sector's plane, ⟂ to the hair, but a ray at angle θ to the strands runs
         1/sin θ longer through the layer, so α' = 1 − (1 − α)^(1/sin θ), sin θ
         floored at 0.2. Off by default: against the exact reference it gained
-        ~0.1 dB for ~8 ms an update at the paper's scale (bench_study, online)."""
+        ≤ 0.1 dB (the study's groom, two views x two suns), and it costs a
+        power over every record's pixels each update."""
         tan = np.broadcast_to(self.shells.section_frames[:, :, None, None, 0], self.axes.centres.shape).reshape(-1, 3)
         v = _towards(camera, self.axes.centres)
         v = np.broadcast_to(v, self.axes.centres.shape).reshape(-1, 3)
