@@ -11,7 +11,9 @@ than a pixel, so rays are traced per sub-pixel and every ray–strand crossing
 is integrated across the strand: 16 steps through its Gaussian along the ray,
 each with α = 1 − exp(−extinction ρ Δ) and eq. 5's Phong reflectance with
 n = −∇ρ/‖∇ρ‖ (the outward radial direction; flat density fades to k_d/π as
-in the DB), accumulated front to back into the crossing's (e, α) exactly as
+in the DB) and, as a record sees them, the light and view as their unit
+directions in the plane ⟂ to the strand (eq. 4's azimuths: eq. 9's sin(t, l)
+is the only place the angle to the strand enters), accumulated front to back into the crossing's (e, α) exactly as
 a record is. The crossing is lit by eq. 8–11 with the strand's tangent and
 its cluster's outward surface normal and shaded by eq. 13. Self-shadow: the
 transmittance toward the light through every strand in between, from a deep
@@ -190,6 +192,9 @@ def _through_strand(model: Model, q0, sin_t, d, t, l, v):
     nrm = q / np.maximum(np.sqrt(r2), 1e-30)[..., None]
     grad = rho * np.sqrt(r2) / model.sigma**2 * model.sector_size  # ‖∇ρ‖ in sector units
     gw = grad * grad / (grad * grad + GRAD_FLOOR**2)
+    # eq. 5 shades in the sector's plane with the azimuths of l and v: their
+    # directions in the plane ⟂ to the strand, of unit length
+    l, v = _in_plane(l, t), _in_plane(v, t)
     ndl = (nrm * l[:, None, :]).sum(-1)
     refl = 2 * ndl[..., None] * nrm - l[:, None, :]
     rdv = np.clip((refl * v[:, None, :]).sum(-1), 0.0, 1.0)
@@ -199,6 +204,14 @@ def _through_strand(model: Model, q0, sin_t, d, t, l, v):
     e = (trans * alpha * re).sum(1)
     a = 1.0 - trans[:, -1] * (1.0 - alpha[:, -1])
     return e, a
+
+
+def _in_plane(d, t):
+    """Unit directions of `d` in the plane ⟂ to `t` (zero where d ∥ t: an
+    azimuth is then undefined and only the flat k_d/π term is left)."""
+    p = d - (d * t).sum(1, keepdims=True) * t
+    n = np.linalg.norm(p, axis=1, keepdims=True)
+    return np.where(n > 1e-9, p / np.maximum(n, 1e-300), 0.0)
 
 
 def _optical_depth(model: Model, dist, sin_t):

@@ -88,3 +88,24 @@ def test_segments_carry_their_clusters_outward_normal(scene):
     np.testing.assert_allclose((seg.normal * seg.t).sum(1), 0.0, atol=1e-9)
     assert len(seg.a) == len(fit.groom.points) - fit.groom.strand_count
     assert isinstance(fit.groom, groom.Groom)
+
+
+def test_a_crossing_is_shaded_by_the_azimuths_as_a_record_is():
+    """Tilting the light or the view along the strand leaves a crossing's (e, α)
+    as it was: a record depends on φ_l and φ_v only (eq. 4); eq. 9's sin(t, l)
+    is where the angle to the strand enters. Before, the tilt darkened e too."""
+    model = reference.Model(
+        sigma=0.01, extinction=40.0, sector_size=0.2, k_diffuse=0.8, k_specular=0.4, phong_exponent=16
+    )
+    d = np.array([[0.0, 1.0, 0.0]] * 3)
+    t = np.array([[0.0, 0.0, 1.0]] * 3)
+    q0 = np.array([[0.004, 0.0, 0.0]] * 3)
+    tilt = np.array([0.0, 0.8, 3.0])  # the light's component along the strand
+    light = np.column_stack([np.full(3, 0.6), np.full(3, -0.8), tilt])
+    light /= np.linalg.norm(light, axis=1, keepdims=True)
+    view = -d + np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.5], [0.0, 0.0, -2.0]])
+    view /= np.linalg.norm(view, axis=1, keepdims=True)
+    e, a = reference._through_strand(model, q0, np.ones(3), d, t, light, view)
+    np.testing.assert_allclose(e, e[0], rtol=1e-9)
+    np.testing.assert_allclose(a, a[0], rtol=1e-9)
+    assert e[0] > 0.01
