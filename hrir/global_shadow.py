@@ -5,12 +5,16 @@ reference (hrir/reference.py) showed the gap: ~22x too bright under a rim light.
 
 The shells' own density stands in for the strands: every sector's mean
 density τ_a, times the reference model's extinction (c_α G / s per unit
-length, hrir.reference.model_of), is splatted into a coarse voxel grid once.
-Per light the grid is resampled along the light, summed toward it (a
-cumulative sum: the optical depth from the light down to every cell), and
-read at the sector centres: T = exp(−k_shadow τ), the continuous form of eq. 12.
-A point, spot or area light is taken as a direction, from it to the hair's
-centre [choice: one resampling per light; a perspective grid is the next step].
+length, hrir.reference.model_of) and its volume, is its extinction mass. Per
+light the masses are splatted (trilinear) into a grid aligned with the light,
+summed toward it (a cumulative sum: the optical depth from the light down to
+every cell) and read back (trilinear) at the sector centres:
+T = exp(−k_shadow τ), the continuous form of eq. 12. Splatting in light space
+costs two passes over the sectors and one over the grid: ~10 ms a light for
+100 K sectors, 9x less than resampling a world-space grid along the light
+(the first version), and one blur fewer. A point, spot or area light is taken
+as a direction, from it to the hair's centre [choice: one grid per light; a
+perspective grid is the next step].
 """
 
 from __future__ import annotations
@@ -23,34 +27,44 @@ from .scene import Light
 from .shells import Shells, layer_radii
 
 
-def _trilinear(vol: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """vol at grid coordinates g (M x 3), clamped at the edges."""
-    shape = np.array(vol.shape)
-    g = np.clip(g, 0.0, shape - 1.0)
-    base = np.minimum(g.astype(int), shape - 2)
+def _corners(g: np.ndarray, n: int):
+    """Flat cell indices (8 x M) and trilinear weights (8 x M) of grid points g (M x 3) in an n³ grid."""
+    g = np.clip(g, 0.0, n - 1.0)
+    base = np.minimum(g.astype(np.int64), n - 2)
     f = g - base
-    out = np.zeros(len(g))
-    for corner in range(8):
-        off = np.array([(corner >> k) & 1 for k in range(3)])
-        w = np.prod(np.where(off, f, 1.0 - f), axis=1)
-        out += w * vol[base[:, 0] + off[0], base[:, 1] + off[1], base[:, 2] + off[2]]
-    return out
+    flat = (base[:, 0] * n + base[:, 1]) * n + base[:, 2]
+    index = np.empty((8, len(g)), np.int64)
+    weight = np.empty((8, len(g)))
+    corner = 0
+    for dx in (0, 1):
+        wx = f[:, 0] if dx else 1.0 - f[:, 0]
+        for dy in (0, 1):
+            wxy = wx * (f[:, 1] if dy else 1.0 - f[:, 1])
+            for dz in (0, 1):
+                np.multiply(wxy, f[:, 2] if dz else 1.0 - f[:, 2], out=weight[corner])
+                np.add(flat, (dx * n + dy) * n + dz, out=index[corner])
+                corner += 1
+    return index, weight
 
 
 class GlobalShadow:
-    """The shells' extinction on a voxel grid (static while the hair is), and
-    per light the transmittance toward it at every sector."""
+    """The sectors' extinction masses (static while the hair is), and per light
+    the transmittance toward it at every sector."""
 
     def __init__(self, shells: Shells, db_params, resolution: int = 24, axes: SectorAxes | None = None):
+        if resolution < 2:
+            raise ValueError(f"resolution = {resolution}: a grid needs at least 2 cells a side")
         model = model_of(shells, db_params)
         self.axes = axes or sector_axes(shells)
-        centres = self.axes.centres.reshape(-1, 3)
+        self.centres = self.axes.centres.reshape(-1, 3)
         pts = shells.positions.reshape(-1, 3).astype(np.float64)
         lo, hi = pts.min(0), pts.max(0)
-        pad = 0.05 * (hi - lo).max() + 1e-12
-        self.lo, self.hi = lo - pad, hi + pad
-        self.voxel = float((self.hi - self.lo).max()) / (resolution - 1)
-        shape = np.maximum(2, np.ceil((self.hi - self.lo) / self.voxel).astype(int) + 1)
+        self.centre = 0.5 * (lo + hi)
+        # a light-aligned cube around the hair's bounding sphere, its cell the
+        # size a `resolution`-cell grid over the hair's longest side would have
+        self.half = 0.5 * float(np.linalg.norm(hi - lo)) * 1.05 + 1e-12
+        voxel = 1.05 * float((hi - lo).max()) / (resolution - 1) + 1e-12
+        self.cells = max(2, int(np.ceil(2 * self.half / voxel)) + 1)
         # each sector's volume: radial thickness x arc x the section step along T
         radii = layer_radii(shells.layers, shells.v_core)
         a, b = shells.section_profile[..., 0], shells.section_profile[..., 1]
@@ -59,44 +73,25 @@ class GlobalShadow:
         arc = (2 * np.pi / shells.sectors) * (0.5 * (radii[1:] + radii[:-1]))[None, None, :, None] * mean_r
         step = np.linalg.norm(np.gradient(shells.section_points, axis=1), axis=-1)[:, :, None, None]
         volume = np.broadcast_to(thick * arc * step, shells.tau.shape[:-1])
-        mass = (model.extinction * shells.tau[..., 0] * volume).ravel()  # ∫ extinction over the sector
-        grid = np.zeros(shape)
-        g = (centres - self.lo) / self.voxel
-        base = np.clip(np.floor(g).astype(int), 0, shape - 2)
-        f = np.clip(g - base, 0.0, 1.0)
-        for corner in range(8):
-            off = np.array([(corner >> k) & 1 for k in range(3)])
-            w = np.prod(np.where(off, f, 1.0 - f), axis=1)
-            np.add.at(grid, tuple((base + off).T), w * mass)
-        self.extinction = grid / self.voxel**3  # per unit length
-        self.centres = centres
+        self.mass = (model.extinction * shells.tau[..., 0] * volume).ravel()  # ∫ extinction over the sector
         self.shape = self.axes.centres.shape[:-1]
 
     def optical_depth(self, light: Light) -> np.ndarray:
         """τ toward `light` at every sector centre (C x S x L x U)."""
-        centre = 0.5 * (self.lo + self.hi)
-        towards = light.to_light(centre[None])[0]  # a sun's direction; else toward the light from the centre
+        towards = light.to_light(self.centre[None])[0]  # a sun's direction; else toward the light from the centre
         w = towards / np.linalg.norm(towards)
         u = np.cross(w, np.eye(3)[np.argmin(np.abs(w))])
         u /= np.linalg.norm(u)
-        v = np.cross(w, u)
-        half = 0.5 * float(np.linalg.norm(self.hi - self.lo))
-        n = int(np.ceil(2 * half / self.voxel)) + 1
-        ticks = np.linspace(-half, half, n)
-        h = ticks[1] - ticks[0]
-        uu, vv, ww = np.meshgrid(ticks, ticks, ticks, indexing="ij")
-        world = centre + uu[..., None] * u + vv[..., None] * v + ww[..., None] * w
-        kappa = _trilinear(self.extinction, ((world.reshape(-1, 3) - self.lo) / self.voxel)).reshape(n, n, n)
-        kappa[(world < self.lo).any(-1) | (world > self.hi).any(-1)] = 0.0
-        # optical depth from the light (high w) down to each cell, the cell itself half counted
-        above = np.cumsum(kappa[:, :, ::-1], axis=2)[:, :, ::-1] - kappa
-        tau_grid = (above + 0.5 * kappa) * h
-        rel = self.centres - centre
-        g = np.stack([rel @ u, rel @ v, rel @ w], axis=1)
-        g = (g + half) / h
-        # leave out the sector's own cell (its density is the layer's own α, eq. 13 already has it)
-        own = 0.5 * _trilinear(kappa, g) * h
-        return np.maximum(_trilinear(tau_grid, g) - own, 0.0).reshape(self.shape)
+        basis = np.stack([u, np.cross(w, u), w], axis=1)  # columns: u, v, w (w toward the light)
+        n = self.cells
+        h = 2 * self.half / (n - 1)
+        g = ((self.centres - self.centre) @ basis + self.half) / h
+        index, weight = _corners(g, n)
+        kappa = np.bincount(index.ravel(), (weight * self.mass).ravel(), n**3).reshape(n, n, n) / h**3
+        # optical depth from the light (high w) down to each cell, less the cell
+        # itself (its density is the layer's own α: eq. 13 already has it)
+        above = (np.cumsum(kappa[:, :, ::-1], axis=2)[:, :, ::-1] - kappa).ravel() * h
+        return np.maximum((weight * above[index]).sum(0), 0.0).reshape(self.shape)
 
     def transmittance(self, light: Light, k_shadow: float) -> np.ndarray:
         return np.exp(-k_shadow * self.optical_depth(light))

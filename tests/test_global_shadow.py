@@ -39,3 +39,21 @@ def test_a_real_sized_groom_stays_finite(small_params):
     for light in (Light("SUN", direction=[0.2, 0.3, -1.0]), Light("POINT", position=[0.0, 0.0, 2.0])):
         tau = gs.optical_depth(light)
         assert np.isfinite(tau).all() and (tau >= 0).all() and tau.shape == out.tau.shape[:-1]
+
+
+def test_turning_the_hair_and_the_light_together_changes_nothing(small_params):
+    """The grid is aligned with the light, so only the hair's pose relative to
+    it matters (up to the grid's cell size, which follows the bounding box)."""
+    _, out = two_bundles()
+    light = Light("SUN", direction=[1.0, 0.2, -0.3])
+    before = global_shadow.GlobalShadow(out, small_params).transmittance(light, 0.6)
+    c, s = np.cos(0.7), np.sin(0.7)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    delta = np.eye(4)
+    delta[:3, :3] = turn
+    moved = shells.transformed(out, delta)
+    after = global_shadow.GlobalShadow(moved, small_params).transmittance(
+        Light("SUN", direction=turn @ light.direction), 0.6
+    )
+    assert np.abs(after - before).mean() < 0.02 and np.abs(after - before).max() < 0.15
+    assert before.min() < 0.9  # there is a shadow to compare
