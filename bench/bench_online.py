@@ -7,7 +7,7 @@ import statistics
 import common
 import numpy as np
 
-from hrir import cluster, effects, satf, shells, synthetic
+from hrir import cluster, effects, global_shadow, satf, shells, synthetic
 from hrir import db as hrir_db
 from hrir.scene import Camera, Light
 
@@ -92,10 +92,12 @@ def main():
     centre, radius = (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0
     everything = [key, unlit_spot]
     planned = effects.plan(everything, centre, radius)
+    through = global_shadow.GlobalShadow(out, db.params, axes=builder.axes)
     # side by side, interleaved: each pair differs only in what the planner decided
     t = common.interleaved(
         RUNS,
         one_update=lambda: builder.update(camera, [key]),
+        with_global_shadow=lambda: builder.update(camera, [key], through=through, through_lights=frozenset({0})),
         unplanned_two_lights=lambda: builder.update(camera, everything),
         planned_two_lights=lambda: builder.update(camera, planned.lights),
         shadow_for_fill=lambda: builder.update(camera, [no_shadow], shadow=True),
@@ -110,6 +112,7 @@ def main():
         "hsvs": out.hsv_count,
         "clusters": fit.count,
         "strands": groom.strand_count,
+        "global_shadow_ms_per_light": ms["with_global_shadow"] - ms["one_update"],
         "saved_ms_unreachable_light": ms["unplanned_two_lights"] - ms["planned_two_lights"],
         "saved_ms_light_without_shadows": ms["shadow_for_fill"] - ms["no_shadow_for_fill"],
         "saved_ms_no_light": ms["one_update"] - ms["no_light"],
@@ -125,7 +128,9 @@ def main():
         "sectors": out.sectors,
         "db": db.params.as_dict(),
         "kappa": 0.05,
-        "update": "MapBuilder.update: azimuths, eq. 6, blended look-ups, re and α atlases, eq. 12",
+        "update": "MapBuilder.update: azimuths, eq. 6, blended look-ups, re and α atlases, eq. 12 "
+        "(the paper's update; global shadows, which the planner adds for shadow-casting lights while "
+        "clusters are seen through, are timed on their own: global_shadow_ms_per_light)",
         "uniform_fraction": builder.update(camera, [key]).uniform,
         "planner": planned.report(),
         "blender": "bpy 5.0.1, Mesa software GL: EEVEE frames are warm (second render), min of 2, 1 TAA sample",

@@ -1,8 +1,10 @@
-"""study: what accuracy costs in time. A real groom, two views x two lights;
-one setting changed at a time from the defaults (DB samples, angle bins,
-record length P, grid G, layers L, HSV resolution, κ, shadow form, global
-shadows); for each: offline time, on-line time per update, memory, and the
-error against the exact reference (hrir/reference.py: PSNR, SSIM, FLIP). Then
+"""study: what accuracy costs in time. Two real grooms, two views x three suns
+each; one setting changed at a time from the defaults (DB samples, angle
+bins, record length P, grid G, record smoothing, layers L, HSV resolution, κ,
+shadow form, global shadows, both sides or the near side only); for each:
+offline time, on-line time per update, memory, and the error against the
+exact reference (hrir/reference.py: PSNR, SSIM, FLIP, and PSNR after a 1-pixel
+blur of both images, which leaves out strand-sized detail). Then
 Cycles with the Principled Hair BSDF and Mitsuba 3's hair BSDF at increasing
 samples, each against its own converged image, and their difference to ours.
 Writes bench/results/study.json, study.csv and study.png (the Pareto front of
@@ -26,11 +28,17 @@ from hrir import db as hrir_db
 from hrir import groom as hrir_groom
 from hrir.scene import Camera, Light
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx" / "ponytail_tail.tfx"
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx"
+GROOMS = ("ponytail_tail.tfx", "ratboy_mohawk.tfx")
 SIZE = 112
 UPDATES = 5
 SHELLS_DEFAULT = {"layers": shells.LAYERS, "sections": shells.SECTIONS, "sectors": shells.SECTORS}
-MAPS_DEFAULT = {"kappa": lighting.Appearance().kappa, "shadow_form": "sum", "global_shadows": "auto"}
+MAPS_DEFAULT = {
+    "kappa": lighting.Appearance().kappa,
+    "shadow_form": "sum",
+    "global_shadows": "auto",
+    "two_sided": True,
+}
 
 
 def setting(name, db=None, **changes):
@@ -52,6 +60,8 @@ SETTINGS = [
     setting("db record P 32", D.replace(pixels=32)),
     setting("db grid G 8", D.replace(grid=8)),
     setting("db grid G 24", D.replace(grid=24)),
+    setting("db smoothing 3", D.replace(smooth_ratio=3.0)),
+    setting("db smoothing 6", D.replace(smooth_ratio=6.0)),
     setting("layers 2", layers=2),
     setting("layers 6", layers=6),
     setting("layers 8", layers=8),
@@ -62,7 +72,9 @@ SETTINGS = [
     setting("kappa huge", kappa=1e9),
     setting("shadow product", shadow_form="product"),
     setting("global shadows on", global_shadows="on"),
-    setting("global shadows off (paper)", global_shadows="off"),
+    setting("global shadows off", global_shadows="off"),
+    setting("near side only", two_sided=False),
+    setting("paper: near side, eq. 12 only", two_sided=False, global_shadows="off"),
 ]
 
 
@@ -88,12 +100,24 @@ def display(img: np.ndarray, peak: float) -> np.ndarray:
     return np.clip(img[..., :3] / peak, 0.0, 1.0) ** (1 / 2.2)
 
 
+def blur(img: np.ndarray, sigma: float = 1.0) -> np.ndarray:
+    """A separable Gaussian blur of an H x W x C image (edges replicated)."""
+    r = int(np.ceil(3 * sigma))
+    k = np.exp(-(np.arange(-r, r + 1) ** 2) / (2 * sigma**2))
+    k /= k.sum()
+    out = np.pad(img, ((r, r), (0, 0), (0, 0)), mode="edge")
+    out = sum(w * out[i : i + img.shape[0]] for i, w in enumerate(k))
+    out = np.pad(out, ((0, 0), (r, r), (0, 0)), mode="edge")
+    return sum(w * out[:, i : i + img.shape[1]] for i, w in enumerate(k))
+
+
 def errors(ours: np.ndarray, ref: np.ndarray) -> dict:
     peak = float(ref[..., :3].max()) or 1.0
     a, b = display(ours, peak), display(ref, peak)
     lum = np.array([0.2126, 0.7152, 0.0722])
     out = {
         "psnr_db": reference.psnr(ours[..., :3] / peak, ref[..., :3] / peak, 1.0),
+        "psnr_db_blurred": reference.psnr(blur(ours[..., :3]) / peak, blur(ref[..., :3]) / peak, 1.0),
         "ssim": ssim(a @ lum, b @ lum),
     }
     try:
@@ -105,70 +129,88 @@ def errors(ours: np.ndarray, ref: np.ndarray) -> dict:
     return out
 
 
-def scene():
-    g = hrir_groom.load(DATA) if DATA.exists() else synthetic.scalp_groom(600, 16)
+def scene(name: str):
+    """A groom from ../shared/data (a synthetic one where it is absent), two views, three suns."""
+    path = DATA / name
+    g = hrir_groom.load(path) if path.exists() else synthetic.scalp_groom(600, 16)
     lo, hi = g.bounds()
     c, r = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
     views = {
         "side": Camera.look_at(c + np.array([0.0, -1.6 * r, 0.2 * r]), c, width=SIZE, height=SIZE),
         "three-quarter": Camera.look_at(c + np.array([1.1 * r, -1.1 * r, 0.4 * r]), c, width=SIZE, height=SIZE),
     }
-    lights = {
-        "key": Light("SUN", direction=[-0.3, 0.5, -1.0], strength=3.0, name="key"),
-        "rim": Light("SUN", direction=[0.4, 0.8, -0.4], strength=3.0, name="rim"),
+    lights = {  # a sun's direction is the way its light travels; the views look along +y
+        "key": Light("SUN", direction=[-0.3, 0.5, -1.0], strength=3.0, name="key"),  # above, in front
+        "front": Light("SUN", direction=[0.4, 0.8, -0.4], strength=3.0, name="front"),  # from the eyes' side
+        "back": Light("SUN", direction=[0.3, -0.8, -0.5], strength=3.0, name="back"),  # from behind the hair
     }
     return g, views, lights
 
 
-def run_setting(s, g, views, lights, refs, dbs):
+def run_setting(s, cases, dbs):
+    """One setting over every groom, view and light: times, memory, errors."""
     params = s["db"]
     key = params.content_hash()
     started = time.perf_counter()
     if key not in dbs:
         dbs[key] = hrir_db.build(params)
     db_seconds = time.perf_counter() - started
-    started = time.perf_counter()
-    fit = cluster.build(g)
-    out = shells.build(fit, layers=s["layers"], sections=s["sections"], sectors=s["sectors"], db_params=params)
-    builder = satf.MapBuilder(out, dbs[key])
-    through = global_shadow.GlobalShadow(out, params, axes=builder.axes)
-    fit_seconds = time.perf_counter() - started
-    lo, hi = g.bounds()
-    centre, radius = (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0
     look = dataclasses.replace(lighting.Appearance(), kappa=s["kappa"], shadow_form=s["shadow_form"])
-    online, frames, errs, maps_bytes = [], [], [], 0
-    for (vname, cam), (lname, light) in ((v, li) for v in views.items() for li in lights.items()):
-        toggles = effects.Toggles(global_shadows=s["global_shadows"])
-        chosen = effects.plan([light], centre, radius, look, toggles, eye=cam.position).through
-
-        def update(c=cam, li=light, chosen=chosen):
-            return builder.update(
-                c, [li], kappa=look.kappa, shadow_form=look.shadow_form, through=through, through_lights=chosen
-            )
-
-        online.append(statistics.median(1e3 * common.seconds(update) for _ in range(UPDATES)))
-        maps = update()
-        maps_bytes = maps.alpha.nbytes * (2 + len(maps.reflectance))
+    online, frames, errs, names, fits, maps_bytes, shell_bytes, hsvs = [], [], [], [], [], 0, 0, 0
+    for case in cases:
+        g, views, lights = case["scene"]
         started = time.perf_counter()
-        img = composite.render(out, maps, cam, [light], look)
-        frames.append(time.perf_counter() - started)
-        errs.append(errors(img, refs[(vname, lname)][0]))
-    shell_bytes = sum(getattr(out, f).nbytes for f in ("positions", "tangents", "normals", "uv", "faces", "tau"))
+        fit = cluster.build(g)
+        out = shells.build(fit, layers=s["layers"], sections=s["sections"], sectors=s["sectors"], db_params=params)
+        builder = satf.MapBuilder(out, dbs[key])
+        through = global_shadow.GlobalShadow(out, params, axes=builder.axes)
+        fits.append(time.perf_counter() - started)
+        lo, hi = g.bounds()
+        centre, radius = (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0
+        toggles = effects.Toggles(global_shadows=s["global_shadows"], see_through=s["two_sided"])
+        for (vname, cam), (lname, light) in ((v, li) for v in views.items() for li in lights.items()):
+            chosen = effects.plan([light], centre, radius, look, toggles, eye=cam.position).through
+
+            def update(c=cam, li=light, chosen=chosen, builder=builder, through=through):
+                return builder.update(
+                    c,
+                    [li],
+                    kappa=look.kappa,
+                    k_shadow=look.k_shadow,
+                    shadow_form=look.shadow_form,
+                    through=through,
+                    through_lights=chosen,
+                )
+
+            online.append(statistics.median(1e3 * common.seconds(update) for _ in range(UPDATES)))
+            maps = update()
+            maps_bytes = max(maps_bytes, maps.alpha.nbytes * (2 + len(maps.reflectance)))
+            started = time.perf_counter()
+            img = composite.render(out, maps, cam, [light], look, two_sided=s["two_sided"])
+            frames.append(time.perf_counter() - started)
+            errs.append(errors(img, case["refs"][(vname, lname)][0]))
+            names.append(f"{case['name']}/{vname}/{lname}")
+        shell_bytes = max(
+            shell_bytes, sum(getattr(out, f).nbytes for f in ("positions", "tangents", "normals", "uv", "faces", "tau"))
+        )
+        hsvs += out.hsv_count
     row = {
         "name": s["name"],
         "samples": params.samples,
         "angle_bins": params.view_bins,
         "pixels": params.pixels,
         "grid": params.grid,
+        "smooth_ratio": params.smooth_ratio,
         "layers": s["layers"],
         "sections": s["sections"],
         "sectors": s["sectors"],
         "kappa": s["kappa"],
         "shadow_form": s["shadow_form"],
         "global_shadows": s["global_shadows"],
-        "hsvs": out.hsv_count,
+        "two_sided": s["two_sided"],
+        "hsvs": hsvs,
         "db_build_seconds": db_seconds if db_seconds > 1e-3 else None,
-        "fit_seconds": fit_seconds,
+        "fit_seconds": statistics.mean(fits),
         "online_ms": statistics.mean(online),
         "compositor_seconds": statistics.mean(frames),
         "memory_mib": (params.record_bytes() + maps_bytes + shell_bytes) / 2**20,
@@ -177,8 +219,7 @@ def run_setting(s, g, views, lights, refs, dbs):
     for metric in errs[0]:
         row[metric] = statistics.mean(e[metric] for e in errs)
     row["psnr_db_min"] = min(e["psnr_db"] for e in errs)
-    names = [f"{v}/{li}" for v in views for li in lights]
-    row["psnr_db_by_view_light"] = {n: e["psnr_db"] for n, e in zip(names, errs, strict=True)}
+    row["psnr_db_by_case"] = {n: e["psnr_db"] for n, e in zip(names, errs, strict=True)}
     return row
 
 
@@ -362,33 +403,41 @@ def plot(rows, front, path):
     return True
 
 
-def main():
-    g, views, lights = scene()
-    default_db = hrir_db.DBParams()
+def references(name: str) -> dict:
+    """A groom's scene and its exact reference images, converged to 35 dB."""
+    g, views, lights = scene(name)
     fit = cluster.build(g)
     ref_shells = shells.build(fit)
     refs = {}
     for vname, cam in views.items():
         for lname, light in lights.items():
             img, info = reference.render(
-                fit, ref_shells, default_db, cam, [light], tolerance_db=35.0, limit=3, say=lambda *_: None
+                fit, ref_shells, hrir_db.DBParams(), cam, [light], tolerance_db=35.0, limit=3, say=lambda *_: None
             )
             refs[(vname, lname)] = (img, info)
             print(
-                f"reference {vname}/{lname}: {info['final_seconds']:.1f} s, converged {info['converged']}", flush=True
+                f"reference {name} {vname}/{lname}: {info['final_seconds']:.1f} s, converged {info['converged']}",
+                flush=True,
             )
+    return {"name": name.split(".")[0], "scene": (g, views, lights), "refs": refs, "shells": ref_shells}
+
+
+def main():
+    cases = [references(name) for name in GROOMS]
+    default_db = hrir_db.DBParams()
     dbs = {}
     rows = []
     for s in SETTINGS:
-        row = run_setting(s, g, views, lights, refs, dbs)
+        row = run_setting(s, cases, dbs)
         rows.append(row)
         print(
-            f"{row['name']:>20}: {row['online_ms']:6.1f} ms, PSNR {row['psnr_db']:5.1f} dB, SSIM {row['ssim']:.3f}",
+            f"{row['name']:>30}: {row['online_ms']:6.1f} ms, PSNR {row['psnr_db']:5.1f} dB "
+            f"(blurred {row['psnr_db_blurred']:5.1f}), SSIM {row['ssim']:.3f}",
             flush=True,
         )
     front = pareto(rows)
     default = rows[0]
-    ref_seconds = statistics.mean(info["final_seconds"] for _, info in refs.values())
+    ref_seconds = statistics.mean(info["final_seconds"] for c in cases for _, info in c["refs"].values())
     ours_seconds = default["online_ms"] / 1e3 + default["compositor_seconds"]
     figures = {
         "default_psnr_vs_exact_db": default["psnr_db"],
@@ -398,8 +447,12 @@ def main():
         "default_compositor_seconds": default["compositor_seconds"],
         "exact_reference_seconds": ref_seconds,
     }
+    figures["default_psnr_vs_exact_db_blurred"] = default["psnr_db_blurred"]
     if "flip" in default:
         figures["default_flip_vs_exact"] = default["flip"]
+    # production renderers on the first groom, first view, first light
+    g, views, lights = cases[0]["scene"]
+    ref_shells = cases[0]["shells"]
     cam0, light0 = next(iter(views.values())), next(iter(lights.values()))
     ours0 = composite.render(
         ref_shells, satf.maps(ref_shells, dbs[default_db.content_hash()], cam0, [light0]), cam0, [light0]
@@ -408,20 +461,21 @@ def main():
     mts = mitsuba_study(g, cam0, light0, ours0)
     results = common.RESULTS
     with open(results / "study.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=[k for k in rows[0] if k != "psnr_db_by_view_light"], extrasaction="ignore")
+        w = csv.DictWriter(f, fieldnames=[k for k in rows[0] if k != "psnr_db_by_case"], extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
     write_presets(rows)
     plotted = plot(rows, front, results / "study.png")
     settings = {
-        "groom": str(DATA.name if DATA.exists() else "synthetic scalp 600 x 16"),
+        "grooms": {c["name"]: c["scene"][0].strand_count for c in cases},
         "image": [SIZE, SIZE],
         "views": list(views),
         "lights": {n: {"direction": li.direction.tolist(), "strength": li.strength} for n, li in lights.items()},
-        "reference": {f"{v}/{li}": info for (v, li), (_, info) in refs.items()},
+        "reference": {f"{c['name']}/{v}/{li}": info for c in cases for (v, li), (_, info) in c["refs"].items()},
         "updates": UPDATES,
         "errors": "RGB scaled by the reference's peak; SSIM on display luminance (gamma 2.2); "
-        "FLIP (LDR) from flip-evaluator",
+        "FLIP (LDR) from flip-evaluator; psnr_db_blurred after a Gaussian blur (σ 1 pixel) of both images; "
+        "each a mean over every groom, view and light",
         "speedup": "exact reference's converged image time over (default on-line update + CPU compositor frame)",
         "mitsuba": "scalar_rgb, path tracer (max depth 8), hair BSDF (σ_a from the hair colour), B-spline strands",
         "plot": "study.png" if plotted else "matplotlib missing",

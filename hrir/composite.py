@@ -2,14 +2,23 @@
 reference the EEVEE material is tested against, and a renderer for scripts
 without Blender.
 
-The shell quads are rasterized (two triangles each, back faces culled as the
-EEVEE material culls them, attributes interpolated perspective-correctly), the
+The shell quads are rasterized (two triangles each, attributes interpolated
+perspective-correctly; both sides of every layer, or its near side only), the
 maps sampled bilinearly at the fragment's UV exactly as a GPU samples a
 texture with texel centres at (i + 0.5)/W, shaded per fragment by eq. 8–13,
 and every pixel's fragments composited in depth order: near to far,
 C = Σ_k Y_k α_k Π_{j nearer}(1 − α_j) + Y_bk Π_j (1 − α_j), which is eq. 14's
 back-to-front sum, innermost layer first, for one cluster and its correct
 generalization where clusters overlap.
+
+Both sides [choice]: eq. 14 stacks one pass through the layers, the near
+side of a cluster; a ray that passes the core meets the layers again on the
+far side, where the hair is too. Drawing back faces (two_sided, the default)
+doubles what a ray crosses and brought the coverage of the study's groom from
+26 % below the exact reference's to 10 % above it (bench_study: "near side
+only (paper)"); its far side needs the shadow of its near side, which the
+planner gives it (hrir.effects: global shadows). The EEVEE meshes carry a
+reversed copy of each face for it (operators/shell_mesh.py).
 """
 
 from __future__ import annotations
@@ -34,16 +43,17 @@ def _triangles(shells: Shells):
     return tri_v, tri_c
 
 
-def _fragments(camera: Camera, pos: np.ndarray, tri_v: np.ndarray):
+def _fragments(camera: Camera, pos: np.ndarray, tri_v: np.ndarray, two_sided: bool = True):
     """Pixel ids, triangle ids and perspective-correct barycentrics of every
-    covered pixel centre, front faces only."""
+    covered pixel centre, of front faces (and back faces if two_sided)."""
     screen, depth = camera.project(pos)
     p = screen[tri_v]  # T x 3 x 2
     w = depth[tri_v]
     e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
     area = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    # counter-clockwise on screen (y up) is front-facing for outward-wound faces
-    keep = (area > 1e-12) & (w > 1e-9).all(1)
+    # counter-clockwise on screen (y up) is front-facing for outward-wound faces;
+    # a back face's negative area keeps its barycentrics' signs right
+    keep = ((area > 1e-12) | (two_sided & (area < -1e-12))) & (w > 1e-9).all(1)
     lo = np.floor(p.min(1) - 0.5).astype(np.int64) + 1
     hi = np.floor(p.max(1) - 0.5).astype(np.int64)
     lo = np.maximum(lo, 0)
@@ -114,15 +124,17 @@ def render(
     lights: list[Light],
     look: lighting.Appearance | None = None,
     background=(0.0, 0.0, 0.0),
+    two_sided: bool = True,
 ) -> np.ndarray:
     """The composited image, camera.height x camera.width x 4 (RGB and coverage
-    α = 1 − Π(1 − α_k)), float32, top row first as image files are."""
+    α = 1 − Π(1 − α_k)), float32, top row first as image files are.
+    `two_sided` False draws each layer's near side only, as eq. 14 does."""
     look = look or lighting.Appearance()
     if len(maps.reflectance) != len(lights):
         raise ValueError(f"the maps were made for {len(maps.reflectance)} lights, not {len(lights)}")
     pos = shells.positions.reshape(-1, 3).astype(np.float64)
     tri_v, tri_c = _triangles(shells)
-    pix, tri, bary = _fragments(camera, pos, tri_v)
+    pix, tri, bary = _fragments(camera, pos, tri_v, two_sided)
 
     def interp(values, corners):
         return np.einsum("fk,fki->fi", bary, values[corners[tri]])

@@ -50,7 +50,8 @@ class Toggles:
     lighting: bool = True
     shadows: bool = True
     secondary: bool = True
-    global_shadows: str = "auto"  # "auto": for lights behind the hair; "on"; "off"
+    global_shadows: str = "auto"  # "auto": where the layers' own shadow cannot do; "on"; "off"
+    see_through: bool = True  # both sides of each cluster's layers are drawn (hrir.composite)
 
 
 def reaches(light: Light, centre: np.ndarray, radius: float) -> tuple[bool, str]:
@@ -146,17 +147,19 @@ def plan(
         if not (light.shadow and toggles.shadows and look.k_shadow > 0):
             continue
         is_behind = eye is not None and _behind(np.asarray(eye, np.float64), light, np.asarray(hair_centre, np.float64))
-        if toggles.global_shadows == "on" or (toggles.global_shadows == "auto" and is_behind):
-            through.add(n)
-            why = "switched on" if toggles.global_shadows == "on" else "it lights the hair from behind"
-            decisions.append(Decision(f"global shadow of '{light.name}'", True, why))
+        if toggles.global_shadows == "on":
+            on, why = True, "switched on"
+        elif toggles.global_shadows == "off":
+            on, why = False, "switched off"
+        elif toggles.see_through:
+            on, why = True, "the far side of each cluster shows through, in its near side's shadow"
+        elif is_behind:
+            on, why = True, "it lights the hair from behind"
         else:
-            why = (
-                "switched off"
-                if toggles.global_shadows == "off"
-                else "it lights the hair from the front: eq. 12 suffices"
-            )
-            decisions.append(Decision(f"global shadow of '{light.name}'", False, why))
+            on, why = False, "it lights the hair from the front and only near sides show: eq. 12 suffices"
+        if on:
+            through.add(n)
+        decisions.append(Decision(f"global shadow of '{light.name}'", on, why))
     adjusted = dataclasses.replace(
         look, k_spe2=look.k_spe2 if secondary else 0.0, k_shadow=look.k_shadow if shadow else 0.0
     )

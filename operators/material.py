@@ -1,7 +1,10 @@
 """The node material of a groom's shells: per pixel, eq. 8–13 from the shell's
 tangent attribute, its normal, the view vector and up to four lights, times
 the reflectance and self-shadow maps; α from the α map (eq. 14 by EEVEE's
-blended transparency: faces inner layer first, back faces culled).
+blended transparency, faces in index order with back faces culled: each
+cluster's far-side copies outer layer first, then its near side inner layer
+first, operators/shell_mesh.py). The normal is the `satf_normal` attribute
+(outward on both copies); `see_through` 0 makes the far-side copies clear.
 
 Built the glTF-Blender-IO way: one small function per sub-graph, each headed
 by its diagram, nodes placed on a grid. Lights come in as view-layer
@@ -190,6 +193,8 @@ def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
     g = Graph(tree)
     uv = g.node("ShaderNodeUVMap", uv_map="UVMap").outputs["UV"]
     tangent = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_tangent").outputs["Vector"]
+    normal = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_normal").outputs["Vector"]
+    far = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_far").outputs["Fac"]
     geometry = g.node("ShaderNodeNewGeometry").outputs
     settings = {}
     colour = g.node("ShaderNodeRGB", label="hair_colour", name="hair_colour")
@@ -198,6 +203,8 @@ def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
         node = g.node("ShaderNodeValue", label=field, name=field)
         node.outputs[0].default_value = float(getattr(look, field))
         settings[field] = node.outputs[0]
+    see = g.node("ShaderNodeValue", label="see_through", name="see_through")
+    see.outputs[0].default_value = 1.0
     g.next_column()
     re = _image_node(g, reflectance, uv)
     alpha, shadow = _image_node(g, opacity, uv)[:2]
@@ -212,7 +219,7 @@ def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
         node = g.node("ShaderNodeGroup", node_tree=group, label=f"light {slot}")
         links = {
             "Tangent": tangent,
-            "Normal": geometry["Normal"],
+            "Normal": normal,
             "View": geometry["Incoming"],
             "Position": geometry["Position"],
             "Light Direction": attrs["dir"],
@@ -227,6 +234,9 @@ def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
         for socket, source in links.items():
             tree.links.new(source, node.inputs[socket])
         total = node.outputs[0] if total is None else g.vmath("ADD", total, node.outputs[0])
+    # [far] => [1 − far (1 − see_through)] => [× α]: the far-side copies clear when not seen through
+    hidden = g.math("MULTIPLY", far, g.math("SUBTRACT", 1.0, see.outputs[0]))
+    alpha = g.math("MULTIPLY", alpha, g.math("SUBTRACT", 1.0, hidden))
     g.next_column()
     # [Σ lights] => [Emission] ⟶ [Mix Shader by α with Transparent] => [Output]
     emit = g.node("ShaderNodeEmission")
@@ -241,9 +251,10 @@ def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
     return mat
 
 
-def set_appearance(mat, look: Appearance) -> None:
+def set_appearance(mat, look: Appearance, see_through: bool = True) -> None:
     """Write the shading settings into the material's Value nodes (no recompile, no refit)."""
     nodes = mat.node_tree.nodes
+    nodes["see_through"].outputs[0].default_value = float(see_through)
     nodes["hair_colour"].outputs[0].default_value = (*look.hair_colour, 1.0)
     for field in APPEARANCE:
         nodes[field].outputs[0].default_value = float(getattr(look, field))

@@ -247,12 +247,12 @@ def refresh(scene, source, force: bool = False) -> bool:
     camera = scene_read.camera_of(scene)
     lights = scene_read.lights_of(scene)
     look = s.appearance()
-    toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary, s.global_shadows)
+    toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary, s.global_shadows, s.see_through)
     plan = effects.plan(lights, state.centre, state.radius, look, toggles, animated(scene, source), camera.position)
     state.plan = plan
     mat = bpy.data.materials.get(material_name(s.groom_key))
     if mat is not None:
-        material.set_appearance(mat, plan.appearance)
+        material.set_appearance(mat, plan.appearance, s.see_through)
     key = (
         scene_read.view_key(camera, plan.lights),
         plan.shadow,

@@ -1,12 +1,17 @@
 """Shell arrays out: one mesh object per cluster, in a collection of its own,
 parented to the source Curves object and replaced as a whole on rebuild.
 
-A cluster's faces keep hrir's order (layer innermost first), which EEVEE's
-blended transparency composites in index order; separate objects, each with
-its origin at its cluster's centre, are sorted back to front by EEVEE, which
-orders the clusters (DESIGN.md, facts checked). Per point: `satf_tangent`
-(hair direction) and custom normals (the cluster surface); per face:
-`satf_layer`; per corner: the `UVMap` atlas coordinates the maps are drawn in.
+EEVEE's blended transparency composites a mesh's faces in index order, and
+its material culls back faces. A cluster's mesh holds each face twice: first
+a reversed copy of every face, outer layer first (those face the camera only
+on the cluster's far side, which they draw back to front), then hrir's faces,
+inner layer first (the near side, back to front); so every ray is composited
+far to near, as hrir.composite does with both sides. Separate objects, each
+with its origin at its cluster's centre, are sorted back to front by EEVEE,
+which orders the clusters (DESIGN.md, facts checked). Per point:
+`satf_tangent` (hair direction), `satf_normal` (outward cluster surface, also
+the custom normals); per face: `satf_layer`, `satf_far` (1 on the copies);
+per corner: the `UVMap` atlas coordinates the maps are drawn in.
 """
 
 import bpy
@@ -49,12 +54,37 @@ def shell_collection(context, source):
     return collection
 
 
+def two_sided(faces: np.ndarray, uv: np.ndarray, layer: np.ndarray, layers: int):
+    """One cluster's faces (F x 4), corner UVs (F x 4 x 2) and layers (F), innermost
+    layer first, with reversed copies in front, outermost first: (faces, uv,
+    layer, far) for the mesh."""
+
+    def outer_first(a):
+        return a.reshape(layers, -1, *a.shape[1:])[::-1].reshape(a.shape)
+
+    faces_far = outer_first(faces)[:, ::-1]
+    uv_far = outer_first(uv)[:, ::-1]
+    far = np.concatenate([np.ones(len(faces), np.int32), np.zeros(len(faces), np.int32)])
+    return (
+        np.concatenate([faces_far, faces]),
+        np.concatenate([uv_far, uv]),
+        np.concatenate([outer_first(layer), layer]),
+        far,
+    )
+
+
 def mesh_from_shells(name: str, shells: Shells, cluster: int, origin):
     """A new mesh of one cluster's shells, its coordinates relative to `origin`."""
     mesh = bpy.data.meshes.new(name)
     pos = shells.positions[cluster].reshape(-1, 3) - np.asarray(origin, np.float32)
     per = shells.layers * (shells.sections - 1) * shells.sectors
-    faces = shells.faces[cluster * per : (cluster + 1) * per] - cluster * len(pos)
+    faces, uv, layer, far = two_sided(
+        shells.faces[cluster * per : (cluster + 1) * per] - cluster * len(pos),
+        shells.uv[cluster * per : (cluster + 1) * per],
+        shells.face_layer()[cluster * per : (cluster + 1) * per],
+        shells.layers,
+    )
+    faces = np.ascontiguousarray(faces)
     mesh.vertices.add(len(pos))
     mesh.vertices.foreach_set("co", pos.ravel())
     mesh.loops.add(faces.size)
@@ -63,12 +93,11 @@ def mesh_from_shells(name: str, shells: Shells, cluster: int, origin):
     mesh.polygons.foreach_set("loop_start", np.arange(len(faces), dtype=np.int32) * 4)
     mesh.polygons.foreach_set("use_smooth", np.ones(len(faces), bool))
     mesh.update(calc_edges=True)
-    uv = shells.uv[cluster * per : (cluster + 1) * per]
-    mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", uv.ravel())
-    tangent = mesh.attributes.new("satf_tangent", "FLOAT_VECTOR", "POINT")
-    tangent.data.foreach_set("vector", shells.tangents[cluster].reshape(-1))
-    layer = shells.face_layer()[cluster * per : (cluster + 1) * per]
+    mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", np.ascontiguousarray(uv).ravel())
+    for attr, values in (("satf_tangent", shells.tangents), ("satf_normal", shells.normals)):
+        mesh.attributes.new(attr, "FLOAT_VECTOR", "POINT").data.foreach_set("vector", values[cluster].reshape(-1))
     mesh.attributes.new("satf_layer", "INT", "FACE").data.foreach_set("value", layer)
+    mesh.attributes.new("satf_far", "INT", "FACE").data.foreach_set("value", far)
     mesh.normals_split_custom_set_from_vertices(shells.normals[cluster].reshape(-1, 3))
     return mesh
 

@@ -211,12 +211,13 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
         name="Global Shadows",
         description="Shadows cast through the hair toward each light (beyond eq. 12's layers)",
         items=[
-            ("auto", "Auto", "For lights behind the hair, where eq. 12 cannot darken it"),
             (
-                "on",
-                "On",
-                "For every shadow-casting light (in the study: 1.7 dB closer to the exact reference, ~11 ms more)",
+                "auto",
+                "Auto",
+                "Where eq. 12 cannot darken the hair: every shadow-casting light while the clusters' far sides "
+                "show (See Through), else lights behind the hair",
             ),
+            ("on", "On", "For every shadow-casting light"),
             ("off", "Off", "Eq. 12's layer shadows only, as the paper"),
         ],
         default="auto",
@@ -224,6 +225,13 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     )
     use_secondary: BoolProperty(
         name="Secondary Highlight", default=True, description="Evaluate the secondary highlight", update=_maps_changed
+    )
+    see_through: BoolProperty(
+        name="See Through",
+        default=True,
+        description="Draw each cluster's far side through its near side (off: the near side only, as the paper's "
+        "eq. 14, with about a quarter less coverage than the strands have)",
+        update=_maps_changed,
     )
 
     def appearance(self) -> hrir_lighting.Appearance:

@@ -8,7 +8,16 @@ from ..operators import online
 from .database import draw_database
 
 APPEARANCE = ("hair_colour", "k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
-MAPS = ("k_shadow", "shadow_form", "kappa", "global_shadows", "use_lighting", "use_shadows", "use_secondary")
+MAPS = (
+    "k_shadow",
+    "shadow_form",
+    "kappa",
+    "see_through",
+    "global_shadows",
+    "use_lighting",
+    "use_shadows",
+    "use_secondary",
+)
 
 SETTINGS = (
     "clusters",

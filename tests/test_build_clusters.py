@@ -43,7 +43,7 @@ def test_operator_builds_what_the_api_builds():
     moved = groom.points.astype(np.float64) + np.array([1.0, 2.0, 3.0])
     direct = shells.build(cluster.build(hrir_groom.from_arrays(moved, groom.offsets), strands_per_cluster=30), layers=3)
     assert len(made) == direct.clusters  # one object per cluster, so EEVEE sorts clusters back to front
-    assert sum(len(o.data.polygons) for o in made) == direct.hsv_count
+    assert sum(len(o.data.polygons) for o in made) == 2 * direct.hsv_count  # near faces and far-side copies
     for c, part in enumerate(made):
         mesh = part.data
         co = np.empty(len(mesh.vertices) * 3, np.float32)
@@ -51,10 +51,22 @@ def test_operator_builds_what_the_api_builds():
         world = np.array(part.matrix_world)
         co = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
         np.testing.assert_allclose(co, direct.positions[c].reshape(-1, 3), atol=1e-5)
-        layer = np.empty(len(mesh.polygons), np.int32)
+        layer, far = (np.empty(len(mesh.polygons), np.int32) for _ in range(2))
         mesh.attributes["satf_layer"].data.foreach_get("value", layer)
-        assert layer.tolist() == sorted(layer.tolist())  # innermost layer first
-        assert "satf_tangent" in mesh.attributes and mesh.uv_layers.get("UVMap") is not None
+        mesh.attributes["satf_far"].data.foreach_get("value", far)
+        half = len(layer) // 2
+        # far-side copies first, outermost layer first; then the near side, innermost first
+        assert far[:half].all() and not far[half:].any()
+        assert layer[:half].tolist() == sorted(layer[:half].tolist(), reverse=True)
+        assert layer[half:].tolist() == sorted(layer[half:].tolist())
+        loops = np.empty(len(mesh.loops), np.int32)
+        mesh.loops.foreach_get("vertex_index", loops)
+        corners = loops.reshape(-1, 4)
+        # each copy is its near face wound the other way
+        assert {tuple(f[::-1]) for f in corners[:half]} == {tuple(f) for f in corners[half:]}
+        for name in ("satf_tangent", "satf_normal"):
+            assert name in mesh.attributes
+        assert mesh.uv_layers.get("UVMap") is not None
         assert mesh.materials[0].name.startswith("SATF Hair")
         assert part.parent == obj
     # the source's curves untouched

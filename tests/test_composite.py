@@ -43,17 +43,32 @@ def centre_pixel(img):
 def test_layers_composite_as_eq_14(tube):
     # looking at the axis between two sector edges, so the centre pixel meets each shell once
     camera = Camera.look_at([30.0, 0.06, 5.0], [0.0, 0.06, 5.0], width=33, height=33, fov=np.radians(10))
+    near = {"two_sided": False}
     # innermost emits 1, the two outside it 0, each at α 0.5: 1 · 0.5 · (1 − 0.5)² = 0.125
-    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 0, 0]), camera, [SIDE_SUN], FLAT)
+    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 0, 0]), camera, [SIDE_SUN], FLAT, **near)
     np.testing.assert_allclose(centre_pixel(img)[:3], 0.125, rtol=2e-3)
     np.testing.assert_allclose(centre_pixel(img)[3], 1 - 0.5**3, rtol=1e-4)
-    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [0, 0, 1]), camera, [SIDE_SUN], FLAT)
+    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [0, 0, 1]), camera, [SIDE_SUN], FLAT, **near)
     np.testing.assert_allclose(centre_pixel(img)[:3], 0.5, rtol=2e-3)  # the outermost, unhidden
     # the background shows through what the layers leave
-    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [0, 0, 0]), camera, [SIDE_SUN], FLAT, (0.0, 1.0, 0.0))
+    img = composite.render(
+        tube, layered_maps(tube, [0.5] * 3, [0, 0, 0]), camera, [SIDE_SUN], FLAT, (0.0, 1.0, 0.0), **near
+    )
     np.testing.assert_allclose(centre_pixel(img)[:3], [0, 0.125, 0], atol=1e-3)
     corner = img[0, 0]
     np.testing.assert_allclose(corner, [0, 1, 0, 0])  # no hair there
+
+
+def test_both_sides_composite_far_to_near(tube):
+    """Two-sided, the centre ray crosses the three near-side layers (outer
+    first), the core, then the far side's (inner first): six in all."""
+    camera = Camera.look_at([30.0, 0.06, 5.0], [0.0, 0.06, 5.0], width=33, height=33, fov=np.radians(10))
+    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [0, 0, 0]), camera, [SIDE_SUN], FLAT, (0.0, 1.0, 0.0))
+    np.testing.assert_allclose(centre_pixel(img)[3], 1 - 0.5**6, rtol=1e-4)
+    np.testing.assert_allclose(centre_pixel(img)[:3], [0, 0.5**6, 0], atol=1e-4)
+    # the innermost layer emits 1 on both sides: 0.5 · 0.5² (near) + 0.5 · 0.5³ (far, behind the near three)
+    img = composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 0, 0]), camera, [SIDE_SUN], FLAT)
+    np.testing.assert_allclose(centre_pixel(img)[:3], 0.125 + 0.0625, rtol=3e-3)
 
 
 def test_opaque_layers_and_empty_views_stay_finite(tube):

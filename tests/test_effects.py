@@ -74,7 +74,11 @@ def test_global_shadows_for_lights_behind_the_hair():
     front = Light("SUN", direction=[0.0, 1.0, 0.0], name="Front")  # travels +y: from the eye's side
     back = Light("SUN", direction=[0.0, -1.0, 0.0], name="Back")
     eye = [0.0, -10.0, 0.0]
-    p = effects.plan([front, back], CENTRE, RADIUS, eye=eye)
+    seen = effects.plan([front, back], CENTRE, RADIUS, eye=eye)  # far sides show: every casting light
+    assert seen.through == frozenset({0, 1})
+    assert "far side" in decided(seen, "global shadow of 'Front'").reason
+    near_only = effects.Toggles(see_through=False)
+    p = effects.plan([front, back], CENTRE, RADIUS, eye=eye, toggles=near_only)
     assert p.through == frozenset({1})
     assert "from behind" in decided(p, "global shadow of 'Back'").reason
     assert "front" in decided(p, "global shadow of 'Front'").reason

@@ -96,8 +96,10 @@ def compositor(addon, sc, obj):
         k_shadow=look.k_shadow,
         shadow_form=look.shadow_form,
         shadow=st.plan.shadow,
+        through=st.through,
+        through_lights=st.plan.through,
     )
-    return composite.render(st.shells, maps, camera, st.plan.lights, look)
+    return composite.render(st.shells, maps, camera, st.plan.lights, look, two_sided=obj.satf.see_through)
 
 
 def as_buf(pixels):
