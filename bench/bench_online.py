@@ -13,6 +13,7 @@ from hrir.scene import Camera, Light
 
 RUNS = 15
 FRAMES = 24
+PAPER_SECTIONS = 32  # 40 clusters x 4 layers x 31 x 8: ~40 K HSVs, the paper's scale (the default too)
 
 
 def median_ms(fn, runs=RUNS) -> float:
@@ -43,6 +44,7 @@ def _blender_frames(bpy, addon, size):
     sc.camera.location = (0.0, -0.9, 0.05)
     sc.camera.rotation_euler = (1.57, 0.0, 0.0)
     obj.satf.strands_per_cluster = 525  # 40 clusters
+    obj.satf.sections = PAPER_SECTIONS
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
     st = online.state_of(obj)
     look = st.plan.appearance
@@ -75,7 +77,7 @@ def _blender_frames(bpy, addon, size):
 def main():
     groom = synthetic.scalp_groom(21000, 32)
     fit = cluster.build(groom, clusters=40)
-    out = shells.build(fit)
+    out = shells.build(fit, sections=PAPER_SECTIONS)
     db = hrir_db.build()
     camera = Camera.look_at([0.6, -0.6, 0.2], [0.0, 0.0, 0.0])
     key = Light("SUN", direction=[-0.3, 0.5, -1.0], name="Key")
@@ -122,7 +124,7 @@ def main():
     figures.update(blender_frames())
     settings = {
         "runs": RUNS,
-        "groom": "hrir.synthetic.scalp_groom(21000, 32), cluster.build(clusters=40), shells defaults",
+        "groom": "hrir.synthetic.scalp_groom(21000, 32), cluster.build(clusters=40), shells defaults but 32 sections",
         "layers": out.layers,
         "sections": out.sections,
         "sectors": out.sectors,

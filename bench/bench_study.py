@@ -32,12 +32,18 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx"
 GROOMS = ("ponytail_tail.tfx", "ratboy_mohawk.tfx")
 SIZE = 112
 UPDATES = 5
-SHELLS_DEFAULT = {"layers": shells.LAYERS, "sections": shells.SECTIONS, "sectors": shells.SECTORS}
+SHELLS_DEFAULT = {
+    "strands_per_cluster": cluster.STRANDS_PER_CLUSTER,
+    "layers": shells.LAYERS,
+    "sections": shells.SECTIONS,
+    "sectors": shells.SECTORS,
+}
 MAPS_DEFAULT = {
     "kappa": lighting.Appearance().kappa,
     "shadow_form": "sum",
     "global_shadows": "auto",
     "two_sided": True,
+    "tangent_spread": True,
 }
 
 
@@ -60,12 +66,17 @@ SETTINGS = [
     setting("db record P 32", D.replace(pixels=32)),
     setting("db grid G 8", D.replace(grid=8)),
     setting("db grid G 24", D.replace(grid=24)),
+    setting("db smoothing 1.5 (paper)", D.replace(smooth_ratio=1.5)),
     setting("db smoothing 3", D.replace(smooth_ratio=3.0)),
-    setting("db smoothing 6", D.replace(smooth_ratio=6.0)),
+    setting("db smoothing 10", D.replace(smooth_ratio=10.0)),
+    setting("strands per cluster 12", strands_per_cluster=12),
+    setting("strands per cluster 25", strands_per_cluster=25),
+    setting("strands per cluster 100", strands_per_cluster=100),
     setting("layers 2", layers=2),
     setting("layers 6", layers=6),
     setting("layers 8", layers=8),
     setting("hsv coarse 16x6", sections=16, sectors=6),
+    setting("hsv 24x8", sections=24),
     setting("hsv fine 48x12", sections=48, sectors=12),
     setting("kappa 0", kappa=0.0),
     setting("kappa 0.2", kappa=0.2),
@@ -73,8 +84,15 @@ SETTINGS = [
     setting("shadow product", shadow_form="product"),
     setting("global shadows on", global_shadows="on"),
     setting("global shadows off", global_shadows="off"),
+    setting("no tangent spread", tangent_spread=False),
     setting("near side only", two_sided=False),
-    setting("paper: near side, eq. 12 only", two_sided=False, global_shadows="off"),
+    setting(
+        "paper: near side, eq. 12, smoothing 1.5, no spread",
+        D.replace(smooth_ratio=1.5),
+        two_sided=False,
+        global_shadows="off",
+        tangent_spread=False,
+    ),
 ]
 
 
@@ -160,8 +178,10 @@ def run_setting(s, cases, dbs):
     for case in cases:
         g, views, lights = case["scene"]
         started = time.perf_counter()
-        fit = cluster.build(g)
+        fit = cluster.build(g, strands_per_cluster=s["strands_per_cluster"])
         out = shells.build(fit, layers=s["layers"], sections=s["sections"], sectors=s["sectors"], db_params=params)
+        if not s["tangent_spread"]:
+            out = dataclasses.replace(out, tangent_spread=None)
         builder = satf.MapBuilder(out, dbs[key])
         through = global_shadow.GlobalShadow(out, params, axes=builder.axes)
         fits.append(time.perf_counter() - started)
@@ -201,6 +221,7 @@ def run_setting(s, cases, dbs):
         "pixels": params.pixels,
         "grid": params.grid,
         "smooth_ratio": params.smooth_ratio,
+        "strands_per_cluster": s["strands_per_cluster"],
         "layers": s["layers"],
         "sections": s["sections"],
         "sectors": s["sectors"],
@@ -208,6 +229,7 @@ def run_setting(s, cases, dbs):
         "shadow_form": s["shadow_form"],
         "global_shadows": s["global_shadows"],
         "two_sided": s["two_sided"],
+        "tangent_spread": s["tangent_spread"],
         "hsvs": hsvs,
         "db_build_seconds": db_seconds if db_seconds > 1e-3 else None,
         "fit_seconds": statistics.mean(fits),
@@ -427,6 +449,7 @@ def main():
     default_db = hrir_db.DBParams()
     dbs = {}
     rows = []
+    run_setting(SETTINGS[0], cases, dbs)  # a warm-up, not recorded: the first pass ran ~25 % slower
     for s in SETTINGS:
         row = run_setting(s, cases, dbs)
         rows.append(row)

@@ -304,6 +304,10 @@ def _share_fits(cylinders: list[Cylinder], macro: np.ndarray, motions: dict, cen
         cylinders[i] = Cylinder(moved[n], rep.half_a, rep.half_b, rep.twist, float(delta[n]))
 
 
+STRANDS_PER_CLUSTER = 50
+MAX_CLUSTERS = 400
+
+
 def build(
     groom: Groom,
     clusters: int | None = None,
@@ -314,16 +318,16 @@ def build(
 ) -> Clusters:
     """Cluster a groom by root position and shape, and fit each cluster (eq. 1–2).
 
-    By default about 50 strands a cluster (at most 400 clusters). Deterministic
-    for a seed."""
+    By default about STRANDS_PER_CLUSTER strands a cluster (at most
+    MAX_CLUSTERS clusters). Deterministic for a seed."""
     n = groom.strand_count
     if clusters is not None and strands_per_cluster is not None:
         raise ValueError("give clusters or strands_per_cluster, not both")
     if clusters is None:
-        per = strands_per_cluster or 50
+        per = STRANDS_PER_CLUSTER if strands_per_cluster is None else strands_per_cluster
         if per < 1:
             raise ValueError(f"strands_per_cluster = {per} must be at least 1")
-        clusters = min(400, max(1, round(n / per)))
+        clusters = min(MAX_CLUSTERS, max(1, round(n / per)))
     if clusters < 1:
         raise ValueError(f"clusters = {clusters} must be at least 1")
     res = resample(groom)

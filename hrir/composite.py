@@ -53,14 +53,17 @@ def _fragments(camera: Camera, pos: np.ndarray, tri_v: np.ndarray, two_sided: bo
     area = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
     # counter-clockwise on screen (y up) is front-facing for outward-wound faces;
     # a back face's negative area keeps its barycentrics' signs right
-    keep = ((area > 1e-12) | (two_sided & (area < -1e-12))) & (w > 1e-9).all(1)
-    lo = np.floor(p.min(1) - 0.5).astype(np.int64) + 1
-    hi = np.floor(p.max(1) - 0.5).astype(np.int64)
+    # (reductions over the 3 corners and 2 axes written out: numpy's reduce over
+    # a short middle axis costs ~8 ms a frame at 100 K triangles)
+    keep = ((area > 1e-12) | (two_sided & (area < -1e-12))) & (w[:, 0] > 1e-9) & (w[:, 1] > 1e-9) & (w[:, 2] > 1e-9)
+    lo = np.floor(np.minimum(np.minimum(p[:, 0], p[:, 1]), p[:, 2]) - 0.5).astype(np.int64) + 1
+    hi = np.floor(np.maximum(np.maximum(p[:, 0], p[:, 1]), p[:, 2]) - 0.5).astype(np.int64)
     lo = np.maximum(lo, 0)
     hi = np.minimum(hi, [camera.width - 1, camera.height - 1])
-    keep &= (hi >= lo).all(1)
+    keep &= (hi[:, 0] >= lo[:, 0]) & (hi[:, 1] >= lo[:, 1])
     ids = np.flatnonzero(keep)
-    size = (hi - lo + 1)[ids].max(1) if len(ids) else np.zeros(0, np.int64)
+    extent = (hi - lo + 1)[ids]
+    size = np.maximum(extent[:, 0], extent[:, 1])
     out_pix, out_tri, out_bary = [], [], []
     edge = 1
     while len(ids):
@@ -144,13 +147,16 @@ def render(
     t = interp(shells.tangents.reshape(-1, 3).astype(np.float64), tri_v)
     n = interp(shells.normals.reshape(-1, 3).astype(np.float64), tri_v)
     v = camera.to_eye(where)
+    spread = 0.0
+    if shells.tangent_spread is not None:
+        spread = np.concatenate([shells.tangent_spread[shells.face_cluster()]] * 2)[tri].astype(np.float64)
     alpha = np.clip(sample(maps.alpha, uv), 0.0, 1.0)
     shade = sample(maps.shadow, uv) if maps.shadow is not None else None
     colour = np.zeros((len(pix), 3))
     for light, re_map in zip(lights, maps.reflectance, strict=True):
         l = light.to_light(where)
         strength = light.irradiance(where)[:, None] * light.colour
-        y = lighting.colour(t, n, l, v, strength, look) * sample(re_map, uv)[:, None]
+        y = lighting.colour(t, n, l, v, strength, look, spread) * sample(re_map, uv)[:, None]
         if light.shadow and shade is not None:
             y *= shade[:, None]
         colour += y

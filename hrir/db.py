@@ -73,7 +73,14 @@ def _file_error(exc: Exception) -> DBFileError:
 
 @dataclasses.dataclass(frozen=True)
 class DBParams:
-    """Every build parameter of an HRIR-DB; its content hash names the cache file."""
+    """Every build parameter of an HRIR-DB; its content hash names the cache file.
+
+    `smooth_ratio` defaults to 6, not the paper's empirical 1.5 (NOTES §5): a
+    record drawn from a random sector with the right τ puts its strands' detail
+    where the groom's strands are not, and wider smoothing keeps the density
+    and drops that misplaced detail. Against the exact reference
+    (bench/bench_study.py, two grooms x six views and lights) 6 was +1.4 dB
+    PSNR, +0.006 SSIM and a lower FLIP at no on-line cost."""
 
     grid: int = _DEFAULTS["grid"]
     pixels: int = _DEFAULTS["pixels"]

@@ -9,6 +9,15 @@ convention"]: KK = sin(t,l)·sin(t,v) − (t·l)(t·v) = −cos(θ_l + θ_v), wh
 lies on the cone (tests/test_lighting.py). With n the outward normal, t + ξ n
 moves the primary highlight toward the tip and t − ξ n the secondary toward
 the root, as eq. 10–11 say.
+
+Tangent spread [choice]: a shell gives all the strands of a cluster its
+surface's tangent, but the strands turn around it (hrir.shells.tangent_spread:
+σ, the RMS angle per axis). Near its peak KK^k ≈ exp(−2k δ²) in the tangent's
+tilt δ (on the cone both angles move by δ); averaged over tilts of spread σ
+that is a lobe √q times wider and lower, q = 1 + 4kσ²: exponent k/q, weight
+1/√q, which keeps the highlight's energy and spreads it as the strands do
+(tests/test_lighting.py checks it against jittered tangents). Measured against
+the exact reference, whose strands keep their own tangents (bench_study).
 """
 
 from __future__ import annotations
@@ -82,23 +91,33 @@ def shifted(t, n, xi, floor: float = 1e-3):
     return s / np.maximum(np.linalg.norm(s, axis=-1, keepdims=True), floor)
 
 
-def terms(t, n, l, v, look: Appearance | None = None):
+def spread_lobe(k_h, spread):
+    """(exponent, weight) of a highlight whose strands' tangents spread by σ
+    radians per axis: (k/q, 1/√q), q = 1 + 4kσ² (see the module)."""
+    q = 1.0 + 4.0 * k_h * np.square(spread)
+    return k_h / q, 1.0 / np.sqrt(q)
+
+
+def terms(t, n, l, v, look: Appearance | None = None, spread=0.0):
     """(Y_dif, Y_spe1, Y_spe2) without their colours (eq. 9–11), per point.
 
-    t, n, l, v: ... x 3 unit vectors (tangent, outward normal, to light, to eye)."""
+    t, n, l, v: ... x 3 unit vectors (tangent, outward normal, to light, to eye);
+    `spread`: the strands' tangent spread σ there (radians, scalar or per point)."""
     look = look or DEFAULT
     t, n, l, v = (_normalize(np.asarray(a, np.float64)) for a in (t, n, l, v))
     dif = look.k_dif * sin_between(t, l)
-    spe1 = look.k_spe1 * kk(shifted(t, n, look.xi1), l, v) ** look.k_h if look.k_spe1 > 0 else np.zeros_like(dif)
-    spe2 = look.k_spe2 * kk(shifted(t, n, -look.xi2), l, v) ** look.k_h if look.k_spe2 > 0 else np.zeros_like(dif)
+    k, weight = spread_lobe(look.k_h, np.asarray(spread, np.float64))
+    zero = np.zeros_like(dif)
+    spe1 = look.k_spe1 * weight * kk(shifted(t, n, look.xi1), l, v) ** k if look.k_spe1 > 0 else zero
+    spe2 = look.k_spe2 * weight * kk(shifted(t, n, -look.xi2), l, v) ** k if look.k_spe2 > 0 else zero
     return dif, spe1, spe2
 
 
-def colour(t, n, l, v, light_colour, look: Appearance | None = None):
+def colour(t, n, l, v, light_colour, look: Appearance | None = None, spread=0.0):
     """Y of eq. 8, RGB (... x 3): diffuse and secondary in the hair colour, the
     primary in the light's colour, all times the light's colour."""
     look = look or DEFAULT
-    dif, spe1, spe2 = terms(t, n, l, v, look)
+    dif, spe1, spe2 = terms(t, n, l, v, look, spread)
     hair = np.asarray(look.hair_colour, np.float64)
     light = np.asarray(light_colour, np.float64)
     return ((dif + spe2)[..., None] * hair + spe1[..., None]) * light

@@ -63,6 +63,7 @@ class Shells:
     section_profile: np.ndarray  # float64 C x S x 3: A, B, θ at t_i
     atlas: tuple[int, int]  # (columns, rows) of cluster tiles in each layer plane of the map atlas
     clamped: int  # strand crossings outside the ellipse (v > 1), counted in the outer layer
+    tangent_spread: np.ndarray | None = None  # float32 C: RMS angle of the strands to the shells' tangent, per axis
 
     @property
     def clusters(self) -> int:
@@ -222,6 +223,37 @@ def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile
     return tau, crossings, clamped, envelope
 
 
+def tangent_spread(clusters: Clusters, t, tangents, v_core: float, reach, ids) -> np.ndarray:
+    """Per cluster, the RMS angle (radians, per axis: sin²/2 averaged) between
+    its strands' tangents and the shells' tangent where they cross each section.
+
+    The shells give every strand of a cluster its surface's one tangent, so a
+    highlight is as sharp as one strand's; the strands around it turn by this
+    much, which spreads it (hrir.lighting.terms). Macro members take their
+    representative's, as they take its τ."""
+    count = clusters.count
+    out = np.zeros(count)
+    if len(ids) == 0:
+        return out
+    v, u = sector_coordinates(clusters, t, ids)
+    v = v / reach[clusters.labels[ids]][:, None]
+    pts = _strands_at(clusters.resampled[ids], t)
+    along = np.gradient(pts, t, axis=1)
+    along /= np.maximum(np.linalg.norm(along, axis=-1, keepdims=True), 1e-300)
+    layers, sections, ring = tangents.shape[1], tangents.shape[2], tangents.shape[3]
+    ring_v = v_core + (1.0 - v_core) * np.minimum(v, 1.0)
+    layer = np.clip(np.round((ring_v - v_core) / (1.0 - v_core) * layers - 0.5).astype(int), 0, layers - 1)
+    vertex = np.round(u / (2.0 * np.pi) * (ring - 1)).astype(int) % (ring - 1)
+    labels = clusters.labels[ids]
+    shell = tangents[labels[:, None], layer, np.arange(sections)[None, :], vertex]
+    cos = np.clip(np.einsum("kmi,kmi->km", along, shell), -1.0, 1.0)
+    per_axis = 0.5 * (1.0 - cos * cos).mean(axis=1)  # per strand
+    total = np.bincount(labels, per_axis, minlength=count)
+    n = np.bincount(labels, minlength=count)
+    out = np.sqrt(np.where(n > 0, total / np.maximum(n, 1), 0.0))
+    return out[clusters.macro]
+
+
 def _atlas(count: int) -> tuple[int, int]:
     cols = int(np.ceil(np.sqrt(count)))
     return cols, int(np.ceil(count / cols))
@@ -305,6 +337,7 @@ def build(
     pos, tan, r, s = frames(np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl]), t)
     a, b, theta = _profiles(clusters, t)
     tau, crossings, clamped, reach = _sector_features(clusters, t, layers, sectors, v_core, width, grid, envelope)
+    spread_ids = np.flatnonzero(np.isin(clusters.labels, np.flatnonzero(clusters.macro == np.arange(count))))
     a, b = a * reach[:, None], b * reach[:, None]
     # vertices: C x L x S x (U+1)
     v = layer_radii(layers, v_core)[1:]
@@ -340,6 +373,7 @@ def build(
     faces = np.stack([base, base + 1, base + 1 + ring, base + ring], axis=1).astype(np.int32)
     atlas = _atlas(count)
     uv = _corner_uv(count, layers, sections, sectors, atlas)
+    spread = tangent_spread(clusters, t, tangents, v_core, reach, spread_ids)
     out = Shells(
         layers,
         sections,
@@ -359,8 +393,9 @@ def build(
         np.stack([a, b, theta], axis=2),
         atlas,
         clamped,
+        spread.astype(np.float32),
     )
-    for name in ("positions", "tangents", "normals", "uv", "tau"):
+    for name in ("positions", "tangents", "normals", "uv", "tau", "tangent_spread"):
         if not np.isfinite(getattr(out, name)).all():
             raise FloatingPointError(f"shells: non-finite {name} (a cluster's fit is degenerate)")
     return out

@@ -4,7 +4,8 @@ the reflectance and self-shadow maps; α from the α map (eq. 14 by EEVEE's
 blended transparency, faces in index order with back faces culled: each
 cluster's far-side copies outer layer first, then its near side inner layer
 first, operators/shell_mesh.py). The normal is the `satf_normal` attribute
-(outward on both copies); `see_through` 0 makes the far-side copies clear.
+(outward on both copies); `see_through` 0 makes the far-side copies clear;
+`satf_spread` widens the highlights as the cluster's strands turn.
 
 Built the glTF-Blender-IO way: one small function per sub-graph, each headed
 by its diagram, nodes placed on a grid. Lights come in as view-layer
@@ -95,6 +96,13 @@ def _kk(g, t, l, v):
     return g.math("MAXIMUM", both, 0.0)
 
 
+def _spread_lobe(g, k_h, spread):
+    """(exponent, weight) of a spread highlight: k/q and 1/√q, q = 1 + 4kσ² (hrir.lighting.spread_lobe)."""
+    # [σ²] => [1 + 4 k σ²] => [k / q], [1 / √q]
+    q = g.math("ADD", 1.0, g.math("MULTIPLY", g.math("MULTIPLY", k_h, 4.0), g.math("MULTIPLY", spread, spread)))
+    return g.math("DIVIDE", k_h, q), g.math("DIVIDE", 1.0, g.math("SQRT", q))
+
+
 def _highlight(g, t, n, l, v, xi, sign, k_spe, k_h):
     # [t ± ξ n] => [normalize] => [KK] => [^ k_h] => [× k_spe]
     shifted = g.vmath("NORMALIZE", g.vmath("ADD", t, g.vmath("SCALE", n, g.math("MULTIPLY", xi, sign))))
@@ -131,6 +139,7 @@ def light_group():
         ("Flags", "NodeSocketVector"),  # x: is sun, y: casts shadows, z: enabled
         ("Reflectance", "NodeSocketFloat"),
         ("Shadow", "NodeSocketFloat"),
+        ("Spread", "NodeSocketFloat"),
         ("Hair Colour", "NodeSocketColor"),
         *((name, "NodeSocketFloat") for name in APPEARANCE),
     ]
@@ -150,8 +159,9 @@ def light_group():
     g.next_column()
     # Y = ((k_dif sin(t,l) + Y_spe2) hair + Y_spe1) × light × falloff × re × shadow (eq. 8–13)
     dif = g.math("MULTIPLY", _sin(g, g.vmath("DOT_PRODUCT", t, l)), inp["k_dif"])
-    spe1 = _highlight(g, t, n, l, v, inp["xi1"], 1.0, inp["k_spe1"], inp["k_h"])
-    spe2 = _highlight(g, t, n, l, v, inp["xi2"], -1.0, inp["k_spe2"], inp["k_h"])
+    k_h, weight = _spread_lobe(g, inp["k_h"], inp["Spread"])
+    spe1 = _highlight(g, t, n, l, v, inp["xi1"], 1.0, g.math("MULTIPLY", inp["k_spe1"], weight), k_h)
+    spe2 = _highlight(g, t, n, l, v, inp["xi2"], -1.0, g.math("MULTIPLY", inp["k_spe2"], weight), k_h)
     g.next_column()
     hair = g.vmath("SCALE", inp["Hair Colour"], g.math("ADD", dif, spe2))
     lit = g.vmath("ADD", hair, g.vmath("SCALE", (1.0, 1.0, 1.0), spe1))
@@ -195,6 +205,7 @@ def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
     tangent = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_tangent").outputs["Vector"]
     normal = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_normal").outputs["Vector"]
     far = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_far").outputs["Fac"]
+    spread = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_spread").outputs["Fac"]
     geometry = g.node("ShaderNodeNewGeometry").outputs
     settings = {}
     colour = g.node("ShaderNodeRGB", label="hair_colour", name="hair_colour")
@@ -228,6 +239,7 @@ def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
             "Flags": attrs["flags"],
             "Reflectance": re[slot],
             "Shadow": shadow,
+            "Spread": spread,
             "Hair Colour": colour.outputs[0],
             **settings,
         }

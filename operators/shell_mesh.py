@@ -10,7 +10,7 @@ far to near, as hrir.composite does with both sides. Separate objects, each
 with its origin at its cluster's centre, are sorted back to front by EEVEE,
 which orders the clusters (DESIGN.md, facts checked). Per point:
 `satf_tangent` (hair direction), `satf_normal` (outward cluster surface, also
-the custom normals); per face: `satf_layer`, `satf_far` (1 on the copies);
+the custom normals), `satf_spread` (the strands' tangent spread); per face: `satf_layer`, `satf_far` (1 on the copies);
 per corner: the `UVMap` atlas coordinates the maps are drawn in.
 """
 
@@ -98,6 +98,10 @@ def mesh_from_shells(name: str, shells: Shells, cluster: int, origin):
         mesh.attributes.new(attr, "FLOAT_VECTOR", "POINT").data.foreach_set("vector", values[cluster].reshape(-1))
     mesh.attributes.new("satf_layer", "INT", "FACE").data.foreach_set("value", layer)
     mesh.attributes.new("satf_far", "INT", "FACE").data.foreach_set("value", far)
+    spread = np.zeros(len(pos), np.float32)
+    if shells.tangent_spread is not None:
+        spread[:] = shells.tangent_spread[cluster]
+    mesh.attributes.new("satf_spread", "FLOAT", "POINT").data.foreach_set("value", spread)
     mesh.normals_split_custom_set_from_vertices(shells.normals[cluster].reshape(-1, 3))
     return mesh
 

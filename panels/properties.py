@@ -12,6 +12,7 @@ from bpy.props import (
     StringProperty,
 )
 
+from ..hrir import cluster as hrir_cluster
 from ..hrir import db as hrir_db
 from ..hrir import lighting as hrir_lighting
 from ..hrir import shells as hrir_shells
@@ -101,7 +102,7 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     strands_per_cluster: IntProperty(
         name="Strands per Cluster",
         description="About this many strands go into each generalized-cylinder cluster (at most 400 clusters)",
-        default=50,
+        default=hrir_cluster.STRANDS_PER_CLUSTER,
         min=1,
         soft_max=2000,
     )

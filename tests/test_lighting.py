@@ -95,3 +95,24 @@ def test_absurd_appearance_is_refused_by_name():
     for kwargs, word in (({"k_h": -1}, "k_h"), ({"xi1": np.nan}, "xi1"), ({"shadow_form": "max"}, "shadow_form")):
         with pytest.raises(ValueError, match=word):
             lighting.Appearance(**kwargs)
+
+
+@pytest.mark.parametrize("tilt", [0.0, 0.1, 0.2])
+def test_a_spread_highlight_is_the_mean_of_its_strands_highlights(tilt):
+    """exponent k/q and weight 1/√q (q = 1 + 4kσ²) against the mean KK^k of
+    10⁵ tangents turned by σ per axis around one: at the peak and off it."""
+    k, sigma, b = 40.0, 0.1, 0.6
+    t = np.array([np.sin(tilt), 0.0, np.cos(tilt)])  # tilted off the peak by `tilt`
+    l = np.array([np.cos(b), 0.0, np.sin(b)])
+    v = np.array([np.cos(b) * np.cos(0.4), np.cos(b) * np.sin(0.4), -np.sin(b)])  # on t = z's cone
+    rng = np.random.default_rng(0)
+    jitter = t + sigma * (
+        rng.normal(size=(100_000, 1)) * [np.cos(tilt), 0, -np.sin(tilt)] + rng.normal(size=(100_000, 1)) * [0, 1, 0]
+    )
+    jitter /= np.linalg.norm(jitter, axis=1, keepdims=True)
+    strands = (lighting.kk(jitter, l, v) ** k).mean()
+    exponent, weight = lighting.spread_lobe(k, sigma)
+    shell = weight * lighting.kk(t, l, v) ** exponent
+    assert shell == pytest.approx(strands, rel=0.05)  # within 2 % here; unspread is 0.6x..4x off
+    assert abs(lighting.kk(t, l, v) ** k / strands - 1.0) > 0.5 or tilt == 0.1
+    assert lighting.spread_lobe(k, 0.0) == (k, 1.0)  # no spread: eq. 10–11 as printed

@@ -174,3 +174,18 @@ def test_an_envelope_widens_the_shells_to_enclose_the_strands():
     assert (ratio >= 1 - 1e-9).all() and ratio.max() > 1.0
     assert wide.clamped < tight.clamped  # fewer strands outside the outer shell
     assert wide.crossings.sum() == tight.crossings.sum()  # every strand still counted once a section
+
+
+def test_the_tangent_spread_is_how_far_the_strands_turn_from_the_shells():
+    """Strands along the cluster: no spread; strands tilted by ±0.1 rad in
+    alternate directions about one axis: RMS 0.1 / √2 per axis."""
+    rng = np.random.default_rng(2)
+    offsets = rng.uniform(-0.5, 0.5, (40, 2))
+    parallel = shells.build(straight_clusters(offsets), layers=3)
+    assert parallel.tangent_spread.shape == (1,) and parallel.tangent_spread[0] < 2e-3
+    fit = straight_clusters(offsets)
+    tilted = np.array(fit.resampled)
+    tilted[:, :, 0] += np.where(np.arange(40) % 2, 1.0, -1.0)[:, None] * np.tan(0.1) * (tilted[:, :, 2] - 5.0)
+    fit = cluster.Clusters(groom.from_strands(list(tilted)), fit.labels, fit.cylinders, fit.macro, tilted)
+    spread = shells.build(fit, layers=3).tangent_spread[0]
+    assert spread == pytest.approx(np.sin(0.1) / np.sqrt(2), rel=0.02)

@@ -62,7 +62,7 @@ typedef struct hrirdb_params {
     double k_specular;       /* Phong specular weight of re(h)                      */
     double phong_exponent;   /* Phong exponent of re(h), 0..1e4                     */
     double epsilon;          /* early stop once alpha >= 1 - epsilon, (0, 0.5)      */
-    double smooth_ratio;     /* 1-D smoothing width / strand width (paper: 1.5)     */
+    double smooth_ratio;     /* 1-D smoothing width / strand width (paper 1.5; 6)   */
 } hrirdb_params;
 
 /* The defaults: a DB of about 16 MiB that builds in seconds on two cores. */

@@ -36,7 +36,7 @@ void hrirdb_params_default(hrirdb_params *p)
     p->k_specular = 0.4;
     p->phong_exponent = 16.0;
     p->epsilon = 1e-4;
-    p->smooth_ratio = 1.5;
+    p->smooth_ratio = 6.0; /* the paper's 1.5 draws strand detail where the strands are not: bench_study */
 }
 
 static int check_u32(hrirdb_error *err, const char *name, uint32_t v,

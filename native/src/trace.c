@@ -15,7 +15,8 @@
  * [choice; keeps re continuous where the normal is undefined].
  *
  * Both arrays are then smoothed by a normalized 1-D Gaussian of width
- * smooth_ratio x the mean strand width (NOTES §5: 1.5x), edges replicated.
+ * smooth_ratio x the mean strand width (NOTES §5: the paper's 1.5x; the default is 6,
+ * hrir/db.py says why), edges replicated.
  */
 #include "internal.h"
 

@@ -154,9 +154,11 @@ static void test_hard_sectors(void)
             rho[j * G + i] = exp(-(ds * ds + dt * dt) / (2 * 0.08 * 0.08));
         }
     const double angles[] = {0.0, M_PI / 4, M_PI / 2, M_PI, 3 * M_PI / 4, 3 * M_PI / 2};
+    hrirdb_params paper = p; /* the paper's smoothing, so one strand keeps a clear peak */
+    paper.smooth_ratio = 1.5;
     int fine = 1;
     for (size_t k = 0; k < sizeof angles / sizeof *angles; ++k) {
-        trace(&p, rho, 0.08, angles[k], angles[(k + 2) % 6], e, a, &rc);
+        trace(&paper, rho, 0.08, angles[k], angles[(k + 2) % 6], e, a, &rc);
         fine &= rc == 0 && all_in_range(e, a, P);
         float peak = 0;
         for (uint32_t j = 0; j < P; ++j)
