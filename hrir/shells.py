@@ -188,8 +188,9 @@ def _envelopes(clusters, v, ids, quantile: float) -> np.ndarray:
 
 def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile=0.0):
     """τ (C x S x L x U x 3), crossing counts, the count of crossings beyond the
-    envelope, and the envelope (C): the shells' outer radius in units of the
-    fitted ellipse (`_envelopes`).
+    envelope, the envelope (C): the shells' outer radius in units of the
+    fitted ellipse (`_envelopes`), and the crossings (strand ids, v within the
+    envelope, u) that tangent_spread reuses.
 
     A strand's radius v ∈ [0, 1] is mapped linearly onto the ring [v_core, 1]
     [choice: the core is empty by construction (NOTES §2), and squeezing the
@@ -220,23 +221,23 @@ def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile
     shape = (count, sections, layers, sectors)
     tau, crossings = tau.reshape(*shape, 3), crossings.reshape(shape)
     tau, crossings = tau[clusters.macro], crossings[clusters.macro]  # members share their representative's
-    return tau, crossings, clamped, envelope
+    return tau, crossings, clamped, envelope, (ids, v, u)
 
 
-def tangent_spread(clusters: Clusters, t, tangents, v_core: float, reach, ids) -> np.ndarray:
+def tangent_spread(clusters: Clusters, t, tangents, v_core: float, crossed) -> np.ndarray:
     """Per cluster, the RMS angle (radians, per axis: sin²/2 averaged) between
     its strands' tangents and the shells' tangent where they cross each section.
 
     The shells give every strand of a cluster its surface's one tangent, so a
     highlight is as sharp as one strand's; the strands around it turn by this
     much, which spreads it (hrir.lighting.terms). Macro members take their
-    representative's, as they take its τ."""
+    representative's, as they take its τ. `crossed`: (strand ids, v, u) of
+    every crossing, as _sector_features found them."""
+    ids, v, u = crossed
     count = clusters.count
     out = np.zeros(count)
     if len(ids) == 0:
         return out
-    v, u = sector_coordinates(clusters, t, ids)
-    v = v / reach[clusters.labels[ids]][:, None]
     pts = _strands_at(clusters.resampled[ids], t)
     along = np.gradient(pts, t, axis=1)
     along /= np.maximum(np.linalg.norm(along, axis=-1, keepdims=True), 1e-300)
@@ -336,8 +337,9 @@ def build(
     cyl = clusters.cylinders
     pos, tan, r, s = frames(np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl]), t)
     a, b, theta = _profiles(clusters, t)
-    tau, crossings, clamped, reach = _sector_features(clusters, t, layers, sectors, v_core, width, grid, envelope)
-    spread_ids = np.flatnonzero(np.isin(clusters.labels, np.flatnonzero(clusters.macro == np.arange(count))))
+    tau, crossings, clamped, reach, crossed = _sector_features(
+        clusters, t, layers, sectors, v_core, width, grid, envelope
+    )
     a, b = a * reach[:, None], b * reach[:, None]
     # vertices: C x L x S x (U+1)
     v = layer_radii(layers, v_core)[1:]
@@ -373,7 +375,7 @@ def build(
     faces = np.stack([base, base + 1, base + 1 + ring, base + ring], axis=1).astype(np.int32)
     atlas = _atlas(count)
     uv = _corner_uv(count, layers, sections, sectors, atlas)
-    spread = tangent_spread(clusters, t, tangents, v_core, reach, spread_ids)
+    spread = tangent_spread(clusters, t, tangents, v_core, crossed)
     out = Shells(
         layers,
         sections,
