@@ -266,7 +266,8 @@ def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
 def set_appearance(mat, look: Appearance, see_through: bool = True) -> None:
     """Write the shading settings into the material's Value nodes (no recompile, no refit)."""
     nodes = mat.node_tree.nodes
-    nodes["see_through"].outputs[0].default_value = float(see_through)
+    if "see_through" in nodes:  # absent from materials made before it existed: Build Hair Shells remakes them
+        nodes["see_through"].outputs[0].default_value = float(see_through)
     nodes["hair_colour"].outputs[0].default_value = (*look.hair_colour, 1.0)
     for field in APPEARANCE:
         nodes[field].outputs[0].default_value = float(getattr(look, field))

@@ -82,6 +82,23 @@ def test_shading_sliders_update_the_material_without_remaking_maps(addon):
     assert st.last is not last
 
 
+def test_see_through_clears_the_far_sides_and_drops_their_global_shadow(addon):
+    obj = groom_object()
+    light = next(o for o in bpy.context.scene.objects if o.type == "LIGHT")
+    light.location = (0.5, -3.0, 2.0)  # on the camera's side: in front of the hair
+    bpy.ops.satf.build_clusters()
+    st = state(addon, obj)
+    mat = bpy.data.materials[f"SATF Hair {obj.satf.groom_key}"]
+    assert mat.node_tree.nodes["see_through"].outputs[0].default_value == 1.0
+    assert st.plan.through == frozenset({0})  # the far sides lie in the near sides' shadow
+    last = st.last
+    obj.satf.see_through = False  # the paper's near side only: a map setting
+    assert mat.node_tree.nodes["see_through"].outputs[0].default_value == 0.0
+    assert st.plan.through == frozenset() and st.last is not last  # the light is in front: eq. 12 suffices
+    mesh = next(iter(obj.satf.shells_collection.objects)).data
+    assert {"satf_normal", "satf_spread", "satf_far"} <= set(mesh.attributes.keys())
+
+
 def test_refresh_reports_the_planners_decisions(addon, capfd):
     obj = groom_object()
     bpy.ops.satf.build_clusters()
