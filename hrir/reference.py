@@ -17,7 +17,8 @@ is the only place the angle to the strand enters), accumulated front to back int
 a record is. The crossing is lit by eq. 8–11 with the strand's tangent and
 its cluster's outward surface normal and shaded by eq. 13. Self-shadow: the
 transmittance toward the light through every strand in between, from a deep
-shadow map of the same crossings seen from the light (suns), as
+shadow map of the same crossings seen from the light (orthographic for a sun,
+perspective from a point, spot or area light's position outside the hair), as
 exp(−k_shadow Σ τ), the continuous form of eq. 12. Crossings are composited
 front to back per sub-pixel (eq. 14 over every strand, not per layer) and
 box-filtered to pixels.
@@ -73,6 +74,7 @@ class Segments:
     t: np.ndarray  # K x 3 unit direction
     length: np.ndarray  # K
     normal: np.ndarray  # K x 3: the cluster's outward surface normal there, ⟂ t
+    strand: np.ndarray | None = None  # K: the strand each segment is part of
 
 
 def segments_of(clusters, shells) -> Segments:
@@ -100,7 +102,7 @@ def segments_of(clusters, shells) -> Segments:
     norm = np.linalg.norm(out, axis=1, keepdims=True)
     fallback = np.cross(t, shells.section_frames[c, section, 1])
     normal = np.where(norm > 1e-12, out / np.maximum(norm, 1e-300), fallback)
-    return Segments(a, t, length, normal)
+    return Segments(a, t, length, normal, strand)
 
 
 def _rays(camera: Camera, sx: np.ndarray, sy: np.ndarray):
@@ -225,26 +227,50 @@ def _optical_depth(model: Model, dist, sin_t):
     )
 
 
-def _shadow_lookup(model, seg, light: Light, bounds, resolution: int, points: np.ndarray) -> np.ndarray:
-    """Optical depth toward a sun from `points`, through a deep shadow map of
-    the strands seen along the light (resolution² texels over the hair)."""
+def _light_camera(light: Light, bounds, resolution: int) -> Camera:
+    """The camera of a light's deep shadow map over the hair's bounds: along a
+    sun's direction (orthographic), else from the light's position at the
+    hair's centre (perspective, the bounding sphere in view)."""
     lo, hi = bounds
     centre = 0.5 * (lo + hi)
     extent = float(np.linalg.norm(hi - lo))
-    cam = Camera(
-        centre - light.direction * extent * 2,
-        light.direction,
-        _any_up(light.direction),
-        width=resolution,
-        height=resolution,
-        ortho_scale=extent * 1.05,
-    )
-    ray, _, s_ray, dist, sin_t, _ = crossings(cam, seg, model.sigma, 1)
+    if light.kind == "SUN":
+        return Camera(
+            centre - light.direction * extent * 2,
+            light.direction,
+            _any_up(light.direction),
+            width=resolution,
+            height=resolution,
+            ortho_scale=extent * 1.05,
+        )
+    towards = centre - light.position
+    dist = float(np.linalg.norm(towards))
+    if dist <= 0.5 * extent * 1.05:
+        raise ValueError(
+            f"light '{light.name}' is inside the hair's bounds: the reference's shadow map needs it outside"
+        )
+    fov = 2.0 * math.asin(0.5 * extent * 1.05 / dist)
+    return Camera(light.position, towards, _any_up(towards), fov=fov, width=resolution, height=resolution)
+
+
+def _shadow_lookup(
+    model, seg, light: Light, bounds, resolution: int, points: np.ndarray, on: np.ndarray | None = None
+) -> np.ndarray:
+    """Optical depth toward a light from `points`, through a deep shadow map of
+    the strands seen from it (resolution² texels over the hair). `on`: the
+    segment each point lies on; that segment and its neighbours on the same
+    strand do not shadow it (their density is the crossing's own α, and a
+    texel's ray passing beside the point would otherwise count them)."""
+    cam = _light_camera(light, bounds, resolution)
+    extent = float(np.linalg.norm(bounds[1] - bounds[0])) + float(np.linalg.norm(cam.position - bounds[0]))
+    ray, k, s_ray, dist, sin_t, _ = crossings(cam, seg, model.sigma, 1)
     tau = _optical_depth(model, dist, sin_t)
     order = np.lexsort((s_ray, ray))
-    ray, s_ray, tau = ray[order], s_ray[order], tau[order]
+    ray, k, s_ray, tau = ray[order], k[order], s_ray[order], tau[order]
     cum = np.cumsum(tau)
     screen, depth = cam.project(points)
+    if cam.ortho_scale is None:  # a ray's parameter is the distance from the light, not the view depth
+        depth = np.linalg.norm(points - cam.position, axis=1)
     x = np.clip(np.floor(screen[:, 0]).astype(np.int64), 0, resolution - 1)
     y = np.clip(np.floor(screen[:, 1]).astype(np.int64), 0, resolution - 1)
     q_ray = y * resolution + x
@@ -256,7 +282,23 @@ def _shadow_lookup(model, seg, light: Light, bounds, resolution: int, points: np
     total = np.where(
         upto > start, cum[np.maximum(upto - 1, 0)] - np.where(start > 0, cum[np.maximum(start - 1, 0)], 0.0), 0.0
     )
-    return total
+    if on is not None and len(ray):
+        # one entry at most per (texel, segment): find the point's own ones and take them out
+        n_seg = len(seg.a)
+        pair = ray * n_seg + k
+        by_pair = np.argsort(pair)
+        pairs = pair[by_pair]
+        for off in (-1, 0, 1):
+            own = np.clip(on + off, 0, n_seg - 1)
+            same = (on + off >= 0) & (on + off < n_seg)
+            if seg.strand is not None:
+                same &= seg.strand[own] == seg.strand[on]
+            want = q_ray * n_seg + own
+            at = np.minimum(np.searchsorted(pairs, want), len(pairs) - 1)
+            entry = by_pair[at]
+            counted = same & (pairs[at] == want) & (s_ray[entry] <= depth - 2 * model.sigma)
+            total = total - np.where(counted, tau[entry], 0.0)
+    return np.maximum(total, 0.0)
 
 
 def _any_up(direction):
@@ -286,9 +328,8 @@ def render_once(clusters, shells, model, camera, lights, look, sub=4, shadow_res
         strength = light.irradiance(where)[:, None] * light.colour
         y = ((dif + spe2)[:, None] * hair + spe1[:, None]) * strength * e[:, None]
         if light.shadow and look.k_shadow > 0:
-            if light.kind != "SUN":
-                raise ValueError("the reference casts self-shadows from suns only")
-            y *= np.exp(-look.k_shadow * _shadow_lookup(model, seg, light, bounds, shadow_resolution, where))[:, None]
+            tau = _shadow_lookup(model, seg, light, bounds, shadow_resolution, where, on=k)
+            y *= np.exp(-look.k_shadow * tau)[:, None]
         colour += y
     if alpha is None:
         alpha = _through_strand(model, q0, sin_t, d, t, v, v)[1]

@@ -46,16 +46,36 @@ def test_the_reference_converges_and_stays_finite(scene, small_params):
     assert (img[..., 3] >= 0).all() and (img[..., 3] <= 1).all() and img[..., 3].max() > 0.2
 
 
-def test_looking_away_gives_the_background_and_point_shadows_are_refused(scene, small_params):
-    _, fit, out, camera, lights = scene
+def test_looking_away_gives_the_background_and_a_light_inside_the_hair_is_refused(scene, small_params):
+    g, fit, out, camera, lights = scene
     away = Camera.look_at(camera.position, 2 * camera.position, width=8, height=8)
     model = reference.model_of(out, small_params)
     img = reference.render_once(fit, out, model, away, lights, lighting.Appearance(), 2, 16, (0.1, 0.2, 0.3))
     np.testing.assert_allclose(img[..., :3], np.broadcast_to([0.1, 0.2, 0.3], img[..., :3].shape), atol=1e-6)
-    with pytest.raises(ValueError, match="suns"):
+    lo, hi = g.bounds()
+    with pytest.raises(ValueError, match="inside the hair"):
         reference.render_once(
-            fit, out, model, camera, [Light("POINT", position=camera.position)], lighting.Appearance()
+            fit, out, model, camera, [Light("POINT", position=(lo + hi) / 2, name="In")], lighting.Appearance()
         )
+
+
+def test_a_far_point_light_shadows_as_a_sun_does(scene, small_params):
+    """The perspective shadow map of a point light far along a sun's direction
+    gives the sun's optical depths (its rays are nearly parallel there)."""
+    g, fit, out, _, lights = scene
+    model = reference.model_of(out, small_params)
+    seg = reference.segments_of(fit, out)
+    lo, hi = (np.asarray(b, np.float64) for b in g.bounds())
+    sun = lights[0]
+    far = Light("POINT", position=(lo + hi) / 2 - sun.direction * 1e3 * np.linalg.norm(hi - lo), name="Far")
+    points = seg.a[::7] + 0.5 * seg.t[::7] * seg.length[::7, None]
+    tau_sun = reference._shadow_lookup(model, seg, sun, (lo, hi), 128, points)
+    tau_far = reference._shadow_lookup(model, seg, far, (lo, hi), 128, points)
+    assert tau_sun.mean() > 0.1  # there is a shadow to compare
+    assert np.abs(tau_far - tau_sun).mean() < 0.05 * tau_sun.mean()
+    near = Light("POINT", position=(lo + hi) / 2 - sun.direction * 2 * np.linalg.norm(hi - lo), name="Near")
+    tau_near = reference._shadow_lookup(model, seg, near, (lo, hi), 128, points)
+    assert np.isfinite(tau_near).all() and (tau_near >= 0).all() and tau_near.mean() > 0.1
 
 
 def test_the_pipeline_is_close_to_the_reference(scene, small_params):
@@ -109,3 +129,49 @@ def test_a_crossing_is_shaded_by_the_azimuths_as_a_record_is():
     np.testing.assert_allclose(e, e[0], rtol=1e-9)
     np.testing.assert_allclose(a, a[0], rtol=1e-9)
     assert e[0] > 0.01
+
+
+def _optical_depth_brute_force(model, seg, points, light, on):
+    """Σ over every strand segment the line from each point to the light passes
+    (beyond 2 σ of the point, but the point's own and its strand neighbours) of
+    its Gaussian's line integral."""
+    out = np.zeros(len(points))
+    for i, p in enumerate(points):
+        own = np.zeros(len(seg.a), bool)
+        for off in (-1, 0, 1):
+            if 0 <= on[i] + off < len(seg.a) and seg.strand[on[i] + off] == seg.strand[on[i]]:
+                own[on[i] + off] = True
+        to = light.to_light(p[None])[0]
+        reach = np.inf if light.kind == "SUN" else float(np.linalg.norm(light.position - p))
+        w0 = p - seg.a
+        bt = seg.t @ to
+        dd = w0 @ to
+        ee = (seg.t * w0).sum(1)
+        denom = np.maximum(1.0 - bt * bt, 1e-12)
+        s_ray = (bt * ee - dd) / denom
+        u_seg = (ee - bt * dd) / denom
+        q = p + np.outer(s_ray, to) - seg.a - seg.t * u_seg[:, None]
+        dist = np.linalg.norm(q, axis=1)
+        hit = (s_ray > 2 * model.sigma) & (s_ray < reach) & (u_seg >= 0) & (u_seg < seg.length)
+        hit &= (dist < reference.REACH * model.sigma) & ~own
+        out[i] = reference._optical_depth(model, dist[hit], np.sqrt(denom[hit])).sum()
+    return out
+
+
+@pytest.mark.parametrize("kind", ["SUN", "POINT"])
+def test_the_shadow_map_gives_the_optical_depth_toward_the_light(scene, small_params, kind):
+    """Against every strand but the point's own summed along the line to the
+    light, on average over points on the hair (before the map left out the
+    point's own strand, a texel's ray passing beside it counted it: +14 % here)."""
+    g, fit, out, _, lights = scene
+    model = reference.model_of(out, small_params)
+    seg = reference.segments_of(fit, out)
+    lo, hi = (np.asarray(b, np.float64) for b in g.bounds())
+    sun = lights[0]
+    light = sun if kind == "SUN" else Light("POINT", position=(lo + hi) / 2 - sun.direction * np.linalg.norm(hi - lo))
+    on = np.arange(len(seg.a))[::23]
+    points = seg.a[on] + 0.5 * seg.t[on] * seg.length[on, None]
+    mapped = reference._shadow_lookup(model, seg, light, (lo, hi), 512, points, on)
+    exact = _optical_depth_brute_force(model, seg, points, light, on)
+    assert exact.mean() > 0.1
+    assert mapped.mean() == pytest.approx(exact.mean(), rel=0.1)
