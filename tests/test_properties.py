@@ -92,6 +92,21 @@ def test_lighting_in_float32_agrees_with_float64(t, n, l, v, look):
     assert np.abs(a - b).max() <= tolerance
 
 
+@FAST
+@given(t=vec, n=vec, l=vec, v=vec, look=looks, spread=st.floats(0.0, 10.0), d=st.floats(-1e-6, 1e-6))
+def test_a_spread_highlight_stays_finite_bounded_and_continuous_in_the_spread(t, n, l, v, look, spread, d):
+    """σ = 0 is eq. 10–11 as printed; any σ keeps every term finite and within its weight,
+    and a small change of σ changes the terms a little."""
+    t, n, l, v = unit(t), unit(n), unit(l), unit(v)
+    a = np.array(lighting.terms(t, n, l, v, look, spread))
+    assert np.isfinite(a).all() and (a >= 0).all()
+    assert a[1] <= look.k_spe1 + 1e-9 and a[2] <= look.k_spe2 + 1e-9
+    b = np.array(lighting.terms(t, n, l, v, look, max(0.0, spread + d)))
+    assert np.abs(a - b).max() < 1e-3
+    exponent, weight = lighting.spread_lobe(look.k_h, spread)
+    assert 0.0 <= exponent <= look.k_h and 0.0 < weight <= 1.0
+
+
 # --- self-shadow (eq. 12) -----------------------------------------------------------
 
 
