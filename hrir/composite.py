@@ -14,10 +14,10 @@ generalization where clusters overlap.
 Both sides [choice]: eq. 14 stacks one pass through the layers, the near
 side of a cluster; a ray that passes the core meets the layers again on the
 far side, where the hair is too. Drawing back faces (two_sided, the default)
-doubles what a ray crosses and brought the coverage of the study's groom from
-26 % below the exact reference's to 10 % above it (bench_study: "near side
-only (paper)"); its far side needs the shadow of its near side, which the
-planner gives it (hrir.effects: global shadows). The EEVEE meshes carry a
+doubles what a ray crosses and brought the study's coverage from 26 % below
+the exact reference's to within 2 % of it (bench_study: "near side only",
+−1.4 dB); its far side needs the shadow of its near side, which the planner
+gives it (hrir.effects: global shadows). The EEVEE meshes carry a
 reversed copy of each face for it (operators/shell_mesh.py).
 """
 

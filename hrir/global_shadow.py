@@ -10,8 +10,8 @@ light the masses are splatted (trilinear) into a grid aligned with the light,
 summed toward it (a cumulative sum: the optical depth from the light down to
 every cell) and read back (trilinear) at the sector centres:
 T = exp(−k_shadow τ), the continuous form of eq. 12. Splatting in light space
-costs two passes over the sectors and one over the grid: ~10 ms a light for
-100 K sectors, 9x less than resampling a world-space grid along the light
+costs two passes over the sectors and one over the grid: ~11 ms a light for
+100 K sectors, 8x less than resampling a world-space grid along the light
 (the first version), and one blur fewer. A point, spot or area light is taken
 as a direction, from it to the hair's centre [choice: one grid per light; a
 perspective grid is the next step].
