@@ -259,6 +259,21 @@ def pareto(rows):
     return front
 
 
+def convergence(images: dict, seconds: dict, ours: np.ndarray, renderer: str) -> dict:
+    """Each sample count's time and error against the image of the most samples,
+    and ours against that image (keys as strings, for JSON)."""
+    top = max(images)
+    out = {n: {"seconds": seconds[n]} for n in sorted(images)}
+    for n in images:
+        if n != top:
+            out[n].update(errors(images[n], images[top]))
+    out[f"ours_vs_{renderer}"] = errors(ours, images[top])
+    out[f"brightness_ratio_{renderer}_over_ours"] = float(
+        images[top][..., :3].mean() / max(ours[..., :3].mean(), 1e-12)
+    )
+    return {str(k): v for k, v in out.items()}
+
+
 def cycles_study(g, camera, light, ours_default):
     """Cycles (Principled Hair on the curves) at increasing samples vs its own 512-sample image."""
     try:
@@ -292,17 +307,9 @@ def cycles_study(g, camera, light, ours_default):
         for samples in (4, 16, 64, 512):
             sc.cycles.samples = samples
             sc.render.filepath = str(parent / f"cycles-{samples}.exr")
-            seconds = common.seconds(lambda: bpy.ops.render.render(write_still=True))
+            out[samples] = common.seconds(lambda: bpy.ops.render.render(write_still=True))
             images[samples] = oiio.ImageBuf(sc.render.filepath).get_pixels(oiio.FLOAT)
-            out[samples] = {"seconds": seconds}
-        converged = images[512]
-        for samples in (4, 16, 64):
-            out[samples].update(errors(images[samples], converged))
-        out["ours_vs_cycles"] = errors(ours_default, converged)
-        out["brightness_ratio_cycles_over_ours"] = float(
-            converged[..., :3].mean() / max(ours_default[..., :3].mean(), 1e-12)
-        )
-        return {str(k): v for k, v in out.items()}
+        return convergence(images, out, ours_default, "cycles")
 
 
 PRESET_ROWS = {"draft": "db draft preset", "default": "default", "high": "db high preset"}
@@ -388,15 +395,8 @@ def mitsuba_study(g, camera, light, ours_default):
         )
         started = time.perf_counter()
         images[spp] = np.array(mi.render(scene, spp=spp), dtype=np.float32)
-        out[spp] = {"seconds": time.perf_counter() - started}
-    converged = images[256]
-    for spp in (4, 16, 64):
-        out[spp].update(errors(images[spp], converged))
-    out["ours_vs_mitsuba"] = errors(ours_default, converged)
-    out["brightness_ratio_mitsuba_over_ours"] = float(
-        converged[..., :3].mean() / max(ours_default[..., :3].mean(), 1e-12)
-    )
-    return {str(k): v for k, v in out.items()}
+        out[spp] = time.perf_counter() - started
+    return convergence(images, out, ours_default, "mitsuba")
 
 
 def plot(rows, front, path):
