@@ -189,18 +189,10 @@ def run_setting(s, cases, dbs):
         centre, radius = (lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0
         toggles = effects.Toggles(global_shadows=s["global_shadows"], see_through=s["two_sided"])
         for (vname, cam), (lname, light) in ((v, li) for v in views.items() for li in lights.items()):
-            chosen = effects.plan([light], centre, radius, look, toggles, eye=cam.position).through
+            plan = effects.plan([light], centre, radius, look, toggles, eye=cam.position)
 
-            def update(c=cam, li=light, chosen=chosen, builder=builder, through=through):
-                return builder.update(
-                    c,
-                    [li],
-                    kappa=look.kappa,
-                    k_shadow=look.k_shadow,
-                    shadow_form=look.shadow_form,
-                    through=through,
-                    through_lights=chosen,
-                )
+            def update(c=cam, plan=plan, builder=builder, through=through):
+                return builder.update_planned(c, plan, through)
 
             online.append(statistics.median(1e3 * common.seconds(update) for _ in range(UPDATES)))
             maps = update()

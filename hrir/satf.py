@@ -173,6 +173,14 @@ class MapBuilder:
         new.shells, new.axes, new._gather = shells, sector_axes(shells), None
         return new
 
+    def update_planned(self, camera: Camera, plan, through=None) -> Maps:
+        """update() as an hrir.effects.Plan decided it: its lights, its
+        appearance's κ, k_shadow and shadow form, its self-shadow decision and
+        the lights it gives global shadows (`through`, an
+        hrir.global_shadow.GlobalShadow, is needed when plan.through is not empty).
+        One mapping for the operators, the study and the tests."""
+        return self.update(camera, plan.lights, **_planned_settings(plan, through))
+
     def _longer_paths(self, alpha, camera, top_u, bot_u, need):
         """α of a view that crosses the hair obliquely: a record is traced in the
         sector's plane, ⟂ to the hair, but a ray at angle θ to the strands runs
@@ -291,6 +299,18 @@ class MapBuilder:
             len(ids) * max(1, len(lights)),
             seconds,
         )
+
+
+def _planned_settings(plan, through) -> dict:
+    look = plan.appearance
+    return {
+        "kappa": look.kappa,
+        "k_shadow": look.k_shadow,
+        "shadow_form": look.shadow_form,
+        "shadow": plan.shadow,
+        "through": through,
+        "through_lights": plan.through,
+    }
 
 
 def maps(shells: Shells, db, camera: Camera, lights: list[Light], **settings) -> Maps:

@@ -266,16 +266,7 @@ def refresh(scene, source, force: bool = False) -> bool:
     started = time.perf_counter()
     if plan.through and state.through is None:
         state.through = global_shadow.GlobalShadow(state.shells, state.builder.db.params, axes=state.builder.axes)
-    maps = state.builder.update(
-        camera,
-        plan.lights,
-        kappa=look.kappa,
-        k_shadow=look.k_shadow,
-        shadow_form=look.shadow_form,
-        shadow=plan.shadow,
-        through=state.through,
-        through_lights=plan.through,
-    )
+    maps = state.builder.update_planned(camera, plan, state.through)
     _write_images(s.groom_key, maps)
     _write_lights(scene, s.groom_key, plan.lights)
     state.last, state.seconds = key, time.perf_counter() - started

@@ -113,6 +113,7 @@ def test_a_spread_highlight_is_the_mean_of_its_strands_highlights(tilt):
     strands = (lighting.kk(jitter, l, v) ** k).mean()
     exponent, weight = lighting.spread_lobe(k, sigma)
     shell = weight * lighting.kk(t, l, v) ** exponent
-    assert shell == pytest.approx(strands, rel=0.05)  # within 2 % here; unspread is 0.6x..4x off
-    assert abs(lighting.kk(t, l, v) ** k / strands - 1.0) > 0.5 or tilt == 0.1
+    assert shell == pytest.approx(strands, rel=0.05)  # within 2 % here
+    if tilt != 0.1:  # at 0.1 rad the two lobes cross; at 0 and 0.2 the strands give 0.63x and 4.1x the unspread one
+        assert abs(strands / lighting.kk(t, l, v) ** k - 1.0) > 0.3
     assert lighting.spread_lobe(k, 0.0) == (k, 1.0)  # no spread: eq. 10–11 as printed

@@ -89,16 +89,7 @@ def compositor(addon, sc, obj):
     st = online.state_of(obj)
     look = st.plan.appearance
     camera = scene_read.camera_of(sc)
-    maps = st.builder.update(
-        camera,
-        st.plan.lights,
-        kappa=look.kappa,
-        k_shadow=look.k_shadow,
-        shadow_form=look.shadow_form,
-        shadow=st.plan.shadow,
-        through=st.through,
-        through_lights=st.plan.through,
-    )
+    maps = st.builder.update_planned(camera, st.plan, st.through)
     return composite.render(st.shells, maps, camera, st.plan.lights, look, two_sided=obj.satf.see_through)
 
 

@@ -133,3 +133,31 @@ def test_oblique_views_see_more_opacity(groom_shells, online_db):
     grow = np.log1p(-np.minimum(longer, 1 - 1e-6)) / np.minimum(np.log1p(-np.minimum(flat, 1 - 1e-6)), -1e-12)
     seen = flat > 0.05
     assert (grow[seen] >= 1 - 1e-3).all() and (grow[seen] <= 5 + 1e-3).all()  # sin floored at 0.2
+
+
+@pytest.mark.parametrize("toggles", [{}, {"shadows": False}, {"global_shadows": "off"}])
+def test_a_planned_update_is_the_update_the_plan_describes(groom_shells, online_db, toggles):
+    """update_planned passes the plan's lights, κ, k_shadow, shadow form, shadow
+    decision and global-shadow lights on, as the operators used to by hand."""
+    from hrir import effects, global_shadow, lighting
+
+    look = lighting.Appearance(kappa=0.2, k_shadow=0.4, shadow_form="product")
+    plan = effects.plan([SUN], np.zeros(3), 1.0, look, effects.Toggles(**toggles), eye=CAMERA.position)
+    builder = satf.MapBuilder(groom_shells, online_db)
+    through = global_shadow.GlobalShadow(groom_shells, online_db.params, axes=builder.axes)
+    got = builder.update_planned(CAMERA, plan, through)
+    want = builder.update(
+        CAMERA,
+        [SUN],
+        kappa=0.2,
+        k_shadow=0.4,
+        shadow_form="product",
+        shadow=plan.shadow,
+        through=through,
+        through_lights=plan.through,
+    )
+    np.testing.assert_array_equal(got.alpha, want.alpha)
+    np.testing.assert_array_equal(got.reflectance[0], want.reflectance[0])
+    assert (got.shadow is None) == (want.shadow is None) == (not plan.shadow)
+    if want.shadow is not None:
+        np.testing.assert_array_equal(got.shadow, want.shadow)
