@@ -1,14 +1,15 @@
 """study: what accuracy costs in time. Two real grooms, two views x three suns
 each; one setting changed at a time from the defaults (DB samples, angle
 bins, record length P, grid G, record smoothing, layers L, HSV resolution, κ,
-shadow form, global shadows, both sides or the near side only); for each:
-offline time, on-line time per update, memory, and the error against the
+shadow form, global shadows, both sides or the near side only, the CPU
+compositor's samples); for each: offline time, on-line time per update and
+per CPU compositor frame, memory, and the error against the
 exact reference (hrir/reference.py: PSNR, SSIM, FLIP, and PSNR after a 1-pixel
 blur of both images, which leaves out strand-sized detail). Then
 Cycles with the Principled Hair BSDF and Mitsuba 3's hair BSDF at increasing
 samples, each against its own converged image, and their difference to ours.
 Writes bench/results/study.json, study.csv and study.png (the Pareto front of
-error against on-line time).
+error against on-line time: update plus CPU compositor frame).
 
 `make study` (or `make bench BENCH=study`); several minutes.
 """
@@ -44,6 +45,7 @@ MAPS_DEFAULT = {
     "global_shadows": "auto",
     "two_sided": True,
     "tangent_spread": True,
+    "compositor_samples": composite.SAMPLES,  # the CPU compositor's sub-samples per pixel side
 }
 
 
@@ -86,6 +88,8 @@ SETTINGS = [
     setting("global shadows off", global_shadows="off"),
     setting("no tangent spread", tangent_spread=False),
     setting("near side only", two_sided=False),
+    setting("compositor 1 sample a pixel", compositor_samples=1),
+    setting("compositor 3x3 samples", compositor_samples=3),
     setting(
         "paper: near side, eq. 12, smoothing 1.5, no spread",
         D.replace(smooth_ratio=1.5),
@@ -198,7 +202,9 @@ def run_setting(s, cases, dbs):
             maps = update()
             maps_bytes = max(maps_bytes, maps.alpha.nbytes * (2 + len(maps.reflectance)))
             started = time.perf_counter()
-            img = composite.render(out, maps, cam, [light], look, two_sided=s["two_sided"])
+            img = composite.render(
+                out, maps, cam, [light], look, two_sided=s["two_sided"], samples=s["compositor_samples"]
+            )
             frames.append(time.perf_counter() - started)
             errs.append(errors(img, case["refs"][(vname, lname)][0]))
             names.append(f"{case['name']}/{vname}/{lname}")
@@ -222,11 +228,13 @@ def run_setting(s, cases, dbs):
         "global_shadows": s["global_shadows"],
         "two_sided": s["two_sided"],
         "tangent_spread": s["tangent_spread"],
+        "compositor_samples": s["compositor_samples"],
         "hsvs": hsvs,
         "db_build_seconds": db_seconds if db_seconds > 1e-3 else None,
         "fit_seconds": statistics.mean(fits),
         "online_ms": statistics.mean(online),
         "compositor_seconds": statistics.mean(frames),
+        "frame_ms": statistics.mean(online) + 1e3 * statistics.mean(frames),
         "memory_mib": (params.record_bytes() + maps_bytes + shell_bytes) / 2**20,
         "db_mib": params.record_bytes() / 2**20,
     }
@@ -238,13 +246,15 @@ def run_setting(s, cases, dbs):
 
 
 def pareto(rows):
-    """Rows not dominated in (lower on-line time, higher PSNR)."""
+    """Rows not dominated in (lower on-line time, higher PSNR). The on-line time
+    is the update plus the CPU compositor's frame (`frame_ms`, what the speedup
+    figure divides by): the compositor's samples cost nothing in the update."""
     front = []
     for r in rows:
         if not any(
-            o["online_ms"] <= r["online_ms"]
+            o["frame_ms"] <= r["frame_ms"]
             and o["psnr_db"] >= r["psnr_db"]
-            and (o["online_ms"], o["psnr_db"]) != (r["online_ms"], r["psnr_db"])
+            and (o["frame_ms"], o["psnr_db"]) != (r["frame_ms"], r["psnr_db"])
             for o in rows
         ):
             front.append(r["name"])
@@ -403,12 +413,12 @@ def plot(rows, front, path):
     for ax, metric, label in ((axes[0], "psnr_db", "PSNR vs exact (dB)"), (axes[1], "ssim", "SSIM vs exact")):
         for r in rows:
             on = r["name"] in front
-            ax.scatter(r["online_ms"], r[metric], c="C3" if on else "C0", s=30 if on else 14)
-            ax.annotate(r["name"], (r["online_ms"], r[metric]), fontsize=6, alpha=0.8)
-        pts = sorted((r["online_ms"], r[metric]) for r in rows if r["name"] in front)
+            ax.scatter(r["frame_ms"], r[metric], c="C3" if on else "C0", s=30 if on else 14)
+            ax.annotate(r["name"], (r["frame_ms"], r[metric]), fontsize=6, alpha=0.8)
+        pts = sorted((r["frame_ms"], r[metric]) for r in rows if r["name"] in front)
         if metric == "psnr_db":
             ax.plot(*zip(*pts, strict=True), c="C3", lw=1)
-        ax.set_xlabel("on-line update (ms)")
+        ax.set_xlabel("on-line update + CPU compositor frame (ms)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     fig.suptitle("SATF Hair: accuracy against on-line time (red: the Pareto front)")

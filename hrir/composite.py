@@ -23,6 +23,9 @@ reversed copy of each face for it (operators/shell_mesh.py).
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
+
 import numpy as np
 
 from . import lighting
@@ -32,6 +35,8 @@ from .shells import Shells
 
 ALPHA_CEILING = 1.0 - 1e-6  # keeps log(1 − α) finite where a layer is opaque
 EDGE_SLACK = 1e-9  # barycentric slack at triangle edges
+SAMPLES = 2  # sub-samples per pixel side (4 a pixel)
+MAX_SAMPLES = 8
 
 
 def _triangles(shells: Shells):
@@ -43,66 +48,88 @@ def _triangles(shells: Shells):
     return tri_v, tri_c
 
 
+BUCKETS = 2 ** np.arange(8)  # candidate widths tried per axis
+
+
+def _bucket(extent: np.ndarray) -> np.ndarray:
+    """The smallest bucket at least `extent` (powers of two beyond the table)."""
+    b = BUCKETS[np.minimum(np.searchsorted(BUCKETS, extent), len(BUCKETS) - 1)]
+    return np.where(extent <= BUCKETS[-1], b, 2 ** np.ceil(np.log2(np.maximum(extent, 1))).astype(np.int64))
+
+
 def _fragments(camera: Camera, pos: np.ndarray, tri_v: np.ndarray, two_sided: bool = True):
     """Pixel ids, triangle ids and perspective-correct barycentrics of every
-    covered pixel centre, of front faces (and back faces if two_sided)."""
+    covered pixel centre, of front faces (and back faces if two_sided).
+
+    Each triangle tests the pixel centres of its bounding box, triangles
+    grouped by the box's width and height (BUCKETS), with its edge functions
+    as linear forms in the pixel offset: two multiply-adds a barycentric."""
     screen, depth = camera.project(pos)
-    p = screen[tri_v]  # T x 3 x 2
-    w = depth[tri_v]
-    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    area = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    # per corner as contiguous 1-D arrays (strided T x 3 x 2 slices cost twice as much)
+    (ax, bx, cx), (ay, by, cy) = ([screen[:, d][tri_v[:, i]] for i in range(3)] for d in range(2))
+    lo_x = np.floor(np.minimum(np.minimum(ax, bx), cx) - 0.5).astype(np.int64) + 1
+    hi_x = np.floor(np.maximum(np.maximum(ax, bx), cx) - 0.5).astype(np.int64)
+    lo_y = np.floor(np.minimum(np.minimum(ay, by), cy) - 0.5).astype(np.int64) + 1
+    hi_y = np.floor(np.maximum(np.maximum(ay, by), cy) - 0.5).astype(np.int64)
+    np.maximum(lo_x, 0, out=lo_x)
+    np.maximum(lo_y, 0, out=lo_y)
+    np.minimum(hi_x, camera.width - 1, out=hi_x)
+    np.minimum(hi_y, camera.height - 1, out=hi_y)
+    # most triangles of a distant groom hold no pixel centre: drop them first
+    ids = np.flatnonzero((hi_x >= lo_x) & (hi_y >= lo_y))
+    ax, bx, cx, ay, by, cy = ax[ids], bx[ids], cx[ids], ay[ids], by[ids], cy[ids]
+    e1x, e1y, e2x, e2y = bx - ax, by - ay, cx - ax, cy - ay
+    area = e1x * e2y - e1y * e2x
+    w = depth[tri_v[ids]]
     # counter-clockwise on screen (y up) is front-facing for outward-wound faces;
     # a back face's negative area keeps its barycentrics' signs right
-    # (reductions over the 3 corners and 2 axes written out: numpy's reduce over
-    # a short middle axis costs ~8 ms a frame at 100 K triangles)
     keep = ((area > 1e-12) | (two_sided & (area < -1e-12))) & (w[:, 0] > 1e-9) & (w[:, 1] > 1e-9) & (w[:, 2] > 1e-9)
-    lo = np.floor(np.minimum(np.minimum(p[:, 0], p[:, 1]), p[:, 2]) - 0.5).astype(np.int64) + 1
-    hi = np.floor(np.maximum(np.maximum(p[:, 0], p[:, 1]), p[:, 2]) - 0.5).astype(np.int64)
-    lo = np.maximum(lo, 0)
-    hi = np.minimum(hi, [camera.width - 1, camera.height - 1])
-    keep &= (hi[:, 0] >= lo[:, 0]) & (hi[:, 1] >= lo[:, 1])
-    ids = np.flatnonzero(keep)
-    extent = (hi - lo + 1)[ids]
-    size = np.maximum(extent[:, 0], extent[:, 1])
-    out_pix, out_tri, out_bary = [], [], []
-    edge = 1
-    while len(ids):
-        pick = size <= edge
-        if pick.any() or edge >= 4096:
-            t = ids[pick] if edge < 4096 else ids
-            for start in range(0, len(t), max(1, (1 << 21) // (edge * edge))):
-                chunk = t[start : start + max(1, (1 << 21) // (edge * edge))]
-                gx, gy = np.meshgrid(np.arange(edge), np.arange(edge))
-                x = lo[chunk, 0, None] + gx.ravel()[None, :]
-                y = lo[chunk, 1, None] + gy.ravel()[None, :]
-                cx, cy = x + 0.5, y + 0.5
-                a, b, c = p[chunk, 0], p[chunk, 1], p[chunk, 2]
-                inv = 1.0 / area[chunk, None]
-                l1 = (
-                    (cx - a[:, 0, None]) * (c[:, 1, None] - a[:, 1, None])
-                    - (cy - a[:, 1, None]) * (c[:, 0, None] - a[:, 0, None])
-                ) * inv
-                l2 = (
-                    (b[:, 0, None] - a[:, 0, None]) * (cy - a[:, 1, None])
-                    - (b[:, 1, None] - a[:, 1, None]) * (cx - a[:, 0, None])
-                ) * inv
-                l0 = 1.0 - l1 - l2
-                # a hair's width of slack: a pixel centre on an edge shared by two
-                # triangles is not lost to rounding (at worst it counts twice)
-                inside = (l0 >= -EDGE_SLACK) & (l1 >= -EDGE_SLACK) & (l2 >= -EDGE_SLACK)
-                inside &= (x <= hi[chunk, 0, None]) & (y <= hi[chunk, 1, None])
-                r, k = np.nonzero(inside)
-                bary = np.stack([l0[r, k], l1[r, k], l2[r, k]], axis=1)
-                # perspective-correct: weights / depth, renormalized
-                bary = bary / w[chunk[r]]
-                bary /= bary.sum(1, keepdims=True)
-                out_pix.append(y[r, k] * camera.width + x[r, k])
-                out_tri.append(chunk[r])
-                out_bary.append(bary)
-            ids, size = ids[~pick], size[~pick]
-        edge *= 2
-    if not out_pix:
+    sel = np.flatnonzero(keep)
+    if not len(sel):
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3))
+    ids, area, w = ids[sel], area[sel], w[sel]
+    ax, ay, e1x, e1y, e2x, e2y = ax[sel], ay[sel], e1x[sel], e1y[sel], e2x[sel], e2y[sel]
+    lo = np.stack([lo_x[ids], lo_y[ids]], axis=1)
+    extent = np.stack([hi_x[ids], hi_y[ids]], axis=1) - lo + 1
+    # barycentrics of b and c as l = k0 + kx·i + ky·j at pixel centre (lo + (i, j) + 0.5)
+    inv = 1.0 / area
+    dx, dy = lo[:, 0] + 0.5 - ax, lo[:, 1] + 0.5 - ay
+    k1x, k1y = e2y * inv, -e2x * inv
+    k2x, k2y = -e1y * inv, e1x * inv
+    k1 = k1x * dx + k1y * dy
+    k2 = k2x * dx + k2y * dy
+    wide, tall = _bucket(extent[:, 0]), _bucket(extent[:, 1])
+    key = wide * 100003 + tall
+    order = np.argsort(key, kind="stable")
+    bounds = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1], True])
+    out_pix, out_tri, out_bary = [], [], []
+    for g0, g1 in itertools.pairwise(bounds):
+        group = order[g0:g1]
+        gw, gh = int(wide[group[0]]), int(tall[group[0]])
+        step = max(1, (1 << 21) // (gw * gh))
+        gi = np.tile(np.arange(gw, dtype=np.float64), gh)
+        gj = np.repeat(np.arange(gh, dtype=np.float64), gw)
+        for start in range(0, len(group), step):
+            t = group[start : start + step]
+            l1 = k1[t, None] + k1x[t, None] * gi + k1y[t, None] * gj
+            l2 = k2[t, None] + k2x[t, None] * gi + k2y[t, None] * gj
+            # a hair's width of slack: a pixel centre on an edge shared by two
+            # triangles is not lost to rounding (at worst it counts twice)
+            inside = (l1 >= -EDGE_SLACK) & (l2 >= -EDGE_SLACK) & (l1 + l2 <= 1.0 + EDGE_SLACK)
+            if gw > 1 or gh > 1:
+                inside &= (gi < extent[t, 0, None]) & (gj < extent[t, 1, None])
+            r, k = np.nonzero(inside)
+            b1, b2 = l1[r, k], l2[r, k]
+            bary = np.stack([1.0 - b1 - b2, b1, b2], axis=1)
+            tr = t[r]
+            # perspective-correct: weights / depth, renormalized
+            bary = bary / w[tr]
+            bary /= bary.sum(1, keepdims=True)
+            x = lo[tr, 0] + gi[k].astype(np.int64)
+            y = lo[tr, 1] + gj[k].astype(np.int64)
+            out_pix.append(y * camera.width + x)
+            out_tri.append(ids[tr])
+            out_bary.append(bary)
     return np.concatenate(out_pix), np.concatenate(out_tri), np.concatenate(out_bary)
 
 
@@ -128,16 +155,36 @@ def render(
     look: lighting.Appearance | None = None,
     background=(0.0, 0.0, 0.0),
     two_sided: bool = True,
+    samples: int = SAMPLES,
 ) -> np.ndarray:
     """The composited image, camera.height x camera.width x 4 (RGB and coverage
     α = 1 − Π(1 − α_k)), float32, top row first as image files are.
-    `two_sided` False draws each layer's near side only, as eq. 14 does."""
+    `two_sided` False draws each layer's near side only, as eq. 14 does.
+    `samples` per pixel side: coverage and eq. 14 per sub-sample, shading once
+    per triangle and pixel (multisampling, as a GPU's MSAA does)."""
     look = look or lighting.Appearance()
     if len(maps.reflectance) != len(lights):
         raise ValueError(f"the maps were made for {len(maps.reflectance)} lights, not {len(lights)}")
+    if not (isinstance(samples, (int, np.integer)) and 1 <= samples <= MAX_SAMPLES):
+        raise ValueError(f"samples = {samples!r} must be a whole number from 1 to {MAX_SAMPLES}")
+    samples = int(samples)
     pos = shells.positions.reshape(-1, 3).astype(np.float64)
     tri_v, tri_c = _triangles(shells)
-    pix, tri, bary = _fragments(camera, pos, tri_v, two_sided)
+    fine = camera
+    if samples > 1:
+        fine = dataclasses.replace(camera, width=camera.width * samples, height=camera.height * samples)
+    sub, tri, bary = _fragments(fine, pos, tri_v, two_sided)
+    group = None
+    if samples > 1:
+        # one shading point per (pixel, triangle): the centroid of its covered sub-samples
+        x, y = sub % fine.width, sub // fine.width
+        pixel = (y // samples) * camera.width + x // samples
+        keys, group = np.unique(pixel * len(tri_v) + tri, return_inverse=True)
+        count = np.bincount(group, minlength=len(keys)).astype(np.float64)
+        bary = (
+            np.stack([np.bincount(group, bary[:, k], minlength=len(keys)) for k in range(3)], axis=1) / count[:, None]
+        )
+        tri = keys % len(tri_v)
 
     def interp(values, corners):
         return np.einsum("fk,fki->fi", bary, values[corners[tri]])
@@ -152,7 +199,7 @@ def render(
         spread = np.concatenate([shells.tangent_spread[shells.face_cluster()]] * 2)[tri].astype(np.float64)
     alpha = np.clip(sample(maps.alpha, uv), 0.0, 1.0)
     shade = sample(maps.shadow, uv) if maps.shadow is not None else None
-    colour = np.zeros((len(pix), 3))
+    colour = np.zeros((len(tri), 3))
     for light, re_map in zip(lights, maps.reflectance, strict=True):
         l = light.to_light(where)
         strength = light.irradiance(where)[:, None] * light.colour
@@ -161,9 +208,27 @@ def render(
             y *= shade[:, None]
         colour += y
     depth = (where - camera.position) @ camera.forward
-    out = front_to_back(pix, depth, alpha, colour * alpha[:, None], camera.width * camera.height, background)
-    image = out.reshape(camera.height, camera.width, 4)[::-1]
+    contribution = colour * alpha[:, None]
+    if group is not None:
+        depth, alpha, contribution = depth[group], alpha[group], contribution[group]
+    out = front_to_back(sub, depth, alpha, contribution, fine.width * fine.height, background)
+    image = out.reshape(fine.height, fine.width, 4)[::-1]
+    if samples > 1:
+        image = image.reshape(camera.height, samples, camera.width, samples, 4).mean(axis=(1, 3))
     return np.ascontiguousarray(image, dtype=np.float32)
+
+
+def _depth_order(pixel: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """Fragments by pixel, then near to far: one sort of pixel + depth scaled
+    into [0, 0.5) (a quarter of a lexsort of both keys' time at 10⁵ fragments;
+    float64 leaves ~2⁻³⁶ of the depth range to tell fragments apart at 10⁵
+    pixels; fragments at equal depth in one pixel, an edge counted twice, come
+    in either order)."""
+    if not len(pixel):
+        return np.zeros(0, np.int64)
+    lo, hi = float(depth.min()), float(depth.max())
+    scale = 0.5 / (hi - lo) if hi > lo else 0.0
+    return np.argsort(pixel + (depth - lo) * scale)
 
 
 def front_to_back(pixel, depth, alpha, contribution, size, background, ceiling=ALPHA_CEILING) -> np.ndarray:
@@ -171,7 +236,7 @@ def front_to_back(pixel, depth, alpha, contribution, size, background, ceiling=A
     contribution (colour already weighted by its α) times the transmittance in
     front of it, found by a segmented cumulative sum of log(1 − α); the
     background shows through what is left. Returns size x 4 (RGB, coverage)."""
-    order = np.lexsort((depth, pixel))
+    order = _depth_order(pixel, depth)
     pixel, alpha, contribution = pixel[order], alpha[order], contribution[order]
     log_t = np.log1p(-np.minimum(alpha, ceiling))
     run = np.cumsum(log_t)

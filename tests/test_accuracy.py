@@ -34,10 +34,10 @@ def test_ssim_and_psnr_behave():
 
 def test_the_pareto_front_keeps_only_undominated_settings():
     rows = [
-        {"name": "a", "online_ms": 1.0, "psnr_db": 20.0},
-        {"name": "b", "online_ms": 2.0, "psnr_db": 25.0},
-        {"name": "c", "online_ms": 3.0, "psnr_db": 24.0},  # slower and worse than b
-        {"name": "d", "online_ms": 0.5, "psnr_db": 10.0},
+        {"name": "a", "frame_ms": 1.0, "psnr_db": 20.0},
+        {"name": "b", "frame_ms": 2.0, "psnr_db": 25.0},
+        {"name": "c", "frame_ms": 3.0, "psnr_db": 24.0},  # slower and worse than b
+        {"name": "d", "frame_ms": 0.5, "psnr_db": 10.0},
     ]
     assert bench_study.pareto(rows) == ["a", "b", "d"]
 

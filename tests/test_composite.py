@@ -80,6 +80,28 @@ def test_opaque_layers_and_empty_views_stay_finite(tube):
     np.testing.assert_allclose(img[..., :3], 0.2)
 
 
+def test_multisampling_covers_edges_a_sub_sample_at_a_time(tube):
+    """samples=2: coverage in quarters at the silhouette, and the same coverage
+    as the image rendered at twice the size with one sample and averaged."""
+    at = {"position": [30.0, 0.06, 5.0], "target": [0.0, 0.06, 5.0], "fov": np.radians(20)}
+    maps = layered_maps(tube, [1.0] * 3, [1, 1, 1])
+    one = composite.render(tube, maps, Camera.look_at(**at, width=33, height=33), [SIDE_SUN], FLAT, samples=1)
+    two = composite.render(tube, maps, Camera.look_at(**at, width=33, height=33), [SIDE_SUN], FLAT, samples=2)
+    big = composite.render(tube, maps, Camera.look_at(**at, width=66, height=66), [SIDE_SUN], FLAT, samples=1)
+    assert set(np.unique(one[..., 3].round(4))) <= {0.0, 1.0}
+    partial = two[..., 3][(two[..., 3] > 0.01) & (two[..., 3] < 0.99)]
+    assert len(partial) >= 20  # the tube's two long edges
+    np.testing.assert_allclose(partial * 4, np.round(partial * 4), atol=1e-3)
+    np.testing.assert_allclose(two[..., 3], big[..., 3].reshape(33, 2, 33, 2).mean(axis=(1, 3)), atol=1e-5)
+
+
+@pytest.mark.parametrize("samples", [0, 9, 2.5, "2"])
+def test_sample_counts_outside_one_to_eight_are_refused(tube, samples):
+    camera = Camera.look_at([30.0, 0.0, 5.0], [0.0, 0.0, 5.0], width=9, height=9)
+    with pytest.raises(ValueError, match="samples"):
+        composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 1, 1]), camera, [SIDE_SUN], FLAT, samples=samples)
+
+
 def test_maps_and_lights_must_agree(tube):
     camera = Camera.look_at([30.0, 0.0, 5.0], [0.0, 0.0, 5.0], width=9, height=9)
     with pytest.raises(ValueError, match="lights"):
