@@ -19,6 +19,15 @@ the exact reference's to within 2 % of it (bench_study: "near side only",
 −1.4 dB); its far side needs the shadow of its near side, which the planner
 gives it (hrir.effects: global shadows). The EEVEE meshes carry a
 reversed copy of each face for it (operators/shell_mesh.py).
+
+Multisampling [choice]: the exact reference box-filters each pixel, as EEVEE
+and Cycles filter theirs, so one sample a pixel aliases the sub-pixel shells
+(−0.45 dB against the reference in bench_study). `samples` s gives s x s
+sub-samples a pixel for coverage and eq. 14, shading once per (pixel,
+triangle) at the centroid of its covered sub-samples, as a GPU's MSAA does.
+The frame runs natively (native/src/frame.c through hrir.db.frame, 5-20 ms
+at the study's size); the numpy path below is the same arithmetic, kept as
+the tests' oracle.
 """
 
 from __future__ import annotations
@@ -28,6 +37,7 @@ import itertools
 
 import numpy as np
 
+from . import db as hrir_db
 from . import lighting
 from .satf import Maps
 from .scene import Camera, Light
@@ -156,18 +166,23 @@ def render(
     background=(0.0, 0.0, 0.0),
     two_sided: bool = True,
     samples: int = SAMPLES,
+    native: bool = True,
 ) -> np.ndarray:
     """The composited image, camera.height x camera.width x 4 (RGB and coverage
     α = 1 − Π(1 − α_k)), float32, top row first as image files are.
     `two_sided` False draws each layer's near side only, as eq. 14 does.
     `samples` per pixel side: coverage and eq. 14 per sub-sample, shading once
-    per triangle and pixel (multisampling, as a GPU's MSAA does)."""
+    per triangle and pixel (multisampling, as a GPU's MSAA does).
+    `native` False runs the same arithmetic in numpy (10-20x slower), which
+    the tests hold the native frame to."""
     look = look or lighting.Appearance()
     if len(maps.reflectance) != len(lights):
         raise ValueError(f"the maps were made for {len(maps.reflectance)} lights, not {len(lights)}")
     if not (isinstance(samples, (int, np.integer)) and 1 <= samples <= MAX_SAMPLES):
         raise ValueError(f"samples = {samples!r} must be a whole number from 1 to {MAX_SAMPLES}")
     samples = int(samples)
+    if native:
+        return _native_frame(shells, maps, camera, lights, look, background, two_sided, samples)
     pos = shells.positions.reshape(-1, 3).astype(np.float64)
     tri_v, tri_c = _triangles(shells)
     fine = camera
@@ -229,6 +244,55 @@ def _depth_order(pixel: np.ndarray, depth: np.ndarray) -> np.ndarray:
     lo, hi = float(depth.min()), float(depth.max())
     scale = 0.5 / (hi - lo) if hi > lo else 0.0
     return np.argsort(pixel + (depth - lo) * scale)
+
+
+def _native_frame(shells, maps, camera, lights, look, background, two_sided, samples) -> np.ndarray:
+    """render() by hrir.db.frame: the arrays packed as the native side reads them."""
+    ortho = camera.ortho_scale is not None
+    scale = camera.height / camera.ortho_scale if ortho else 0.5 * camera.height / np.tan(0.5 * camera.fov)
+    cam = np.concatenate([camera.position, camera.forward, camera.right, camera.up, [scale]]).astype(np.float64)
+    shading = [*look.hair_colour, look.k_dif, look.k_spe1, look.k_spe2, look.xi1, look.xi2, look.k_h, *background]
+    f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
+    spread = None
+    if shells.tangent_spread is not None:
+        spread = f32(shells.tangent_spread[shells.face_cluster()])
+    mesh = (
+        f32(shells.positions.reshape(-1, 3)),
+        f32(shells.tangents.reshape(-1, 3)),
+        f32(shells.normals.reshape(-1, 3)),
+        np.ascontiguousarray(shells.faces, np.int64),
+        f32(shells.uv),
+        spread,
+    )
+    kinds = {kind: i for i, kind in enumerate(("SUN", "POINT", "SPOT", "AREA"))}
+    packed = np.array(
+        [
+            [
+                kinds[li.kind],
+                float(li.shadow),
+                *li.position,
+                *li.direction,
+                *li.colour,
+                li.strength,
+                np.cos(0.5 * li.spot_angle),
+                -1.0 if li.cutoff is None else li.cutoff,
+            ]
+            for li in lights
+        ],
+        np.float64,
+    ).reshape(-1, 14)
+    shadow = None if maps.shadow is None else f32(maps.shadow)
+    planes = (f32(maps.alpha), shadow, [f32(m) for m in maps.reflectance])
+    out = np.empty((camera.height, camera.width, 4), np.float32)
+    return hrir_db.frame(
+        cam,
+        (int(ortho), camera.width, camera.height, samples, int(two_sided)),
+        np.array(shading, np.float64),
+        mesh,
+        planes,
+        packed,
+        out,
+    )
 
 
 def front_to_back(pixel, depth, alpha, contribution, size, background, ceiling=ALPHA_CEILING) -> np.ndarray:

@@ -337,3 +337,13 @@ def trace(params: DBParams, density, sigma_mean: float, phi_v: float, phi_l: flo
     a = np.empty(params.pixels, np.float32)
     _hrirdb.trace(params.as_dict(), np.ascontiguousarray(density, np.float64), sigma_mean, phi_v, phi_l, e, a)
     return e, a
+
+
+def frame(camera, sizes, look, mesh, maps, lights, out) -> np.ndarray:
+    """The CPU compositor's frame by the native code (hrir.composite packs the
+    arguments; this extension is the only native one, so its entry is here).
+    camera f64[13], sizes (ortho, width, height, samples, two_sided), look
+    f64[12], mesh (positions, tangents, normals, faces, uv, spread), maps
+    (alpha, shadow, reflectance list), lights f64[N, 14]; fills out (h x w x 4)."""
+    _hrirdb.frame(camera, sizes, look, *mesh, *maps, lights, out)
+    return out

@@ -2,7 +2,7 @@
 
 from setuptools import Extension, setup
 
-SOURCES = [f"src/{name}.c" for name in ("sector", "trace", "threads", "build", "index", "file")]
+SOURCES = [f"src/{name}.c" for name in ("sector", "trace", "threads", "build", "index", "file", "frame")]
 
 setup(
     packages=["satf_hair_native"],

@@ -1,9 +1,12 @@
 """The CPU compositor (eq. 8–14): exact layer compositing, background, hard views."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from hrir import cluster, composite, groom, lighting, satf, shadow, shells
+from hrir import cluster, composite, groom, lighting, satf, shadow, shells, synthetic
+from hrir import db as hrir_db
 from hrir.scene import Camera, Light
 
 FLAT = lighting.Appearance(hair_colour=(1.0, 1.0, 1.0), k_dif=1.0, k_spe1=0.0, k_spe2=0.0)
@@ -100,6 +103,63 @@ def test_sample_counts_outside_one_to_eight_are_refused(tube, samples):
     camera = Camera.look_at([30.0, 0.0, 5.0], [0.0, 0.0, 5.0], width=9, height=9)
     with pytest.raises(ValueError, match="samples"):
         composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 1, 1]), camera, [SIDE_SUN], FLAT, samples=samples)
+
+
+def test_the_native_frame_is_the_numpy_arithmetic():
+    """Every light kind, perspective and orthographic, one or both sides,
+    1 to 3 samples, a background: the native frame against the numpy path."""
+    g = synthetic.scalp_groom(80, 12)
+    out = shells.build(cluster.build(g, clusters=4), layers=3, sections=9, sectors=6)
+    db = hrir_db.build(hrir_db.PRESETS["draft"])
+    lo, hi = g.bounds()
+    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    eye = centre + np.array([0.3 * size, -2.0 * size, 0.4 * size])
+    lights = [
+        Light("SUN", direction=[0.3, 0.8, -0.5], strength=2.0),
+        Light(
+            "POINT",
+            position=centre + np.array([size, -size, size]),
+            strength=40.0,
+            colour=[1.0, 0.5, 0.2],
+            shadow=False,
+        ),
+        Light(
+            "SPOT", position=centre + np.array([0, -2 * size, 0]), direction=[0, 1, 0], strength=30.0, spot_angle=0.6
+        ),
+        Light(
+            "AREA", position=centre + np.array([0, 0, 2 * size]), direction=[0, 0, -1], strength=30.0, cutoff=2.5 * size
+        ),
+    ]
+    look = lighting.Appearance(k_h=60.0)
+    for camera in (
+        Camera.look_at(eye, centre, width=40, height=32),
+        Camera.look_at(eye, centre, width=32, height=40, ortho_scale=1.5 * size),
+    ):
+        maps = satf.maps(out, db, camera, lights)
+        for samples, two_sided in ((1, True), (2, False), (3, True)):
+            kw = {"samples": samples, "two_sided": two_sided, "background": (0.1, 0.2, 0.3)}
+            fast = composite.render(out, maps, camera, lights, look, **kw)
+            slow = composite.render(out, maps, camera, lights, look, native=False, **kw)
+            assert fast[..., 3].max() > 0.1  # the groom is in view
+            np.testing.assert_allclose(fast, slow, atol=1e-5 * float(np.abs(slow).max()))
+
+
+def test_the_native_frame_refuses_bad_meshes(tube):
+    camera = Camera.look_at([30.0, 0.0, 5.0], [0.0, 0.0, 5.0], width=9, height=9)
+    maps = layered_maps(tube, [0.5] * 3, [1, 1, 1])
+    bad = dataclasses.replace(tube, faces=tube.faces.copy())
+    bad.faces[3, 2] = tube.positions.reshape(-1, 3).shape[0]
+    with pytest.raises(ValueError, match="names vertex"):
+        composite.render(bad, maps, camera, [SIDE_SUN], FLAT)
+    bad = dataclasses.replace(tube, normals=tube.normals.copy())
+    bad.normals.reshape(-1, 3)[5] = np.nan
+    with pytest.raises(ValueError, match="normal holds NaN"):
+        composite.render(bad, maps, camera, [SIDE_SUN], FLAT)
+    # NaN positions drop their triangles, nothing else
+    bad = dataclasses.replace(tube, positions=tube.positions.copy())
+    bad.positions.reshape(-1, 3)[7] = np.nan
+    img = composite.render(bad, maps, camera, [SIDE_SUN], FLAT)
+    assert np.isfinite(img).all() and img[..., 3].max() > 0.5
 
 
 def test_maps_and_lights_must_agree(tube):

@@ -255,6 +255,9 @@ def test_maps_and_the_compositor_stay_in_range(tiny_db, g, kappa, form):
     assert (maps.alpha <= 1).all() and (maps.shadow <= 1).all()
     image = composite.render(out, maps, camera, lights)
     assert np.isfinite(image).all() and (image[..., 3] >= 0).all() and (image[..., 3] <= 1 + 1e-6).all()
+    # the native frame is the numpy path's arithmetic (float32 fragments)
+    slow = composite.render(out, maps, camera, lights, native=False)
+    np.testing.assert_allclose(image, slow, atol=1e-5 * max(1.0, float(np.abs(slow).max())))
 
 
 @FAST

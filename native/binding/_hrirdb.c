@@ -711,6 +711,137 @@ static PyObject *mod_trace(PyObject *module, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* frame(camera f64[13], ints (ortho, width, height, samples, two_sided),
+ *       look f64[12] (hair rgb, k_dif, k_spe1, k_spe2, xi1, xi2, k_h, background rgb),
+ *       positions f32[V,3], tangents f32[V,3], normals f32[V,3], faces i64[Q,4],
+ *       uv f32[Q,4,2], spread f32[Q] | None, alpha f32[H,W], shadow f32[H,W] | None,
+ *       reflectance [f32[H,W]] per light, lights f64[N,14], out f32[h,w,4]) */
+#define FRAME_BUFFERS (11 + 64)
+static PyObject *mod_frame(PyObject *module, PyObject *args)
+{
+    PyObject *ocam, *olook, *opos, *otan, *onor, *ofaces, *ouv, *ospread, *oalpha, *oshadow, *ore,
+        *olights, *oout;
+    hrirdb_frame f;
+    if (!PyArg_ParseTuple(args, "O(iiiii)OOOOOOOOOOOO:frame", &ocam, &f.ortho, &f.width, &f.height,
+                          &f.samples, &f.two_sided, &olook, &opos, &otan, &onor, &ofaces, &ouv,
+                          &ospread, &oalpha, &oshadow, &ore, &olights, &oout))
+        return NULL;
+    Py_buffer b[FRAME_BUFFERS];
+    int held = 0;
+    PyObject *result = NULL;
+    hrirdb_light lights[64];
+    const float *re[64];
+    Py_ssize_t s13[1] = {13}, s12[1] = {12}, v3[2] = {-1, 3};
+    if (get_array(ocam, &b[held], "camera", 'd', 0, 1, s13) < 0)
+        goto done;
+    const double *cam = b[held++].buf;
+    if (get_array(olook, &b[held], "look", 'd', 0, 1, s12) < 0)
+        goto done;
+    const double *look = b[held++].buf;
+    for (int i = 0; i < 3; ++i) {
+        f.position[i] = cam[i], f.forward[i] = cam[3 + i], f.right[i] = cam[6 + i], f.up[i] = cam[9 + i];
+        f.hair[i] = look[i], f.background[i] = look[9 + i];
+    }
+    f.scale = cam[12];
+    f.k_dif = look[3], f.k_spe1 = look[4], f.k_spe2 = look[5];
+    f.xi1 = look[6], f.xi2 = look[7], f.k_h = look[8];
+    hrirdb_frame_inputs in;
+    if (get_array(opos, &b[held], "positions", 'f', 0, 2, v3) < 0)
+        goto done;
+    in.positions = b[held].buf;
+    in.n_vertices = (size_t)b[held++].shape[0];
+    Py_ssize_t vv[2] = {(Py_ssize_t)in.n_vertices, 3};
+    if (get_array(otan, &b[held], "tangents", 'f', 0, 2, vv) < 0)
+        goto done;
+    in.tangents = b[held++].buf;
+    if (get_array(onor, &b[held], "normals", 'f', 0, 2, vv) < 0)
+        goto done;
+    in.normals = b[held++].buf;
+    Py_ssize_t q4[2] = {-1, 4};
+    if (get_array(ofaces, &b[held], "faces", 'q', 0, 2, q4) < 0)
+        goto done;
+    in.faces = b[held].buf;
+    in.n_faces = (size_t)b[held++].shape[0];
+    Py_ssize_t quv[3] = {(Py_ssize_t)in.n_faces, 4, 2}, qs[1] = {(Py_ssize_t)in.n_faces};
+    if (get_array(ouv, &b[held], "uv", 'f', 0, 3, quv) < 0)
+        goto done;
+    in.uv = b[held++].buf;
+    in.spread = NULL;
+    if (ospread != Py_None) {
+        if (get_array(ospread, &b[held], "spread", 'f', 0, 1, qs) < 0)
+            goto done;
+        in.spread = b[held++].buf;
+        for (size_t q = 0; q < in.n_faces; ++q)
+            if (!isfinite(in.spread[q]) || in.spread[q] < 0) {
+                PyErr_Format(PyExc_ValueError, "spread holds %g (face %zu)", in.spread[q], q);
+                goto done;
+            }
+    }
+    Py_ssize_t hw[2] = {-1, -1};
+    if (get_array(oalpha, &b[held], "alpha", 'f', 0, 2, hw) < 0)
+        goto done;
+    in.alpha = b[held].buf;
+    in.map_height = (int)b[held].shape[0], in.map_width = (int)b[held].shape[1];
+    hw[0] = b[held].shape[0], hw[1] = b[held].shape[1];
+    ++held;
+    in.shadow = NULL;
+    if (oshadow != Py_None) {
+        if (get_array(oshadow, &b[held], "shadow", 'f', 0, 2, hw) < 0)
+            goto done;
+        in.shadow = b[held++].buf;
+    }
+    Py_ssize_t nl[2] = {-1, 14};
+    if (get_array(olights, &b[held], "lights", 'd', 0, 2, nl) < 0)
+        goto done;
+    const double *ld = b[held].buf;
+    in.n_lights = (int)b[held++].shape[0];
+    if (in.n_lights > 64) {
+        PyErr_Format(PyExc_ValueError, "%d lights: at most 64", in.n_lights);
+        goto done;
+    }
+    if (!PyList_Check(ore) || PyList_Size(ore) != in.n_lights) {
+        PyErr_SetString(PyExc_ValueError, "reflectance must be a list of one map per light");
+        goto done;
+    }
+    for (int i = 0; i < in.n_lights; ++i) {
+        if (get_array(PyList_GetItem(ore, i), &b[held], "reflectance", 'f', 0, 2, hw) < 0)
+            goto done;
+        re[i] = b[held++].buf;
+        const double *r = ld + 14 * i;
+        if (!isfinite(r[0]) || !isfinite(r[1])) {
+            PyErr_Format(PyExc_ValueError, "light %d: kind or shadow is not finite", i);
+            goto done;
+        }
+        lights[i].kind = (int)r[0], lights[i].shadow = r[1] != 0;
+        for (int k = 0; k < 3; ++k)
+            lights[i].position[k] = r[2 + k], lights[i].direction[k] = r[5 + k], lights[i].colour[k] = r[8 + k];
+        lights[i].strength = r[11], lights[i].spot_edge = r[12], lights[i].cutoff = r[13];
+    }
+    in.reflectance = re;
+    in.lights = lights;
+    Py_ssize_t so[3] = {f.height, f.width, 4};
+    if (f.width < 1 || f.height < 1) {
+        PyErr_Format(PyExc_ValueError, "image size %d x %d is empty", f.width, f.height);
+        goto done;
+    }
+    if (get_array(oout, &b[held], "out", 'f', 1, 3, so) < 0)
+        goto done;
+    float *out = b[held++].buf;
+    hrirdb_error err;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = hrirdb_frame_render(&f, &in, out, &err);
+    Py_END_ALLOW_THREADS
+    if (rc)
+        raise_status(module, &err);
+    else
+        result = Py_NewRef(Py_None);
+done:
+    while (held > 0)
+        PyBuffer_Release(&b[--held]);
+    return result;
+}
+
 static PyMethodDef module_methods[] = {
     {"build", (PyCFunction)(void (*)(void))mod_build, METH_VARARGS | METH_KEYWORDS,
      "build(params=None, threads=0, progress=None) -> DB"},
@@ -721,6 +852,9 @@ static PyMethodDef module_methods[] = {
     {"sample", mod_sample, METH_VARARGS, "sample(params, index, out_density)"},
     {"features_of", mod_features_of, METH_O, "features_of(density) -> tau"},
     {"trace", mod_trace, METH_VARARGS, "trace(params, density, sigma, phi_v, phi_l, e, a)"},
+    {"frame", mod_frame, METH_VARARGS,
+     "frame(camera, (ortho, w, h, samples, two_sided), look, positions, tangents, normals, faces, "
+     "uv, spread, alpha, shadow, reflectance, lights, out): the CPU compositor's frame"},
     {NULL, NULL, 0, NULL},
 };
 
@@ -788,7 +922,7 @@ static PyModuleDef_Slot module_slots[] = {
 
 static struct PyModuleDef module_def = {
     PyModuleDef_HEAD_INIT, "_hrirdb",
-    "The native HRIR-DB: planar ray tracing, threaded build, index, file format.",
+    "The native HRIR-DB: planar ray tracing, threaded build, index, file format; the CPU compositor's frame.",
     sizeof(module_state), module_methods, module_slots, module_traverse, module_clear,
     module_free,
 };

@@ -441,6 +441,98 @@ static void test_file(void)
     hrirdb_release(db);
 }
 
+/* An orthographic camera looking down -z at a unit-per-pixel screen: a quad
+ * x, y in [0, 4] x [0, 2] of a 8 x 4 image covers exactly 4 x 2 pixel centres. */
+static void frame_setup(hrirdb_frame *f, int samples)
+{
+    memset(f, 0, sizeof *f);
+    const double pos[3] = {4, 2, 10}, fwd[3] = {0, 0, -1}, right[3] = {1, 0, 0}, up[3] = {0, 1, 0};
+    memcpy(f->position, pos, sizeof pos);
+    memcpy(f->forward, fwd, sizeof fwd);
+    memcpy(f->right, right, sizeof right);
+    memcpy(f->up, up, sizeof up);
+    f->scale = 1.0;
+    f->ortho = 1;
+    f->width = 8, f->height = 4, f->samples = samples, f->two_sided = 1;
+    f->hair[0] = f->hair[1] = f->hair[2] = 1.0;
+    f->k_dif = 1.0;
+}
+
+static void test_frame(void)
+{
+    current = "frame";
+    float positions[12] = {0, 0, 0, 4, 0, 0, 4, 2, 0, 0, 2, 0};
+    const float tangents[12] = {0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1, 0};
+    const float normals[12] = {0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1};
+    int64_t faces[4] = {0, 1, 2, 3};
+    const float uv[8] = {0, 0, 1, 0, 1, 1, 0, 1};
+    const float alpha[1] = {1.0f}, re[1] = {1.0f};
+    const float *refl[1] = {re};
+    hrirdb_light sun;
+    memset(&sun, 0, sizeof sun);
+    sun.kind = HRIRDB_LIGHT_SUN;
+    sun.direction[0] = -1; /* l = +x, perpendicular to t: sin(t, l) = 1 */
+    sun.colour[0] = sun.colour[1] = sun.colour[2] = 1.0;
+    sun.strength = 1.0;
+    sun.cutoff = -1;
+    hrirdb_frame_inputs in = {positions, tangents, normals, 4, faces, uv, NULL, 1,
+                              alpha, NULL, refl, 1, 1, &sun, 1};
+    float out[8 * 4 * 4];
+    hrirdb_frame f;
+    hrirdb_error err;
+    frame_setup(&f, 1);
+    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_OK);
+    double covered = 0;
+    int exact = 1;
+    for (int y = 0; y < 4; ++y)
+        for (int x = 0; x < 8; ++x) {
+            const float *o = out + 4 * (y * 8 + x);
+            const int inside = x < 4 && y >= 2; /* rows top first: the quad is the bottom two */
+            covered += o[3];
+            exact &= fabsf(o[3] - (inside ? 1.0f : 0.0f)) < 1e-5f;
+            exact &= fabsf(o[0] - (inside ? 1.0f : 0.0f)) < 1e-5f; /* k_dif sin = 1, alpha 1 */
+        }
+    CHECK(exact);
+    CHECK(fabs(covered - 8.0) < 1e-4);
+    /* 2 x 2 samples of a quad edge through the middle of pixel column 4: half covered */
+    for (int k = 1; k <= 2; ++k)
+        positions[3 * k] = 4.5f;
+    frame_setup(&f, 2);
+    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_OK);
+    CHECK(fabsf(out[4 * (3 * 8 + 4) + 3] - 0.5f) < 1e-5f);
+    CHECK(fabsf(out[4 * (3 * 8 + 3) + 3] - 1.0f) < 1e-5f);
+    /* a NaN corner drops its triangles and nothing else */
+    positions[0] = NAN;
+    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_OK);
+    int finite = 1;
+    for (int i = 0; i < 8 * 4 * 4; ++i)
+        finite &= isfinite(out[i]) != 0;
+    CHECK(finite);
+    positions[0] = 0;
+    /* refused: a corner outside the vertices, NaN settings, absurd sizes */
+    faces[2] = 4;
+    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL && strstr(err.message, "vertex 4"));
+    faces[2] = -1;
+    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
+    faces[2] = 2;
+    float bad_tangents[12];
+    memcpy(bad_tangents, tangents, sizeof bad_tangents);
+    bad_tangents[4] = INFINITY;
+    in.tangents = bad_tangents;
+    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL && strstr(err.message, "tangent"));
+    in.tangents = tangents;
+    f.position[1] = NAN;
+    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
+    frame_setup(&f, 9);
+    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
+    frame_setup(&f, 1);
+    sun.kind = 7;
+    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
+    sun.kind = HRIRDB_LIGHT_SUN;
+    in.map_width = 0;
+    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
+}
+
 int main(void)
 {
     test_params();
@@ -450,6 +542,7 @@ int main(void)
     test_lookup();
     test_progress_and_cancel();
     test_file();
+    test_frame();
     printf("%d passed, %d failed\n", passed, failed);
     return failed ? 1 : 0;
 }

@@ -1,0 +1,392 @@
+/* frame.c — the CPU compositor's inner loop (NOTES §7.3–7.6, eq. 8–14):
+ * rasterize the shell quads, shade each (pixel, triangle) once at the centroid
+ * of its covered sub-samples, composite every sub-sample near to far, average.
+ * The same arithmetic as hrir/composite.py's numpy path, which tests hold it to.
+ */
+#include "internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define EDGE_SLACK 1e-9
+#define ALPHA_CEILING (1.0 - 1e-6)
+#define PI 3.14159265358979323846
+
+typedef struct fragment {
+    uint32_t sub;   /* sub-sample id, row-major from the bottom row */
+    float depth;
+    float alpha;
+    float rgb[3];   /* colour times alpha */
+} fragment;
+
+typedef struct fragments {
+    fragment *v;
+    size_t n, cap;
+} fragments;
+
+static int push(fragments *f, fragment x)
+{
+    if (f->n == f->cap) {
+        size_t cap = f->cap ? 2 * f->cap : 4096;
+        fragment *v = realloc(f->v, cap * sizeof *v);
+        if (!v)
+            return -1;
+        f->v = v;
+        f->cap = cap;
+    }
+    f->v[f->n++] = x;
+    return 0;
+}
+
+static double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+static void normalize3(double *a, double floor)
+{
+    double n = sqrt(dot3(a, a));
+    n = n > floor ? n : floor;
+    a[0] /= n, a[1] /= n, a[2] /= n;
+}
+
+static double cross_norm(const double *a, const double *b)
+{
+    const double c[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    return sqrt(dot3(c, c));
+}
+
+/* Bilinear, clamped edges, texel centres at (i + 0.5) / size (composite.sample). */
+static double sample(const float *map, int w, int h, double u, double v)
+{
+    double x = u * w - 0.5, y = v * h - 0.5;
+    x = !(x > 0) ? 0 : (x > w - 1 ? w - 1 : x); /* NaN to 0: never an undefined cast */
+    y = !(y > 0) ? 0 : (y > h - 1 ? h - 1 : y);
+    int x0 = (int)x, y0 = (int)y;
+    if (x0 > (w > 1 ? w - 2 : 0))
+        x0 = w > 1 ? w - 2 : 0;
+    if (y0 > (h > 1 ? h - 2 : 0))
+        y0 = h > 1 ? h - 2 : 0;
+    const double fx = x - x0, fy = y - y0;
+    const int x1 = x0 + 1 < w ? x0 + 1 : w - 1, y1 = y0 + 1 < h ? y0 + 1 : h - 1;
+    const float *r0 = map + (size_t)y0 * w, *r1 = map + (size_t)y1 * w;
+    const double top = r0[x0] * (1 - fx) + r0[x1] * fx;
+    const double bottom = r1[x0] * (1 - fx) + r1[x1] * fx;
+    return top * (1 - fy) + bottom * fy;
+}
+
+/* KK of lighting.kk on a possibly shortened tangent. */
+static double kk(const double *t, const double *l, const double *v)
+{
+    const double c = cross_norm(t, l) * cross_norm(t, v) - dot3(t, l) * dot3(t, v);
+    return c > 0 ? c : 0;
+}
+
+static void shifted(const double *t, const double *n, double xi, double *out)
+{
+    for (int i = 0; i < 3; ++i)
+        out[i] = t[i] + xi * n[i];
+    normalize3(out, 1e-3);
+}
+
+static double sin_between(const double *a, const double *b)
+{
+    double c = dot3(a, b);
+    c = c < -1 ? -1 : (c > 1 ? 1 : c);
+    const double s = 1.0 - c * c;
+    return s > 0 ? sqrt(s) : 0;
+}
+
+/* Irradiance and unit direction to the light at p (scene.Light). */
+static double light_at(const hrirdb_light *L, const double *p, double *l)
+{
+    if (L->kind == HRIRDB_LIGHT_SUN) {
+        for (int i = 0; i < 3; ++i)
+            l[i] = -L->direction[i];
+        return L->strength;
+    }
+    const double d[3] = {p[0] - L->position[0], p[1] - L->position[1], p[2] - L->position[2]};
+    double dist2 = dot3(d, d);
+    for (int i = 0; i < 3; ++i)
+        l[i] = -d[i];
+    normalize3(l, 1e-300);
+    dist2 = dist2 > 1e-30 ? dist2 : 1e-30;
+    double out = L->strength / (4.0 * PI * dist2);
+    const double cosine = dot3(d, L->direction) / sqrt(dist2);
+    if (L->kind == HRIRDB_LIGHT_SPOT) {
+        const double soft = 0.05 * (1.0 - L->spot_edge);
+        double f = (cosine - L->spot_edge) / (soft > 1e-9 ? soft : 1e-9);
+        out *= f < 0 ? 0 : (f > 1 ? 1 : f);
+    } else if (L->kind == HRIRDB_LIGHT_AREA) {
+        out *= cosine > 0 ? cosine : 0;
+    }
+    if (L->cutoff >= 0 && dist2 > L->cutoff * L->cutoff)
+        out = 0;
+    return out;
+}
+
+/* Eq. 8–11 with the tangent spread's lobe (lighting.colour), times re. */
+static void shade(const hrirdb_frame *f, const double *t, const double *n, const double *l,
+                  const double *v, double spread, double *rgb)
+{
+    const double dif = f->k_dif * sin_between(t, l);
+    const double q = 1.0 + 4.0 * f->k_h * spread * spread;
+    const double k = f->k_h / q, weight = 1.0 / sqrt(q);
+    double s[3], spe1 = 0, spe2 = 0;
+    if (f->k_spe1 > 0) {
+        shifted(t, n, f->xi1, s);
+        spe1 = f->k_spe1 * weight * pow(kk(s, l, v), k);
+    }
+    if (f->k_spe2 > 0) {
+        shifted(t, n, -f->xi2, s);
+        spe2 = f->k_spe2 * weight * pow(kk(s, l, v), k);
+    }
+    for (int i = 0; i < 3; ++i)
+        rgb[i] = (dif + spe2) * f->hair[i] + spe1;
+}
+
+static int check_frame(const hrirdb_frame *f, const hrirdb_frame_inputs *in, hrirdb_error *err)
+{
+    if (f->width < 1 || f->height < 1 || f->width > 16384 || f->height > 16384)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "image size %d x %d is outside 1..16384", f->width,
+                           f->height);
+    if (f->samples < 1 || f->samples > 8)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "samples = %d must be 1..8", f->samples);
+    if ((uint64_t)f->width * f->height * f->samples * f->samples > (1u << 26))
+        return hrirdb_fail(err, HRIRDB_EINVAL, "%d x %d pixels at %d x %d samples is too many",
+                           f->width, f->height, f->samples, f->samples);
+    const double *numbers[] = {f->position, f->forward, f->right, f->up, f->hair, f->background};
+    for (size_t i = 0; i < sizeof numbers / sizeof *numbers; ++i)
+        for (int k = 0; k < 3; ++k)
+            if (!isfinite(numbers[i][k]))
+                return hrirdb_fail(err, HRIRDB_EINVAL, "the camera or appearance holds NaN or Inf");
+    const double scalars[] = {f->scale, f->k_dif, f->k_spe1, f->k_spe2, f->xi1, f->xi2, f->k_h};
+    for (size_t i = 0; i < sizeof scalars / sizeof *scalars; ++i)
+        if (!isfinite(scalars[i]) || scalars[i] < 0)
+            return hrirdb_fail(err, HRIRDB_EINVAL, "frame setting %zu is not a finite value >= 0", i);
+    if (!(f->scale > 0))
+        return hrirdb_fail(err, HRIRDB_EINVAL, "the camera's scale must be > 0");
+    if (in->map_width < 1 || in->map_height < 1)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "map size %d x %d is empty", in->map_width,
+                           in->map_height);
+    if (in->n_lights < 0 || in->n_lights > 64)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "%d lights: 0..64 are supported", in->n_lights);
+    for (int i = 0; i < in->n_lights; ++i) {
+        const hrirdb_light *L = &in->lights[i];
+        if (L->kind < HRIRDB_LIGHT_SUN || L->kind > HRIRDB_LIGHT_AREA)
+            return hrirdb_fail(err, HRIRDB_EINVAL, "light %d: kind %d is unknown", i, L->kind);
+        const double v[] = {L->position[0], L->position[1], L->position[2], L->direction[0],
+                            L->direction[1], L->direction[2], L->colour[0], L->colour[1],
+                            L->colour[2], L->strength, L->spot_edge, L->cutoff};
+        for (size_t k = 0; k < sizeof v / sizeof *v; ++k)
+            if (!isfinite(v[k]))
+                return hrirdb_fail(err, HRIRDB_EINVAL, "light %d holds NaN or Inf", i);
+    }
+    const float *attributes[] = {in->tangents, in->normals};
+    for (size_t a = 0; a < 2; ++a)
+        for (size_t i = 0; i < 3 * in->n_vertices; ++i)
+            if (!isfinite(attributes[a][i]))
+                return hrirdb_fail(err, HRIRDB_EINVAL, "vertex %zu's %s holds NaN or Inf", i / 3,
+                                   a ? "normal" : "tangent");
+    for (size_t i = 0; i < 8 * in->n_faces; ++i)
+        if (!isfinite(in->uv[i]))
+            return hrirdb_fail(err, HRIRDB_EINVAL, "face %zu's uv holds NaN or Inf", i / 8);
+    for (size_t q = 0; q < 4 * in->n_faces; ++q)
+        if (in->faces[q] < 0 || (uint64_t)in->faces[q] >= in->n_vertices)
+            return hrirdb_fail(err, HRIRDB_EINVAL, "face corner %zu names vertex %lld of %zu", q,
+                               (long long)in->faces[q], in->n_vertices);
+    return HRIRDB_OK;
+}
+
+/* Screen position (fine pixels, y up) and view depth of a vertex (scene.Camera.project). */
+static void project(const hrirdb_frame *f, const float *p, double *xy, double *depth)
+{
+    const double d[3] = {p[0] - f->position[0], p[1] - f->position[1], p[2] - f->position[2]};
+    const double z = dot3(d, f->forward);
+    double x = dot3(d, f->right), y = dot3(d, f->up);
+    const double s = f->samples;
+    if (!f->ortho) {
+        const double safe = z > 1e-12 ? z : 1e-12;
+        x /= safe, y /= safe;
+    }
+    xy[0] = x * f->scale * s + 0.5 * f->width * s;
+    xy[1] = y * f->scale * s + 0.5 * f->height * s;
+    *depth = z;
+}
+
+typedef struct corner {
+    double xy[2], w;
+    const float *pos, *tan, *nor, *uv;
+} corner;
+
+/* One triangle's covered sub-samples, shaded once per pixel it touches. */
+static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in, const corner *c,
+                           double spread, fragments *out)
+{
+    const int s = f->samples, W = f->width * s, H = f->height * s;
+    const double e1x = c[1].xy[0] - c[0].xy[0], e1y = c[1].xy[1] - c[0].xy[1];
+    const double e2x = c[2].xy[0] - c[0].xy[0], e2y = c[2].xy[1] - c[0].xy[1];
+    const double area = e1x * e2y - e1y * e2x;
+    if (!(area > 1e-12 || (f->two_sided && area < -1e-12)))
+        return 0; /* also drops NaN */
+    if (!(c[0].w > 1e-9 && c[1].w > 1e-9 && c[2].w > 1e-9))
+        return 0;
+    double lo[2], hi[2];
+    for (int a = 0; a < 2; ++a) {
+        double mn = fmin(fmin(c[0].xy[a], c[1].xy[a]), c[2].xy[a]);
+        double mx = fmax(fmax(c[0].xy[a], c[1].xy[a]), c[2].xy[a]);
+        const double limit = a ? H : W;
+        if (!isfinite(mn) || !isfinite(mx) || mx < 0.5 || mn > limit - 0.5)
+            return 0;
+        lo[a] = fmax(floor(mn - 0.5) + 1, 0);
+        hi[a] = fmin(floor(mx - 0.5), limit - 1);
+        if (hi[a] < lo[a])
+            return 0;
+    }
+    const double inv = 1.0 / area;
+    const int x0 = (int)lo[0], x1 = (int)hi[0], y0 = (int)lo[1], y1 = (int)hi[1];
+    /* pixels (of the final image) the box touches, each with its covered sub-samples */
+    for (int py = y0 / s; py <= y1 / s; ++py)
+        for (int px = x0 / s; px <= x1 / s; ++px) {
+            uint32_t covered[64];
+            int count = 0;
+            double bary[3] = {0, 0, 0};
+            for (int sy = py * s; sy < (py + 1) * s; ++sy) {
+                if (sy < y0 || sy > y1)
+                    continue;
+                for (int sx = px * s; sx < (px + 1) * s; ++sx) {
+                    if (sx < x0 || sx > x1)
+                        continue;
+                    const double dx = sx + 0.5 - c[0].xy[0], dy = sy + 0.5 - c[0].xy[1];
+                    const double l1 = (dx * e2y - dy * e2x) * inv;
+                    const double l2 = (e1x * dy - e1y * dx) * inv;
+                    if (l1 < -EDGE_SLACK || l2 < -EDGE_SLACK || l1 + l2 > 1.0 + EDGE_SLACK)
+                        continue;
+                    double b[3] = {(1.0 - l1 - l2) / c[0].w, l1 / c[1].w, l2 / c[2].w};
+                    const double sum = b[0] + b[1] + b[2];
+                    for (int k = 0; k < 3; ++k)
+                        bary[k] += b[k] / sum;
+                    covered[count++] = (uint32_t)sy * (uint32_t)W + (uint32_t)sx;
+                }
+            }
+            if (!count)
+                continue;
+            double p[3] = {0, 0, 0}, t[3] = {0, 0, 0}, n[3] = {0, 0, 0}, uv[2] = {0, 0};
+            for (int k = 0; k < 3; ++k) {
+                const double b = bary[k] / count;
+                for (int i = 0; i < 3; ++i) {
+                    p[i] += b * c[k].pos[i];
+                    t[i] += b * c[k].tan[i];
+                    n[i] += b * c[k].nor[i];
+                }
+                uv[0] += b * c[k].uv[0];
+                uv[1] += b * c[k].uv[1];
+            }
+            double v[3];
+            if (f->ortho) {
+                for (int i = 0; i < 3; ++i)
+                    v[i] = -f->forward[i];
+            } else {
+                for (int i = 0; i < 3; ++i)
+                    v[i] = f->position[i] - p[i];
+                normalize3(v, 1e-300);
+            }
+            normalize3(t, 1e-30);
+            normalize3(n, 1e-30);
+            double alpha = sample(in->alpha, in->map_width, in->map_height, uv[0], uv[1]);
+            alpha = !(alpha > 0) ? 0 : (alpha > 1 ? 1 : alpha);
+            const double sh =
+                in->shadow ? sample(in->shadow, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
+            double rgb[3] = {0, 0, 0};
+            for (int i = 0; i < in->n_lights; ++i) {
+                const hrirdb_light *L = &in->lights[i];
+                double l[3], y[3];
+                const double strength = light_at(L, p, l);
+                shade(f, t, n, l, v, spread, y);
+                double re = sample(in->reflectance[i], in->map_width, in->map_height, uv[0], uv[1]);
+                if (L->shadow && in->shadow)
+                    re *= sh;
+                for (int k = 0; k < 3; ++k)
+                    rgb[k] += y[k] * strength * L->colour[k] * re;
+            }
+            const double d[3] = {p[0] - f->position[0], p[1] - f->position[1], p[2] - f->position[2]};
+            fragment frag = {0, (float)dot3(d, f->forward), (float)alpha,
+                             {(float)(rgb[0] * alpha), (float)(rgb[1] * alpha), (float)(rgb[2] * alpha)}};
+            for (int k = 0; k < count; ++k) {
+                frag.sub = covered[k];
+                if (push(out, frag))
+                    return -1;
+            }
+        }
+    return 0;
+}
+
+int hrirdb_frame_render(const hrirdb_frame *f, const hrirdb_frame_inputs *in, float *out,
+                        hrirdb_error *err)
+{
+    int rc = check_frame(f, in, err);
+    if (rc)
+        return rc;
+    fragments frags = {NULL, 0, 0};
+    const float *uv = in->uv;
+    for (size_t q = 0; q < in->n_faces; ++q) {
+        corner c[4];
+        for (int k = 0; k < 4; ++k) {
+            const float *p = in->positions + 3 * (size_t)in->faces[4 * q + k];
+            project(f, p, c[k].xy, &c[k].w);
+            c[k].pos = p;
+            c[k].tan = in->tangents + 3 * (size_t)in->faces[4 * q + k];
+            c[k].nor = in->normals + 3 * (size_t)in->faces[4 * q + k];
+            c[k].uv = uv + 8 * q + 2 * k;
+        }
+        const double spread = in->spread ? in->spread[q] : 0.0;
+        const corner first[3] = {c[0], c[1], c[2]}, second[3] = {c[0], c[2], c[3]};
+        if (raster_triangle(f, in, first, spread, &frags) || raster_triangle(f, in, second, spread, &frags)) {
+            free(frags.v);
+            return hrirdb_fail(err, HRIRDB_ENOMEM, "no memory for the frame's fragments");
+        }
+    }
+    /* by sub-sample (a counting sort), then near to far within one (insertion:
+     * a sub-sample holds a handful of fragments) */
+    const int s = f->samples, W = f->width * s;
+    const size_t subs = (size_t)W * f->height * s;
+    uint32_t *start = calloc(subs + 1, sizeof *start);
+    fragment *sorted = malloc((frags.n ? frags.n : 1) * sizeof *sorted);
+    if (!start || !sorted) {
+        free(start), free(sorted), free(frags.v);
+        return hrirdb_fail(err, HRIRDB_ENOMEM, "no memory to sort the frame's fragments");
+    }
+    for (size_t i = 0; i < frags.n; ++i)
+        ++start[frags.v[i].sub + 1];
+    for (size_t i = 0; i < subs; ++i)
+        start[i + 1] += start[i];
+    for (size_t i = 0; i < frags.n; ++i)
+        sorted[start[frags.v[i].sub]++] = frags.v[i];
+    memset(out, 0, sizeof(float) * 4 * (size_t)f->width * f->height);
+    const double share = 1.0 / (s * s);
+    size_t i = 0;
+    for (size_t id = 0; id < subs; ++id) {
+        const size_t end = start[id]; /* start[id] now ends sub-sample id */
+        for (size_t a = i + 1; a < end; ++a) {
+            const fragment x = sorted[a];
+            size_t b = a;
+            for (; b > i && sorted[b - 1].depth > x.depth; --b)
+                sorted[b] = sorted[b - 1];
+            sorted[b] = x;
+        }
+        double rgb[3] = {0, 0, 0}, through = 1.0;
+        for (; i < end; ++i) {
+            for (int k = 0; k < 3; ++k)
+                rgb[k] += through * sorted[i].rgb[k];
+            through *= 1.0 - fmin(sorted[i].alpha, ALPHA_CEILING);
+        }
+        const int sx = (int)(id % (size_t)W), sy = (int)(id / (size_t)W);
+        /* image rows top first */
+        float *o = out + 4 * ((size_t)(f->height - 1 - sy / s) * f->width + sx / s);
+        for (int k = 0; k < 3; ++k)
+            o[k] += (float)(share * (rgb[k] + through * f->background[k]));
+        o[3] += (float)(share * (1.0 - through));
+    }
+    free(start);
+    free(sorted);
+    free(frags.v);
+    return HRIRDB_OK;
+}
