@@ -29,7 +29,7 @@ from .cluster import Clusters, frames
 
 LAYERS = 4
 SECTORS = 8
-SECTIONS = 32
+SECTIONS = 24  # cross sections along t (bench_study: 32 gave the same error for a third more HSVs)
 V_CORE = 0.25
 STRAND_WIDTH = 0.05  # Gaussian σ of a strand in sector units (s, t ∈ [0, 1])
 GRID = 16

@@ -743,6 +743,7 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
         f.hair[i] = look[i], f.background[i] = look[9 + i];
     }
     f.scale = cam[12];
+    f.threads = 0;
     f.k_dif = look[3], f.k_spe1 = look[4], f.k_spe2 = look[5];
     f.xi1 = look[6], f.xi2 = look[7], f.k_h = look[8];
     hrirdb_frame_inputs in;

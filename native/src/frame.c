@@ -12,9 +12,13 @@
 #define EDGE_SLACK 1e-9
 #define ALPHA_CEILING (1.0 - 1e-6)
 #define PI 3.14159265358979323846
+#define MIN(a, b) ((a) < (b) ? (a) : (b))
+#define MAX(a, b) ((a) > (b) ? (a) : (b))
+#define FACES_PER_CHUNK 2048
 
 typedef struct fragment {
     uint32_t sub;   /* sub-sample id, row-major from the bottom row */
+    uint32_t tri;   /* 2 x face + 0 or 1: breaks depth ties the same way on any thread count */
     float depth;
     float alpha;
     float rgb[3];   /* colour times alpha */
@@ -219,7 +223,7 @@ typedef struct corner {
 
 /* One triangle's covered sub-samples, shaded once per pixel it touches. */
 static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in, const corner *c,
-                           double spread, fragments *out)
+                           double spread, uint32_t tri, fragments *out)
 {
     const int s = f->samples, W = f->width * s, H = f->height * s;
     const double e1x = c[1].xy[0] - c[0].xy[0], e1y = c[1].xy[1] - c[0].xy[1];
@@ -231,13 +235,13 @@ static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in,
         return 0;
     double lo[2], hi[2];
     for (int a = 0; a < 2; ++a) {
-        double mn = fmin(fmin(c[0].xy[a], c[1].xy[a]), c[2].xy[a]);
-        double mx = fmax(fmax(c[0].xy[a], c[1].xy[a]), c[2].xy[a]);
+        const double mn = MIN(MIN(c[0].xy[a], c[1].xy[a]), c[2].xy[a]);
+        const double mx = MAX(MAX(c[0].xy[a], c[1].xy[a]), c[2].xy[a]);
         const double limit = a ? H : W;
         if (!isfinite(mn) || !isfinite(mx) || mx < 0.5 || mn > limit - 0.5)
             return 0;
-        lo[a] = fmax(floor(mn - 0.5) + 1, 0);
-        hi[a] = fmin(floor(mx - 0.5), limit - 1);
+        lo[a] = MAX(floor(mn - 0.5) + 1, 0);
+        hi[a] = MIN(floor(mx - 0.5), limit - 1);
         if (hi[a] < lo[a])
             return 0;
     }
@@ -280,6 +284,10 @@ static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in,
                 uv[0] += b * c[k].uv[0];
                 uv[1] += b * c[k].uv[1];
             }
+            double alpha = sample(in->alpha, in->map_width, in->map_height, uv[0], uv[1]);
+            alpha = !(alpha > 0) ? 0 : (alpha > 1 ? 1 : alpha);
+            if (alpha == 0)
+                continue; /* adds nothing and hides nothing: eq. 14 is the same without it */
             double v[3];
             if (f->ortho) {
                 for (int i = 0; i < 3; ++i)
@@ -291,8 +299,6 @@ static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in,
             }
             normalize3(t, 1e-30);
             normalize3(n, 1e-30);
-            double alpha = sample(in->alpha, in->map_width, in->map_height, uv[0], uv[1]);
-            alpha = !(alpha > 0) ? 0 : (alpha > 1 ? 1 : alpha);
             const double sh =
                 in->shadow ? sample(in->shadow, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
             double rgb[3] = {0, 0, 0};
@@ -308,7 +314,7 @@ static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in,
                     rgb[k] += y[k] * strength * L->colour[k] * re;
             }
             const double d[3] = {p[0] - f->position[0], p[1] - f->position[1], p[2] - f->position[2]};
-            fragment frag = {0, (float)dot3(d, f->forward), (float)alpha,
+            fragment frag = {0, tri, (float)dot3(d, f->forward), (float)alpha,
                              {(float)(rgb[0] * alpha), (float)(rgb[1] * alpha), (float)(rgb[2] * alpha)}};
             for (int k = 0; k < count; ++k) {
                 frag.sub = covered[k];
@@ -319,30 +325,82 @@ static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in,
     return 0;
 }
 
+typedef struct frame_job {
+    const hrirdb_frame *f;
+    const hrirdb_frame_inputs *in;
+    const double *screen; /* n_vertices x 3: x, y (fine pixels), view depth */
+    fragments *per_worker;
+} frame_job;
+
+static int raster_faces(uint64_t begin, uint64_t end, void *ctx, int worker)
+{
+    const frame_job *j = ctx;
+    const hrirdb_frame_inputs *in = j->in;
+    fragments *out = &j->per_worker[worker];
+    for (uint64_t q = begin; q < end; ++q) {
+        corner c[4];
+        for (int k = 0; k < 4; ++k) {
+            const size_t v = (size_t)in->faces[4 * q + k];
+            c[k].xy[0] = j->screen[3 * v], c[k].xy[1] = j->screen[3 * v + 1], c[k].w = j->screen[3 * v + 2];
+            c[k].pos = in->positions + 3 * v;
+            c[k].tan = in->tangents + 3 * v;
+            c[k].nor = in->normals + 3 * v;
+            c[k].uv = in->uv + 8 * q + 2 * k;
+        }
+        const double spread = in->spread ? in->spread[q] : 0.0;
+        const corner first[3] = {c[0], c[1], c[2]}, second[3] = {c[0], c[2], c[3]};
+        if (raster_triangle(j->f, in, first, spread, (uint32_t)(2 * q), out) ||
+            raster_triangle(j->f, in, second, spread, (uint32_t)(2 * q + 1), out))
+            return HRIRDB_ENOMEM;
+    }
+    return HRIRDB_OK;
+}
+
+static int nearer(const fragment *a, const fragment *b)
+{
+    return a->depth < b->depth || (a->depth == b->depth && a->tri < b->tri);
+}
+
 int hrirdb_frame_render(const hrirdb_frame *f, const hrirdb_frame_inputs *in, float *out,
                         hrirdb_error *err)
 {
     int rc = check_frame(f, in, err);
     if (rc)
         return rc;
+    if (in->n_faces > 0x7fffffffu)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "%zu faces: at most 2^31", in->n_faces);
+    const int threads = hrirdb_thread_count(f->threads);
+    double *screen = malloc((in->n_vertices ? in->n_vertices : 1) * 3 * sizeof *screen);
+    fragments *per_worker = calloc((size_t)threads, sizeof *per_worker);
+    if (!screen || !per_worker) {
+        free(screen), free(per_worker);
+        return hrirdb_fail(err, HRIRDB_ENOMEM, "no memory for the frame");
+    }
+    for (size_t v = 0; v < in->n_vertices; ++v)
+        project(f, in->positions + 3 * v, screen + 3 * v, screen + 3 * v + 2);
+    frame_job job = {f, in, screen, per_worker};
+    const uint64_t chunks_of = in->n_faces / FACES_PER_CHUNK + 1;
+    rc = hrirdb_parallel(in->n_faces, FACES_PER_CHUNK, chunks_of < (uint64_t)threads ? (int)chunks_of : threads,
+                         raster_faces, &job, NULL, NULL);
+    free(screen);
+    size_t total = 0;
+    for (int w = 0; w < threads; ++w)
+        total += per_worker[w].n;
     fragments frags = {NULL, 0, 0};
-    const float *uv = in->uv;
-    for (size_t q = 0; q < in->n_faces; ++q) {
-        corner c[4];
-        for (int k = 0; k < 4; ++k) {
-            const float *p = in->positions + 3 * (size_t)in->faces[4 * q + k];
-            project(f, p, c[k].xy, &c[k].w);
-            c[k].pos = p;
-            c[k].tan = in->tangents + 3 * (size_t)in->faces[4 * q + k];
-            c[k].nor = in->normals + 3 * (size_t)in->faces[4 * q + k];
-            c[k].uv = uv + 8 * q + 2 * k;
-        }
-        const double spread = in->spread ? in->spread[q] : 0.0;
-        const corner first[3] = {c[0], c[1], c[2]}, second[3] = {c[0], c[2], c[3]};
-        if (raster_triangle(f, in, first, spread, &frags) || raster_triangle(f, in, second, spread, &frags)) {
-            free(frags.v);
-            return hrirdb_fail(err, HRIRDB_ENOMEM, "no memory for the frame's fragments");
-        }
+    if (!rc) {
+        frags.v = malloc((total ? total : 1) * sizeof *frags.v);
+        for (int w = 0; frags.v && w < threads; ++w)
+            if (per_worker[w].n) {
+                memcpy(frags.v + frags.n, per_worker[w].v, per_worker[w].n * sizeof *frags.v);
+                frags.n += per_worker[w].n;
+            }
+    }
+    for (int w = 0; w < threads; ++w)
+        free(per_worker[w].v);
+    free(per_worker);
+    if (rc || !frags.v) {
+        free(frags.v);
+        return hrirdb_fail(err, HRIRDB_ENOMEM, "no memory for the frame's fragments");
     }
     /* by sub-sample (a counting sort), then near to far within one (insertion:
      * a sub-sample holds a handful of fragments) */
@@ -368,7 +426,7 @@ int hrirdb_frame_render(const hrirdb_frame *f, const hrirdb_frame_inputs *in, fl
         for (size_t a = i + 1; a < end; ++a) {
             const fragment x = sorted[a];
             size_t b = a;
-            for (; b > i && sorted[b - 1].depth > x.depth; --b)
+            for (; b > i && nearer(&x, &sorted[b - 1]); --b)
                 sorted[b] = sorted[b - 1];
             sorted[b] = x;
         }

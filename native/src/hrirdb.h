@@ -180,6 +180,7 @@ typedef struct hrirdb_frame {
     int width, height;   /* pixels, 1..16384 */
     int samples;         /* sub-samples per pixel side, 1..8 */
     int two_sided;       /* 1: back faces too */
+    int threads;         /* 0: one a core */
     double hair[3];      /* f_dif and f_spe2 */
     double k_dif, k_spe1, k_spe2, xi1, xi2, k_h;
     double background[3];
