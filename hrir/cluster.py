@@ -304,7 +304,7 @@ def _share_fits(cylinders: list[Cylinder], macro: np.ndarray, motions: dict, cen
         cylinders[i] = Cylinder(moved[n], rep.half_a, rep.half_b, rep.twist, float(delta[n]))
 
 
-STRANDS_PER_CLUSTER = 25  # bench_study: against 50, +0.9 dB on the grooms' fanning clusters at 2x the HSVs
+STRANDS_PER_CLUSTER = 25  # bench_study: against 50, +1.3 dB (fanning strands made fat clusters) at 2x the HSVs
 MAX_CLUSTERS = 400
 
 

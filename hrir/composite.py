@@ -22,7 +22,7 @@ reversed copy of each face for it (operators/shell_mesh.py).
 
 Multisampling [choice]: the exact reference box-filters each pixel, as EEVEE
 and Cycles filter theirs, so one sample a pixel aliases the sub-pixel shells
-(−0.45 dB against the reference in bench_study). `samples` s gives s x s
+(−0.6 dB against the reference in bench_study). `samples` s gives s x s
 sub-samples a pixel for coverage and eq. 14, shading once per (pixel,
 triangle) at the centroid of its covered sub-samples, as a GPU's MSAA does.
 The frame runs natively (native/src/frame.c through hrir.db.frame, 5-20 ms

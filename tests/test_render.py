@@ -4,7 +4,7 @@ the Principled Hair BSDF on the original curves, compared with OpenImageIO.
 
 Thresholds, measured on this project's machine (Mesa software GL):
 - EEVEE vs the CPU compositor, both scaled by the compositor's brightest pixel:
-  PSNR ≥ 30 dB on RGB and on coverage. Measured ~36 / ~31 dB at 128². EEVEE
+  PSNR ≥ 30 dB on RGB and on coverage. Measured ~36 / ~37 dB at 128². EEVEE
   filters the maps with mipmaps where the compositor samples the full-size
   map bilinearly; with nearest sampling (no mipmaps) the two agree to ~40 dB,
   so what remains is texture filtering, not shading or compositing.
