@@ -167,14 +167,16 @@ def render(
     two_sided: bool = True,
     samples: int = SAMPLES,
     native: bool = True,
+    threads: int = 0,
 ) -> np.ndarray:
     """The composited image, camera.height x camera.width x 4 (RGB and coverage
     α = 1 − Π(1 − α_k)), float32, top row first as image files are.
     `two_sided` False draws each layer's near side only, as eq. 14 does.
     `samples` per pixel side: coverage and eq. 14 per sub-sample, shading once
     per triangle and pixel (multisampling, as a GPU's MSAA does).
-    `native` False runs the same arithmetic in numpy (10-20x slower), which
-    the tests hold the native frame to."""
+    `native` False runs the same arithmetic in numpy (3-16x slower, bench_frame), which
+    the tests hold the native frame to; `threads` for the native frame (0: one
+    a core; any count gives the same image)."""
     look = look or lighting.Appearance()
     if len(maps.reflectance) != len(lights):
         raise ValueError(f"the maps were made for {len(maps.reflectance)} lights, not {len(lights)}")
@@ -182,7 +184,7 @@ def render(
         raise ValueError(f"samples = {samples!r} must be a whole number from 1 to {MAX_SAMPLES}")
     samples = int(samples)
     if native:
-        return _native_frame(shells, maps, camera, lights, look, background, two_sided, samples)
+        return _native_frame(shells, maps, camera, lights, look, background, two_sided, samples, threads)
     pos = shells.positions.reshape(-1, 3).astype(np.float64)
     tri_v, tri_c = _triangles(shells)
     fine = camera
@@ -246,7 +248,7 @@ def _depth_order(pixel: np.ndarray, depth: np.ndarray) -> np.ndarray:
     return np.argsort(pixel + (depth - lo) * scale)
 
 
-def _native_frame(shells, maps, camera, lights, look, background, two_sided, samples) -> np.ndarray:
+def _native_frame(shells, maps, camera, lights, look, background, two_sided, samples, threads) -> np.ndarray:
     """render() by hrir.db.frame: the arrays packed as the native side reads them."""
     ortho = camera.ortho_scale is not None
     scale = camera.height / camera.ortho_scale if ortho else 0.5 * camera.height / np.tan(0.5 * camera.fov)
@@ -286,7 +288,7 @@ def _native_frame(shells, maps, camera, lights, look, background, two_sided, sam
     out = np.empty((camera.height, camera.width, 4), np.float32)
     return hrir_db.frame(
         cam,
-        (int(ortho), camera.width, camera.height, samples, int(two_sided)),
+        (int(ortho), camera.width, camera.height, samples, int(two_sided), int(threads)),
         np.array(shading, np.float64),
         mesh,
         planes,

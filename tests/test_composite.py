@@ -142,6 +142,10 @@ def test_the_native_frame_is_the_numpy_arithmetic():
             slow = composite.render(out, maps, camera, lights, look, native=False, **kw)
             assert fast[..., 3].max() > 0.1  # the groom is in view
             np.testing.assert_allclose(fast, slow, atol=1e-5 * float(np.abs(slow).max()))
+            for threads in (1, 3):  # chunks land on threads in any order: the same image, bit for bit
+                np.testing.assert_array_equal(
+                    composite.render(out, maps, camera, lights, look, threads=threads, **kw), fast
+                )
 
 
 def test_the_native_frame_refuses_bad_meshes(tube):

@@ -711,7 +711,7 @@ static PyObject *mod_trace(PyObject *module, PyObject *args)
     Py_RETURN_NONE;
 }
 
-/* frame(camera f64[13], ints (ortho, width, height, samples, two_sided),
+/* frame(camera f64[13], ints (ortho, width, height, samples, two_sided, threads),
  *       look f64[12] (hair rgb, k_dif, k_spe1, k_spe2, xi1, xi2, k_h, background rgb),
  *       positions f32[V,3], tangents f32[V,3], normals f32[V,3], faces i64[Q,4],
  *       uv f32[Q,4,2], spread f32[Q] | None, alpha f32[H,W], shadow f32[H,W] | None,
@@ -722,8 +722,8 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
     PyObject *ocam, *olook, *opos, *otan, *onor, *ofaces, *ouv, *ospread, *oalpha, *oshadow, *ore,
         *olights, *oout;
     hrirdb_frame f;
-    if (!PyArg_ParseTuple(args, "O(iiiii)OOOOOOOOOOOO:frame", &ocam, &f.ortho, &f.width, &f.height,
-                          &f.samples, &f.two_sided, &olook, &opos, &otan, &onor, &ofaces, &ouv,
+    if (!PyArg_ParseTuple(args, "O(iiiiii)OOOOOOOOOOOO:frame", &ocam, &f.ortho, &f.width, &f.height,
+                          &f.samples, &f.two_sided, &f.threads, &olook, &opos, &otan, &onor, &ofaces, &ouv,
                           &ospread, &oalpha, &oshadow, &ore, &olights, &oout))
         return NULL;
     Py_buffer b[FRAME_BUFFERS];
@@ -743,7 +743,10 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
         f.hair[i] = look[i], f.background[i] = look[9 + i];
     }
     f.scale = cam[12];
-    f.threads = 0;
+    if (f.threads < 0 || f.threads > 256) {
+        PyErr_Format(PyExc_ValueError, "threads = %d must be 0 (one a core) to 256", f.threads);
+        return NULL;
+    }
     f.k_dif = look[3], f.k_spe1 = look[4], f.k_spe2 = look[5];
     f.xi1 = look[6], f.xi2 = look[7], f.k_h = look[8];
     hrirdb_frame_inputs in;
@@ -854,7 +857,7 @@ static PyMethodDef module_methods[] = {
     {"features_of", mod_features_of, METH_O, "features_of(density) -> tau"},
     {"trace", mod_trace, METH_VARARGS, "trace(params, density, sigma, phi_v, phi_l, e, a)"},
     {"frame", mod_frame, METH_VARARGS,
-     "frame(camera, (ortho, w, h, samples, two_sided), look, positions, tangents, normals, faces, "
+     "frame(camera, (ortho, w, h, samples, two_sided, threads), look, positions, tangents, normals, faces, "
      "uv, spread, alpha, shadow, reflectance, lights, out): the CPU compositor's frame"},
     {NULL, NULL, 0, NULL},
 };

@@ -19,7 +19,7 @@
 typedef struct fragment {
     uint32_t sub;   /* sub-sample id, row-major from the bottom row */
     uint32_t tri;   /* 2 x face + 0 or 1: breaks depth ties the same way on any thread count */
-    float depth;
+    double depth;   /* view depth at the shading point (float64, as the numpy path sorts it) */
     float alpha;
     float rgb[3];   /* colour times alpha */
 } fragment;
@@ -314,7 +314,7 @@ static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in,
                     rgb[k] += y[k] * strength * L->colour[k] * re;
             }
             const double d[3] = {p[0] - f->position[0], p[1] - f->position[1], p[2] - f->position[2]};
-            fragment frag = {0, tri, (float)dot3(d, f->forward), (float)alpha,
+            fragment frag = {0, tri, dot3(d, f->forward), (float)alpha,
                              {(float)(rgb[0] * alpha), (float)(rgb[1] * alpha), (float)(rgb[2] * alpha)}};
             for (int k = 0; k < count; ++k) {
                 frag.sub = covered[k];
