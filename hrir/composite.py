@@ -183,8 +183,12 @@ def render(
     if not (isinstance(samples, (int, np.integer)) and 1 <= samples <= MAX_SAMPLES):
         raise ValueError(f"samples = {samples!r} must be a whole number from 1 to {MAX_SAMPLES}")
     samples = int(samples)
-    if native:
-        return _native_frame(shells, maps, camera, lights, look, background, two_sided, samples, threads)
+    frame = _native_frame if native else _numpy_frame
+    return frame(shells, maps, camera, lights, look, background, two_sided, samples, threads)
+
+
+def _numpy_frame(shells, maps, camera, lights, look, background, two_sided, samples, threads=0) -> np.ndarray:
+    """render() in numpy (`threads` unused): the arithmetic the native frame is held to."""
     pos = shells.positions.reshape(-1, 3).astype(np.float64)
     tri_v, tri_c = _triangles(shells)
     fine = camera
