@@ -1,45 +1,38 @@
 """frame: the CPU compositor's frame, native (native/src/frame.c, all cores and
 one thread) against the numpy path of the same arithmetic, interleaved in one
 process, at 1 and 2 x 2 samples a pixel: the study's two grooms and views with
-its key sun, at its size (112²) and at 512², default shells and maps."""
+its key sun (bench_study.scene), at its size (112²) and at 512², default
+shells and maps."""
 
-from pathlib import Path
+import dataclasses
 
+import bench_study
 import common
 import numpy as np
 
-from hrir import cluster, composite, effects, global_shadow, lighting, satf, shells, synthetic
+from hrir import cluster, composite, effects, global_shadow, lighting, satf, shells
 from hrir import db as hrir_db
-from hrir import groom as hrir_groom
-from hrir.scene import Camera, Light
 
 RUNS = 5
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx"
-GROOMS = ("ponytail_tail.tfx", "ratboy_mohawk.tfx")
 SIZES = (112, 512)
 
 
 def cases():
     """(name, shells, maps, camera, light) for every groom, view and size."""
     db = hrir_db.build()
-    sun = Light("SUN", direction=[-0.3, 0.5, -1.0], strength=3.0)
     look = lighting.Appearance()
-    for name in GROOMS:
-        path = DATA / name
-        g = hrir_groom.load(path) if path.exists() else synthetic.scalp_groom(600, 16)
+    for name in bench_study.GROOMS:
+        g, views, lights = bench_study.scene(name)
+        sun = lights["key"]
         out = shells.build(cluster.build(g))
         builder = satf.MapBuilder(out, db)
         through = global_shadow.GlobalShadow(out, db.params, axes=builder.axes)
         lo, hi = g.bounds()
-        c, r = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
-        eyes = {
-            "side": c + np.array([0.0, -1.6 * r, 0.2 * r]),
-            "three-quarter": c + np.array([1.1 * r, -1.1 * r, 0.4 * r]),
-        }
-        for view, eye in eyes.items():
+        centre, radius = (lo + hi) / 2, float(np.linalg.norm(hi - lo)) / 2
+        for view, at_study_size in views.items():
             for size in SIZES:
-                cam = Camera.look_at(eye, c, width=size, height=size)
-                plan = effects.plan([sun], c, r / 2, look, effects.Toggles(), eye=cam.position)
+                cam = dataclasses.replace(at_study_size, width=size, height=size)
+                plan = effects.plan([sun], centre, radius, look, effects.Toggles(), eye=cam.position)
                 yield f"{name.split('.')[0]}/{view}/{size}", out, builder.update_planned(cam, plan, through), cam, sun
 
 
@@ -74,7 +67,7 @@ def main():
         "max_difference": float(max(r["max_difference"] for r in rows.values())),
     }
     settings = {
-        "grooms": list(GROOMS),
+        "grooms": list(bench_study.GROOMS),
         "sizes": list(SIZES),
         "runs": RUNS,
         "shells": "defaults",

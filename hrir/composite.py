@@ -40,7 +40,7 @@ import numpy as np
 from . import db as hrir_db
 from . import lighting
 from .satf import Maps
-from .scene import Camera, Light
+from .scene import LIGHT_KINDS, Camera, Light
 from .shells import Shells
 
 ALPHA_CEILING = 1.0 - 1e-6  # keeps log(1 − α) finite where a layer is opaque
@@ -58,13 +58,9 @@ def _triangles(shells: Shells):
     return tri_v, tri_c
 
 
-BUCKETS = 2 ** np.arange(8)  # candidate widths tried per axis
-
-
 def _bucket(extent: np.ndarray) -> np.ndarray:
-    """The smallest bucket at least `extent` (powers of two beyond the table)."""
-    b = BUCKETS[np.minimum(np.searchsorted(BUCKETS, extent), len(BUCKETS) - 1)]
-    return np.where(extent <= BUCKETS[-1], b, 2 ** np.ceil(np.log2(np.maximum(extent, 1))).astype(np.int64))
+    """The power of two at least `extent`: the candidate widths tried per axis."""
+    return 2 ** np.ceil(np.log2(np.maximum(extent, 1))).astype(np.int64)
 
 
 def _fragments(camera: Camera, pos: np.ndarray, tri_v: np.ndarray, two_sided: bool = True):
@@ -72,7 +68,7 @@ def _fragments(camera: Camera, pos: np.ndarray, tri_v: np.ndarray, two_sided: bo
     covered pixel centre, of front faces (and back faces if two_sided).
 
     Each triangle tests the pixel centres of its bounding box, triangles
-    grouped by the box's width and height (BUCKETS), with its edge functions
+    grouped by the box's width and height (powers of two), with its edge functions
     as linear forms in the pixel offset: two multiply-adds a barycentric."""
     screen, depth = camera.project(pos)
     # per corner as contiguous 1-D arrays (strided T x 3 x 2 slices cost twice as much)
@@ -255,8 +251,8 @@ def _depth_order(pixel: np.ndarray, depth: np.ndarray) -> np.ndarray:
 def _native_frame(shells, maps, camera, lights, look, background, two_sided, samples, threads) -> np.ndarray:
     """render() by hrir.db.frame: the arrays packed as the native side reads them."""
     ortho = camera.ortho_scale is not None
-    scale = camera.height / camera.ortho_scale if ortho else 0.5 * camera.height / np.tan(0.5 * camera.fov)
-    cam = np.concatenate([camera.position, camera.forward, camera.right, camera.up, [scale]]).astype(np.float64)
+    axes = [camera.position, camera.forward, camera.right, camera.up, [camera.pixels_per_unit]]
+    cam = np.concatenate(axes).astype(np.float64)
     shading = [*look.hair_colour, look.k_dif, look.k_spe1, look.k_spe2, look.xi1, look.xi2, look.k_h, *background]
     f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
     spread = None
@@ -270,11 +266,10 @@ def _native_frame(shells, maps, camera, lights, look, background, two_sided, sam
         f32(shells.uv),
         spread,
     )
-    kinds = {kind: i for i, kind in enumerate(("SUN", "POINT", "SPOT", "AREA"))}
     packed = np.array(
         [
             [
-                kinds[li.kind],
+                LIGHT_KINDS.index(li.kind),  # the order of HRIRDB_LIGHT_*
                 float(li.shadow),
                 *li.position,
                 *li.direction,

@@ -54,17 +54,23 @@ class Camera:
         d = self.position - points
         return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-300)
 
+    @property
+    def pixels_per_unit(self) -> float:
+        """Pixels per world unit: at depth 1 (perspective), or anywhere (orthographic)."""
+        if self.ortho_scale is None:
+            return 0.5 * self.height / np.tan(0.5 * self.fov)
+        return self.height / self.ortho_scale
+
     def project(self, points: np.ndarray):
         """Pixel coordinates (x right, y up, origin bottom-left) and view depth of points."""
         d = points - self.position
         depth = d @ self.forward
         x, y = d @ self.right, d @ self.up
+        scale = self.pixels_per_unit
         if self.ortho_scale is None:
-            scale = 0.5 * self.height / np.tan(0.5 * self.fov)
             safe = np.where(depth > 1e-12, depth, 1e-12)
             x, y = x / safe * scale, y / safe * scale
         else:
-            scale = self.height / self.ortho_scale
             x, y = x * scale, y * scale
         return np.stack([x + 0.5 * self.width, y + 0.5 * self.height], axis=-1), depth
 
