@@ -170,7 +170,7 @@ def render(
     `two_sided` False draws each layer's near side only, as eq. 14 does.
     `samples` per pixel side: coverage and eq. 14 per sub-sample, shading once
     per triangle and pixel (multisampling, as a GPU's MSAA does).
-    `native` False runs the same arithmetic in numpy (3-16x slower, bench_frame), which
+    `native` False runs the same arithmetic in numpy (4-17x slower, bench_frame), which
     the tests hold the native frame to; `threads` for the native frame (0: one
     a core; any count gives the same image)."""
     look = look or lighting.Appearance()
