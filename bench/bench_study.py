@@ -463,7 +463,7 @@ def main():
     front = pareto(rows)
     default = rows[0]
     ref_seconds = statistics.mean(info["final_seconds"] for c in cases for _, info in c["refs"].values())
-    ours_seconds = default["online_ms"] / 1e3 + default["compositor_seconds"]
+    ours_seconds = default["frame_ms"] / 1e3  # the update plus the CPU compositor's frame
     figures = {
         "default_psnr_vs_exact_db": default["psnr_db"],
         "default_ssim_vs_exact": default["ssim"],

@@ -166,6 +166,20 @@ def test_the_native_frame_refuses_bad_meshes(tube):
     assert np.isfinite(img).all() and img[..., 3].max() > 0.5
 
 
+@pytest.mark.parametrize("kind", [4.0, -1.0, 1.5, 1e30, np.nan])
+def test_the_native_frame_refuses_light_kinds_it_does_not_know(kind):
+    """The binding reads a light's kind from a float row: one outside 0..3 is refused by name."""
+    f32 = np.float32
+    camera = np.array([0, 0, 10, 0, 0, -1, 1, 0, 0, 0, 1, 0, 1.0])
+    look = np.array([1, 1, 1, 1, 0, 0, 0, 0, 1, 0, 0, 0.0])
+    mesh = (np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.array([[0, 1, 2, 3]]))
+    mesh += (np.zeros((1, 4, 2), f32), None)
+    maps = (np.ones((2, 2), f32), None, [np.ones((2, 2), f32)])
+    light = np.array([[kind, 0, 0, 0, 0, 0, 0, -1, 1, 1, 1, 1, 0.5, -1]])
+    with pytest.raises(ValueError, match="kind"):
+        hrir_db.frame(camera, (1, 4, 4, 1, 1, 1), look, mesh, maps, light, np.empty((4, 4, 4), f32))
+
+
 def test_maps_and_lights_must_agree(tube):
     camera = Camera.look_at([30.0, 0.0, 5.0], [0.0, 0.0, 5.0], width=9, height=9)
     with pytest.raises(ValueError, match="lights"):

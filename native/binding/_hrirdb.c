@@ -812,8 +812,9 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
             goto done;
         re[i] = b[held++].buf;
         const double *r = ld + 14 * i;
-        if (!isfinite(r[0]) || !isfinite(r[1])) {
-            PyErr_Format(PyExc_ValueError, "light %d: kind or shadow is not finite", i);
+        /* a kind outside 0..3 would not survive the cast to int; the library names it */
+        if (!(r[0] >= 0 && r[0] <= HRIRDB_LIGHT_AREA && r[0] == floor(r[0])) || !isfinite(r[1])) {
+            PyErr_Format(PyExc_ValueError, "light %d: kind %g is not one of 0..3, or its shadow flag is not finite", i, r[0]);
             goto done;
         }
         lights[i].kind = (int)r[0], lights[i].shadow = r[1] != 0;

@@ -11,7 +11,6 @@
 
 #define EDGE_SLACK 1e-9
 #define ALPHA_CEILING (1.0 - 1e-6)
-#define PI 3.14159265358979323846
 #define MIN(a, b) ((a) < (b) ? (a) : (b))
 #define MAX(a, b) ((a) > (b) ? (a) : (b))
 #define FACES_PER_CHUNK 2048
@@ -113,7 +112,7 @@ static double light_at(const hrirdb_light *L, const double *p, double *l)
         l[i] = -d[i];
     normalize3(l, 1e-300);
     dist2 = dist2 > 1e-30 ? dist2 : 1e-30;
-    double out = L->strength / (4.0 * PI * dist2);
+    double out = L->strength / (2.0 * HRIRDB_TWO_PI * dist2); /* 4π d² */
     const double cosine = dot3(d, L->direction) / sqrt(dist2);
     if (L->kind == HRIRDB_LIGHT_SPOT) {
         const double soft = 0.05 * (1.0 - L->spot_edge);
