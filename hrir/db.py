@@ -10,6 +10,8 @@ import dataclasses
 import hashlib
 import json
 import os
+import re
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -253,7 +255,8 @@ def build(
 
 
 def load(path: str | os.PathLike) -> HRIRDB:
-    """Map a DB file; a bad one raises a DBFileError subclass naming the problem."""
+    """Read a DB file into memory and verify it; a bad one raises a DBFileError
+    subclass naming the problem. Later changes to the file do not reach it."""
     path = Path(path)
     return HRIRDB(_wrap_native(lambda: _hrirdb.load(os.fspath(path))), path)
 
@@ -290,6 +293,10 @@ def preset(name: str) -> DBParams:
         raise ValueError(f"unknown DB preset {name!r}; known: {', '.join(PRESETS)}") from None
 
 
+class CacheError(DBError, OSError):
+    """The cache folder cannot hold the DB; the message names the folder and the cause."""
+
+
 def cache_path(folder: str | os.PathLike, params: DBParams) -> Path:
     return Path(folder) / f"hrir-{params.content_hash()}.hrirdb"
 
@@ -301,7 +308,9 @@ def cached(
     threads: int = 0,
 ) -> HRIRDB:
     """Load the DB for `params` from `folder`, building and saving it when absent
-    or unusable (a bad cache file is replaced, never trusted)."""
+    or unusable (a bad cache file is replaced, never trusted). Safe with other
+    threads and processes on the same folder: each save writes a temporary
+    file of its own and renames it, so a reader sees a whole DB or none."""
     params = params or DBParams()
     path = cache_path(folder, params)
     if path.exists():
@@ -312,10 +321,93 @@ def cached(
         except DBFileError:
             pass
     db = build(params, progress, threads)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    db.save(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        db.save(path)
+    except OSError as exc:
+        cause = exc.strerror or str(exc)
+        raise CacheError(f"cannot write the HRIR-DB cache in {path.parent}: {cause}") from exc
     db.path = path
     return db
+
+
+# A save writes "<name>.tmp-<pid>-XXXXXX" beside its file (native/src/file.c) and
+# renames it; one left behind was interrupted. Stale: untouched for a minute and
+# its process gone from this machine, or untouched for an hour (another machine's,
+# on a shared folder).
+_TEMPORARY = re.compile(r"hrir-[0-9a-f]+\.hrirdb\.tmp-(\d+)-\w+")
+STALE_SECONDS = (60.0, 3600.0)
+
+
+def cache_files(folder: str | os.PathLike) -> list[Path]:
+    """The DB files of a cache folder."""
+    folder = Path(folder)
+    return sorted(folder.glob("hrir-*.hrirdb")) if folder.is_dir() else []
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True  # someone else's process, or nothing we can ask about: keep its file
+    return True
+
+
+def stale_temporaries(folder: str | os.PathLike, now: float | None = None) -> list[Path]:
+    """Temporary files of saves that never finished (killed, crashed, power cut)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    now = time.time() if now is None else now
+    out = []
+    for f in folder.glob("hrir-*.hrirdb.tmp-*"):
+        m = _TEMPORARY.fullmatch(f.name)
+        try:
+            age = now - f.stat().st_mtime
+        except FileNotFoundError:  # renamed or cleared meanwhile
+            continue
+        if m and (age > STALE_SECONDS[1] or (age > STALE_SECONDS[0] and not _process_alive(int(m.group(1))))):
+            out.append(f)
+    return sorted(out)
+
+
+def _sizes(files) -> tuple[list[Path], int]:
+    """The files that still exist and their total size (another process may clear them)."""
+    kept, total = [], 0
+    for f in files:
+        try:
+            total += f.stat().st_size
+        except FileNotFoundError:
+            continue
+        kept.append(f)
+    return kept, total
+
+
+def cache_usage(folder: str | os.PathLike) -> dict:
+    """What the cache folder holds: DB files and stale temporaries, counts and bytes."""
+    dbs, db_bytes = _sizes(cache_files(folder))
+    stale, stale_bytes = _sizes(stale_temporaries(folder))
+    return {"databases": len(dbs), "stale": len(stale), "bytes": db_bytes + stale_bytes, "stale_bytes": stale_bytes}
+
+
+def clear_cache(folder: str | os.PathLike) -> dict:
+    """Delete the folder's DB files and stale temporaries (never a save in
+    progress); returns what was removed, as cache_usage counts it."""
+    removed = {"databases": 0, "stale": 0, "bytes": 0, "stale_bytes": 0}
+    for kind, files in (("databases", cache_files(folder)), ("stale", stale_temporaries(folder))):
+        for f in files:
+            try:
+                size = f.stat().st_size
+                f.unlink()
+            except FileNotFoundError:  # another process cleared it first
+                continue
+            removed[kind] += 1
+            removed["bytes"] += size
+            if kind == "stale":
+                removed["stale_bytes"] += size
+    return removed
 
 
 # Native sampling and tracing of single sectors, for tests and the reference check.

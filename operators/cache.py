@@ -39,7 +39,3 @@ def scene_params(scene) -> hrir_db.DBParams:
     return hrir_db.DBParams(
         samples=s.db_samples, view_bins=s.db_angle_bins, light_bins=s.db_angle_bins, pixels=s.db_pixels, grid=s.db_grid
     )
-
-
-def cache_files(folder: Path) -> list[Path]:
-    return sorted(folder.glob("hrir-*.hrirdb")) if folder.is_dir() else []

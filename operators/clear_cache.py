@@ -2,6 +2,7 @@
 
 import bpy
 
+from ..hrir import db as hrir_db
 from . import cache
 
 
@@ -12,12 +13,15 @@ class SATF_OT_clear_cache(bpy.types.Operator):
     bl_label = "Clear HRIR Cache"
 
     def execute(self, context):
-        files = cache.cache_files(cache.cache_folder())
-        size = sum(f.stat().st_size for f in files)
-        for f in files:
-            f.unlink()
+        folder = cache.cache_folder()
+        try:
+            gone = hrir_db.clear_cache(folder)
+        except OSError as exc:
+            self.report({"ERROR"}, f"cannot clear the HRIR cache in {folder}: {exc.strerror or exc}")
+            return {"CANCELLED"}
         context.scene.satf.db_path = ""
-        self.report({"INFO"}, f"Removed {len(files)} cached database(s), {size / 2**20:.1f} MiB")
+        stale = f" and {gone['stale']} unfinished save(s)" if gone["stale"] else ""
+        self.report({"INFO"}, f"Removed {gone['databases']} cached database(s){stale}, {gone['bytes'] / 2**20:.1f} MiB")
         return {"FINISHED"}
 
 

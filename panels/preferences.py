@@ -3,6 +3,7 @@
 import bpy
 from bpy.props import StringProperty
 
+from ..hrir import db as hrir_db
 from ..operators import cache
 
 
@@ -19,10 +20,10 @@ class SATF_Preferences(bpy.types.AddonPreferences):
         layout = self.layout
         layout.prop(self, "cache_dir")
         folder = cache.cache_folder()
-        files = cache.cache_files(folder)
-        size = sum(f.stat().st_size for f in files) / 2**20
+        use = hrir_db.cache_usage(folder)
+        stale = f" (+{use['stale']} unfinished save(s))" if use["stale"] else ""
         row = layout.row()
-        row.label(text=f"{len(files)} database(s), {size:.1f} MiB in {folder}")
+        row.label(text=f"{use['databases']} database(s){stale}, {use['bytes'] / 2**20:.1f} MiB in {folder}")
         row.operator("satf.clear_cache", icon="TRASH")
 
 

@@ -190,3 +190,21 @@ def test_texture_sampling_is_bilinear_between_texel_centres():
     img = np.array([[0.0, 1.0], [2.0, 3.0]])
     uv = np.array([[0.25, 0.25], [0.75, 0.25], [0.5, 0.25], [0.5, 0.5], [0.0, 0.0], [1.0, 1.0]])
     np.testing.assert_allclose(composite.sample(img, uv), [0.0, 1.0, 0.5, 1.5, 0.0, 3.0])
+
+
+def test_the_native_frame_releases_its_buffers_when_it_refuses_threads():
+    """A bad thread count is refused after camera and look are held: both are released
+    (an array.array that still exported a buffer could not grow)."""
+    import array
+
+    f32 = np.float32
+    camera = array.array("d", [0, 0, 10, 0, 0, -1, 1, 0, 0, 0, 1, 0, 1.0])
+    look = array.array("d", [1, 1, 1, 1, 0, 0, 0, 0, 1, 0, 0, 0.0])
+    mesh = (np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.array([[0, 1, 2, 3]]))
+    mesh += (np.zeros((1, 4, 2), f32), None)
+    maps = (np.ones((2, 2), f32), None, [np.ones((2, 2), f32)])
+    light = np.array([[0, 0, 0, 0, 0, 0, 0, -1, 1, 1, 1, 1, 0.5, -1]], np.float64)
+    with pytest.raises(ValueError, match="threads"):
+        hrir_db.frame(camera, (1, 4, 4, 1, 1, -1), look, mesh, maps, light, np.empty((4, 4, 4), f32))
+    camera.append(0.0)  # BufferError if the frame still held it
+    look.append(0.0)

@@ -1,5 +1,6 @@
 """Grooms in: real TressFX files, .hair files, arrays and Curves data; bad input refused by name."""
 
+import os
 import struct
 from pathlib import Path
 
@@ -170,3 +171,86 @@ def test_fuzzer_finds_stay_fixed(path, tmp_path):
     except groom.GroomError:
         return
     assert np.isfinite(g.points).all()
+
+
+def _peak_bytes(call) -> int:
+    """Peak traced allocation (numpy reports its arrays to tracemalloc) while `call` runs."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        call()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def _tfx4_header(strands: int, per: int) -> bytes:
+    header = bytearray(groom.TFX4_HEADER)
+    struct.pack_into("<fIII", header, 0, 4.0, strands, per, groom.TFX4_HEADER)
+    return bytes(header)
+
+
+def test_groom_files_are_read_in_memory_bounded_by_twice_their_size(tmp_path):
+    """A 1 M-point .hair with thickness and a 1 M-point TressFX 4 file: peak at most
+    2 x the file (it was ~8 x: the whole file, then float64 copies of it)."""
+    rng = np.random.default_rng(0)
+    strands = 1 << 16
+    per = 16
+    base = rng.normal(size=(strands, 1, 3)).astype(np.float32)
+    pts = base + np.linspace(0, 1, per, dtype=np.float32)[None, :, None] * np.array([0, 0, 1], np.float32)
+    hair = write_hair(tmp_path / "big.hair", list(pts), thickness=np.full(strands * per, 0.01))
+    loaded = []
+    peak = _peak_bytes(lambda: loaded.append(groom.load(hair)))
+    assert loaded[0].strand_count == strands
+    assert peak <= 2 * hair.stat().st_size, (peak, hair.stat().st_size)
+    tfx = tmp_path / "big.tfx"
+    body = np.concatenate([pts[:, :, [0, 2, 1]] * [1, 1, -1], np.ones((strands, per, 1), np.float32)], axis=2)
+    tfx.write_bytes(_tfx4_header(strands, per) + body.astype("<f4").tobytes())
+    peak = _peak_bytes(lambda: loaded.append(groom.load(tfx)))
+    np.testing.assert_allclose(loaded[1].points, loaded[0].points, atol=1e-6)
+    assert peak <= 2 * tfx.stat().st_size, (peak, tfx.stat().st_size)
+
+
+def test_a_huge_file_is_refused_from_its_header_not_read(tmp_path):
+    """2 GiB of zeros (sparse, no disk used): refused by its header in well under a
+    second and a few KiB; with a valid header and zeros behind it, a GroomError (every
+    strand has zero length), not MemoryError."""
+    import time
+
+    zeros = tmp_path / "zeros.hair"
+    with open(zeros, "wb") as f:
+        f.truncate(2 << 30)
+    started = time.perf_counter()
+
+    def refuse():
+        with pytest.raises(groom.GroomError, match="not a HAIR file"):
+            groom.load(zeros)
+
+    peak = _peak_bytes(refuse)
+    assert time.perf_counter() - started < 1.0 and peak < 1 << 20
+    tfx = tmp_path / "zeros.tfx"
+    strands, per = 1 << 16, 32
+    with open(tfx, "wb") as f:
+        f.write(_tfx4_header(strands, per))
+        f.truncate(groom.TFX4_HEADER + strands * per * 16)
+    with pytest.raises(groom.GroomError, match=r"strand 0 has zero length .*\(65535 more bad strands\)"):
+        groom.load(tfx)
+    with pytest.raises(groom.GroomError, match="none of its 65536 strands"):
+        groom.load(tfx, skip_bad=True)
+    fifo = tmp_path / "pipe.tfx"
+    os.mkfifo(fifo)
+    with pytest.raises(groom.GroomError, match="not a regular file"):
+        groom.load(fifo)
+
+
+def test_a_strand_too_short_for_its_groom_is_named_not_failed_on_later():
+    """1e-30 long beside a groom of ~1: refused by the reader (it passed, then shells.py
+    failed on it); a groom at 1e-4 scale still loads."""
+    good = [np.array([[i, 0, 0], [i, 0, 1.0]]) for i in range(3)]
+    tiny = np.array([[0, 0, 0], [0, 0, 1e-30]])
+    with pytest.raises(groom.GroomError, match="strand 3 is 1e-30 long, too short"):
+        groom.from_strands([*good, tiny])
+    assert groom.from_strands([*good, tiny], skip_bad=True).skipped == 1
+    small = groom.from_strands([s * 1e-4 for s in good])
+    assert small.strand_count == 3

@@ -745,7 +745,7 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
     f.scale = cam[12];
     if (f.threads < 0 || f.threads > 256) {
         PyErr_Format(PyExc_ValueError, "threads = %d must be 0 (one a core) to 256", f.threads);
-        return NULL;
+        goto done; /* camera and look are held: release them too */
     }
     f.k_dif = look[3], f.k_spe1 = look[4], f.k_spe2 = look[5];
     f.xi1 = look[6], f.xi2 = look[7], f.k_h = look[8];
@@ -850,7 +850,7 @@ done:
 static PyMethodDef module_methods[] = {
     {"build", (PyCFunction)(void (*)(void))mod_build, METH_VARARGS | METH_KEYWORDS,
      "build(params=None, threads=0, progress=None) -> DB"},
-    {"load", mod_load, METH_O, "load(path) -> DB (mmap, verified)"},
+    {"load", mod_load, METH_O, "load(path) -> DB (read into memory, verified)"},
     {"default_params", mod_default_params, METH_NOARGS, "The default build parameters."},
     {"check_params", mod_check_params, METH_O, "Validate; returns the full dict."},
     {"file_bytes", mod_file_bytes, METH_O, "file_bytes(params) -> bytes of the DB file"},

@@ -102,7 +102,7 @@ int hrirdb_build(hrirdb *db, int threads, hrirdb_progress_fn progress, void *use
 {
     if (!db)
         return hrirdb_fail(err, HRIRDB_EINVAL, "db is NULL");
-    if (db->mapped || db->built)
+    if (db->loaded || db->built)
         return hrirdb_fail(err, HRIRDB_ESTATE, "this DB is already built");
     const hrirdb_params *p = &db->header->params;
     const int n = hrirdb_thread_count(threads);

@@ -1,5 +1,4 @@
-/* file.c — the HRIR-DB file: checksum, atomic save, verified mmap load. */
-#define _DEFAULT_SOURCE /* MAP_POPULATE */
+/* file.c — the HRIR-DB file: checksum, atomic save, verified load into memory. */
 #define _POSIX_C_SOURCE 200809L
 #include "internal.h"
 
@@ -8,7 +7,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -76,11 +74,25 @@ void hrirdb_release(hrirdb *db)
     if (!db)
         return;
     hrirdb_index_free(db);
-    if (db->mapped)
-        munmap(db->base, db->size);
-    else
-        free(db->base);
+    free(db->base);
     free(db);
+}
+
+/* Write (or read) all of `n` bytes, retrying short transfers and EINTR; -1 on
+ * an error or, reading, a file shorter than `n`. */
+static int transfer_all(int fd, unsigned char *p, size_t n, int writing)
+{
+    while (n > 0) {
+        const size_t chunk = n < ((size_t)1 << 30) ? n : ((size_t)1 << 30);
+        const ssize_t k = writing ? write(fd, p, chunk) : read(fd, p, chunk);
+        if (k < 0 && errno == EINTR)
+            continue;
+        if (k <= 0)
+            return -1;
+        p += k;
+        n -= (size_t)k;
+    }
+    return 0;
 }
 
 int hrirdb_save(const hrirdb *db, const char *path, hrirdb_error *err)
@@ -89,21 +101,24 @@ int hrirdb_save(const hrirdb *db, const char *path, hrirdb_error *err)
         return hrirdb_fail(err, HRIRDB_EINVAL, "db or path is NULL");
     if (!db->built)
         return hrirdb_fail(err, HRIRDB_ESTATE, "the DB is not built; nothing to save");
+    /* A name no other thread or process can have: the pid says whose it was
+     * (hrir.db finds the stale ones), mkstemp makes it unique within the pid. */
     size_t len = strlen(path);
-    char *tmp = malloc(len + 32);
+    char *tmp = malloc(len + 48);
     if (!tmp)
         return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory");
-    snprintf(tmp, len + 32, "%s.tmp-%ld", path, (long)getpid());
-    FILE *f = fopen(tmp, "wb");
-    if (!f) {
+    snprintf(tmp, len + 48, "%s.tmp-%ld-XXXXXX", path, (long)getpid());
+    int fd = mkstemp(tmp);
+    if (fd < 0) {
         int e = errno;
         free(tmp);
-        return hrirdb_fail(err, HRIRDB_EIO, "cannot create %s: %s", path, strerror(e));
+        return hrirdb_fail(err, HRIRDB_EIO, "cannot create a temporary file beside %s: %s", path,
+                           strerror(e));
     }
-    int ok = fwrite(db->base, 1, db->size, f) == db->size;
-    ok = ok && fflush(f) == 0 && fsync(fileno(f)) == 0;
+    int ok = fchmod(fd, 0644) == 0; /* mkstemp makes 0600; the cache is shared */
+    ok = ok && transfer_all(fd, db->base, db->size, 1) == 0 && fsync(fd) == 0;
     int e = errno;
-    ok = (fclose(f) == 0) && ok;
+    ok = (close(fd) == 0) && ok;
     if (ok && rename(tmp, path) != 0) {
         e = errno;
         ok = 0;
@@ -180,9 +195,9 @@ static int weights_are_positive(const hrirdb_header *h)
     return wt[0] > 0.0f && wt[1] > 0.0f && wt[2] > 0.0f;
 }
 
-/* Verify a whole file image and wrap it in a handle that owns it (an mmap or
- * a malloc block); on failure the image is released here. */
-static int adopt(unsigned char *base, size_t size, int mapped, const char *name, hrirdb **out,
+/* Verify a whole file image (a malloc block) and wrap it in a handle that owns
+ * it; on failure the image is freed here. */
+static int adopt(unsigned char *base, size_t size, const char *name, hrirdb **out,
                  hrirdb_error *err)
 {
     int rc = HRIRDB_OK;
@@ -210,15 +225,12 @@ static int adopt(unsigned char *base, size_t size, int mapped, const char *name,
     if (!rc && !db)
         rc = hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the DB handle");
     if (rc) {
-        if (mapped)
-            munmap(base, size);
-        else
-            free(base);
+        free(base);
         return rc;
     }
     db->base = base;
     db->size = size;
-    db->mapped = mapped;
+    db->loaded = 1;
     hrirdb_layout lay;
     hrirdb_layout_of(&h->params, &lay);
     hrirdb_bind_pointers(db, &lay);
@@ -236,7 +248,8 @@ int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
     if (!out || !path)
         return hrirdb_fail(err, HRIRDB_EINVAL, "out or path is NULL");
     *out = NULL;
-    int fd = open(path, O_RDONLY);
+    /* O_NONBLOCK: opening a FIFO must not wait for a writer; it is refused below */
+    int fd = open(path, O_RDONLY | O_NONBLOCK);
     if (fd < 0)
         return hrirdb_fail(err, HRIRDB_EIO, "cannot open %s: %s", path, strerror(errno));
     struct stat st;
@@ -244,27 +257,33 @@ int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
         close(fd);
         return hrirdb_fail(err, HRIRDB_EIO, "%s is not a regular file", path);
     }
-    const size_t size = (size_t)st.st_size;
-    if (size < sizeof(hrirdb_header)) { /* too short to map usefully: read it */
-        unsigned char *small = malloc(sizeof(hrirdb_header));
-        ssize_t got = small ? read(fd, small, size) : -1;
+    if ((uint64_t)st.st_size > (uint64_t)PTRDIFF_MAX) {
         close(fd);
-        if (got < 0 || (size_t)got != size) {
-            free(small);
-            return hrirdb_fail(err, HRIRDB_EIO, "cannot read %s", path);
-        }
-        return adopt(small, size, 0, path, out, err);
+        return hrirdb_fail(err, HRIRDB_EFORMAT, "%s is too large to be an HRIR-DB", path);
     }
-#ifdef MAP_POPULATE
-    const int flags = MAP_PRIVATE | MAP_POPULATE; /* one fault pass, not 8 K */
-#else
-    const int flags = MAP_PRIVATE;
-#endif
-    void *map = mmap(NULL, size, PROT_READ, flags, fd, 0);
+    /* Read, not mmap: a DB must stay what it was verified to be whatever later
+     * happens to its file (a MAP_PRIVATE page not yet copied follows writes to
+     * the file, and a truncated file raises SIGBUS on access). */
+    const size_t size = (size_t)st.st_size;
+    unsigned char *image = malloc(size ? size : 1);
+    if (!image) {
+        close(fd);
+        return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for %s (%zu bytes)", path, size);
+    }
+    const int got = transfer_all(fd, image, size, 0);
+    int e = errno;
+    /* one byte more means the file grew while read: what was verified is not the file */
+    unsigned char extra;
+    const ssize_t more = got == 0 ? read(fd, &extra, 1) : 0;
     close(fd);
-    if (map == MAP_FAILED)
-        return hrirdb_fail(err, HRIRDB_EIO, "cannot map %s: %s", path, strerror(errno));
-    return adopt(map, size, 1, path, out, err);
+    if (got != 0 || more != 0) {
+        free(image);
+        if (got != 0)
+            return hrirdb_fail(err, HRIRDB_ETRUNCATED, "%s changed size while it was read%s%s",
+                               path, e ? ": " : "", e ? strerror(e) : "");
+        return hrirdb_fail(err, HRIRDB_EFORMAT, "%s grew while it was read", path);
+    }
+    return adopt(image, size, path, out, err);
 }
 
 int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error *err)
@@ -277,5 +296,5 @@ int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error
         return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for %zu bytes", size);
     if (size)
         memcpy(copy, data, size);
-    return adopt(copy, size, 0, "the buffer", out, err);
+    return adopt(copy, size, "the buffer", out, err);
 }

@@ -86,13 +86,16 @@ typedef int (*hrirdb_progress_fn)(uint64_t done, uint64_t total, void *user);
 int hrirdb_build(hrirdb *db, int threads, hrirdb_progress_fn progress,
                  void *user, hrirdb_error *err);
 
-/* Map a file written by hrirdb_save; header, sizes and checksum verified. */
+/* Read a file written by hrirdb_save into memory the DB owns; header, sizes
+ * and checksum verified. Later changes to the file do not reach the DB. Only
+ * regular files (a FIFO or a device is refused, never waited on). */
 int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err);
 
 /* The same from a file image in memory (copied; the caller keeps `data`). */
 int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error *err);
 
-/* Write to "<path>.tmp-<pid>", flush, then rename over `path`. */
+/* Write to a unique "<path>.tmp-<pid>-XXXXXX" beside it, fsync, then rename
+ * over `path`: readers see the old file or the new one, never a part. */
 int hrirdb_save(const hrirdb *db, const char *path, hrirdb_error *err);
 
 /* Free a DB (NULL is fine). */

@@ -10,7 +10,7 @@
 #define HRIRDB_MAX_PIXELS 256 /* the largest P that params_check accepts */
 
 /* The file layout, which is also the in-memory layout of a built DB, so that
- * save is one write and load is one mmap. Fields in the writer's byte order,
+ * save is one write and load is one read. Fields in the writer's byte order,
  * tagged by byte_order so that a reader of the other order refuses the file. */
 typedef struct hrirdb_header {
     char magic[8];            /* "HRIRDB\r\n" */
@@ -30,7 +30,7 @@ typedef struct hrirdb_header {
 struct hrirdb {
     unsigned char *base;   /* header, then payload */
     size_t size;
-    int mapped;            /* 1: base is an mmap of a file; 0: malloc */
+    int loaded;            /* 1: read from a file or a buffer (never rebuilt) */
     int built;
     hrirdb_header *header;
     float *features;       /* samples x 3 */
