@@ -42,6 +42,9 @@ def main(argv=None) -> int:
             from .operators import demo
 
             demo.run(Path(args.output))
+    except batch.Interrupted as exc:
+        print(f"satf_hair {args.command}: interrupted: {exc}", file=sys.stderr)
+        return 128 + exc.signum  # 130 for SIGINT, 143 for SIGTERM, as shells and schedulers expect
     except batch.BatchError as exc:
         print(f"satf_hair {args.command}: error: {exc}", file=sys.stderr)
         return 1

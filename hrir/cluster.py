@@ -15,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from . import bspline
+from . import bspline, checks
 from .groom import Groom
 
 SAMPLES_T = 32  # samples along t for fitting
@@ -323,13 +323,14 @@ def build(
     n = groom.strand_count
     if clusters is not None and strands_per_cluster is not None:
         raise ValueError("give clusters or strands_per_cluster, not both")
+    seed = checks.whole("seed", seed, 0)
+    shape_weight = checks.real("shape_weight", shape_weight, 0.0)
+    macro_tolerance = checks.real("macro_tolerance", macro_tolerance, 0.0)
     if clusters is None:
         per = STRANDS_PER_CLUSTER if strands_per_cluster is None else strands_per_cluster
-        if per < 1:
-            raise ValueError(f"strands_per_cluster = {per} must be at least 1")
+        per = checks.whole("strands_per_cluster", per, 1)
         clusters = min(MAX_CLUSTERS, max(1, round(n / per)))
-    if clusters < 1:
-        raise ValueError(f"clusters = {clusters} must be at least 1")
+    clusters = checks.whole("clusters", clusters, 1)
     res = resample(groom)
     lo, hi = groom.bounds()
     scale = float(np.max(hi - lo)) or 1.0

@@ -7,7 +7,20 @@ import dataclasses
 
 import numpy as np
 
+from . import checks
+
 LIGHT_KINDS = ("SUN", "POINT", "SPOT", "AREA")
+
+
+def _point(name: str, v) -> np.ndarray:
+    """Three finite numbers as a float64 vector, or a ValueError naming `name`."""
+    try:
+        v = np.asarray(v, np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be three numbers, not {v!r}") from None
+    if not np.isfinite(v).all():
+        raise ValueError(f"{name} {tuple(v)} is not finite")
+    return v
 
 
 def _unit(v) -> np.ndarray:
@@ -35,9 +48,16 @@ class Camera:
         right = np.cross(f, np.asarray(self.up, np.float64))
         object.__setattr__(self, "forward", f)
         object.__setattr__(self, "up", np.cross(_unit(right), f))
-        object.__setattr__(self, "position", np.asarray(self.position, np.float64))
-        if not (0.0 < self.fov < np.pi) or self.width < 1 or self.height < 1:
-            raise ValueError(f"camera fov = {self.fov}, size {self.width} x {self.height}: not usable")
+        object.__setattr__(self, "position", _point("camera position", self.position))
+        object.__setattr__(self, "width", checks.whole("camera width", self.width, 1, 1 << 16))
+        object.__setattr__(self, "height", checks.whole("camera height", self.height, 1, 1 << 16))
+        if self.ortho_scale is None:
+            object.__setattr__(self, "fov", checks.real("camera fov", self.fov, 0.0, open_lo=True))
+            if self.fov >= np.pi:
+                raise ValueError(f"camera fov = {self.fov} must be below π")
+        else:  # a zero extent divided every pixel coordinate by zero
+            scale = checks.real("camera ortho_scale", self.ortho_scale, 0.0, open_lo=True)
+            object.__setattr__(self, "ortho_scale", scale)
 
     @classmethod
     def look_at(cls, position, target, up=(0.0, 0.0, 1.0), **kwargs) -> Camera:
@@ -92,9 +112,20 @@ class Light:
     def __post_init__(self):
         if self.kind not in LIGHT_KINDS:
             raise ValueError(f"light {self.name!r}: kind {self.kind!r} is not one of {LIGHT_KINDS}")
-        object.__setattr__(self, "position", np.asarray(self.position, np.float64))
+        object.__setattr__(self, "position", _point(f"light {self.name!r} position", self.position))
         object.__setattr__(self, "direction", _unit(self.direction))
-        object.__setattr__(self, "colour", np.asarray(self.colour, np.float64))
+        colour = _point(f"light {self.name!r} colour", self.colour)
+        if (colour < 0).any():  # Blender allows negative lights; the shading would go negative
+            raise ValueError(f"light {self.name!r}: colour {tuple(colour)} has a negative channel")
+        object.__setattr__(self, "colour", colour)
+        strength = checks.real(f"light {self.name!r} strength", self.strength)
+        if strength < 0:
+            raise ValueError(f"light {self.name!r}: strength {strength} is negative (negative lights are not simulated)")
+        object.__setattr__(self, "strength", strength)
+        angle = checks.real(f"light {self.name!r} spot_angle", self.spot_angle, 0.0, np.pi)
+        object.__setattr__(self, "spot_angle", angle)
+        if self.cutoff is not None:
+            object.__setattr__(self, "cutoff", checks.real(f"light {self.name!r} cutoff", self.cutoff, 0.0))
 
     def irradiance(self, points: np.ndarray) -> np.ndarray:
         """How strongly the light reaches each point (... x 3 -> ...): its strength

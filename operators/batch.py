@@ -5,7 +5,10 @@ any failure (the command line turns it into a non-zero exit); never writes
 into the .blend.
 """
 
+import os
 import re
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -19,8 +22,19 @@ class BatchError(Exception):
     """A batch job that cannot run as asked; the message says why."""
 
 
+class Interrupted(BatchError):
+    """SIGINT or SIGTERM stopped the job at a frame boundary; `signum` says which."""
+
+    def __init__(self, signum: int, message: str):
+        super().__init__(message)
+        self.signum = signum
+
+
+MAX_FRAMES = 1_000_000
+
+
 def parse_frames(text: str) -> list[int]:
-    """'1-48', '7' or '1-10,20,30-32' as the list of frames."""
+    """'1-48', '7' or '1-10,20,30-32' as the list of frames (at most MAX_FRAMES in all)."""
     frames = []
     for part in text.split(","):
         m = re.fullmatch(r"\s*(-?\d+)\s*(?:-\s*(-?\d+)\s*)?", part)
@@ -30,24 +44,126 @@ def parse_frames(text: str) -> list[int]:
         hi = int(m.group(2)) if m.group(2) is not None else lo
         if hi < lo:
             raise BatchError(f"--frames {text!r}: the range {lo}-{hi} runs backwards")
-        if hi - lo > 1_000_000:
-            raise BatchError(f"--frames {text!r}: more than a million frames")
+        if len(frames) + (hi - lo + 1) > MAX_FRAMES:  # counted before the list is made
+            raise BatchError(f"--frames {text!r}: more than {MAX_FRAMES:,} frames")
         frames.extend(range(lo, hi + 1))
     return frames
 
 
-def output_path(pattern: str, frame: int) -> Path:
-    """The pattern's run of '#' replaced by the zero-padded frame (Blender's
-    convention); without one, the frame is added before the extension."""
-    if "#" in pattern:
-        return Path(re.sub(r"#+", lambda m: f"{frame:0{len(m.group(0))}d}", pattern, count=1))
+# The image formats an --output extension chooses (Blender's file_format names).
+FORMATS = {
+    ".png": "PNG",
+    ".jpg": "JPEG",
+    ".jpeg": "JPEG",
+    ".exr": "OPEN_EXR",
+    ".tif": "TIFF",
+    ".tiff": "TIFF",
+    ".bmp": "BMP",
+    ".tga": "TARGA",
+    ".webp": "WEBP",
+    ".hdr": "HDR",
+    ".jp2": "JPEG2000",
+    ".dpx": "DPX",
+    ".cin": "CINEON",
+    ".rgb": "IRIS",
+}
+
+
+def output_path(pattern: str, frame: int, extension: str = ".png") -> Path:
+    """The pattern's last run of '#' in the file name replaced by the zero-padded
+    frame (Blender's convention; a '#' in a folder name is part of the name);
+    without one, the frame is added before the extension. A pattern ending in a
+    separator, or naming a folder, gets the frame as its file name. `extension`
+    is used where the pattern has none."""
+    if pattern.endswith(("/", os.sep)) or Path(pattern).is_dir():
+        return Path(pattern) / f"{frame:04d}{extension}"
     p = Path(pattern)
-    return p.with_name(f"{p.stem}{frame:04d}{p.suffix or '.png'}")
+    name = p.name
+    runs = list(re.finditer(r"#+", name))
+    if runs:
+        run = runs[-1]
+        name = f"{name[: run.start()]}{frame:0{len(run.group(0))}d}{name[run.end() :]}"
+        named = p.with_name(name)
+        return named if named.suffix else named.with_name(named.name + extension)
+    return p.with_name(f"{p.stem}{frame:04d}{p.suffix or extension}")
+
+
+def choose_format(scene, pattern: str) -> tuple[str, str]:
+    """Set the scene's image format from the --output extension (or keep the
+    .blend's); returns (extension, a phrase saying which and why)."""
+    suffix = Path(pattern.replace("#", "0")).suffix.lower() if not pattern.endswith(("/", os.sep)) else ""
+    settings = scene.render.image_settings
+    if suffix and not Path(pattern).is_dir():
+        if suffix not in FORMATS:
+            raise BatchError(f"--output {pattern!r}: {suffix!r} is not an image format; use one of {', '.join(FORMATS)}")
+        if hasattr(settings, "media_type"):  # Blender 5: image, multi-layer or video
+            settings.media_type = "IMAGE"
+        settings.file_format = FORMATS[suffix]
+        return suffix, f"{FORMATS[suffix]} (from the {suffix} extension)"
+    if settings.file_format == "FFMPEG":
+        raise BatchError(f"--output {pattern!r}: the .blend renders a movie; give an image extension such as .png")
+    return scene.render.file_extension, f"{settings.file_format} (the .blend's output format; no extension given)"
+
+
+class _Signals:
+    """SIGINT and SIGTERM only set a flag while frames render: the job stops at the
+    next frame boundary (a KeyboardInterrupt inside a render callback was
+    swallowed by Blender and every frame rendered anyway)."""
+
+    def __init__(self):
+        self.received = None
+        self._before = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._before[sig] = signal.signal(sig, self._note)
+        return self
+
+    def _note(self, signum, _frame):
+        self.received = signum
+
+    def __exit__(self, *_):
+        for sig, handler in self._before.items():
+            signal.signal(sig, handler)
+
+    def check(self, done: int, total: int) -> None:
+        if self.received is not None:
+            name = signal.Signals(self.received).name
+            raise Interrupted(self.received, f"{name}: stopped after {done} of {total} frame(s)")
+
+
+def _render_frame(scene, frame: int, target: Path) -> None:
+    """Render the current frame to a temporary name beside `target`, then rename it:
+    `target` is never a partial frame. A still is written to the exact file path
+    (no '#' in it, no extension added), so the temporary is where it lands."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    temporary = target.with_name(f".{target.name}.partial-{os.getpid()}{target.suffix}")
+    scene.render.use_file_extension = False
+    scene.render.filepath = str(temporary)
+    try:
+        bpy.ops.render.render(write_still=True)
+        if not temporary.is_file():
+            raise BatchError(f"frame {frame}: nothing was written (expected {temporary})")
+        os.replace(temporary, target)
+    except RuntimeError as exc:
+        raise BatchError(f"frame {frame}: the render failed ({exc})") from None
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
+def _restored(grooms, frame: int) -> None:
+    """Every groom's shells are ready for `frame`, or a BatchError with the real cause."""
+    for source in grooms:
+        if online.state_of(source) is None:
+            cause = online.problem_of(source)
+            raise BatchError(f"'{source.name}': its shells could not be restored for frame {frame}: {cause or 'unknown'}")
 
 
 def render(blend: str, frames: list[int] | None, output: str, say=print) -> list[Path]:
     """Render `frames` (default: the scene's range) of `blend` to `output`, maps
-    refreshed per frame only where the camera, a light or the hair moved."""
+    refreshed per frame only where the camera, a light or the hair moved. SIGINT
+    and SIGTERM stop it between frames (Interrupted); the .blend is never written."""
     path = Path(blend)
     if not path.is_file():
         raise BatchError(f"{blend}: no such .blend file")
@@ -60,33 +176,29 @@ def render(blend: str, frames: list[int] | None, output: str, say=print) -> list
         frames = list(range(scene.frame_start, scene.frame_end + 1))
     if scene.camera is None:
         raise BatchError(f"{blend}: the scene '{scene.name}' has no camera")
+    pattern = bpy.path.abspath(os.path.expanduser(output))  # '//' is the .blend's folder, as in Blender
+    extension, why = choose_format(scene, pattern)
     grooms = online.grooms(scene)
-    say(f"{path.name}: scene '{scene.name}', {len(frames)} frame(s), {len(grooms)} groom(s) with shells")
+    say(f"{path.name}: scene '{scene.name}', {len(frames)} frame(s), {len(grooms)} groom(s) with shells, {why}")
     written = []
-    for n, frame in enumerate(frames, 1):
-        started = time.perf_counter()
-        before = {s.name: online.state_of(s).updates if online.state_of(s) else -1 for s in grooms}
-        scene.frame_set(frame)  # the frame handler refreshes the maps where needed
-        for source in grooms:
-            if online.state_of(source) is None:
-                raise BatchError(f"'{source.name}': its shells could not be restored for frame {frame}")
-        target = output_path(output, frame)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        scene.render.filepath = str(target)
-        try:
-            bpy.ops.render.render(write_still=True)
-        except RuntimeError as exc:
-            raise BatchError(f"frame {frame}: the render failed ({exc})") from None
-        if not target.exists():
-            raise BatchError(f"frame {frame}: nothing was written to {target}")
-        maps = "".join(
-            f"; {s.name}: maps {1e3 * online.state_of(s).seconds:.0f} ms"
-            if online.state_of(s).updates != before[s.name]
-            else f"; {s.name}: maps kept (nothing moved)"
-            for s in grooms
-        )
-        say(f"[{n}/{len(frames)}] frame {frame} -> {target} ({time.perf_counter() - started:.1f} s{maps})")
-        written.append(target)
+    with _Signals() as signals:
+        for n, frame in enumerate(frames, 1):
+            signals.check(n - 1, len(frames))
+            started = time.perf_counter()
+            before = {s.name: online.state_of(s).updates if online.state_of(s) else -1 for s in grooms}
+            scene.frame_set(frame)  # the frame handler refreshes the maps where needed
+            _restored(grooms, frame)
+            target = output_path(pattern, frame, extension)
+            _render_frame(scene, frame, target)
+            maps = "".join(
+                f"; {s.name}: maps {1e3 * online.state_of(s).seconds:.0f} ms"
+                if online.state_of(s).updates != before[s.name]
+                else f"; {s.name}: maps kept (nothing moved)"
+                for s in grooms
+            )
+            say(f"[{n}/{len(frames)}] frame {frame} -> {target} ({time.perf_counter() - started:.1f} s{maps})")
+            written.append(target)
+        signals.check(len(frames), len(frames))
     return written
 
 

@@ -40,6 +40,8 @@ class GroomState:
 
 
 _STATE: dict[str, GroomState] = {}
+_PROBLEMS: dict[str, str] = {}  # source name -> why its last refresh failed (panel, batch)
+REFRESH_FAILURES = (ValueError, FloatingPointError, hrir_db.DBError, OSError)
 _BUSY = False  # a refresh writes to the scene, which must not trigger another
 
 
@@ -181,6 +183,11 @@ def forget(source) -> None:
                 del scene[prop]
 
 
+def problem_of(source) -> str | None:
+    """Why the groom's last refresh failed, or None."""
+    return _PROBLEMS.get(source.name)
+
+
 def state_of(source) -> GroomState | None:
     return _STATE.get(source.satf.groom_key) if source.satf.groom_key else None
 
@@ -305,8 +312,11 @@ def _refresh_all(scene, moved=None) -> None:
                     elif not np.allclose(np.array(source.matrix_world), state.matrix, rtol=0, atol=1e-9):
                         follow(scene, source, state)
                 refresh(scene, source)
-            except (ValueError, FloatingPointError) as exc:  # no camera, or hair that cannot be fitted
+            except REFRESH_FAILURES as exc:  # no camera, hair that cannot be fitted, a cache it cannot write
+                _PROBLEMS[source.name] = str(exc)
                 print(f"SATF Hair: '{source.name}' not refreshed: {exc}")
+            else:
+                _PROBLEMS.pop(source.name, None)
     finally:
         _BUSY = False
 
@@ -329,6 +339,7 @@ def on_frame_change(scene, depsgraph=None):
 @persistent
 def on_load(*_):
     _STATE.clear()
+    _PROBLEMS.clear()
 
 
 @persistent

@@ -4,6 +4,7 @@ left as it was."""
 
 import hashlib
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -26,20 +27,23 @@ pytestmark = [pytest.mark.bpy, pytest.mark.slow, pytest.mark.usefixtures("fresh_
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run(args, tmp_path, timeout=600):
+def command(args, tmp_path, **env):
+    """argv, environment and folder of `python -m satf_hair ARGS` on the repository."""
     pkg = tmp_path / "pkg"
     if not pkg.exists():
         pkg.mkdir()
         (pkg / "satf_hair").symlink_to(ROOT, target_is_directory=True)
-    env = {**os.environ, "PYTHONPATH": str(pkg), "BLENDER_USER_RESOURCES": os.environ["BLENDER_USER_RESOURCES"]}
-    return subprocess.run(
-        [sys.executable, "-m", "satf_hair", *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=timeout,
-        cwd=tmp_path,
-    )
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(pkg),
+        "BLENDER_USER_RESOURCES": os.environ["BLENDER_USER_RESOURCES"],
+        **env,
+    }
+    return {"args": [sys.executable, "-m", "satf_hair", *args], "env": env, "cwd": tmp_path}
+
+
+def run(args, tmp_path, timeout=600, **env):
+    return subprocess.run(**command(args, tmp_path, **env), capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture
@@ -91,11 +95,98 @@ def test_bake_db_caches_a_preset(tmp_path):
     assert proc.returncode == 1 and "unknown DB preset 'ultra'" in proc.stderr
 
 
-def test_frames_and_output_patterns():
+def test_frames_and_output_patterns(tmp_path):
     from satf_hair.operators import batch  # the package the addon fixture imported
 
     assert batch.parse_frames("1-3,7,9-10") == [1, 2, 3, 7, 9, 10]
     assert str(batch.output_path("out/####.png", 7)) == "out/0007.png"
     assert str(batch.output_path("out/shot.png", 12)) == "out/shot0012.png"
+    # a '#' in a folder name is part of the name; the file name's last run is the frame
+    assert str(batch.output_path("take#2/f_##.png", 7)) == "take#2/f_07.png"
+    assert str(batch.output_path("take#2/f.png", 7)) == "take#2/f0007.png"
+    # a folder gets the frame as its file name, not DIR0001.png beside it
+    assert batch.output_path(str(tmp_path), 3) == tmp_path / "0003.png"
+    assert str(batch.output_path("frames/", 3, ".exr")) == "frames/0003.exr"
+    assert str(batch.output_path("frames/f_####", 3, ".exr")) == "frames/f_0003.exr"
     with pytest.raises(batch.BatchError, match="expected a frame"):
         batch.parse_frames("a-b")
+    with pytest.raises(batch.BatchError, match="more than 1,000,000 frames"):
+        batch.parse_frames("1-1000001")
+    with pytest.raises(batch.BatchError, match="more than 1,000,000 frames"):
+        batch.parse_frames("1-600000,700000-1300000")
+    assert len(batch.parse_frames("1-1000000")) == 1_000_000
+
+
+def test_output_format_follows_the_extension_and_relative_paths_resolve(small_blend, tmp_path):
+    """.jpg and .exr are written as JPEG and EXR (they were PNG data, then reported
+    missing); '//' is the .blend's folder; no partial frame is left behind."""
+    from OpenImageIO import ImageInput
+
+    (tmp_path / "elsewhere").mkdir()  # the command runs away from the .blend
+    proc = run(["render", str(small_blend), "--frames", "1", "--output", "//rel/f_####.jpg"], tmp_path / "elsewhere")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    jpg = small_blend.parent / "rel" / "f_0001.jpg"
+    assert jpg.read_bytes()[:3] == b"\xff\xd8\xff" and "JPEG (from the .jpg extension)" in proc.stdout
+    proc = run(["render", str(small_blend), "--frames", "2", "--output", str(tmp_path / "take#1" / "x.exr")], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    exr = tmp_path / "take#1" / "x0002.exr"
+    image = ImageInput.open(str(exr))
+    assert image is not None and image.format_name() == "openexr"
+    image.close()
+    assert not list(tmp_path.rglob(".*partial*")) and not list(small_blend.parent.rglob(".*partial*"))
+    proc = run(["render", str(small_blend), "--frames", "1", "--output", str(tmp_path / "x.mov")], tmp_path)
+    assert proc.returncode == 1 and "'.mov' is not an image format" in proc.stderr
+
+
+@pytest.fixture
+def slow_blend(small_blend, tmp_path):
+    """The small scene with enough frames and samples to be interrupted mid-job."""
+    bpy.ops.wm.open_mainfile(filepath=str(small_blend))
+    scene = bpy.context.scene
+    scene.frame_end = 40
+    scene.cycles.samples = 64
+    scene.render.resolution_x = scene.render.resolution_y = 96
+    path = tmp_path / "slow.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_stops_the_render_at_a_frame_boundary(slow_blend, tmp_path, sig, code):
+    """SIGINT / SIGTERM after the first frame: exit 128 + signal, every frame under its
+    final name whole, no temporary left (before: every frame rendered, exit 0)."""
+    out = tmp_path / "sig"
+    proc = subprocess.Popen(
+        **command(["render", str(slow_blend), "--output", str(out / "####.png")], tmp_path),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    for line in proc.stdout:
+        if line.startswith("[1/40]"):
+            break
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == code, stderr[-2000:]
+    assert f"{signal.Signals(sig).name}: stopped after" in stderr
+    frames = sorted(out.iterdir())
+    assert 1 <= len(frames) < 40 and all(f.name.endswith(".png") and not f.name.startswith(".") for f in frames)
+    from OpenImageIO import ImageBuf
+
+    for f in frames:  # whole images, not partial writes
+        assert not ImageBuf(str(f)).has_error
+
+
+def test_a_cache_that_cannot_be_written_is_named_with_its_cause(small_blend, tmp_path):
+    """The render's error says why the shells could not be restored and where."""
+    blocked = tmp_path / "blocked"
+    blocked.mkdir()
+    (blocked / "satf_hair").write_text("a file where the cache folder would go")
+    proc = run(
+        ["render", str(small_blend), "--frames", "1", "--output", "x.png"],
+        tmp_path,
+        BLENDER_USER_RESOURCES=str(blocked),
+    )
+    assert proc.returncode == 1
+    assert "could not be restored for frame 1: cannot write the HRIR-DB cache in" in proc.stderr
+    assert str(blocked / "satf_hair") in proc.stderr
