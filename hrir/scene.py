@@ -120,7 +120,7 @@ class Light:
         object.__setattr__(self, "colour", colour)
         strength = checks.real(f"light {self.name!r} strength", self.strength)
         if strength < 0:
-            raise ValueError(f"light {self.name!r}: strength {strength} is negative (negative lights are not simulated)")
+            raise ValueError(f"light {self.name!r}: strength {strength} is negative (not simulated)")
         object.__setattr__(self, "strength", strength)
         angle = checks.real(f"light {self.name!r} spot_angle", self.spot_angle, 0.0, np.pi)
         object.__setattr__(self, "spot_angle", angle)

@@ -95,7 +95,8 @@ def choose_format(scene, pattern: str) -> tuple[str, str]:
     settings = scene.render.image_settings
     if suffix and not Path(pattern).is_dir():
         if suffix not in FORMATS:
-            raise BatchError(f"--output {pattern!r}: {suffix!r} is not an image format; use one of {', '.join(FORMATS)}")
+            known = ", ".join(FORMATS)
+            raise BatchError(f"--output {pattern!r}: {suffix!r} is not an image format; use one of {known}")
         if hasattr(settings, "media_type"):  # Blender 5: image, multi-layer or video
             settings.media_type = "IMAGE"
         settings.file_format = FORMATS[suffix]
@@ -156,8 +157,8 @@ def _restored(grooms, frame: int) -> None:
     """Every groom's shells are ready for `frame`, or a BatchError with the real cause."""
     for source in grooms:
         if online.state_of(source) is None:
-            cause = online.problem_of(source)
-            raise BatchError(f"'{source.name}': its shells could not be restored for frame {frame}: {cause or 'unknown'}")
+            cause = online.problem_of(source) or "no reason was recorded"
+            raise BatchError(f"'{source.name}': its shells could not be restored for frame {frame}: {cause}")
 
 
 def render(blend: str, frames: list[int] | None, output: str, say=print) -> list[Path]:

@@ -166,7 +166,7 @@ def test_a_signal_stops_the_render_at_a_frame_boundary(slow_blend, tmp_path, sig
         if line.startswith("[1/40]"):
             break
     proc.send_signal(sig)
-    stdout, stderr = proc.communicate(timeout=300)
+    _, stderr = proc.communicate(timeout=300)
     assert proc.returncode == code, stderr[-2000:]
     assert f"{signal.Signals(sig).name}: stopped after" in stderr
     frames = sorted(out.iterdir())
