@@ -14,7 +14,7 @@ import bpy
 
 from ..hrir import db as hrir_db
 from ..hrir.groom import GroomError
-from . import cache, curves, online, pipeline, shell_mesh
+from . import cache, curves, online, ownership, pipeline, shell_mesh
 from .worker import WorkerOperator
 
 FAILURES = (curves.NotHairCurves, GroomError, ValueError, FloatingPointError, hrir_db.DBError, OSError)
@@ -66,6 +66,8 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
             return {"CANCELLED"}
         obj, groom = self._obj, self._groom
         clusters, out, db = self._result
+        if obj.satf.shells_collection is not None and not ownership.owns(obj):
+            ownership.give_none(obj)  # a copy: its shells and key become its own, the original's stay
         mat = online.attach(context, obj, clusters, out, db)
         first = obj.satf.shells_collection is None
         shell_mesh.replace_shells(context, obj, out, mat)

@@ -271,3 +271,14 @@ def set_appearance(mat, look: Appearance, see_through: bool = True) -> None:
     nodes["hair_colour"].outputs[0].default_value = (*look.hair_colour, 1.0)
     for field in APPEARANCE:
         nodes[field].outputs[0].default_value = float(getattr(look, field))
+
+
+def rekey(mat, old: str, new: str) -> None:
+    """Point a groom material's light attributes at the properties of key `new`
+    (a pasted or appended copy given a key of its own)."""
+    names = {}
+    for slot in range(MAX_LIGHTS):
+        names.update(zip(light_props(old, slot).values(), light_props(new, slot).values(), strict=True))
+    for node in mat.node_tree.nodes:
+        if node.bl_idname == "ShaderNodeAttribute" and node.attribute_name in names:
+            node.attribute_name = names[node.attribute_name]

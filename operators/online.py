@@ -321,13 +321,38 @@ def _refresh_all(scene, moved=None) -> None:
         _BUSY = False
 
 
+_CENSUS = [None]  # objects and collections at the last reconcile
+
+
+def _reconcile(force: bool = False) -> None:
+    """Repair copies, pastes and hand deletions when objects or collections came
+    or went (ownership.reconcile), and say what was done."""
+    from . import ownership  # it builds on this module
+
+    now = ownership.census()
+    if now == _CENSUS[0] and not force:
+        return
+    for line in ownership.reconcile():
+        print(f"SATF Hair: {line}")
+    _CENSUS[0] = ownership.census()
+
+
 @persistent
 def on_depsgraph_update(scene, depsgraph):
+    # read the update list first: a repair below may delete objects it names
     touched = {
         u.id.original.name
         for u in depsgraph.updates
         if isinstance(u.id, bpy.types.Object) and (u.is_updated_geometry or u.is_updated_transform)
     }
+    collections = depsgraph.id_type_updated("COLLECTION")
+    global _BUSY
+    if not _BUSY:
+        _BUSY = True
+        try:
+            _reconcile(force=collections)
+        finally:
+            _BUSY = False
     _refresh_all(scene, lambda source: source.name in touched)
 
 
@@ -340,6 +365,7 @@ def on_frame_change(scene, depsgraph=None):
 def on_load(*_):
     _STATE.clear()
     _PROBLEMS.clear()
+    _reconcile(force=True)
 
 
 @persistent

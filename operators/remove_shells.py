@@ -3,7 +3,7 @@ and show its curves in renders again if the shells had hidden them."""
 
 import bpy
 
-from . import curves, online, shell_mesh
+from . import curves, ownership
 
 
 class SATF_OT_remove_shells(bpy.types.Operator):
@@ -17,12 +17,13 @@ class SATF_OT_remove_shells(bpy.types.Operator):
         obj = curves.active_groom(self, context)
         if obj is None:
             return {"CANCELLED"}
-        if not shell_mesh.remove_shells(obj):
+        copied = obj.satf.shells_collection is not None and not ownership.owns(obj)
+        if copied:  # a copy's collection is the original's: never removed from here
+            self.report({"INFO"}, ownership.give_none(obj))
+            return {"FINISHED"}
+        if not ownership.remove(obj):
             self.report({"WARNING"}, f"'{obj.name}' has no shells")
             return {"CANCELLED"}
-        online.forget(obj)
-        if obj.satf.hide_source:
-            obj.hide_render = obj.satf.source_was_hidden
         self.report({"INFO"}, f"'{obj.name}': shells removed")
         return {"FINISHED"}
 

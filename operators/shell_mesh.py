@@ -22,34 +22,62 @@ from ..hrir.shells import Shells
 COLLECTION_PREFIX = "SATF Shells"
 
 
-def _remove_generated(collection) -> None:
-    """Delete the objects (and their now unused meshes) of a generated collection."""
-    for obj in list(collection.objects):
-        mesh = obj.data if obj.type == "MESH" else None
+def is_generated(obj) -> bool:
+    """An object this module made (one cluster's shells)."""
+    return obj.type == "MESH" and "satf_cluster" in obj
+
+
+def remove_objects(objects) -> None:
+    """Delete generated objects and their now unused meshes."""
+    for obj in list(objects):
+        mesh = obj.data
         bpy.data.objects.remove(obj, do_unlink=True)
         if mesh is not None and mesh.users == 0:
             bpy.data.meshes.remove(mesh)
 
 
-def remove_shells(source) -> bool:
-    """Delete the source's generated collection and everything in it; False if none."""
+def _move_out(collection, scene) -> None:
+    """Whatever the artist put into a generated collection moves to the scene's
+    own collection before ours is deleted: never deleted with it."""
+    for obj in list(collection.objects):
+        if obj.name not in scene.collection.objects:
+            scene.collection.objects.link(obj)
+        collection.objects.unlink(obj)
+    for child in list(collection.children):
+        if child.name not in scene.collection.children:
+            scene.collection.children.link(child)
+        collection.children.unlink(child)
+
+
+def remove_shells(source, scene=None) -> bool:
+    """Delete the source's generated collection and the shells in it; False if none."""
     collection = source.satf.shells_collection
     if collection is None:
         return False
-    _remove_generated(collection)
+    remove_objects([o for o in collection.objects if is_generated(o)])
+    _move_out(collection, scene or bpy.context.scene)
     bpy.data.collections.remove(collection)
     source.satf.shells_collection = None
     return True
 
 
+def _in_scene(collection, scene) -> bool:
+    return any(c == collection for c in scene.collection.children_recursive)
+
+
 def shell_collection(context, source):
-    """The collection generated for `source`, emptied; created and linked on first use."""
+    """The collection generated for `source`, emptied and linked into the scene
+    (again, if it was unlinked by hand); created on first use."""
     collection = source.satf.shells_collection
     if collection is not None and collection.name in bpy.data.collections:
-        _remove_generated(collection)
+        remove_objects([o for o in collection.objects if is_generated(o)])
+        if not _in_scene(collection, context.scene):
+            context.scene.collection.children.link(collection)
+        collection.satf_owner = source
         return collection
     collection = bpy.data.collections.new(f"{COLLECTION_PREFIX}: {source.name}")
     context.scene.collection.children.link(collection)
+    collection.satf_owner = source
     source.satf.shells_collection = collection
     return collection
 

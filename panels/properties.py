@@ -256,8 +256,13 @@ CLASSES = (SATF_SceneSettings, SATF_ObjectSettings)
 def attach():
     bpy.types.Scene.satf = PointerProperty(type=SATF_SceneSettings)
     bpy.types.Object.satf = PointerProperty(type=SATF_ObjectSettings)
+    # which hair object a shells collection was made for (operators/ownership.py)
+    bpy.types.Collection.satf_owner = PointerProperty(
+        name="SATF Owner", description="The hair object these shells were made for", type=bpy.types.Object
+    )
 
 
 def detach():
+    del bpy.types.Collection.satf_owner
     del bpy.types.Object.satf
     del bpy.types.Scene.satf

@@ -4,7 +4,7 @@ in the Object properties."""
 
 import bpy
 
-from ..operators import online
+from ..operators import online, ownership
 from .database import draw_database
 
 APPEARANCE = ("hair_colour", "k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
@@ -41,9 +41,14 @@ def draw_shells(layout, obj):
     for name in SETTINGS:
         col.prop(obj.satf, name)
     layout.operator("satf.build_clusters", icon="OUTLINER_OB_CURVES")
-    made = obj.satf.shells_collection
+    problem = online.problem_of(obj)
+    if problem:
+        layout.label(text=problem, icon="ERROR")
+    made = obj.satf.shells_collection if ownership.owns(obj) else None
     if made is not None:
         layout.label(text=f"Shells in '{made.name}'", icon="CHECKMARK")
+        if not any(c == made for c in bpy.context.scene.collection.children_recursive):
+            layout.label(text="Not in this scene: renders show neither; Build Hair Shells links it again", icon="ERROR")
         row = layout.row(align=True)
         row.operator("satf.refresh_maps", icon="FILE_REFRESH")
         row.operator("satf.remove_shells", icon="TRASH")
