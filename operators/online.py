@@ -37,6 +37,7 @@ class GroomState:
     seconds: float = 0.0
     updates: int = 0  # how many times the maps were made
     through: object = None  # hrir.global_shadow.GlobalShadow, made when a light first needs it
+    warnings: list = dataclasses.field(default_factory=list)  # lamps left out, said in the log and the panel
 
 
 _STATE: dict[str, GroomState] = {}
@@ -197,18 +198,27 @@ def grooms(scene):
     return [o for o in scene.objects if o.type == "CURVES" and o.satf.shells_collection is not None]
 
 
-def _write_lights(scene, key: str, lights) -> None:
+def _write_lights(scene, key: str, lights) -> bool:
+    """The material's light properties, each written only if it changed (a write
+    is a scene update, which would call the handlers again); returns whether any was."""
+    changed = False
     for slot in range(MAX_LIGHTS):
         props = material.light_props(key, slot)
+        values = dict.fromkeys(props, (0.0, 0.0, 0.0))
         if slot < len(lights):
             li = lights[slot]
-            scene[props["dir"]] = tuple(-li.direction)  # toward a sun
-            scene[props["pos"]] = tuple(li.position)
-            scene[props["col"]] = tuple(li.colour * li.strength)
-            scene[props["flags"]] = (float(li.kind == "SUN"), float(li.shadow), 1.0)
-        else:
-            for name in props.values():
-                scene[name] = (0.0, 0.0, 0.0)
+            values = {
+                "dir": tuple(-li.direction),  # toward a sun
+                "pos": tuple(li.position),
+                "col": tuple(li.colour * li.strength),
+                "flags": (float(li.kind == "SUN"), float(li.shadow), 1.0),
+            }
+        for part, name in props.items():
+            value = tuple(float(v) for v in values[part])
+            if name not in scene or tuple(scene[name]) != value:
+                scene[name] = value
+                changed = True
+    return changed
 
 
 def _write_images(key: str, maps: satf.Maps) -> None:
@@ -252,7 +262,12 @@ def refresh(scene, source, force: bool = False) -> bool:
         state = restore(scene, source)
     s = source.satf
     camera = scene_read.camera_of(scene)
-    lights = scene_read.lights_of(scene)
+    problems = []
+    lights = scene_read.lights_of(scene, problems)
+    if problems != state.warnings:  # said once, not every refresh
+        for line in problems:
+            print(f"SATF Hair: '{source.name}': {line}")
+        state.warnings = problems
     look = s.appearance()
     toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary, s.global_shadows, s.see_through)
     plan = effects.plan(lights, state.centre, state.radius, look, toggles, animated(scene, source), camera.position)
@@ -268,6 +283,7 @@ def refresh(scene, source, force: bool = False) -> bool:
         look.k_shadow,
         look.shadow_form,
     )
+    _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
     if key == state.last and not force:
         return False
     started = time.perf_counter()
@@ -275,7 +291,6 @@ def refresh(scene, source, force: bool = False) -> bool:
         state.through = global_shadow.GlobalShadow(state.shells, state.builder.db.params, axes=state.builder.axes)
     maps = state.builder.update_planned(camera, plan, state.through)
     _write_images(s.groom_key, maps)
-    _write_lights(scene, s.groom_key, plan.lights)
     state.last, state.seconds = key, time.perf_counter() - started
     state.updates += 1
     return True

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from ..hrir.scene import Camera, Light
+from ..hrir.scene import LIGHT_KINDS, Camera, Light
 
 
 def render_size(scene) -> tuple[int, int]:
@@ -37,9 +37,10 @@ def camera_of(scene, size: tuple[int, int] | None = None) -> Camera:
     return Camera(m[:3, 3], forward, up, fov=fov, width=width, height=height)
 
 
-def lights_of(scene) -> list[Light]:
+def lights_of(scene, problems: list | None = None) -> list[Light]:
     """Every visible light of the scene, strength = Blender's energy (W/m² for a
-    sun, W for the others), colour linear."""
+    sun, W for the others), colour linear. A lamp that cannot be simulated (a
+    negative strength) is left out and said in `problems`; the rest still light."""
     out = []
     for obj in scene.objects:
         if obj.type != "LIGHT" or obj.hide_render or not obj.visible_get():
@@ -58,13 +59,27 @@ def lights_of(scene) -> list[Light]:
             kwargs["spot_angle"] = float(data.spot_size)
         if data.type != "SUN" and getattr(data, "use_custom_distance", False):
             kwargs["cutoff"] = float(data.cutoff_distance)
-        out.append(Light(data.type, **kwargs))
+        try:
+            out.append(Light(data.type, **kwargs))
+        except ValueError as exc:
+            if problems is None:
+                raise
+            problems.append(f"{exc}; left out")
     return out
 
 
 def view_key(camera: Camera, lights: list[Light]) -> tuple:
-    """What the maps depend on besides the hair, rounded so that float noise is no change."""
+    """What the maps depend on besides the hair, rounded so that float noise is no
+    change: the camera, and each light's kind, name, place, aim, cone, reach and
+    shadow flag. Not colour or strength: the material reads those (light
+    properties), and a colour change must not remake every map."""
     parts = [camera.position, camera.forward, camera.up, [camera.fov, camera.width, camera.height]]
+    parts.append([camera.ortho_scale if camera.ortho_scale is not None else -1.0])
+    names = []
     for light in lights:
-        parts += [light.position, light.direction, light.colour, [light.strength, light.shadow, light.spot_angle]]
-    return tuple(np.round(np.concatenate([np.ravel(np.asarray(p, np.float64)) for p in parts]), 7).tolist())
+        cutoff = light.cutoff if light.cutoff is not None else -1.0
+        shape = [LIGHT_KINDS.index(light.kind), light.shadow, light.spot_angle, cutoff]
+        parts += [light.position, light.direction, shape]
+        names.append(light.name)
+    numbers = np.round(np.concatenate([np.ravel(np.asarray(p, np.float64)) for p in parts]), 7).tolist()
+    return (*names, *numbers)

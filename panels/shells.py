@@ -78,6 +78,8 @@ def draw_effects(layout, obj):
         return
     for d in state.plan.decisions:
         box.label(text=str(d), icon="CHECKMARK" if d.runs else "X")
+    for line in state.warnings:
+        box.label(text=line, icon="ERROR")
     box.label(text=f"Last maps: {1e3 * state.seconds:.1f} ms")
 
 

@@ -59,10 +59,56 @@ def test_maps_refresh_only_when_camera_or_lights_change(addon):
     first = st.last
     assert not online.refresh(scene, obj) and first is st.last
     light = next(o for o in scene.objects if o.type == "LIGHT")
-    light.data.energy *= 2.0
-    assert online.refresh(scene, obj)
+    updates = st.updates
+    light.location.z += 0.1
+    bpy.context.view_layer.update()  # a moved lamp: the handler remakes the maps
+    assert st.updates == updates + 1
     scene.frame_set(scene.frame_current + 1)  # before each frame: static scene, no work
     assert not online.refresh(scene, obj)
+
+
+def test_lamp_colour_and_strength_change_the_material_not_the_maps(addon):
+    """Only the light properties read them: a colour change remade every map before."""
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    st, scene, online = state(addon, obj), bpy.context.scene, addon.operators.online
+    updates = st.updates
+    light = next(o for o in scene.objects if o.type == "LIGHT")
+    light.data.energy *= 2.0
+    light.data.color = (1.0, 0.5, 0.25)
+    assert not online.refresh(scene, obj) and st.updates == updates
+    col = tuple(scene[f"satf_{obj.satf.groom_key}_l0_col"])
+    assert col == pytest.approx(tuple(np.array([1.0, 0.5, 0.25]) * light.data.energy))
+
+
+def test_changing_a_lamp_type_in_place_remakes_the_maps_and_the_sun_flag(addon):
+    """The same transform, another kind: it was not in the maps' key, so maps and flag went stale."""
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    st, scene, online = state(addon, obj), bpy.context.scene, addon.operators.online
+    key = obj.satf.groom_key
+    light = next(o for o in scene.objects if o.type == "LIGHT")
+    assert scene[f"satf_{key}_l0_flags"][0] == 0.0
+    updates = st.updates
+    light.data.type = "SUN"
+    light.data.energy = 3.0
+    assert online.refresh(scene, obj) and st.updates == updates + 1
+    assert scene[f"satf_{key}_l0_flags"][0] == 1.0
+
+
+def test_a_negative_lamp_is_left_out_with_a_message_and_the_rest_still_lights(addon, capsys):
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    scene, online = bpy.context.scene, addon.operators.online
+    bpy.ops.object.light_add(type="SUN", location=(0, -2, 2))
+    bad = bpy.context.active_object
+    bad.name = "Negative"
+    bad.data.energy = -5.0
+    online.refresh(scene, obj, force=True)
+    st = state(addon, obj)
+    assert any("'Negative'" in w and "negative" in w for w in st.warnings)
+    assert "'Negative': strength -5.0 is negative" in capsys.readouterr().out
+    assert [li.name for li in st.plan.lights] == ["Light"]  # the default lamp still lights the hair
 
 
 def test_shading_sliders_update_the_material_without_remaking_maps(addon):
