@@ -67,9 +67,20 @@ def _state(key, clusters, shells, builder, hair, matrix) -> GroomState:
     return state
 
 
+def _holds_pixels(img, width: int, height: int) -> bool:
+    """Whether the image is this size and its pixels can be written (reading
+    them loads a packed one; an unpacked one whose file is gone has none)."""
+    if tuple(img.size) != (width, height) or img.library is not None:
+        return False
+    return len(img.pixels) == width * height * 4 and img.has_data
+
+
 def _image(name: str, width: int, height: int):
+    """The groom's float image `name` at this size, made anew when missing, of
+    another size or without pixels (an appended or pasted copy whose maps were
+    never packed: writing into it failed)."""
     img = bpy.data.images.get(name)
-    if img is not None and tuple(img.size) != (width, height):
+    if img is not None and not _holds_pixels(img, width, height):
         bpy.data.images.remove(img)
         img = None
     if img is None:
@@ -224,6 +235,10 @@ def _write_lights(scene, key: str, lights) -> bool:
 def _write_images(key: str, maps: satf.Maps) -> None:
     re_name, op_name = image_names(key)
     h, w = maps.alpha.shape
+    if not all(n in bpy.data.images and _holds_pixels(bpy.data.images[n], w, h) for n in (re_name, op_name)):
+        for name in (re_name, op_name):  # deleted, or lost their pixels since (a Save Copy unpacks them)
+            _image(name, w, h)
+        _relink(key)
     rgba = np.zeros((h, w, 4), np.float32)
     for slot, re in enumerate(maps.reflectance[:MAX_LIGHTS]):
         rgba[..., slot] = re

@@ -214,3 +214,19 @@ def test_appending_a_groom_twice_gives_each_its_own_key_material_and_maps(tmp_pa
         assert images == list(online.image_names(obj.satf.groom_key))
         attrs = {n.attribute_name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeAttribute"}
         assert any(obj.satf.groom_key in a for a in attrs)
+
+
+def test_maps_are_still_written_after_a_save_copy(tmp_path):
+    """File ▸ Save Copy left the maps as unpacked file images without pixels: the next
+    refresh failed to write them (found by tests/test_blend_fuzz.py)."""
+    from satf_hair.operators import online
+
+    hair = built()
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "copy.blend"), copy=True)
+    assert online.refresh(bpy.context.scene, hair, force=True)
+    img = bpy.data.images[online.image_names(hair.satf.groom_key)[1]]
+    import numpy as np
+
+    px = np.empty(len(img.pixels), np.float32)
+    img.pixels.foreach_get(px)
+    assert img.has_data and px[0::4].max() > 0.0
