@@ -24,8 +24,8 @@ def hair_objects():
 
 
 def activate(obj):
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
+    """The object alone selected and active, as a click in the viewport leaves it."""
+    bpy.ops.object.select_all(action="DESELECT")
     obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
 
