@@ -25,39 +25,58 @@ static uint64_t rotl(uint64_t x, int r) { return (x << r) | (x >> (64 - r)); }
 
 /* A Fletcher-style sum over 64-bit words in four lanes (a += w; b += a, so
  * order matters), then an avalanche: cheap enough to verify 32 MiB in a few
- * milliseconds. Not cryptographic: it catches corruption, not malice. When
- * `nonfinite` is not NULL the data is also read as float32s and it is set to 1
- * if any is NaN or Inf, in the same pass. */
-uint64_t hrirdb_hash_checked(const void *data, size_t n, int *nonfinite)
+ * milliseconds. Not cryptographic: it catches corruption, not malice. The data
+ * is also read as float32s for NaN or Inf, in the same pass. Incremental, so
+ * that a file is hashed chunk by chunk as it is read (while in cache). */
+typedef struct hash_state {
+    uint64_t a[4], s[4], bad[4];
+} hash_state;
+
+static void hash_init(hash_state *st)
 {
-    const unsigned char *b = data;
-    uint64_t a[4] = {1, 2, 3, 4}, s[4] = {0, 0, 0, 0}, bad[4] = {0, 0, 0, 0};
+    for (int k = 0; k < 4; ++k)
+        st->a[k] = (uint64_t)k + 1, st->s[k] = 0, st->bad[k] = 0;
+}
+
+/* Fold in the whole 32-byte blocks of `n` bytes; returns the bytes consumed. */
+static size_t hash_blocks(hash_state *st, const unsigned char *b, size_t n)
+{
     const uint64_t mask = 0x7f8000007f800000ull;
     size_t i = 0;
     for (; i + 32 <= n; i += 32)
         for (int k = 0; k < 4; ++k) {
             uint64_t w;
             memcpy(&w, b + i + 8 * k, 8);
-            a[k] += w;
-            s[k] += a[k];
+            st->a[k] += w;
+            st->s[k] += st->a[k];
             /* a half is all ones in its exponent iff that float is not finite */
             const uint64_t e = (w & mask) ^ mask;
-            bad[k] |= ((e & 0xffffffffull) == 0) | ((e >> 32) == 0);
+            st->bad[k] |= ((e & 0xffffffffull) == 0) | ((e >> 32) == 0);
         }
-    uint64_t acc = (uint64_t)n * P1;
+    return i;
+}
+
+/* The hash of `total` bytes whose blocks are folded in, `tail` the last
+ * total % 32 of them. */
+static uint64_t hash_finish(const hash_state *st, const unsigned char *tail, size_t total,
+                            int *nonfinite)
+{
+    uint64_t acc = (uint64_t)total * P1;
     for (int k = 0; k < 4; ++k) {
-        acc = rotl(acc ^ a[k], 27) * P1 + P2;
-        acc = rotl(acc ^ s[k], 31) * P2 + P1;
+        acc = rotl(acc ^ st->a[k], 27) * P1 + P2;
+        acc = rotl(acc ^ st->s[k], 31) * P2 + P1;
     }
-    int any = (bad[0] | bad[1] | bad[2] | bad[3]) != 0;
+    int any = (st->bad[0] | st->bad[1] | st->bad[2] | st->bad[3]) != 0;
+    const size_t n = total % 32;
+    size_t i = 0;
     for (; i + 4 <= n; i += 4) {
         uint32_t w;
-        memcpy(&w, b + i, 4);
+        memcpy(&w, tail + i, 4);
         any |= (w & 0x7f800000u) == 0x7f800000u;
         acc = rotl(acc ^ (w * P1), 23) * P2;
     }
     for (; i < n; ++i)
-        acc = rotl(acc ^ (b[i] * P1), 11) * P2;
+        acc = rotl(acc ^ (tail[i] * P1), 11) * P2;
     acc ^= acc >> 33;
     acc *= P2;
     acc ^= acc >> 29;
@@ -65,6 +84,14 @@ uint64_t hrirdb_hash_checked(const void *data, size_t n, int *nonfinite)
     if (nonfinite)
         *nonfinite = any;
     return acc ^ (acc >> 32);
+}
+
+uint64_t hrirdb_hash_checked(const void *data, size_t n, int *nonfinite)
+{
+    hash_state st;
+    hash_init(&st);
+    const size_t done = hash_blocks(&st, data, n);
+    return hash_finish(&st, (const unsigned char *)data + done, n, nonfinite);
 }
 
 uint64_t hrirdb_hash(const void *data, size_t n) { return hrirdb_hash_checked(data, n, NULL); }
@@ -195,10 +222,17 @@ static int weights_are_positive(const hrirdb_header *h)
     return wt[0] > 0.0f && wt[1] > 0.0f && wt[2] > 0.0f;
 }
 
+/* The payload's hash and non-finite flag, computed while it was read. */
+typedef struct payload_digest {
+    uint64_t hash;
+    int nonfinite;
+} payload_digest;
+
 /* Verify a whole file image (a malloc block) and wrap it in a handle that owns
- * it; on failure the image is freed here. */
-static int adopt(unsigned char *base, size_t size, const char *name, hrirdb **out,
-                 hrirdb_error *err)
+ * it; on failure the image is freed here. `digest`, when not NULL, is the
+ * hash of everything after the header, taken as it was read. */
+static int adopt(unsigned char *base, size_t size, const payload_digest *digest,
+                 const char *name, hrirdb **out, hrirdb_error *err)
 {
     int rc = HRIRDB_OK;
     const hrirdb_header *h = (const hrirdb_header *)(void *)base;
@@ -213,9 +247,14 @@ static int adopt(unsigned char *base, size_t size, const char *name, hrirdb **ou
     }
     if (!rc)
         rc = check_header(h, size, name, err);
-    int nonfinite = 0;
-    if (!rc && hrirdb_hash_checked(base + sizeof(hrirdb_header), h->payload_bytes,
-                                   &nonfinite) != h->payload_checksum && !FUZZING)
+    payload_digest d = {0, 0};
+    if (!rc && digest)
+        d = *digest; /* check_header made the file size header + payload_bytes */
+    else if (!rc)
+        d.hash = hrirdb_hash_checked(base + sizeof(hrirdb_header), h->payload_bytes,
+                                     &d.nonfinite);
+    const int nonfinite = d.nonfinite;
+    if (!rc && d.hash != h->payload_checksum && !FUZZING)
         rc = hrirdb_fail(err, HRIRDB_ECHECKSUM,
                          "%s is corrupt: the records do not match their checksum", name);
     if (!rc && (nonfinite || !weights_are_positive(h)))
@@ -270,7 +309,17 @@ int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
         close(fd);
         return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for %s (%zu bytes)", path, size);
     }
-    const int got = transfer_all(fd, image, size, 0);
+    /* header, then the rest in chunks hashed as they arrive (still in cache) */
+    const size_t head = size < sizeof(hrirdb_header) ? size : sizeof(hrirdb_header);
+    int got = transfer_all(fd, image, head, 0);
+    hash_state hs;
+    hash_init(&hs);
+    const size_t chunk = (size_t)1 << 20; /* a multiple of the hash's 32-byte blocks */
+    for (size_t at = head; got == 0 && at < size; at += chunk) {
+        const size_t n = size - at < chunk ? size - at : chunk;
+        if ((got = transfer_all(fd, image + at, n, 0)) == 0)
+            hash_blocks(&hs, image + at, n); /* only the last chunk leaves a tail */
+    }
     int e = errno;
     /* one byte more means the file grew while read: what was verified is not the file */
     unsigned char extra;
@@ -283,7 +332,11 @@ int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
                                path, e ? ": " : "", e ? strerror(e) : "");
         return hrirdb_fail(err, HRIRDB_EFORMAT, "%s grew while it was read", path);
     }
-    return adopt(image, size, path, out, err);
+    payload_digest digest = {0, 0};
+    if (size > head)
+        digest.hash = hash_finish(&hs, image + size - (size - head) % 32, size - head,
+                                  &digest.nonfinite);
+    return adopt(image, size, size > head ? &digest : NULL, path, out, err);
 }
 
 int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error *err)
@@ -296,5 +349,5 @@ int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error
         return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for %zu bytes", size);
     if (size)
         memcpy(copy, data, size);
-    return adopt(copy, size, "the buffer", out, err);
+    return adopt(copy, size, NULL, "the buffer", out, err);
 }
