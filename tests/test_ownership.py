@@ -230,3 +230,25 @@ def test_maps_are_still_written_after_a_save_copy(tmp_path):
     px = np.empty(len(img.pixels), np.float32)
     img.pixels.foreach_get(px)
     assert img.has_data and px[0::4].max() > 0.0
+
+
+def test_a_linked_groom_is_read_only_and_nothing_in_its_library_changes(tmp_path):
+    """Linked from a library: left as it is (no repair can write it), refreshed without
+    error, the library file never written."""
+    import hashlib
+
+    from satf_hair.operators import online
+
+    built()
+    path = tmp_path / "library.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    before = hashlib.sha256(path.read_bytes()).hexdigest()
+    bpy.ops.wm.read_homefile(app_template="")
+    assert bpy.ops.wm.link(directory=f"{path}/Object/", filename="Hair") == {"FINISHED"}
+    bpy.context.view_layer.update()
+    linked = bpy.data.objects["Hair"]
+    assert linked.library is not None and linked.satf.shells_collection is not None
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "shot.blend"))
+    bpy.context.scene.frame_set(2)  # the frame handler refreshes what it can
+    assert online.problem_of(linked) is None
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == before
