@@ -60,8 +60,7 @@ def _blender_frames(bpy, addon, size):
 
     frame()  # compiles the shells' shaders
     shells_ms = min(frame() for _ in range(2))
-    obj.hide_render = False
-    obj.satf.shells_collection.hide_render = True
+    addon.operators.visibility.render_plain_curves(obj, True)
     frame()
     curves_ms = min(frame() for _ in range(2))
     return {

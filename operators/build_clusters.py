@@ -14,7 +14,7 @@ import bpy
 
 from ..hrir import db as hrir_db
 from ..hrir.groom import GroomError
-from . import cache, curves, online, ownership, pipeline, shell_mesh
+from . import cache, curves, online, ownership, pipeline, shell_mesh, visibility
 from .worker import WorkerOperator
 
 FAILURES = (curves.NotHairCurves, GroomError, ValueError, FloatingPointError, hrir_db.DBError, OSError)
@@ -71,12 +71,9 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
         mat = online.attach(context, obj, clusters, out, db)
         first = obj.satf.shells_collection is None
         shell_mesh.replace_shells(context, obj, out, mat)
-        hidden = ""
-        if obj.satf.hide_source:
-            if first:
-                obj.satf.source_was_hidden = obj.hide_render
-            obj.hide_render = True
-            hidden = "; the curves are hidden in renders (Remove Shells shows them again)"
+        if first:
+            visibility.save(obj)
+        hidden = visibility.stand_in(obj)
         try:
             online.refresh(context.scene, obj, force=True)
         except ValueError as exc:

@@ -16,7 +16,7 @@ import OpenImageIO as oiio
 
 from ..hrir import groom as hrir_groom
 from ..hrir import synthetic
-from . import curves, material, online
+from . import curves, material, online, visibility
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx"
 PARTS = ("ponytail_back", "ponytail_front_top", "ponytail_side", "ponytail_tail")
@@ -107,8 +107,7 @@ def run(out: Path = Path("out"), size: int = 256, say=print) -> Path:
     seconds = _render(sc, eevee, out / "demo-satf.png")
     panels["SATF shells, EEVEE"] = (out / "demo-satf.png", seconds)
     say(f"EEVEE, SATF shells, 4 samples: {seconds:.1f} s (first frame: shaders compiled in it)")
-    obj.hide_render = False
-    obj.satf.shells_collection.hide_render = True
+    visibility.render_plain_curves(obj, True)
     seconds = _render(sc, eevee, out / "demo-eevee-curves.png")
     panels["plain Curves, EEVEE"] = (out / "demo-eevee-curves.png", seconds)
     say(f"EEVEE, plain curves, 4 samples: {seconds:.1f} s (first frame)")

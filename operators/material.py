@@ -122,12 +122,14 @@ def _light_vector(g, position, light_pos, light_dir, is_sun):
     return l, g.mix_float(is_sun, falloff, 1.0)
 
 
-def light_group():
-    """The node group of one light's term, eq. 8–13 (without α)."""
-    tree = bpy.data.node_groups.get(GROUP)
+def light_group(secondary: bool = True):
+    """The node group of one light's term, eq. 8–13 (without α); without the
+    secondary highlight (eq. 11) when the plan leaves it out."""
+    name = GROUP if secondary else f"{GROUP} (no secondary)"
+    tree = bpy.data.node_groups.get(name)
     if tree is not None:
         return tree
-    tree = bpy.data.node_groups.new(GROUP, "ShaderNodeTree")
+    tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
     sockets = [
         ("Tangent", "NodeSocketVector"),
         ("Normal", "NodeSocketVector"),
@@ -161,9 +163,11 @@ def light_group():
     dif = g.math("MULTIPLY", _sin(g, g.vmath("DOT_PRODUCT", t, l)), inp["k_dif"])
     k_h, weight = _spread_lobe(g, inp["k_h"], inp["Spread"])
     spe1 = _highlight(g, t, n, l, v, inp["xi1"], 1.0, g.math("MULTIPLY", inp["k_spe1"], weight), k_h)
-    spe2 = _highlight(g, t, n, l, v, inp["xi2"], -1.0, g.math("MULTIPLY", inp["k_spe2"], weight), k_h)
+    if secondary:
+        spe2 = _highlight(g, t, n, l, v, inp["xi2"], -1.0, g.math("MULTIPLY", inp["k_spe2"], weight), k_h)
+        dif = g.math("ADD", dif, spe2)
     g.next_column()
-    hair = g.vmath("SCALE", inp["Hair Colour"], g.math("ADD", dif, spe2))
+    hair = g.vmath("SCALE", inp["Hair Colour"], dif)
     lit = g.vmath("ADD", hair, g.vmath("SCALE", (1.0, 1.0, 1.0), spe1))
     shadow = g.mix_float(flags.outputs[1], 1.0, inp["Shadow"])
     scale = g.math(
@@ -190,10 +194,23 @@ def _image_node(g, image, uv):
     return [split.outputs[i] for i in range(3)] + [tex.outputs["Alpha"]]
 
 
-def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
+def shape_of(mat) -> tuple[int, bool]:
+    """(light slots, secondary highlight) a groom material was built with (older
+    materials: every slot and the secondary)."""
+    return int(mat.get("satf_slots", MAX_LIGHTS)), bool(mat.get("satf_secondary", True))
+
+
+def groom_material(
+    name: str, key: str, reflectance, opacity, look: Appearance, slots: int = MAX_LIGHTS, secondary: bool = True
+):
     """A new material for one groom: images `reflectance` (one channel per light
-    slot) and `opacity` (R: α, G: self-shadow)."""
+    slot) and `opacity` (R: α, G: self-shadow); `slots` light groups (the lights
+    the plan simulates: each is evaluated per fragment) and the secondary
+    highlight only where the plan keeps it."""
+    if not 1 <= slots <= MAX_LIGHTS:
+        raise ValueError(f"slots = {slots} must be in [1, {MAX_LIGHTS}]")
     mat = bpy.data.materials.new(name)
+    mat["satf_slots"], mat["satf_secondary"] = slots, int(secondary)
     if bpy.app.version < (5, 0, 0):  # node trees are always on from 5.0 (use_nodes deprecated)
         mat.use_nodes = True
     mat.surface_render_method = "BLENDED"
@@ -220,9 +237,9 @@ def groom_material(name: str, key: str, reflectance, opacity, look: Appearance):
     re = _image_node(g, reflectance, uv)
     alpha, shadow = _image_node(g, opacity, uv)[:2]
     g.next_column()
-    group = light_group()
+    group = light_group(secondary)
     total = None
-    for slot in range(MAX_LIGHTS):
+    for slot in range(slots):
         attrs = {
             part: g.node("ShaderNodeAttribute", attribute_type="VIEW_LAYER", attribute_name=prop).outputs["Vector"]
             for part, prop in light_props(key, slot).items()

@@ -132,10 +132,32 @@ def attach(context, source, clusters, shells: Shells, db):
     old = bpy.data.materials.get(material_name(key))
     if old is not None:
         bpy.data.materials.remove(old)
-    re_name, op_name = image_names(key)
-    return material.groom_material(
-        material_name(key), key, bpy.data.images[re_name], bpy.data.images[op_name], s.appearance()
-    )
+    return _new_material(source)
+
+
+def _new_material(source, slots: int = 1, secondary: bool = True):
+    """The groom's material (named for its key) on its images; refresh() gives it
+    the shape the plan asks for."""
+    s = source.satf
+    re_name, op_name = image_names(s.groom_key)
+    images = bpy.data.images[re_name], bpy.data.images[op_name]
+    return material.groom_material(material_name(s.groom_key), s.groom_key, *images, s.appearance(), slots, secondary)
+
+
+def _reshape(source, mat, plan):
+    """A material with as many light groups as the plan simulates and the secondary
+    highlight only while its toggle is on, rebuilt (a shader compile) only when
+    that shape changes; the shells' meshes are pointed at it."""
+    wanted = (max(1, len(plan.lights)), bool(source.satf.use_secondary))
+    if material.shape_of(mat) == wanted:
+        return mat
+    name = mat.name
+    mat.name = f"{name} (old)"
+    new = _new_material(source, *wanted)
+    mat.user_remap(new)
+    bpy.data.materials.remove(mat)
+    new.name = name
+    return new
 
 
 def _fit(scene, source, previous: GroomState | None = None) -> GroomState:
@@ -289,6 +311,7 @@ def refresh(scene, source, force: bool = False) -> bool:
     state.plan = plan
     mat = bpy.data.materials.get(material_name(s.groom_key))
     if mat is not None:
+        mat = _reshape(source, mat, plan)
         material.set_appearance(mat, plan.appearance, s.see_through)
     key = (
         scene_read.view_key(camera, plan.lights),

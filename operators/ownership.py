@@ -13,7 +13,7 @@ and leaves it on the original when only the object is copied (whose
 
 import bpy
 
-from . import material, online, shell_mesh
+from . import material, online, shell_mesh, visibility
 
 
 def owner_of(collection):
@@ -38,8 +38,7 @@ def _generated_children(source) -> list:
 
 def _show_source(source) -> None:
     """Undo what building shells did to the curves' render visibility."""
-    if source.satf.hide_source:
-        source.hide_render = source.satf.source_was_hidden
+    visibility.restore(source)
 
 
 _PENDING: set[str] = set()  # generated objects to delete once no modal operator runs

@@ -18,6 +18,7 @@ import bpy
 import numpy as np
 
 from ..hrir.shells import Shells
+from . import visibility
 
 COLLECTION_PREFIX = "SATF Shells"
 
@@ -147,6 +148,7 @@ def replace_shells(context, source, shells: Shells, material=None):
         if material is not None:
             mesh.materials.append(material)
         obj = bpy.data.objects.new(name, mesh)
+        visibility.shells_cast_nothing(obj)
         obj.location = origin
         collection.objects.link(obj)
         obj.parent = source

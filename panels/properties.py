@@ -4,6 +4,7 @@ file) and `Object.satf` (a groom's clusters and shells)."""
 import bpy
 from bpy.props import (
     BoolProperty,
+    BoolVectorProperty,
     EnumProperty,
     FloatProperty,
     FloatVectorProperty,
@@ -32,6 +33,15 @@ def _maps_changed(settings, context):
     from ..operators import online
 
     online.appearance_changed(settings.id_data, maps=True)
+
+
+def _casting_changed(settings, context):
+    """Hair Casts Shadows toggled: the curves' stand-in visibility follows at once."""
+    from ..operators import ownership, visibility
+
+    source = settings.id_data
+    if ownership.owns(source):
+        visibility.stand_in(source)
 
 
 def _float(name, description, default, soft_max, update=_shading_changed, **kw):
@@ -153,11 +163,25 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     )
     hide_source: BoolProperty(
         name="Hide Curves in Renders",
-        description="Renders show the shells instead of the source curves (undone by Remove Shells)",
+        description="Renders show the shells instead of the source curves to the camera (undone by Remove Shells)",
         default=True,
     )
     source_was_hidden: BoolProperty(
         name="Source Was Hidden", description="hide_render before the shells", default=False
+    )
+    source_rays: BoolVectorProperty(
+        name="Source Ray Visibility",
+        description="Camera, diffuse, glossy, transmission and volume ray visibility before the shells",
+        size=5,
+        default=(True,) * 5,
+    )
+    source_casts: BoolProperty(name="Source Cast Shadows", description="visible_shadow before the shells", default=True)
+    hair_casts_shadows: BoolProperty(
+        name="Hair Casts Shadows",
+        description="The curves, hidden from the camera, cast the hair's shadow on the rest of the scene (the "
+        "shells never cast: their self-shadowing is in the maps, and casting was most of EEVEE's frame)",
+        default=True,
+        update=_casting_changed,
     )
     groom_key: StringProperty(
         name="Groom Key", description="Names this groom's maps, material and light properties", default=""

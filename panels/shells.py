@@ -30,6 +30,7 @@ SETTINGS = (
     "strand_width",
     "skip_bad",
     "hide_source",
+    "hair_casts_shadows",
 )
 
 

@@ -113,7 +113,7 @@ class BlendOperations(RuleBasedStateMachine):
         for obj in hair_objects():
             coll = obj.satf.shells_collection
             if coll is None:
-                assert not obj.hide_render, f"{obj.name} hidden in renders without shells"
+                assert not obj.hide_render and obj.visible_camera, f"{obj.name} hidden in renders without shells"
                 continue
             assert ownership.owns(obj), f"{obj.name} points at {coll.name}, made for another"
             assert coll.name not in collections, f"{obj.name} and {collections.get(coll.name)} share {coll.name}"

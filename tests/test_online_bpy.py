@@ -44,7 +44,12 @@ def test_build_makes_maps_material_and_light_properties(addon):
     assert 0.0 < px[0::4].max() <= 1.0 and np.isfinite(px).all()  # α of eq. 14 is in the red channel
     scene = bpy.context.scene
     assert tuple(scene[f"satf_{key}_l0_flags"]) == (0.0, 1.0, 1.0)  # the default point light: slot 0, shadows on
-    assert obj.hide_render  # the shells stand in for the curves in renders
+    assert not obj.visible_camera and obj.visible_shadow  # the shells stand in; the curves cast the shadow
+    assert all(not o.visible_shadow for o in obj.satf.shells_collection.objects)  # the maps hold theirs
+    obj.satf.hair_casts_shadows = False
+    assert obj.hide_render  # no caster: the curves leave renders
+    obj.satf.hair_casts_shadows = True
+    assert not obj.hide_render and not obj.visible_camera
 
 
 def test_maps_refresh_only_when_camera_or_lights_change(addon):
@@ -161,7 +166,7 @@ def test_remove_shells_restores_the_curves_in_renders(addon):
     bpy.ops.satf.build_clusters()
     key = obj.satf.groom_key
     assert bpy.ops.satf.remove_shells() == {"FINISHED"}
-    assert not obj.hide_render and obj.satf.shells_collection is None
+    assert not obj.hide_render and obj.visible_camera and obj.satf.shells_collection is None
     assert f"SATF Hair {key}" not in bpy.data.materials and f"SATF opacity {key}" not in bpy.data.images
     assert not any(c.name.startswith("SATF Shells") for c in bpy.data.collections)
     assert bpy.ops.satf.remove_shells() == {"CANCELLED"}  # a warning: nothing to remove
@@ -263,3 +268,28 @@ def test_the_panels_draw_for_a_groom_with_shells(addon):
     assert any(t.startswith("Build: about") for t in layout.labels) and "satf.build_database" in layout.props
     assert "satf.build_clusters" in layout.props and "k_spe1" in layout.props and "kappa" in layout.props
     assert any(t.startswith("self-shadow map: on") for t in layout.labels)
+
+
+def test_the_material_evaluates_only_the_planned_lights_and_terms(addon):
+    """As many light groups as simulated lights (each costs every fragment), the
+    secondary highlight only while its toggle is on; rebuilt only when that changes."""
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    key = obj.satf.groom_key
+
+    def groups():
+        mat = bpy.data.materials[f"SATF Hair {key}"]
+        return [n.node_tree.name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeGroup"]
+
+    assert groups() == ["SATF Hair Light"]  # the default scene's one lamp
+    bpy.ops.object.light_add(type="SUN", location=(0, -2, 2))
+    bpy.context.view_layer.update()
+    assert groups() == ["SATF Hair Light"] * 2
+    mat = bpy.data.materials[f"SATF Hair {key}"]
+    assert all(o.data.materials[0] == mat for o in obj.satf.shells_collection.objects)
+    obj.satf.use_secondary = False
+    assert groups() == ["SATF Hair Light (no secondary)"] * 2
+    assert sum(m.name.startswith("SATF Hair") for m in bpy.data.materials) == 1  # the old ones are gone
+    before = bpy.data.materials[f"SATF Hair {key}"].as_pointer()
+    obj.satf.k_spe1 = 0.6  # a slider: same shape, no rebuild
+    assert bpy.data.materials[f"SATF Hair {key}"].as_pointer() == before

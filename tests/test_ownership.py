@@ -32,6 +32,11 @@ def select(obj):
     bpy.context.view_layer.objects.active = obj
 
 
+def shown(obj) -> bool:
+    """Renders show the curves to the camera (no shells stand in for them)."""
+    return not obj.hide_render and obj.visible_camera
+
+
 def snapshot(obj):
     """What the artist would see of a groom: its shells, their parent, material and maps."""
     from satf_hair.operators import online
@@ -44,7 +49,7 @@ def snapshot(obj):
         "parents": {o.parent.name for o in coll.objects} if coll else set(),
         "material": online.material_name(key) in bpy.data.materials,
         "images": all(n in bpy.data.images for n in online.image_names(key)),
-        "hidden": obj.hide_render,
+        "hidden": (obj.hide_render, obj.visible_camera, obj.visible_shadow),
     }
 
 
@@ -63,7 +68,7 @@ def test_a_duplicate_gets_no_shells_and_shows_its_curves():
     before = snapshot(hair)
     copy = duplicate(hair)
     assert copy.satf.shells_collection is None and copy.satf.groom_key == ""
-    assert not copy.hide_render  # it had been copied hidden, with no shells of its own
+    assert shown(copy)  # it had been copied hidden, with no shells of its own
     assert snapshot(hair) == before
 
 
@@ -78,7 +83,7 @@ def test_building_and_removing_on_a_duplicate_leave_the_original_alone():
     assert copy.satf.groom_key and copy.satf.groom_key != hair.satf.groom_key
     assert {o.parent for o in copy.satf.shells_collection.objects} == {copy}
     assert bpy.ops.satf.remove_shells() == {"FINISHED"}
-    assert snapshot(hair) == before and not copy.hide_render
+    assert snapshot(hair) == before and shown(copy)
 
 
 @contextlib.contextmanager
@@ -102,7 +107,7 @@ def test_a_copy_the_handlers_have_not_seen_is_still_not_the_owner():
         bpy.context.scene.collection.objects.link(copy)
         select(copy)
         assert bpy.ops.satf.remove_shells() == {"FINISHED"}  # says it is a copy; removes nothing of the original's
-        assert snapshot(hair) == before and copy.satf.shells_collection is None and not copy.hide_render
+        assert snapshot(hair) == before and copy.satf.shells_collection is None and shown(copy)
         copy2 = hair.copy()
         bpy.context.scene.collection.objects.link(copy2)
         select(copy2)
@@ -120,7 +125,7 @@ def test_duplicating_with_the_shells_selected_deletes_only_the_copies():
     bpy.context.view_layer.update()
     assert snapshot(hair) == before  # the copied shells (parented to the copy) are gone, the original's stay
     copies = [o for o in bpy.data.objects if o.type == "CURVES" and o != hair]
-    assert len(copies) == 1 and not copies[0].children and not copies[0].hide_render
+    assert len(copies) == 1 and not copies[0].children and shown(copies[0])
 
 
 def test_renaming_keeps_the_shells_and_a_rebuild_replaces_them():
@@ -146,7 +151,7 @@ def test_deleting_the_shells_collection_by_hand_cleans_up_and_shows_the_curves()
     assert not any(name in bpy.data.objects for name in shells)  # no orphan shell objects
     assert online.material_name(key) not in bpy.data.materials  # no leaked material
     assert not any(n in bpy.data.images for n in online.image_names(key))
-    assert not hair.hide_render and hair.satf.groom_key == ""
+    assert shown(hair) and hair.satf.groom_key == ""
     select(hair)
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
     assert hair.satf.shells_collection is not None
@@ -164,7 +169,7 @@ def test_remove_shells_after_the_collection_was_deleted_before_any_handler():
         select(hair)
         assert bpy.ops.satf.remove_shells() == {"FINISHED"}
         assert not [o for o in bpy.data.objects if "satf_cluster" in o]
-        assert not hair.hide_render
+        assert shown(hair)
 
 
 def test_a_rebuild_links_an_unlinked_shells_collection_again():

@@ -115,16 +115,15 @@ def test_eevee_matches_the_cpu_compositor(addon, scene):
 
 def test_cycles_principled_hair_agrees_in_footprint_and_hue(addon, scene):
     sc, obj, folder, size = scene
-    obj.hide_render = False
-    obj.satf.shells_collection.hide_render = True
+    visibility = importlib.import_module("satf_hair.operators.visibility")
+    visibility.render_plain_curves(obj, True)
     radius = obj.data.attributes.new("radius", "FLOAT", "POINT")
     radius.data.foreach_set("value", np.full(len(obj.data.points), 1.5e-3 * size, np.float32))
     importlib.import_module("satf_hair.operators.demo").principled_hair_material(obj)
     sc.cycles.samples = 16
     sc.cycles.device = "CPU"
     cycles = render(sc, "CYCLES", folder, "cycles").get_pixels(oiio.FLOAT)
-    obj.hide_render = True
-    obj.satf.shells_collection.hide_render = False
+    visibility.render_plain_curves(obj, False)
     ours = compositor(addon, sc, obj)
     a, b = cycles[..., 3] > 0.05, ours[..., 3] > 0.05
     iou = (a & b).sum() / max((a | b).sum(), 1)
