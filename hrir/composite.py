@@ -39,6 +39,7 @@ import numpy as np
 
 from . import db as hrir_db
 from . import lighting
+from . import world as hrir_world
 from .satf import Maps
 from .scene import LIGHT_KINDS, Camera, Light
 from .shells import Shells
@@ -164,6 +165,7 @@ def render(
     samples: int = SAMPLES,
     native: bool = True,
     threads: int = 0,
+    world=None,
 ) -> np.ndarray:
     """The composited image, camera.height x camera.width x 4 (RGB and coverage
     α = 1 − Π(1 − α_k)), float32, top row first as image files are.
@@ -172,7 +174,8 @@ def render(
     per triangle and pixel (multisampling, as a GPU's MSAA does).
     `native` False runs the same arithmetic in numpy (4-17x slower, bench_frame), which
     the tests hold the native frame to; `threads` for the native frame (0: one
-    a core; any count gives the same image)."""
+    a core; any count gives the same image). `world` (an hrir.world.World) adds
+    the world's light, shadowed by the self-shadow map as a casting lamp is."""
     look = look or lighting.Appearance()
     if len(maps.reflectance) != len(lights):
         raise ValueError(f"the maps were made for {len(maps.reflectance)} lights, not {len(lights)}")
@@ -180,10 +183,12 @@ def render(
         raise ValueError(f"samples = {samples!r} must be a whole number from 1 to {MAX_SAMPLES}")
     samples = int(samples)
     frame = _native_frame if native else _numpy_frame
-    return frame(shells, maps, camera, lights, look, background, two_sided, samples, threads)
+    return frame(shells, maps, camera, lights, look, background, two_sided, samples, threads, world)
 
 
-def _numpy_frame(shells, maps, camera, lights, look, background, two_sided, samples, threads=0) -> np.ndarray:
+def _numpy_frame(
+    shells, maps, camera, lights, look, background, two_sided, samples, threads=0, world=None
+) -> np.ndarray:
     """render() in numpy (`threads` unused): the arithmetic the native frame is held to."""
     pos = shells.positions.reshape(-1, 3).astype(np.float64)
     tri_v, tri_c = _triangles(shells)
@@ -224,6 +229,9 @@ def _numpy_frame(shells, maps, camera, lights, look, background, two_sided, samp
         if light.shadow and shade is not None:
             y *= shade[:, None]
         colour += y
+    if world is not None and not world.dark:
+        y = hrir_world.colour(world, t, n, v, look, spread)
+        colour += y * shade[:, None] if shade is not None else y
     depth = (where - camera.position) @ camera.forward
     contribution = colour * alpha[:, None]
     if group is not None:
@@ -248,7 +256,9 @@ def _depth_order(pixel: np.ndarray, depth: np.ndarray) -> np.ndarray:
     return np.argsort(pixel + (depth - lo) * scale)
 
 
-def _native_frame(shells, maps, camera, lights, look, background, two_sided, samples, threads) -> np.ndarray:
+def _native_frame(
+    shells, maps, camera, lights, look, background, two_sided, samples, threads, world=None
+) -> np.ndarray:
     """render() by hrir.db.frame: the arrays packed as the native side reads them."""
     ortho = camera.ortho_scale is not None
     axes = [camera.position, camera.forward, camera.right, camera.up, [camera.pixels_per_unit]]
@@ -293,6 +303,7 @@ def _native_frame(shells, maps, camera, lights, look, background, two_sided, sam
         planes,
         packed,
         out,
+        None if world is None or world.dark else np.ascontiguousarray(world.sh, np.float64),
     )
 
 

@@ -38,6 +38,7 @@ class Plan:
     appearance: Appearance  # the user's, with the terms that do not run set to 0
     decisions: list
     through: frozenset = frozenset()  # indices into `lights` that get global shadows
+    world: object = None  # the hrir.world.World that lights the hair, or None (black, or lighting off)
 
     def report(self) -> str:
         return "\n".join(str(d) for d in self.decisions)
@@ -83,10 +84,11 @@ def plan(
     toggles: Toggles | None = None,
     animated: dict | None = None,
     eye=None,
+    world=None,
 ) -> Plan:
     """Decide what runs. `animated` says which of "camera", "lights", "hair" move
     over the frame range (absent: nothing moves); `eye` is the camera position
-    (for which lights are behind the hair)."""
+    (for which lights are behind the hair); `world` an hrir.world.World (None: none)."""
     look = look or Appearance()
     toggles = toggles or Toggles()
     moving = sorted(k for k, v in (animated or {}).items() if v)
@@ -108,8 +110,24 @@ def plan(
             decisions.append(Decision(f"light '{light.name}'", ok, why))
         used = [li for li in lights if li in used]  # the scene's order
         decisions.append(Decision("lighting", bool(used), f"{len(used)} light(s) reach the hair"))
+    lit_by_world = False
+    if world is None or world.dark:
+        decisions.append(Decision("world light", False, "the world is black" if world is not None else "no world"))
+    elif not toggles.lighting:
+        decisions.append(Decision("world light", False, "lighting is switched off"))
+    else:
+        lit_by_world = True
+        note = f"; {world.note}" if world.note else ""
+        decisions.append(Decision("world light", True, f"radiance from the world's {world.source}{note}"))
     casting = [li for li in used if li.shadow]
-    if not used:
+    if not used and lit_by_world:  # the world's light is shadowed by the layers as a lamp's is
+        if not toggles.shadows:
+            shadow, why = False, "switched off"
+        elif look.k_shadow == 0:
+            shadow, why = False, "k_shadow is 0"
+        else:
+            shadow, why = True, "the world's light"
+    elif not used:
         shadow, why = False, "no light is simulated"
     elif not toggles.shadows:
         shadow, why = False, "switched off"
@@ -123,7 +141,7 @@ def plan(
     for light in used:
         if not light.shadow and shadow:
             decisions.append(Decision(f"shadow of '{light.name}'", False, "its shadows are off"))
-    if not used:
+    if not used and not lit_by_world:
         secondary, why = False, "no light is simulated"
     elif not toggles.secondary:
         secondary, why = False, "switched off"
@@ -163,7 +181,9 @@ def plan(
     adjusted = dataclasses.replace(
         look, k_spe2=look.k_spe2 if secondary else 0.0, k_shadow=look.k_shadow if shadow else 0.0
     )
-    return Plan(used, shadow, secondary, per_frame, adjusted, decisions, frozenset(through))
+    return Plan(
+        used, shadow, secondary, per_frame, adjusted, decisions, frozenset(through), world if lit_by_world else None
+    )
 
 
 def _behind(eye: np.ndarray, light: Light, centre: np.ndarray) -> bool:

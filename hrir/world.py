@@ -185,3 +185,23 @@ def highlight(world: World, shifted, view, k_h) -> np.ndarray:
     p2 = 0.5 * (3.0 * c * c - 1.0)
     scale = 2.0 * math.pi * np.sqrt(1.0 - c * c) * lobe_integral(k_h)
     return (s[0] - c[..., None] * s[1] + p2[..., None] * s[2]) * scale[..., None]
+
+
+def colour(world: World, t, n, v, look, spread=0.0) -> np.ndarray:
+    """Y of eq. 8 under the world (... x 3): the diffuse term (eq. 9) and both
+    highlights (eq. 10–11, their tangents shifted and spread as a lamp's are)
+    integrated over every direction of the world's light."""
+    from . import lighting
+
+    t, n, v = (lighting._normalize(np.asarray(a, np.float64)) for a in (t, n, v))
+    k, weight = lighting.spread_lobe(look.k_h, np.asarray(spread, np.float64))
+    hair = np.asarray(look.hair_colour, np.float64)
+    out = look.k_dif * diffuse(world, t) * hair
+    for k_spe, xi, tinted in ((look.k_spe1, look.xi1, False), (look.k_spe2, -look.xi2, True)):
+        if k_spe <= 0:
+            continue
+        s = lighting.shifted(t, n, xi)
+        r2 = np.einsum("...i,...i->...", s, s)  # KK of a shortened tangent shrinks with |t'|², as lighting.kk
+        lobe = highlight(world, lighting._normalize(s), v, k) * (np.power(r2, k) * k_spe * weight)[..., None]
+        out = out + (lobe * hair if tinted else lobe)
+    return out

@@ -208,3 +208,32 @@ def test_the_native_frame_releases_its_buffers_when_it_refuses_threads():
         hrir_db.frame(camera, (1, 4, 4, 1, 1, -1), look, mesh, maps, light, np.empty((4, 4, 4), f32))
     camera.append(0.0)  # BufferError if the frame still held it
     look.append(0.0)
+
+
+def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic():
+    """The world's SH light (hrir/world.py) alone and with a lamp, shadowed by the
+    self-shadow map: native and numpy agree, and a world lights hair no lamp reaches."""
+    from hrir import world as hrir_world
+
+    g = synthetic.scalp_groom(80, 12)
+    out = shells.build(cluster.build(g, clusters=4), layers=3, sections=9, sectors=6)
+    db = hrir_db.build(hrir_db.PRESETS["draft"])
+    lo, hi = g.bounds()
+    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    camera = Camera.look_at(centre + np.array([0.3 * size, -2.0 * size, 0.4 * size]), centre, width=36, height=30)
+    d, _ = hrir_world.equirect_directions(32, 64)
+    sky = np.clip(0.3 + d[..., 2:3], 0.05, None) * np.array([0.6, 0.7, 1.0])  # brighter above
+    sky_world = hrir_world.from_equirect(sky, strength=2.0)
+    look = lighting.Appearance(k_h=60.0)
+    for lights in ([], [Light("SUN", direction=[0.3, 0.8, -0.5], strength=2.0)]):
+        maps = satf.maps(out, db, camera, lights, shadow=True)
+        fast = composite.render(out, maps, camera, lights, look, world=sky_world)
+        slow = composite.render(out, maps, camera, lights, look, world=sky_world, native=False)
+        np.testing.assert_allclose(fast, slow, atol=1e-5 * float(np.abs(slow).max()))
+        dark = composite.render(out, maps, camera, lights, look)
+        lit = fast[..., 3] > 0.2
+        assert (fast[..., :3].sum(-1)[lit] > dark[..., :3].sum(-1)[lit]).all()
+    bad = hrir_world.World(np.zeros((9, 3)))
+    object.__setattr__(bad, "sh", np.full((9, 3), np.nan))
+    with pytest.raises(ValueError, match="world's light holds NaN"):
+        composite.render(out, maps, camera, lights, look, world=bad)

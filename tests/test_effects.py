@@ -88,3 +88,21 @@ def test_global_shadows_for_lights_behind_the_hair():
     assert off.through == frozenset()
     unshadowed = effects.plan([Light("SUN", direction=[0, -1, 0], shadow=False)], CENTRE, RADIUS, eye=eye)
     assert unshadowed.through == frozenset()
+
+
+def test_the_world_is_planned_like_a_light():
+    """A black world costs nothing; a lit one lights the hair, keeps the secondary
+    highlight and asks for the self-shadow map even with no lamp; lighting off drops it."""
+    from hrir import world
+
+    sky = world.from_colour((0.2, 0.3, 0.5))
+    plan = effects.plan([], np.zeros(3), 1.0, world=world.BLACK)
+    assert plan.world is None and "world light: off (the world is black)" in plan.report()
+    plan = effects.plan([], np.zeros(3), 1.0, world=sky)
+    assert plan.world is sky and plan.shadow and plan.secondary
+    assert "world light: on (radiance from the world's colour)" in plan.report()
+    assert "self-shadow map: on (the world's light)" in plan.report()
+    plan = effects.plan([], np.zeros(3), 1.0, toggles=effects.Toggles(lighting=False), world=sky)
+    assert plan.world is None and "world light: off (lighting is switched off)" in plan.report()
+    plan = effects.plan([], np.zeros(3), 1.0, toggles=effects.Toggles(shadows=False), world=sky)
+    assert plan.world is sky and not plan.shadow

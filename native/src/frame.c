@@ -146,6 +146,58 @@ static void shade(const hrirdb_frame *f, const double *t, const double *n, const
         rgb[i] = (dif + spe2) * f->hair[i] + spe1;
 }
 
+/* S_l(a) = Σ_m L_lm Y_lm(a), l = 0, 1, 2, of SH radiance sh (9 x 3) at unit a (world.bands). */
+static void sh_bands(const double *sh, const double *a, double band[3][3])
+{
+    const double x = a[0], y = a[1], z = a[2];
+    const double Y[9] = {0.28209479177387814,       0.4886025119029199 * y,
+                         0.4886025119029199 * z,    0.4886025119029199 * x,
+                         1.0925484305920792 * x * y, 1.0925484305920792 * y * z,
+                         0.31539156525252005 * (3.0 * z * z - 1.0), 1.0925484305920792 * x * z,
+                         0.5462742152960396 * (x * x - y * y)};
+    static const int degree[9] = {0, 1, 1, 1, 2, 2, 2, 2, 2};
+    for (int l = 0; l < 3; ++l)
+        for (int c = 0; c < 3; ++c)
+            band[l][c] = 0;
+    for (int k = 0; k < 9; ++k)
+        for (int c = 0; c < 3; ++c)
+            band[degree[k]][c] += Y[k] * sh[3 * k + c];
+}
+
+/* Eq. 8–11 under the world's light (world.colour): the diffuse and both
+ * highlight lobes integrated over the SH radiance by Funk–Hecke. */
+static void shade_world(const hrirdb_frame *f, const double *sh, const double *t, const double *n,
+                        const double *v, double spread, double *rgb)
+{
+    const double pi2 = 0.25 * HRIRDB_TWO_PI * HRIRDB_TWO_PI;
+    double band[3][3];
+    sh_bands(sh, t, band);
+    for (int c = 0; c < 3; ++c)
+        rgb[c] = f->k_dif * (pi2 * band[0][c] - pi2 / 8.0 * band[2][c]) * f->hair[c];
+    const double q = 1.0 + 4.0 * f->k_h * spread * spread;
+    const double k = f->k_h / q, weight = 1.0 / sqrt(q);
+    const double lobe = sqrt(HRIRDB_TWO_PI / (k + 0.5 + 1.0 / (8.0 * k + 4.0)));
+    const double k_spe[2] = {f->k_spe1, f->k_spe2}, xi[2] = {f->xi1, -f->xi2};
+    for (int h = 0; h < 2; ++h) {
+        if (!(k_spe[h] > 0))
+            continue;
+        double s[3];
+        shifted(t, n, xi[h], s); /* unit, or shorter where the shift nearly cancels t */
+        const double r2 = dot3(s, s);
+        normalize3(s, 1e-300);
+        double c = dot3(s, v);
+        c = c < -1 ? -1 : (c > 1 ? 1 : c);
+        const double p2 = 0.5 * (3.0 * c * c - 1.0);
+        const double scale =
+            HRIRDB_TWO_PI * sqrt(1.0 - c * c) * lobe * pow(r2, k) * k_spe[h] * weight;
+        sh_bands(sh, s, band);
+        for (int ch = 0; ch < 3; ++ch) {
+            const double y = (band[0][ch] - c * band[1][ch] + p2 * band[2][ch]) * scale;
+            rgb[ch] += h ? y * f->hair[ch] : y;
+        }
+    }
+}
+
 static int check_frame(const hrirdb_frame *f, const hrirdb_frame_inputs *in, hrirdb_error *err)
 {
     if (f->width < 1 || f->height < 1 || f->width > 16384 || f->height > 16384)
@@ -183,6 +235,9 @@ static int check_frame(const hrirdb_frame *f, const hrirdb_frame_inputs *in, hri
             if (!isfinite(v[k]))
                 return hrirdb_fail(err, HRIRDB_EINVAL, "light %d holds NaN or Inf", i);
     }
+    for (int k = 0; in->world && k < 27; ++k)
+        if (!isfinite(in->world[k]))
+            return hrirdb_fail(err, HRIRDB_EINVAL, "the world's light holds NaN or Inf");
     const float *attributes[] = {in->tangents, in->normals};
     for (size_t a = 0; a < 2; ++a)
         for (size_t i = 0; i < 3 * in->n_vertices; ++i)
@@ -311,6 +366,12 @@ static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in,
                     re *= sh;
                 for (int k = 0; k < 3; ++k)
                     rgb[k] += y[k] * strength * L->colour[k] * re;
+            }
+            if (in->world) { /* shadowed by the layers as a casting lamp is */
+                double y[3];
+                shade_world(f, in->world, t, n, v, spread, y);
+                for (int k = 0; k < 3; ++k)
+                    rgb[k] += y[k] * sh;
             }
             const double d[3] = {p[0] - f->position[0], p[1] - f->position[1], p[2] - f->position[2]};
             fragment frag = {0, tri, dot3(d, f->forward), (float)alpha,

@@ -201,6 +201,7 @@ typedef struct hrirdb_frame_inputs {
     int map_width, map_height;
     const hrirdb_light *lights;
     int n_lights;
+    const double *world; /* 9 x 3 SH radiance coefficients of the world (hrir/world.py), or NULL */
 } hrirdb_frame_inputs;
 
 /* The composited image into out (height x width x 4 floats: RGB and coverage,

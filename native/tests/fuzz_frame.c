@@ -81,9 +81,13 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         alpha[i] = next_float(&r), shadow[i] = next_float(&r), re[i] = next_float(&r);
     const float *refl[1] = {re};
     const int map_w = 1 + next_byte(&r) % MAP, map_h = 1 + next_byte(&r) % MAP;
+    double world[27]; /* the world's SH light: crafted values, NaN and Inf included */
+    for (int k = 0; k < 27; ++k)
+        world[k] = next_float(&r);
     hrirdb_frame_inputs in = {pos, tan, nor, V, faces, uv, (next_byte(&r) & 1) ? spread : NULL,
                               (size_t)n_faces, alpha, (next_byte(&r) & 1) ? shadow : NULL, refl,
-                              map_w, map_h, &light, next_byte(&r) & 1};
+                              map_w, map_h, &light, next_byte(&r) & 1,
+                              (next_byte(&r) & 1) ? world : NULL};
     float *out = malloc(sizeof(float) * 4 * 24 * 24);
     hrirdb_error err;
     if (out && hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_OK) {
