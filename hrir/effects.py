@@ -119,15 +119,10 @@ def plan(
         lit_by_world = True
         note = f"; {world.note}" if world.note else ""
         decisions.append(Decision("world light", True, f"radiance from the world's {world.source}{note}"))
-    casting = [li for li in used if li.shadow]
-    if not used and lit_by_world:  # the world's light is shadowed by the layers as a lamp's is
-        if not toggles.shadows:
-            shadow, why = False, "switched off"
-        elif look.k_shadow == 0:
-            shadow, why = False, "k_shadow is 0"
-        else:
-            shadow, why = True, "the world's light"
-    elif not used:
+    casting = [repr(li.name) for li in used if li.shadow]
+    if lit_by_world:  # the world's light is shadowed by the layers as a casting lamp's is
+        casting.append("the world's light")
+    if not used and not lit_by_world:
         shadow, why = False, "no light is simulated"
     elif not toggles.shadows:
         shadow, why = False, "switched off"
@@ -136,7 +131,7 @@ def plan(
     elif not casting:
         shadow, why = False, "no simulated light casts shadows"
     else:
-        shadow, why = True, f"cast by {', '.join(repr(li.name) for li in casting)}"
+        shadow, why = True, f"cast by {', '.join(casting)}"
     decisions.append(Decision("self-shadow map", shadow, why))
     for light in used:
         if not light.shadow and shadow:

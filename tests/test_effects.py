@@ -101,7 +101,7 @@ def test_the_world_is_planned_like_a_light():
     plan = effects.plan([], np.zeros(3), 1.0, world=sky)
     assert plan.world is sky and plan.shadow and plan.secondary
     assert "world light: on (radiance from the world's colour)" in plan.report()
-    assert "self-shadow map: on (the world's light)" in plan.report()
+    assert "self-shadow map: on (cast by the world's light)" in plan.report()
     plan = effects.plan([], np.zeros(3), 1.0, toggles=effects.Toggles(lighting=False), world=sky)
     assert plan.world is None and "world light: off (lighting is switched off)" in plan.report()
     plan = effects.plan([], np.zeros(3), 1.0, toggles=effects.Toggles(shadows=False), world=sky)
