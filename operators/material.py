@@ -185,6 +185,148 @@ def light_props(key: str, slot: int) -> dict[str, str]:
     return {part: f"satf_{key}_l{slot}_{part}" for part in ("dir", "pos", "col", "flags")}
 
 
+def world_props(key: str) -> list[str]:
+    """The scene custom properties holding groom `key`'s world light: nine SH
+    coefficients (RGB), hrir.world."""
+    return [f"satf_{key}_world_{k}" for k in range(9)]
+
+
+SH_GROUP = "SATF SH Bands"
+WORLD_GROUP = "SATF Hair World"
+# Y_lm of hrir.world.basis as (coefficient index, constant, factors of the axis)
+_SH_TERMS = (
+    (1, 0.4886025119029199, "y"),
+    (2, 0.4886025119029199, "z"),
+    (3, 0.4886025119029199, "x"),
+    (4, 1.0925484305920792, "xy"),
+    (5, 1.0925484305920792, "yz"),
+    (7, 1.0925484305920792, "xz"),
+)
+
+
+def sh_bands_group():
+    """S_l(a) = Σ_m L_lm Y_lm(a), l = 0, 1, 2 (hrir.world.bands), as a node group."""
+    tree = bpy.data.node_groups.get(SH_GROUP)
+    if tree is not None:
+        return tree
+    tree = bpy.data.node_groups.new(SH_GROUP, "ShaderNodeTree")
+    tree.interface.new_socket("Axis", in_out="INPUT", socket_type="NodeSocketVector")
+    for k in range(9):
+        tree.interface.new_socket(f"L{k}", in_out="INPUT", socket_type="NodeSocketVector")
+    for band in range(3):
+        tree.interface.new_socket(f"S{band}", in_out="OUTPUT", socket_type="NodeSocketVector")
+    g = Graph(tree)
+    inp = g.node("NodeGroupInput").outputs
+    g.next_column()
+    xyz = g.node("ShaderNodeSeparateXYZ")
+    tree.links.new(inp["Axis"], xyz.inputs[0])
+    axis = {c: xyz.outputs[i] for i, c in enumerate("xyz")}
+    g.next_column()
+    # [Y_lm(axis)] => [× L_lm] => [Σ per band]
+    bands = [g.vmath("SCALE", inp["L0"], 0.28209479177387814), None, None]
+    terms = [(k, c, f) for k, c, f in _SH_TERMS]
+    for k, const, factors in terms:
+        y = axis[factors[0]] if len(factors) == 1 else g.math("MULTIPLY", axis[factors[0]], axis[factors[1]])
+        term = g.vmath("SCALE", inp[f"L{k}"], g.math("MULTIPLY", y, const))
+        band = 1 if k < 4 else 2
+        bands[band] = term if bands[band] is None else g.vmath("ADD", bands[band], term)
+    zz = g.math("MULTIPLY", axis["z"], axis["z"])
+    y6 = g.math("MULTIPLY", g.math("SUBTRACT", g.math("MULTIPLY", zz, 3.0), 1.0), 0.31539156525252005)
+    diff = g.math("SUBTRACT", g.math("MULTIPLY", axis["x"], axis["x"]), g.math("MULTIPLY", axis["y"], axis["y"]))
+    y8 = g.math("MULTIPLY", diff, 0.5462742152960396)
+    bands[2] = g.vmath("ADD", bands[2], g.vmath("SCALE", inp["L6"], y6))
+    bands[2] = g.vmath("ADD", bands[2], g.vmath("SCALE", inp["L8"], y8))
+    g.next_column()
+    out = g.node("NodeGroupOutput")
+    for band in range(3):
+        tree.links.new(bands[band], out.inputs[f"S{band}"])
+    return tree
+
+
+def _world_highlight(g, t, n, v, coefficients, xi, sign, k_spe, k, lobe):
+    """One highlight lobe under the world (hrir.world.highlight, eq. 10–11)."""
+    # [t ± ξ n] => [unit, and |t'|² floored as lighting.shifted] => [c = t'·v]
+    s = g.vmath("ADD", t, g.vmath("SCALE", n, g.math("MULTIPLY", xi, sign)))
+    length = g.vmath("LENGTH", s)
+    r = g.math("DIVIDE", length, g.math("MAXIMUM", length, 1e-3))
+    unit = g.vmath("NORMALIZE", s)
+    c = g.math("MINIMUM", g.math("MAXIMUM", g.vmath("DOT_PRODUCT", unit, v), -1.0), 1.0)
+    # [S0 − c S1 + P2(c) S2] × 2π √(1 − c²) I(k) r^(2k) k_spe
+    bands = _bands(g, unit, coefficients)
+    p2 = g.math("MULTIPLY", g.math("SUBTRACT", g.math("MULTIPLY", g.math("MULTIPLY", c, c), 3.0), 1.0), 0.5)
+    mixed = g.vmath("ADD", g.vmath("SUBTRACT", bands[0], g.vmath("SCALE", bands[1], c)), g.vmath("SCALE", bands[2], p2))
+    scale = g.math("MULTIPLY", g.math("MULTIPLY", _sin(g, c), 6.283185307179586), lobe)
+    scale = g.math("MULTIPLY", g.math("MULTIPLY", scale, g.math("POWER", r, g.math("MULTIPLY", k, 2.0))), k_spe)
+    return g.vmath("SCALE", mixed, scale)
+
+
+def _bands(g, axis, coefficients):
+    node = g.node("ShaderNodeGroup", node_tree=sh_bands_group())
+    g.tree.links.new(axis, node.inputs["Axis"])
+    for k, socket in enumerate(coefficients):
+        g.tree.links.new(socket, node.inputs[f"L{k}"])
+    return [node.outputs[f"S{band}"] for band in range(3)]
+
+
+def world_group(secondary: bool = True):
+    """The world's term, eq. 8–11 integrated over its SH light (hrir.world.colour),
+    times the self-shadow map."""
+    name = WORLD_GROUP if secondary else f"{WORLD_GROUP} (no secondary)"
+    tree = bpy.data.node_groups.get(name)
+    if tree is not None:
+        return tree
+    tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    sockets = [
+        ("Tangent", "NodeSocketVector"),
+        ("Normal", "NodeSocketVector"),
+        ("View", "NodeSocketVector"),
+        *((f"L{k}", "NodeSocketVector") for k in range(9)),
+        ("Shadow", "NodeSocketFloat"),
+        ("Spread", "NodeSocketFloat"),
+        ("Hair Colour", "NodeSocketColor"),
+        *((field, "NodeSocketFloat") for field in APPEARANCE),
+    ]
+    for socket, kind in sockets:
+        tree.interface.new_socket(socket, in_out="INPUT", socket_type=kind)
+    tree.interface.new_socket("Colour", in_out="OUTPUT", socket_type="NodeSocketColor")
+    g = Graph(tree)
+    inp = g.node("NodeGroupInput").outputs
+    g.next_column()
+    t, n, v = (g.vmath("NORMALIZE", inp[s]) for s in ("Tangent", "Normal", "View"))
+    coefficients = [inp[f"L{k}"] for k in range(9)]
+    g.next_column()
+    # diffuse: (π² S0(t) − π²/8 S2(t)) k_dif hair
+    bands = _bands(g, t, coefficients)
+    pi2 = 9.869604401089358
+    dif = g.vmath("SUBTRACT", g.vmath("SCALE", bands[0], pi2), g.vmath("SCALE", bands[2], pi2 / 8.0))
+    k, weight = _spread_lobe(g, inp["k_h"], inp["Spread"])
+    # I(k) = √(2π / (k + ½ + 1/(8k + 4))) (hrir.world.lobe_integral)
+    lobe = g.math(
+        "SQRT",
+        g.math(
+            "DIVIDE",
+            6.283185307179586,
+            g.math("ADD", g.math("ADD", k, 0.5), g.math("DIVIDE", 1.0, g.math("ADD", g.math("MULTIPLY", k, 8.0), 4.0))),
+        ),
+    )
+    g.next_column()
+    tinted = g.vmath("SCALE", dif, inp["k_dif"])
+    spe1 = _world_highlight(
+        g, t, n, v, coefficients, inp["xi1"], 1.0, g.math("MULTIPLY", inp["k_spe1"], weight), k, lobe
+    )
+    if secondary:
+        spe2 = _world_highlight(
+            g, t, n, v, coefficients, inp["xi2"], -1.0, g.math("MULTIPLY", inp["k_spe2"], weight), k, lobe
+        )
+        tinted = g.vmath("ADD", tinted, spe2)
+    g.next_column()
+    lit = g.vmath("ADD", g.vmath("MULTIPLY", tinted, inp["Hair Colour"]), spe1)
+    out = g.vmath("SCALE", lit, inp["Shadow"])
+    g.next_column()
+    tree.links.new(out, g.node("NodeGroupOutput").inputs["Colour"])
+    return tree
+
+
 def _image_node(g, image, uv):
     # [UV Map] => [Image (linear, extend, non-colour)] => [Separate Color]
     tex = g.node("ShaderNodeTexImage", image=image, interpolation="Linear", extension="EXTEND")
@@ -194,23 +336,35 @@ def _image_node(g, image, uv):
     return [split.outputs[i] for i in range(3)] + [tex.outputs["Alpha"]]
 
 
-def shape_of(mat) -> tuple[int, bool]:
-    """(light slots, secondary highlight) a groom material was built with (older
-    materials: every slot and the secondary)."""
-    return int(mat.get("satf_slots", MAX_LIGHTS)), bool(mat.get("satf_secondary", True))
+def shape_of(mat) -> tuple[int, bool, bool]:
+    """(light slots, secondary highlight, world light) a groom material was built
+    with (older materials: every slot, the secondary, no world)."""
+    return (
+        int(mat.get("satf_slots", MAX_LIGHTS)),
+        bool(mat.get("satf_secondary", True)),
+        bool(mat.get("satf_world", False)),
+    )
 
 
 def groom_material(
-    name: str, key: str, reflectance, opacity, look: Appearance, slots: int = MAX_LIGHTS, secondary: bool = True
+    name: str,
+    key: str,
+    reflectance,
+    opacity,
+    look: Appearance,
+    slots: int = MAX_LIGHTS,
+    secondary: bool = True,
+    world: bool = False,
 ):
     """A new material for one groom: images `reflectance` (one channel per light
     slot) and `opacity` (R: α, G: self-shadow); `slots` light groups (the lights
     the plan simulates: each is evaluated per fragment) and the secondary
-    highlight only where the plan keeps it."""
-    if not 1 <= slots <= MAX_LIGHTS:
-        raise ValueError(f"slots = {slots} must be in [1, {MAX_LIGHTS}]")
+    highlight only where the plan keeps it; the world's light (`world`) from the
+    properties of `world_props`."""
+    if not 0 <= slots <= MAX_LIGHTS:
+        raise ValueError(f"slots = {slots} must be in [0, {MAX_LIGHTS}]")
     mat = bpy.data.materials.new(name)
-    mat["satf_slots"], mat["satf_secondary"] = slots, int(secondary)
+    mat["satf_slots"], mat["satf_secondary"], mat["satf_world"] = slots, int(secondary), int(world)
     if bpy.app.version < (5, 0, 0):  # node trees are always on from 5.0 (use_nodes deprecated)
         mat.use_nodes = True
     mat.surface_render_method = "BLENDED"
@@ -263,6 +417,27 @@ def groom_material(
         for socket, source in links.items():
             tree.links.new(source, node.inputs[socket])
         total = node.outputs[0] if total is None else g.vmath("ADD", total, node.outputs[0])
+    if world:
+        node = g.node("ShaderNodeGroup", node_tree=world_group(secondary), label="world")
+        links = {
+            "Tangent": tangent,
+            "Normal": normal,
+            "View": geometry["Incoming"],
+            "Shadow": shadow,
+            "Spread": spread,
+            "Hair Colour": colour.outputs[0],
+            **settings,
+        }
+        for k, prop in enumerate(world_props(key)):
+            links[f"L{k}"] = g.node("ShaderNodeAttribute", attribute_type="VIEW_LAYER", attribute_name=prop).outputs[
+                "Vector"
+            ]
+        for socket, source in links.items():
+            tree.links.new(source, node.inputs[socket])
+        total = node.outputs[0] if total is None else g.vmath("ADD", total, node.outputs[0])
+    if total is None:  # no light and no world: the hair shows its opacity, unlit
+        total = g.node("ShaderNodeRGB").outputs[0]
+        total.default_value = (0.0, 0.0, 0.0, 1.0)
     # [far] => [1 − far (1 − see_through)] => [× α]: the far-side copies clear when not seen through
     hidden = g.math("MULTIPLY", far, g.math("SUBTRACT", 1.0, see.outputs[0]))
     alpha = g.math("MULTIPLY", alpha, g.math("SUBTRACT", 1.0, hidden))
@@ -293,7 +468,7 @@ def set_appearance(mat, look: Appearance, see_through: bool = True) -> None:
 def rekey(mat, old: str, new: str) -> None:
     """Point a groom material's light attributes at the properties of key `new`
     (a pasted or appended copy given a key of its own)."""
-    names = {}
+    names = dict(zip(world_props(old), world_props(new), strict=True))
     for slot in range(MAX_LIGHTS):
         names.update(zip(light_props(old, slot).values(), light_props(new, slot).values(), strict=True))
     for node in mat.node_tree.nodes:

@@ -20,7 +20,7 @@ from ..hrir import effects, global_shadow, satf
 from ..hrir import shells as hrir_shells
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.shells import Shells
-from . import cache, material, pipeline, scene_read, shell_mesh
+from . import cache, material, pipeline, scene_read, shell_mesh, world_read
 
 
 @dataclasses.dataclass
@@ -135,20 +135,22 @@ def attach(context, source, clusters, shells: Shells, db):
     return _new_material(source)
 
 
-def _new_material(source, slots: int = 1, secondary: bool = True):
+def _new_material(source, slots: int = 1, secondary: bool = True, world: bool = False):
     """The groom's material (named for its key) on its images; refresh() gives it
     the shape the plan asks for."""
     s = source.satf
     re_name, op_name = image_names(s.groom_key)
     images = bpy.data.images[re_name], bpy.data.images[op_name]
-    return material.groom_material(material_name(s.groom_key), s.groom_key, *images, s.appearance(), slots, secondary)
+    key, look = s.groom_key, s.appearance()
+    return material.groom_material(material_name(key), key, *images, look, slots, secondary, world)
 
 
 def _reshape(source, mat, plan):
-    """A material with as many light groups as the plan simulates and the secondary
-    highlight only while its toggle is on, rebuilt (a shader compile) only when
-    that shape changes; the shells' meshes are pointed at it."""
-    wanted = (max(1, len(plan.lights)), bool(source.satf.use_secondary))
+    """A material with as many light groups as the plan simulates, the secondary
+    highlight only while its toggle is on and the world's term only while the
+    world lights the hair, rebuilt (a shader compile) only when that shape
+    changes; the shells' meshes are pointed at it."""
+    wanted = (len(plan.lights), bool(source.satf.use_secondary), plan.world is not None)
     if material.shape_of(mat) == wanted:
         return mat
     name = mat.name
@@ -211,10 +213,10 @@ def forget(source) -> None:
         if name in bpy.data.images:
             bpy.data.images.remove(bpy.data.images[name])
     scene = bpy.context.scene
-    for slot in range(MAX_LIGHTS):
-        for prop in material.light_props(key, slot).values():
-            if prop in scene:
-                del scene[prop]
+    props = [p for slot in range(MAX_LIGHTS) for p in material.light_props(key, slot).values()]
+    for prop in [*props, *material.world_props(key)]:
+        if prop in scene:
+            del scene[prop]
 
 
 def problem_of(source) -> str | None:
@@ -232,26 +234,39 @@ def grooms(scene):
 
 
 def _write_lights(scene, key: str, lights) -> bool:
-    """The material's light properties, each written only if it changed (a write
-    is a scene update, which would call the handlers again); returns whether any was."""
-    changed = False
+    """The material's light properties (only those that changed are written)."""
+    values = {}
     for slot in range(MAX_LIGHTS):
         props = material.light_props(key, slot)
-        values = dict.fromkeys(props, (0.0, 0.0, 0.0))
+        parts = dict.fromkeys(props, (0.0, 0.0, 0.0))
         if slot < len(lights):
             li = lights[slot]
-            values = {
+            parts = {
                 "dir": tuple(-li.direction),  # toward a sun
                 "pos": tuple(li.position),
                 "col": tuple(li.colour * li.strength),
                 "flags": (float(li.kind == "SUN"), float(li.shadow), 1.0),
             }
-        for part, name in props.items():
-            value = tuple(float(v) for v in values[part])
-            if name not in scene or tuple(scene[name]) != value:
-                scene[name] = value
-                changed = True
+        values.update({props[part]: value for part, value in parts.items()})
+    return _write_props(scene, values)
+
+
+def _write_props(scene, values: dict) -> bool:
+    """Scene custom properties, each written only if it changed (a write is a scene
+    update, which would call the handlers again); returns whether any was."""
+    changed = False
+    for name, value in values.items():
+        value = tuple(float(v) for v in value)
+        if name not in scene or tuple(scene[name]) != value:
+            scene[name] = value
+            changed = True
     return changed
+
+
+def _write_world(scene, key: str, world) -> bool:
+    """The world's SH light into the properties the material reads (zeros: none)."""
+    sh = world.sh if world is not None else np.zeros((9, 3))
+    return _write_props(scene, dict(zip(material.world_props(key), sh, strict=True)))
 
 
 def _write_images(key: str, maps: satf.Maps) -> None:
@@ -301,13 +316,17 @@ def refresh(scene, source, force: bool = False) -> bool:
     camera = scene_read.camera_of(scene)
     problems = []
     lights = scene_read.lights_of(scene, problems)
+    world = world_read.world_of(scene)
+    if world.note:
+        problems.append(world.note)
     if problems != state.warnings:  # said once, not every refresh
         for line in problems:
             print(f"SATF Hair: '{source.name}': {line}")
         state.warnings = problems
     look = s.appearance()
     toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary, s.global_shadows, s.see_through)
-    plan = effects.plan(lights, state.centre, state.radius, look, toggles, animated(scene, source), camera.position)
+    moving = animated(scene, source)
+    plan = effects.plan(lights, state.centre, state.radius, look, toggles, moving, camera.position, world)
     state.plan = plan
     mat = bpy.data.materials.get(material_name(s.groom_key))
     if mat is not None:
@@ -322,6 +341,7 @@ def refresh(scene, source, force: bool = False) -> bool:
         look.shadow_form,
     )
     _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
+    _write_world(scene, s.groom_key, plan.world)
     if key == state.last and not force:
         return False
     started = time.perf_counter()

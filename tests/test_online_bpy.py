@@ -155,6 +155,7 @@ def test_refresh_reports_the_planners_decisions(addon, capfd):
     bpy.ops.satf.build_clusters()
     for light in [o for o in bpy.context.scene.objects if o.type == "LIGHT"]:
         light.data.use_shadow = False
+    bpy.context.scene.world = None  # the default world's grey light would ask for the self-shadow map
     assert bpy.ops.satf.refresh_maps() == {"FINISHED"}
     out = capfd.readouterr().out
     assert "self-shadow map: off (no simulated light casts shadows)" in out
@@ -279,7 +280,8 @@ def test_the_material_evaluates_only_the_planned_lights_and_terms(addon):
 
     def groups():
         mat = bpy.data.materials[f"SATF Hair {key}"]
-        return [n.node_tree.name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeGroup"]
+        nodes = mat.node_tree.nodes
+        return [n.node_tree.name for n in nodes if n.bl_idname == "ShaderNodeGroup" and "Light" in n.node_tree.name]
 
     assert groups() == ["SATF Hair Light"]  # the default scene's one lamp
     bpy.ops.object.light_add(type="SUN", location=(0, -2, 2))

@@ -90,7 +90,9 @@ def compositor(addon, sc, obj):
     look = st.plan.appearance
     camera = scene_read.camera_of(sc)
     maps = st.builder.update_planned(camera, st.plan, st.through)
-    return composite.render(st.shells, maps, camera, st.plan.lights, look, two_sided=obj.satf.see_through)
+    return composite.render(
+        st.shells, maps, camera, st.plan.lights, look, two_sided=obj.satf.see_through, world=st.plan.world
+    )
 
 
 def as_buf(pixels):
@@ -131,3 +133,58 @@ def test_cycles_principled_hair_agrees_in_footprint_and_hue(addon, scene):
     angle = math.degrees(math.acos(min(1.0, mean_c @ mean_o / (np.linalg.norm(mean_c) * np.linalg.norm(mean_o)))))
     print(f"Cycles vs ours: IoU {iou:.2f}, hue {angle:.1f} deg, brightness ratio {mean_c.sum() / mean_o.sum():.2f}")
     assert iou >= 0.6 and angle <= 10.0
+
+
+def sky_texture(path, strength=1.0):
+    """An equirectangular sky (brighter above, a warm band toward -y) as an EXR, and a
+    world that reads it through a Mapping node turned 30° about z."""
+    from hrir import world as hrir_world
+
+    d, _ = hrir_world.equirect_directions(64, 128)
+    sky = (0.2 + np.clip(d[..., 2:3], 0, 1)) * np.array([0.5, 0.6, 1.0]) + (d[..., 1:2] < -0.6) * [1.5, 0.9, 0.4]
+    buf = as_buf(np.ascontiguousarray(sky, np.float32))
+    assert buf.write(str(path))
+    world = bpy.data.worlds.new("Sky")
+    tree = world.node_tree if bpy.app.version >= (5, 0, 0) else (setattr(world, "use_nodes", True) or world.node_tree)
+    background = tree.nodes.get("Background") or tree.nodes.new("ShaderNodeBackground")
+    env = tree.nodes.new("ShaderNodeTexEnvironment")
+    env.image = bpy.data.images.load(str(path))
+    mapping = tree.nodes.new("ShaderNodeMapping")
+    mapping.inputs["Rotation"].default_value = (0.0, 0.0, math.radians(30))
+    coords = tree.nodes.new("ShaderNodeTexCoord")
+    tree.links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
+    tree.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+    tree.links.new(env.outputs["Color"], background.inputs["Color"])
+    background.inputs["Strength"].default_value = strength
+    out = tree.nodes.get("World Output") or tree.nodes.new("ShaderNodeOutputWorld")
+    tree.links.new(background.outputs[0], out.inputs["Surface"])
+    return world
+
+
+def test_eevee_shells_under_an_hdri_match_the_cpu_compositor(addon, scene):
+    """The world's light (an environment texture through a Mapping node, no lamp):
+    the material's SH term against the CPU compositor's, the same ≥ 30 dB as lamps."""
+    sc, obj, folder, _ = scene
+    old_world = sc.world
+    sun = sc.objects["Sun"]
+    sun.hide_render = True
+    sun.hide_viewport = True
+    sc.world = sky_texture(folder / "sky.exr", strength=1.5)
+    try:
+        bpy.context.view_layer.update()
+        online = addon.operators.online
+        online.refresh(sc, obj, force=True)
+        st = online.state_of(obj)
+        assert st.plan.world is not None and not st.plan.lights
+        assert "sky.exr" in st.plan.world.source
+        eevee = render(sc, addon.operators.material.eevee_engine(), folder, "eevee-sky").get_pixels(oiio.FLOAT)
+        cpu = compositor(addon, sc, obj)
+        scale = float(cpu[..., :3].max())
+        assert scale > 0.01  # the world lights the hair (it rendered black before)
+        rgb = oiio.ImageBufAlgo.compare(as_buf(eevee[..., :3] / scale), as_buf(cpu[..., :3] / scale), 1.0, 1.0)
+        print(f"EEVEE vs CPU compositor under the sky: PSNR rgb {rgb.PSNR:.1f} dB")
+        assert rgb.PSNR >= 30.0
+    finally:
+        sc.world = old_world
+        sun.hide_render = sun.hide_viewport = False
+        bpy.context.view_layer.update()
