@@ -39,6 +39,7 @@ class Plan:
     decisions: list
     through: frozenset = frozenset()  # indices into `lights` that get global shadows
     world: object = None  # the hrir.world.World that lights the hair, or None (black, or lighting off)
+    occluded: frozenset = frozenset()  # indices into `lights` whose light other objects can block
 
     def report(self) -> str:
         return "\n".join(str(d) for d in self.decisions)
@@ -85,10 +86,12 @@ def plan(
     animated: dict | None = None,
     eye=None,
     world=None,
+    occluders: int = 0,
 ) -> Plan:
     """Decide what runs. `animated` says which of "camera", "lights", "hair" move
     over the frame range (absent: nothing moves); `eye` is the camera position
-    (for which lights are behind the hair); `world` an hrir.world.World (None: none)."""
+    (for which lights are behind the hair); `world` an hrir.world.World (None:
+    none); `occluders` how many triangles of other objects cast shadows."""
     look = look or Appearance()
     toggles = toggles or Toggles()
     moving = sorted(k for k, v in (animated or {}).items() if v)
@@ -173,11 +176,31 @@ def plan(
         if on:
             through.add(n)
         decisions.append(Decision(f"global shadow of '{light.name}'", on, why))
+    occluded = set()
+    for n, light in enumerate(used):
+        if not light.shadow:
+            continue
+        if not occluders:
+            why = "no other object casts shadows"
+        elif light.kind != "SUN" and float(np.linalg.norm(light.position - np.asarray(hair_centre))) <= hair_radius:
+            why = "it is inside the hair's bounds (no single view from it)"
+        else:
+            occluded.add(n)
+            why = f"{occluders} triangles of other objects may block it"
+        decisions.append(Decision(f"shadows of other objects from '{light.name}'", n in occluded, why))
     adjusted = dataclasses.replace(
         look, k_spe2=look.k_spe2 if secondary else 0.0, k_shadow=look.k_shadow if shadow else 0.0
     )
     return Plan(
-        used, shadow, secondary, per_frame, adjusted, decisions, frozenset(through), world if lit_by_world else None
+        used,
+        shadow,
+        secondary,
+        per_frame,
+        adjusted,
+        decisions,
+        frozenset(through),
+        world if lit_by_world else None,
+        frozenset(occluded),
     )
 
 

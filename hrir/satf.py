@@ -173,13 +173,23 @@ class MapBuilder:
         new.shells, new.axes, new._gather = shells, sector_axes(shells), None
         return new
 
-    def update_planned(self, camera: Camera, plan, through=None) -> Maps:
+    def update_planned(self, camera: Camera, plan, through=None, occluders=None) -> Maps:
         """update() as an hrir.effects.Plan decided it: its lights, its
         appearance's κ, k_shadow and shadow form, its self-shadow decision and
         the lights it gives global shadows (`through`, an
-        hrir.global_shadow.GlobalShadow, is needed when plan.through is not empty).
+        hrir.global_shadow.GlobalShadow, is needed when plan.through is not empty)
+        and the other objects' shadows (`occluders`, for the lights in plan.occluded).
         One mapping for the operators, the study and the tests."""
-        return self.update(camera, plan.lights, **_planned_settings(plan, through))
+        return self.update(camera, plan.lights, **_planned_settings(plan, through, occluders))
+
+    def occlusion(self, light: Light, occluders) -> np.ndarray:
+        """The fraction of `light` past the occluders at every sector centre (flat)."""
+        from .occluders import visibility
+
+        pts = self.shells.positions.reshape(-1, 3)
+        lo, hi = pts.min(0), pts.max(0)
+        radius = 0.5 * float(np.linalg.norm(hi - lo))
+        return visibility(light, self.axes.centres.reshape(-1, 3), 0.5 * (lo + hi), radius, occluders)
 
     def _longer_paths(self, alpha, camera, top_u, bot_u, need):
         """α of a view that crosses the hair obliquely: a record is traced in the
@@ -225,13 +235,16 @@ class MapBuilder:
         through=None,
         through_lights: frozenset = frozenset(),
         path_length: bool = False,
+        occluders=None,
+        occluded_lights: frozenset = frozenset(),
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
         `shadow` (default: whether any light casts shadows) asks for eq. 12.
         `through` (an hrir.global_shadow.GlobalShadow) darkens the reflectance
         of the lights numbered in `through_lights` by the hair between each
-        sector and the light."""
+        sector and the light; `occluders` (hrir.occluders.Occluders) those numbered
+        in `occluded_lights` by the other objects between them."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
         clock = {"start": time.perf_counter()}
@@ -278,10 +291,13 @@ class MapBuilder:
                 alpha = self._atlas(a, rows_of_hsv)  # α does not depend on the light (eq. 5)
             if lights:
                 re = unpremultiplied(e, a)
+                lit = np.ones(len(centres.reshape(-1, 3)))
                 if through is not None and n in through_lights:
-                    t = through.transmittance(lights[n], k_shadow).ravel()
-                    mean = 0.5 * (t[top_u] + t[bot_u])
-                    re *= np.concatenate([mean, t[need]]).astype(np.float32)[:, None]
+                    lit *= through.transmittance(lights[n], k_shadow).ravel()
+                if occluders is not None and n in occluded_lights:
+                    lit *= self.occlusion(lights[n], occluders)
+                if (lit < 1).any():
+                    re *= np.concatenate([0.5 * (lit[top_u] + lit[bot_u]), lit[need]]).astype(np.float32)[:, None]
                 reflectance.append(self._atlas(re, rows_of_hsv))
         clock["lookups_and_maps"] = time.perf_counter()
         shade = None
@@ -301,7 +317,7 @@ class MapBuilder:
         )
 
 
-def _planned_settings(plan, through) -> dict:
+def _planned_settings(plan, through, occluders=None) -> dict:
     look = plan.appearance
     return {
         "kappa": look.kappa,
@@ -310,6 +326,8 @@ def _planned_settings(plan, through) -> dict:
         "shadow": plan.shadow,
         "through": through,
         "through_lights": plan.through,
+        "occluders": occluders,
+        "occluded_lights": plan.occluded,
     }
 
 

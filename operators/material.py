@@ -122,6 +122,20 @@ def _light_vector(g, position, light_pos, light_dir, is_sun):
     return l, g.mix_float(is_sun, falloff, 1.0)
 
 
+def _shading_group(name: str, own: list):
+    """A new node group with the inputs every shading term reads (tangent, normal,
+    view, shadow, spread, hair colour, the appearance) and `own` ones, one
+    Colour output: (tree, graph, group input sockets)."""
+    tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    common = [("Tangent", "NodeSocketVector"), ("Normal", "NodeSocketVector"), ("View", "NodeSocketVector")]
+    shared = [("Shadow", "NodeSocketFloat"), ("Spread", "NodeSocketFloat"), ("Hair Colour", "NodeSocketColor")]
+    for socket, kind in [*common, *own, *shared, *((f, "NodeSocketFloat") for f in APPEARANCE)]:
+        tree.interface.new_socket(socket, in_out="INPUT", socket_type=kind)
+    tree.interface.new_socket("Colour", in_out="OUTPUT", socket_type="NodeSocketColor")
+    g = Graph(tree)
+    return tree, g, g.node("NodeGroupInput").outputs
+
+
 def light_group(secondary: bool = True):
     """The node group of one light's term, eq. 8–13 (without α); without the
     secondary highlight (eq. 11) when the plan leaves it out."""
@@ -129,27 +143,17 @@ def light_group(secondary: bool = True):
     tree = bpy.data.node_groups.get(name)
     if tree is not None:
         return tree
-    tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
-    sockets = [
-        ("Tangent", "NodeSocketVector"),
-        ("Normal", "NodeSocketVector"),
-        ("View", "NodeSocketVector"),
-        ("Position", "NodeSocketVector"),
-        ("Light Direction", "NodeSocketVector"),
-        ("Light Position", "NodeSocketVector"),
-        ("Light Colour", "NodeSocketColor"),
-        ("Flags", "NodeSocketVector"),  # x: is sun, y: casts shadows, z: enabled
-        ("Reflectance", "NodeSocketFloat"),
-        ("Shadow", "NodeSocketFloat"),
-        ("Spread", "NodeSocketFloat"),
-        ("Hair Colour", "NodeSocketColor"),
-        *((name, "NodeSocketFloat") for name in APPEARANCE),
-    ]
-    for name, kind in sockets:
-        tree.interface.new_socket(name, in_out="INPUT", socket_type=kind)
-    tree.interface.new_socket("Colour", in_out="OUTPUT", socket_type="NodeSocketColor")
-    g = Graph(tree)
-    inp = g.node("NodeGroupInput").outputs
+    tree, g, inp = _shading_group(
+        name,
+        [
+            ("Position", "NodeSocketVector"),
+            ("Light Direction", "NodeSocketVector"),
+            ("Light Position", "NodeSocketVector"),
+            ("Light Colour", "NodeSocketColor"),
+            ("Flags", "NodeSocketVector"),  # x: is sun, y: casts shadows, z: enabled
+            ("Reflectance", "NodeSocketFloat"),
+        ],
+    )
     g.next_column()
     flags = g.node("ShaderNodeSeparateXYZ")
     tree.links.new(inp["Flags"], flags.inputs[0])
@@ -275,22 +279,7 @@ def world_group(secondary: bool = True):
     tree = bpy.data.node_groups.get(name)
     if tree is not None:
         return tree
-    tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
-    sockets = [
-        ("Tangent", "NodeSocketVector"),
-        ("Normal", "NodeSocketVector"),
-        ("View", "NodeSocketVector"),
-        *((f"L{k}", "NodeSocketVector") for k in range(9)),
-        ("Shadow", "NodeSocketFloat"),
-        ("Spread", "NodeSocketFloat"),
-        ("Hair Colour", "NodeSocketColor"),
-        *((field, "NodeSocketFloat") for field in APPEARANCE),
-    ]
-    for socket, kind in sockets:
-        tree.interface.new_socket(socket, in_out="INPUT", socket_type=kind)
-    tree.interface.new_socket("Colour", in_out="OUTPUT", socket_type="NodeSocketColor")
-    g = Graph(tree)
-    inp = g.node("NodeGroupInput").outputs
+    tree, g, inp = _shading_group(name, [(f"L{k}", "NodeSocketVector") for k in range(9)])
     g.next_column()
     t, n, v = (g.vmath("NORMALIZE", inp[s]) for s in ("Tangent", "Normal", "View"))
     coefficients = [inp[f"L{k}"] for k in range(9)]

@@ -306,7 +306,17 @@ def animated(scene, source) -> dict:
 def refresh(scene, source, force: bool = False) -> bool:
     """Plan the effects, set the material's shading from the plan, and remake the
     groom's maps if the camera, its lights or the map settings changed (or
-    `force`); returns whether the maps were remade. Needs this session's shells."""
+    `force`); returns whether the maps were remade. Needs this session's shells.
+    The handlers wait meanwhile (evaluating the depsgraph here calls them)."""
+    global _BUSY
+    was, _BUSY = _BUSY, True
+    try:
+        return _refresh(scene, source, force)
+    finally:
+        _BUSY = was
+
+
+def _refresh(scene, source, force: bool) -> bool:
     state = state_of(source)
     if state is None:
         if source.satf.shells_collection is None or not source.satf.groom_key:
@@ -326,7 +336,10 @@ def refresh(scene, source, force: bool = False) -> bool:
     look = s.appearance()
     toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary, s.global_shadows, s.see_through)
     moving = animated(scene, source)
-    plan = effects.plan(lights, state.centre, state.radius, look, toggles, moving, camera.position, world)
+    occluders = scene_read.occluders_of(scene, bpy.context.evaluated_depsgraph_get(), shell_mesh.is_generated)
+    plan = effects.plan(
+        lights, state.centre, state.radius, look, toggles, moving, camera.position, world, len(occluders)
+    )
     state.plan = plan
     mat = bpy.data.materials.get(material_name(s.groom_key))
     if mat is not None:
@@ -339,6 +352,8 @@ def refresh(scene, source, force: bool = False) -> bool:
         look.kappa,
         look.k_shadow,
         look.shadow_form,
+        plan.occluded,
+        occluders.key() if plan.occluded else b"",
     )
     _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
     _write_world(scene, s.groom_key, plan.world)
@@ -347,7 +362,7 @@ def refresh(scene, source, force: bool = False) -> bool:
     started = time.perf_counter()
     if plan.through and state.through is None:
         state.through = global_shadow.GlobalShadow(state.shells, state.builder.db.params, axes=state.builder.axes)
-    maps = state.builder.update_planned(camera, plan, state.through)
+    maps = state.builder.update_planned(camera, plan, state.through, occluders)
     _write_images(s.groom_key, maps)
     state.last, state.seconds = key, time.perf_counter() - started
     state.updates += 1

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 
+from ..hrir.occluders import Occluders
 from ..hrir.scene import LIGHT_KINDS, Camera, Light
 
 
@@ -83,3 +84,48 @@ def view_key(camera: Camera, lights: list[Light]) -> tuple:
         names.append(light.name)
     numbers = np.round(np.concatenate([np.ravel(np.asarray(p, np.float64)) for p in parts]), 7).tolist()
     return (*names, *numbers)
+
+
+_OCCLUDER_CACHE: dict[tuple, np.ndarray] = {}  # world-space triangles by object, matrix and mesh digest
+
+
+def _mesh_triangles(obj, depsgraph) -> np.ndarray:
+    """The evaluated mesh of `obj` as world-space triangles (T x 3 x 3), cached by
+    its matrix and a digest of its vertices (moved or deformed: read again)."""
+    import hashlib
+
+    evaluated = obj.evaluated_get(depsgraph)
+    mesh = evaluated.data
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    matrix = np.array(evaluated.matrix_world, np.float64)
+    digest = hashlib.blake2b(co.tobytes(), digest_size=16)
+    digest.update(matrix.tobytes())
+    key = (obj.name, len(mesh.polygons), digest.digest())
+    if key not in _OCCLUDER_CACHE:
+        mesh.calc_loop_triangles()
+        tri = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+        mesh.loop_triangles.foreach_get("vertices", tri)
+        world = co.reshape(-1, 3).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
+        if len(_OCCLUDER_CACHE) > 64:
+            _OCCLUDER_CACHE.clear()
+        _OCCLUDER_CACHE[key] = world[tri].reshape(-1, 3, 3)
+    return _OCCLUDER_CACHE[key]
+
+
+def occluders_of(scene, depsgraph, generated) -> Occluders:
+    """Every mesh of the scene that casts shadows in renders (not the hair's own
+    shells, named by `generated(obj)`), as world-space triangles."""
+    parts, names = [], []
+    for obj in scene.objects:
+        if obj.type != "MESH" or generated(obj) or obj.hide_render or not obj.visible_get():
+            continue
+        if not getattr(obj, "visible_shadow", True):
+            continue
+        tri = _mesh_triangles(obj, depsgraph)
+        if len(tri):
+            parts.append(tri)
+            names.append(obj.name)
+    if not parts:
+        return Occluders(np.zeros((0, 3, 3)))
+    return Occluders(np.concatenate(parts), tuple(names))

@@ -106,3 +106,15 @@ def test_the_world_is_planned_like_a_light():
     assert plan.world is None and "world light: off (lighting is switched off)" in plan.report()
     plan = effects.plan([], np.zeros(3), 1.0, toggles=effects.Toggles(shadows=False), world=sky)
     assert plan.world is sky and not plan.shadow
+
+
+def test_other_objects_shadows_are_planned_for_casting_lights_outside_the_hair():
+    sun = Light("SUN", name="Key")
+    lamp = Light("POINT", position=[0.2, 0.0, 0.0], name="Inside")
+    quiet = Light("SUN", name="Fill", shadow=False)
+    plan = effects.plan([sun, lamp, quiet], np.zeros(3), 1.0, occluders=120)
+    assert plan.occluded == frozenset({0})
+    assert "shadows of other objects from 'Key': on (120 triangles of other objects may block it)" in plan.report()
+    assert "shadows of other objects from 'Inside': off (it is inside the hair's bounds" in plan.report()
+    plan = effects.plan([sun], np.zeros(3), 1.0)
+    assert plan.occluded == frozenset() and "off (no other object casts shadows)" in plan.report()

@@ -295,3 +295,41 @@ def test_the_material_evaluates_only_the_planned_lights_and_terms(addon):
     before = bpy.data.materials[f"SATF Hair {key}"].as_pointer()
     obj.satf.k_spe1 = 0.6  # a slider: same shape, no rebuild
     assert bpy.data.materials[f"SATF Hair {key}"].as_pointer() == before
+
+
+def test_a_mesh_between_a_lamp_and_the_hair_shadows_it_and_follows_when_moved(addon):
+    """A plate over the hair toward the sun darkens that light's reflectance map; with
+    the plate out of shadows it does not; moving the plate remakes the maps."""
+    obj = groom_object()
+    scene, online = bpy.context.scene, addon.operators.online
+    for o in [o for o in scene.objects if o.type in ("LIGHT", "MESH")]:
+        bpy.data.objects.remove(o)
+    bpy.ops.object.light_add(type="SUN", location=(0, 0, 3))
+    bpy.context.active_object.data.energy = 3.0
+    bpy.ops.mesh.primitive_plane_add(size=4.0, location=(0.0, 0.0, 1.5))
+    plate = bpy.context.active_object
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    st = state(addon, obj)
+    assert 0 in st.plan.occluded
+    assert any("shadows of other objects from 'Sun': on" in str(d) for d in st.plan.decisions)
+
+    def reflectance():
+        img = bpy.data.images[online.image_names(obj.satf.groom_key)[0]]
+        px = np.empty(len(img.pixels), np.float32)
+        img.pixels.foreach_get(px)
+        return float(px[0::4].sum())
+
+    shadowed = reflectance()
+    plate.visible_shadow = False
+    online.refresh(scene, obj, force=True)
+    free = reflectance()
+    assert free > 0 and shadowed < 0.05 * free  # the plate covers the whole groom
+    plate.visible_shadow = True
+    online.refresh(scene, obj, force=True)
+    updates = st.updates
+    plate.location.x += 10.0  # moved away: a new occluder digest, new maps, the light back
+    bpy.context.view_layer.update()
+    assert state(addon, obj).updates == updates + 1
+    assert reflectance() == pytest.approx(free, rel=1e-5)
