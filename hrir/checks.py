@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 import numbers
 
+import numpy as np
+
 
 def whole(name: str, value, lo: int | None = None, hi: int | None = None) -> int:
     """`value` as an int if it is a whole number (not a bool, not 2.5) within [lo, hi]."""
@@ -30,3 +32,23 @@ def real(name: str, value, lo: float | None = None, hi: float | None = None, *, 
         left = "(" if open_lo else "["
         raise ValueError(f"{name} = {value} is outside {left}{lo}, {hi if hi is not None else '∞'}]")
     return value
+
+
+def vector3(name: str, v) -> np.ndarray:
+    """Three finite numbers as a float64 vector, or a ValueError naming `name`."""
+    try:
+        v = np.asarray(v, np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be three numbers, not {v!r}") from None
+    if not np.isfinite(v).all():
+        raise ValueError(f"{name} {tuple(v)} is not finite")
+    return v
+
+
+def unit(v) -> np.ndarray:
+    """A usable direction scaled to length 1."""
+    v = np.asarray(v, np.float64)
+    n = np.linalg.norm(v)
+    if not np.isfinite(n) or n == 0.0:
+        raise ValueError(f"{tuple(v)} is not a usable direction")
+    return v / n

@@ -40,8 +40,9 @@ import numpy as np
 from . import db as hrir_db
 from . import lighting
 from . import world as hrir_world
+from .lights import PACKED
 from .satf import Maps
-from .scene import LIGHT_KINDS, Camera, Light
+from .scene import Camera, Light
 from .shells import Shells
 
 ALPHA_CEILING = 1.0 - 1e-6  # keeps log(1 − α) finite where a layer is opaque
@@ -276,22 +277,7 @@ def _native_frame(
         f32(shells.uv),
         spread,
     )
-    packed = np.array(
-        [
-            [
-                LIGHT_KINDS.index(li.kind),  # the order of HRIRDB_LIGHT_*
-                float(li.shadow),
-                *li.position,
-                *li.direction,
-                *li.colour,
-                li.strength,
-                np.cos(0.5 * li.spot_angle),
-                -1.0 if li.cutoff is None else li.cutoff,
-            ]
-            for li in lights
-        ],
-        np.float64,
-    ).reshape(-1, 14)
+    packed = np.array([li.packed() for li in lights], np.float64).reshape(-1, PACKED)
     shadow = None if maps.shadow is None else f32(maps.shadow)
     planes = (f32(maps.alpha), shadow, [f32(m) for m in maps.reflectance])
     out = np.empty((camera.height, camera.width, 4), np.float32)

@@ -436,7 +436,7 @@ def frame(camera, sizes, look, mesh, maps, lights, out, world=None) -> np.ndarra
     arguments; this extension is the only native one, so its entry is here).
     camera f64[13], sizes (ortho, width, height, samples, two_sided, threads), look
     f64[12], mesh (positions, tangents, normals, faces, uv, spread), maps
-    (alpha, shadow, reflectance list), lights f64[N, 14], world f64[9, 3] SH
+    (alpha, shadow, reflectance list), lights f64[N, 16] (hrir.lights.Light.packed), world f64[9, 3] SH
     radiance or None; fills out (h x w x 4)."""
     _hrirdb.frame(camera, sizes, look, *mesh, *maps, lights, out, world)
     return out

@@ -19,7 +19,7 @@ import bpy
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.lighting import Appearance
 
-GROUP = "SATF Hair Light"
+GROUP = "SATF Hair Lamp"  # renamed with its inputs: groups of older files keep their name
 APPEARANCE = ("k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
 GRID = 180
 
@@ -109,17 +109,34 @@ def _highlight(g, t, n, l, v, xi, sign, k_spe, k_h):
     return g.math("MULTIPLY", g.math("POWER", _kk(g, shifted, l, v), k_h), k_spe)
 
 
-def _light_vector(g, position, light_pos, light_dir, is_sun):
-    """(unit vector to the light, falloff): a sun's direction and 1, else toward
-    the light's position and 1 / (4π d²) (hrir.scene.Light.irradiance)."""
-    # [light − P] => [normalize] ⟶ [mix by is_sun with the sun's direction]
-    # [|light − P|²] => [1 / (4π d²)] ⟶ [mix by is_sun with 1]
+def _light_vector(g, position, light_pos, light_dir, is_sun, cone, area):
+    """(unit vector to the light, falloff) in Blender's units (hrir/lights.py): a
+    sun's direction and 1; else toward the lamp, 1 / (4π d²) (a point or spot,
+    the spot × Cycles' smoothstep over its blend) or cos_e / (π d² + A) (an area
+    lamp's facing side), zero past a custom distance."""
+    # [lamp − P] => [normalize] ⟶ [mix by is_sun with the sun's direction]
     d = g.vmath("SUBTRACT", light_pos, position)
-    l = g.mix_vector(is_sun, g.vmath("NORMALIZE", d), light_dir)
-    falloff = g.math(
-        "DIVIDE", 1.0, g.math("MAXIMUM", g.math("MULTIPLY", g.vmath("DOT_PRODUCT", d, d), 12.566370614359172), 1e-12)
+    d2 = g.vmath("DOT_PRODUCT", d, d)
+    toward = g.vmath("NORMALIZE", d)
+    l = g.mix_vector(is_sun, toward, light_dir)
+    cos_e = g.vmath("DOT_PRODUCT", toward, light_dir)  # light_dir is −(where it points)
+    # [1 / (4π d²)] or [max(cos_e, 0) / (π d² + A)] by is_area
+    point = g.math("DIVIDE", 1.0, g.math("MAXIMUM", g.math("MULTIPLY", d2, 12.566370614359172), 1e-12))
+    facing = g.math("MAXIMUM", cos_e, 0.0)
+    lambert = g.math(
+        "DIVIDE", facing, g.math("MAXIMUM", g.math("ADD", g.math("MULTIPLY", d2, 3.141592653589793), area[1]), 1e-12)
     )
-    return l, g.mix_float(is_sun, falloff, 1.0)
+    base = g.mix_float(area[0], point, lambert)
+    # [(cos_e − cos ½α) / smooth] => [clamp] => [t² (3 − 2t)] ⟶ [mix by is_spot with 1]
+    t = g.math("DIVIDE", g.math("SUBTRACT", cos_e, cone[1]), g.math("MAXIMUM", cone[2], 1e-9))
+    t = g.math("MINIMUM", g.math("MAXIMUM", t, 0.0), 1.0)
+    smooth = g.math("MULTIPLY", g.math("MULTIPLY", t, t), g.math("SUBTRACT", 3.0, g.math("MULTIPLY", t, 2.0)))
+    spot = g.mix_float(cone[0], 1.0, smooth)
+    # [d² > cutoff², cutoff ≥ 0] => [1 − both]
+    past = g.math("GREATER_THAN", d2, g.math("MULTIPLY", area[2], area[2]))
+    cut = g.math("SUBTRACT", 1.0, g.math("MULTIPLY", past, g.math("GREATER_THAN", area[2], -0.5)))
+    lamp = g.math("MULTIPLY", g.math("MULTIPLY", base, spot), cut)
+    return l, g.mix_float(is_sun, lamp, 1.0)
 
 
 def _shading_group(name: str, own: list):
@@ -151,6 +168,8 @@ def light_group(secondary: bool = True):
             ("Light Position", "NodeSocketVector"),
             ("Light Colour", "NodeSocketColor"),
             ("Flags", "NodeSocketVector"),  # x: is sun, y: casts shadows, z: enabled
+            ("Light Cone", "NodeSocketVector"),  # x: is spot, y: cos of half its angle, z: its smooth edge
+            ("Light Area", "NodeSocketVector"),  # x: is area, y: its area, z: custom distance (< 0: none)
             ("Reflectance", "NodeSocketFloat"),
         ],
     )
@@ -161,7 +180,12 @@ def light_group(secondary: bool = True):
     n = g.vmath("NORMALIZE", inp["Normal"])
     v = g.vmath("NORMALIZE", inp["View"])
     g.next_column()
-    l, falloff = _light_vector(g, inp["Position"], inp["Light Position"], inp["Light Direction"], flags.outputs[0])
+    cone, area = g.node("ShaderNodeSeparateXYZ"), g.node("ShaderNodeSeparateXYZ")
+    tree.links.new(inp["Light Cone"], cone.inputs[0])
+    tree.links.new(inp["Light Area"], area.inputs[0])
+    l, falloff = _light_vector(
+        g, inp["Position"], inp["Light Position"], inp["Light Direction"], flags.outputs[0], cone.outputs, area.outputs
+    )
     g.next_column()
     # Y = ((k_dif sin(t,l) + Y_spe2) hair + Y_spe1) × light × falloff × re × shadow (eq. 8–13)
     dif = g.math("MULTIPLY", _sin(g, g.vmath("DOT_PRODUCT", t, l)), inp["k_dif"])
@@ -186,7 +210,7 @@ def light_group(secondary: bool = True):
 
 def light_props(key: str, slot: int) -> dict[str, str]:
     """The scene custom properties that feed light slot `slot` of groom `key`."""
-    return {part: f"satf_{key}_l{slot}_{part}" for part in ("dir", "pos", "col", "flags")}
+    return {part: f"satf_{key}_l{slot}_{part}" for part in ("dir", "pos", "col", "flags", "cone", "area")}
 
 
 def world_props(key: str) -> list[str]:
@@ -397,6 +421,8 @@ def groom_material(
             "Light Position": attrs["pos"],
             "Light Colour": attrs["col"],
             "Flags": attrs["flags"],
+            "Light Cone": attrs["cone"],
+            "Light Area": attrs["area"],
             "Reflectance": re[slot],
             "Shadow": shadow,
             "Spread": spread,

@@ -246,6 +246,8 @@ def _write_lights(scene, key: str, lights) -> bool:
                 "pos": tuple(li.position),
                 "col": tuple(li.colour * li.strength),
                 "flags": (float(li.kind == "SUN"), float(li.shadow), 1.0),
+                "cone": (float(li.kind == "SPOT"), li.cone_cos, (1.0 - li.cone_cos) * li.spot_blend),
+                "area": (float(li.kind == "AREA"), li.area, -1.0 if li.cutoff is None else li.cutoff),
             }
         values.update({props[part]: value for part, value in parts.items()})
     return _write_props(scene, values)

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 
+from ..hrir.lights import area_of
 from ..hrir.occluders import Occluders
 from ..hrir.scene import LIGHT_KINDS, Camera, Light
 
@@ -58,6 +59,13 @@ def lights_of(scene, problems: list | None = None) -> list[Light]:
         }
         if data.type == "SPOT":
             kwargs["spot_angle"] = float(data.spot_size)
+            kwargs["spot_blend"] = float(data.spot_blend)
+        if data.type == "AREA":
+            kwargs["area"] = area_of(data.shape, float(data.size), float(data.size_y))
+        if data.type in ("POINT", "SPOT"):
+            kwargs["radius"] = float(getattr(data, "shadow_soft_size", 0.0))
+        if data.type == "SUN":
+            kwargs["radius"] = float(getattr(data, "angle", 0.0))
         if data.type != "SUN" and getattr(data, "use_custom_distance", False):
             kwargs["cutoff"] = float(data.cutoff_distance)
         try:

@@ -175,7 +175,7 @@ def test_the_native_frame_refuses_light_kinds_it_does_not_know(kind):
     mesh = (np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.array([[0, 1, 2, 3]]))
     mesh += (np.zeros((1, 4, 2), f32), None)
     maps = (np.ones((2, 2), f32), None, [np.ones((2, 2), f32)])
-    light = np.array([[kind, 0, 0, 0, 0, 0, 0, -1, 1, 1, 1, 1, 0.5, -1]])
+    light = np.array([[kind, 0, 0, 0, 0, 0, 0, -1, 1, 1, 1, 1, 0.5, -1, 0, 0]])
     with pytest.raises(ValueError, match="kind"):
         hrir_db.frame(camera, (1, 4, 4, 1, 1, 1), look, mesh, maps, light, np.empty((4, 4, 4), f32))
 
@@ -203,7 +203,7 @@ def test_the_native_frame_releases_its_buffers_when_it_refuses_threads():
     mesh = (np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.array([[0, 1, 2, 3]]))
     mesh += (np.zeros((1, 4, 2), f32), None)
     maps = (np.ones((2, 2), f32), None, [np.ones((2, 2), f32)])
-    light = np.array([[0, 0, 0, 0, 0, 0, 0, -1, 1, 1, 1, 1, 0.5, -1]], np.float64)
+    light = np.array([[0, 0, 0, 0, 0, 0, 0, -1, 1, 1, 1, 1, 0.5, -1, 0, 0]], np.float64)
     with pytest.raises(ValueError, match="threads"):
         hrir_db.frame(camera, (1, 4, 4, 1, 1, -1), look, mesh, maps, light, np.empty((4, 4, 4), f32))
     camera.append(0.0)  # BufferError if the frame still held it

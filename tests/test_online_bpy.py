@@ -281,16 +281,16 @@ def test_the_material_evaluates_only_the_planned_lights_and_terms(addon):
     def groups():
         mat = bpy.data.materials[f"SATF Hair {key}"]
         nodes = mat.node_tree.nodes
-        return [n.node_tree.name for n in nodes if n.bl_idname == "ShaderNodeGroup" and "Light" in n.node_tree.name]
+        return [n.node_tree.name for n in nodes if n.bl_idname == "ShaderNodeGroup" and "Lamp" in n.node_tree.name]
 
-    assert groups() == ["SATF Hair Light"]  # the default scene's one lamp
+    assert groups() == ["SATF Hair Lamp"]  # the default scene's one lamp
     bpy.ops.object.light_add(type="SUN", location=(0, -2, 2))
     bpy.context.view_layer.update()
-    assert groups() == ["SATF Hair Light"] * 2
+    assert groups() == ["SATF Hair Lamp"] * 2
     mat = bpy.data.materials[f"SATF Hair {key}"]
     assert all(o.data.materials[0] == mat for o in obj.satf.shells_collection.objects)
     obj.satf.use_secondary = False
-    assert groups() == ["SATF Hair Light (no secondary)"] * 2
+    assert groups() == ["SATF Hair Lamp (no secondary)"] * 2
     assert sum(m.name.startswith("SATF Hair") for m in bpy.data.materials) == 1  # the old ones are gone
     before = bpy.data.materials[f"SATF Hair {key}"].as_pointer()
     obj.satf.k_spe1 = 0.6  # a slider: same shape, no rebuild

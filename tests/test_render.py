@@ -188,3 +188,46 @@ def test_eevee_shells_under_an_hdri_match_the_cpu_compositor(addon, scene):
         sc.world = old_world
         sun.hide_render = sun.hide_viewport = False
         bpy.context.view_layer.update()
+
+
+@pytest.mark.parametrize(
+    ("kind", "settings"),
+    [
+        ("SPOT", {"spot_size": math.radians(50), "spot_blend": 0.6}),
+        ("AREA", {"shape": "RECTANGLE", "size": 0.4, "size_y": 0.2}),
+        ("POINT", {"shadow_soft_size": 0.1}),
+    ],
+)
+def test_eevee_shells_match_the_cpu_compositor_for_every_lamp_kind(addon, scene, kind, settings):
+    """Spot cone and blend, area size and facing, point falloff per pixel in the
+    material as in the compositor (they only decided reach in the material before)."""
+    from mathutils import Vector
+
+    sc, obj, folder, size = scene
+    sun = sc.objects["Sun"]
+    sun.hide_render = sun.hide_viewport = True
+    data = bpy.data.lights.new(kind, kind)
+    for name, value in settings.items():
+        setattr(data, name, value)
+    data.energy = 40.0 * size * size
+    lamp = bpy.data.objects.new(kind, data)
+    sc.collection.objects.link(lamp)
+    st = addon.operators.online.state_of(obj)
+    centre = Vector(st.centre)
+    lamp.location = centre + Vector((0.3 * size, -0.9 * size, 0.5 * size))
+    lamp.rotation_euler = (centre - lamp.location).to_track_quat("-Z", "Y").to_euler()
+    try:
+        bpy.context.view_layer.update()
+        addon.operators.online.refresh(sc, obj, force=True)
+        assert [li.kind for li in st.plan.lights] == [kind]
+        eevee = render(sc, addon.operators.material.eevee_engine(), folder, f"eevee-{kind}").get_pixels(oiio.FLOAT)
+        cpu = compositor(addon, sc, obj)
+        peak = float(cpu[..., :3].max())
+        assert peak > 0
+        rgb = oiio.ImageBufAlgo.compare(as_buf(eevee[..., :3] / peak), as_buf(cpu[..., :3] / peak), 1.0, 1.0)
+        print(f"EEVEE vs CPU compositor, {kind}: PSNR rgb {rgb.PSNR:.1f} dB")
+        assert rgb.PSNR >= 30.0
+    finally:
+        bpy.data.objects.remove(lamp)
+        sun.hide_render = sun.hide_viewport = False
+        bpy.context.view_layer.update()

@@ -715,7 +715,7 @@ static PyObject *mod_trace(PyObject *module, PyObject *args)
  *       look f64[12] (hair rgb, k_dif, k_spe1, k_spe2, xi1, xi2, k_h, background rgb),
  *       positions f32[V,3], tangents f32[V,3], normals f32[V,3], faces i64[Q,4],
  *       uv f32[Q,4,2], spread f32[Q] | None, alpha f32[H,W], shadow f32[H,W] | None,
- *       reflectance [f32[H,W]] per light, lights f64[N,14], out f32[h,w,4]) */
+ *       reflectance [f32[H,W]] per light, lights f64[N,16], out f32[h,w,4]) */
 #define FRAME_BUFFERS (13 + 64) /* 12 arrays (spread, shadow and world optional), out, 64 maps */
 static PyObject *mod_frame(PyObject *module, PyObject *args)
 {
@@ -794,7 +794,7 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
             goto done;
         in.shadow = b[held++].buf;
     }
-    Py_ssize_t nl[2] = {-1, 14};
+    Py_ssize_t nl[2] = {-1, 16}; /* hrir.lights.Light.packed */
     if (get_array(olights, &b[held], "lights", 'd', 0, 2, nl) < 0)
         goto done;
     const double *ld = b[held].buf;
@@ -811,7 +811,7 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
         if (get_array(PyList_GetItem(ore, i), &b[held], "reflectance", 'f', 0, 2, hw) < 0)
             goto done;
         re[i] = b[held++].buf;
-        const double *r = ld + 14 * i;
+        const double *r = ld + 16 * i;
         /* a kind outside 0..3 would not survive the cast to int; the library names it */
         if (!(r[0] >= 0 && r[0] <= HRIRDB_LIGHT_AREA && r[0] == floor(r[0])) || !isfinite(r[1])) {
             PyErr_Format(PyExc_ValueError, "light %d: kind %g is not one of 0..3, or its shadow flag is not finite", i, r[0]);
@@ -821,6 +821,7 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
         for (int k = 0; k < 3; ++k)
             lights[i].position[k] = r[2 + k], lights[i].direction[k] = r[5 + k], lights[i].colour[k] = r[8 + k];
         lights[i].strength = r[11], lights[i].spot_edge = r[12], lights[i].cutoff = r[13];
+        lights[i].spot_smooth = r[14], lights[i].area = r[15];
     }
     in.reflectance = re;
     in.lights = lights;

@@ -98,7 +98,7 @@ static double sin_between(const double *a, const double *b)
     return s > 0 ? sqrt(s) : 0;
 }
 
-/* Irradiance and unit direction to the light at p (scene.Light). */
+/* Irradiance and unit direction to the light at p (hrir/lights.py, Light.irradiance). */
 static double light_at(const hrirdb_light *L, const double *p, double *l)
 {
     if (L->kind == HRIRDB_LIGHT_SUN) {
@@ -112,14 +112,17 @@ static double light_at(const hrirdb_light *L, const double *p, double *l)
         l[i] = -d[i];
     normalize3(l, 1e-300);
     dist2 = dist2 > 1e-30 ? dist2 : 1e-30;
-    double out = L->strength / (2.0 * HRIRDB_TWO_PI * dist2); /* 4π d² */
     const double cosine = dot3(d, L->direction) / sqrt(dist2);
-    if (L->kind == HRIRDB_LIGHT_SPOT) {
-        const double soft = 0.05 * (1.0 - L->spot_edge);
-        double f = (cosine - L->spot_edge) / (soft > 1e-9 ? soft : 1e-9);
-        out *= f < 0 ? 0 : (f > 1 ? 1 : f);
-    } else if (L->kind == HRIRDB_LIGHT_AREA) {
-        out *= cosine > 0 ? cosine : 0;
+    double out;
+    if (L->kind == HRIRDB_LIGHT_AREA) /* Lambertian, P cos / (π (d² + A/π)) */
+        out = L->strength * (cosine > 0 ? cosine : 0) /
+              (0.5 * HRIRDB_TWO_PI * (dist2 + L->area / (0.5 * HRIRDB_TWO_PI)));
+    else
+        out = L->strength / (2.0 * HRIRDB_TWO_PI * dist2); /* 4π d² */
+    if (L->kind == HRIRDB_LIGHT_SPOT) { /* smoothstep over the blend (lights.spot_mask) */
+        double f = (cosine - L->spot_edge) / (L->spot_smooth > 1e-9 ? L->spot_smooth : 1e-9);
+        f = f < 0 ? 0 : (f > 1 ? 1 : f);
+        out *= f * f * (3.0 - 2.0 * f);
     }
     if (L->cutoff >= 0 && dist2 > L->cutoff * L->cutoff)
         out = 0;
@@ -230,10 +233,12 @@ static int check_frame(const hrirdb_frame *f, const hrirdb_frame_inputs *in, hri
             return hrirdb_fail(err, HRIRDB_EINVAL, "light %d: kind %d is unknown", i, L->kind);
         const double v[] = {L->position[0], L->position[1], L->position[2], L->direction[0],
                             L->direction[1], L->direction[2], L->colour[0], L->colour[1],
-                            L->colour[2], L->strength, L->spot_edge, L->cutoff};
+                            L->colour[2], L->strength, L->spot_edge, L->cutoff, L->spot_smooth, L->area};
         for (size_t k = 0; k < sizeof v / sizeof *v; ++k)
             if (!isfinite(v[k]))
                 return hrirdb_fail(err, HRIRDB_EINVAL, "light %d holds NaN or Inf", i);
+        if (L->spot_smooth < 0 || L->area < 0)
+            return hrirdb_fail(err, HRIRDB_EINVAL, "light %d has a negative spot blend or area", i);
     }
     for (int k = 0; in->world && k < 27; ++k)
         if (!isfinite(in->world[k]))

@@ -165,6 +165,7 @@ int hrirdb_trace(const hrirdb_params *p, const double *density,
 
 enum { HRIRDB_LIGHT_SUN = 0, HRIRDB_LIGHT_POINT = 1, HRIRDB_LIGHT_SPOT = 2, HRIRDB_LIGHT_AREA = 3 };
 
+/* A lamp in Blender's units; the model is hrir/lights.py's (light_at repeats it). */
 typedef struct hrirdb_light {
     int kind;            /* HRIRDB_LIGHT_* */
     int shadow;          /* 1: the self-shadow map darkens it */
@@ -174,6 +175,8 @@ typedef struct hrirdb_light {
     double strength;
     double spot_edge;    /* cos of half the spot's cone angle */
     double cutoff;       /* distance past which it stops; < 0: none */
+    double spot_smooth;  /* the cone's soft edge in cosine: (1 − spot_edge) × Blender's spot_blend */
+    double area;         /* an area lamp's emitting area, m² */
 } hrirdb_light;
 
 typedef struct hrirdb_frame {

@@ -65,6 +65,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         light.colour[i] = next_float(&r);
     }
     light.strength = next_float(&r), light.spot_edge = next_float(&r), light.cutoff = next_float(&r);
+    light.spot_smooth = next_float(&r), light.area = next_float(&r);
     float pos[3 * V], tan[3 * V], nor[3 * V], uv[8 * Q], spread[Q];
     for (int i = 0; i < 3 * V; ++i)
         pos[i] = next_float(&r), tan[i] = next_float(&r), nor[i] = next_float(&r);
