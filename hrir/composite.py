@@ -232,7 +232,11 @@ def _numpy_frame(
         colour += y
     if world is not None and not world.dark:
         y = hrir_world.colour(world, t, n, v, look, spread)
-        colour += y * shade[:, None] if shade is not None else y
+        if shade is not None:
+            y *= shade[:, None]
+        if maps.world is not None:  # its global and other objects' shadows, the records' mean
+            y *= sample(maps.world, uv)[:, None]
+        colour += y
     depth = (where - camera.position) @ camera.forward
     contribution = colour * alpha[:, None]
     if group is not None:
@@ -280,6 +284,7 @@ def _native_frame(
     packed = np.array([li.packed() for li in lights], np.float64).reshape(-1, PACKED)
     shadow = None if maps.shadow is None else f32(maps.shadow)
     planes = (f32(maps.alpha), shadow, [f32(m) for m in maps.reflectance])
+    lit = None if maps.world is None else f32(maps.world)
     out = np.empty((camera.height, camera.width, 4), np.float32)
     return hrir_db.frame(
         cam,
@@ -290,6 +295,7 @@ def _native_frame(
         packed,
         out,
         None if world is None or world.dark else np.ascontiguousarray(world.sh, np.float64),
+        lit,
     )
 
 

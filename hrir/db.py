@@ -431,12 +431,13 @@ def trace(params: DBParams, density, sigma_mean: float, phi_v: float, phi_l: flo
     return e, a
 
 
-def frame(camera, sizes, look, mesh, maps, lights, out, world=None) -> np.ndarray:
+def frame(camera, sizes, look, mesh, maps, lights, out, world=None, world_map=None) -> np.ndarray:
     """The CPU compositor's frame by the native code (hrir.composite packs the
     arguments; this extension is the only native one, so its entry is here).
     camera f64[13], sizes (ortho, width, height, samples, two_sided, threads), look
     f64[12], mesh (positions, tangents, normals, faces, uv, spread), maps
     (alpha, shadow, reflectance list), lights f64[N, 16] (hrir.lights.Light.packed), world f64[9, 3] SH
-    radiance or None; fills out (h x w x 4)."""
-    _hrirdb.frame(camera, sizes, look, *mesh, *maps, lights, out, world)
+    radiance or None, world_map f32[H, W] (the world's light reaching each texel)
+    or None; fills out (h x w x 4)."""
+    _hrirdb.frame(camera, sizes, look, *mesh, *maps, lights, out, world, world_map)
     return out

@@ -40,6 +40,7 @@ class Plan:
     through: frozenset = frozenset()  # indices into `lights` that get global shadows
     world: object = None  # the hrir.world.World that lights the hair, or None (black, or lighting off)
     occluded: frozenset = frozenset()  # indices into `lights` whose light other objects can block
+    world_through: bool = False  # whether the world's light gets the hair's global shadows
 
     def report(self) -> str:
         return "\n".join(str(d) for d in self.decisions)
@@ -176,6 +177,15 @@ def plan(
         if on:
             through.add(n)
         decisions.append(Decision(f"global shadow of '{light.name}'", on, why))
+    world_through = False
+    if lit_by_world:
+        if not (toggles.shadows and look.k_shadow > 0):
+            why = "self-shadows are off" if not toggles.shadows else "k_shadow is 0"
+        elif toggles.global_shadows == "off":
+            why = "switched off"
+        else:
+            world_through, why = True, "light from every direction passes through the hair"
+        decisions.append(Decision("global shadow of the world", world_through, why))
     occluded = set()
     for n, light in enumerate(used):
         if not light.shadow:
@@ -201,6 +211,7 @@ def plan(
         frozenset(through),
         world if lit_by_world else None,
         frozenset(occluded),
+        world_through,
     )
 
 

@@ -28,8 +28,10 @@ import time
 import numpy as np
 
 from . import shadow as hrir_shadow
+from . import world as hrir_world
 from .scene import Camera, Light
 from .shells import Shells, hsv_texels, layer_radii
+from .world import record_mean
 
 TWO_PI = 2.0 * np.pi
 
@@ -46,6 +48,7 @@ class Maps:
     uniform: float  # fraction of HSVs that passed eq. 6
     lookups: int  # records looked up in all
     seconds: dict  # per stage
+    world: np.ndarray | None = None  # the world's light reaching each texel (its shadows x the records' mean)
 
 
 @dataclasses.dataclass(eq=False)
@@ -171,6 +174,7 @@ class MapBuilder:
         centres and axes are found again; the DB neighbours are kept."""
         new = copy.copy(self)
         new.shells, new.axes, new._gather = shells, sector_axes(shells), None
+        new._world_lit = None  # the hair moved: its shadows did too
         return new
 
     def update_planned(self, camera: Camera, plan, through=None, occluders=None) -> Maps:
@@ -181,6 +185,31 @@ class MapBuilder:
         and the other objects' shadows (`occluders`, for the lights in plan.occluded).
         One mapping for the operators, the study and the tests."""
         return self.update(camera, plan.lights, **_planned_settings(plan, through, occluders))
+
+    def world_visibility(self, world, through, occluders, k_shadow: float) -> np.ndarray:
+        """How much of the world's light reaches each sector centre (flat, in
+        [0, 1]): over directions weighted by where the world's light comes from
+        (hrir.world.directions), the hair's global shadow and the occluders'.
+        Kept while the world, the hair, the occluders and k_shadow are the same
+        (a camera move does not change it)."""
+        key = (world.key(), id(through), occluders.key() if occluders is not None else b"", float(k_shadow))
+        cached = getattr(self, "_world_lit", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        dirs, weights = hrir_world.directions(world)
+        lit = np.zeros(self.axes.centres[..., 0].size)
+        for d, w in zip(dirs, weights, strict=True):
+            if w <= 0:
+                continue
+            sun = Light("SUN", direction=-d, name="world")
+            seen = np.ones_like(lit)
+            if through is not None:
+                seen *= through.transmittance(sun, k_shadow).ravel()
+            if occluders is not None and len(occluders):
+                seen *= self.occlusion(sun, occluders)
+            lit += w * seen
+        self._world_lit = (key, lit)
+        return lit
 
     def occlusion(self, light: Light, occluders) -> np.ndarray:
         """The fraction of `light` past the occluders at every sector centre (flat)."""
@@ -237,6 +266,8 @@ class MapBuilder:
         path_length: bool = False,
         occluders=None,
         occluded_lights: frozenset = frozenset(),
+        world=None,
+        world_through: bool = False,
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
@@ -244,7 +275,9 @@ class MapBuilder:
         `through` (an hrir.global_shadow.GlobalShadow) darkens the reflectance
         of the lights numbered in `through_lights` by the hair between each
         sector and the light; `occluders` (hrir.occluders.Occluders) those numbered
-        in `occluded_lights` by the other objects between them."""
+        in `occluded_lights` by the other objects between them. With a `world`
+        (hrir.world.World) the world atlas holds how much of its light reaches
+        each texel (world_visibility) times the records' mean reflectance."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
         clock = {"start": time.perf_counter()}
@@ -299,6 +332,12 @@ class MapBuilder:
                 if (lit < 1).any():
                     re *= np.concatenate([0.5 * (lit[top_u] + lit[bot_u]), lit[need]]).astype(np.float32)[:, None]
                 reflectance.append(self._atlas(re, rows_of_hsv))
+        world_map = None
+        if world is not None and not world.dark:
+            shading = through if world_through else None
+            lit = self.world_visibility(world, shading, occluders, k_shadow) * record_mean(self.db)
+            per_row = np.concatenate([0.5 * (lit[top_u] + lit[bot_u]), lit[need]]).astype(np.float32)
+            world_map = self._atlas(np.repeat(per_row[:, None], self.db.params.pixels, axis=1), rows_of_hsv)
         clock["lookups_and_maps"] = time.perf_counter()
         shade = None
         if shadow if shadow is not None else any(light.shadow for light in lights):
@@ -314,6 +353,7 @@ class MapBuilder:
             float(uniform.mean()),
             len(ids) * max(1, len(lights)),
             seconds,
+            world_map,
         )
 
 
@@ -328,6 +368,8 @@ def _planned_settings(plan, through, occluders=None) -> dict:
         "through_lights": plan.through,
         "occluders": occluders,
         "occluded_lights": plan.occluded,
+        "world": plan.world,
+        "world_through": plan.world_through,
     }
 
 

@@ -153,8 +153,7 @@ def from_equirect(pixels, strength: float = 1.0, rotation=None, source: str = "t
     img = img[..., :3]
     if not np.isfinite(img).all():
         raise WorldError(f"world {source}: the image holds NaN or Inf pixels")
-    if (img < 0).any():
-        raise WorldError(f"world {source}: the image holds negative radiance")
+    img = np.maximum(img, 0.0)  # real HDRIs carry small negative values from their processing: no light
     d, solid = equirect_directions(*img.shape[:2])
     if rotation is not None:  # ω = Rᵀ d: the direction whose lookup vector is d
         d = d @ np.asarray(rotation, np.float64)
@@ -205,3 +204,32 @@ def colour(world: World, t, n, v, look, spread=0.0) -> np.ndarray:
         lobe = highlight(world, lighting._normalize(s), v, k) * (np.power(r2, k) * k_spe * weight)[..., None]
         out = out + (lobe * hair if tinted else lobe)
     return out
+
+
+def directions(world: World, count: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """`count` directions spread evenly over the sphere (a Fibonacci lattice) and
+    weights summing to 1 by the world's luminance there: where the world's light
+    comes from, for its shadows (MapBuilder.world_visibility)."""
+    k = np.arange(count) + 0.5
+    z = 1.0 - 2.0 * k / count
+    phi = k * math.pi * (3.0 - math.sqrt(5.0))
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    dirs = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+    lum = np.maximum(world.radiance(dirs) @ np.array([0.2126, 0.7152, 0.0722]), 0.0)
+    weights = lum / lum.sum() if lum.sum() > 0 else np.full(count, 1.0 / count)
+    return dirs, weights
+
+
+def record_mean(db) -> float:
+    """The DB records' mean reflectance per unit opacity (e / α where α is not
+    negligible) over every sample, view and light bin: the records' shading of a
+    light from one direction, averaged as light from every direction sees it
+    (it varies ±10 % with the light's azimuth on the TressFX ponytail)."""
+    cached = getattr(db, "_record_mean", None)
+    if cached is None:
+        rec = db.records()  # samples x views x lights x 2 x pixels
+        e, a = rec[:, :, :, 0], rec[:, :, :, 1]
+        solid = a > 0.05
+        cached = float((e[solid] / a[solid]).mean()) if solid.any() else 1.0
+        db._record_mean = cached
+    return cached

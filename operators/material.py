@@ -370,7 +370,8 @@ def groom_material(
     world: bool = False,
 ):
     """A new material for one groom: images `reflectance` (one channel per light
-    slot) and `opacity` (R: α, G: self-shadow); `slots` light groups (the lights
+    slot) and `opacity` (R: α, G: self-shadow, B: the world's light reaching the
+    texel); `slots` light groups (the lights
     the plan simulates: each is evaluated per fragment) and the secondary
     highlight only where the plan keeps it; the world's light (`world`) from the
     properties of `world_props`."""
@@ -402,7 +403,7 @@ def groom_material(
     see.outputs[0].default_value = 1.0
     g.next_column()
     re = _image_node(g, reflectance, uv)
-    alpha, shadow = _image_node(g, opacity, uv)[:2]
+    alpha, shadow, world_lit = _image_node(g, opacity, uv)[:3]
     g.next_column()
     group = light_group(secondary)
     total = None
@@ -438,7 +439,7 @@ def groom_material(
             "Tangent": tangent,
             "Normal": normal,
             "View": geometry["Incoming"],
-            "Shadow": shadow,
+            "Shadow": g.math("MULTIPLY", shadow, world_lit),  # eq. 12 × its global and occluders' shadows
             "Spread": spread,
             "Hair Colour": colour.outputs[0],
             **settings,

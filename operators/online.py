@@ -285,6 +285,7 @@ def _write_images(key: str, maps: satf.Maps) -> None:
     rgba = np.zeros((h, w, 4), np.float32)
     rgba[..., 0] = maps.alpha
     rgba[..., 1] = maps.shadow if maps.shadow is not None else 1.0
+    rgba[..., 2] = maps.world if maps.world is not None else 1.0  # the world's light reaching the texel
     rgba[..., 3] = 1.0
     bpy.data.images[op_name].pixels.foreach_set(rgba.ravel())
     for name in (re_name, op_name):
@@ -355,14 +356,16 @@ def _refresh(scene, source, force: bool) -> bool:
         look.k_shadow,
         look.shadow_form,
         plan.occluded,
-        occluders.key() if plan.occluded else b"",
+        occluders.key() if plan.occluded or plan.world is not None else b"",
+        plan.world.key() if plan.world is not None else b"",  # its shadows are in the maps
+        plan.world_through,
     )
     _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
     _write_world(scene, s.groom_key, plan.world)
     if key == state.last and not force:
         return False
     started = time.perf_counter()
-    if plan.through and state.through is None:
+    if (plan.through or plan.world_through) and state.through is None:
         state.through = global_shadow.GlobalShadow(state.shells, state.builder.db.params, axes=state.builder.axes)
     maps = state.builder.update_planned(camera, plan, state.through, occluders)
     _write_images(s.groom_key, maps)

@@ -237,3 +237,36 @@ def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic():
     object.__setattr__(bad, "sh", np.full((9, 3), np.nan))
     with pytest.raises(ValueError, match="world's light holds NaN"):
         composite.render(out, maps, camera, lights, look, world=bad)
+
+
+def test_the_worlds_shadows_reach_the_frame_natively_as_in_numpy():
+    """The world atlas (its global and occluders' shadows x the records' mean): in
+    [0, 1] x that mean, darker under a plate above the hair, and the native frame
+    samples it as the numpy path does."""
+    from hrir import global_shadow, occluders
+    from hrir import world as hrir_world
+
+    g = synthetic.scalp_groom(80, 12)
+    out = shells.build(cluster.build(g, clusters=4), layers=3, sections=9, sectors=6)
+    db = hrir_db.build(hrir_db.PRESETS["draft"])
+    lo, hi = g.bounds()
+    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    camera = Camera.look_at(centre + np.array([0.3 * size, -2.0 * size, 0.4 * size]), centre, width=36, height=30)
+    d, _ = hrir_world.equirect_directions(32, 64)
+    sky = hrir_world.from_equirect(np.clip(0.2 + d[..., 2:3], 0.05, None) * np.ones(3))
+    builder = satf.MapBuilder(out, db)
+    through = global_shadow.GlobalShadow(out, db.params, axes=builder.axes)
+    plate = occluders.Occluders(
+        np.array([[[-9, -9, 0], [9, -9, 0], [9, 9, 0]], [[-9, -9, 0], [9, 9, 0], [-9, 9, 0]]], float)
+        + [0, 0, hi[2] + 0.2]
+    )
+    free = builder.update(camera, [], shadow=True, world=sky, world_through=True, through=through)
+    covered = builder.update(camera, [], shadow=True, world=sky, world_through=True, through=through, occluders=plate)
+    mean = hrir_world.record_mean(db)
+    lit = free.alpha > 0.05
+    assert 0 <= free.world.min() and free.world.max() <= mean + 1e-6 and free.world[lit].mean() < mean
+    assert covered.world[lit].mean() < 0.8 * free.world[lit].mean()  # the sky above is blocked
+    look = lighting.Appearance(k_h=60.0)
+    fast = composite.render(out, covered, camera, [], look, world=sky)
+    slow = composite.render(out, covered, camera, [], look, world=sky, native=False)
+    np.testing.assert_allclose(fast, slow, atol=1e-5 * float(np.abs(slow).max()))

@@ -93,13 +93,21 @@ def test_a_mapping_rotation_turns_the_light_with_it():
     ("image", "message"),
     [
         (np.full((4, 8, 3), np.nan), "NaN or Inf"),
-        (np.full((4, 8, 3), -1.0), "negative"),
         (np.zeros((0, 0, 3)), "must be H x W x 3"),
         (np.zeros((4, 8)), "must be H x W x 3"),
     ],
 )
 def test_bad_environment_images_are_refused_by_name(image, message):
+    """(Negative pixels, which real HDRIs such as Blender's forest.exr carry, are no light.)"""
     with pytest.raises(world.WorldError, match=message):
         world.from_equirect(image, source="texture 'sky.exr'")
     with pytest.raises(world.WorldError, match="colour"):
         world.from_colour((1.0, -1.0, 0.0))
+
+
+def test_negative_pixels_are_no_light():
+    img = np.full((8, 16, 3), 0.5)
+    img[2, 3] = -4.0
+    clean = img.copy()
+    clean[2, 3] = 0.0
+    np.testing.assert_allclose(world.from_equirect(img).sh, world.from_equirect(clean).sh)

@@ -716,15 +716,15 @@ static PyObject *mod_trace(PyObject *module, PyObject *args)
  *       positions f32[V,3], tangents f32[V,3], normals f32[V,3], faces i64[Q,4],
  *       uv f32[Q,4,2], spread f32[Q] | None, alpha f32[H,W], shadow f32[H,W] | None,
  *       reflectance [f32[H,W]] per light, lights f64[N,16], out f32[h,w,4]) */
-#define FRAME_BUFFERS (13 + 64) /* 12 arrays (spread, shadow and world optional), out, 64 maps */
+#define FRAME_BUFFERS (14 + 64) /* 13 arrays (spread, shadow, world, world_map optional), out, 64 maps */
 static PyObject *mod_frame(PyObject *module, PyObject *args)
 {
     PyObject *ocam, *olook, *opos, *otan, *onor, *ofaces, *ouv, *ospread, *oalpha, *oshadow, *ore,
-        *olights, *oout, *oworld = Py_None;
+        *olights, *oout, *oworld = Py_None, *oworld_map = Py_None;
     hrirdb_frame f;
-    if (!PyArg_ParseTuple(args, "O(iiiiii)OOOOOOOOOOOO|O:frame", &ocam, &f.ortho, &f.width, &f.height,
+    if (!PyArg_ParseTuple(args, "O(iiiiii)OOOOOOOOOOOO|OO:frame", &ocam, &f.ortho, &f.width, &f.height,
                           &f.samples, &f.two_sided, &f.threads, &olook, &opos, &otan, &onor, &ofaces, &ouv,
-                          &ospread, &oalpha, &oshadow, &ore, &olights, &oout, &oworld))
+                          &ospread, &oalpha, &oshadow, &ore, &olights, &oout, &oworld, &oworld_map))
         return NULL;
     Py_buffer b[FRAME_BUFFERS];
     int held = 0;
@@ -832,6 +832,12 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
             goto done;
         in.world = b[held++].buf;
     }
+    in.world_map = NULL;
+    if (oworld_map != Py_None) {
+        if (get_array(oworld_map, &b[held], "world_map", 'f', 0, 2, hw) < 0)
+            goto done;
+        in.world_map = b[held++].buf;
+    }
     Py_ssize_t so[3] = {f.height, f.width, 4};
     if (f.width < 1 || f.height < 1) {
         PyErr_Format(PyExc_ValueError, "image size %d x %d is empty", f.width, f.height);
@@ -867,7 +873,7 @@ static PyMethodDef module_methods[] = {
     {"trace", mod_trace, METH_VARARGS, "trace(params, density, sigma, phi_v, phi_l, e, a)"},
     {"frame", mod_frame, METH_VARARGS,
      "frame(camera, (ortho, w, h, samples, two_sided, threads), look, positions, tangents, normals, faces, "
-     "uv, spread, alpha, shadow, reflectance, lights, out, world=None): the CPU compositor's frame"},
+     "uv, spread, alpha, shadow, reflectance, lights, out, world=None, world_map=None): the CPU compositor's frame"},
     {NULL, NULL, 0, NULL},
 };
 

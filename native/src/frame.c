@@ -375,8 +375,10 @@ static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in,
             if (in->world) { /* shadowed by the layers as a casting lamp is */
                 double y[3];
                 shade_world(f, in->world, t, n, v, spread, y);
+                const double lit =
+                    in->world_map ? sample(in->world_map, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
                 for (int k = 0; k < 3; ++k)
-                    rgb[k] += y[k] * sh;
+                    rgb[k] += y[k] * sh * lit;
             }
             const double d[3] = {p[0] - f->position[0], p[1] - f->position[1], p[2] - f->position[2]};
             fragment frag = {0, tri, dot3(d, f->forward), (float)alpha,

@@ -205,6 +205,7 @@ typedef struct hrirdb_frame_inputs {
     const hrirdb_light *lights;
     int n_lights;
     const double *world; /* 9 x 3 SH radiance coefficients of the world (hrir/world.py), or NULL */
+    const float *world_map; /* map_height x map_width: the world's light reaching each texel, or NULL (1) */
 } hrirdb_frame_inputs;
 
 /* The composited image into out (height x width x 4 floats: RGB and coverage,

@@ -88,7 +88,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     hrirdb_frame_inputs in = {pos, tan, nor, V, faces, uv, (next_byte(&r) & 1) ? spread : NULL,
                               (size_t)n_faces, alpha, (next_byte(&r) & 1) ? shadow : NULL, refl,
                               map_w, map_h, &light, next_byte(&r) & 1,
-                              (next_byte(&r) & 1) ? world : NULL};
+                              (next_byte(&r) & 1) ? world : NULL, (next_byte(&r) & 1) ? alpha : NULL};
     float *out = malloc(sizeof(float) * 4 * 24 * 24);
     hrirdb_error err;
     if (out && hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_OK) {

@@ -476,7 +476,7 @@ static void test_frame(void)
     sun.strength = 1.0;
     sun.cutoff = -1;
     hrirdb_frame_inputs in = {positions, tangents, normals, 4, faces, uv, NULL, 1,
-                              alpha, NULL, refl, 1, 1, &sun, 1, NULL};
+                              alpha, NULL, refl, 1, 1, &sun, 1, NULL, NULL};
     float out[8 * 4 * 4];
     hrirdb_frame f;
     hrirdb_error err;
