@@ -256,15 +256,14 @@ def test_the_worlds_shadows_reach_the_frame_natively_as_in_numpy():
     sky = hrir_world.from_equirect(np.clip(0.2 + d[..., 2:3], 0.05, None) * np.ones(3))
     builder = satf.MapBuilder(out, db)
     through = global_shadow.GlobalShadow(out, db.params, axes=builder.axes)
-    plate = occluders.Occluders(
-        np.array([[[-9, -9, 0], [9, -9, 0], [9, 9, 0]], [[-9, -9, 0], [9, 9, 0], [-9, 9, 0]]], float)
-        + [0, 0, hi[2] + 0.2]
-    )
+    lid = np.array([[[-9, -9, 0], [9, -9, 0], [9, 9, 0]], [[-9, -9, 0], [9, 9, 0], [-9, 9, 0]]], float)
+    lid[..., 2] = hi[2] + 0.2
+    plate = occluders.Occluders(lid)
     free = builder.update(camera, [], shadow=True, world=sky, world_through=True, through=through)
     covered = builder.update(camera, [], shadow=True, world=sky, world_through=True, through=through, occluders=plate)
     mean = hrir_world.record_mean(db)
     lit = free.alpha > 0.05
-    assert 0 <= free.world.min() and free.world.max() <= mean + 1e-6 and free.world[lit].mean() < mean
+    assert free.world.min() >= 0 and free.world.max() <= mean + 1e-6 and free.world[lit].mean() < mean
     assert covered.world[lit].mean() < 0.8 * free.world[lit].mean()  # the sky above is blocked
     look = lighting.Appearance(k_h=60.0)
     fast = composite.render(out, covered, camera, [], look, world=sky)
