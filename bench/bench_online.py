@@ -9,6 +9,7 @@ import numpy as np
 
 from hrir import cluster, effects, global_shadow, satf, shells, synthetic
 from hrir import db as hrir_db
+from hrir import world as hrir_world
 from hrir.scene import Camera, Light
 
 RUNS = 15
@@ -73,6 +74,29 @@ def _blender_frames(bpy, addon, size):
     }
 
 
+def _sphere(centre, radius, rings=16, segments=32):
+    """A UV sphere's triangles, the head the hair grows from."""
+    from hrir.occluders import Occluders
+
+    theta = np.linspace(0, np.pi, rings + 1)
+    phi = np.linspace(0, 2 * np.pi, segments + 1)
+    p = (
+        np.stack(
+            [
+                np.sin(theta)[:, None] * np.cos(phi),
+                np.sin(theta)[:, None] * np.sin(phi),
+                np.cos(theta)[:, None] + 0 * phi,
+            ],
+            axis=-1,
+        )
+        * radius
+        + centre
+    )
+    a, b, c, e = p[:-1, :-1], p[1:, :-1], p[1:, 1:], p[:-1, 1:]
+    tri = np.concatenate([np.stack([a, b, c], -2).reshape(-1, 3, 3), np.stack([a, c, e], -2).reshape(-1, 3, 3)])
+    return Occluders(tri, ("Head",))
+
+
 def main():
     groom = synthetic.scalp_groom(21000, 32)
     fit = cluster.build(groom, clusters=40)
@@ -94,6 +118,12 @@ def main():
     everything = [key, unlit_spot]
     planned = effects.plan(everything, centre, radius)
     through = global_shadow.GlobalShadow(out, db.params, axes=builder.axes)
+    # an artist's scene: a sky and a head (a sphere under the roots) casting onto the hair
+    d, _ = hrir_world.equirect_directions(64, 128)
+    sky = hrir_world.from_equirect(np.clip(0.3 + d[..., 2:3], 0.05, None) * np.array([0.6, 0.7, 1.0]))
+    head = _sphere(centre - np.array([0.0, 0.0, 0.6 * radius]), 0.5 * radius)
+    scene_kw = {"world": sky, "world_through": True, "through": through, "occluders": head}
+    builder.update(camera, [key], occluded_lights=frozenset({0}), **scene_kw)  # once per world and head
     # side by side, interleaved: each pair differs only in what the planner decided
     t = common.interleaved(
         RUNS,
@@ -104,11 +134,13 @@ def main():
         shadow_for_fill=lambda: builder.update(camera, [no_shadow], shadow=True),
         no_shadow_for_fill=lambda: builder.update(camera, [no_shadow]),
         no_light=lambda: builder.update(camera, []),
+        with_world_and_head=lambda: builder.update(camera, [key], occluded_lights=frozenset({0}), **scene_kw),
     )
     ms = {k: 1e3 * v for k, v in t.items()}
     per_frame = FRAMES * ms["one_update"]  # a static scene re-mapped every frame, against once
     figures = {
         "paper_scale_update_ms": ms["one_update"],
+        "paper_scale_update_ms_world_and_occluders": ms["with_world_and_head"],
         "static_setup_ms": static_ms,
         "hsvs": out.hsv_count,
         "clusters": fit.count,
@@ -136,4 +168,5 @@ def main():
         "planner": planned.report(),
         "blender": "bpy 5.0.1, Mesa software GL: EEVEE frames are warm (second render), min of 2, 1 TAA sample",
     }
-    common.write("online", settings, figures, {"targets": {"paper_scale_update_ms": "< 33"}, "ms": ms})
+    targets = {"paper_scale_update_ms": "< 33", "paper_scale_update_ms_world_and_occluders": "< 33"}
+    common.write("online", settings, figures, {"targets": targets, "ms": ms})

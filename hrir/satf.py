@@ -174,7 +174,7 @@ class MapBuilder:
         centres and axes are found again; the DB neighbours are kept."""
         new = copy.copy(self)
         new.shells, new.axes, new._gather = shells, sector_axes(shells), None
-        new._world_lit = None  # the hair moved: its shadows did too
+        new._world_lit, new._occlusion = None, {}  # the hair moved: its shadows did too
         return new
 
     def update_planned(self, camera: Camera, plan, through=None, occluders=None) -> Maps:
@@ -212,13 +212,22 @@ class MapBuilder:
         return lit
 
     def occlusion(self, light: Light, occluders) -> np.ndarray:
-        """The fraction of `light` past the occluders at every sector centre (flat)."""
+        """The fraction of `light` past the occluders at every sector centre (flat);
+        kept per lamp while it, the occluders and the hair are the same (a camera
+        move does not rasterize them again)."""
         from .occluders import visibility
 
+        key = (light.kind, *np.round(np.concatenate([light.position, light.direction]), 9), occluders.key())
+        cache = self.__dict__.setdefault("_occlusion", {})
+        if key in cache:
+            return cache[key]
         pts = self.shells.positions.reshape(-1, 3)
         lo, hi = pts.min(0), pts.max(0)
         radius = 0.5 * float(np.linalg.norm(hi - lo))
-        return visibility(light, self.axes.centres.reshape(-1, 3), 0.5 * (lo + hi), radius, occluders)
+        if len(cache) > 4 * 16 + 8:  # the lamps and the world's directions of a few scenes
+            cache.clear()
+        cache[key] = visibility(light, self.axes.centres.reshape(-1, 3), 0.5 * (lo + hi), radius, occluders)
+        return cache[key]
 
     def _longer_paths(self, alpha, camera, top_u, bot_u, need):
         """α of a view that crosses the hair obliquely: a record is traced in the
