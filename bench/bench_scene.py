@@ -3,7 +3,7 @@ against Cycles' Principled Hair on the same curves, hair pixels only (the head
 is hidden from the camera and still casts shadows).
 
 Cases: (a) an HDRI only; (b) the HDRI and a spot from behind-left that the head
-blocks for part of the hair; (c) an area light. Cycles at 256 samples against
+blocks for part of the hair; (c) an area light alone. Cycles at 256 samples against
 its own converged 1024, and Cycles at 16 beside it (the noise a quick Cycles
 render carries, the side-by-side the README shows).
 
@@ -142,7 +142,9 @@ def _run(bpy, addon):
         "area": [("AREA", front, hair, LAMP_E * np.pi * d_area**2, {"size": radius})],
     }
     figures, seconds = {}, {}
+    sky = sc.world
     for name, lamps in cases.items():
+        sc.world = sky if name.startswith("hdri") else None  # (c) is the area lamp alone
         made = [_lamp(bpy, sc, kind, loc, tgt, energy, **kw) for kind, loc, tgt, energy, kw in lamps]
         bpy.context.view_layer.update()
         addon.operators.online.refresh(sc, obj, force=True)

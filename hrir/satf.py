@@ -167,13 +167,13 @@ class MapBuilder:
         self.sector_ids, self.sector_w = db.neighbours(tau)
         self.mean_ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
         self.width, self.height, _, _ = hsv_texels(shells, db.params.pixels)
-        self._gather = None
+        self._gather = {}  # reused gather buffers by shape
 
     def moved(self, shells: Shells) -> MapBuilder:
         """The same groom moved rigidly (same τ, same layout): only the sector
         centres and axes are found again; the DB neighbours are kept."""
         new = copy.copy(self)
-        new.shells, new.axes, new._gather = shells, sector_axes(shells), None
+        new.shells, new.axes, new._gather = shells, sector_axes(shells), {}
         new._world_lit, new._occlusion = None, {}  # the hair moved: its shadows did too
         return new
 
@@ -253,14 +253,15 @@ class MapBuilder:
         cols, rows = sh.atlas
         p = records.shape[1]
         shape = (rows * cols, sh.layers, sh.sections - 1, sh.sectors, 2, p)
-        if self._gather is None or self._gather.shape != shape:
-            self._gather = np.zeros(shape, np.float32)  # the padding clusters stay 0
-        flat = self._gather.reshape(-1, 2, p)
+        if shape not in self._gather:
+            self._gather[shape] = np.zeros(shape, np.float32)  # the padding clusters stay 0
+        gather = self._gather[shape]
+        flat = gather.reshape(-1, 2, p)
         np.take(records, rows_of_hsv, axis=0, out=flat[: len(rows_of_hsv)], mode="clip")
-        grid = self._gather.reshape(rows, cols, sh.layers, sh.sections - 1, sh.sectors, 2, p)
+        grid = gather.reshape(rows, cols, sh.layers, sh.sections - 1, sh.sectors, 2, p)
         out = np.empty((sh.layers, rows, sh.sections - 1, 2, cols, sh.sectors, p), np.float32)
         np.copyto(out, grid.transpose(2, 0, 3, 5, 1, 4, 6))
-        return out.reshape(self.height, self.width)
+        return out.reshape(self.height, -1)  # -1: the width, or width / P for one value a record
 
     def update(
         self,
@@ -333,12 +334,13 @@ class MapBuilder:
                 alpha = self._atlas(a, rows_of_hsv)  # α does not depend on the light (eq. 5)
             if lights:
                 re = unpremultiplied(e, a)
-                lit = np.ones(len(centres.reshape(-1, 3)))
+                lit = None  # the share of the light past the hair (global shadows) and other objects
                 if through is not None and n in through_lights:
-                    lit *= through.transmittance(lights[n], k_shadow).ravel()
+                    lit = through.transmittance(lights[n], k_shadow).ravel()
                 if occluders is not None and n in occluded_lights:
-                    lit *= self.occlusion(lights[n], occluders)
-                if (lit < 1).any():
+                    seen = self.occlusion(lights[n], occluders)
+                    lit = seen if lit is None else lit * seen
+                if lit is not None:
                     re *= np.concatenate([0.5 * (lit[top_u] + lit[bot_u]), lit[need]]).astype(np.float32)[:, None]
                 reflectance.append(self._atlas(re, rows_of_hsv))
         world_map = None
@@ -346,7 +348,8 @@ class MapBuilder:
             shading = through if world_through else None
             lit = self.world_visibility(world, shading, occluders, k_shadow) * record_mean(self.db)
             per_row = np.concatenate([0.5 * (lit[top_u] + lit[bot_u]), lit[need]]).astype(np.float32)
-            world_map = self._atlas(np.repeat(per_row[:, None], self.db.params.pixels, axis=1), rows_of_hsv)
+            # one value a record, each repeated over its P pixels (the innermost axis)
+            world_map = np.repeat(self._atlas(per_row[:, None], rows_of_hsv), self.db.params.pixels, axis=1)
         clock["lookups_and_maps"] = time.perf_counter()
         shade = None
         if shadow if shadow is not None else any(light.shadow for light in lights):

@@ -78,3 +78,23 @@ def test_the_native_frame_computes_each_kind_as_the_model_does(lamp):
     assert fast[..., :3].max() > 0
     np.testing.assert_allclose(fast, slow, atol=1e-5 * float(np.abs(slow).max()))
     assert len(lamp.packed()) == lights.PACKED
+
+
+@pytest.mark.parametrize(
+    "lamp",
+    [
+        Light("SPOT", spot_angle=np.pi, spot_blend=1.0, strength=5.0),
+        Light("SPOT", spot_angle=0.0, spot_blend=0.0, strength=5.0),
+        Light("AREA", area=0.0, strength=5.0),
+        Light("POINT", strength=0.0),
+    ],
+    ids=["spot-pi", "spot-0", "area-0", "point-dark"],
+)
+def test_edge_lamps_stay_finite_and_non_negative(lamp):
+    """A spot of size 0 or π, an area of size 0, a lamp of zero strength (the planner
+    leaves the last out): finite, non-negative light everywhere, the lamp's own
+    position included."""
+    pts = np.concatenate([np.random.default_rng(1).normal(size=(200, 3)), [[0.0, 0.0, 0.0], [0.0, 0.0, -1.0]]])
+    e = lamp.irradiance(pts)
+    assert np.isfinite(e).all() and (e >= 0).all()
+    assert np.isfinite(lamp.packed()).all()
