@@ -2,7 +2,7 @@
 
 import bpy
 
-from . import build_clusters, build_database, clear_cache, online, refresh_maps, remove_shells
+from . import build_clusters, build_database, clear_cache, online, refresh_maps, remove_shells, viewport
 
 CLASSES = (
     *build_database.CLASSES,
@@ -17,9 +17,11 @@ def register():
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     online.register_handlers()
+    viewport.register()
 
 
 def unregister():
+    viewport.unregister()
     online.unregister_handlers()
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

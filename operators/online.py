@@ -41,6 +41,8 @@ class GroomState:
 
 
 _STATE: dict[str, GroomState] = {}
+_VIEW = [None]  # the viewport's view the maps follow (operators/viewport.py), or None: the scene camera
+_RENDERING = [False]  # between render_pre and render_post / render_cancel: the render camera wins
 _PROBLEMS: dict[str, str] = {}  # source name -> why its last refresh failed (panel, batch)
 REFRESH_FAILURES = (ValueError, FloatingPointError, hrir_db.DBError, OSError)
 _BUSY = False  # a refresh writes to the scene, which must not trigger another
@@ -219,6 +221,15 @@ def forget(source) -> None:
             del scene[prop]
 
 
+def set_view(camera) -> None:
+    """The view the maps follow outside renders (an hrir Camera), or None."""
+    _VIEW[0] = camera
+
+
+def rendering() -> bool:
+    return _RENDERING[0]
+
+
 def problem_of(source) -> str | None:
     """Why the groom's last refresh failed, or None."""
     return _PROBLEMS.get(source.name)
@@ -326,7 +337,8 @@ def _refresh(scene, source, force: bool) -> bool:
             return False
         state = restore(scene, source)
     s = source.satf
-    camera = scene_read.camera_of(scene)
+    view = _VIEW[0] if not _RENDERING[0] else None
+    camera = view if view is not None else scene_read.camera_of(scene)
     problems = []
     lights = scene_read.lights_of(scene, problems)
     world = world_read.world_of(scene)
@@ -455,9 +467,23 @@ def on_frame_change(scene, depsgraph=None):
 
 
 @persistent
+def on_render_pre(scene, depsgraph=None):
+    """A render starts: its camera, not a viewport's view, makes the maps."""
+    _RENDERING[0] = True
+    on_frame_change(scene, depsgraph)
+
+
+@persistent
+def on_render_done(*_):
+    """The render ended or was cancelled: the viewport's view is followed again."""
+    _RENDERING[0] = False
+
+
+@persistent
 def on_load(*_):
     _STATE.clear()
     _PROBLEMS.clear()
+    _VIEW[0] = None
     _reconcile(force=True)
 
 
@@ -477,7 +503,9 @@ def on_save(*_):
 HANDLERS = (
     (bpy.app.handlers.depsgraph_update_post, on_depsgraph_update),
     (bpy.app.handlers.frame_change_pre, on_frame_change),
-    (bpy.app.handlers.render_pre, on_frame_change),
+    (bpy.app.handlers.render_pre, on_render_pre),
+    (bpy.app.handlers.render_post, on_render_done),
+    (bpy.app.handlers.render_cancel, on_render_done),
     (bpy.app.handlers.load_post, on_load),
     (bpy.app.handlers.save_pre, on_save),
 )

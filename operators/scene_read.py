@@ -39,6 +39,24 @@ def camera_of(scene, size: tuple[int, int] | None = None) -> Camera:
     return Camera(m[:3, 3], forward, up, fov=fov, width=width, height=height)
 
 
+def camera_of_view(view_matrix, window_matrix, width: int, height: int) -> Camera:
+    """A viewport's view as a Camera: its pose from the view matrix (world to
+    view), its field of view or orthographic extent from the projection (window)
+    matrix, its size the region's (at least a pixel)."""
+    try:
+        inverse = np.linalg.inv(np.asarray(view_matrix, np.float64))
+    except np.linalg.LinAlgError:
+        inverse = np.full((4, 4), np.nan)
+    proj = np.asarray(window_matrix, np.float64)
+    if not (np.isfinite(inverse).all() and np.isfinite(proj).all() and proj[1, 1] > 0):
+        raise ValueError("the viewport's view or projection matrix is not usable")
+    size = {"width": max(1, int(width)), "height": max(1, int(height))}
+    pose = (inverse[:3, 3], -inverse[:3, 2], inverse[:3, 1])
+    if abs(proj[3, 3] - 1.0) < 1e-9:  # orthographic: y_ndc = 2 y / extent
+        return Camera(*pose, ortho_scale=2.0 / proj[1, 1], **size)
+    return Camera(*pose, fov=2.0 * math.atan(1.0 / proj[1, 1]), **size)
+
+
 def lights_of(scene, problems: list | None = None) -> list[Light]:
     """Every visible light of the scene, strength = Blender's energy (W/m² for a
     sun, W for the others), colour linear. A lamp that cannot be simulated (a

@@ -1,0 +1,70 @@
+"""The maps follow the artist's view (issue 13, in part): in Material Preview or
+Rendered shading, when a 3D viewport does not look through the scene camera,
+the maps are made for that viewport's view; renders use the render camera.
+
+A timer (the UI only; batch renders have no viewport) reads each 3D viewport's
+view and projection matrices at most every THROTTLE seconds. Bursts of view
+changes coalesce: only the latest view is kept, and one update runs per tick,
+never more. While a render runs (render_pre to render_post or cancel) the
+render camera wins; after it the view's maps are made again. `follow` is the
+entry point, also driven headless by the tests with a view matrix.
+"""
+
+import bpy
+import numpy as np
+
+from . import online, scene_read
+
+THROTTLE = 0.1  # seconds between two looks at the viewports
+SHADED = ("MATERIAL", "RENDERED")  # the shadings that show the shells' material
+
+
+def view_of(area):
+    """(view matrix, window matrix, width, height) of a 3D viewport showing the
+    shells' material and not looking through the camera, else None."""
+    space = area.spaces.active
+    if space.shading.type not in SHADED:
+        return None
+    region = next((r for r in area.regions if r.type == "WINDOW"), None)
+    r3d = space.region_3d
+    if region is None or r3d is None or r3d.view_perspective == "CAMERA":
+        return None
+    return np.array(r3d.view_matrix), np.array(r3d.window_matrix), region.width, region.height
+
+
+def follow(scene, view_matrix, window_matrix, width: int, height: int) -> int:
+    """Make every groom's maps for this view (None: the scene camera again);
+    returns how many were remade."""
+    online.set_view(
+        None if view_matrix is None else scene_read.camera_of_view(view_matrix, window_matrix, width, height)
+    )
+    remade = 0
+    for source in online.grooms(scene):
+        try:
+            remade += bool(online.refresh(scene, source))
+        except online.REFRESH_FAILURES as exc:
+            print(f"SATF Hair: '{source.name}' not refreshed for the view: {exc}")
+    return remade
+
+
+def _tick():
+    """The timer: the first viewport that shows the material decides the view."""
+    context = bpy.context
+    scene = context.scene
+    if scene is None or online.rendering():
+        return THROTTLE
+    views = [view_of(a) for w in context.window_manager.windows for a in w.screen.areas if a.type == "VIEW_3D"]
+    view = next((v for v in views if v is not None), None)
+    follow(scene, *(view or (None, None, 0, 0)))
+    return THROTTLE
+
+
+def register():
+    if not bpy.app.background and not bpy.app.timers.is_registered(_tick):
+        bpy.app.timers.register(_tick, first_interval=THROTTLE, persistent=True)
+
+
+def unregister():
+    if bpy.app.timers.is_registered(_tick):
+        bpy.app.timers.unregister(_tick)
+    online.set_view(None)

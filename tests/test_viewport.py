@@ -1,0 +1,97 @@
+"""bpy tier: the maps follow a viewport's view (operators/viewport.py), driven
+headless through its entry point with view and projection matrices: a view
+that is not the camera's remakes the maps for it, renders use the render
+camera, and odd views (1-pixel regions, a view inside the hair) stay finite."""
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from hrir import synthetic  # noqa: E402
+
+pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
+
+
+def perspective(fov: float, aspect: float = 1.0, near: float = 0.01, far: float = 100.0) -> np.ndarray:
+    f = 1.0 / math.tan(0.5 * fov)
+    return np.array(
+        [
+            [f / aspect, 0, 0, 0],
+            [0, f, 0, 0],
+            [0, 0, (far + near) / (near - far), 2 * far * near / (near - far)],
+            [0, 0, -1, 0],
+        ]
+    )
+
+
+def view_matrix(eye, target):
+    from mathutils import Matrix, Vector
+
+    eye, target = Vector(eye), Vector(target)
+    pose = Matrix.Translation(eye) @ (target - eye).to_track_quat("-Z", "Y").to_matrix().to_4x4()
+    return np.array(pose.inverted())
+
+
+@pytest.fixture
+def groom(addon):
+    from satf_hair.operators.curves import object_from_groom
+
+    obj = object_from_groom(bpy.context, synthetic.scalp_groom(150, 10, seed=4))
+    scene = bpy.context.scene
+    scene.camera.location = (0.0, -1.2, 0.1)
+    scene.camera.rotation_euler = (1.5, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    return obj
+
+
+def test_a_view_is_read_from_its_matrices():
+    from satf_hair.operators import scene_read
+
+    cam = scene_read.camera_of_view(view_matrix((1.0, 2.0, 3.0), (0, 0, 0)), perspective(math.radians(50)), 64, 48)
+    np.testing.assert_allclose(cam.position, [1.0, 2.0, 3.0], atol=1e-5)
+    np.testing.assert_allclose(cam.forward, -np.array([1.0, 2.0, 3.0]) / math.sqrt(14), atol=1e-5)
+    assert cam.fov == pytest.approx(math.radians(50)) and (cam.width, cam.height) == (64, 48)
+    ortho = np.diag([0.5, 0.5, -0.1, 1.0])
+    cam = scene_read.camera_of_view(view_matrix((0, -5, 0), (0, 0, 0)), ortho, 1, 1)  # a 1-pixel region
+    assert cam.ortho_scale == pytest.approx(4.0) and cam.width == cam.height == 1
+    with pytest.raises(ValueError, match="not usable"):
+        scene_read.camera_of_view(np.zeros((4, 4)), ortho, 10, 10)
+
+
+def test_the_maps_follow_the_view_and_renders_use_the_camera(addon, groom):
+    from satf_hair.operators import online, viewport
+
+    scene = bpy.context.scene
+    st = online.state_of(groom)
+    made = st.updates
+    side = view_matrix((1.3, 0.0, 0.1), (0.0, 0.0, 0.05))
+    assert viewport.follow(scene, side, perspective(math.radians(40)), 80, 60) == 1
+    assert st.updates == made + 1
+    assert not online.refresh(scene, groom)  # nothing changed since: the view is kept
+    assert viewport.follow(scene, side, perspective(math.radians(40)), 80, 60) == 0  # the same view: no work
+    online.on_render_pre(scene)  # a render: the camera's maps
+    assert online.rendering() and st.updates == made + 2
+    online.on_render_done(scene)
+    assert viewport.follow(scene, side, perspective(math.radians(40)), 80, 60) == 1  # the view's maps again
+    assert viewport.follow(scene, None, None, 0, 0) == 1  # looking through the camera: its maps
+    assert st.updates == made + 4
+
+
+def test_odd_views_give_finite_maps(addon, groom):
+    """A view inside the hair and one along a cluster's axis: finite maps, no error."""
+    from satf_hair.operators import online, viewport
+
+    scene = bpy.context.scene
+    st = online.state_of(groom)
+    for eye, target in (((0.0, 0.0, 0.05), (0.0, 1.0, 0.05)), ((0.0, 0.0, 2.0), (0.0, 0.0, 0.0))):
+        viewport.follow(scene, view_matrix(eye, target), perspective(math.radians(60)), 1, 1)
+        img = bpy.data.images[online.image_names(groom.satf.groom_key)[1]]
+        px = np.empty(len(img.pixels), np.float32)
+        img.pixels.foreach_get(px)
+        assert np.isfinite(px).all() and online.problem_of(groom) is None
+    assert st.updates >= 2
+    viewport.follow(scene, None, None, 0, 0)
