@@ -306,8 +306,52 @@ def _any_up(direction):
     return np.cross(direction, np.cross(axis, direction))
 
 
-def render_once(clusters, shells, model, camera, lights, look, sub=4, shadow_resolution=256, background=(0, 0, 0)):
-    """One image with `sub` x `sub` rays per pixel (see `render` for the converged one)."""
+WORLD_DIRECTIONS = 64  # the world's light as this many directions (a Fibonacci quadrature of its sphere)
+
+
+def world_as_lights(world, count: int = WORLD_DIRECTIONS) -> list[Light]:
+    """The world's light as `count` suns, one per equal share of the sphere (4π /
+    count steradians each, irradiance its radiance there times that share): what
+    the reference integrates the world with, each direction shadowed exactly as a
+    lamp is. Not exact for a sharp highlight (the lobe falls between directions);
+    the study reads it with that in mind."""
+    from .world import directions
+
+    dirs, _ = directions(world, count)
+    share = 4.0 * np.pi / count
+    out = []
+    for k, d in enumerate(dirs):
+        radiance = np.maximum(world.radiance(d), 0.0)
+        if radiance.max() > 0:
+            out.append(
+                Light(
+                    "SUN",
+                    direction=-d,
+                    colour=radiance / radiance.max(),
+                    strength=float(radiance.max()) * share,
+                    name=f"world {k}",
+                )
+            )
+    return out
+
+
+def render_once(
+    clusters,
+    shells,
+    model,
+    camera,
+    lights,
+    look,
+    sub=4,
+    shadow_resolution=256,
+    background=(0, 0, 0),
+    world=None,
+    occluders=None,
+):
+    """One image with `sub` x `sub` rays per pixel (see `render` for the converged
+    one). `world` (hrir.world.World) adds the world's light as WORLD_DIRECTIONS
+    suns; `occluders` (hrir.occluders.Occluders) shadow every light they block,
+    per crossing."""
     seg = segments_of(clusters, shells)
     ray, k, s_ray, _, sin_t, q0 = crossings(camera, seg, model.sigma, sub)
     o, d = _rays(camera, ((ray % (camera.width * sub)) + 0.5) / sub, ((ray // (camera.width * sub)) + 0.5) / sub)
@@ -320,6 +364,10 @@ def render_once(clusters, shells, model, camera, lights, look, sub=4, shadow_res
     colour = np.zeros((len(ray), 3))
     alpha = None
     hair = np.asarray(look.hair_colour, np.float64)
+    if world is not None and not world.dark:
+        lights = [*lights, *world_as_lights(world)]
+    centre = 0.5 * (bounds[0] + bounds[1])
+    radius = 0.5 * float(np.linalg.norm(bounds[1] - bounds[0]))
     for light in lights:
         l = light.to_light(where)
         e, a = _through_strand(model, q0, sin_t, d, t, l, v)
@@ -330,6 +378,10 @@ def render_once(clusters, shells, model, camera, lights, look, sub=4, shadow_res
         if light.shadow and look.k_shadow > 0:
             tau = _shadow_lookup(model, seg, light, bounds, shadow_resolution, where, on=k)
             y *= np.exp(-look.k_shadow * tau)[:, None]
+        if occluders is not None and len(occluders) and light.shadow:
+            from .occluders import visibility
+
+            y *= visibility(light, where, centre, radius, occluders)[:, None]
         colour += y
     if alpha is None:
         alpha = _through_strand(model, q0, sin_t, d, t, v, v)[1]
@@ -346,7 +398,20 @@ def psnr(a: np.ndarray, b: np.ndarray, peak: float | None = None) -> float:
     return float("inf") if mse == 0 else 10 * math.log10(peak * peak / mse)
 
 
-def render(clusters, shells, db_params, camera, lights, look=None, tolerance_db=35.0, sub=2, limit=3, say=print):
+def render(
+    clusters,
+    shells,
+    db_params,
+    camera,
+    lights,
+    look=None,
+    tolerance_db=35.0,
+    sub=2,
+    limit=3,
+    say=print,
+    world=None,
+    occluders=None,
+):
     """The converged reference: sub-pixels per side and the shadow map double
     until two successive RGB images are within `tolerance_db` PSNR (or after
     `limit` doublings). Returns (image, info)."""
@@ -356,7 +421,9 @@ def render(clusters, shells, db_params, camera, lights, look=None, tolerance_db=
     shadow_res = 2 * max(camera.width, camera.height)
     for _ in range(limit + 1):
         started = time.perf_counter()
-        img = render_once(clusters, shells, model, camera, lights, look, sub, shadow_res)
+        img = render_once(
+            clusters, shells, model, camera, lights, look, sub, shadow_res, world=world, occluders=occluders
+        )
         seconds = time.perf_counter() - started
         change = psnr(img[..., :3], prev[..., :3]) if prev is not None else None
         history.append({"sub": sub, "shadow_resolution": shadow_res, "seconds": seconds, "psnr_vs_previous": change})

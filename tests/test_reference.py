@@ -175,3 +175,42 @@ def test_the_shadow_map_gives_the_optical_depth_toward_the_light(scene, small_pa
     exact = _optical_depth_brute_force(model, seg, points, light, on)
     assert exact.mean() > 0.1
     assert mapped.mean() == pytest.approx(exact.mean(), rel=0.1)
+
+
+def test_the_world_as_directions_sums_to_its_light():
+    """The quadrature's suns carry the world's irradiance: a uniform world of radiance L
+    gives Σ E_k = 4π L, and each sun's colour is the world's there."""
+    from hrir import world as hrir_world
+
+    sky = hrir_world.from_colour((0.2, 0.4, 0.8))
+    suns = reference.world_as_lights(sky, 64)
+    assert len(suns) == 64
+    total = sum(s.strength * s.colour for s in suns)
+    np.testing.assert_allclose(total, 4 * np.pi * np.array([0.2, 0.4, 0.8]), rtol=1e-6)
+    assert reference.world_as_lights(hrir_world.BLACK) == []
+
+
+def test_the_reference_sees_the_world_and_other_objects_shadows(scene, small_params):
+    """A world lights the hair with no lamp; a plate between the sun and the hair
+    darkens it; both stay finite."""
+    from hrir import occluders
+    from hrir import world as hrir_world
+
+    g, fit, out, camera, lights = scene
+    model = reference.model_of(out, small_params)
+    look = lighting.Appearance()
+    sky = hrir_world.from_colour((0.3, 0.3, 0.3))
+    lit = reference.render_once(fit, out, model, camera, [], look, 2, 32, world=sky)
+    assert np.isfinite(lit).all() and lit[..., :3].max() > 0
+    lo, hi = (np.asarray(b, np.float64) for b in g.bounds())
+    sun = lights[0]
+    size = float(np.linalg.norm(hi - lo))
+    centre = (lo + hi) / 2 - sun.direction * size  # a plate across the sun's way to the hair
+    u = np.cross(sun.direction, np.eye(3)[np.argmin(np.abs(sun.direction))])
+    u /= np.linalg.norm(u)
+    w = np.cross(sun.direction, u)
+    a, b, c, d = (centre + 3 * size * (x * u + y * w) for x, y in ((-1, -1), (1, -1), (1, 1), (-1, 1)))
+    plate = occluders.Occluders(np.array([[a, b, c], [a, c, d]]))
+    free = reference.render_once(fit, out, model, camera, [sun], look, 2, 32)
+    shaded = reference.render_once(fit, out, model, camera, [sun], look, 2, 32, occluders=plate)
+    assert np.isfinite(shaded).all() and shaded[..., :3].sum() < 0.05 * free[..., :3].sum()
