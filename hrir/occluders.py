@@ -33,6 +33,7 @@ class Occluders:
 
     triangles: np.ndarray
     names: tuple = ()
+    digest: bytes = b""  # a key its maker already has (one per object read); else the triangles' hash
 
     def __post_init__(self):
         tri = np.asarray(self.triangles, np.float64).reshape(-1, 3, 3)
@@ -43,8 +44,11 @@ class Occluders:
         return len(self.triangles)
 
     def key(self) -> bytes:
-        """A digest of the triangles: moved or deformed occluders change it."""
-        return hashlib.blake2b(self.triangles.tobytes(), digest_size=16).digest()
+        """A digest of the triangles: moved or deformed occluders change it (hashed
+        once, on first use)."""
+        if not self.digest:
+            object.__setattr__(self, "digest", hashlib.blake2b(self.triangles.tobytes(), digest_size=16).digest())
+        return self.digest
 
 
 NONE = Occluders(np.zeros((0, 3, 3)))

@@ -115,7 +115,7 @@ def view_key(camera: Camera, lights: list[Light]) -> tuple:
 _OCCLUDER_CACHE: dict[tuple, np.ndarray] = {}  # world-space triangles by object, matrix and mesh digest
 
 
-def _mesh_triangles(obj, depsgraph) -> np.ndarray:
+def _mesh_triangles(obj, depsgraph) -> tuple[np.ndarray, bytes]:
     """The evaluated mesh of `obj` as world-space triangles (T x 3 x 3), cached by
     its matrix and a digest of its vertices (moved or deformed: read again)."""
     import hashlib
@@ -128,7 +128,7 @@ def _mesh_triangles(obj, depsgraph) -> np.ndarray:
     digest = hashlib.blake2b(co.tobytes(), digest_size=16)
     digest.update(matrix.tobytes())
     key = (obj.name, len(mesh.polygons), digest.digest())
-    if key not in _OCCLUDER_CACHE:
+    if key not in _OCCLUDER_CACHE:  # (the key's digest is also what the maps' key reads, via occluders_of)
         mesh.calc_loop_triangles()
         tri = np.empty(len(mesh.loop_triangles) * 3, np.int32)
         mesh.loop_triangles.foreach_get("vertices", tri)
@@ -136,22 +136,25 @@ def _mesh_triangles(obj, depsgraph) -> np.ndarray:
         if len(_OCCLUDER_CACHE) > 64:
             _OCCLUDER_CACHE.clear()
         _OCCLUDER_CACHE[key] = world[tri].reshape(-1, 3, 3)
-    return _OCCLUDER_CACHE[key]
+    return _OCCLUDER_CACHE[key], key[2]
 
 
 def occluders_of(scene, depsgraph, generated) -> Occluders:
     """Every mesh of the scene that casts shadows in renders (not the hair's own
     shells, named by `generated(obj)`), as world-space triangles."""
-    parts, names = [], []
+    import hashlib
+
+    parts, names, digest = [], [], hashlib.blake2b(digest_size=16)
     for obj in scene.objects:
         if obj.type != "MESH" or generated(obj) or obj.hide_render or not obj.visible_get():
             continue
         if not getattr(obj, "visible_shadow", True):
             continue
-        tri = _mesh_triangles(obj, depsgraph)
+        tri, key = _mesh_triangles(obj, depsgraph)
         if len(tri):
             parts.append(tri)
             names.append(obj.name)
+            digest.update(key)
     if not parts:
         return Occluders(np.zeros((0, 3, 3)))
-    return Occluders(np.concatenate(parts), tuple(names))
+    return Occluders(np.concatenate(parts), tuple(names), digest.digest())
