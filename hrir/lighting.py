@@ -32,9 +32,15 @@ class Appearance:
     """The shading settings of eq. 8–14 (colours linear RGB)."""
 
     hair_colour: tuple = (0.35, 0.22, 0.12)  # f_dif and f_spe2
-    k_dif: float = 0.6
-    k_spe1: float = 0.35
-    k_spe2: float = 0.25
+    # [choice] the three weights keep their ratios (0.6 : 0.35 : 0.25) at 1.5 x the scale they had:
+    # against Cycles' Principled Hair on the same curves (bench_scene: a head under an HDRI, with a
+    # spot, an area lamp alone; test_render: a sun) the shells read 0.51-0.85 of its mean hair
+    # luminance, 0.65 on (geometric) mean; KK has no transmission or multiple scattering. The
+    # study against the exact reference does not move: both share these weights and its errors
+    # are scaled by the reference's peak.
+    k_dif: float = 0.9
+    k_spe1: float = 0.525
+    k_spe2: float = 0.375
     xi1: float = 0.15  # primary shift toward the tip
     xi2: float = 0.15  # secondary shift toward the root
     k_h: float = 40.0  # Phong exponent of both highlights
