@@ -70,8 +70,9 @@ class Light:
         if strength < 0:
             raise ValueError(f"light {self.name!r}: strength {strength} is negative (not simulated)")
         object.__setattr__(self, "strength", strength)
-        angle = checks.real(f"light {self.name!r} spot_angle", self.spot_angle, 0.0, np.pi)
-        object.__setattr__(self, "spot_angle", angle)
+        # Blender stores 180° as float32 π, a hair above float64 π: within 1e-6 it is π
+        angle = checks.real(f"light {self.name!r} spot_angle", self.spot_angle, 0.0, np.pi + 1e-6)
+        object.__setattr__(self, "spot_angle", min(angle, np.pi))
         object.__setattr__(
             self, "spot_blend", checks.real(f"light {self.name!r} spot_blend", self.spot_blend, 0.0, 1.0)
         )

@@ -92,7 +92,24 @@ def lights_of(scene, problems: list | None = None) -> list[Light]:
             if problems is None:
                 raise
             problems.append(f"{exc}; left out")
+            continue
+        if problems is not None:
+            problems.extend(_odd_lamp(obj.name, data, kwargs))
     return out
+
+
+def _odd_lamp(name: str, data, kwargs: dict) -> list[str]:
+    """What a lamp's settings make of it when they sit at an edge (it is still simulated)."""
+    said = []
+    if data.type == "SPOT" and kwargs["spot_angle"] < math.radians(0.5):
+        said.append(f"light '{name}': a spot of size {math.degrees(kwargs['spot_angle']):.2g}° lights almost nothing")
+    if data.type == "SPOT" and kwargs["spot_angle"] > math.pi - 1e-6:
+        said.append(f"light '{name}': a spot of size 180° lights a half space, as a point lamp would")
+    if data.type == "AREA" and kwargs["area"] <= 0:
+        said.append(f"light '{name}': an area lamp of size 0 is simulated as a point-like emitter")
+    if kwargs["strength"] == 0 or not any(kwargs["colour"]):
+        said.append(f"light '{name}': its strength or colour is zero: it lights nothing")
+    return said
 
 
 def view_key(camera: Camera, lights: list[Light]) -> tuple:

@@ -1,5 +1,7 @@
 """bpy tier: maps, material and handlers of the on-line phase, driven as a user would."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -333,3 +335,25 @@ def test_a_mesh_between_a_lamp_and_the_hair_shadows_it_and_follows_when_moved(ad
     bpy.context.view_layer.update()
     assert state(addon, obj).updates == updates + 1
     assert reflectance() == pytest.approx(free, rel=1e-5)
+
+
+def test_lamps_at_the_edge_of_their_settings_are_said_and_still_render(addon):
+    """A spot of 180°, an area of size 0, a lamp of zero strength: one line each in
+    the panel and the log; the maps stay finite."""
+    obj = groom_object()
+    online = addon.operators.online
+    bpy.ops.object.light_add(type="SPOT", location=(0, -2, 1))
+    bpy.context.active_object.data.spot_size = math.pi
+    bpy.ops.object.light_add(type="AREA", location=(0, -2, 1))
+    bpy.context.active_object.data.size = 0.0
+    bpy.ops.object.light_add(type="POINT", location=(0, -2, 1))
+    bpy.context.active_object.data.energy = 0.0
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    st = state(addon, obj)
+    said = " | ".join(st.warnings)
+    assert "180°" in said and "size 0" in said and "lights nothing" in said
+    img = bpy.data.images[online.image_names(obj.satf.groom_key)[0]]
+    px = np.empty(len(img.pixels), np.float32)
+    img.pixels.foreach_get(px)
+    assert np.isfinite(px).all()
