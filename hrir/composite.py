@@ -25,7 +25,7 @@ and Cycles filter theirs, so one sample a pixel aliases the sub-pixel shells
 (−0.6 dB against the reference in bench_study). `samples` s gives s x s
 sub-samples a pixel for coverage and eq. 14, shading once per (pixel,
 triangle) at the centroid of its covered sub-samples, as a GPU's MSAA does.
-The frame runs natively (native/src/frame.c through hrir.db.frame, 5-20 ms
+The frame runs natively (native/src/frame.c through hrir.native.frame, 5-20 ms
 at the study's size); the numpy path below is the same arithmetic, kept as
 the tests' oracle.
 """
@@ -37,8 +37,7 @@ import itertools
 
 import numpy as np
 
-from . import db as hrir_db
-from . import lighting
+from . import lighting, native
 from . import world as hrir_world
 from .lights import PACKED
 from .satf import Maps
@@ -264,7 +263,7 @@ def _depth_order(pixel: np.ndarray, depth: np.ndarray) -> np.ndarray:
 def _native_frame(
     shells, maps, camera, lights, look, background, two_sided, samples, threads, world=None
 ) -> np.ndarray:
-    """render() by hrir.db.frame: the arrays packed as the native side reads them."""
+    """render() by hrir.native.frame: the arrays packed as the native side reads them."""
     ortho = camera.ortho_scale is not None
     axes = [camera.position, camera.forward, camera.right, camera.up, [camera.pixels_per_unit]]
     cam = np.concatenate(axes).astype(np.float64)
@@ -286,7 +285,7 @@ def _native_frame(
     planes = (f32(maps.alpha), shadow, [f32(m) for m in maps.reflectance])
     lit = None if maps.world is None else f32(maps.world)
     out = np.empty((camera.height, camera.width, 4), np.float32)
-    return hrir_db.frame(
+    return native.frame(
         cam,
         (int(ortho), camera.width, camera.height, samples, int(two_sided), int(threads)),
         np.array(shading, np.float64),

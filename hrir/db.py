@@ -1,6 +1,6 @@
 """The HRIR-DB's Python face: parameters, build, cache, load, look-up (NOTES §4–6).
 
-The only module that imports the native extension. Arrays in and out are
+It reaches the native extension through hrir/native.py. Arrays in and out are
 numpy; the native side checks every shape and value again.
 """
 
@@ -16,7 +16,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from satf_hair_native import _hrirdb
+
+from .native import ext as _hrirdb
 
 FORMAT_VERSION = _hrirdb.FORMAT_VERSION
 LOOKUP_MODES = {"nearest": _hrirdb.LOOKUP_NEAREST, "blend": _hrirdb.LOOKUP_BLEND}
@@ -429,15 +430,3 @@ def trace(params: DBParams, density, sigma_mean: float, phi_v: float, phi_l: flo
     a = np.empty(params.pixels, np.float32)
     _hrirdb.trace(params.as_dict(), np.ascontiguousarray(density, np.float64), sigma_mean, phi_v, phi_l, e, a)
     return e, a
-
-
-def frame(camera, sizes, look, mesh, maps, lights, out, world=None, world_map=None) -> np.ndarray:
-    """The CPU compositor's frame by the native code (hrir.composite packs the
-    arguments; this extension is the only native one, so its entry is here).
-    camera f64[13], sizes (ortho, width, height, samples, two_sided, threads), look
-    f64[12], mesh (positions, tangents, normals, faces, uv, spread), maps
-    (alpha, shadow, reflectance list), lights f64[N, 16] (hrir.lights.Light.packed), world f64[9, 3] SH
-    radiance or None, world_map f32[H, W] (the world's light reaching each texel)
-    or None; fills out (h x w x 4)."""
-    _hrirdb.frame(camera, sizes, look, *mesh, *maps, lights, out, world, world_map)
-    return out

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hrir import cluster, composite, groom, lighting, satf, shadow, shells, synthetic
+from hrir import cluster, composite, groom, lighting, native, satf, shadow, shells, synthetic
 from hrir import db as hrir_db
 from hrir.scene import Camera, Light
 
@@ -177,7 +177,7 @@ def test_the_native_frame_refuses_light_kinds_it_does_not_know(kind):
     maps = (np.ones((2, 2), f32), None, [np.ones((2, 2), f32)])
     light = np.array([[kind, 0, 0, 0, 0, 0, 0, -1, 1, 1, 1, 1, 0.5, -1, 0, 0]])
     with pytest.raises(ValueError, match="kind"):
-        hrir_db.frame(camera, (1, 4, 4, 1, 1, 1), look, mesh, maps, light, np.empty((4, 4, 4), f32))
+        native.frame(camera, (1, 4, 4, 1, 1, 1), look, mesh, maps, light, np.empty((4, 4, 4), f32))
 
 
 def test_maps_and_lights_must_agree(tube):
@@ -205,7 +205,7 @@ def test_the_native_frame_releases_its_buffers_when_it_refuses_threads():
     maps = (np.ones((2, 2), f32), None, [np.ones((2, 2), f32)])
     light = np.array([[0, 0, 0, 0, 0, 0, 0, -1, 1, 1, 1, 1, 0.5, -1, 0, 0]], np.float64)
     with pytest.raises(ValueError, match="threads"):
-        hrir_db.frame(camera, (1, 4, 4, 1, 1, -1), look, mesh, maps, light, np.empty((4, 4, 4), f32))
+        native.frame(camera, (1, 4, 4, 1, 1, -1), look, mesh, maps, light, np.empty((4, 4, 4), f32))
     camera.append(0.0)  # BufferError if the frame still held it
     look.append(0.0)
 
