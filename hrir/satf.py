@@ -168,22 +168,35 @@ class MapBuilder:
         self.mean_ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
         self.width, self.height, _, _ = hsv_texels(shells, db.params.pixels)
         self._gather = {}  # reused gather buffers by shape
+        self._through = None  # the global shadow, made when the plan first needs it
 
     def moved(self, shells: Shells) -> MapBuilder:
         """The same groom moved rigidly (same τ, same layout): only the sector
         centres and axes are found again; the DB neighbours are kept."""
         new = copy.copy(self)
         new.shells, new.axes, new._gather = shells, sector_axes(shells), {}
-        new._world_lit, new._occlusion = None, {}  # the hair moved: its shadows did too
+        new._world_lit, new._occlusion, new._through = None, {}, None  # the hair moved: its shadows did too
         return new
+
+    @property
+    def global_shadow(self):
+        """The groom's hrir.global_shadow.GlobalShadow, made on first use and kept
+        while the hair is (`moved` drops it): the planner's global shadows read it."""
+        if self._through is None:
+            from .global_shadow import GlobalShadow  # it builds on this module
+
+            self._through = GlobalShadow(self.shells, self.db.params, axes=self.axes)
+        return self._through
 
     def update_planned(self, camera: Camera, plan, through=None, occluders=None) -> Maps:
         """update() as an hrir.effects.Plan decided it: its lights, its
         appearance's κ, k_shadow and shadow form, its self-shadow decision and
         the lights it gives global shadows (`through`, an
-        hrir.global_shadow.GlobalShadow, is needed when plan.through is not empty)
+        hrir.global_shadow.GlobalShadow; the builder's own when not given)
         and the other objects' shadows (`occluders`, for the lights in plan.occluded).
         One mapping for the operators, the study and the tests."""
+        if through is None and (plan.through or plan.world_through):
+            through = self.global_shadow
         return self.update(camera, plan.lights, **_planned_settings(plan, through, occluders))
 
     def world_visibility(self, world, through, occluders, k_shadow: float) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 from bpy.app.handlers import persistent
 
 from ..hrir import db as hrir_db
-from ..hrir import effects, global_shadow, satf
+from ..hrir import effects, satf
 from ..hrir import shells as hrir_shells
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.shells import Shells
@@ -36,7 +36,6 @@ class GroomState:
     plan: effects.Plan | None = None
     seconds: float = 0.0
     updates: int = 0  # how many times the maps were made
-    through: object = None  # hrir.global_shadow.GlobalShadow, made when a light first needs it
     warnings: list = dataclasses.field(default_factory=list)  # lamps left out, said in the log and the panel
 
 
@@ -377,9 +376,7 @@ def _refresh(scene, source, force: bool) -> bool:
     if key == state.last and not force:
         return False
     started = time.perf_counter()
-    if (plan.through or plan.world_through) and state.through is None:
-        state.through = global_shadow.GlobalShadow(state.shells, state.builder.db.params, axes=state.builder.axes)
-    maps = state.builder.update_planned(camera, plan, state.through, occluders)
+    maps = state.builder.update_planned(camera, plan, occluders=occluders)  # it owns its global shadow
     _write_images(s.groom_key, maps)
     state.last, state.seconds = key, time.perf_counter() - started
     state.updates += 1

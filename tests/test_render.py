@@ -90,7 +90,7 @@ def compositor(addon, sc, obj):
     st = online.state_of(obj)
     look = st.plan.appearance
     camera = scene_read.camera_of(sc)
-    maps = st.builder.update_planned(camera, st.plan, st.through)
+    maps = st.builder.update_planned(camera, st.plan)
     return composite.render(
         st.shells, maps, camera, st.plan.lights, look, two_sided=obj.satf.see_through, world=st.plan.world
     )

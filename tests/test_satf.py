@@ -161,3 +161,26 @@ def test_a_planned_update_is_the_update_the_plan_describes(groom_shells, online_
     assert (got.shadow is None) == (want.shadow is None) == (not plan.shadow)
     if want.shadow is not None:
         np.testing.assert_array_equal(got.shadow, want.shadow)
+
+
+def test_the_builder_owns_its_global_shadow_and_drops_it_when_the_hair_moves():
+    """update_planned makes the global shadow when the plan first needs it and keeps it;
+    a moved builder makes a new one (the operator no longer reads the builder's parts)."""
+    from hrir import cluster as hrir_cluster
+    from hrir import db as hrir_db
+    from hrir import effects, synthetic
+    from hrir import shells as hrir_shells
+
+    g = synthetic.scalp_groom(60, 8, seed=2)
+    out = hrir_shells.build(hrir_cluster.build(g, clusters=3), layers=2, sections=6, sectors=5)
+    builder = satf.MapBuilder(out, hrir_db.build(hrir_db.PRESETS["draft"]))
+    sun = Light("SUN", direction=[0.2, 0.3, -1.0])
+    lo, hi = g.bounds()
+    plan = effects.plan([sun], (lo + hi) / 2, float(np.linalg.norm(hi - lo)) / 2)
+    assert plan.through  # see-through clusters: global shadows for the casting sun
+    camera = Camera.look_at([0.0, -3.0, 0.3], (lo + hi) / 2)
+    builder.update_planned(camera, plan)
+    made = builder.global_shadow
+    builder.update_planned(camera, plan)
+    assert builder.global_shadow is made
+    assert builder.moved(out).global_shadow is not made
