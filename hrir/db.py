@@ -351,8 +351,8 @@ def _process_alive(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except (PermissionError, OverflowError, OSError):
-        return True  # someone else's process, or nothing we can ask about: keep its file
+    except (OSError, OverflowError):  # PermissionError among them: someone else's process; keep its file
+        return True
     return True
 
 

@@ -318,21 +318,14 @@ def world_as_lights(world, count: int = WORLD_DIRECTIONS) -> list[Light]:
     from .world import directions
 
     dirs, _ = directions(world, count)
+    radiance = np.maximum(world.radiance(dirs), 0.0)  # count x 3
+    peak = radiance.max(axis=1)
     share = 4.0 * np.pi / count
-    out = []
-    for k, d in enumerate(dirs):
-        radiance = np.maximum(world.radiance(d), 0.0)
-        if radiance.max() > 0:
-            out.append(
-                Light(
-                    "SUN",
-                    direction=-d,
-                    colour=radiance / radiance.max(),
-                    strength=float(radiance.max()) * share,
-                    name=f"world {k}",
-                )
-            )
-    return out
+    return [
+        Light("SUN", direction=-d, colour=r / m, strength=float(m) * share, name=f"world {k}")
+        for k, (d, r, m) in enumerate(zip(dirs, radiance, peak, strict=True))
+        if m > 0
+    ]
 
 
 def render_once(

@@ -31,7 +31,6 @@ from . import shadow as hrir_shadow
 from . import world as hrir_world
 from .scene import Camera, Light
 from .shells import Shells, hsv_texels, layer_radii
-from .world import record_mean
 
 TWO_PI = 2.0 * np.pi
 
@@ -143,6 +142,23 @@ def unpremultiplied(e: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     return out
 
 
+_RECORD_MEANS: dict[tuple, float] = {}  # by the DB's parameters and checksum
+
+
+def record_mean(db) -> float:
+    """The DB records' mean reflectance per unit opacity (`unpremultiplied`, where α
+    exceeds 0.05) over every sample, view and light bin: a record's shading of
+    light from one direction, averaged as light from every direction (the
+    world's) sees it; it varies ±10 % with the light's azimuth on the TressFX ponytail."""
+    key = (db.params.content_hash(), db.checksum)
+    if key not in _RECORD_MEANS:
+        rec = db.records()  # samples x views x lights x 2 x pixels
+        e, a = rec[:, :, :, 0], rec[:, :, :, 1]
+        solid = a > 0.05
+        _RECORD_MEANS[key] = float(unpremultiplied(e, a)[solid].mean()) if solid.any() else 1.0
+    return _RECORD_MEANS[key]
+
+
 def _hsv_pairs(a: np.ndarray):
     """C x S x L x U [x ...] per sector -> (top, bottom) per HSV in face order (C, L, S-1, U)."""
     t = np.moveaxis(a, 2, 1)
@@ -169,6 +185,8 @@ class MapBuilder:
         self.width, self.height, _, _ = hsv_texels(shells, db.params.pixels)
         self._gather = {}  # reused gather buffers by shape
         self._through = None  # the global shadow, made when the plan first needs it
+        self._world_lit = None  # (key, per-sector share of the world's light), see world_visibility
+        self._occlusion = {}  # per lamp: the share of it past the occluders, see occlusion
 
     def moved(self, shells: Shells) -> MapBuilder:
         """The same groom moved rigidly (same τ, same layout): only the sector
@@ -206,9 +224,8 @@ class MapBuilder:
         Kept while the world, the hair, the occluders and k_shadow are the same
         (a camera move does not change it)."""
         key = (world.key(), id(through), occluders.key() if occluders is not None else b"", float(k_shadow))
-        cached = getattr(self, "_world_lit", None)
-        if cached is not None and cached[0] == key:
-            return cached[1]
+        if self._world_lit is not None and self._world_lit[0] == key:
+            return self._world_lit[1]
         dirs, weights = hrir_world.directions(world)
         lit = np.zeros(self.axes.centres[..., 0].size)
         for d, w in zip(dirs, weights, strict=True):
@@ -231,7 +248,7 @@ class MapBuilder:
         from .occluders import visibility
 
         key = (light.kind, *np.round(np.concatenate([light.position, light.direction]), 9), occluders.key())
-        cache = self.__dict__.setdefault("_occlusion", {})
+        cache = self._occlusion
         if key in cache:
             return cache[key]
         pts = self.shells.positions.reshape(-1, 3)
@@ -336,6 +353,9 @@ class MapBuilder:
             top, bot = phi[top_u], phi[bot_u]
             return np.concatenate([top + 0.5 * _wrap(bot - top), phi[need]]).astype(np.float32)
 
+        def per_row(values):  # per sector -> per record: a uniform HSV's mean, a needed sector's own
+            return np.concatenate([0.5 * (values[top_u] + values[bot_u]), values[need]]).astype(np.float32)
+
         view = angle(phis[0])
         clock["uniformity"] = time.perf_counter()
         reflectance, alpha = [], None
@@ -354,15 +374,14 @@ class MapBuilder:
                     seen = self.occlusion(lights[n], occluders)
                     lit = seen if lit is None else lit * seen
                 if lit is not None:
-                    re *= np.concatenate([0.5 * (lit[top_u] + lit[bot_u]), lit[need]]).astype(np.float32)[:, None]
+                    re *= per_row(lit)[:, None]
                 reflectance.append(self._atlas(re, rows_of_hsv))
         world_map = None
         if world is not None and not world.dark:
             shading = through if world_through else None
             lit = self.world_visibility(world, shading, occluders, k_shadow) * record_mean(self.db)
-            per_row = np.concatenate([0.5 * (lit[top_u] + lit[bot_u]), lit[need]]).astype(np.float32)
             # one value a record, each repeated over its P pixels (the innermost axis)
-            world_map = np.repeat(self._atlas(per_row[:, None], rows_of_hsv), self.db.params.pixels, axis=1)
+            world_map = np.repeat(self._atlas(per_row(lit)[:, None], rows_of_hsv), self.db.params.pixels, axis=1)
         clock["lookups_and_maps"] = time.perf_counter()
         shade = None
         if shadow if shadow is not None else any(light.shadow for light in lights):

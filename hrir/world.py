@@ -21,7 +21,9 @@ nine view-layer attributes the material reads without a recompile and no map
 slot (the four reflectance channels stay the lamps'); what degree 2 cannot
 hold is a sharp sun in the HDRI, whose highlight it spreads (the README says
 so). The self-shadow map (eq. 12) attenuates the world light as it attenuates
-lamps; the DB's records, traced for one light direction, do not apply to it.
+lamps, and the maps' world atlas carries the rest (hrir.satf: the hair's global
+and other objects' shadows over a few world-weighted directions, times the DB
+records' mean reflectance, `record_mean`).
 Units are Blender's: a world colour C at strength S is radiance C·S in every
 direction, so a sun of irradiance E and a world of radiance E/π light a
 diffuse surface alike.
@@ -35,9 +37,12 @@ import math
 
 import numpy as np
 
+from . import lighting
+
 SH_COUNT = 9
 DIFFUSE_BANDS = (math.pi**2, 0.0, -(math.pi**2) / 8.0)  # λ_l of sin(t, ω), eq. 9
-_BAND = np.array([0, 1, 1, 1, 2, 2, 2, 2, 2])  # the degree of each coefficient
+SH_DEGREE = (0, 1, 1, 1, 2, 2, 2, 2, 2)  # the degree l of each coefficient
+_BAND = np.array(SH_DEGREE)
 
 
 class WorldError(ValueError):
@@ -75,25 +80,29 @@ class World:
 BLACK = World(np.zeros((SH_COUNT, 3)), "none")
 
 
+# Y_lm = SH_NORMS[k] × SH_FACTORS[k](x, y, z), in the order (0,0), (1,−1), (1,0), (1,1),
+# (2,−2), (2,−1), (2,0), (2,1), (2,2); the material (operators/material.py) reads both,
+# native/src/frame.c repeats them (held together by the render and frame tests).
+SH_NORMS = (
+    0.28209479177387814,
+    0.4886025119029199,
+    0.4886025119029199,
+    0.4886025119029199,
+    1.0925484305920792,
+    1.0925484305920792,
+    0.31539156525252005,
+    1.0925484305920792,
+    0.5462742152960396,
+)
+SH_FACTORS = ("1", "y", "z", "x", "xy", "yz", "3zz-1", "xz", "xx-yy")
+
+
 def basis(directions) -> np.ndarray:
-    """The nine real SH functions Y_lm of unit directions (..., 3) -> (..., 9),
-    in the order (0,0), (1,−1), (1,0), (1,1), (2,−2), (2,−1), (2,0), (2,1), (2,2)."""
+    """The nine real SH functions Y_lm of unit directions (..., 3) -> (..., 9)."""
     d = np.asarray(directions, np.float64)
     x, y, z = d[..., 0], d[..., 1], d[..., 2]
-    return np.stack(
-        [
-            np.full_like(x, 0.28209479177387814),
-            0.4886025119029199 * y,
-            0.4886025119029199 * z,
-            0.4886025119029199 * x,
-            1.0925484305920792 * x * y,
-            1.0925484305920792 * y * z,
-            0.31539156525252005 * (3.0 * z * z - 1.0),
-            1.0925484305920792 * x * z,
-            0.5462742152960396 * (x * x - y * y),
-        ],
-        axis=-1,
-    )
+    factors = [np.ones_like(x), y, z, x, x * y, y * z, 3.0 * z * z - 1.0, x * z, x * x - y * y]
+    return np.stack([norm * f for norm, f in zip(SH_NORMS, factors, strict=True)], axis=-1)
 
 
 def bands(world: World, axis) -> np.ndarray:
@@ -190,8 +199,6 @@ def colour(world: World, t, n, v, look, spread=0.0) -> np.ndarray:
     """Y of eq. 8 under the world (... x 3): the diffuse term (eq. 9) and both
     highlights (eq. 10–11, their tangents shifted and spread as a lamp's are)
     integrated over every direction of the world's light."""
-    from . import lighting
-
     t, n, v = (lighting._normalize(np.asarray(a, np.float64)) for a in (t, n, v))
     k, weight = lighting.spread_lobe(look.k_h, np.asarray(spread, np.float64))
     hair = np.asarray(look.hair_colour, np.float64)
@@ -218,18 +225,3 @@ def directions(world: World, count: int = 16) -> tuple[np.ndarray, np.ndarray]:
     lum = np.maximum(world.radiance(dirs) @ np.array([0.2126, 0.7152, 0.0722]), 0.0)
     weights = lum / lum.sum() if lum.sum() > 0 else np.full(count, 1.0 / count)
     return dirs, weights
-
-
-def record_mean(db) -> float:
-    """The DB records' mean reflectance per unit opacity (e / α where α is not
-    negligible) over every sample, view and light bin: the records' shading of a
-    light from one direction, averaged as light from every direction sees it
-    (it varies ±10 % with the light's azimuth on the TressFX ponytail)."""
-    cached = getattr(db, "_record_mean", None)
-    if cached is None:
-        rec = db.records()  # samples x views x lights x 2 x pixels
-        e, a = rec[:, :, :, 0], rec[:, :, :, 1]
-        solid = a > 0.05
-        cached = float((e[solid] / a[solid]).mean()) if solid.any() else 1.0
-        db._record_mean = cached
-    return cached

@@ -69,13 +69,18 @@ FORMATS = {
 }
 
 
+def _is_folder(pattern: str) -> bool:
+    """An --output that names a folder (a trailing separator, or one that exists)."""
+    return pattern.endswith(("/", os.sep)) or Path(pattern).is_dir()
+
+
 def output_path(pattern: str, frame: int, extension: str = ".png") -> Path:
     """The pattern's last run of '#' in the file name replaced by the zero-padded
     frame (Blender's convention; a '#' in a folder name is part of the name);
     without one, the frame is added before the extension. A pattern ending in a
     separator, or naming a folder, gets the frame as its file name. `extension`
     is used where the pattern has none."""
-    if pattern.endswith(("/", os.sep)) or Path(pattern).is_dir():
+    if _is_folder(pattern):
         return Path(pattern) / f"{frame:04d}{extension}"
     p = Path(pattern)
     name = p.name
@@ -91,9 +96,9 @@ def output_path(pattern: str, frame: int, extension: str = ".png") -> Path:
 def choose_format(scene, pattern: str) -> tuple[str, str]:
     """Set the scene's image format from the --output extension (or keep the
     .blend's); returns (extension, a phrase saying which and why)."""
-    suffix = Path(pattern.replace("#", "0")).suffix.lower() if not pattern.endswith(("/", os.sep)) else ""
+    suffix = "" if _is_folder(pattern) else Path(pattern.replace("#", "0")).suffix.lower()
     settings = scene.render.image_settings
-    if suffix and not Path(pattern).is_dir():
+    if suffix:
         if suffix not in FORMATS:
             known = ", ".join(FORMATS)
             raise BatchError(f"--output {pattern!r}: {suffix!r} is not an image format; use one of {known}")

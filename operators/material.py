@@ -16,6 +16,7 @@ appearance as Value nodes the panel's sliders write to.
 
 import bpy
 
+from ..hrir import world as hrir_world
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.lighting import Appearance
 
@@ -221,15 +222,17 @@ def world_props(key: str) -> list[str]:
 
 SH_GROUP = "SATF SH Bands"
 WORLD_GROUP = "SATF Hair World"
-# Y_lm of hrir.world.basis as (coefficient index, constant, factors of the axis)
-_SH_TERMS = (
-    (1, 0.4886025119029199, "y"),
-    (2, 0.4886025119029199, "z"),
-    (3, 0.4886025119029199, "x"),
-    (4, 1.0925484305920792, "xy"),
-    (5, 1.0925484305920792, "yz"),
-    (7, 1.0925484305920792, "xz"),
-)
+
+
+def _sh_factor(g, axis, factor: str):
+    """One of hrir.world.SH_FACTORS as nodes (None for the constant 1)."""
+    if factor == "1":
+        return None
+    if factor == "3zz-1":
+        return g.math("SUBTRACT", g.math("MULTIPLY", g.math("MULTIPLY", axis["z"], axis["z"]), 3.0), 1.0)
+    if factor == "xx-yy":
+        return g.math("SUBTRACT", g.math("MULTIPLY", axis["x"], axis["x"]), g.math("MULTIPLY", axis["y"], axis["y"]))
+    return axis[factor] if len(factor) == 1 else g.math("MULTIPLY", axis[factor[0]], axis[factor[1]])
 
 
 def sh_bands_group():
@@ -250,20 +253,13 @@ def sh_bands_group():
     tree.links.new(inp["Axis"], xyz.inputs[0])
     axis = {c: xyz.outputs[i] for i, c in enumerate("xyz")}
     g.next_column()
-    # [Y_lm(axis)] => [× L_lm] => [Σ per band]
-    bands = [g.vmath("SCALE", inp["L0"], 0.28209479177387814), None, None]
-    terms = [(k, c, f) for k, c, f in _SH_TERMS]
-    for k, const, factors in terms:
-        y = axis[factors[0]] if len(factors) == 1 else g.math("MULTIPLY", axis[factors[0]], axis[factors[1]])
-        term = g.vmath("SCALE", inp[f"L{k}"], g.math("MULTIPLY", y, const))
-        band = 1 if k < 4 else 2
+    # [Y_lm(axis)] => [× L_lm] => [Σ per band] (hrir.world.SH_NORMS, SH_FACTORS)
+    bands = [None, None, None]
+    for k, (norm, factor) in enumerate(zip(hrir_world.SH_NORMS, hrir_world.SH_FACTORS, strict=True)):
+        y = _sh_factor(g, axis, factor)
+        term = g.vmath("SCALE", inp[f"L{k}"], norm if y is None else g.math("MULTIPLY", y, norm))
+        band = hrir_world.SH_DEGREE[k]
         bands[band] = term if bands[band] is None else g.vmath("ADD", bands[band], term)
-    zz = g.math("MULTIPLY", axis["z"], axis["z"])
-    y6 = g.math("MULTIPLY", g.math("SUBTRACT", g.math("MULTIPLY", zz, 3.0), 1.0), 0.31539156525252005)
-    diff = g.math("SUBTRACT", g.math("MULTIPLY", axis["x"], axis["x"]), g.math("MULTIPLY", axis["y"], axis["y"]))
-    y8 = g.math("MULTIPLY", diff, 0.5462742152960396)
-    bands[2] = g.vmath("ADD", bands[2], g.vmath("SCALE", inp["L6"], y6))
-    bands[2] = g.vmath("ADD", bands[2], g.vmath("SCALE", inp["L8"], y8))
     g.next_column()
     out = g.node("NodeGroupOutput")
     for band in range(3):
@@ -308,10 +304,10 @@ def world_group(secondary: bool = True):
     t, n, v = (g.vmath("NORMALIZE", inp[s]) for s in ("Tangent", "Normal", "View"))
     coefficients = [inp[f"L{k}"] for k in range(9)]
     g.next_column()
-    # diffuse: (π² S0(t) − π²/8 S2(t)) k_dif hair
+    # diffuse: (λ0 S0(t) + λ2 S2(t)) k_dif hair (hrir.world.DIFFUSE_BANDS: π², −π²/8)
     bands = _bands(g, t, coefficients)
-    pi2 = 9.869604401089358
-    dif = g.vmath("SUBTRACT", g.vmath("SCALE", bands[0], pi2), g.vmath("SCALE", bands[2], pi2 / 8.0))
+    lam0, _, lam2 = hrir_world.DIFFUSE_BANDS
+    dif = g.vmath("ADD", g.vmath("SCALE", bands[0], lam0), g.vmath("SCALE", bands[2], lam2))
     k, weight = _spread_lobe(g, inp["k_h"], inp["Spread"])
     # I(k) = √(2π / (k + ½ + 1/(8k + 4))) (hrir.world.lobe_integral)
     lobe = g.math(

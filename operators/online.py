@@ -316,20 +316,34 @@ def animated(scene, source) -> dict:
     }
 
 
-def refresh(scene, source, force: bool = False) -> bool:
+def refresh(scene, source, force: bool = False, occluders=None) -> bool:
     """Plan the effects, set the material's shading from the plan, and remake the
     groom's maps if the camera, its lights or the map settings changed (or
     `force`); returns whether the maps were remade. Needs this session's shells.
+    `occluders` (the scene's, read once for every groom) are read here if not given.
     The handlers wait meanwhile (evaluating the depsgraph here calls them)."""
     global _BUSY
     was, _BUSY = _BUSY, True
     try:
-        return _refresh(scene, source, force)
+        return _refresh(scene, source, force, occluders)
     finally:
         _BUSY = was
 
 
-def _refresh(scene, source, force: bool) -> bool:
+def scene_occluders(scene, changed=None):
+    """The scene's shadow-casting meshes other than any groom's shells; `changed`
+    (object names the depsgraph updated) lets the others keep what was read.
+    The handlers wait meanwhile (evaluating the depsgraph calls them)."""
+    global _BUSY
+    was, _BUSY = _BUSY, True
+    try:
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        return scene_read.occluders_of(scene, depsgraph, shell_mesh.is_generated, changed)
+    finally:
+        _BUSY = was
+
+
+def _refresh(scene, source, force: bool, occluders) -> bool:
     state = state_of(source)
     if state is None:
         if source.satf.shells_collection is None or not source.satf.groom_key:
@@ -350,7 +364,8 @@ def _refresh(scene, source, force: bool) -> bool:
     look = s.appearance()
     toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary, s.global_shadows, s.see_through)
     moving = animated(scene, source)
-    occluders = scene_read.occluders_of(scene, bpy.context.evaluated_depsgraph_get(), shell_mesh.is_generated)
+    if occluders is None:
+        occluders = scene_occluders(scene)
     plan = effects.plan(
         lights, state.centre, state.radius, look, toggles, moving, camera.position, world, len(occluders)
     )
@@ -397,14 +412,17 @@ def db_for(scene):
     return hrir_db.cached(cache.cache_folder(), cache.scene_params(scene))
 
 
-def _refresh_all(scene, moved=None) -> None:
+def _refresh_all(scene, moved=None, changed=None) -> None:
     """Refresh every groom of the scene; `moved(source)` says whether its hair may
-    have changed (then the digest decides whether to fit again)."""
+    have changed (then the digest decides whether to fit again); `changed` the
+    objects the depsgraph updated (None: not known), so that other objects' meshes
+    are not read again. The occluders are read once for all grooms."""
     global _BUSY
     if _BUSY:
         return
     _BUSY = True
     try:
+        occluders = None
         for source in grooms(scene):
             try:
                 state = state_of(source)
@@ -413,7 +431,9 @@ def _refresh_all(scene, moved=None) -> None:
                         refit(scene, source)
                     elif not np.allclose(np.array(source.matrix_world), state.matrix, rtol=0, atol=1e-9):
                         follow(scene, source, state)
-                refresh(scene, source)
+                if occluders is None:
+                    occluders = scene_occluders(scene, changed)
+                refresh(scene, source, occluders=occluders)
             except REFRESH_FAILURES as exc:  # no camera, hair that cannot be fitted, a cache it cannot write
                 _PROBLEMS[source.name] = str(exc)
                 print(f"SATF Hair: '{source.name}' not refreshed: {exc}")
@@ -442,11 +462,9 @@ def _reconcile(force: bool = False) -> None:
 @persistent
 def on_depsgraph_update(scene, depsgraph):
     # read the update list first: a repair below may delete objects it names
-    touched = {
-        u.id.original.name
-        for u in depsgraph.updates
-        if isinstance(u.id, bpy.types.Object) and (u.is_updated_geometry or u.is_updated_transform)
-    }
+    objects = [u for u in depsgraph.updates if isinstance(u.id, bpy.types.Object)]
+    touched = {u.id.original.name for u in objects if u.is_updated_geometry or u.is_updated_transform}
+    updated = {u.id.original.name for u in objects}
     collections = depsgraph.id_type_updated("COLLECTION")
     global _BUSY
     if not _BUSY:
@@ -455,7 +473,7 @@ def on_depsgraph_update(scene, depsgraph):
             _reconcile(force=collections)
         finally:
             _BUSY = False
-    _refresh_all(scene, lambda source: source.name in touched)
+    _refresh_all(scene, lambda source: source.name in touched, updated)
 
 
 @persistent

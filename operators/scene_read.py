@@ -1,6 +1,7 @@
 """The scene in: Blender's camera and lights as hrir.scene objects, and a key
 of everything the maps depend on, so maps are refreshed only when it changes."""
 
+import hashlib
 import math
 
 import numpy as np
@@ -129,14 +130,12 @@ def view_key(camera: Camera, lights: list[Light]) -> tuple:
     return (*names, *numbers)
 
 
-_OCCLUDER_CACHE: dict[tuple, np.ndarray] = {}  # world-space triangles by object, matrix and mesh digest
+_OCCLUDERS: dict[str, tuple] = {}  # per object: (polygon count, digest, world-space triangles) as last read
 
 
 def _mesh_triangles(obj, depsgraph) -> tuple[np.ndarray, bytes]:
-    """The evaluated mesh of `obj` as world-space triangles (T x 3 x 3), cached by
-    its matrix and a digest of its vertices (moved or deformed: read again)."""
-    import hashlib
-
+    """The evaluated mesh of `obj` as world-space triangles (T x 3 x 3) and a digest
+    of its vertices and matrix; triangulated again only when that digest changed."""
     evaluated = obj.evaluated_get(depsgraph)
     mesh = evaluated.data
     co = np.empty(len(mesh.vertices) * 3, np.float32)
@@ -144,34 +143,39 @@ def _mesh_triangles(obj, depsgraph) -> tuple[np.ndarray, bytes]:
     matrix = np.array(evaluated.matrix_world, np.float64)
     digest = hashlib.blake2b(co.tobytes(), digest_size=16)
     digest.update(matrix.tobytes())
-    key = (obj.name, len(mesh.polygons), digest.digest())
-    if key not in _OCCLUDER_CACHE:  # (the key's digest is also what the maps' key reads, via occluders_of)
+    digest = digest.digest()
+    last = _OCCLUDERS.get(obj.name)
+    if last is None or last[:2] != (len(mesh.polygons), digest):
         mesh.calc_loop_triangles()
         tri = np.empty(len(mesh.loop_triangles) * 3, np.int32)
         mesh.loop_triangles.foreach_get("vertices", tri)
         world = co.reshape(-1, 3).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
-        if len(_OCCLUDER_CACHE) > 64:
-            _OCCLUDER_CACHE.clear()
-        _OCCLUDER_CACHE[key] = world[tri].reshape(-1, 3, 3)
-    return _OCCLUDER_CACHE[key], key[2]
+        last = _OCCLUDERS[obj.name] = (len(mesh.polygons), digest, world[tri].reshape(-1, 3, 3))
+    return last[2], digest
 
 
-def occluders_of(scene, depsgraph, generated) -> Occluders:
+def occluders_of(scene, depsgraph, generated, changed=None) -> Occluders:
     """Every mesh of the scene that casts shadows in renders (not the hair's own
-    shells, named by `generated(obj)`), as world-space triangles."""
-    import hashlib
-
+    shells, named by `generated(obj)`), as world-space triangles. With `changed`
+    (the object names the depsgraph updated) an object outside it keeps what was
+    read last, without reading its vertices again."""
     parts, names, digest = [], [], hashlib.blake2b(digest_size=16)
     for obj in scene.objects:
         if obj.type != "MESH" or generated(obj) or obj.hide_render or not obj.visible_get():
             continue
         if not getattr(obj, "visible_shadow", True):
             continue
-        tri, key = _mesh_triangles(obj, depsgraph)
+        last = _OCCLUDERS.get(obj.name)
+        if changed is not None and obj.name not in changed and last is not None:
+            tri, key = last[2], last[1]
+        else:
+            tri, key = _mesh_triangles(obj, depsgraph)
         if len(tri):
             parts.append(tri)
             names.append(obj.name)
             digest.update(key)
+    for gone in set(_OCCLUDERS) - set(scene.objects.keys()):
+        del _OCCLUDERS[gone]
     if not parts:
         return Occluders(np.zeros((0, 3, 3)))
     return Occluders(np.concatenate(parts), tuple(names), digest.digest())

@@ -62,7 +62,8 @@ def remove_shells(source, scene=None) -> bool:
     return True
 
 
-def _in_scene(collection, scene) -> bool:
+def in_scene(collection, scene) -> bool:
+    """Whether a collection is linked anywhere under the scene's own collection."""
     return any(c == collection for c in scene.collection.children_recursive)
 
 
@@ -72,7 +73,7 @@ def shell_collection(context, source):
     collection = source.satf.shells_collection
     if collection is not None and collection.name in bpy.data.collections:
         remove_objects([o for o in collection.objects if is_generated(o)])
-        if not _in_scene(collection, context.scene):
+        if not in_scene(collection, context.scene):
             context.scene.collection.children.link(collection)
         collection.satf_owner = source
         return collection

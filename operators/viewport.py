@@ -39,9 +39,12 @@ def follow(scene, view_matrix, window_matrix, width: int, height: int) -> int:
         None if view_matrix is None else scene_read.camera_of_view(view_matrix, window_matrix, width, height)
     )
     remade = 0
+    occluders = None
     for source in online.grooms(scene):
         try:
-            remade += bool(online.refresh(scene, source))
+            if occluders is None:  # a view change moves no mesh: what the handlers read stands
+                occluders = online.scene_occluders(scene, changed=set())
+            remade += bool(online.refresh(scene, source, occluders=occluders))
         except online.REFRESH_FAILURES as exc:
             print(f"SATF Hair: '{source.name}' not refreshed for the view: {exc}")
     return remade

@@ -4,7 +4,7 @@ in the Object properties."""
 
 import bpy
 
-from ..operators import online, ownership
+from ..operators import online, ownership, shell_mesh
 from .database import draw_database
 
 APPEARANCE = ("hair_colour", "k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
@@ -48,7 +48,7 @@ def draw_shells(layout, obj):
     made = obj.satf.shells_collection if ownership.owns(obj) else None
     if made is not None:
         layout.label(text=f"Shells in '{made.name}'", icon="CHECKMARK")
-        if not any(c == made for c in bpy.context.scene.collection.children_recursive):
+        if not shell_mesh.in_scene(made, bpy.context.scene):
             layout.label(text="Not in this scene: renders show neither; Build Hair Shells links it again", icon="ERROR")
         row = layout.row(align=True)
         row.operator("satf.refresh_maps", icon="FILE_REFRESH")

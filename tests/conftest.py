@@ -41,6 +41,23 @@ def small_db(small_params):
     return db.build(small_params, threads=2)
 
 
+@pytest.fixture(scope="session")
+def frame_groom():
+    """A small groom's shells and the draft DB, the native frame's tests' common
+    scene: (groom, shells, db, centre, size, a three-quarter camera)."""
+    import numpy as np
+
+    from hrir import cluster, db, shells, synthetic
+    from hrir.scene import Camera
+
+    g = synthetic.scalp_groom(80, 12)
+    out = shells.build(cluster.build(g, clusters=4), layers=3, sections=9, sectors=6)
+    lo, hi = g.bounds()
+    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    camera = Camera.look_at(centre + np.array([0.3 * size, -2.0 * size, 0.4 * size]), centre, width=36, height=30)
+    return g, out, db.build(db.PRESETS["draft"]), centre, size, camera
+
+
 @pytest.fixture(scope="module")
 def addon(tmp_path_factory):
     """The repository imported as the package `satf_hair` and registered (bpy tier)."""

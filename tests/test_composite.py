@@ -5,8 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hrir import cluster, composite, groom, lighting, native, satf, shadow, shells, synthetic
-from hrir import db as hrir_db
+from hrir import cluster, composite, groom, lighting, native, satf, shadow, shells
 from hrir.scene import Camera, Light
 
 FLAT = lighting.Appearance(hair_colour=(1.0, 1.0, 1.0), k_dif=1.0, k_spe1=0.0, k_spe2=0.0)
@@ -105,14 +104,10 @@ def test_sample_counts_outside_one_to_eight_are_refused(tube, samples):
         composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 1, 1]), camera, [SIDE_SUN], FLAT, samples=samples)
 
 
-def test_the_native_frame_is_the_numpy_arithmetic():
+def test_the_native_frame_is_the_numpy_arithmetic(frame_groom):
     """Every light kind, perspective and orthographic, one or both sides,
     1 to 3 samples, a background: the native frame against the numpy path."""
-    g = synthetic.scalp_groom(80, 12)
-    out = shells.build(cluster.build(g, clusters=4), layers=3, sections=9, sectors=6)
-    db = hrir_db.build(hrir_db.PRESETS["draft"])
-    lo, hi = g.bounds()
-    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    _, out, db, centre, size, _ = frame_groom
     eye = centre + np.array([0.3 * size, -2.0 * size, 0.4 * size])
     lights = [
         Light("SUN", direction=[0.3, 0.8, -0.5], strength=2.0),
@@ -210,17 +205,12 @@ def test_the_native_frame_releases_its_buffers_when_it_refuses_threads():
     look.append(0.0)
 
 
-def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic():
+def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic(frame_groom):
     """The world's SH light (hrir/world.py) alone and with a lamp, shadowed by the
     self-shadow map: native and numpy agree, and a world lights hair no lamp reaches."""
     from hrir import world as hrir_world
 
-    g = synthetic.scalp_groom(80, 12)
-    out = shells.build(cluster.build(g, clusters=4), layers=3, sections=9, sectors=6)
-    db = hrir_db.build(hrir_db.PRESETS["draft"])
-    lo, hi = g.bounds()
-    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
-    camera = Camera.look_at(centre + np.array([0.3 * size, -2.0 * size, 0.4 * size]), centre, width=36, height=30)
+    _, out, db, _, _, camera = frame_groom
     d, _ = hrir_world.equirect_directions(32, 64)
     sky = np.clip(0.3 + d[..., 2:3], 0.05, None) * np.array([0.6, 0.7, 1.0])  # brighter above
     sky_world = hrir_world.from_equirect(sky, strength=2.0)
@@ -239,19 +229,15 @@ def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic():
         composite.render(out, maps, camera, lights, look, world=bad)
 
 
-def test_the_worlds_shadows_reach_the_frame_natively_as_in_numpy():
+def test_the_worlds_shadows_reach_the_frame_natively_as_in_numpy(frame_groom):
     """The world atlas (its global and occluders' shadows x the records' mean): in
     [0, 1] x that mean, darker under a plate above the hair, and the native frame
     samples it as the numpy path does."""
     from hrir import global_shadow, occluders
     from hrir import world as hrir_world
 
-    g = synthetic.scalp_groom(80, 12)
-    out = shells.build(cluster.build(g, clusters=4), layers=3, sections=9, sectors=6)
-    db = hrir_db.build(hrir_db.PRESETS["draft"])
-    lo, hi = g.bounds()
-    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
-    camera = Camera.look_at(centre + np.array([0.3 * size, -2.0 * size, 0.4 * size]), centre, width=36, height=30)
+    g, out, db, _, _, camera = frame_groom
+    hi = g.bounds()[1]
     d, _ = hrir_world.equirect_directions(32, 64)
     sky = hrir_world.from_equirect(np.clip(0.2 + d[..., 2:3], 0.05, None) * np.ones(3))
     builder = satf.MapBuilder(out, db)
@@ -261,7 +247,7 @@ def test_the_worlds_shadows_reach_the_frame_natively_as_in_numpy():
     plate = occluders.Occluders(lid)
     free = builder.update(camera, [], shadow=True, world=sky, world_through=True, through=through)
     covered = builder.update(camera, [], shadow=True, world=sky, world_through=True, through=through, occluders=plate)
-    mean = hrir_world.record_mean(db)
+    mean = satf.record_mean(db)
     lit = free.alpha > 0.05
     assert free.world.min() >= 0 and free.world.max() <= mean + 1e-6 and free.world[lit].mean() < mean
     assert covered.world[lit].mean() < 0.8 * free.world[lit].mean()  # the sky above is blocked

@@ -4,8 +4,7 @@ of it per kind (the material's copy is held to the compositor in test_render).""
 import numpy as np
 import pytest
 
-from hrir import cluster, composite, lighting, lights, satf, shells, synthetic
-from hrir import db as hrir_db
+from hrir import composite, lighting, lights, satf
 from hrir.scene import Camera, Light
 
 
@@ -64,12 +63,8 @@ def test_area_shapes():
     ],
     ids=lambda li: f"{li.kind}-{li.spot_blend}",
 )
-def test_the_native_frame_computes_each_kind_as_the_model_does(lamp):
-    g = synthetic.scalp_groom(80, 12)
-    out = shells.build(cluster.build(g, clusters=4), layers=3, sections=9, sectors=6)
-    db = hrir_db.build(hrir_db.PRESETS["draft"])
-    lo, hi = g.bounds()
-    centre = (lo + hi) / 2
+def test_the_native_frame_computes_each_kind_as_the_model_does(lamp, frame_groom):
+    _, out, db, centre, _, _ = frame_groom
     camera = Camera.look_at(centre + np.array([0.2, -1.5, 0.3]), centre, width=40, height=32)
     maps = satf.maps(out, db, camera, [lamp])
     look = lighting.Appearance(k_h=60.0)

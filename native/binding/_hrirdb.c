@@ -717,6 +717,20 @@ static PyObject *mod_trace(PyObject *module, PyObject *args)
  *       uv f32[Q,4,2], spread f32[Q] | None, alpha f32[H,W], shadow f32[H,W] | None,
  *       reflectance [f32[H,W]] per light, lights f64[N,16], out f32[h,w,4]) */
 #define FRAME_BUFFERS (14 + 64) /* 13 arrays (spread, shadow, world, world_map optional), out, 64 maps */
+/* An optional array argument: *out is NULL for None, else its buffer, held in
+ * b[*held] (and *held counted on); -1 with the exception set on a bad one. */
+static int get_optional(PyObject *obj, Py_buffer *b, int *held, const char *name, char kind, int ndim,
+                        const Py_ssize_t *shape, const void **out)
+{
+    *out = NULL;
+    if (obj == Py_None)
+        return 0;
+    if (get_array(obj, &b[*held], name, kind, 0, ndim, shape) < 0)
+        return -1;
+    *out = b[(*held)++].buf;
+    return 0;
+}
+
 static PyObject *mod_frame(PyObject *module, PyObject *args)
 {
     PyObject *ocam, *olook, *opos, *otan, *onor, *ofaces, *ouv, *ospread, *oalpha, *oshadow, *ore,
@@ -770,17 +784,13 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
     if (get_array(ouv, &b[held], "uv", 'f', 0, 3, quv) < 0)
         goto done;
     in.uv = b[held++].buf;
-    in.spread = NULL;
-    if (ospread != Py_None) {
-        if (get_array(ospread, &b[held], "spread", 'f', 0, 1, qs) < 0)
+    if (get_optional(ospread, b, &held, "spread", 'f', 1, qs, (const void **)&in.spread) < 0)
+        goto done;
+    for (size_t q = 0; in.spread && q < in.n_faces; ++q)
+        if (!isfinite(in.spread[q]) || in.spread[q] < 0) {
+            PyErr_Format(PyExc_ValueError, "spread holds %g (face %zu)", in.spread[q], q);
             goto done;
-        in.spread = b[held++].buf;
-        for (size_t q = 0; q < in.n_faces; ++q)
-            if (!isfinite(in.spread[q]) || in.spread[q] < 0) {
-                PyErr_Format(PyExc_ValueError, "spread holds %g (face %zu)", in.spread[q], q);
-                goto done;
-            }
-    }
+        }
     Py_ssize_t hw[2] = {-1, -1};
     if (get_array(oalpha, &b[held], "alpha", 'f', 0, 2, hw) < 0)
         goto done;
@@ -788,12 +798,8 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
     in.map_height = (int)b[held].shape[0], in.map_width = (int)b[held].shape[1];
     hw[0] = b[held].shape[0], hw[1] = b[held].shape[1];
     ++held;
-    in.shadow = NULL;
-    if (oshadow != Py_None) {
-        if (get_array(oshadow, &b[held], "shadow", 'f', 0, 2, hw) < 0)
-            goto done;
-        in.shadow = b[held++].buf;
-    }
+    if (get_optional(oshadow, b, &held, "shadow", 'f', 2, hw, (const void **)&in.shadow) < 0)
+        goto done;
     Py_ssize_t nl[2] = {-1, 16}; /* hrir.lights.Light.packed */
     if (get_array(olights, &b[held], "lights", 'd', 0, 2, nl) < 0)
         goto done;
@@ -825,19 +831,10 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
     }
     in.reflectance = re;
     in.lights = lights;
-    in.world = NULL;
-    if (oworld != Py_None) {
-        Py_ssize_t w93[2] = {9, 3};
-        if (get_array(oworld, &b[held], "world", 'd', 0, 2, w93) < 0)
-            goto done;
-        in.world = b[held++].buf;
-    }
-    in.world_map = NULL;
-    if (oworld_map != Py_None) {
-        if (get_array(oworld_map, &b[held], "world_map", 'f', 0, 2, hw) < 0)
-            goto done;
-        in.world_map = b[held++].buf;
-    }
+    Py_ssize_t w93[2] = {9, 3};
+    if (get_optional(oworld, b, &held, "world", 'd', 2, w93, (const void **)&in.world) < 0 ||
+        get_optional(oworld_map, b, &held, "world_map", 'f', 2, hw, (const void **)&in.world_map) < 0)
+        goto done;
     Py_ssize_t so[3] = {f.height, f.width, 4};
     if (f.width < 1 || f.height < 1) {
         PyErr_Format(PyExc_ValueError, "image size %d x %d is empty", f.width, f.height);
