@@ -151,6 +151,11 @@ class HRIRDB:
         return self._native.info()["checksum"]
 
     @property
+    def handle(self):
+        """The extension's DB object, for hrir.native's entries that read it (the update)."""
+        return self._native
+
+    @property
     def build_steps(self) -> int:
         """Ray steps of the build (0 for a loaded DB), counted per record."""
         return self._native.info()["build_steps"]

@@ -17,3 +17,10 @@ def frame(camera, sizes, look, mesh, maps, lights, out, world=None, world_map=No
     f32[H, W] (the world's light reaching each texel) or None; fills out (h x w x 4)."""
     ext.frame(camera, sizes, look, *mesh, *maps, lights, out, world, world_map)
     return out
+
+
+def update(db, **named) -> int:
+    """The on-line maps by the native code (native/src/update.h), into the
+    output arrays given; hrir.satf.MapBuilder names the arguments. Returns
+    the records blended."""
+    return db.handle.update(**named)

@@ -27,12 +27,15 @@ import time
 
 import numpy as np
 
+from . import native
 from . import shadow as hrir_shadow
 from . import world as hrir_world
 from .scene import Camera, Light
 from .shells import Shells, hsv_texels, layer_radii
 
 TWO_PI = 2.0 * np.pi
+MAX_LIGHTS = 64  # the native update's (native/src/update.h)
+BACKENDS = ("native", "numpy")
 
 
 @dataclasses.dataclass(eq=False)
@@ -48,6 +51,7 @@ class Maps:
     lookups: int  # records looked up in all
     seconds: dict  # per stage
     world: np.ndarray | None = None  # the world's light reaching each texel (its shadows x the records' mean)
+    backend: str = "numpy"  # which made them: "native" or "numpy" (MapBuilder.backend)
 
 
 @dataclasses.dataclass(eq=False)
@@ -172,8 +176,10 @@ class MapBuilder:
     sector's τ and of every HSV's mean τ (hrir.db.HRIRDB.neighbours), so an
     update only finds angles, tests eq. 6 and blends records."""
 
-    def __init__(self, shells: Shells, db):
-        self.shells, self.db = shells, db
+    def __init__(self, shells: Shells, db, backend: str = "native"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend {backend!r} is not one of {BACKENDS}")
+        self.shells, self.db, self.backend = shells, db, backend
         self.axes = sector_axes(shells)
         n_sectors = shells.tau[..., 0].size
         self.id_top, self.id_bot = _hsv_pairs(np.arange(n_sectors).reshape(shells.tau.shape[:-1]))
@@ -182,7 +188,9 @@ class MapBuilder:
         self.dtau2 = _tau_distance2(tau[self.id_top], tau[self.id_bot], weights)
         self.sector_ids, self.sector_w = db.neighbours(tau)
         self.mean_ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
-        self.width, self.height, _, _ = hsv_texels(shells, db.params.pixels)
+        self.width, self.height, x0, y0 = hsv_texels(shells, db.params.pixels)
+        self.texel = (y0 * self.width + x0).astype(np.int64)  # each HSV's top row's first texel
+        self._uniform = None  # the native update's eq. 6 flags, reused
         self._gather = {}  # reused gather buffers by shape
         self._through = None  # the global shadow, made when the plan first needs it
         self._world_lit = None  # (key, per-sector share of the world's light), see world_visibility
@@ -192,7 +200,7 @@ class MapBuilder:
         """The same groom moved rigidly (same τ, same layout): only the sector
         centres and axes are found again; the DB neighbours are kept."""
         new = copy.copy(self)
-        new.shells, new.axes, new._gather = shells, sector_axes(shells), {}
+        new.shells, new.axes, new._gather, new._uniform = shells, sector_axes(shells), {}, None
         new._world_lit, new._occlusion, new._through = None, {}, None  # the hair moved: its shadows did too
         return new
 
@@ -206,16 +214,16 @@ class MapBuilder:
             self._through = GlobalShadow(self.shells, self.db.params, axes=self.axes)
         return self._through
 
-    def update_planned(self, camera: Camera, plan, through=None, occluders=None) -> Maps:
+    def update_planned(self, camera: Camera, plan, through=None, occluders=None, into=None) -> Maps:
         """update() as an hrir.effects.Plan decided it: its lights, its
         appearance's κ, k_shadow and shadow form, its self-shadow decision and
         the lights it gives global shadows (`through`, an
         hrir.global_shadow.GlobalShadow; the builder's own when not given)
-        and the other objects' shadows (`occluders`, for the lights in plan.occluded).
-        One mapping for the operators, the study and the tests."""
+        and the other objects' shadows (`occluders`, for the lights in plan.occluded);
+        `into` as update's. One mapping for the operators, the study and the tests."""
         if through is None and (plan.through or plan.world_through):
             through = self.global_shadow
-        return self.update(camera, plan.lights, **_planned_settings(plan, through, occluders))
+        return self.update(camera, plan.lights, into=into, **_planned_settings(plan, through, occluders))
 
     def world_visibility(self, world, through, occluders, k_shadow: float) -> np.ndarray:
         """How much of the world's light reaches each sector centre (flat, in
@@ -308,6 +316,7 @@ class MapBuilder:
         occluded_lights: frozenset = frozenset(),
         world=None,
         world_through: bool = False,
+        into: Maps | None = None,
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
@@ -317,24 +326,167 @@ class MapBuilder:
         sector and the light; `occluders` (hrir.occluders.Occluders) those numbered
         in `occluded_lights` by the other objects between them. With a `world`
         (hrir.world.World) the world atlas holds how much of its light reaches
-        each texel (world_visibility) times the records' mean reflectance."""
+        each texel (world_visibility) times the records' mean reflectance.
+        `into`: an earlier Maps of this builder whose arrays the native backend
+        fills again (no new memory to fault in; that Maps then shows the new
+        maps). The backend is the builder's (`backend`); `path_length` is the
+        numpy oracle's alone, and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
+        if len(lights) > MAX_LIGHTS:
+            raise ValueError(f"{len(lights)} lights: the maps take at most {MAX_LIGHTS}")
+        form = None
+        if shadow if shadow is not None else any(light.shadow for light in lights):
+            form = shadow_form
+            if form not in hrir_shadow.FORMS:
+                raise ValueError(f"shadow form {form!r} is not one of {hrir_shadow.FORMS}")
+            if not (np.isfinite(k_shadow) and k_shadow >= 0):
+                raise ValueError(f"k_shadow = {k_shadow} must be a finite value >= 0")
+        start = time.perf_counter()
+        shares = [
+            self._share(n, light, k_shadow, through, through_lights, occluders, occluded_lights)
+            for n, light in enumerate(lights)
+        ]
+        world_lit = None
+        if world is not None and not world.dark:
+            shading = through if world_through else None
+            world_lit = self.world_visibility(world, shading, occluders, k_shadow) * record_mean(self.db)
+        seconds = {"shadows_of_objects": time.perf_counter() - start}
+        args = (camera, lights, float(kappa), shares, world_lit, form, float(k_shadow))
+        if self.backend == "native" and not path_length:
+            maps = self._native_maps(*args, into)
+        else:
+            maps = self._numpy_maps(*args, path_length)
+        maps.seconds = {**seconds, **maps.seconds}
+        return maps
+
+    def _share(self, n, light, k_shadow, through, through_lights, occluders, occluded_lights):
+        """The share of light n past the hair (global shadows) and the other
+        objects at every sector (flat), or None where nothing shadows it."""
+        lit = None
+        if through is not None and n in through_lights:
+            lit = through.transmittance(light, k_shadow).ravel()
+        if occluders is not None and n in occluded_lights:
+            seen = self.occlusion(light, occluders)
+            lit = seen if lit is None else lit * seen
+        return lit
+
+    def _native_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, into) -> Maps:
+        """The update by the native code (native/src/update.h): one pass over
+        (cluster, sector column) units on every core, the same arithmetic."""
+        clock = time.perf_counter()
+        shape = (self.height, self.width)
+        old = into if into is not None and into.alpha.shape == shape else None
+
+        def buffer(array, fill):
+            if array is not None and array.shape == shape:
+                return array
+            return np.full(shape, fill, np.float32)  # the atlas padding keeps this
+
+        alpha = buffer(old.alpha if old else None, 0.0)
+        olds = old.reflectance if old else []
+        reflectance = [buffer(olds[n] if n < len(olds) else None, 0.0) for n in range(len(lights))]
+        shade = buffer(old.shadow if old else None, 1.0) if form else None
+        world_map = buffer(old.world if old else None, 0.0) if world_lit is not None else None
+        if self._uniform is None:
+            self._uniform = np.empty(self.shells.hsv_count, np.uint8)
+        sh = self.shells
+        lookups = native.update(
+            self.db,
+            layout=(sh.clusters, sh.sections, sh.layers, sh.sectors),
+            map_size=(self.width, self.height),
+            camera=_source(camera),
+            lights=[_source(light) for light in lights],
+            lit=shares,
+            kappa=kappa,
+            shadow_form=-1 if form is None else hrir_shadow.FORMS.index(form),
+            k_shadow=k_shadow,
+            threads=0,
+            centres=self.axes.centres,
+            e_s=self.axes.e_s,
+            e_t=self.axes.e_t,
+            sector_ids=self.sector_ids,
+            sector_w=self.sector_w,
+            mean_ids=self.mean_ids,
+            mean_w=self.mean_w,
+            dtau2=self.dtau2,
+            texel=self.texel,
+            world_lit=world_lit,
+            alpha=alpha,
+            reflectance=reflectance,
+            shadow=shade,
+            world=world_map,
+            uniform=self._uniform,
+        )
+        return Maps(
+            alpha,
+            reflectance,
+            shade,
+            [light.name for light in lights],
+            float(self._uniform.mean()) if len(self._uniform) else 1.0,
+            int(lookups),
+            {"native": time.perf_counter() - clock},
+            world_map,
+            backend="native",
+        )
+
+    def _numpy_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, path_length) -> Maps:
+        """The numpy oracle of the update, stage by stage: angles, eq. 6 and
+        the records each HSV needs, the blended records into the atlases, eq. 12."""
         clock = {"start": time.perf_counter()}
+        phis = self._angles(camera, lights)
+        clock["azimuths"] = time.perf_counter()
+        rows = self._records_needed(phis, kappa)
+        clock["uniformity"] = time.perf_counter()
+        reflectance, alpha = [], None
+        for n in range(max(1, len(lights))):
+            e, a = self.db.blend(rows.ids, rows.weights, rows.angle(phis[0]), rows.angle(phis[1 + n]))
+            if alpha is None:
+                if path_length:
+                    a = self._longer_paths(a, camera, rows.top_u, rows.bot_u, rows.need)
+                alpha = self._atlas(a, rows.of_hsv)  # α does not depend on the light (eq. 5)
+            if lights:
+                re = unpremultiplied(e, a)
+                if shares[n] is not None:
+                    re *= rows.per_row(shares[n])[:, None]
+                reflectance.append(self._atlas(re, rows.of_hsv))
+        world_map = None
+        if world_lit is not None:
+            # one value a record, each repeated over its P pixels (the innermost axis)
+            world_map = np.repeat(self._atlas(rows.per_row(world_lit)[:, None], rows.of_hsv), self.db.params.pixels, 1)
+        clock["lookups_and_maps"] = time.perf_counter()
+        shade = hrir_shadow.self_shadow(alpha, self.shells.layers, k_shadow, form) if form else None
+        clock["shadow"] = time.perf_counter()
+        stages = list(clock)
+        return Maps(
+            alpha,
+            reflectance,
+            shade,
+            [light.name for light in lights],
+            float(rows.uniform.mean()),
+            len(rows.ids) * max(1, len(lights)),
+            {b: clock[b] - clock[a] for a, b in itertools.pairwise(stages)},
+            world_map,
+            backend="numpy",
+        )
+
+    def _angles(self, camera, lights) -> list[np.ndarray]:
+        """φ per sector (flat) toward the camera, then each light (one of 0 with none)."""
         centres = self.axes.centres
         phis = [azimuths(self.axes, _towards(source, centres)).ravel() for source in (camera, *lights)]
         if not lights:
             phis.append(np.zeros_like(phis[0]))
-        clock["azimuths"] = time.perf_counter()
-        # eq. 6 and the records each HSV needs: one at the mean parameters per
-        # uniform HSV, one per sector of a non-uniform HSV (shared with its neighbour)
+        return phis
+
+    def _records_needed(self, phis, kappa) -> _Rows:
+        """Eq. 6 and the records each HSV needs: one at the mean parameters per
+        uniform HSV, one per sector of a non-uniform HSV (shared with its neighbour)."""
         d2 = self.dtau2.copy()
         for phi in phis:
             d2 += _angle_distance2(phi[self.id_top], phi[self.id_bot])
         uniform = d2 < kappa * kappa
         u_idx = np.flatnonzero(uniform)
         s_idx = np.flatnonzero(~uniform)
-        top_u, bot_u = self.id_top[u_idx], self.id_bot[u_idx]
         need = np.zeros(len(phis[0]), bool)
         need[self.id_top[s_idx]] = True
         need[self.id_bot[s_idx]] = True
@@ -342,63 +494,46 @@ class MapBuilder:
         slot = np.empty(len(phis[0]), np.int64)
         n_uniform = len(u_idx)
         slot[need] = n_uniform + np.arange(len(need))
-        rows_of_hsv = np.empty((len(uniform), 2), np.int64)  # the records of each HSV's top and bottom row
-        rows_of_hsv[u_idx] = np.arange(n_uniform)[:, None]
-        rows_of_hsv[s_idx, 0] = slot[self.id_top[s_idx]]
-        rows_of_hsv[s_idx, 1] = slot[self.id_bot[s_idx]]
+        of_hsv = np.empty((len(uniform), 2), np.int64)  # the records of each HSV's top and bottom row
+        of_hsv[u_idx] = np.arange(n_uniform)[:, None]
+        of_hsv[s_idx, 0] = slot[self.id_top[s_idx]]
+        of_hsv[s_idx, 1] = slot[self.id_bot[s_idx]]
         ids = np.concatenate([self.mean_ids[u_idx], self.sector_ids[need]])
-        wts = np.concatenate([self.mean_w[u_idx], self.sector_w[need]])
+        weights = np.concatenate([self.mean_w[u_idx], self.sector_w[need]])
+        return _Rows(uniform, self.id_top[u_idx], self.id_bot[u_idx], need, of_hsv, ids, weights)
 
-        def angle(phi):
-            top, bot = phi[top_u], phi[bot_u]
-            return np.concatenate([top + 0.5 * _wrap(bot - top), phi[need]]).astype(np.float32)
 
-        def per_row(values):  # per sector -> per record: a uniform HSV's mean, a needed sector's own
-            return np.concatenate([0.5 * (values[top_u] + values[bot_u]), values[need]]).astype(np.float32)
+@dataclasses.dataclass(eq=False)
+class _Rows:
+    """The records one update blends (numpy oracle): uniform HSVs' first, then
+    the needed sectors', and which record each HSV's two texel rows show."""
 
-        view = angle(phis[0])
-        clock["uniformity"] = time.perf_counter()
-        reflectance, alpha = [], None
-        for n in range(max(1, len(lights))):
-            e, a = self.db.blend(ids, wts, view, angle(phis[1 + n]))
-            if alpha is None:
-                if path_length:
-                    a = self._longer_paths(a, camera, top_u, bot_u, need)
-                alpha = self._atlas(a, rows_of_hsv)  # α does not depend on the light (eq. 5)
-            if lights:
-                re = unpremultiplied(e, a)
-                lit = None  # the share of the light past the hair (global shadows) and other objects
-                if through is not None and n in through_lights:
-                    lit = through.transmittance(lights[n], k_shadow).ravel()
-                if occluders is not None and n in occluded_lights:
-                    seen = self.occlusion(lights[n], occluders)
-                    lit = seen if lit is None else lit * seen
-                if lit is not None:
-                    re *= per_row(lit)[:, None]
-                reflectance.append(self._atlas(re, rows_of_hsv))
-        world_map = None
-        if world is not None and not world.dark:
-            shading = through if world_through else None
-            lit = self.world_visibility(world, shading, occluders, k_shadow) * record_mean(self.db)
-            # one value a record, each repeated over its P pixels (the innermost axis)
-            world_map = np.repeat(self._atlas(per_row(lit)[:, None], rows_of_hsv), self.db.params.pixels, axis=1)
-        clock["lookups_and_maps"] = time.perf_counter()
-        shade = None
-        if shadow if shadow is not None else any(light.shadow for light in lights):
-            shade = hrir_shadow.self_shadow(alpha, self.shells.layers, k_shadow, shadow_form)
-        clock["shadow"] = time.perf_counter()
-        stages = list(clock)
-        seconds = {b: clock[b] - clock[a] for a, b in itertools.pairwise(stages)}
-        return Maps(
-            alpha,
-            reflectance,
-            shade,
-            [light.name for light in lights],
-            float(uniform.mean()),
-            len(ids) * max(1, len(lights)),
-            seconds,
-            world_map,
-        )
+    uniform: np.ndarray  # per HSV: eq. 6 passed
+    top_u: np.ndarray  # the top and bottom sectors of the uniform HSVs
+    bot_u: np.ndarray
+    need: np.ndarray  # the sectors whose own record a non-uniform HSV shows
+    of_hsv: np.ndarray  # HSVs x 2: record of the top and bottom row
+    ids: np.ndarray  # records x KMAX DB neighbours
+    weights: np.ndarray
+
+    def angle(self, phi) -> np.ndarray:
+        """Per sector -> per record: a uniform HSV's mean angle (on the circle), a needed sector's own."""
+        top, bot = phi[self.top_u], phi[self.bot_u]
+        return np.concatenate([top + 0.5 * _wrap(bot - top), phi[self.need]]).astype(np.float32)
+
+    def per_row(self, values) -> np.ndarray:
+        """Per sector -> per record: a uniform HSV's mean, a needed sector's own."""
+        return np.concatenate([0.5 * (values[self.top_u] + values[self.bot_u]), values[self.need]]).astype(np.float32)
+
+
+def _source(source) -> tuple[int, tuple]:
+    """A camera or light as the native update takes it: (from_point, xyz), the
+    direction toward it everywhere (a sun, an orthographic view) or its position."""
+    if isinstance(source, Light) and source.kind == "SUN":
+        return 0, tuple(float(x) for x in -source.direction)
+    if isinstance(source, Camera) and source.ortho_scale is not None:
+        return 0, tuple(float(x) for x in -source.forward)
+    return 1, tuple(float(x) for x in source.position)
 
 
 def _planned_settings(plan, through, occluders=None) -> dict:

@@ -2,7 +2,7 @@
 
 from setuptools import Extension, setup
 
-SOURCES = [f"src/{name}.c" for name in ("sector", "trace", "threads", "build", "index", "file", "frame")]
+SOURCES = [f"src/{name}.c" for name in ("sector", "trace", "threads", "build", "index", "file", "frame", "update")]
 
 setup(
     packages=["satf_hair_native"],
@@ -12,7 +12,7 @@ setup(
             sources=["binding/_hrirdb.c", *SOURCES],
             include_dirs=["src"],
             define_macros=[("Py_LIMITED_API", "0x030B0000")],
-            extra_compile_args=["-std=c11", "-O3", "-Wall", "-Wextra", "-Werror"],
+            extra_compile_args=["-std=c11", "-O3", "-fno-math-errno", "-Wall", "-Wextra", "-Werror"],
             libraries=["m", "pthread"],
             py_limited_api=True,
         )

@@ -37,6 +37,7 @@ class GroomState:
     seconds: float = 0.0
     updates: int = 0  # how many times the maps were made
     warnings: list = dataclasses.field(default_factory=list)  # lamps left out, said in the log and the panel
+    maps: satf.Maps | None = None  # the last maps: the next update writes into their arrays
 
 
 _STATE: dict[str, GroomState] = {}
@@ -391,7 +392,8 @@ def _refresh(scene, source, force: bool, occluders) -> bool:
     if key == state.last and not force:
         return False
     started = time.perf_counter()
-    maps = state.builder.update_planned(camera, plan, occluders=occluders)  # it owns its global shadow
+    maps = state.builder.update_planned(camera, plan, occluders=occluders, into=state.maps)  # it owns its global shadow
+    state.maps = maps
     _write_images(s.groom_key, maps)
     state.last, state.seconds = key, time.perf_counter() - started
     state.updates += 1

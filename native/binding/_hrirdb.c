@@ -19,6 +19,7 @@
 #include <string.h>
 
 #include "hrirdb.h"
+#include "update.h"
 
 typedef struct {
     PyObject *db_type;
@@ -175,7 +176,7 @@ static PyObject *raise_status(PyObject *module, const hrirdb_error *err)
 
 /* --- buffers ----------------------------------------------------------- */
 
-/* Get a C-contiguous buffer of `kind` ('f' float32, 'd' float64, 'q' int64)
+/* Get a C-contiguous buffer of `kind` ('f' float32, 'd' float64, 'q' int64, 'B' uint8)
  * with `ndim` dimensions; shape[i] < 0 means any. */
 static int get_array(PyObject *obj, Py_buffer *view, const char *name, char kind,
                      int writable, int ndim, const Py_ssize_t *shape)
@@ -190,12 +191,12 @@ static int get_array(PyObject *obj, Py_buffer *view, const char *name, char kind
     const char *fmt = view->format ? view->format : "B";
     if (*fmt == '<' || *fmt == '=' || *fmt == '@')
         ++fmt;
-    const Py_ssize_t size = kind == 'f' ? 4 : 8;
+    const Py_ssize_t size = kind == 'f' ? 4 : (kind == 'B' ? 1 : 8);
     int ok = view->itemsize == size && fmt[1] == '\0' &&
              (fmt[0] == kind || (kind == 'q' && fmt[0] == 'l' && size == sizeof(long)));
     if (!ok) {
         PyErr_Format(PyExc_ValueError, "%s must hold %s, not format '%s'", name,
-                     kind == 'f' ? "float32" : (kind == 'd' ? "float64" : "int64"),
+                     kind == 'f' ? "float32" : (kind == 'd' ? "float64" : (kind == 'B' ? "uint8" : "int64")),
                      view->format ? view->format : "B");
         PyBuffer_Release(view);
         return -1;
@@ -474,6 +475,216 @@ done:
     return result;
 }
 
+
+/* --- the on-line update (update.h) ---------------------------------------- */
+
+/* The update's arrays by keyword: where each goes in satf_update (input) or
+ * satf_update_maps (output) and how many elements it holds, per sector, per
+ * HSV or per texel, times `width` (trailing axes flattened by the caller). */
+typedef struct {
+    const char *name;
+    char kind;     /* get_array's */
+    char per;      /* 's' sector, 'h' HSV, 'm' texel of the atlas */
+    int width;     /* elements per sector, HSV or texel */
+    int output;    /* 1: in satf_update_maps, written */
+    int optional;  /* 1: may be None or left out */
+    size_t offset;
+} update_array;
+
+static const update_array UPDATE_ARRAYS[] = {
+    {"centres", 'd', 's', 3, 0, 0, offsetof(satf_update, centres)},
+    {"e_s", 'd', 's', 3, 0, 0, offsetof(satf_update, e_s)},
+    {"e_t", 'd', 's', 3, 0, 0, offsetof(satf_update, e_t)},
+    {"sector_ids", 'q', 's', HRIRDB_KMAX, 0, 0, offsetof(satf_update, sector_ids)},
+    {"sector_w", 'd', 's', HRIRDB_KMAX, 0, 0, offsetof(satf_update, sector_w)},
+    {"mean_ids", 'q', 'h', HRIRDB_KMAX, 0, 0, offsetof(satf_update, mean_ids)},
+    {"mean_w", 'd', 'h', HRIRDB_KMAX, 0, 0, offsetof(satf_update, mean_w)},
+    {"dtau2", 'd', 'h', 1, 0, 0, offsetof(satf_update, dtau2)},
+    {"texel", 'q', 'h', 1, 0, 0, offsetof(satf_update, texel)},
+    {"world_lit", 'd', 's', 1, 0, 1, offsetof(satf_update, world_lit)},
+    {"alpha", 'f', 'm', 1, 1, 0, offsetof(satf_update_maps, alpha)},
+    {"shadow", 'f', 'm', 1, 1, 1, offsetof(satf_update_maps, shadow)},
+    {"world", 'f', 'm', 1, 1, 1, offsetof(satf_update_maps, world)},
+    {"uniform", 'B', 'h', 1, 1, 1, offsetof(satf_update_maps, uniform)},
+};
+#define N_UPDATE_ARRAYS (sizeof UPDATE_ARRAYS / sizeof *UPDATE_ARRAYS)
+#define UPDATE_BUFFERS (N_UPDATE_ARRAYS + 2 * SATF_UPDATE_MAX_LIGHTS)
+
+/* One array as a flat buffer of exactly `n` elements of its kind (any shape). */
+static int get_flat(PyObject *obj, Py_buffer *b, const char *name, char kind, int writable, Py_ssize_t n)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, b, flags) < 0) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous%s array", name, writable ? " writable" : "");
+        return -1;
+    }
+    const char *fmt = b->format ? b->format : "B";
+    if (*fmt == '<' || *fmt == '=' || *fmt == '@')
+        ++fmt;
+    const Py_ssize_t size = kind == 'f' ? 4 : (kind == 'B' ? 1 : 8);
+    if (b->itemsize != size || fmt[1] != '\0' ||
+        !(fmt[0] == kind || (kind == 'q' && fmt[0] == 'l' && size == sizeof(long)))) {
+        PyErr_Format(PyExc_ValueError, "%s must hold %s, not format '%s'", name,
+                     kind == 'f' ? "float32" : (kind == 'd' ? "float64" : (kind == 'B' ? "uint8" : "int64")),
+                     b->format ? b->format : "B");
+        PyBuffer_Release(b);
+        return -1;
+    }
+    if (b->len / size != n) {
+        PyErr_Format(PyExc_ValueError, "%s holds %zd elements; expected %zd", name, b->len / size, n);
+        PyBuffer_Release(b);
+        return -1;
+    }
+    return 0;
+}
+
+static int get_source(PyObject *obj, satf_update_source *s, const char *name)
+{
+    if (!PyArg_ParseTuple(obj, "i(ddd)", &s->from_point, &s->at[0], &s->at[1], &s->at[2])) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_ValueError, "%s must be (from_point, (x, y, z))", name);
+        return -1;
+    }
+    return 0;
+}
+
+/* update(layout=(C, S, L, U), camera=(from_point, xyz), lights=[(from_point, xyz)],
+ *        kappa, shadow_form, k_shadow, threads, lit=[f64 per sector | None per light],
+ *        reflectance=[f32 map per light], and the arrays of UPDATE_ARRAYS by name) -> lookups */
+static PyObject *db_update(PyObject *self, PyObject *args, PyObject *kwargs)
+{
+    if (PyTuple_Size(args) != 0 || !kwargs) {
+        PyErr_SetString(PyExc_TypeError, "update takes keyword arguments only");
+        return NULL;
+    }
+    satf_update u;
+    satf_update_maps out;
+    memset(&u, 0, sizeof u);
+    memset(&out, 0, sizeof out);
+    u.shadow_form = SATF_SHADOW_NONE;
+    Py_buffer b[UPDATE_BUFFERS];
+    int held = 0;
+    PyObject *result = NULL, *lights = NULL, *lit = NULL, *refl = NULL;
+    PyObject *arrays[N_UPDATE_ARRAYS] = {NULL};
+    int have_layout = 0, have_camera = 0, have_map = 0;
+    Py_ssize_t pos = 0;
+    PyObject *key, *value;
+    while (PyDict_Next(kwargs, &pos, &key, &value)) {
+        const char *name = PyUnicode_AsUTF8AndSize(key, NULL);
+        if (!name)
+            return NULL;
+        size_t i = 0;
+        while (i < N_UPDATE_ARRAYS && strcmp(UPDATE_ARRAYS[i].name, name) != 0)
+            ++i;
+        if (i < N_UPDATE_ARRAYS)
+            arrays[i] = value == Py_None ? NULL : value;
+        else if (!strcmp(name, "layout")) {
+            if (!PyArg_ParseTuple(value, "IIII", &u.clusters, &u.sections, &u.layers, &u.sectors)) {
+                PyErr_Clear();
+                PyErr_SetString(PyExc_ValueError, "layout must be (clusters, sections, layers, sectors)");
+                return NULL;
+            }
+            have_layout = 1;
+        } else if (!strcmp(name, "map_size")) {
+            long long w, h;
+            if (!PyArg_ParseTuple(value, "LL", &w, &h)) {
+                PyErr_Clear();
+                PyErr_SetString(PyExc_ValueError, "map_size must be (width, height)");
+                return NULL;
+            }
+            u.map_width = w, u.map_height = h, have_map = 1;
+        } else if (!strcmp(name, "camera")) {
+            if (get_source(value, &u.camera, "camera") < 0)
+                return NULL;
+            have_camera = 1;
+        } else if (!strcmp(name, "lights"))
+            lights = value;
+        else if (!strcmp(name, "lit"))
+            lit = value;
+        else if (!strcmp(name, "reflectance"))
+            refl = value;
+        else if (!strcmp(name, "kappa") || !strcmp(name, "k_shadow")) {
+            const double x = PyFloat_AsDouble(value);
+            if (x == -1.0 && PyErr_Occurred())
+                return NULL;
+            *(name[0] == 'k' && name[1] == 'a' ? &u.kappa : &u.k_shadow) = x;
+        } else if (!strcmp(name, "shadow_form") || !strcmp(name, "threads")) {
+            const long x = PyLong_AsLong(value);
+            if (x == -1 && PyErr_Occurred())
+                return NULL;
+            if (x < -1 || x > 256) {
+                PyErr_Format(PyExc_ValueError, "%s = %ld is out of range", name, x);
+                return NULL;
+            }
+            *(name[0] == 's' ? &u.shadow_form : &u.threads) = (int)x;
+        } else {
+            PyErr_Format(PyExc_TypeError, "update got an unknown argument %R", key);
+            return NULL;
+        }
+    }
+    if (!have_layout || !have_camera || !have_map || !lights || !refl) {
+        PyErr_SetString(PyExc_TypeError, "update needs layout, map_size, camera, lights and reflectance");
+        return NULL;
+    }
+    if (!PyList_Check(lights) || PyList_Size(lights) > SATF_UPDATE_MAX_LIGHTS || !PyList_Check(refl) ||
+        PyList_Size(refl) != PyList_Size(lights) || (lit && (!PyList_Check(lit) || PyList_Size(lit) != PyList_Size(lights)))) {
+        PyErr_Format(PyExc_ValueError, "lights, lit and reflectance must be lists of one entry a light (at most %d)",
+                     SATF_UPDATE_MAX_LIGHTS);
+        return NULL;
+    }
+    u.n_lights = (int)PyList_Size(lights);
+    for (int i = 0; i < u.n_lights; ++i)
+        if (get_source(PyList_GetItem(lights, i), &u.lights[i], "a light") < 0)
+            return NULL;
+    const Py_ssize_t sectors = (Py_ssize_t)u.clusters * u.sections * u.layers * u.sectors;
+    const Py_ssize_t hsvs = u.sections ? (Py_ssize_t)u.clusters * (u.sections - 1) * u.layers * u.sectors : 0;
+    const Py_ssize_t texels = (Py_ssize_t)(u.map_width * u.map_height);
+    if (u.map_width < 0 || u.map_height < 0 || texels / (u.map_width ? u.map_width : 1) != u.map_height) {
+        PyErr_SetString(PyExc_ValueError, "map_size is negative or too large");
+        return NULL;
+    }
+    for (size_t i = 0; i < N_UPDATE_ARRAYS; ++i) {
+        const update_array *a = &UPDATE_ARRAYS[i];
+        if (!arrays[i]) {
+            if (!a->optional) {
+                PyErr_Format(PyExc_TypeError, "update needs %s", a->name);
+                goto done;
+            }
+            continue;
+        }
+        const Py_ssize_t n = a->width * (a->per == 's' ? sectors : (a->per == 'h' ? hsvs : texels));
+        if (get_flat(arrays[i], &b[held], a->name, a->kind, a->output, n) < 0)
+            goto done;
+        *(void **)((char *)(a->output ? (void *)&out : (void *)&u) + a->offset) = b[held++].buf;
+    }
+    for (int i = 0; i < u.n_lights; ++i) {
+        if (get_flat(PyList_GetItem(refl, i), &b[held], "reflectance", 'f', 1, texels) < 0)
+            goto done;
+        out.reflectance[i] = b[held++].buf;
+        PyObject *l = lit ? PyList_GetItem(lit, i) : Py_None;
+        if (l != Py_None) {
+            if (get_flat(l, &b[held], "lit", 'd', 0, sectors) < 0)
+                goto done;
+            u.lit[i] = b[held++].buf;
+        }
+    }
+    hrirdb_error err;
+    int rc;
+    const hrirdb *db = ((DBObject *)self)->db;
+    Py_BEGIN_ALLOW_THREADS
+    rc = satf_update_run(db, &u, &out, &err);
+    Py_END_ALLOW_THREADS
+    if (rc)
+        raise_status(module_of(self), &err);
+    else
+        result = PyLong_FromUnsignedLongLong(out.lookups);
+done:
+    while (held > 0)
+        PyBuffer_Release(&b[--held]);
+    return result;
+}
+
 static PyMethodDef db_methods[] = {
     {"params", db_params, METH_NOARGS, "The build parameters as a dict."},
     {"info", db_info, METH_NOARGS, "checksum and build_steps."},
@@ -489,6 +700,8 @@ static PyMethodDef db_methods[] = {
      "neighbours(tau f32[n,3], out_ids i64[n,4], out_weights f64[n,4], threads=0)"},
     {"blend", db_blend, METH_VARARGS,
      "blend(ids, weights, phi_v, phi_l, out_e, out_alpha, threads=0)"},
+    {"update", (PyCFunction)(void (*)(void))db_update, METH_VARARGS | METH_KEYWORDS,
+     "update(**named arrays and settings) -> lookups: the on-line maps (update.h)"},
     {NULL, NULL, 0, NULL},
 };
 

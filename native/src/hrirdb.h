@@ -25,6 +25,7 @@ extern "C" {
 #endif
 
 #define HRIRDB_FORMAT_VERSION 1u
+#define HRIRDB_KMAX 4 /* the samples a blended look-up mixes (hrirdb_neighbours' columns) */
 
 typedef enum hrirdb_status {
     HRIRDB_OK = 0,

@@ -11,7 +11,8 @@
 #include <string.h>
 
 #define LEAF 16
-#define KMAX 4
+#define KMAX HRIRDB_KMAX
+#define PREFETCH_AHEAD 2 /* records whose memory is asked for while one is blended */
 
 typedef struct tree {
     const double *xyz[3]; /* the weighted points in kd order, one array per axis */
@@ -269,49 +270,81 @@ int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau, int threads,
 /* phi in radians to a position in [0, bins) on the bin grid (bin b at 2 pi b / bins). */
 static double bin_position(float phi, uint32_t bins)
 {
-    double u = fmod((double)phi, HRIRDB_TWO_PI);
+    double u = fabs((double)phi) < HRIRDB_TWO_PI ? (double)phi : fmod((double)phi, HRIRDB_TWO_PI); /* fmod's own value */
     if (u < 0.0)
         u += HRIRDB_TWO_PI;
     double x = u * bins / HRIRDB_TWO_PI;
     return x >= bins ? x - bins : x;
 }
 
-/* One record blended from k samples with weights w (summing to 1) and
- * bilinear in both angles: the k x 2 x 2 records and weights are gathered and
- * prefetched first, then each is added over its contiguous pixels. */
-static void blend_one(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
-                      float phi_l, float *oe, float *oa)
+/* The k x 2 x 2 records a blended look-up mixes and their weights: the k
+ * samples' weights ws times bilinear weights in both angles. Returns their count. */
+static int record_corners(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
+                          float phi_l, const float **r, double *w)
 {
     const hrirdb_params *p = &db->header->params;
-    const uint32_t P = p->pixels, V = p->view_bins, L = p->light_bins;
-    const size_t rec = 2u * P;
+    const uint32_t V = p->view_bins, L = p->light_bins;
+    const size_t rec = 2u * p->pixels;
     const double xv = bin_position(phi_v, V), xl = bin_position(phi_l, L);
     const uint32_t v0 = (uint32_t)xv % V, l0 = (uint32_t)xl % L;
     const double fv = xv - floor(xv), fl = xl - floor(xl);
     const uint32_t bv[2] = {v0, (v0 + 1) % V}, bl[2] = {l0, (l0 + 1) % L};
     const double wv[2] = {1.0 - fv, fv}, wl[2] = {1.0 - fl, fl};
-    const float *r[KMAX * 4];
-    double w[KMAX * 4];
     int m = 0;
     for (int s = 0; s < k; ++s)
         for (int x = 0; x < 2; ++x)
             for (int y = 0; y < 2; ++y, ++m) {
-                w[m] = ws[s] * wv[x] * wl[y];
+                if (w)
+                    w[m] = ws[s] * wv[x] * wl[y];
                 r[m] = db->records + (((size_t)ids[s] * V + bv[x]) * L + bl[y]) * rec;
-                for (size_t line = 0; line < rec; line += 16)
-                    __builtin_prefetch(r[m] + line);
             }
-    double e[HRIRDB_MAX_PIXELS], a[HRIRDB_MAX_PIXELS];
-    memset(e, 0, sizeof(double) * P);
-    memset(a, 0, sizeof(double) * P);
+    return m;
+}
+
+void hrirdb_prefetch_record(const hrirdb *db, int k, const uint32_t *ids, float phi_v, float phi_l)
+{
+    const float *r[KMAX * 4];
+    const int m = record_corners(db, k, ids, NULL, phi_v, phi_l, r, NULL);
+    const size_t rec = 2u * db->header->params.pixels;
     for (int q = 0; q < m; ++q)
-        for (uint32_t j = 0; j < P; ++j) {
-            e[j] += w[q] * r[q][j];
-            a[j] += w[q] * r[q][P + j];
-        }
+        for (size_t line = 0; line < rec; line += 16)
+            __builtin_prefetch(r[q] + line);
+}
+
+/* One record blended from k samples with weights w (summing to 1) and
+ * bilinear in both angles: the records are gathered, then added eight pixels
+ * at a time over their contiguous pixels. Callers prefetch a few ahead
+ * (hrirdb_prefetch_record). On x86-64 Linux also an AVX2 clone, chosen at load
+ * time (the pixels' sums are the same in any lane width: no FMA, no reordering). */
+#if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__) && !defined(__clang__) && !defined(HRIRDB_FUZZING)
+__attribute__((target_clones("avx2", "default")))
+#endif
+void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
+                         float phi_l, float *oe, float *oa)
+{
+    const uint32_t P = db->header->params.pixels;
+    const size_t rec = 2u * P;
+    const float *r[KMAX * 4];
+    double w[KMAX * 4];
+    const int m = record_corners(db, k, ids, ws, phi_v, phi_l, r, w);
+    double acc[2 * HRIRDB_MAX_PIXELS]; /* e, then alpha: a record's layout */
+    size_t j = 0;
+    for (; j + 8 <= rec; j += 8) { /* eight pixels in registers over every record, in order */
+        double t[8] = {0};
+        for (int q = 0; q < m; ++q)
+            for (int i = 0; i < 8; ++i)
+                t[i] += w[q] * r[q][j + i];
+        memcpy(acc + j, t, sizeof t);
+    }
+    for (; j < rec; ++j) {
+        double t = 0;
+        for (int q = 0; q < m; ++q)
+            t += w[q] * r[q][j];
+        acc[j] = t;
+    }
     for (uint32_t j = 0; j < P; ++j) {
-        oe[j] = (float)e[j];
-        oa[j] = (float)(a[j] > 1.0 ? 1.0 : a[j]);
+        oe[j] = (float)acc[j];
+        oa[j] = (float)(acc[P + j] > 1.0 ? 1.0 : acc[P + j]);
     }
 }
 
@@ -360,7 +393,7 @@ static int lookup_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
         }
         double w[KMAX];
         blend_weights(&b, w);
-        blend_one(c->db, b.n, b.id, w, c->phi_v[i], c->phi_l[i], oe, oa);
+        hrirdb_blend_record(c->db, b.n, b.id, w, c->phi_v[i], c->phi_l[i], oe, oa);
     }
     return HRIRDB_OK;
 }
@@ -420,11 +453,20 @@ static int blend_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
     for (uint64_t i = begin; i < end; ++i) {
         uint32_t ids[KMAX];
         int k = 0;
+        if (i + PREFETCH_AHEAD < end) {
+            const uint64_t n = i + PREFETCH_AHEAD;
+            while (k < KMAX && c->ids[KMAX * n + k] >= 0) {
+                ids[k] = (uint32_t)c->ids[KMAX * n + k];
+                ++k;
+            }
+            hrirdb_prefetch_record(c->db, k, ids, c->phi_v[n], c->phi_l[n]);
+            k = 0;
+        }
         while (k < KMAX && c->ids[KMAX * i + k] >= 0) {
             ids[k] = (uint32_t)c->ids[KMAX * i + k];
             ++k;
         }
-        blend_one(c->db, k, ids, c->weights + KMAX * i, c->phi_v[i], c->phi_l[i],
+        hrirdb_blend_record(c->db, k, ids, c->weights + KMAX * i, c->phi_v[i], c->phi_l[i],
                   c->out_e + i * P, c->out_a + i * P);
     }
     return HRIRDB_OK;

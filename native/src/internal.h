@@ -83,6 +83,12 @@ uint64_t hrirdb_trace_one(hrirdb_tracer *t, const double *density,
 
 /* index.c */
 int hrirdb_index_build(hrirdb *db);
+/* One record blended from k samples with weights ws (summing to 1), bilinear in
+ * both angles (finite): the arithmetic of hrirdb_blend, one query. */
+void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
+                         float phi_l, float *oe, float *oa);
+/* Ask for the memory of the records such a look-up will read (a hint only). */
+void hrirdb_prefetch_record(const hrirdb *db, int k, const uint32_t *ids, float phi_v, float phi_l);
 void hrirdb_index_free(hrirdb *db);
 
 /* threads.c: run fn(i, ctx) for i in [0, n) on `threads` threads in chunks,

@@ -2,6 +2,7 @@
  * Prints "N passed, N failed" and exits nonzero on any failure. */
 #define _POSIX_C_SOURCE 200809L
 #include "../src/hrirdb.h"
+#include "../src/update.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -533,6 +534,97 @@ static void test_frame(void)
     CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
 }
 
+
+/* The on-line update on one cluster of 3 sections x 2 layers x 2 sectors:
+ * κ = 0 makes every HSV show its sectors' own records, which must be
+ * hrirdb_blend's at the same neighbours and angles; threads change nothing;
+ * bad input is named. */
+static void test_update(void)
+{
+    current = "update";
+    hrirdb_params p = small();
+    hrirdb *db = built(&p, 2);
+    CHECK(db != NULL);
+    if (!db)
+        return;
+    enum { S = 3, L = 2, U = 2, N = S * L * U, H = (S - 1) * L * U };
+    const int P = (int)p.pixels, W = U * P, HT = L * 2 * (S - 1);
+    double centres[N * 3], es[N * 3], et[N * 3], sw[N * HRIRDB_KMAX], mw[H * HRIRDB_KMAX], dtau2[H];
+    int64_t sid[N * HRIRDB_KMAX], mid[H * HRIRDB_KMAX], texel[H];
+    for (int n = 0; n < N; ++n) {
+        const double a = 0.7 * n;
+        centres[3 * n] = 0.01 * n, centres[3 * n + 1] = 0.02 * (n % 3), centres[3 * n + 2] = 0.05;
+        es[3 * n] = cos(a), es[3 * n + 1] = sin(a), es[3 * n + 2] = 0;
+        et[3 * n] = -sin(a), et[3 * n + 1] = cos(a), et[3 * n + 2] = 0;
+        for (int k = 0; k < HRIRDB_KMAX; ++k)
+            sid[HRIRDB_KMAX * n + k] = k < 2 ? (n * 7 + k) % (int)p.samples : -1, sw[HRIRDB_KMAX * n + k] = k < 2 ? 0.5 : 0;
+    }
+    for (int h = 0; h < H; ++h) {
+        const int l = h / ((S - 1) * U), s = (h / U) % (S - 1), u = h % U;
+        texel[h] = (int64_t)((l * (S - 1) + s) * 2) * W + u * P;
+        dtau2[h] = 0;
+        for (int k = 0; k < HRIRDB_KMAX; ++k)
+            mid[HRIRDB_KMAX * h + k] = k == 0 ? h % (int)p.samples : -1, mw[HRIRDB_KMAX * h + k] = k == 0 ? 1 : 0;
+    }
+    satf_update u = {0};
+    u.clusters = 1, u.sections = S, u.layers = L, u.sectors = U;
+    u.centres = centres, u.e_s = es, u.e_t = et, u.sector_ids = sid, u.sector_w = sw;
+    u.mean_ids = mid, u.mean_w = mw, u.dtau2 = dtau2, u.texel = texel;
+    u.map_width = W, u.map_height = HT;
+    u.camera = (satf_update_source){1, {0.3, -0.4, 0.2}};
+    u.lights[0] = (satf_update_source){0, {0.2, 0.5, 0.8}};
+    u.n_lights = 1, u.kappa = 0.0, u.shadow_form = SATF_SHADOW_SUM, u.k_shadow = 0.6;
+    float alpha[W * HT], re[W * HT], shade[W * HT], alpha2[W * HT], re2[W * HT], shade2[W * HT];
+    uint8_t uni[H];
+    satf_update_maps out = {alpha, {re}, shade, NULL, uni, 0};
+    hrirdb_error err;
+    u.threads = 1;
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_OK);
+    CHECK(out.lookups == N);
+    int finite = 1, none_uniform = 1;
+    for (int i = 0; i < W * HT; ++i)
+        finite &= isfinite(alpha[i]) && isfinite(re[i]) && isfinite(shade[i]) && shade[i] >= 0 && shade[i] <= 1;
+    for (int h = 0; h < H; ++h)
+        none_uniform &= uni[h] == 0;
+    CHECK(finite && none_uniform);
+    /* the bottom row of HSV 0 (layer 0, section 0, sector 0) is sector (s 1, l 0, u 0)'s own record */
+    const int n = (1 * L + 0) * U + 0;
+    double d[3] = {0.3 - centres[3 * n], -0.4 - centres[3 * n + 1], 0.2 - centres[3 * n + 2]};
+    const double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    const float pv = (float)atan2((d[0] * et[3 * n] + d[1] * et[3 * n + 1]) / len, (d[0] * es[3 * n] + d[1] * es[3 * n + 1]) / len);
+    const float pl = (float)atan2(0.2 * et[3 * n] + 0.5 * et[3 * n + 1], 0.2 * es[3 * n] + 0.5 * es[3 * n + 1]);
+    float e1[64], a1[64];
+    CHECK(hrirdb_blend(db, 1, sid + HRIRDB_KMAX * n, sw + HRIRDB_KMAX * n, &pv, &pl, 1, e1, a1, &err) == HRIRDB_OK);
+    double worst = 0;
+    for (int j = 0; j < P; ++j)
+        worst = fmax(worst, fabs(alpha[texel[0] + W + j] - a1[j]));
+    CHECK(worst < 1e-6);
+    satf_update_maps out2 = {alpha2, {re2}, shade2, NULL, NULL, 0};
+    u.threads = 3;
+    CHECK(satf_update_run(db, &u, &out2, &err) == HRIRDB_OK);
+    CHECK(memcmp(alpha, alpha2, sizeof alpha) == 0 && memcmp(re, re2, sizeof re) == 0 && memcmp(shade, shade2, sizeof shade) == 0);
+    /* bad input, named */
+    u.camera.at[1] = NAN;
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "camera"));
+    u.camera.at[1] = -0.4;
+    sid[HRIRDB_KMAX * 3] = (int64_t)p.samples;
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "sector 3"));
+    sid[HRIRDB_KMAX * 3] = 0;
+    texel[1] = (int64_t)W * HT;
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "HSV 1's texel"));
+    texel[1] = P;
+    u.kappa = NAN;
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "kappa"));
+    u.kappa = 0;
+    u.layers = 65;
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "layers"));
+    u.layers = L;
+    out.shadow = NULL;
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "shadow"));
+    CHECK(satf_update_run(NULL, &u, &out, &err) == HRIRDB_ESTATE);
+    hrirdb_release(db);
+}
+
 int main(void)
 {
     test_params();
@@ -543,6 +635,7 @@ int main(void)
     test_progress_and_cancel();
     test_file();
     test_frame();
+    test_update();
     printf("%d passed, %d failed\n", passed, failed);
     return failed ? 1 : 0;
 }

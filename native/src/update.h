@@ -1,0 +1,71 @@
+/* update.h — the on-line SATF maps in native code (NOTES §7.1–7.4, eq. 4, 6, 7, 12).
+ *
+ * The arithmetic of hrir/satf.py's numpy path (MapBuilder.update), which the
+ * tests hold it to: per sector the view and light azimuths, per HSV eq. 6's
+ * uniformity test, one record at the mean parameters for a uniform HSV or each
+ * sector's own for the others (eq. 7 is the bilinear filter between the two
+ * rows), written into the reflectance, α and world atlases at the texels
+ * hrir.shells.hsv_texels gives, then eq. 12's self-shadow from the α of the
+ * layers outside. The static part (sector axes, DB neighbours, eq. 6's τ
+ * part, texels) is the caller's, found once per groom.
+ */
+#ifndef SATF_UPDATE_H
+#define SATF_UPDATE_H
+
+#include "hrirdb.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define SATF_UPDATE_MAX_LIGHTS 64
+
+enum { SATF_SHADOW_NONE = -1, SATF_SHADOW_SUM = 0, SATF_SHADOW_PRODUCT = 1 };
+
+/* The camera or a light, as the sector centres see it. */
+typedef struct satf_update_source {
+    int from_point; /* 1: toward `at` from each sector centre; 0: along `at` everywhere (a sun, an orthographic view) */
+    double at[3];
+} satf_update_source;
+
+typedef struct satf_update {
+    /* the groom's layout: sectors C x S x L x U, HSVs in face order C x L x (S-1) x U */
+    uint32_t clusters, sections, layers, sectors;
+    const double *centres, *e_s, *e_t;                /* per sector x 3 */
+    const int64_t *sector_ids; const double *sector_w; /* per sector x HRIRDB_KMAX (ids -1 past the last) */
+    const int64_t *mean_ids; const double *mean_w;     /* per HSV x HRIRDB_KMAX: at each HSV's mean τ */
+    const double *dtau2;                               /* per HSV: eq. 6's τ part, squared */
+    const int64_t *texel;                              /* per HSV: its top row's first texel */
+    int64_t map_width, map_height;                     /* the atlases; a bottom row is one width above its top */
+    /* this view and these lights */
+    satf_update_source camera;
+    satf_update_source lights[SATF_UPDATE_MAX_LIGHTS];
+    int n_lights;                  /* 0: only α, at a light azimuth of 0 */
+    double kappa;                  /* eq. 6's threshold */
+    const double *lit[SATF_UPDATE_MAX_LIGHTS]; /* per light: the share past shadows per sector, or NULL (all) */
+    const double *world_lit;       /* per sector: the world's light reaching it, or NULL (no world atlas) */
+    int shadow_form;               /* SATF_SHADOW_*: eq. 12 */
+    double k_shadow;
+    int threads;                   /* 0: one a core */
+} satf_update;
+
+typedef struct satf_update_maps {
+    float *alpha;                                   /* map_height x map_width */
+    float *reflectance[SATF_UPDATE_MAX_LIGHTS];     /* one per light */
+    float *shadow;                                  /* or NULL: with shadow_form SATF_SHADOW_NONE */
+    float *world;                                   /* or NULL: with world_lit NULL */
+    uint8_t *uniform;                               /* per HSV: 1 where eq. 6 passed; may be NULL */
+    uint64_t lookups;                               /* out: records blended, every light counted */
+} satf_update_maps;
+
+/* Fill the maps' HSV texels (the atlas padding is left as it is: 0 for the
+ * maps, 1 for the shadow is what the numpy path leaves there). Refuses, naming
+ * it, a size or texel outside the atlas, a neighbour that is not a sample of
+ * `db`, a weight outside [0, 1], a NaN setting or source, and a direction that
+ * is not finite at some sector. */
+int satf_update_run(const hrirdb *db, const satf_update *u, satf_update_maps *out, hrirdb_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,167 @@
+"""The native update (native/src/update.h) against the numpy oracle of
+hrir.satf.MapBuilder: the same maps, bit for bit where eq. 6 decides the same,
+on every lamp kind, shadow form, world and shadow share, and on the hard
+cases of issue 13 (camera inside the hair, a view down a cluster's axis, an
+orthographic view, every HSV uniform or none); bad input named, never a crash."""
+
+import numpy as np
+import pytest
+
+from hrir import cluster, satf, shells, synthetic
+from hrir import db as hrir_db
+from hrir import native as hrir_native
+from hrir import world as hrir_world
+from hrir.scene import Camera, Light
+
+
+@pytest.fixture(scope="module")
+def groom_shells():
+    fit = cluster.build(synthetic.scalp_groom(400, 16, seed=3), clusters=7)
+    return shells.build(fit, layers=3, sections=9, sectors=6)
+
+
+@pytest.fixture(scope="module")
+def online_db():
+    return hrir_db.build(hrir_db.DBParams(samples=120, view_bins=8, light_bins=8, pixels=6, grid=8))
+
+
+@pytest.fixture(scope="module")
+def builders(groom_shells, online_db):
+    return satf.MapBuilder(groom_shells, online_db), satf.MapBuilder(groom_shells, online_db, backend="numpy")
+
+
+CAMERA = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0])
+SUN = Light("SUN", direction=[-0.3, 0.5, -1.0], name="Sun")
+POINT = Light("POINT", position=[0.3, 0.4, 0.3], name="Point")
+SPOT = Light("SPOT", position=[-0.4, -0.2, 0.5], direction=[0.4, 0.2, -0.5], spot_angle=1.2, name="Spot")
+AREA = Light("AREA", position=[0.0, -0.5, 0.4], direction=[0.0, 0.5, -0.4], area=0.04, name="Area")
+
+
+def assert_same_maps(a: satf.Maps, b: satf.Maps):
+    assert (a.backend, b.backend) == ("native", "numpy")
+    assert a.lights == b.lights and a.lookups == b.lookups and a.uniform == pytest.approx(b.uniform)
+    for name in ("alpha", "shadow", "world"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None), name
+        if x is not None:
+            assert np.isfinite(x).all(), name
+            np.testing.assert_array_equal(x, y, err_msg=name)
+    assert len(a.reflectance) == len(b.reflectance)
+    for x, y in zip(a.reflectance, b.reflectance, strict=True):
+        assert np.isfinite(x).all()
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize(
+    "lights, settings",
+    [
+        ([SUN], {}),
+        ([POINT], {"shadow_form": "product"}),
+        ([SPOT, AREA], {"k_shadow": 0.9}),
+        ([SUN, POINT, SPOT, AREA], {"kappa": 0.2}),
+        ([], {}),
+        ([SUN], {"shadow": False}),
+        ([SUN], {"kappa": 0.0}),
+        ([SUN], {"kappa": 1e9}),
+    ],
+)
+def test_native_update_is_the_numpy_oracle(builders, lights, settings):
+    fast, oracle = builders
+    assert_same_maps(fast.update(CAMERA, lights, **settings), oracle.update(CAMERA, lights, **settings))
+
+
+def test_shadow_shares_and_the_world_are_the_oracles(builders, groom_shells):
+    fast, oracle = builders
+    d, _ = hrir_world.equirect_directions(16, 32)
+    sky = hrir_world.from_equirect(np.clip(0.3 + d[..., 2:3], 0.05, None) * np.array([0.6, 0.7, 1.0]))
+    through = fast.global_shadow
+    settings = {"through": through, "through_lights": frozenset({0}), "world": sky, "world_through": True}
+    got = fast.update(CAMERA, [SUN, POINT], **settings)
+    want = oracle.update(CAMERA, [SUN, POINT], **settings)
+    assert_same_maps(got, want)
+    assert got.world is not None and got.world.max() > 0
+
+
+@pytest.mark.parametrize(
+    "camera",
+    [
+        Camera.look_at([0.0, 0.0, 0.05], [0.3, 0.0, 0.05]),  # inside the hair
+        Camera.look_at([0.0, 0.0, 0.6], [0.0, 0.0, 0.0], up=(0.0, 1.0, 0.0)),  # down onto the crown
+        Camera(position=[0.0, -1.0, 0.0], forward=[0.0, 1.0, 0.0], up=[0.0, 0.0, 1.0], ortho_scale=0.5),
+    ],
+)
+def test_hard_views_agree_and_stay_finite(builders, camera):
+    fast, oracle = builders
+    assert_same_maps(fast.update(camera, [SUN, POINT]), oracle.update(camera, [SUN, POINT]))
+
+
+def test_a_view_along_a_clusters_axis_agrees(builders, groom_shells):
+    fast, oracle = builders
+    c = groom_shells.section_points[0]
+    axis = c[-1] - c[0]
+    camera = Camera.look_at(c[0] - 0.5 * axis, c[-1])
+    assert_same_maps(fast.update(camera, [SUN]), oracle.update(camera, [SUN]))
+
+
+def test_into_refills_the_same_arrays_and_keeps_the_padding(builders):
+    fast, oracle = builders
+    first = fast.update(CAMERA, [SUN, POINT])
+    arrays = [first.alpha, first.shadow, *first.reflectance]
+    again = fast.update(Camera.look_at([-0.5, 0.6, 0.2], [0.0, 0.0, 0.0]), [SUN, POINT], into=first)
+    assert all(x is y for x, y in zip(arrays, [again.alpha, again.shadow, *again.reflectance], strict=True))
+    assert_same_maps(again, oracle.update(Camera.look_at([-0.5, 0.6, 0.2], [0.0, 0.0, 0.0]), [SUN, POINT]))
+    fewer = fast.update(CAMERA, [SUN], into=again)  # one light fewer, no shadow: still the oracle's
+    assert_same_maps(fewer, oracle.update(CAMERA, [SUN]))
+
+
+def test_path_length_runs_on_the_oracle(builders):
+    fast, _ = builders
+    assert fast.update(CAMERA, [SUN], path_length=True).backend == "numpy"
+
+
+def test_bad_input_is_named_not_a_crash(builders, groom_shells, online_db):
+    fast, _ = builders
+    nan_camera = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0])
+    object.__setattr__(nan_camera, "position", np.array([np.nan, 0.0, 0.0]))  # past Camera's own check
+    with pytest.raises(ValueError, match="not finite"):
+        fast.update(nan_camera, [SUN])
+    with pytest.raises(ValueError, match="kappa"):
+        fast.update(CAMERA, [SUN], kappa=float("nan"))
+    broken = satf.MapBuilder(groom_shells, online_db)
+    broken.sector_ids = broken.sector_ids.copy()
+    broken.sector_ids[5, 0] = online_db.params.samples + 3
+    with pytest.raises(ValueError, match="sector 5's DB neighbours"):
+        broken.update(CAMERA, [SUN], kappa=0.0)
+    broken = satf.MapBuilder(groom_shells, online_db)
+    broken.texel = broken.texel.copy()
+    broken.texel[2] = broken.width * broken.height
+    with pytest.raises(ValueError, match="HSV 2's texel"):
+        broken.update(CAMERA, [SUN])
+    with pytest.raises(ValueError, match="holds"):
+        hrir_native.update(
+            online_db,
+            layout=(1, 2, 1, 1),
+            map_size=(6, 2),
+            camera=(1, (0.0, 0.0, 1.0)),
+            lights=[],
+            reflectance=[],
+            centres=np.zeros(3),
+            e_s=np.zeros(3),
+            e_t=np.zeros(3),
+            sector_ids=np.zeros(4, np.int64),  # 2 sectors need 8
+            sector_w=np.zeros(8),
+            mean_ids=np.zeros(4, np.int64),
+            mean_w=np.zeros(4),
+            dtau2=np.zeros(1),
+            texel=np.zeros(1, np.int64),
+            alpha=np.zeros((2, 6), np.float32),
+        )
+
+
+def test_at_production_scale_the_native_path_agrees_on_a_sample(online_db):
+    """A denser groom than the fixtures (many clusters, default shells): the same maps."""
+    fit = cluster.build(synthetic.scalp_groom(3000, 16, seed=5))
+    sh = shells.build(fit, db_params=online_db.params)
+    got = satf.MapBuilder(sh, online_db).update(CAMERA, [SUN])
+    want = satf.MapBuilder(sh, online_db, backend="numpy").update(CAMERA, [SUN])
+    assert_same_maps(got, want)
