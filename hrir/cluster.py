@@ -47,8 +47,46 @@ def resample(groom: Groom, m: int = SAMPLES_T) -> np.ndarray:
     return out.reshape(groom.strand_count, m, 3)
 
 
+DIRECT_KMEANS = 400  # more clusters than this are found in two levels (_two_level_kmeans)
+
+
 def _kmeans(x: np.ndarray, k: int, seed: int, iterations: int = 25) -> np.ndarray:
-    """Labels of a seeded k-means++ (deterministic for a seed)."""
+    """Labels of a seeded k-means++ (deterministic for a seed); above
+    DIRECT_KMEANS clusters in two levels, whose cost grows with √k, not k."""
+    if k > DIRECT_KMEANS and len(x) > k:
+        return _two_level_kmeans(x, k, seed, iterations)
+    return _direct_kmeans(x, k, seed, iterations)
+
+
+def _two_level_kmeans(x: np.ndarray, k: int, seed: int, iterations: int) -> np.ndarray:
+    """k-means in two levels [choice]: √k groups first, then each group split
+    into clusters in proportion to its strands (at least one). Every level is
+    the direct k-means; a cluster never spans two groups, which costs some
+    within-cluster spread at the groups' borders (measured in bench_clusters)."""
+    groups = _direct_kmeans(x, max(2, round(np.sqrt(k))), seed, iterations)
+    sizes = np.bincount(groups)
+    share = np.maximum(1, np.round(sizes * (k / len(x))).astype(int))
+    labels = np.empty(len(x), int)
+    start = 0
+    for g in range(len(sizes)):
+        members = np.flatnonzero(groups == g)
+        inner = _direct_kmeans(x[members], int(min(share[g], len(members))), seed + 1 + g, iterations)
+        labels[members] = start + inner
+        start += inner.max() + 1
+    return _dense(labels)
+
+
+def _dense(labels: np.ndarray) -> np.ndarray:
+    """Labels renumbered 0.. in order of first appearance, empty ones dropped."""
+    _, first = np.unique(labels, return_index=True)
+    order = np.argsort(first)
+    remap = np.empty(labels.max() + 1, int)
+    remap[np.unique(labels)[order]] = np.arange(len(order))
+    return remap[labels]
+
+
+def _direct_kmeans(x: np.ndarray, k: int, seed: int, iterations: int = 25) -> np.ndarray:
+    """Labels of a seeded k-means++ over all of x (deterministic for a seed)."""
     rng = np.random.default_rng(seed)
     n = len(x)
     k = max(1, min(k, n))
@@ -89,12 +127,7 @@ def _kmeans(x: np.ndarray, k: int, seed: int, iterations: int = 25) -> np.ndarra
         c[filled] = sums[filled] / counts[filled, None]
     if len(fit) < n:
         labels = assign(x.astype(np.float32), c)
-    # relabel densely in order of first appearance, dropping empty clusters
-    _, first = np.unique(labels, return_index=True)
-    order = np.argsort(first)
-    remap = np.empty(labels.max() + 1, int)
-    remap[np.unique(labels)[order]] = np.arange(len(order))
-    return remap[labels]
+    return _dense(labels)
 
 
 def reference_normal(tangent: np.ndarray) -> np.ndarray:
@@ -305,7 +338,21 @@ def _share_fits(cylinders: list[Cylinder], macro: np.ndarray, motions: dict, cen
 
 
 STRANDS_PER_CLUSTER = 25  # bench_study: against 50, +1.3 dB (fanning strands made fat clusters) at 2x the HSVs
-MAX_CLUSTERS = 400
+MAX_CLUSTERS = 400  # the default cap: 294 K HSVs at the default shells; None lifts it (the panel shows the cost)
+
+
+def cluster_count(
+    strands: int, clusters: int | None = None, strands_per_cluster: int | None = None, max_clusters=MAX_CLUSTERS
+) -> int:
+    """How many clusters `build` makes for a groom of `strands` (the panel shows
+    the cost of a setting with it before anything is built)."""
+    if clusters is None:
+        per = STRANDS_PER_CLUSTER if strands_per_cluster is None else strands_per_cluster
+        per = checks.whole("strands_per_cluster", per, 1)
+        clusters = max(1, round(strands / per))
+        if max_clusters is not None:
+            clusters = min(checks.whole("max_clusters", max_clusters, 1), clusters)
+    return checks.whole("clusters", clusters, 1)
 
 
 def build(
@@ -315,22 +362,20 @@ def build(
     seed: int = 0,
     shape_weight: float = 0.5,
     macro_tolerance: float = 0.01,
+    max_clusters: int | None = MAX_CLUSTERS,
 ) -> Clusters:
     """Cluster a groom by root position and shape, and fit each cluster (eq. 1–2).
 
-    By default about STRANDS_PER_CLUSTER strands a cluster (at most
-    MAX_CLUSTERS clusters). Deterministic for a seed."""
+    By default about STRANDS_PER_CLUSTER strands a cluster, at most
+    `max_clusters` (None: no cap; an explicit `clusters` is never capped).
+    Deterministic for a seed."""
     n = groom.strand_count
     if clusters is not None and strands_per_cluster is not None:
         raise ValueError("give clusters or strands_per_cluster, not both")
     seed = checks.whole("seed", seed, 0)
     shape_weight = checks.real("shape_weight", shape_weight, 0.0)
     macro_tolerance = checks.real("macro_tolerance", macro_tolerance, 0.0)
-    if clusters is None:
-        per = STRANDS_PER_CLUSTER if strands_per_cluster is None else strands_per_cluster
-        per = checks.whole("strands_per_cluster", per, 1)
-        clusters = min(MAX_CLUSTERS, max(1, round(n / per)))
-    clusters = checks.whole("clusters", clusters, 1)
+    clusters = cluster_count(n, clusters, strands_per_cluster, max_clusters)
     res = resample(groom)
     lo, hi = groom.bounds()
     scale = float(np.max(hi - lo)) or 1.0

@@ -19,6 +19,7 @@ def settings_of(obj) -> dict:
         "clusters": {
             "clusters": s.clusters or None,
             "strands_per_cluster": None if s.clusters else s.strands_per_cluster,
+            "max_clusters": s.max_clusters or None,
             "seed": s.seed,
         },
         "shells": {
@@ -29,6 +30,18 @@ def settings_of(obj) -> dict:
             "strand_width": s.strand_width,
         },
     }
+
+
+def cost(obj, pixels: int) -> dict:
+    """What the object's settings cost before they are built: clusters, HSVs,
+    and the bytes of one float map atlas (records of `pixels`, two rows an HSV)."""
+    s = settings_of(obj)
+    c = s["clusters"]
+    strands = len(obj.data.curves)
+    count = cluster.cluster_count(max(1, strands), c["clusters"], c["strands_per_cluster"], c["max_clusters"])
+    sh = s["shells"]
+    hsvs = count * sh["layers"] * (sh["sections"] - 1) * sh["sectors"]
+    return {"clusters": count, "hsvs": hsvs, "map_bytes": hsvs * 2 * pixels * 4}
 
 
 def fit(groom, settings: dict, step=lambda done: None, previous=None):

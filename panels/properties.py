@@ -111,7 +111,7 @@ class SATF_SceneSettings(bpy.types.PropertyGroup):
 class SATF_ObjectSettings(bpy.types.PropertyGroup):
     strands_per_cluster: IntProperty(
         name="Strands per Cluster",
-        description="About this many strands go into each generalized-cylinder cluster (at most 400 clusters)",
+        description="About this many strands go into each generalized-cylinder cluster (at most Max Clusters)",
         default=hrir_cluster.STRANDS_PER_CLUSTER,
         min=1,
         soft_max=2000,
@@ -123,6 +123,15 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
         min=0,
         soft_max=2000,
         max=100000,
+    )
+    max_clusters: IntProperty(
+        name="Max Clusters",
+        description="At most this many clusters from Strands per Cluster (0: no cap). The panel shows the HSVs and map "
+        "memory a setting costs; the on-line update's time grows with the HSVs",
+        default=hrir_cluster.MAX_CLUSTERS,
+        min=0,
+        soft_max=10000,
+        max=1000000,
     )
     seed: IntProperty(name="Seed", description="Seed of the clustering (same seed, same clusters)", default=0, min=0)
     layers: IntProperty(

@@ -4,7 +4,7 @@ in the Object properties."""
 
 import bpy
 
-from ..operators import online, ownership, shell_mesh
+from ..operators import online, ownership, pipeline, shell_mesh
 from .database import draw_database
 
 APPEARANCE = ("hair_colour", "k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
@@ -22,6 +22,7 @@ MAPS = (
 SETTINGS = (
     "clusters",
     "strands_per_cluster",
+    "max_clusters",
     "seed",
     "layers",
     "sections",
@@ -41,6 +42,7 @@ def draw_shells(layout, obj):
     col = layout.column(align=True)
     for name in SETTINGS:
         col.prop(obj.satf, name)
+    draw_cost(layout, obj)
     layout.operator("satf.build_clusters", icon="OUTLINER_OB_CURVES")
     problem = online.problem_of(obj)
     if problem:
@@ -55,6 +57,19 @@ def draw_shells(layout, obj):
         row.operator("satf.remove_shells", icon="TRASH")
         draw_appearance(layout, obj)
         draw_effects(layout, obj)
+
+
+def draw_cost(layout, obj):
+    """What these settings cost: clusters, HSVs, map memory, the last update's time."""
+    try:
+        c = pipeline.cost(obj, bpy.context.scene.satf.db_pixels)
+    except ValueError as exc:
+        layout.label(text=str(exc), icon="ERROR")
+        return
+    layout.label(text=f"{c['clusters']:,} clusters, {c['hsvs']:,} HSVs, {c['map_bytes'] / 2**20:,.0f} MiB a map")
+    state = online.state_of(obj)
+    if state is not None and state.updates:
+        layout.label(text=f"Last update {1e3 * state.seconds:.0f} ms for {state.shells.hsv_count:,} HSVs")
 
 
 def draw_appearance(layout, obj):

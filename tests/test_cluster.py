@@ -153,3 +153,26 @@ def test_refit_keeps_membership_and_follows_the_moved_strands():
         np.testing.assert_allclose(a.trajectory, b.trajectory, atol=1e-9)
     with pytest.raises(ValueError, match="strands"):
         cluster.refit(first, synthetic.scalp_groom(10, 16))
+
+
+def test_max_clusters_caps_and_none_lifts_the_cap():
+    g = synthetic.scalp_groom(900, 8, seed=4)
+    assert cluster.cluster_count(900, strands_per_cluster=25) == 36
+    assert cluster.build(g, strands_per_cluster=25, max_clusters=10).count == 10
+    assert cluster.cluster_count(100000) == cluster.MAX_CLUSTERS
+    assert cluster.cluster_count(100000, max_clusters=None) == 4000
+    with pytest.raises(ValueError, match="max_clusters"):
+        cluster.cluster_count(100, strands_per_cluster=1, max_clusters=0)
+
+
+def test_many_clusters_are_found_in_two_levels(monkeypatch):
+    """Above DIRECT_KMEANS the k-means runs on √k groups, then inside each: about k
+    clusters, none empty, every strand labelled, the same for a seed."""
+    monkeypatch.setattr(cluster, "DIRECT_KMEANS", 20)
+    g = synthetic.scalp_groom(1500, 8, seed=6)
+    a = cluster.build(g, clusters=60)
+    b = cluster.build(g, clusters=60)
+    np.testing.assert_array_equal(a.labels, b.labels)
+    sizes = np.bincount(a.labels)
+    assert 50 <= a.count <= 70 and sizes.min() >= 1 and sizes.sum() == 1500
+    assert a.count == len(sizes) == a.labels.max() + 1

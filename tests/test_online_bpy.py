@@ -271,6 +271,14 @@ def test_the_panels_draw_for_a_groom_with_shells(addon):
     assert any(t.startswith("Build: about") for t in layout.labels) and "satf.build_database" in layout.props
     assert "satf.build_clusters" in layout.props and "k_spe1" in layout.props and "kappa" in layout.props
     assert any(t.startswith("self-shadow map: on") for t in layout.labels)
+    # the cost of the settings, before a build: the HSVs its shells have, and the last update's time
+    hsvs = addon.operators.online.state_of(obj).shells.hsv_count
+    assert f"{hsvs:,} HSVs" in next(t for t in layout.labels if "MiB a map" in t)
+    assert any(t.startswith("Last update") for t in layout.labels)
+    obj.satf.max_clusters = 1
+    layout = Layout()
+    shells_panel.draw_shells(layout, obj)
+    assert next(t for t in layout.labels if "MiB a map" in t).startswith("1 clusters")
 
 
 def test_the_material_evaluates_only_the_planned_lights_and_terms(addon):
