@@ -279,57 +279,49 @@ static double bin_position(float phi, uint32_t bins)
 
 /* The k x 2 x 2 records a blended look-up mixes and their weights: the k
  * samples' weights ws times bilinear weights in both angles. Returns their count. */
-static int record_corners(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
-                          float phi_l, const float **r, double *w)
+int hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l,
+                          const float **r, double *w)
 {
     const hrirdb_params *p = &db->header->params;
     const uint32_t V = p->view_bins, L = p->light_bins;
     const size_t rec = 2u * p->pixels;
     const double xv = bin_position(phi_v, V), xl = bin_position(phi_l, L);
-    const uint32_t v0 = (uint32_t)xv % V, l0 = (uint32_t)xl % L;
+    uint32_t v0 = (uint32_t)xv, l0 = (uint32_t)xl; /* bin_position is in [0, bins) */
+    v0 = v0 < V ? v0 : v0 - V, l0 = l0 < L ? l0 : l0 - L;
     const double fv = xv - floor(xv), fl = xl - floor(xl);
-    const uint32_t bv[2] = {v0, (v0 + 1) % V}, bl[2] = {l0, (l0 + 1) % L};
+    const uint32_t bv[2] = {v0, v0 + 1 < V ? v0 + 1 : 0}, bl[2] = {l0, l0 + 1 < L ? l0 + 1 : 0};
     const double wv[2] = {1.0 - fv, fv}, wl[2] = {1.0 - fl, fl};
     int m = 0;
     for (int s = 0; s < k; ++s)
         for (int x = 0; x < 2; ++x)
             for (int y = 0; y < 2; ++y, ++m) {
-                if (w)
-                    w[m] = ws[s] * wv[x] * wl[y];
+                w[m] = ws[s] * wv[x] * wl[y];
                 r[m] = db->records + (((size_t)ids[s] * V + bv[x]) * L + bl[y]) * rec;
             }
     return m;
 }
 
-void hrirdb_prefetch_record(const hrirdb *db, int k, const uint32_t *ids, float phi_v, float phi_l)
+void hrirdb_prefetch_corners(const hrirdb *db, const float *const *r, int m)
 {
-    const float *r[KMAX * 4];
-    const int m = record_corners(db, k, ids, NULL, phi_v, phi_l, r, NULL);
     const size_t rec = 2u * db->header->params.pixels;
     for (int q = 0; q < m; ++q)
         for (size_t line = 0; line < rec; line += 16)
             __builtin_prefetch(r[q] + line);
 }
 
-/* One record blended from k samples with weights w (summing to 1) and
- * bilinear in both angles: the records are gathered, then added eight pixels
- * at a time over their contiguous pixels. Callers prefetch a few ahead
- * (hrirdb_prefetch_record). On x86-64 Linux also an AVX2 clone, chosen at load
- * time (the pixels' sums are the same in any lane width: no FMA, no reordering). */
+/* The records r weighted by w summed over their contiguous pixels, eight at a
+ * time in registers, in record order (so any lane width gives the same sums:
+ * no FMA, no reordering). On x86-64 Linux also an AVX2 clone, chosen at load time. */
 #if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__) && !defined(__clang__) && !defined(HRIRDB_FUZZING)
 __attribute__((target_clones("avx2", "default")))
 #endif
-void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
-                         float phi_l, float *oe, float *oa)
+void hrirdb_blend_corners(const hrirdb *db, const float *const *r, const double *w, int m, float *oe, float *oa)
 {
     const uint32_t P = db->header->params.pixels;
     const size_t rec = 2u * P;
-    const float *r[KMAX * 4];
-    double w[KMAX * 4];
-    const int m = record_corners(db, k, ids, ws, phi_v, phi_l, r, w);
     double acc[2 * HRIRDB_MAX_PIXELS]; /* e, then alpha: a record's layout */
     size_t j = 0;
-    for (; j + 8 <= rec; j += 8) { /* eight pixels in registers over every record, in order */
+    for (; j + 8 <= rec; j += 8) {
         double t[8] = {0};
         for (int q = 0; q < m; ++q)
             for (int i = 0; i < 8; ++i)
@@ -342,10 +334,26 @@ void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const dou
             t += w[q] * r[q][j];
         acc[j] = t;
     }
-    for (uint32_t j = 0; j < P; ++j) {
-        oe[j] = (float)acc[j];
-        oa[j] = (float)(acc[P + j] > 1.0 ? 1.0 : acc[P + j]);
+    for (uint32_t i = 0; i < P; ++i) {
+        oe[i] = (float)acc[i];
+        oa[i] = (float)(acc[P + i] > 1.0 ? 1.0 : acc[P + i]);
     }
+}
+
+void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
+                         float phi_l, float *oe, float *oa)
+{
+    const float *r[KMAX * 4];
+    double w[KMAX * 4];
+    const int m = hrirdb_record_corners(db, k, ids, ws, phi_v, phi_l, r, w);
+    hrirdb_blend_corners(db, r, w, m, oe, oa);
+}
+
+void hrirdb_prefetch_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l)
+{
+    const float *r[KMAX * 4];
+    double w[KMAX * 4];
+    hrirdb_prefetch_corners(db, r, hrirdb_record_corners(db, k, ids, ws, phi_v, phi_l, r, w));
 }
 
 /* The blend weights of a k-nearest result: inverse square distance, normalized. */
@@ -459,7 +467,7 @@ static int blend_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
                 ids[k] = (uint32_t)c->ids[KMAX * n + k];
                 ++k;
             }
-            hrirdb_prefetch_record(c->db, k, ids, c->phi_v[n], c->phi_l[n]);
+            hrirdb_prefetch_record(c->db, k, ids, c->weights + KMAX * n, c->phi_v[n], c->phi_l[n]);
             k = 0;
         }
         while (k < KMAX && c->ids[KMAX * i + k] >= 0) {

@@ -83,12 +83,18 @@ uint64_t hrirdb_trace_one(hrirdb_tracer *t, const double *density,
 
 /* index.c */
 int hrirdb_index_build(hrirdb *db);
-/* One record blended from k samples with weights ws (summing to 1), bilinear in
- * both angles (finite): the arithmetic of hrirdb_blend, one query. */
+/* A blended look-up of one query in two steps: the k x 2 x 2 records it mixes
+ * and their weights (the samples' ws times bilinear weights in both finite
+ * angles; returns their count, at most 4 HRIRDB_KMAX), then their sum. */
+int hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l,
+                          const float **r, double *w);
+void hrirdb_blend_corners(const hrirdb *db, const float *const *r, const double *w, int m, float *oe, float *oa);
+/* Ask for the memory of those records (a hint only), a few queries ahead. */
+void hrirdb_prefetch_corners(const hrirdb *db, const float *const *r, int m);
+/* Both steps: the arithmetic of hrirdb_blend for one query. */
 void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
                          float phi_l, float *oe, float *oa);
-/* Ask for the memory of the records such a look-up will read (a hint only). */
-void hrirdb_prefetch_record(const hrirdb *db, int k, const uint32_t *ids, float phi_v, float phi_l);
+void hrirdb_prefetch_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l);
 void hrirdb_index_free(hrirdb *db);
 
 /* threads.c: run fn(i, ctx) for i in [0, n) on `threads` threads in chunks,

@@ -75,45 +75,61 @@ static int neighbours(const int64_t *ids, const double *ws, int64_t samples, uin
     return k;
 }
 
-/* One record to blend: its neighbours, where it goes, what to name if it is bad. */
+/* One record to blend: its neighbours, where it goes, what to name if it is
+ * bad, and (once `prepare`d) its neighbours checked and the DB records of its
+ * first light with their weights. */
 typedef struct job {
     const int64_t *ids;
     const double *ws;
     float world;
     int what;
     int64_t at, also, where;
+    int k, m;                      /* neighbours (0: bad), records */
+    uint32_t id[HRIRDB_KMAX];
+    const float *r[4 * HRIRDB_KMAX];
+    double w[4 * HRIRDB_KMAX];
 } job;
 
 #define PREFETCH_AHEAD 2 /* jobs whose records are asked for while one is blended */
 
-static void prefetch(const run_ctx *c, const job *jb, const float *ang)
+/* A job's neighbours checked and its first light's records found and asked for. */
+static void prepare(const run_ctx *c, job *jb, const float *ang)
 {
-    uint32_t id[HRIRDB_KMAX];
-    const int k = neighbours(jb->ids, jb->ws, hrirdb_get_params(c->db)->samples, id);
-    for (int n = 0; k && n < (c->u->n_lights ? c->u->n_lights : 1); ++n)
-        hrirdb_prefetch_record(c->db, k, id, ang[0], ang[1 + n]);
+    jb->k = neighbours(jb->ids, jb->ws, hrirdb_get_params(c->db)->samples, jb->id);
+    if (!jb->k)
+        return;
+    jb->m = hrirdb_record_corners(c->db, jb->k, jb->id, jb->ws, ang[0], ang[1], jb->r, jb->w);
+    hrirdb_prefetch_corners(c->db, jb->r, jb->m);
 }
 
-/* One record per light at these neighbours and angles, into the texels at
- * `at` (and `also`, when >= 0): α once, re = e / α times the share lit, the
- * world's light repeated over the record's pixels. */
-static int write_record(const run_ctx *c, const int64_t *ids, const double *ws, const float *phi, const double *lit,
-                        float world, int has_world, int64_t at, int64_t also)
+static void copy_pixels(float *restrict to, const float *restrict from, uint32_t n)
+{
+    for (uint32_t j = 0; j < n; ++j)
+        to[j] = from[j];
+}
+
+/* One record per light at the job's neighbours and these angles, into the
+ * texels at `at` (and `also`, when >= 0): α once, re = e / α times the share
+ * lit, the world's light repeated over the record's pixels. */
+static int write_record(const run_ctx *c, const job *jb, const float *phi, const double *lit, int has_world)
 {
     const satf_update *u = c->u;
     const uint32_t P = hrirdb_get_params(c->db)->pixels;
-    uint32_t id[HRIRDB_KMAX];
-    const int k = neighbours(ids, ws, hrirdb_get_params(c->db)->samples, id);
-    if (!k)
+    const int64_t at = jb->at, also = jb->also;
+    const float world = jb->world;
+    if (!jb->k)
         return HRIRDB_EINVAL;
     float e[HRIRDB_MAX_PIXELS], a[HRIRDB_MAX_PIXELS], re[HRIRDB_MAX_PIXELS];
     const int passes = u->n_lights ? u->n_lights : 1;
     for (int n = 0; n < passes; ++n) {
-        hrirdb_blend_record(c->db, k, id, ws, phi[0], phi[1 + n], e, a);
+        if (n == 0)
+            hrirdb_blend_corners(c->db, jb->r, jb->w, jb->m, e, a);
+        else
+            hrirdb_blend_record(c->db, jb->k, jb->id, jb->ws, phi[0], phi[1 + n], e, a);
         if (n == 0) {
-            memcpy(c->out->alpha + at, a, sizeof(float) * P);
+            copy_pixels(c->out->alpha + at, a, P);
             if (also >= 0)
-                memcpy(c->out->alpha + also, a, sizeof(float) * P);
+                copy_pixels(c->out->alpha + also, a, P);
         }
         if (!u->n_lights)
             break;
@@ -122,9 +138,9 @@ static int write_record(const run_ctx *c, const int64_t *ids, const double *ws, 
             float r = a[j] <= ALPHA_FLOOR ? 0.0f : e[j] / (a[j] > ALPHA_FLOOR ? a[j] : ALPHA_FLOOR);
             re[j] = lit[n] < 0 ? r : r * share;
         }
-        memcpy(c->out->reflectance[n] + at, re, sizeof(float) * P);
+        copy_pixels(c->out->reflectance[n] + at, re, P);
         if (also >= 0)
-            memcpy(c->out->reflectance[n] + also, re, sizeof(float) * P);
+            copy_pixels(c->out->reflectance[n] + also, re, P);
     }
     if (has_world)
         for (uint32_t j = 0; j < P; ++j) {
@@ -287,12 +303,13 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
                 ++n_jobs;
             }
         /* blended in turn, the records of the one PREFETCH_AHEAD on asked for meanwhile */
+        for (size_t i = 0; i < n_jobs && i < PREFETCH_AHEAD; ++i)
+            prepare(c, jobs + i, angles + i * m);
         for (size_t i = 0; i < n_jobs && !rc; ++i) {
             if (i + PREFETCH_AHEAD < n_jobs)
-                prefetch(c, jobs + i + PREFETCH_AHEAD, angles + (i + PREFETCH_AHEAD) * m);
+                prepare(c, jobs + i + PREFETCH_AHEAD, angles + (i + PREFETCH_AHEAD) * m);
             const job *jb = jobs + i;
-            if (write_record(c, jb->ids, jb->ws, angles + i * m, lits + i * (size_t)nl, jb->world,
-                             u->world_lit != NULL, jb->at, jb->also))
+            if (write_record(c, jb, angles + i * m, lits + i * (size_t)nl, u->world_lit != NULL))
                 rc = fail(c, jb->what, (uint64_t)jb->where);
         }
         lookups += n_jobs;
