@@ -288,7 +288,7 @@ int hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const do
     const double xv = bin_position(phi_v, V), xl = bin_position(phi_l, L);
     uint32_t v0 = (uint32_t)xv, l0 = (uint32_t)xl; /* bin_position is in [0, bins) */
     v0 = v0 < V ? v0 : v0 - V, l0 = l0 < L ? l0 : l0 - L;
-    const double fv = xv - floor(xv), fl = xl - floor(xl);
+    const double fv = xv - (double)(uint32_t)xv, fl = xl - (double)(uint32_t)xl; /* floor: xv, xl >= 0 */
     const uint32_t bv[2] = {v0, v0 + 1 < V ? v0 + 1 : 0}, bl[2] = {l0, l0 + 1 < L ? l0 + 1 : 0};
     const double wv[2] = {1.0 - fv, fv}, wl[2] = {1.0 - fl, fl};
     int m = 0;
@@ -309,9 +309,11 @@ void hrirdb_prefetch_corners(const hrirdb *db, const float *const *r, int m)
             __builtin_prefetch(r[q] + line);
 }
 
-/* The records r weighted by w summed over their contiguous pixels, eight at a
- * time in registers, in record order (so any lane width gives the same sums:
- * no FMA, no reordering). On x86-64 Linux also an AVX2 clone, chosen at load time. */
+/* The records r weighted by w summed over their contiguous pixels, sixteen at a
+ * time in float32 registers, in record order (so any lane width gives the same
+ * sums: no FMA, no reordering; 16 terms of weights summing to 1 keep float32's
+ * relative error near 1e-6, far under a record's own). On x86-64 Linux also an
+ * AVX2 clone, chosen at load time. */
 #if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__) && !defined(__clang__) && !defined(HRIRDB_FUZZING)
 __attribute__((target_clones("avx2", "default")))
 #endif
@@ -319,24 +321,27 @@ void hrirdb_blend_corners(const hrirdb *db, const float *const *r, const double 
 {
     const uint32_t P = db->header->params.pixels;
     const size_t rec = 2u * P;
-    double acc[2 * HRIRDB_MAX_PIXELS]; /* e, then alpha: a record's layout */
+    float acc[2 * HRIRDB_MAX_PIXELS]; /* e, then alpha: a record's layout */
+    float wf[4 * KMAX];
+    for (int q = 0; q < m; ++q)
+        wf[q] = (float)w[q];
     size_t j = 0;
-    for (; j + 8 <= rec; j += 8) {
-        double t[8] = {0};
+    for (; j + 16 <= rec; j += 16) {
+        float t[16] = {0};
         for (int q = 0; q < m; ++q)
-            for (int i = 0; i < 8; ++i)
-                t[i] += w[q] * r[q][j + i];
+            for (int i = 0; i < 16; ++i)
+                t[i] += wf[q] * r[q][j + i];
         memcpy(acc + j, t, sizeof t);
     }
     for (; j < rec; ++j) {
-        double t = 0;
+        float t = 0;
         for (int q = 0; q < m; ++q)
-            t += w[q] * r[q][j];
+            t += wf[q] * r[q][j];
         acc[j] = t;
     }
     for (uint32_t i = 0; i < P; ++i) {
-        oe[i] = (float)acc[i];
-        oa[i] = (float)(acc[P + i] > 1.0 ? 1.0 : acc[P + i]);
+        oe[i] = acc[i];
+        oa[i] = acc[P + i] > 1.0f ? 1.0f : acc[P + i];
     }
 }
 
