@@ -26,11 +26,11 @@ def peak_mib(fn) -> float:
         tracemalloc.stop()
 
 
-def stages(g: groom.Groom) -> dict:
+def stages(g: groom.Groom, runs: int = RUNS, **build) -> dict:
     """Median seconds and peak MiB of cluster.build and shells.build on one groom."""
-    fit = cluster.build(g)
+    fit = cluster.build(g, **build)
     out = shells.build(fit)
-    times = common.interleaved(RUNS, cluster=lambda: cluster.build(g), shells=lambda: shells.build(fit))
+    times = common.interleaved(runs, cluster=lambda: cluster.build(g, **build), shells=lambda: shells.build(fit))
     return {
         "strands": g.strand_count,
         "points": len(g.points),
@@ -40,7 +40,7 @@ def stages(g: groom.Groom) -> dict:
         "cluster_seconds": times["cluster"],
         "shells_seconds": times["shells"],
         "total_seconds": times["cluster"] + times["shells"],
-        "cluster_peak_mib": peak_mib(lambda: cluster.build(g)),
+        "cluster_peak_mib": peak_mib(lambda: cluster.build(g, **build)),
         "shells_peak_mib": peak_mib(lambda: shells.build(fit)),
     }
 
@@ -55,6 +55,8 @@ def main():
         rows[path.stem].update(stages(g))
     big = synthetic.scalp_groom(20000, 32)
     rows["synthetic20k"] = stages(big)
+    # issue 13: 100 K strands at the default strands a cluster, the cap lifted (~4 000 clusters)
+    rows["synthetic100k"] = stages(synthetic.scalp_groom(100000, 32), runs=1, max_clusters=None)
     # the batched fit against one cluster at a time, on the same clusters
     fit = cluster.build(big)
     groups = [fit.resampled[fit.labels == c] for c in range(fit.count)]
@@ -70,17 +72,25 @@ def main():
         "synthetic20k_shells_seconds": rows["synthetic20k"]["shells_seconds"],
         "synthetic20k_peak_mib": max(rows["synthetic20k"]["cluster_peak_mib"], rows["synthetic20k"]["shells_peak_mib"]),
         "batched_fit_speedup": fits["one_by_one"] / fits["batched"],
+        "synthetic100k_seconds": rows["synthetic100k"]["total_seconds"],
+        "synthetic100k_clusters": rows["synthetic100k"]["clusters"],
+        "synthetic100k_hsvs": rows["synthetic100k"]["hsvs"],
+        "synthetic100k_peak_mib": max(
+            rows["synthetic100k"]["cluster_peak_mib"], rows["synthetic100k"]["shells_peak_mib"]
+        ),
     }
     for name, row in rows.items():
-        if name != "synthetic20k":
+        if not name.startswith("synthetic"):
             figures[f"{name}_seconds"] = row["total_seconds"]
     settings = {
         "runs": RUNS,
-        "strands_per_cluster": 50,
+        "strands_per_cluster": cluster.STRANDS_PER_CLUSTER,
+        "max_clusters": f"{cluster.MAX_CLUSTERS} (synthetic100k: none)",
         "layers": shells.LAYERS,
         "sections": shells.SECTIONS,
         "sectors": shells.SECTORS,
         "synthetic": "hrir.synthetic.scalp_groom(20000, 32)",
         "seconds": "medians; curves -> shell arrays = cluster.build + shells.build",
     }
-    common.write("clusters", settings, figures, {"grooms": rows, "targets": {"synthetic20k_seconds": "< 2"}})
+    targets = {"synthetic20k_seconds": "< 2", "synthetic100k_seconds": "< 5"}
+    common.write("clusters", settings, figures, {"grooms": rows, "targets": targets})

@@ -3,6 +3,8 @@ scale (NOTES §8: about 40 clusters, 21 K strands, 42 K HSVs), and the time the
 effects planner saves, measured side by side in this run."""
 
 import statistics
+import time
+import tracemalloc
 
 import common
 import numpy as np
@@ -72,6 +74,94 @@ def _blender_frames(bpy, addon, size):
         "blender_hsvs": st.shells.hsv_count,
         "blender_atlas": list(maps.alpha.shape),
     }
+
+
+def _production_update(camera, key, db) -> dict:
+    sh = shells.build(cluster.build(synthetic.scalp_groom(20000, 32)), db_params=db.params)
+    fast, oracle = satf.MapBuilder(sh, db), satf.MapBuilder(sh, db, backend="numpy")
+    images = satf.Images.new(fast.height, fast.width)
+    maps = fast.update(camera, [key], into=images)  # warm: the buffers faulted in once
+    t = common.interleaved(
+        RUNS,
+        native=lambda: fast.update(camera, [key], into=images),
+        native_new_arrays=lambda: fast.update(camera, [key]),
+        numpy=lambda: oracle.update(camera, [key]),
+    )
+    out = {
+        "production_update_ms": 1e3 * t["native"],
+        "production_update_ms_new_arrays": 1e3 * t["native_new_arrays"],
+        "production_numpy_update_ms": 1e3 * t["numpy"],
+        "production_vs_numpy": t["numpy"] / t["native"],
+        "production_hsvs": sh.hsv_count,
+        "production_atlas": [fast.height, fast.width],
+        "production_uniform": maps.uniform,
+    }
+    return out
+
+
+def production(camera, key) -> dict:
+    """Issue 13: one update at production size (scalp_groom(20000, 32) at the
+    defaults: 400 clusters, ~294 K HSVs), native into the session's Images beside
+    the numpy oracle, interleaved; and 100 K strands with the cluster cap lifted
+    (~4 000 clusters): build seconds, its update and the memory its state holds."""
+    db = hrir_db.build()
+    out = _production_update(camera, key, db)  # its maps freed before the 100 K groom's are made
+    groom = synthetic.scalp_groom(100000, 32)
+    started = time.perf_counter()
+    shells.build(cluster.build(groom, max_clusters=None), db_params=db.params)
+    built = time.perf_counter() - started
+    tracemalloc.start()  # the same again, its memory traced (numpy reports its buffers)
+    fit = cluster.build(groom, max_clusters=None)
+    big = shells.build(fit, db_params=db.params)
+    builder = satf.MapBuilder(big, db)
+    big_images = satf.Images.new(builder.height, builder.width)
+    builder.update(camera, [key], into=big_images)
+    held, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    out.update(
+        {
+            "groom100k_build_seconds": built,
+            "groom100k_clusters": fit.count,
+            "groom100k_hsvs": big.hsv_count,
+            "groom100k_update_ms": median_ms(lambda: builder.update(camera, [key], into=big_images), runs=3),
+            "groom100k_state_mib": held / 2**20,
+            "groom100k_peak_mib": peak / 2**20,
+        }
+    )
+    return out
+
+
+def upload_300k(size=(3680, 2560)) -> dict:
+    """Both images' upload at the production atlas (hrir.satf.Images straight into
+    Image.pixels, as operators/online._write_images does) beside the interleaving
+    the maps needed before they were written as the images' channels."""
+    import bpy
+
+    h, w = size
+    rng = np.random.default_rng(0)
+    planes = [rng.random((h, w), dtype=np.float32) for _ in range(3)]
+    images = satf.Images.new(h, w)
+    targets = [bpy.data.images.new(f"bench {n}", w, h, alpha=True, float_buffer=True) for n in range(2)]
+
+    def channels():
+        for target, rgba in zip(targets, (images.reflectance, images.opacity), strict=True):
+            target.pixels.foreach_set(rgba.ravel())
+            target.update()
+
+    def interleaved():
+        rgba = np.zeros((h, w, 4), np.float32)
+        rgba[..., 0] = planes[0]
+        targets[0].pixels.foreach_set(rgba.ravel())
+        rgba = np.zeros((h, w, 4), np.float32)
+        rgba[..., 0], rgba[..., 1], rgba[..., 2], rgba[..., 3] = planes[1], planes[2], 1.0, 1.0
+        targets[1].pixels.foreach_set(rgba.ravel())
+        for target in targets:
+            target.update()
+
+    t = common.interleaved(5, channels=channels, interleaved=interleaved)
+    for target in targets:
+        bpy.data.images.remove(target)
+    return {"upload_ms_300k": 1e3 * t["channels"], "upload_ms_300k_interleaved": 1e3 * t["interleaved"]}
 
 
 def _sphere(centre, radius, rings=16, segments=32):
@@ -153,6 +243,8 @@ def main():
     }
     figures.update({f"stage_ms_{k}": statistics.median(v) for k, v in stages.items()})
     figures.update(blender_frames())
+    figures.update(upload_300k())
+    figures.update(production(camera, key))
     settings = {
         "runs": RUNS,
         "groom": "hrir.synthetic.scalp_groom(21000, 32), cluster.build(clusters=40), shells defaults but 32 sections",
@@ -161,6 +253,7 @@ def main():
         "sectors": out.sectors,
         "db": db.params.as_dict(),
         "kappa": 0.05,
+        "backend": "MapBuilder default (native, native/src/update.c); the numpy oracle: production_numpy_update_ms",
         "update": "MapBuilder.update: azimuths, eq. 6, blended look-ups, re and α atlases, eq. 12 "
         "(the paper's update; global shadows, which the planner adds for shadow-casting lights while "
         "clusters are seen through, are timed on their own: global_shadow_ms_per_light)",
@@ -168,5 +261,11 @@ def main():
         "planner": planned.report(),
         "blender": "bpy 5.0.1, Mesa software GL: EEVEE frames are warm (second render), min of 2, 1 TAA sample",
     }
-    targets = {"paper_scale_update_ms": "< 33", "paper_scale_update_ms_world_and_occluders": "< 33"}
+    targets = {
+        "paper_scale_update_ms": "< 33",
+        "paper_scale_update_ms_world_and_occluders": "< 33",
+        "production_update_ms": "< 33",
+        "groom100k_update_ms": "< 100",
+        "upload_ms_300k": "< 33",
+    }
     common.write("online", settings, figures, {"targets": targets, "ms": ms})

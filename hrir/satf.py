@@ -52,6 +52,42 @@ class Maps:
     seconds: dict  # per stage
     world: np.ndarray | None = None  # the world's light reaching each texel (its shadows x the records' mean)
     backend: str = "numpy"  # which made them: "native" or "numpy" (MapBuilder.backend)
+    images: Images | None = None  # the RGBA images whose channels these arrays are (views), if any
+
+
+IMAGE_LIGHTS = 4  # light slots in the reflectance image's channels (hrir.effects.MAX_LIGHTS)
+
+
+@dataclasses.dataclass(eq=False)
+class Images:
+    """The two RGBA float images the Blender material samples (operators/material.py),
+    as one buffer each, height x width x 4 with row 0 at the bottom: `reflectance`
+    holds light slot n in channel n; `opacity` α (R), the self-shadow (G; 1
+    without one), the world's light reaching the texel (B; 1 without a world)
+    and 1 (A). The native update writes the maps straight into these channels,
+    so an upload is one copy an image (no interleaving)."""
+
+    reflectance: np.ndarray
+    opacity: np.ndarray
+    written: tuple = (0, False, False)  # (lights, shadow, world) the last update wrote
+
+    @classmethod
+    def new(cls, height: int, width: int) -> Images:
+        opacity = np.zeros((height, width, 4), np.float32)
+        opacity[..., 1:] = 1.0
+        return cls(np.zeros((height, width, 4), np.float32), opacity)
+
+    def ready_for(self, lights: int, shadow: bool, world: bool) -> None:
+        """Channels the last update wrote and this one will not go back to their
+        defaults (0 reflectance, 1 shadow and world light)."""
+        was_lights, was_shadow, was_world = self.written
+        if lights < was_lights:
+            self.reflectance[..., lights:was_lights] = 0.0
+        if was_shadow and not shadow:
+            self.opacity[..., 1] = 1.0
+        if was_world != world:  # the atlas padding as the maps' own: 0 with a world
+            self.opacity[..., 2] = 0.0 if world else 1.0
+        self.written = (lights, shadow, world)
 
 
 @dataclasses.dataclass(eq=False)
@@ -316,7 +352,7 @@ class MapBuilder:
         occluded_lights: frozenset = frozenset(),
         world=None,
         world_through: bool = False,
-        into: Maps | None = None,
+        into: Maps | Images | None = None,
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
@@ -329,8 +365,9 @@ class MapBuilder:
         each texel (world_visibility) times the records' mean reflectance.
         `into`: an earlier Maps of this builder whose arrays the native backend
         fills again (no new memory to fault in; that Maps then shows the new
-        maps). The backend is the builder's (`backend`); `path_length` is the
-        numpy oracle's alone, and runs there."""
+        maps), or Images of the atlas' size to write the maps into as channels
+        (at most IMAGE_LIGHTS lights). The backend is the builder's (`backend`);
+        `path_length` is the numpy oracle's alone, and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
         if len(lights) > MAX_LIGHTS:
@@ -371,12 +408,22 @@ class MapBuilder:
             lit = seen if lit is None else lit * seen
         return lit
 
-    def _native_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, into) -> Maps:
-        """The update by the native code (native/src/update.h): one pass over
-        (cluster, sector column) units on every core, the same arithmetic."""
-        clock = time.perf_counter()
+    def _outputs(self, lights, form, world_lit, into):
+        """The arrays the native update writes, as (Maps fields, binding arguments):
+        `into`'s where they fit (an earlier Maps' arrays, or the channels of
+        Images), new ones otherwise (the atlas padding keeps their fill)."""
         shape = (self.height, self.width)
-        old = into if into is not None and into.alpha.shape == shape else None
+        if isinstance(into, Images):
+            if into.opacity.shape[:2] != shape or len(lights) > IMAGE_LIGHTS:
+                raise ValueError(f"images of {into.opacity.shape[:2]} for {len(lights)} lights: the atlas is {shape}")
+            into.ready_for(len(lights), form is not None, world_lit is not None)
+            re, op = into.reflectance, into.opacity
+            fields = (op[..., 0], [re[..., n] for n in range(len(lights))], op[..., 1] if form else None)
+            fields += (op[..., 2] if world_lit is not None else None,)
+            args = {"stride": 4, "alpha": (op, 0), "reflectance": [(re, n) for n in range(len(lights))]}
+            args.update(shadow=(op, 1) if form else None, world=(op, 2) if world_lit is not None else None)
+            return fields, args
+        old = into if isinstance(into, Maps) and into.alpha.shape == shape and into.images is None else None
 
         def buffer(array, fill):
             if array is not None and array.shape == shape:
@@ -388,6 +435,14 @@ class MapBuilder:
         reflectance = [buffer(olds[n] if n < len(olds) else None, 0.0) for n in range(len(lights))]
         shade = buffer(old.shadow if old else None, 1.0) if form else None
         world_map = buffer(old.world if old else None, 0.0) if world_lit is not None else None
+        args = {"alpha": alpha, "reflectance": reflectance, "shadow": shade, "world": world_map}
+        return (alpha, reflectance, shade, world_map), args
+
+    def _native_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, into) -> Maps:
+        """The update by the native code (native/src/update.h): one cluster a
+        work unit on every core, the same arithmetic."""
+        clock = time.perf_counter()
+        (alpha, reflectance, shade, world_map), outputs = self._outputs(lights, form, world_lit, into)
         if self._uniform is None:
             self._uniform = np.empty(self.shells.hsv_count, np.uint8)
         sh = self.shells
@@ -412,11 +467,8 @@ class MapBuilder:
             dtau2=self.dtau2,
             texel=self.texel,
             world_lit=world_lit,
-            alpha=alpha,
-            reflectance=reflectance,
-            shadow=shade,
-            world=world_map,
             uniform=self._uniform,
+            **outputs,
         )
         return Maps(
             alpha,
@@ -428,6 +480,7 @@ class MapBuilder:
             {"native": time.perf_counter() - clock},
             world_map,
             backend="native",
+            images=into if isinstance(into, Images) else None,
         )
 
     def _numpy_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, path_length) -> Maps:

@@ -37,7 +37,7 @@ class GroomState:
     seconds: float = 0.0
     updates: int = 0  # how many times the maps were made
     warnings: list = dataclasses.field(default_factory=list)  # lamps left out, said in the log and the panel
-    maps: satf.Maps | None = None  # the last maps: the next update writes into their arrays
+    images: satf.Images | None = None  # the RGBA buffers the update writes and the images are set from
 
 
 _STATE: dict[str, GroomState] = {}
@@ -289,16 +289,18 @@ def _write_images(key: str, maps: satf.Maps) -> None:
         for name in (re_name, op_name):  # deleted, or lost their pixels since (a Save Copy unpacks them)
             _image(name, w, h)
         _relink(key)
-    rgba = np.zeros((h, w, 4), np.float32)
-    for slot, re in enumerate(maps.reflectance[:MAX_LIGHTS]):
-        rgba[..., slot] = re
-    bpy.data.images[re_name].pixels.foreach_set(rgba.ravel())
-    rgba = np.zeros((h, w, 4), np.float32)
-    rgba[..., 0] = maps.alpha
-    rgba[..., 1] = maps.shadow if maps.shadow is not None else 1.0
-    rgba[..., 2] = maps.world if maps.world is not None else 1.0  # the world's light reaching the texel
-    rgba[..., 3] = 1.0
-    bpy.data.images[op_name].pixels.foreach_set(rgba.ravel())
+    images = maps.images
+    if images is None:  # maps of their own (the numpy oracle): into the images' layout (hrir.satf.Images)
+        images = satf.Images.new(h, w)
+        for slot, re in enumerate(maps.reflectance[: satf.IMAGE_LIGHTS]):
+            images.reflectance[..., slot] = re
+        images.opacity[..., 0] = maps.alpha
+        if maps.shadow is not None:
+            images.opacity[..., 1] = maps.shadow
+        if maps.world is not None:
+            images.opacity[..., 2] = maps.world  # the world's light reaching the texel
+    bpy.data.images[re_name].pixels.foreach_set(images.reflectance.ravel())
+    bpy.data.images[op_name].pixels.foreach_set(images.opacity.ravel())
     for name in (re_name, op_name):
         bpy.data.images[name].update()
 
@@ -392,8 +394,10 @@ def _refresh(scene, source, force: bool, occluders) -> bool:
     if key == state.last and not force:
         return False
     started = time.perf_counter()
-    maps = state.builder.update_planned(camera, plan, occluders=occluders, into=state.maps)  # it owns its global shadow
-    state.maps = maps
+    builder = state.builder
+    if state.images is None or state.images.opacity.shape[:2] != (builder.height, builder.width):
+        state.images = satf.Images.new(builder.height, builder.width)
+    maps = builder.update_planned(camera, plan, occluders=occluders, into=state.images)  # it owns its global shadow
     _write_images(s.groom_key, maps)
     state.last, state.seconds = key, time.perf_counter() - started
     state.updates += 1

@@ -165,3 +165,25 @@ def test_at_production_scale_the_native_path_agrees_on_a_sample(online_db):
     got = satf.MapBuilder(sh, online_db).update(CAMERA, [SUN])
     want = satf.MapBuilder(sh, online_db, backend="numpy").update(CAMERA, [SUN])
     assert_same_maps(got, want)
+
+
+def test_images_hold_the_maps_as_their_channels(builders):
+    """into=Images: the maps written straight into the material's RGBA layout,
+    the same values as the oracle's arrays, channels no longer written back at
+    their defaults when the lights, the shadow or the world go."""
+    fast, oracle = builders
+    images = satf.Images.new(fast.height, fast.width)
+    d, _ = hrir_world.equirect_directions(16, 32)
+    sky = hrir_world.from_equirect(np.full(d.shape, 0.5))
+    got = fast.update(CAMERA, [SUN, POINT], world=sky, into=images)
+    want = oracle.update(CAMERA, [SUN, POINT], world=sky)
+    assert got.images is images
+    np.testing.assert_array_equal(images.opacity[..., 0], want.alpha)
+    np.testing.assert_array_equal(images.opacity[..., 1], want.shadow)
+    np.testing.assert_array_equal(images.reflectance[..., 1], want.reflectance[1])
+    np.testing.assert_array_equal(got.world, want.world)
+    assert (images.opacity[..., 3] == 1).all() and (images.reflectance[..., 2:] == 0).all()
+    fast.update(CAMERA, [SUN], shadow=False, into=images)
+    assert (images.reflectance[..., 1] == 0).all() and (images.opacity[..., 1:] == 1).all()
+    with pytest.raises(ValueError, match="lights"):
+        fast.update(CAMERA, [SUN] * 5, into=images)

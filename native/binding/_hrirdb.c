@@ -539,6 +539,29 @@ static int get_flat(PyObject *obj, Py_buffer *b, const char *name, char kind, in
     return 0;
 }
 
+/* An output map: a float32 array of the texels (stride 1), or (array, channel)
+ * with `stride` floats a texel (an RGBA image's pixels); *map at its channel. */
+static int get_map(PyObject *obj, Py_buffer *b, const char *name, Py_ssize_t texels, int64_t stride, float **map)
+{
+    long channel = 0;
+    PyObject *array = obj;
+    if (PyTuple_Check(obj)) {
+        if (!PyArg_ParseTuple(obj, "Ol", &array, &channel) || channel < 0 || channel >= stride) {
+            PyErr_Clear();
+            PyErr_Format(PyExc_ValueError, "%s must be an array or (array, channel) with channel in 0..%lld", name,
+                         (long long)stride - 1);
+            return -1;
+        }
+    } else if (stride != 1) {
+        PyErr_Format(PyExc_ValueError, "%s: with stride %lld give (array, channel)", name, (long long)stride);
+        return -1;
+    }
+    if (get_flat(array, b, name, 'f', 1, texels * (Py_ssize_t)stride) < 0)
+        return -1;
+    *map = (float *)b->buf + channel;
+    return 0;
+}
+
 static int get_source(PyObject *obj, satf_update_source *s, const char *name)
 {
     if (!PyArg_ParseTuple(obj, "i(ddd)", &s->from_point, &s->at[0], &s->at[1], &s->at[2])) {
@@ -562,6 +585,7 @@ static PyObject *db_update(PyObject *self, PyObject *args, PyObject *kwargs)
     satf_update_maps out;
     memset(&u, 0, sizeof u);
     memset(&out, 0, sizeof out);
+    out.stride = 1;
     u.shadow_form = SATF_SHADOW_NONE;
     Py_buffer b[UPDATE_BUFFERS];
     int held = 0;
@@ -604,7 +628,16 @@ static PyObject *db_update(PyObject *self, PyObject *args, PyObject *kwargs)
             lit = value;
         else if (!strcmp(name, "reflectance"))
             refl = value;
-        else if (!strcmp(name, "kappa") || !strcmp(name, "k_shadow")) {
+        else if (!strcmp(name, "stride")) {
+            const long x = PyLong_AsLong(value);
+            if (x == -1 && PyErr_Occurred())
+                return NULL;
+            if (x < 1 || x > 4) {
+                PyErr_Format(PyExc_ValueError, "stride = %ld: 1 (one map an array) to 4 (RGBA images)", x);
+                return NULL;
+            }
+            out.stride = x;
+        } else if (!strcmp(name, "kappa") || !strcmp(name, "k_shadow")) {
             const double x = PyFloat_AsDouble(value);
             if (x == -1.0 && PyErr_Occurred())
                 return NULL;
@@ -653,15 +686,23 @@ static PyObject *db_update(PyObject *self, PyObject *args, PyObject *kwargs)
             }
             continue;
         }
-        const Py_ssize_t n = a->width * (a->per == 's' ? sectors : (a->per == 'h' ? hsvs : texels));
+        float *map;
+        if (a->per == 'm') {
+            if (get_map(arrays[i], &b[held], a->name, texels, out.stride, &map) < 0)
+                goto done;
+            ++held;
+            *(float **)((char *)&out + a->offset) = map;
+            continue;
+        }
+        const Py_ssize_t n = a->width * (a->per == 's' ? sectors : hsvs);
         if (get_flat(arrays[i], &b[held], a->name, a->kind, a->output, n) < 0)
             goto done;
         *(void **)((char *)(a->output ? (void *)&out : (void *)&u) + a->offset) = b[held++].buf;
     }
     for (int i = 0; i < u.n_lights; ++i) {
-        if (get_flat(PyList_GetItem(refl, i), &b[held], "reflectance", 'f', 1, texels) < 0)
+        if (get_map(PyList_GetItem(refl, i), &b[held], "reflectance", texels, out.stride, &out.reflectance[i]) < 0)
             goto done;
-        out.reflectance[i] = b[held++].buf;
+        ++held;
         PyObject *l = lit ? PyList_GetItem(lit, i) : Py_None;
         if (l != Py_None) {
             if (get_flat(l, &b[held], "lit", 'd', 0, sectors) < 0)

@@ -102,10 +102,14 @@ static void prepare(const run_ctx *c, job *jb, const float *ang)
     hrirdb_prefetch_corners(c->db, jb->r, jb->m);
 }
 
-static void copy_pixels(float *restrict to, const float *restrict from, uint32_t n)
+static void copy_pixels(float *restrict to, const float *restrict from, uint32_t n, int64_t stride)
 {
-    for (uint32_t j = 0; j < n; ++j)
-        to[j] = from[j];
+    if (stride == 1)
+        for (uint32_t j = 0; j < n; ++j)
+            to[j] = from[j];
+    else
+        for (uint32_t j = 0; j < n; ++j)
+            to[j * stride] = from[j];
 }
 
 /* One record per light at the job's neighbours and these angles, into the
@@ -115,7 +119,7 @@ static int write_record(const run_ctx *c, const job *jb, const float *phi, const
 {
     const satf_update *u = c->u;
     const uint32_t P = hrirdb_get_params(c->db)->pixels;
-    const int64_t at = jb->at, also = jb->also;
+    const int64_t st = c->out->stride, at = jb->at * st, also = jb->also >= 0 ? jb->also * st : -1;
     const float world = jb->world;
     if (!jb->k)
         return HRIRDB_EINVAL;
@@ -127,9 +131,9 @@ static int write_record(const run_ctx *c, const job *jb, const float *phi, const
         else
             hrirdb_blend_record(c->db, jb->k, jb->id, jb->ws, phi[0], phi[1 + n], e, a);
         if (n == 0) {
-            copy_pixels(c->out->alpha + at, a, P);
+            copy_pixels(c->out->alpha + at, a, P, st);
             if (also >= 0)
-                copy_pixels(c->out->alpha + also, a, P);
+                copy_pixels(c->out->alpha + also, a, P, st);
         }
         if (!u->n_lights)
             break;
@@ -138,15 +142,15 @@ static int write_record(const run_ctx *c, const job *jb, const float *phi, const
             float r = a[j] <= ALPHA_FLOOR ? 0.0f : e[j] / (a[j] > ALPHA_FLOOR ? a[j] : ALPHA_FLOOR);
             re[j] = lit[n] < 0 ? r : r * share;
         }
-        copy_pixels(c->out->reflectance[n] + at, re, P);
+        copy_pixels(c->out->reflectance[n] + at, re, P, st);
         if (also >= 0)
-            copy_pixels(c->out->reflectance[n] + also, re, P);
+            copy_pixels(c->out->reflectance[n] + also, re, P, st);
     }
     if (has_world)
         for (uint32_t j = 0; j < P; ++j) {
-            c->out->world[at + j] = world;
+            c->out->world[at + j * st] = world;
             if (also >= 0)
-                c->out->world[also + j] = world;
+                c->out->world[also + j * st] = world;
         }
     return HRIRDB_OK;
 }
@@ -162,34 +166,35 @@ static void shadow_column(const run_ctx *c, uint32_t cl, uint32_t col)
     const float k = (float)u->k_shadow, minus_k = (float)-u->k_shadow;
     const float *alpha = c->out->alpha;
     float *shadow = c->out->shadow;
+    const int64_t st = c->out->stride;
     float carried[HRIRDB_MAX_PIXELS];
     for (uint32_t s = 0; s + 1 < S; ++s)
         for (int64_t row = 0; row < 2; ++row) {
             int64_t at[64];
             for (uint32_t l = 0; l < L; ++l)
-                at[l] = u->texel[(((int64_t)cl * L + l) * (S - 1) + s) * U + col] + row * u->map_width;
+                at[l] = (u->texel[(((int64_t)cl * L + l) * (S - 1) + s) * U + col] + row * u->map_width) * st;
             const float *a = alpha + at[L - 1];
             float *o = shadow + at[L - 1];
             for (uint32_t j = 0; j < P; ++j) {
-                o[j] = 1.0f;
-                carried[j] = u->shadow_form == SATF_SHADOW_SUM ? clip01(a[j]) : clip01(1.0f - k * clip01(a[j]));
+                o[j * st] = 1.0f;
+                carried[j] = u->shadow_form == SATF_SHADOW_SUM ? clip01(a[j * st]) : clip01(1.0f - k * clip01(a[j * st]));
             }
             for (int l = (int)L - 2; l >= 0; --l) {
                 a = alpha + at[l], o = shadow + at[l];
                 if (u->shadow_form == SATF_SHADOW_SUM) {
                     for (uint32_t j = 0; j < P; ++j) {
                         const float x = carried[j] * minus_k + 1.0f;
-                        o[j] = x > 0 ? x : 0;
+                        o[j * st] = x > 0 ? x : 0;
                     }
                     if (l)
                         for (uint32_t j = 0; j < P; ++j)
-                            carried[j] += clip01(a[j]);
+                            carried[j] += clip01(a[j * st]);
                 } else {
                     for (uint32_t j = 0; j < P; ++j)
-                        o[j] = carried[j];
+                        o[j * st] = carried[j];
                     if (l)
                         for (uint32_t j = 0; j < P; ++j)
-                            carried[j] *= clip01(clip01(a[j]) * minus_k + 1.0f);
+                            carried[j] *= clip01(clip01(a[j * st]) * minus_k + 1.0f);
                 }
             }
         }
@@ -348,6 +353,9 @@ static int check(const hrirdb *db, const satf_update *u, const satf_update_maps 
         return hrirdb_fail(err, HRIRDB_EINVAL, "a shadow map needs a shadow form and a form a map");
     if ((u->world_lit != NULL) != (out->world != NULL))
         return hrirdb_fail(err, HRIRDB_EINVAL, "a world map needs the world's light per sector and the light a map");
+    if (out->stride < 1 || out->stride > 4)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "stride = %lld: 1 (one map an array) to 4 (RGBA images)",
+                           (long long)out->stride);
     if (u->threads < 0 || u->threads > 256)
         return hrirdb_fail(err, HRIRDB_EINVAL, "threads = %d must be 0 (one a core) to 256", u->threads);
     if (!finite3(u->camera.at))

@@ -50,7 +50,9 @@ typedef struct satf_update {
 } satf_update;
 
 typedef struct satf_update_maps {
-    float *alpha;                                   /* map_height x map_width */
+    int64_t stride;                                 /* floats from one texel of a map to the next: 1, or 4 for
+                                                       maps that are channels of RGBA images (each pointer at its channel) */
+    float *alpha;                                   /* map_height x map_width texels */
     float *reflectance[SATF_UPDATE_MAX_LIGHTS];     /* one per light */
     float *shadow;                                  /* or NULL: with shadow_form SATF_SHADOW_NONE */
     float *world;                                   /* or NULL: with world_lit NULL */

@@ -576,7 +576,7 @@ static void test_update(void)
     u.n_lights = 1, u.kappa = 0.0, u.shadow_form = SATF_SHADOW_SUM, u.k_shadow = 0.6;
     float alpha[W * HT], re[W * HT], shade[W * HT], alpha2[W * HT], re2[W * HT], shade2[W * HT];
     uint8_t uni[H];
-    satf_update_maps out = {alpha, {re}, shade, NULL, uni, 0};
+    satf_update_maps out = {1, alpha, {re}, shade, NULL, uni, 0};
     hrirdb_error err;
     u.threads = 1;
     CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_OK);
@@ -599,10 +599,21 @@ static void test_update(void)
     for (int j = 0; j < P; ++j)
         worst = fmax(worst, fabs(alpha[texel[0] + W + j] - a1[j]));
     CHECK(worst < 1e-6);
-    satf_update_maps out2 = {alpha2, {re2}, shade2, NULL, NULL, 0};
+    satf_update_maps out2 = {1, alpha2, {re2}, shade2, NULL, NULL, 0};
     u.threads = 3;
     CHECK(satf_update_run(db, &u, &out2, &err) == HRIRDB_OK);
     CHECK(memcmp(alpha, alpha2, sizeof alpha) == 0 && memcmp(re, re2, sizeof re) == 0 && memcmp(shade, shade2, sizeof shade) == 0);
+    /* the same maps as channels of one RGBA image */
+    float *rgba = calloc((size_t)W * HT * 4, sizeof(float));
+    satf_update_maps out4 = {4, rgba, {rgba + 1}, rgba + 2, NULL, NULL, 0};
+    CHECK(rgba && satf_update_run(db, &u, &out4, &err) == HRIRDB_OK);
+    int same = rgba != NULL;
+    for (int i = 0; same && i < W * HT; ++i)
+        same = rgba[4 * i] == alpha[i] && rgba[4 * i + 1] == re[i] && rgba[4 * i + 2] == shade[i] && rgba[4 * i + 3] == 0;
+    CHECK(same);
+    free(rgba);
+    out4.stride = 5;
+    CHECK(satf_update_run(db, &u, &out4, &err) == HRIRDB_EINVAL && strstr(err.message, "stride"));
     /* bad input, named */
     u.camera.at[1] = NAN;
     CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "camera"));
