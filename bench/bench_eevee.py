@@ -78,7 +78,7 @@ def _frames(bpy, addon):
         **{f"{name}_second_frame_s": s for name, s in second.items()},
         **{f"{name}_first_frame_s": s for name, s in first.items()},
     }
-    state = ops.online.state_of(obj)
+    state = ops.session.state_of(obj)
     settings = {
         "size": SIZE,
         "samples": SAMPLES,

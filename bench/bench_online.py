@@ -49,10 +49,10 @@ def _blender_frames(bpy, addon, size):
     obj.satf.strands_per_cluster = 525  # 40 clusters
     obj.satf.sections = PAPER_SECTIONS
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
-    st = online.state_of(obj)
+    st = addon.operators.session.state_of(obj)
     look = st.plan.appearance
     maps = st.builder.update(online.scene_read.camera_of(sc), st.plan.lights, kappa=look.kappa, shadow=st.plan.shadow)
-    upload = median_ms(lambda: online._write_images(obj.satf.groom_key, maps), runs=5)
+    upload = median_ms(lambda: addon.operators.map_images.write(obj.satf.groom_key, maps), runs=5)
     sc.render.engine = addon.operators.material.eevee_engine()
     sc.render.resolution_x = sc.render.resolution_y = size
     sc.eevee.taa_render_samples = 1

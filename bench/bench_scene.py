@@ -132,7 +132,7 @@ def _run(bpy, addon):
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
     eevee = addon.operators.material.eevee_engine()
     # lamps placed around the head and powered for an irradiance of LAMP_E at the hair's centre
-    hair = state_centre = addon.operators.online.state_of(obj).centre
+    hair = state_centre = addon.operators.session.state_of(obj).centre
     behind = centre + np.array([-1.5 * radius, 3.0 * radius, 0.2 * radius])  # the camera is at −y: back-left
     front = centre + np.array([2.5 * radius, -2.0 * radius, 1.5 * radius])
     d_spot, d_area = (float(np.linalg.norm(p - state_centre)) for p in (behind, front))
@@ -180,7 +180,7 @@ def _run(bpy, addon):
         for lamp in made:
             bpy.data.objects.remove(lamp)
     figures.update(seconds)
-    state = addon.operators.online.state_of(obj)
+    state = addon.operators.session.state_of(obj)
     settings = {
         "size": SIZE,
         "hdri": hdri.name,

@@ -26,7 +26,7 @@ import numpy as np
 
 from . import checks
 
-LIGHT_KINDS = ("SUN", "POINT", "SPOT", "AREA")  # the order of native HRIRDB_LIGHT_*
+LIGHT_KINDS = ("SUN", "POINT", "SPOT", "AREA")  # the order of native SATF_LIGHT_*
 AREA_SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
 PACKED = 16  # floats a light takes in the native frame's table (`packed`)
 

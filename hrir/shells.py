@@ -322,6 +322,49 @@ def build(
     leaves real clusters' outliers outside. Measured against the exact
     reference (bench_study): q = 0.95 brings the coverage within 5 % but costs
     ~1.5 dB (sparser sectors), q = 0.8 is even, so the default is the ellipse."""
+    width, grid = _strand_width(clusters, strand_width, db_params, grid)
+    for w in (width.min(), width.max()):
+        _check(layers, sections, sectors, v_core, float(w), grid)
+    t = np.linspace(0.0, 1.0, sections)
+    cyl = clusters.cylinders
+    pos, tan, r, s = frames(np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl]), t)
+    a, b, theta = _profiles(clusters, t)
+    tau, crossings, clamped, reach, crossed = _sector_features(
+        clusters, t, layers, sectors, v_core, width, grid, envelope
+    )
+    a, b = a * reach[:, None], b * reach[:, None]
+    points, cos, sin = _vertices(pos, r, s, a, b, theta, layers, sectors, v_core)
+    tangents = _tangents(points, t, tan)
+    normals = _normals(cos, sin, a, b, r, s, tangents)
+    atlas = _atlas(clusters.count)
+    out = Shells(
+        layers=layers,
+        sections=sections,
+        sectors=sectors,
+        v_core=float(v_core),
+        strand_width=float(width.mean()),
+        grid=int(grid),
+        positions=points.astype(np.float32),
+        tangents=tangents.astype(np.float32),
+        normals=normals.astype(np.float32),
+        uv=_corner_uv(clusters.count, layers, sections, sectors, atlas).astype(np.float32),
+        faces=_faces(clusters.count, layers, sections, sectors),
+        tau=tau,
+        crossings=crossings,
+        section_points=pos,
+        section_frames=np.stack([tan, r, s], axis=2),
+        section_profile=np.stack([a, b, theta], axis=2),
+        atlas=atlas,
+        clamped=clamped,
+        tangent_spread=tangent_spread(clusters, t, tangents, v_core, crossed).astype(np.float32),
+    )
+    _check_finite(out)
+    return out
+
+
+def _strand_width(clusters: Clusters, strand_width, db_params, grid: int):
+    """The strands' widths (one, or one per strand) and the grid, the DB's when given
+    (its grid, widths clamped to its [sigma_min, sigma_max])."""
     width = np.asarray(strand_width, np.float64)
     if width.ndim and width.shape != (clusters.groom.strand_count,):
         raise ValueError(
@@ -330,18 +373,12 @@ def build(
     if db_params is not None:
         grid = db_params.grid
         width = np.clip(width, db_params.sigma_min, db_params.sigma_max)
-    for w in (width.min(), width.max()):
-        _check(layers, sections, sectors, v_core, float(w), grid)
-    t = np.linspace(0.0, 1.0, sections)
-    count = clusters.count
-    cyl = clusters.cylinders
-    pos, tan, r, s = frames(np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl]), t)
-    a, b, theta = _profiles(clusters, t)
-    tau, crossings, clamped, reach, crossed = _sector_features(
-        clusters, t, layers, sectors, v_core, width, grid, envelope
-    )
-    a, b = a * reach[:, None], b * reach[:, None]
-    # vertices: C x L x S x (U+1)
+    return width, grid
+
+
+def _vertices(pos, r, s, a, b, theta, layers: int, sectors: int, v_core: float):
+    """Shell vertices C x L x S x (U+1) x 3 on each layer's ellipse (eq. 3), and the
+    cos, sin of their phase (the normals need them)."""
     v = layer_radii(layers, v_core)[1:]
     u = np.linspace(0.0, 2.0 * np.pi, sectors + 1)
     phase = theta[:, None, :, None] + u[None, None, None, :]  # C x 1 x S x U+1
@@ -349,58 +386,47 @@ def build(
     x = a[:, None, :, None] * v[None, :, None, None] * cos
     y = b[:, None, :, None] * v[None, :, None, None] * sin
     points = pos[:, None, :, None] + x[..., None] * r[:, None, :, None] + y[..., None] * s[:, None, :, None]
-    # hair tangent: along t at fixed (u, v), the way the strands run (twist
-    # included); where that line runs more across the hair than along it (a
-    # fold at a tight bend, a profile changing faster than the cluster advances)
-    # or has no length, the trajectory's own tangent stands in
+    return points, cos, sin
+
+
+def _tangents(points, t, tan):
+    """The hair tangent at each vertex: along t at fixed (u, v), the way the
+    strands run (twist included); where that line runs more across the hair
+    than along it (a fold at a tight bend, a profile changing faster than the
+    cluster advances) or has no length, the trajectory's own tangent stands in."""
     along = np.gradient(points, t, axis=2)
     norm = np.linalg.norm(along, axis=-1, keepdims=True)
     axis = np.broadcast_to(tan[:, None, :, None], points.shape)
     unit = along / np.maximum(norm, 1e-300)
     ok = (norm > 1e-12 * (1.0 + np.abs(points).max())) & (np.einsum("...i,...i->...", unit, axis)[..., None] > 0.25)
-    tangents = np.where(ok, unit, axis)
-    # outward normal of the ellipse (gradient of x²/A² + y²/B²), made ⟂ to the tangent
+    return np.where(ok, unit, axis)
+
+
+def _normals(cos, sin, a, b, r, s, tangents):
+    """The outward normal of the ellipse (gradient of x²/A² + y²/B²), made ⟂ to the tangent."""
     grad = (cos / a[:, None, :, None])[..., None] * r[:, None, :, None] + (sin / b[:, None, :, None])[..., None] * s[
         :, None, :, None
     ]
     grad = grad - np.einsum("...i,...i->...", grad, tangents)[..., None] * tangents
-    normals = grad / np.maximum(np.linalg.norm(grad, axis=-1, keepdims=True), 1e-300)
-    # faces: one quad per HSV, wound (u, t) -> (u + du, t) -> (u + du, t + dt) -> (u, t + dt): outward
+    return grad / np.maximum(np.linalg.norm(grad, axis=-1, keepdims=True), 1e-300)
+
+
+def _faces(count: int, layers: int, sections: int, sectors: int) -> np.ndarray:
+    """One quad per HSV, wound (u, t) -> (u + du, t) -> (u + du, t + dt) -> (u, t + dt): outward."""
     ring = sectors + 1
     base = (
         np.arange(count * layers)[:, None, None] * (sections * ring)
         + np.arange(sections - 1)[None, :, None] * ring
         + np.arange(sectors)[None, None, :]
     ).ravel()
-    faces = np.stack([base, base + 1, base + 1 + ring, base + ring], axis=1).astype(np.int32)
-    atlas = _atlas(count)
-    uv = _corner_uv(count, layers, sections, sectors, atlas)
-    spread = tangent_spread(clusters, t, tangents, v_core, crossed)
-    out = Shells(
-        layers,
-        sections,
-        sectors,
-        float(v_core),
-        float(width.mean()),
-        int(grid),
-        points.astype(np.float32),
-        tangents.astype(np.float32),
-        normals.astype(np.float32),
-        uv.astype(np.float32),
-        faces,
-        tau,
-        crossings,
-        pos,
-        np.stack([tan, r, s], axis=2),
-        np.stack([a, b, theta], axis=2),
-        atlas,
-        clamped,
-        spread.astype(np.float32),
-    )
+    return np.stack([base, base + 1, base + 1 + ring, base + ring], axis=1).astype(np.int32)
+
+
+def _check_finite(out: Shells) -> None:
+    """No NaN or Inf leaves the stage."""
     for name in ("positions", "tangents", "normals", "uv", "tau", "tangent_spread"):
         if not np.isfinite(getattr(out, name)).all():
             raise FloatingPointError(f"shells: non-finite {name} (a cluster's fit is degenerate)")
-    return out
 
 
 def transformed(shells: Shells, delta: np.ndarray) -> Shells:

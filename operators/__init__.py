@@ -2,7 +2,7 @@
 
 import bpy
 
-from . import build_clusters, build_database, clear_cache, online, refresh_maps, remove_shells, viewport
+from . import build_clusters, build_database, clear_cache, handlers, refresh_maps, remove_shells, viewport
 
 CLASSES = (
     *build_database.CLASSES,
@@ -16,12 +16,12 @@ CLASSES = (
 def register():
     for cls in CLASSES:
         bpy.utils.register_class(cls)
-    online.register_handlers()
+    handlers.register_handlers()
     viewport.register()
 
 
 def unregister():
     viewport.unregister()
-    online.unregister_handlers()
+    handlers.unregister_handlers()
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

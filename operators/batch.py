@@ -15,7 +15,7 @@ from pathlib import Path
 import bpy
 
 from ..hrir import db as hrir_db
-from . import cache, online
+from . import cache, session
 
 
 class BatchError(Exception):
@@ -161,8 +161,8 @@ def _render_frame(scene, frame: int, target: Path) -> None:
 def _restored(grooms, frame: int) -> None:
     """Every groom's shells are ready for `frame`, or a BatchError with the real cause."""
     for source in grooms:
-        if online.state_of(source) is None:
-            cause = online.problem_of(source) or "no reason was recorded"
+        if session.state_of(source) is None:
+            cause = session.problem_of(source) or "no reason was recorded"
             raise BatchError(f"'{source.name}': its shells could not be restored for frame {frame}: {cause}")
 
 
@@ -184,21 +184,21 @@ def render(blend: str, frames: list[int] | None, output: str, say=print) -> list
         raise BatchError(f"{blend}: the scene '{scene.name}' has no camera")
     pattern = bpy.path.abspath(os.path.expanduser(output))  # '//' is the .blend's folder, as in Blender
     extension, why = choose_format(scene, pattern)
-    grooms = online.grooms(scene)
+    grooms = session.grooms(scene)
     say(f"{path.name}: scene '{scene.name}', {len(frames)} frame(s), {len(grooms)} groom(s) with shells, {why}")
     written = []
     with _Signals() as signals:
         for n, frame in enumerate(frames, 1):
             signals.check(n - 1, len(frames))
             started = time.perf_counter()
-            before = {s.name: online.state_of(s).updates if online.state_of(s) else -1 for s in grooms}
+            before = {s.name: session.state_of(s).updates if session.state_of(s) else -1 for s in grooms}
             scene.frame_set(frame)  # the frame handler refreshes the maps where needed
             _restored(grooms, frame)
             target = output_path(pattern, frame, extension)
             _render_frame(scene, frame, target)
             maps = "".join(
-                f"; {s.name}: maps {1e3 * online.state_of(s).seconds:.0f} ms"
-                if online.state_of(s).updates != before[s.name]
+                f"; {s.name}: maps {1e3 * session.state_of(s).seconds:.0f} ms"
+                if session.state_of(s).updates != before[s.name]
                 else f"; {s.name}: maps kept (nothing moved)"
                 for s in grooms
             )

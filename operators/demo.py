@@ -16,7 +16,7 @@ import OpenImageIO as oiio
 
 from ..hrir import groom as hrir_groom
 from ..hrir import synthetic
-from . import curves, material, online, visibility
+from . import curves, material, session, visibility
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx"
 PARTS = ("ponytail_back", "ponytail_front_top", "ponytail_side", "ponytail_tail")
@@ -93,7 +93,7 @@ def run(out: Path = Path("out"), size: int = 256, say=print) -> Path:
     started = time.perf_counter()
     if bpy.ops.satf.build_clusters() != {"FINISHED"}:
         raise RuntimeError("building the shells failed")
-    state = online.state_of(obj)
+    state = session.state_of(obj)
     say(
         f"pipeline: {state.shells.clusters} clusters, {state.shells.layers} layers, {state.shells.hsv_count} HSVs, "
         f"DB and maps in {time.perf_counter() - started:.1f} s (maps {1e3 * state.seconds:.0f} ms)"

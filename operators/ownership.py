@@ -13,7 +13,7 @@ and leaves it on the original when only the object is copied (whose
 
 import bpy
 
-from . import material, online, shell_mesh, visibility
+from . import material, online, session, shell_mesh, visibility
 
 
 def owner_of(collection):
@@ -118,12 +118,12 @@ def _rekey(source) -> str:
     """Give a groom that shares its key with another (both appended or pasted,
     each with its own collection) a key of its own, renaming its material and
     maps to match, so neither refreshes or removes the other's."""
-    old, key = source.satf.groom_key, online.new_key()
+    old, key = source.satf.groom_key, session.new_key()
     mat = _material_of(source)
     if mat is not None:
-        mat.name = online.material_name(key)
+        mat.name = session.material_name(key)
         textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image is not None]
-        for node, name in zip(textures, online.image_names(key), strict=False):
+        for node, name in zip(textures, session.image_names(key), strict=False):
             node.image.name = name
         material.rekey(mat, old, key)
     source.satf.groom_key = key
@@ -133,7 +133,7 @@ def _rekey(source) -> str:
 def _keeps_key(source) -> bool:
     """Of two grooms with one key, the one whose material has the key's own name."""
     mat = _material_of(source)
-    return mat is not None and mat.name == online.material_name(source.satf.groom_key)
+    return mat is not None and mat.name == session.material_name(source.satf.groom_key)
 
 
 def reconcile() -> list[str]:

@@ -3,7 +3,7 @@ the effects planner decided (the handlers do this by themselves on change)."""
 
 import bpy
 
-from . import curves, online
+from . import curves, online, session
 
 
 class SATF_OT_refresh_maps(bpy.types.Operator):
@@ -17,7 +17,7 @@ class SATF_OT_refresh_maps(bpy.types.Operator):
         obj = curves.active_groom(self, context)
         if obj is None:
             return {"CANCELLED"}
-        if online.state_of(obj) is None:
+        if session.state_of(obj) is None:
             self.report({"ERROR"}, f"'{obj.name}' has no shells in this session: build them first")
             return {"CANCELLED"}
         try:
@@ -25,7 +25,7 @@ class SATF_OT_refresh_maps(bpy.types.Operator):
         except ValueError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        state = online.state_of(obj)
+        state = session.state_of(obj)
         for decision in state.plan.decisions:
             print(f"SATF Hair: {decision}")
         self.report({"INFO"}, f"'{obj.name}': maps made in {1e3 * state.seconds:.1f} ms")

@@ -13,7 +13,7 @@ entry point, also driven headless by the tests with a view matrix.
 import bpy
 import numpy as np
 
-from . import online, scene_read
+from . import online, scene_read, session
 
 THROTTLE = 0.1  # seconds between two looks at the viewports
 SHADED = ("MATERIAL", "RENDERED")  # the shadings that show the shells' material
@@ -35,12 +35,12 @@ def view_of(area):
 def follow(scene, view_matrix, window_matrix, width: int, height: int) -> int:
     """Make every groom's maps for this view (None: the scene camera again);
     returns how many were remade."""
-    online.set_view(
+    session.set_view(
         None if view_matrix is None else scene_read.camera_of_view(view_matrix, window_matrix, width, height)
     )
     remade = 0
     occluders = None
-    for source in online.grooms(scene):
+    for source in session.grooms(scene):
         try:
             if occluders is None:  # a view change moves no mesh: what the handlers read stands
                 occluders = online.scene_occluders(scene, changed=set())
@@ -54,7 +54,7 @@ def _tick():
     """The timer: the first viewport that shows the material decides the view."""
     context = bpy.context
     scene = context.scene
-    if scene is None or online.rendering():
+    if scene is None or session.rendering():
         return THROTTLE
     views = [view_of(a) for w in context.window_manager.windows for a in w.screen.areas if a.type == "VIEW_3D"]
     view = next((v for v in views if v is not None), None)
@@ -70,4 +70,4 @@ def register():
 def unregister():
     if bpy.app.timers.is_registered(_tick):
         bpy.app.timers.unregister(_tick)
-    online.set_view(None)
+    session.set_view(None)

@@ -4,7 +4,7 @@ in the Object properties."""
 
 import bpy
 
-from ..operators import online, ownership, pipeline, shell_mesh
+from ..operators import ownership, pipeline, session, shell_mesh
 from .database import draw_database
 
 APPEARANCE = ("hair_colour", "k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
@@ -44,7 +44,7 @@ def draw_shells(layout, obj):
         col.prop(obj.satf, name)
     draw_cost(layout, obj)
     layout.operator("satf.build_clusters", icon="OUTLINER_OB_CURVES")
-    problem = online.problem_of(obj)
+    problem = session.problem_of(obj)
     if problem:
         layout.label(text=problem, icon="ERROR")
     made = obj.satf.shells_collection if ownership.owns(obj) else None
@@ -67,7 +67,7 @@ def draw_cost(layout, obj):
         layout.label(text=str(exc), icon="ERROR")
         return
     layout.label(text=f"{c['clusters']:,} clusters, {c['hsvs']:,} HSVs, {c['map_bytes'] / 2**20:,.0f} MiB a map")
-    state = online.state_of(obj)
+    state = session.state_of(obj)
     if state is not None and state.updates:
         layout.label(text=f"Last update {1e3 * state.seconds:.0f} ms for {state.shells.hsv_count:,} HSVs")
 
@@ -86,7 +86,7 @@ def draw_appearance(layout, obj):
 
 def draw_effects(layout, obj):
     """What the effects planner decided at the last refresh, with its reasons."""
-    state = online.state_of(obj)
+    state = session.state_of(obj)
     box = layout.box()
     box.label(text="Effects", icon="LIGHT")
     if state is None or state.plan is None:

@@ -106,7 +106,7 @@ class BlendOperations(RuleBasedStateMachine):
 
     @invariant()
     def ownership_holds(self):
-        from satf_hair.operators import online, ownership
+        from satf_hair.operators import ownership, session
 
         bpy.context.view_layer.update()  # the handlers see what the step did
         keys, collections = {}, {}
@@ -121,7 +121,7 @@ class BlendOperations(RuleBasedStateMachine):
             key = obj.satf.groom_key
             assert key and key not in keys, f"{obj.name} and {keys.get(key)} share the key {key!r}"
             keys[key] = obj.name
-            assert online.material_name(key) in bpy.data.materials
+            assert session.material_name(key) in bpy.data.materials
         for obj in bpy.data.objects:
             if "satf_cluster" in obj:
                 owner = obj.parent

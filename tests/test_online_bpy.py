@@ -31,7 +31,7 @@ def groom_object(strands=150, points=10):
 
 
 def state(addon, obj):
-    return addon.operators.online.state_of(obj)
+    return addon.operators.session.state_of(obj)
 
 
 def test_build_makes_maps_material_and_light_properties(addon):
@@ -191,7 +191,7 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
     bpy.ops.wm.read_homefile(app_template="")
     bpy.ops.wm.open_mainfile(filepath=str(path))
-    assert addon.operators.online.state_of(bpy.data.objects["Hair"]) is None  # a new session
+    assert addon.operators.session.state_of(bpy.data.objects["Hair"]) is None  # a new session
     packed = bpy.data.images[f"SATF opacity {key}"]
     assert packed.packed_file is not None and packed.is_float  # the last maps travel in the file, as EXR
     saved = np.empty(packed.size[0] * packed.size[1] * 4, np.float32)
@@ -200,7 +200,7 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
     bpy.context.scene.camera.location.z += 0.01
     bpy.context.view_layer.update()  # the handler restores the shells' arrays and remakes the maps
     obj = bpy.data.objects["Hair"]
-    assert addon.operators.online.state_of(obj) is not None
+    assert addon.operators.session.state_of(obj) is not None
     opacity = bpy.data.images[f"SATF opacity {key}"]
     px = np.empty(opacity.size[0] * opacity.size[1] * 4, np.float32)
     opacity.pixels.foreach_get(px)
@@ -215,13 +215,12 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
 def test_moving_or_editing_the_hair_fits_the_shells_again(addon):
     obj = groom_object()
     bpy.ops.satf.build_clusters()
-    online = addon.operators.online
-    first = online.state_of(obj)
+    first = addon.operators.session.state_of(obj)
     bpy.context.view_layer.update()
-    assert online.state_of(obj) is first  # nothing changed: no refit
+    assert addon.operators.session.state_of(obj) is first  # nothing changed: no refit
     obj.location.z += 0.1
     bpy.context.view_layer.update()
-    moved = online.state_of(obj)
+    moved = addon.operators.session.state_of(obj)
     assert moved is not first  # the sector centres follow the hair
     np.testing.assert_allclose(moved.centre - first.centre, [0.0, 0.0, 0.1], atol=1e-5)
     parts = set(obj.satf.shells_collection.objects)
@@ -234,7 +233,7 @@ def test_moving_or_editing_the_hair_fits_the_shells_again(addon):
     obj.data.position_data.foreach_set("vector", pts * 1.1)
     obj.data.update_tag()
     bpy.context.view_layer.update()
-    assert online.state_of(obj) is not moved
+    assert addon.operators.session.state_of(obj) is not moved
     assert not parts & set(obj.satf.shells_collection.objects)  # new curves: new meshes
     assert len(obj.satf.shells_collection.objects) == first.shells.clusters
 
@@ -272,7 +271,7 @@ def test_the_panels_draw_for_a_groom_with_shells(addon):
     assert "satf.build_clusters" in layout.props and "k_spe1" in layout.props and "kappa" in layout.props
     assert any(t.startswith("self-shadow map: on") for t in layout.labels)
     # the cost of the settings, before a build: the HSVs its shells have, and the last update's time
-    hsvs = addon.operators.online.state_of(obj).shells.hsv_count
+    hsvs = addon.operators.session.state_of(obj).shells.hsv_count
     assert f"{hsvs:,} HSVs" in next(t for t in layout.labels if "MiB a map" in t)
     assert any(t.startswith("Last update") for t in layout.labels)
     obj.satf.max_clusters = 1
@@ -326,7 +325,7 @@ def test_a_mesh_between_a_lamp_and_the_hair_shadows_it_and_follows_when_moved(ad
     assert any("shadows of other objects from 'Sun': on" in str(d) for d in st.plan.decisions)
 
     def reflectance():
-        img = bpy.data.images[online.image_names(obj.satf.groom_key)[0]]
+        img = bpy.data.images[addon.operators.session.image_names(obj.satf.groom_key)[0]]
         px = np.empty(len(img.pixels), np.float32)
         img.pixels.foreach_get(px)
         return float(px[0::4].sum())
@@ -349,7 +348,6 @@ def test_lamps_at_the_edge_of_their_settings_are_said_and_still_render(addon):
     """A spot of 180°, an area of size 0, a lamp of zero strength: one line each in
     the panel and the log; the maps stay finite."""
     obj = groom_object()
-    online = addon.operators.online
     bpy.ops.object.light_add(type="SPOT", location=(0, -2, 1))
     bpy.context.active_object.data.spot_size = math.pi
     bpy.ops.object.light_add(type="AREA", location=(0, -2, 1))
@@ -361,7 +359,7 @@ def test_lamps_at_the_edge_of_their_settings_are_said_and_still_render(addon):
     st = state(addon, obj)
     said = " | ".join(st.warnings)
     assert "180°" in said and "size 0" in said and "lights nothing" in said
-    img = bpy.data.images[online.image_names(obj.satf.groom_key)[0]]
+    img = bpy.data.images[addon.operators.session.image_names(obj.satf.groom_key)[0]]
     px = np.empty(len(img.pixels), np.float32)
     img.pixels.foreach_get(px)
     assert np.isfinite(px).all()

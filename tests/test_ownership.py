@@ -39,7 +39,7 @@ def shown(obj) -> bool:
 
 def snapshot(obj):
     """What the artist would see of a groom: its shells, their parent, material and maps."""
-    from satf_hair.operators import online
+    from satf_hair.operators import session
 
     coll = obj.satf.shells_collection
     key = obj.satf.groom_key
@@ -47,8 +47,8 @@ def snapshot(obj):
         "collection": coll.name if coll else None,
         "objects": sorted(o.name for o in coll.objects) if coll else [],
         "parents": {o.parent.name for o in coll.objects} if coll else set(),
-        "material": online.material_name(key) in bpy.data.materials,
-        "images": all(n in bpy.data.images for n in online.image_names(key)),
+        "material": session.material_name(key) in bpy.data.materials,
+        "images": all(n in bpy.data.images for n in session.image_names(key)),
         "hidden": (obj.hide_render, obj.visible_camera, obj.visible_shadow),
     }
 
@@ -89,13 +89,13 @@ def test_building_and_removing_on_a_duplicate_leave_the_original_alone():
 @contextlib.contextmanager
 def handlers_off():
     """A change the handlers have not seen yet (a script between two updates)."""
-    from satf_hair.operators import online
+    from satf_hair.operators import handlers
 
-    online.unregister_handlers()
+    handlers.unregister_handlers()
     try:
         yield
     finally:
-        online.register_handlers()
+        handlers.register_handlers()
 
 
 def test_a_copy_the_handlers_have_not_seen_is_still_not_the_owner():
@@ -141,7 +141,7 @@ def test_renaming_keeps_the_shells_and_a_rebuild_replaces_them():
 
 
 def test_deleting_the_shells_collection_by_hand_cleans_up_and_shows_the_curves():
-    from satf_hair.operators import online
+    from satf_hair.operators import session
 
     hair = built()
     key = hair.satf.groom_key
@@ -149,8 +149,8 @@ def test_deleting_the_shells_collection_by_hand_cleans_up_and_shows_the_curves()
     bpy.data.collections.remove(hair.satf.shells_collection)
     bpy.context.view_layer.update()
     assert not any(name in bpy.data.objects for name in shells)  # no orphan shell objects
-    assert online.material_name(key) not in bpy.data.materials  # no leaked material
-    assert not any(n in bpy.data.images for n in online.image_names(key))
+    assert session.material_name(key) not in bpy.data.materials  # no leaked material
+    assert not any(n in bpy.data.images for n in session.image_names(key))
     assert shown(hair) and hair.satf.groom_key == ""
     select(hair)
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
@@ -197,7 +197,7 @@ def test_removing_shells_keeps_what_the_artist_put_in_their_collection():
 
 
 def test_appending_a_groom_twice_gives_each_its_own_key_material_and_maps(tmp_path):
-    from satf_hair.operators import online
+    from satf_hair.operators import session
 
     built()
     path = tmp_path / "groom.blend"
@@ -214,9 +214,9 @@ def test_appending_a_groom_twice_gives_each_its_own_key_material_and_maps(tmp_pa
         coll = obj.satf.shells_collection
         assert coll is not None and coll.satf_owner == obj and {o.parent for o in coll.objects} == {obj}
         mat = coll.objects[0].data.materials[0]
-        assert mat.name == online.material_name(obj.satf.groom_key)
+        assert mat.name == session.material_name(obj.satf.groom_key)
         images = [n.image.name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
-        assert images == list(online.image_names(obj.satf.groom_key))
+        assert images == list(session.image_names(obj.satf.groom_key))
         attrs = {n.attribute_name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeAttribute"}
         assert any(obj.satf.groom_key in a for a in attrs)
 
@@ -224,12 +224,12 @@ def test_appending_a_groom_twice_gives_each_its_own_key_material_and_maps(tmp_pa
 def test_maps_are_still_written_after_a_save_copy(tmp_path):
     """File ▸ Save Copy left the maps as unpacked file images without pixels: the next
     refresh failed to write them (found by tests/test_blend_fuzz.py)."""
-    from satf_hair.operators import online
+    from satf_hair.operators import online, session
 
     hair = built()
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "copy.blend"), copy=True)
     assert online.refresh(bpy.context.scene, hair, force=True)
-    img = bpy.data.images[online.image_names(hair.satf.groom_key)[1]]
+    img = bpy.data.images[session.image_names(hair.satf.groom_key)[1]]
     import numpy as np
 
     px = np.empty(len(img.pixels), np.float32)
@@ -242,7 +242,7 @@ def test_a_linked_groom_is_read_only_and_nothing_in_its_library_changes(tmp_path
     error, the library file never written."""
     import hashlib
 
-    from satf_hair.operators import online
+    from satf_hair.operators import session
 
     built()
     path = tmp_path / "library.blend"
@@ -255,5 +255,5 @@ def test_a_linked_groom_is_read_only_and_nothing_in_its_library_changes(tmp_path
     assert linked.library is not None and linked.satf.shells_collection is not None
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "shot.blend"))
     bpy.context.scene.frame_set(2)  # the frame handler refreshes what it can
-    assert online.problem_of(linked) is None
+    assert session.problem_of(linked) is None
     assert hashlib.sha256(path.read_bytes()).hexdigest() == before

@@ -86,8 +86,8 @@ def render(sc, engine, folder, name):
 
 
 def compositor(addon, sc, obj):
-    online, scene_read = addon.operators.online, addon.operators.scene_read
-    st = online.state_of(obj)
+    scene_read = addon.operators.scene_read
+    st = addon.operators.session.state_of(obj)
     look = st.plan.appearance
     camera = scene_read.camera_of(sc)
     maps = st.builder.update_planned(camera, st.plan)
@@ -175,7 +175,7 @@ def test_eevee_shells_under_an_hdri_match_the_cpu_compositor(addon, scene):
         bpy.context.view_layer.update()
         online = addon.operators.online
         online.refresh(sc, obj, force=True)
-        st = online.state_of(obj)
+        st = addon.operators.session.state_of(obj)
         assert st.plan.world is not None and not st.plan.lights
         assert "sky.exr" in st.plan.world.source
         eevee = render(sc, addon.operators.material.eevee_engine(), folder, "eevee-sky").get_pixels(oiio.FLOAT)
@@ -213,7 +213,7 @@ def test_eevee_shells_match_the_cpu_compositor_for_every_lamp_kind(addon, scene,
     data.energy = 40.0 * size * size
     lamp = bpy.data.objects.new(kind, data)
     sc.collection.objects.link(lamp)
-    st = addon.operators.online.state_of(obj)
+    st = addon.operators.session.state_of(obj)
     centre = Vector(st.centre)
     lamp.location = centre + Vector((0.3 * size, -0.9 * size, 0.5 * size))
     lamp.rotation_euler = (centre - lamp.location).to_track_quat("-Z", "Y").to_euler()

@@ -63,19 +63,19 @@ def test_a_view_is_read_from_its_matrices():
 
 
 def test_the_maps_follow_the_view_and_renders_use_the_camera(addon, groom):
-    from satf_hair.operators import online, viewport
+    from satf_hair.operators import online, session, viewport
 
     scene = bpy.context.scene
-    st = online.state_of(groom)
+    st = session.state_of(groom)
     made = st.updates
     side = view_matrix((1.3, 0.0, 0.1), (0.0, 0.0, 0.05))
     assert viewport.follow(scene, side, perspective(math.radians(40)), 80, 60) == 1
     assert st.updates == made + 1
     assert not online.refresh(scene, groom)  # nothing changed since: the view is kept
     assert viewport.follow(scene, side, perspective(math.radians(40)), 80, 60) == 0  # the same view: no work
-    online.on_render_pre(scene)  # a render: the camera's maps
-    assert online.rendering() and st.updates == made + 2
-    online.on_render_done(scene)
+    addon.operators.handlers.on_render_pre(scene)  # a render: the camera's maps
+    assert session.rendering() and st.updates == made + 2
+    addon.operators.handlers.on_render_done(scene)
     assert viewport.follow(scene, side, perspective(math.radians(40)), 80, 60) == 1  # the view's maps again
     assert viewport.follow(scene, None, None, 0, 0) == 1  # looking through the camera: its maps
     assert st.updates == made + 4
@@ -83,15 +83,15 @@ def test_the_maps_follow_the_view_and_renders_use_the_camera(addon, groom):
 
 def test_odd_views_give_finite_maps(addon, groom):
     """A view inside the hair and one along a cluster's axis: finite maps, no error."""
-    from satf_hair.operators import online, viewport
+    from satf_hair.operators import session, viewport
 
     scene = bpy.context.scene
-    st = online.state_of(groom)
+    st = session.state_of(groom)
     for eye, target in (((0.0, 0.0, 0.05), (0.0, 1.0, 0.05)), ((0.0, 0.0, 2.0), (0.0, 0.0, 0.0))):
         viewport.follow(scene, view_matrix(eye, target), perspective(math.radians(60)), 1, 1)
-        img = bpy.data.images[online.image_names(groom.satf.groom_key)[1]]
+        img = bpy.data.images[session.image_names(groom.satf.groom_key)[1]]
         px = np.empty(len(img.pixels), np.float32)
         img.pixels.foreach_get(px)
-        assert np.isfinite(px).all() and online.problem_of(groom) is None
+        assert np.isfinite(px).all() and session.problem_of(groom) is None
     assert st.updates >= 2
     viewport.follow(scene, None, None, 0, 0)

@@ -19,6 +19,7 @@
 #include <string.h>
 
 #include "hrirdb.h"
+#include "frame.h"
 #include "update.h"
 
 typedef struct {
@@ -989,7 +990,7 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
 {
     PyObject *ocam, *olook, *opos, *otan, *onor, *ofaces, *ouv, *ospread, *oalpha, *oshadow, *ore,
         *olights, *oout, *oworld = Py_None, *oworld_map = Py_None;
-    hrirdb_frame f;
+    satf_frame f;
     if (!PyArg_ParseTuple(args, "O(iiiiii)OOOOOOOOOOOO|OO:frame", &ocam, &f.ortho, &f.width, &f.height,
                           &f.samples, &f.two_sided, &f.threads, &olook, &opos, &otan, &onor, &ofaces, &ouv,
                           &ospread, &oalpha, &oshadow, &ore, &olights, &oout, &oworld, &oworld_map))
@@ -997,7 +998,7 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
     Py_buffer b[FRAME_BUFFERS];
     int held = 0;
     PyObject *result = NULL;
-    hrirdb_light lights[64];
+    satf_light lights[64];
     const float *re[64];
     Py_ssize_t s13[1] = {13}, s12[1] = {12}, v3[2] = {-1, 3};
     if (get_array(ocam, &b[held], "camera", 'd', 0, 1, s13) < 0)
@@ -1017,7 +1018,7 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
     }
     f.k_dif = look[3], f.k_spe1 = look[4], f.k_spe2 = look[5];
     f.xi1 = look[6], f.xi2 = look[7], f.k_h = look[8];
-    hrirdb_frame_inputs in;
+    satf_frame_inputs in;
     if (get_array(opos, &b[held], "positions", 'f', 0, 2, v3) < 0)
         goto done;
     in.positions = b[held].buf;
@@ -1073,7 +1074,7 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
         re[i] = b[held++].buf;
         const double *r = ld + 16 * i;
         /* a kind outside 0..3 would not survive the cast to int; the library names it */
-        if (!(r[0] >= 0 && r[0] <= HRIRDB_LIGHT_AREA && r[0] == floor(r[0])) || !isfinite(r[1])) {
+        if (!(r[0] >= 0 && r[0] <= SATF_LIGHT_AREA && r[0] == floor(r[0])) || !isfinite(r[1])) {
             PyErr_Format(PyExc_ValueError, "light %d: kind %g is not one of 0..3, or its shadow flag is not finite", i, r[0]);
             goto done;
         }
@@ -1100,7 +1101,7 @@ static PyObject *mod_frame(PyObject *module, PyObject *args)
     hrirdb_error err;
     int rc;
     Py_BEGIN_ALLOW_THREADS
-    rc = hrirdb_frame_render(&f, &in, out, &err);
+    rc = satf_frame_render(&f, &in, out, &err);
     Py_END_ALLOW_THREADS
     if (rc)
         raise_status(module, &err);

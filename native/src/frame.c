@@ -1,8 +1,10 @@
-/* frame.c — the CPU compositor's inner loop (NOTES §7.3–7.6, eq. 8–14):
+/* frame.c — the CPU compositor's inner loop (frame.h; NOTES §7.3–7.6, eq. 8–14):
  * rasterize the shell quads, shade each (pixel, triangle) once at the centroid
  * of its covered sub-samples, composite every sub-sample near to far, average.
  * The same arithmetic as hrir/composite.py's numpy path, which tests hold it to.
  */
+#include "frame.h"
+
 #include "internal.h"
 
 #include <math.h>
@@ -99,9 +101,9 @@ static double sin_between(const double *a, const double *b)
 }
 
 /* Irradiance and unit direction to the light at p (hrir/lights.py, Light.irradiance). */
-static double light_at(const hrirdb_light *L, const double *p, double *l)
+static double light_at(const satf_light *L, const double *p, double *l)
 {
-    if (L->kind == HRIRDB_LIGHT_SUN) {
+    if (L->kind == SATF_LIGHT_SUN) {
         for (int i = 0; i < 3; ++i)
             l[i] = -L->direction[i];
         return L->strength;
@@ -114,12 +116,12 @@ static double light_at(const hrirdb_light *L, const double *p, double *l)
     dist2 = dist2 > 1e-30 ? dist2 : 1e-30;
     const double cosine = dot3(d, L->direction) / sqrt(dist2);
     double out;
-    if (L->kind == HRIRDB_LIGHT_AREA) /* Lambertian, P cos / (π (d² + A/π)) */
+    if (L->kind == SATF_LIGHT_AREA) /* Lambertian, P cos / (π (d² + A/π)) */
         out = L->strength * (cosine > 0 ? cosine : 0) /
               (0.5 * HRIRDB_TWO_PI * (dist2 + L->area / (0.5 * HRIRDB_TWO_PI)));
     else
         out = L->strength / (2.0 * HRIRDB_TWO_PI * dist2); /* 4π d² */
-    if (L->kind == HRIRDB_LIGHT_SPOT) { /* smoothstep over the blend (lights.spot_mask) */
+    if (L->kind == SATF_LIGHT_SPOT) { /* smoothstep over the blend (lights.spot_mask) */
         double f = (cosine - L->spot_edge) / (L->spot_smooth > 1e-9 ? L->spot_smooth : 1e-9);
         f = f < 0 ? 0 : (f > 1 ? 1 : f);
         out *= f * f * (3.0 - 2.0 * f);
@@ -130,7 +132,7 @@ static double light_at(const hrirdb_light *L, const double *p, double *l)
 }
 
 /* Eq. 8–11 with the tangent spread's lobe (lighting.colour), times re. */
-static void shade(const hrirdb_frame *f, const double *t, const double *n, const double *l,
+static void shade(const satf_frame *f, const double *t, const double *n, const double *l,
                   const double *v, double spread, double *rgb)
 {
     const double dif = f->k_dif * sin_between(t, l);
@@ -169,7 +171,7 @@ static void sh_bands(const double *sh, const double *a, double band[3][3])
 
 /* Eq. 8–11 under the world's light (world.colour): the diffuse and both
  * highlight lobes integrated over the SH radiance by Funk–Hecke. */
-static void shade_world(const hrirdb_frame *f, const double *sh, const double *t, const double *n,
+static void shade_world(const satf_frame *f, const double *sh, const double *t, const double *n,
                         const double *v, double spread, double *rgb)
 {
     const double pi2 = 0.25 * HRIRDB_TWO_PI * HRIRDB_TWO_PI;
@@ -201,7 +203,7 @@ static void shade_world(const hrirdb_frame *f, const double *sh, const double *t
     }
 }
 
-static int check_frame(const hrirdb_frame *f, const hrirdb_frame_inputs *in, hrirdb_error *err)
+static int check_frame(const satf_frame *f, const satf_frame_inputs *in, hrirdb_error *err)
 {
     if (f->width < 1 || f->height < 1 || f->width > 16384 || f->height > 16384)
         return hrirdb_fail(err, HRIRDB_EINVAL, "image size %d x %d is outside 1..16384", f->width,
@@ -228,8 +230,8 @@ static int check_frame(const hrirdb_frame *f, const hrirdb_frame_inputs *in, hri
     if (in->n_lights < 0 || in->n_lights > 64)
         return hrirdb_fail(err, HRIRDB_EINVAL, "%d lights: 0..64 are supported", in->n_lights);
     for (int i = 0; i < in->n_lights; ++i) {
-        const hrirdb_light *L = &in->lights[i];
-        if (L->kind < HRIRDB_LIGHT_SUN || L->kind > HRIRDB_LIGHT_AREA)
+        const satf_light *L = &in->lights[i];
+        if (L->kind < SATF_LIGHT_SUN || L->kind > SATF_LIGHT_AREA)
             return hrirdb_fail(err, HRIRDB_EINVAL, "light %d: kind %d is unknown", i, L->kind);
         const double v[] = {L->position[0], L->position[1], L->position[2], L->direction[0],
                             L->direction[1], L->direction[2], L->colour[0], L->colour[1],
@@ -260,7 +262,7 @@ static int check_frame(const hrirdb_frame *f, const hrirdb_frame_inputs *in, hri
 }
 
 /* Screen position (fine pixels, y up) and view depth of a vertex (scene.Camera.project). */
-static void project(const hrirdb_frame *f, const float *p, double *xy, double *depth)
+static void project(const satf_frame *f, const float *p, double *xy, double *depth)
 {
     const double d[3] = {p[0] - f->position[0], p[1] - f->position[1], p[2] - f->position[2]};
     const double z = dot3(d, f->forward);
@@ -281,7 +283,7 @@ typedef struct corner {
 } corner;
 
 /* One triangle's covered sub-samples, shaded once per pixel it touches. */
-static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in, const corner *c,
+static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, const corner *c,
                            double spread, uint32_t tri, fragments *out)
 {
     const int s = f->samples, W = f->width * s, H = f->height * s;
@@ -362,7 +364,7 @@ static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in,
                 in->shadow ? sample(in->shadow, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
             double rgb[3] = {0, 0, 0};
             for (int i = 0; i < in->n_lights; ++i) {
-                const hrirdb_light *L = &in->lights[i];
+                const satf_light *L = &in->lights[i];
                 double l[3], y[3];
                 const double strength = light_at(L, p, l);
                 shade(f, t, n, l, v, spread, y);
@@ -393,8 +395,8 @@ static int raster_triangle(const hrirdb_frame *f, const hrirdb_frame_inputs *in,
 }
 
 typedef struct frame_job {
-    const hrirdb_frame *f;
-    const hrirdb_frame_inputs *in;
+    const satf_frame *f;
+    const satf_frame_inputs *in;
     const double *screen; /* n_vertices x 3: x, y (fine pixels), view depth */
     fragments *per_worker;
 } frame_job;
@@ -402,7 +404,7 @@ typedef struct frame_job {
 static int raster_faces(uint64_t begin, uint64_t end, void *ctx, int worker)
 {
     const frame_job *j = ctx;
-    const hrirdb_frame_inputs *in = j->in;
+    const satf_frame_inputs *in = j->in;
     fragments *out = &j->per_worker[worker];
     for (uint64_t q = begin; q < end; ++q) {
         corner c[4];
@@ -428,7 +430,7 @@ static int nearer(const fragment *a, const fragment *b)
     return a->depth < b->depth || (a->depth == b->depth && a->tri < b->tri);
 }
 
-int hrirdb_frame_render(const hrirdb_frame *f, const hrirdb_frame_inputs *in, float *out,
+int satf_frame_render(const satf_frame *f, const satf_frame_inputs *in, float *out,
                         hrirdb_error *err)
 {
     int rc = check_frame(f, in, err);

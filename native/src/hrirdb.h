@@ -162,62 +162,6 @@ int hrirdb_trace(const hrirdb_params *p, const double *density,
                  double sigma_mean, double phi_v, double phi_l, float *out_e,
                  float *out_alpha, hrirdb_error *err);
 
-/* --- the CPU compositor's frame (NOTES §7.3–7.6, eq. 8–14) ---------------- */
-
-enum { HRIRDB_LIGHT_SUN = 0, HRIRDB_LIGHT_POINT = 1, HRIRDB_LIGHT_SPOT = 2, HRIRDB_LIGHT_AREA = 3 };
-
-/* A lamp in Blender's units; the model is hrir/lights.py's (light_at repeats it). */
-typedef struct hrirdb_light {
-    int kind;            /* HRIRDB_LIGHT_* */
-    int shadow;          /* 1: the self-shadow map darkens it */
-    double position[3];
-    double direction[3]; /* unit: where a sun, spot or area light points */
-    double colour[3];
-    double strength;
-    double spot_edge;    /* cos of half the spot's cone angle */
-    double cutoff;       /* distance past which it stops; < 0: none */
-    double spot_smooth;  /* the cone's soft edge in cosine: (1 − spot_edge) × Blender's spot_blend */
-    double area;         /* an area lamp's emitting area, m² */
-} hrirdb_light;
-
-typedef struct hrirdb_frame {
-    double position[3], forward[3], right[3], up[3]; /* the camera, unit axes */
-    double scale;        /* pixels per unit at depth 1 (perspective) or per unit (ortho) */
-    int ortho;
-    int width, height;   /* pixels, 1..16384 */
-    int samples;         /* sub-samples per pixel side, 1..8 */
-    int two_sided;       /* 1: back faces too */
-    int threads;         /* 0: one a core */
-    double hair[3];      /* f_dif and f_spe2 */
-    double k_dif, k_spe1, k_spe2, xi1, xi2, k_h;
-    double background[3];
-} hrirdb_frame;
-
-typedef struct hrirdb_frame_inputs {
-    const float *positions, *tangents, *normals; /* n_vertices x 3 */
-    size_t n_vertices;
-    const int64_t *faces; /* n_faces x 4 vertex ids, counter-clockwise seen from outside */
-    const float *uv;      /* n_faces x 4 x 2: map coordinates of each corner */
-    const float *spread;  /* n_faces tangent spread (radians), or NULL */
-    size_t n_faces;
-    const float *alpha, *shadow; /* map_height x map_width; shadow may be NULL */
-    const float *const *reflectance; /* one map per light */
-    int map_width, map_height;
-    const hrirdb_light *lights;
-    int n_lights;
-    const double *world; /* 9 x 3 SH radiance coefficients of the world (hrir/world.py), or NULL */
-    const float *world_map; /* map_height x map_width: the world's light reaching each texel, or NULL (1) */
-} hrirdb_frame_inputs;
-
-/* The composited image into out (height x width x 4 floats: RGB and coverage,
- * top row first): quads split (0,1,2), (0,2,3); each (pixel, triangle) shaded
- * once at the centroid of its covered sub-samples; every sub-sample composited
- * near to far (eq. 14) and the sub-samples averaged. Vertex ids outside the
- * vertices, NaN or Inf settings, tangents, normals or uv, and absurd sizes are
- * refused; triangles with a non-finite corner position are skipped. */
-int hrirdb_frame_render(const hrirdb_frame *f, const hrirdb_frame_inputs *in, float *out,
-                        hrirdb_error *err);
-
 /* Ray steps of the last build, counted per record: a view is marched once
  * for all its light bins but counted once for each (for throughput figures
  * comparable with a tracer that marches every record). */

@@ -1,9 +1,9 @@
 /* fuzz_frame.c — libFuzzer target: any bytes as a CPU compositor frame. The
  * input is read as floats (camera, appearance, one light, a small mesh with
  * NaN, Inf and huge values wherever the bytes say) and face corners (any
- * ids, in range or not); hrirdb_frame_render must refuse or render, never
+ * ids, in range or not); satf_frame_render must refuse or render, never
  * crash, and a frame it renders must hold finite values. */
-#include "../src/hrirdb.h"
+#include "../src/frame.h"
 
 #include <math.h>
 #include <stddef.h>
@@ -41,7 +41,7 @@ static uint8_t next_byte(reader *r)
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     reader r = {data, size};
-    hrirdb_frame f;
+    satf_frame f;
     memset(&f, 0, sizeof f);
     for (int i = 0; i < 3; ++i) {
         f.position[i] = next_float(&r), f.forward[i] = next_float(&r);
@@ -56,7 +56,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     f.threads = 1 + next_byte(&r) % 3;
     f.k_dif = next_float(&r), f.k_spe1 = next_float(&r), f.k_spe2 = next_float(&r);
     f.xi1 = next_float(&r), f.xi2 = next_float(&r), f.k_h = next_float(&r);
-    hrirdb_light light;
+    satf_light light;
     memset(&light, 0, sizeof light);
     light.kind = next_byte(&r) % 5; /* 4 is refused */
     light.shadow = next_byte(&r) & 1;
@@ -85,13 +85,13 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     double world[27]; /* the world's SH light: crafted values, NaN and Inf included */
     for (int k = 0; k < 27; ++k)
         world[k] = next_float(&r);
-    hrirdb_frame_inputs in = {pos, tan, nor, V, faces, uv, (next_byte(&r) & 1) ? spread : NULL,
+    satf_frame_inputs in = {pos, tan, nor, V, faces, uv, (next_byte(&r) & 1) ? spread : NULL,
                               (size_t)n_faces, alpha, (next_byte(&r) & 1) ? shadow : NULL, refl,
                               map_w, map_h, &light, next_byte(&r) & 1,
                               (next_byte(&r) & 1) ? world : NULL, (next_byte(&r) & 1) ? alpha : NULL};
     float *out = malloc(sizeof(float) * 4 * 24 * 24);
     hrirdb_error err;
-    if (out && hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_OK) {
+    if (out && satf_frame_render(&f, &in, out, &err) == HRIRDB_OK) {
         /* the maps' own values may be NaN here (the maps stage refuses them before
          * a frame sees them), so only the coverage must be in range */
         for (int i = 0; i < f.width * f.height; ++i)

@@ -2,6 +2,7 @@
  * Prints "N passed, N failed" and exits nonzero on any failure. */
 #define _POSIX_C_SOURCE 200809L
 #include "../src/hrirdb.h"
+#include "../src/frame.h"
 #include "../src/update.h"
 
 #include <math.h>
@@ -444,7 +445,7 @@ static void test_file(void)
 
 /* An orthographic camera looking down -z at a unit-per-pixel screen: a quad
  * x, y in [0, 4] x [0, 2] of a 8 x 4 image covers exactly 4 x 2 pixel centres. */
-static void frame_setup(hrirdb_frame *f, int samples)
+static void frame_setup(satf_frame *f, int samples)
 {
     memset(f, 0, sizeof *f);
     const double pos[3] = {4, 2, 10}, fwd[3] = {0, 0, -1}, right[3] = {1, 0, 0}, up[3] = {0, 1, 0};
@@ -469,20 +470,20 @@ static void test_frame(void)
     const float uv[8] = {0, 0, 1, 0, 1, 1, 0, 1};
     const float alpha[1] = {1.0f}, re[1] = {1.0f};
     const float *refl[1] = {re};
-    hrirdb_light sun;
+    satf_light sun;
     memset(&sun, 0, sizeof sun);
-    sun.kind = HRIRDB_LIGHT_SUN;
+    sun.kind = SATF_LIGHT_SUN;
     sun.direction[0] = -1; /* l = +x, perpendicular to t: sin(t, l) = 1 */
     sun.colour[0] = sun.colour[1] = sun.colour[2] = 1.0;
     sun.strength = 1.0;
     sun.cutoff = -1;
-    hrirdb_frame_inputs in = {positions, tangents, normals, 4, faces, uv, NULL, 1,
+    satf_frame_inputs in = {positions, tangents, normals, 4, faces, uv, NULL, 1,
                               alpha, NULL, refl, 1, 1, &sun, 1, NULL, NULL};
     float out[8 * 4 * 4];
-    hrirdb_frame f;
+    satf_frame f;
     hrirdb_error err;
     frame_setup(&f, 1);
-    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_OK);
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_OK);
     double covered = 0;
     int exact = 1;
     for (int y = 0; y < 4; ++y)
@@ -499,12 +500,12 @@ static void test_frame(void)
     for (int k = 1; k <= 2; ++k)
         positions[3 * k] = 4.5f;
     frame_setup(&f, 2);
-    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_OK);
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_OK);
     CHECK(fabsf(out[4 * (3 * 8 + 4) + 3] - 0.5f) < 1e-5f);
     CHECK(fabsf(out[4 * (3 * 8 + 3) + 3] - 1.0f) < 1e-5f);
     /* a NaN corner drops its triangles and nothing else */
     positions[0] = NAN;
-    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_OK);
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_OK);
     int finite = 1;
     for (int i = 0; i < 8 * 4 * 4; ++i)
         finite &= isfinite(out[i]) != 0;
@@ -512,26 +513,26 @@ static void test_frame(void)
     positions[0] = 0;
     /* refused: a corner outside the vertices, NaN settings, absurd sizes */
     faces[2] = 4;
-    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL && strstr(err.message, "vertex 4"));
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL && strstr(err.message, "vertex 4"));
     faces[2] = -1;
-    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
     faces[2] = 2;
     float bad_tangents[12];
     memcpy(bad_tangents, tangents, sizeof bad_tangents);
     bad_tangents[4] = INFINITY;
     in.tangents = bad_tangents;
-    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL && strstr(err.message, "tangent"));
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL && strstr(err.message, "tangent"));
     in.tangents = tangents;
     f.position[1] = NAN;
-    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
     frame_setup(&f, 9);
-    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
     frame_setup(&f, 1);
     sun.kind = 7;
-    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
-    sun.kind = HRIRDB_LIGHT_SUN;
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
+    sun.kind = SATF_LIGHT_SUN;
     in.map_width = 0;
-    CHECK(hrirdb_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
 }
 
 

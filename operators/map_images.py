@@ -1,0 +1,72 @@
+"""The groom's two float images in Blender: made at the atlas size, pointed at
+by its material, set from the maps (hrir.satf.Images' layout, one copy an
+image), removed with the groom."""
+
+import bpy
+
+from ..hrir import satf
+from .session import image_names, material_name
+
+
+def holds_pixels(img, width: int, height: int) -> bool:
+    """Whether the image is this size and its pixels can be written (reading
+    them loads a packed one; an unpacked one whose file is gone has none)."""
+    if tuple(img.size) != (width, height) or img.library is not None:
+        return False
+    return len(img.pixels) == width * height * 4 and img.has_data
+
+
+def ensure(name: str, width: int, height: int):
+    """The groom's float image `name` at this size, made anew when missing, of
+    another size or without pixels (an appended or pasted copy whose maps were
+    never packed: writing into it failed)."""
+    img = bpy.data.images.get(name)
+    if img is not None and not holds_pixels(img, width, height):
+        bpy.data.images.remove(img)
+        img = None
+    if img is None:
+        img = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True)
+    img.colorspace_settings.name = "Non-Color"
+    img.alpha_mode = "CHANNEL_PACKED"  # four data channels, not colour and opacity
+    return img
+
+
+def relink(key: str) -> None:
+    """Point the groom's material at its current images (after they were remade)."""
+    mat = bpy.data.materials.get(material_name(key))
+    if mat is None:
+        return
+    textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
+    for node, name in zip(textures, image_names(key), strict=False):
+        node.image = bpy.data.images[name]
+
+
+def write(key: str, maps: satf.Maps) -> None:
+    """The maps into the groom's images (made again when missing or of another size)."""
+    re_name, op_name = image_names(key)
+    h, w = maps.alpha.shape
+    if not all(n in bpy.data.images and holds_pixels(bpy.data.images[n], w, h) for n in (re_name, op_name)):
+        for name in (re_name, op_name):  # deleted, or lost their pixels since (a Save Copy unpacks them)
+            ensure(name, w, h)
+        relink(key)
+    images = maps.images
+    if images is None:  # maps of their own (the numpy oracle): into the images' layout (hrir.satf.Images)
+        images = satf.Images.new(h, w)
+        for slot, re in enumerate(maps.reflectance[: satf.IMAGE_LIGHTS]):
+            images.reflectance[..., slot] = re
+        images.opacity[..., 0] = maps.alpha
+        if maps.shadow is not None:
+            images.opacity[..., 1] = maps.shadow
+        if maps.world is not None:
+            images.opacity[..., 2] = maps.world  # the world's light reaching the texel
+    bpy.data.images[re_name].pixels.foreach_set(images.reflectance.ravel())
+    bpy.data.images[op_name].pixels.foreach_set(images.opacity.ravel())
+    for name in (re_name, op_name):
+        bpy.data.images[name].update()
+
+
+def remove(key: str) -> None:
+    """The groom's images, if there are any."""
+    for name in image_names(key):
+        if name in bpy.data.images:
+            bpy.data.images.remove(bpy.data.images[name])
