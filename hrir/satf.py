@@ -53,6 +53,7 @@ class Maps:
     world: np.ndarray | None = None  # the world's light reaching each texel (its shadows x the records' mean)
     backend: str = "numpy"  # which made them: "native" or "numpy" (MapBuilder.backend)
     images: Images | None = None  # the RGBA images whose channels these arrays are (views), if any
+    skipped: int = 0  # clusters out of view whose texels were kept as they were (update's cull)
 
 
 IMAGE_LIGHTS = 4  # light slots in the reflectance image's channels (hrir.effects.MAX_LIGHTS)
@@ -226,6 +227,7 @@ class MapBuilder:
         self.mean_ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
         self.width, self.height, x0, y0 = hsv_texels(shells, db.params.pixels)
         self.texel = (y0 * self.width + x0).astype(np.int64)  # each HSV's top row's first texel
+        self.cluster_spheres = _bounding_spheres(shells)
         self._uniform = None  # the native update's eq. 6 flags, reused
         self._gather = {}  # reused gather buffers by shape
         self._through = None  # the global shadow, made when the plan first needs it
@@ -237,6 +239,7 @@ class MapBuilder:
         centres and axes are found again; the DB neighbours are kept."""
         new = copy.copy(self)
         new.shells, new.axes, new._gather, new._uniform = shells, sector_axes(shells), {}, None
+        new.cluster_spheres = _bounding_spheres(shells)
         new._world_lit, new._occlusion, new._through = None, {}, None  # the hair moved: its shadows did too
         return new
 
@@ -250,16 +253,16 @@ class MapBuilder:
             self._through = GlobalShadow(self.shells, self.db.params, axes=self.axes)
         return self._through
 
-    def update_planned(self, camera: Camera, plan, through=None, occluders=None, into=None) -> Maps:
+    def update_planned(self, camera: Camera, plan, through=None, occluders=None, into=None, cull=False) -> Maps:
         """update() as an hrir.effects.Plan decided it: its lights, its
         appearance's κ, k_shadow and shadow form, its self-shadow decision and
         the lights it gives global shadows (`through`, an
         hrir.global_shadow.GlobalShadow; the builder's own when not given)
         and the other objects' shadows (`occluders`, for the lights in plan.occluded);
-        `into` as update's. One mapping for the operators, the study and the tests."""
+        `into` and `cull` as update's. One mapping for the operators, the study and the tests."""
         if through is None and (plan.through or plan.world_through):
             through = self.global_shadow
-        return self.update(camera, plan.lights, into=into, **_planned_settings(plan, through, occluders))
+        return self.update(camera, plan.lights, into=into, cull=cull, **_planned_settings(plan, through, occluders))
 
     def world_visibility(self, world, through, occluders, k_shadow: float) -> np.ndarray:
         """How much of the world's light reaches each sector centre (flat, in
@@ -353,6 +356,7 @@ class MapBuilder:
         world=None,
         world_through: bool = False,
         into: Maps | Images | None = None,
+        cull: bool = False,
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
@@ -366,7 +370,10 @@ class MapBuilder:
         `into`: an earlier Maps of this builder whose arrays the native backend
         fills again (no new memory to fault in; that Maps then shows the new
         maps), or Images of the atlas' size to write the maps into as channels
-        (at most IMAGE_LIGHTS lights). The backend is the builder's (`backend`);
+        (at most IMAGE_LIGHTS lights). `cull`: clusters the camera cannot see
+        (Camera.sees_spheres on their bounding spheres) keep their texels as
+        they are, `into`'s last maps (Maps.skipped counts them; the native
+        backend's alone). The backend is the builder's (`backend`);
         `path_length` is the numpy oracle's alone, and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
@@ -391,7 +398,8 @@ class MapBuilder:
         seconds = {"shadows_of_objects": time.perf_counter() - start}
         args = (camera, lights, float(kappa), shares, world_lit, form, float(k_shadow))
         if self.backend == "native" and not path_length:
-            maps = self._native_maps(*args, into)
+            skip = ~camera.sees_spheres(*self.cluster_spheres) if cull else None
+            maps = self._native_maps(*args, into, skip)
         else:
             maps = self._numpy_maps(*args, path_length)
         maps.seconds = {**seconds, **maps.seconds}
@@ -438,7 +446,7 @@ class MapBuilder:
         args = {"alpha": alpha, "reflectance": reflectance, "shadow": shade, "world": world_map}
         return (alpha, reflectance, shade, world_map), args
 
-    def _native_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, into) -> Maps:
+    def _native_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, into, skip=None) -> Maps:
         """The update by the native code (native/src/update.h): one cluster a
         work unit on every core, the same arithmetic."""
         clock = time.perf_counter()
@@ -468,19 +476,23 @@ class MapBuilder:
             texel=self.texel,
             world_lit=world_lit,
             uniform=self._uniform,
+            skip=None if skip is None else skip.astype(np.uint8),
             **outputs,
         )
+        skipped = 0 if skip is None else int(skip.sum())
+        computed = self._uniform if skip is None else self._uniform.reshape(sh.clusters, -1)[~skip].ravel()
         return Maps(
             alpha,
             reflectance,
             shade,
             [light.name for light in lights],
-            float(self._uniform.mean()) if len(self._uniform) else 1.0,
+            float(computed.mean()) if len(computed) else 1.0,
             int(lookups),
             {"native": time.perf_counter() - clock},
             world_map,
             backend="native",
             images=into if isinstance(into, Images) else None,
+            skipped=skipped,
         )
 
     def _numpy_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, path_length) -> Maps:
@@ -577,6 +589,13 @@ class _Rows:
     def per_row(self, values) -> np.ndarray:
         """Per sector -> per record: a uniform HSV's mean, a needed sector's own."""
         return np.concatenate([0.5 * (values[self.top_u] + values[self.bot_u]), values[self.need]]).astype(np.float32)
+
+
+def _bounding_spheres(shells: Shells) -> tuple[np.ndarray, np.ndarray]:
+    """Each cluster's shells in a sphere: the centre of its vertices' box, the farthest vertex."""
+    pts = shells.positions.reshape(shells.clusters, -1, 3).astype(np.float64)
+    centres = 0.5 * (pts.min(1) + pts.max(1))
+    return centres, np.sqrt(((pts - centres[:, None]) ** 2).sum(-1).max(1))
 
 
 def _source(source) -> tuple[int, tuple]:

@@ -63,6 +63,25 @@ class Camera:
             return 0.5 * self.height / np.tan(0.5 * self.fov)
         return self.height / self.ortho_scale
 
+    def sees_spheres(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """Whether any of each sphere (N x 3 centres, N radii) can be in the picture:
+        inside every side plane of the view frustum by at most its radius, and not
+        wholly behind the camera (conservative: a sphere the frustum's corner
+        misses can still read as seen; never the other way)."""
+        d = np.asarray(centres, np.float64) - self.position
+        x, y, z = d @ self.right, d @ self.up, d @ self.forward
+        r = np.asarray(radii, np.float64)
+        aspect = self.width / self.height
+        if self.ortho_scale is not None:
+            half_y = 0.5 * self.ortho_scale
+            return (np.abs(x) <= half_y * aspect + r) & (np.abs(y) <= half_y + r) & (z >= -r)
+        tan_y = np.tan(0.5 * self.fov)
+        tan_x = tan_y * aspect
+        seen = z >= -r
+        for side, tan in ((x, tan_x), (-x, tan_x), (y, tan_y), (-y, tan_y)):
+            seen &= (side + tan * z) / np.sqrt(1.0 + tan * tan) >= -r
+        return seen
+
     def project(self, points: np.ndarray):
         """Pixel coordinates (x right, y up, origin bottom-left) and view depth of points."""
         d = points - self.position

@@ -251,9 +251,10 @@ def _refresh(scene, source, force: bool, occluders) -> bool:
     builder = state.builder
     if state.images is None or state.images.opacity.shape[:2] != (builder.height, builder.width):
         state.images = satf.Images.new(builder.height, builder.width)
-    maps = builder.update_planned(camera, plan, occluders=occluders, into=state.images)  # it owns its global shadow
+    # clusters out of view keep their texels: the view is in the key, so they are made when seen
+    maps = builder.update_planned(camera, plan, occluders=occluders, into=state.images, cull=True)
     map_images.write(s.groom_key, maps)
-    state.last, state.seconds = key, time.perf_counter() - started
+    state.last, state.seconds, state.skipped = key, time.perf_counter() - started, maps.skipped
     state.updates += 1
     return True
 

@@ -29,6 +29,7 @@ class GroomState:
     updates: int = 0  # how many times the maps were made
     warnings: list = dataclasses.field(default_factory=list)  # lamps left out, said in the log and the panel
     images: satf.Images | None = None  # the RGBA buffers the update writes and the images are set from
+    skipped: int = 0  # clusters out of view the last update kept as they were
 
 
 _STATE: dict[str, GroomState] = {}

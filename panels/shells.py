@@ -69,7 +69,8 @@ def draw_cost(layout, obj):
     layout.label(text=f"{c['clusters']:,} clusters, {c['hsvs']:,} HSVs, {c['map_bytes'] / 2**20:,.0f} MiB a map")
     state = session.state_of(obj)
     if state is not None and state.updates:
-        layout.label(text=f"Last update {1e3 * state.seconds:.0f} ms for {state.shells.hsv_count:,} HSVs")
+        kept = f", {state.skipped} clusters out of view kept" if state.skipped else ""
+        layout.label(text=f"Last update {1e3 * state.seconds:.0f} ms for {state.shells.hsv_count:,} HSVs{kept}")
 
 
 def draw_appearance(layout, obj):

@@ -187,3 +187,40 @@ def test_images_hold_the_maps_as_their_channels(builders):
     assert (images.reflectance[..., 1] == 0).all() and (images.opacity[..., 1:] == 1).all()
     with pytest.raises(ValueError, match="lights"):
         fast.update(CAMERA, [SUN] * 5, into=images)
+
+
+def test_sees_spheres_is_the_frustum():
+    cam = Camera.look_at([0.0, -1.0, 0.0], [0.0, 0.0, 0.0], fov=np.radians(60), width=200, height=100)
+    centres = np.array([[0, 0, 0], [0, -2, 0], [3, 0, 0], [1.1, 0, 0], [0, 0, 0.7], [0, 0, 0.5], [0, -1, 0]], float)
+    radii = np.array([0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.01])
+    # centre; behind; far right; just inside the wide side; above the top; inside the top; at the eye
+    assert cam.sees_spheres(centres, radii).tolist() == [True, False, False, True, False, True, True]
+    assert cam.sees_spheres(centres[[1]], [1.5]).tolist() == [True]  # behind, but reaching past the eye
+    ortho = Camera(position=[0.0, -1.0, 0.0], forward=[0.0, 1.0, 0.0], up=[0.0, 0.0, 1.0], ortho_scale=1.0)
+    assert ortho.sees_spheres(np.array([[0.4, 0, 0], [0.7, 0, 0], [0.0, -2.0, 0.0]]), np.full(3, 0.1)).tolist() == [
+        True,
+        False,
+        False,
+    ]
+
+
+def test_cull_keeps_the_texels_of_clusters_out_of_view(builders, groom_shells):
+    """A close-up of one cluster: the others keep their last maps (no work), the
+    seen ones are the oracle's."""
+    fast, oracle = builders
+    first = fast.update(CAMERA, [SUN])
+    kept = first.alpha.copy()
+    c = groom_shells.section_points[0, groom_shells.sections // 2]
+    close = Camera.look_at(c + np.array([0.0, -0.02, 0.0]), c, fov=np.radians(30))
+    seen = close.sees_spheres(*fast.cluster_spheres)
+    assert 0 < seen.sum() < groom_shells.clusters
+    got = fast.update(close, [SUN], into=first, cull=True)
+    want = oracle.update(close, [SUN])
+    assert got.skipped == int((~seen).sum()) and got.lookups < want.lookups
+    _, _, x0, y0 = shells.hsv_texels(groom_shells, fast.db.params.pixels)
+    cluster = groom_shells.face_cluster()
+    p = fast.db.params.pixels
+    for h in range(groom_shells.hsv_count):
+        rows, cols = slice(y0[h], y0[h] + 2), slice(x0[h], x0[h] + p)
+        expected = want.alpha if seen[cluster[h]] else kept
+        np.testing.assert_array_equal(got.alpha[rows, cols], expected[rows, cols])

@@ -485,7 +485,7 @@ done:
 typedef struct {
     const char *name;
     char kind;     /* get_array's */
-    char per;      /* 's' sector, 'h' HSV, 'm' texel of the atlas */
+    char per;      /* 's' sector, 'h' HSV, 'c' cluster, 'm' texel of the atlas */
     int width;     /* elements per sector, HSV or texel */
     int output;    /* 1: in satf_update_maps, written */
     int optional;  /* 1: may be None or left out */
@@ -503,6 +503,7 @@ static const update_array UPDATE_ARRAYS[] = {
     {"dtau2", 'd', 'h', 1, 0, 0, offsetof(satf_update, dtau2)},
     {"texel", 'q', 'h', 1, 0, 0, offsetof(satf_update, texel)},
     {"world_lit", 'd', 's', 1, 0, 1, offsetof(satf_update, world_lit)},
+    {"skip", 'B', 'c', 1, 0, 1, offsetof(satf_update, skip)},
     {"alpha", 'f', 'm', 1, 1, 0, offsetof(satf_update_maps, alpha)},
     {"shadow", 'f', 'm', 1, 1, 1, offsetof(satf_update_maps, shadow)},
     {"world", 'f', 'm', 1, 1, 1, offsetof(satf_update_maps, world)},
@@ -695,7 +696,7 @@ static PyObject *db_update(PyObject *self, PyObject *args, PyObject *kwargs)
             *(float **)((char *)&out + a->offset) = map;
             continue;
         }
-        const Py_ssize_t n = a->width * (a->per == 's' ? sectors : hsvs);
+        const Py_ssize_t n = a->width * (a->per == 's' ? sectors : (a->per == 'h' ? hsvs : (Py_ssize_t)u.clusters));
         if (get_flat(arrays[i], &b[held], a->name, a->kind, a->output, n) < 0)
             goto done;
         *(void **)((char *)(a->output ? (void *)&out : (void *)&u) + a->offset) = b[held++].buf;

@@ -224,6 +224,8 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
     int rc = HRIRDB_OK;
     for (uint64_t unit = begin * U; unit < end * U && !rc; ++unit) { /* a cluster's columns in turn: its tile stays in cache */
         const uint32_t cl = (uint32_t)(unit / U), col = (uint32_t)(unit % U);
+        if (u->skip && u->skip[cl])
+            continue;
         /* azimuths of every sector of the column: camera, then the lights */
         for (uint32_t s = 0; s < S && !rc; ++s)
             for (uint32_t l = 0; l < L; ++l) {

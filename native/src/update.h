@@ -36,6 +36,7 @@ typedef struct satf_update {
     const int64_t *mean_ids; const double *mean_w;     /* per HSV x HRIRDB_KMAX: at each HSV's mean τ */
     const double *dtau2;                               /* per HSV: eq. 6's τ part, squared */
     const int64_t *texel;                              /* per HSV: its top row's first texel */
+    const uint8_t *skip;                               /* per cluster: 1 keeps its texels as they are (out of view), or NULL */
     int64_t map_width, map_height;                     /* the atlases; a bottom row is one width above its top */
     /* this view and these lights */
     satf_update_source camera;
