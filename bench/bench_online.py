@@ -132,9 +132,10 @@ def production(camera, key) -> dict:
 
 
 def upload_300k(size=(3680, 2560)) -> dict:
-    """Both images' upload at the production atlas (hrir.satf.Images straight into
-    Image.pixels, as operators/online._write_images does) beside the interleaving
-    the maps needed before they were written as the images' channels."""
+    """The upload at the production atlas (hrir.satf.Images straight into
+    Image.pixels, as operators/map_images.write does): one light's one image
+    (slot 0 beside α), two lights' two images, beside the interleaving of two
+    images the maps needed before they were written as the images' channels."""
     import bpy
 
     h, w = size
@@ -143,8 +144,8 @@ def upload_300k(size=(3680, 2560)) -> dict:
     images = satf.Images.new(h, w)
     targets = [bpy.data.images.new(f"bench {n}", w, h, alpha=True, float_buffer=True) for n in range(2)]
 
-    def channels():
-        for target, rgba in zip(targets, (images.reflectance, images.opacity), strict=True):
+    def channels(count):
+        for target, rgba in list(zip(targets, (images.opacity, images.reflectance), strict=True))[:count]:
             target.pixels.foreach_set(rgba.ravel())
             target.update()
 
@@ -158,10 +159,14 @@ def upload_300k(size=(3680, 2560)) -> dict:
         for target in targets:
             target.update()
 
-    t = common.interleaved(5, channels=channels, interleaved=interleaved)
+    t = common.interleaved(5, one_light=lambda: channels(1), two_lights=lambda: channels(2), interleaved=interleaved)
     for target in targets:
         bpy.data.images.remove(target)
-    return {"upload_ms_300k": 1e3 * t["channels"], "upload_ms_300k_interleaved": 1e3 * t["interleaved"]}
+    return {
+        "upload_ms_300k": 1e3 * t["one_light"],
+        "upload_ms_300k_two_images": 1e3 * t["two_lights"],
+        "upload_ms_300k_interleaved": 1e3 * t["interleaved"],
+    }
 
 
 def _sphere(centre, radius, rings=16, segments=32):

@@ -56,17 +56,19 @@ class Maps:
     skipped: int = 0  # clusters out of view whose texels were kept as they were (update's cull)
 
 
-IMAGE_LIGHTS = 4  # light slots in the reflectance image's channels (hrir.effects.MAX_LIGHTS)
+IMAGE_LIGHTS = 4  # light slots the two images hold (hrir.effects.MAX_LIGHTS)
+IMAGE_LAYOUT = 2  # the images' layout version (materials made for another are remade)
 
 
 @dataclasses.dataclass(eq=False)
 class Images:
     """The two RGBA float images the Blender material samples (operators/material.py),
-    as one buffer each, height x width x 4 with row 0 at the bottom: `reflectance`
-    holds light slot n in channel n; `opacity` α (R), the self-shadow (G; 1
-    without one), the world's light reaching the texel (B; 1 without a world)
-    and 1 (A). The native update writes the maps straight into these channels,
-    so an upload is one copy an image (no interleaving)."""
+    as one buffer each, height x width x 4 with row 0 at the bottom: `opacity`
+    holds α (R), the self-shadow (G; 1 without one), the world's light reaching
+    the texel (B; 1 without a world) and light slot 0's reflectance (A);
+    `reflectance` slots 1..3 (R, G, B), needed only with two lights or more.
+    The native update writes the maps straight into these channels, so an
+    upload is one copy an image, and one image for one light."""
 
     reflectance: np.ndarray
     opacity: np.ndarray
@@ -75,15 +77,22 @@ class Images:
     @classmethod
     def new(cls, height: int, width: int) -> Images:
         opacity = np.zeros((height, width, 4), np.float32)
-        opacity[..., 1:] = 1.0
+        opacity[..., 1:3] = 1.0
         return cls(np.zeros((height, width, 4), np.float32), opacity)
+
+    def channel(self, slot: int) -> tuple[np.ndarray, int]:
+        """(buffer, channel) of a light slot's reflectance."""
+        if not 0 <= slot < IMAGE_LIGHTS:
+            raise ValueError(f"light slot {slot}: the images hold {IMAGE_LIGHTS}")
+        return (self.opacity, 3) if slot == 0 else (self.reflectance, slot - 1)
 
     def ready_for(self, lights: int, shadow: bool, world: bool) -> None:
         """Channels the last update wrote and this one will not go back to their
         defaults (0 reflectance, 1 shadow and world light)."""
         was_lights, was_shadow, was_world = self.written
-        if lights < was_lights:
-            self.reflectance[..., lights:was_lights] = 0.0
+        for slot in range(lights, was_lights):
+            buffer, c = self.channel(slot)
+            buffer[..., c] = 0.0
         if was_shadow and not shadow:
             self.opacity[..., 1] = 1.0
         if was_world != world:  # the atlas padding as the maps' own: 0 with a world
@@ -425,10 +434,10 @@ class MapBuilder:
             if into.opacity.shape[:2] != shape or len(lights) > IMAGE_LIGHTS:
                 raise ValueError(f"images of {into.opacity.shape[:2]} for {len(lights)} lights: the atlas is {shape}")
             into.ready_for(len(lights), form is not None, world_lit is not None)
-            re, op = into.reflectance, into.opacity
-            fields = (op[..., 0], [re[..., n] for n in range(len(lights))], op[..., 1] if form else None)
+            op, slots = into.opacity, [into.channel(n) for n in range(len(lights))]
+            fields = (op[..., 0], [b[..., c] for b, c in slots], op[..., 1] if form else None)
             fields += (op[..., 2] if world_lit is not None else None,)
-            args = {"stride": 4, "alpha": (op, 0), "reflectance": [(re, n) for n in range(len(lights))]}
+            args = {"stride": 4, "alpha": (op, 0), "reflectance": slots}
             args.update(shadow=(op, 1) if form else None, world=(op, 2) if world_lit is not None else None)
             return fields, args
         old = into if isinstance(into, Maps) and into.alpha.shape == shape and into.images is None else None

@@ -1,10 +1,12 @@
-"""The groom's two float images in Blender: made at the atlas size, pointed at
-by its material, set from the maps (hrir.satf.Images' layout, one copy an
-image), removed with the groom."""
+"""The groom's two float images in Blender: made at the atlas size (the
+reflectance image only once two lights need it), pointed at by its material,
+set from the maps (hrir.satf.Images' layout, one copy an image), removed with
+the groom."""
 
 import bpy
 
 from ..hrir import satf
+from . import material
 from .session import image_names, material_name
 
 
@@ -36,32 +38,34 @@ def relink(key: str) -> None:
     mat = bpy.data.materials.get(material_name(key))
     if mat is None:
         return
-    textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
-    for node, name in zip(textures, image_names(key), strict=False):
+    for node, name in material.image_nodes(mat, image_names(key)):
         node.image = bpy.data.images[name]
 
 
 def write(key: str, maps: satf.Maps) -> None:
-    """The maps into the groom's images (made again when missing or of another size)."""
+    """The maps into the groom's images (made again when missing or of another
+    size): the opacity image always, the reflectance image only with two lights
+    or more (slot 0 is in the opacity image; hrir.satf.Images)."""
     re_name, op_name = image_names(key)
     h, w = maps.alpha.shape
-    if not all(n in bpy.data.images and holds_pixels(bpy.data.images[n], w, h) for n in (re_name, op_name)):
-        for name in (re_name, op_name):  # deleted, or lost their pixels since (a Save Copy unpacks them)
+    names = (op_name, re_name) if len(maps.reflectance) > 1 else (op_name,)
+    if not all(n in bpy.data.images and holds_pixels(bpy.data.images[n], w, h) for n in names):
+        for name in names:  # deleted, or lost their pixels since (a Save Copy unpacks them)
             ensure(name, w, h)
         relink(key)
     images = maps.images
     if images is None:  # maps of their own (the numpy oracle): into the images' layout (hrir.satf.Images)
         images = satf.Images.new(h, w)
         for slot, re in enumerate(maps.reflectance[: satf.IMAGE_LIGHTS]):
-            images.reflectance[..., slot] = re
+            buffer, channel = images.channel(slot)
+            buffer[..., channel] = re
         images.opacity[..., 0] = maps.alpha
         if maps.shadow is not None:
             images.opacity[..., 1] = maps.shadow
         if maps.world is not None:
             images.opacity[..., 2] = maps.world  # the world's light reaching the texel
-    bpy.data.images[re_name].pixels.foreach_set(images.reflectance.ravel())
-    bpy.data.images[op_name].pixels.foreach_set(images.opacity.ravel())
-    for name in (re_name, op_name):
+    for name, rgba in zip(names, (images.opacity, images.reflectance), strict=False):
+        bpy.data.images[name].pixels.foreach_set(rgba.ravel())
         bpy.data.images[name].update()
 
 

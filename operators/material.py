@@ -19,6 +19,7 @@ import bpy
 from ..hrir import world as hrir_world
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.lighting import Appearance
+from ..hrir.satf import IMAGE_LAYOUT
 
 GROUP = "SATF Hair Lamp"  # renamed with its inputs: groups of older files keep their name
 APPEARANCE = ("k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
@@ -336,22 +337,38 @@ def world_group(secondary: bool = True):
     return tree
 
 
-def _image_node(g, image, uv):
+IMAGE_ROLES = ("reflectance", "opacity")  # the texture nodes' names, in the order of session.image_names
+
+
+def image_nodes(mat, names) -> list:
+    """(texture node, image name) of a groom material for its images `names`
+    (reflectance, opacity): by the nodes' names, or in node order for older
+    materials; a material with one light has no reflectance node."""
+    textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
+    by_role = {n.name: n for n in textures if n.name in IMAGE_ROLES}
+    if by_role:
+        return [(by_role[role], name) for role, name in zip(IMAGE_ROLES, names, strict=True) if role in by_role]
+    return list(zip(textures, names, strict=False))
+
+
+def _image_node(g, image, uv, role: str):
     # [UV Map] => [Image (linear, extend, non-colour)] => [Separate Color]
-    tex = g.node("ShaderNodeTexImage", image=image, interpolation="Linear", extension="EXTEND")
+    tex = g.node("ShaderNodeTexImage", image=image, interpolation="Linear", extension="EXTEND", name=role)
     g.tree.links.new(uv, tex.inputs["Vector"])
     split = g.node("ShaderNodeSeparateColor")
     g.tree.links.new(tex.outputs["Color"], split.inputs[0])
     return [split.outputs[i] for i in range(3)] + [tex.outputs["Alpha"]]
 
 
-def shape_of(mat) -> tuple[int, bool, bool]:
-    """(light slots, secondary highlight, world light) a groom material was built
-    with (older materials: every slot, the secondary, no world)."""
+def shape_of(mat) -> tuple[int, bool, bool, int]:
+    """(light slots, secondary highlight, world light, image layout) a groom
+    material was built with (older materials: every slot, the secondary, no
+    world, layout 1)."""
     return (
         int(mat.get("satf_slots", MAX_LIGHTS)),
         bool(mat.get("satf_secondary", True)),
         bool(mat.get("satf_world", False)),
+        int(mat.get("satf_layout", 1)),
     )
 
 
@@ -365,9 +382,10 @@ def groom_material(
     secondary: bool = True,
     world: bool = False,
 ):
-    """A new material for one groom: images `reflectance` (one channel per light
-    slot) and `opacity` (R: α, G: self-shadow, B: the world's light reaching the
-    texel); `slots` light groups (the lights
+    """A new material for one groom on the images of hrir.satf.Images' layout:
+    `opacity` (R: α, G: self-shadow, B: the world's light reaching the texel,
+    A: light slot 0) and `reflectance` (slots 1..3, sampled only with two slots
+    or more); `slots` light groups (the lights
     the plan simulates: each is evaluated per fragment) and the secondary
     highlight only where the plan keeps it; the world's light (`world`) from the
     properties of `world_props`."""
@@ -375,6 +393,7 @@ def groom_material(
         raise ValueError(f"slots = {slots} must be in [0, {MAX_LIGHTS}]")
     mat = bpy.data.materials.new(name)
     mat["satf_slots"], mat["satf_secondary"], mat["satf_world"] = slots, int(secondary), int(world)
+    mat["satf_layout"] = IMAGE_LAYOUT
     if bpy.app.version < (5, 0, 0):  # node trees are always on from 5.0 (use_nodes deprecated)
         mat.use_nodes = True
     mat.surface_render_method = "BLENDED"
@@ -398,8 +417,8 @@ def groom_material(
     see = g.node("ShaderNodeValue", label="see_through", name="see_through")
     see.outputs[0].default_value = 1.0
     g.next_column()
-    re = _image_node(g, reflectance, uv)
-    alpha, shadow, world_lit = _image_node(g, opacity, uv)[:3]
+    alpha, shadow, world_lit, slot0 = _image_node(g, opacity, uv, "opacity")
+    re = [slot0, *_image_node(g, reflectance, uv, "reflectance")[:3]] if slots > 1 else [slot0]
     g.next_column()
     group = light_group(secondary)
     total = None

@@ -26,7 +26,7 @@ def _track(key: str, clusters, shells: Shells, db, hair: bytes = b"", matrix=Non
     """The session state of a groom's shells, and its two images at the atlas size."""
     builder = satf.MapBuilder(shells, db)
     re_name, op_name = image_names(key)
-    map_images.ensure(re_name, builder.width, builder.height)
+    map_images.ensure(re_name, 1, 1)  # at the atlas size once two lights need it
     map_images.ensure(op_name, builder.width, builder.height)
     map_images.relink(key)
     return session.keep(key, clusters, shells, builder, hair, matrix)
@@ -63,7 +63,7 @@ def _reshape(source, mat, plan):
     world lights the hair, rebuilt (a shader compile) only when that shape
     changes; the shells' meshes are pointed at it."""
     wanted = (len(plan.lights), bool(source.satf.use_secondary), plan.world is not None)
-    if material.shape_of(mat) == wanted:
+    if material.shape_of(mat) == (*wanted, satf.IMAGE_LAYOUT):
         return mat
     name = mat.name
     mat.name = f"{name} (old)"

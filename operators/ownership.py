@@ -122,9 +122,9 @@ def _rekey(source) -> str:
     mat = _material_of(source)
     if mat is not None:
         mat.name = session.material_name(key)
-        textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image is not None]
-        for node, name in zip(textures, session.image_names(key), strict=False):
-            node.image.name = name
+        for node, name in material.image_nodes(mat, session.image_names(key)):
+            if node.image is not None:
+                node.image.name = name
         material.rekey(mat, old, key)
     source.satf.groom_key = key
     return f"'{source.name}' shared its groom key with another object: given its own"

@@ -207,8 +207,7 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
     assert px[0::4].max() > 0.0
     mat = bpy.data.materials[f"SATF Hair {key}"]
     assert {n.image.name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"} == {
-        f"SATF reflectance {key}",
-        f"SATF opacity {key}",
+        f"SATF opacity {key}",  # one light: its reflectance is the opacity image's A (hrir.satf.Images)
     }
 
 
@@ -324,11 +323,11 @@ def test_a_mesh_between_a_lamp_and_the_hair_shadows_it_and_follows_when_moved(ad
     assert 0 in st.plan.occluded
     assert any("shadows of other objects from 'Sun': on" in str(d) for d in st.plan.decisions)
 
-    def reflectance():
-        img = bpy.data.images[addon.operators.session.image_names(obj.satf.groom_key)[0]]
+    def reflectance():  # light slot 0: the opacity image's A (hrir.satf.Images)
+        img = bpy.data.images[addon.operators.session.image_names(obj.satf.groom_key)[1]]
         px = np.empty(len(img.pixels), np.float32)
         img.pixels.foreach_get(px)
-        return float(px[0::4].sum())
+        return float(px[3::4].sum())
 
     shadowed = reflectance()
     plate.visible_shadow = False
@@ -359,7 +358,8 @@ def test_lamps_at_the_edge_of_their_settings_are_said_and_still_render(addon):
     st = state(addon, obj)
     said = " | ".join(st.warnings)
     assert "180°" in said and "size 0" in said and "lights nothing" in said
-    img = bpy.data.images[addon.operators.session.image_names(obj.satf.groom_key)[0]]
-    px = np.empty(len(img.pixels), np.float32)
-    img.pixels.foreach_get(px)
-    assert np.isfinite(px).all()
+    for name in addon.operators.session.image_names(obj.satf.groom_key):
+        img = bpy.data.images[name]
+        px = np.empty(len(img.pixels), np.float32)
+        img.pixels.foreach_get(px)
+        assert np.isfinite(px).all()

@@ -180,11 +180,13 @@ def test_images_hold_the_maps_as_their_channels(builders):
     assert got.images is images
     np.testing.assert_array_equal(images.opacity[..., 0], want.alpha)
     np.testing.assert_array_equal(images.opacity[..., 1], want.shadow)
-    np.testing.assert_array_equal(images.reflectance[..., 1], want.reflectance[1])
+    np.testing.assert_array_equal(images.opacity[..., 3], want.reflectance[0])  # slot 0 beside α
+    np.testing.assert_array_equal(images.reflectance[..., 0], want.reflectance[1])
     np.testing.assert_array_equal(got.world, want.world)
-    assert (images.opacity[..., 3] == 1).all() and (images.reflectance[..., 2:] == 0).all()
+    assert (images.reflectance[..., 1:] == 0).all()
     fast.update(CAMERA, [SUN], shadow=False, into=images)
-    assert (images.reflectance[..., 1] == 0).all() and (images.opacity[..., 1:] == 1).all()
+    assert (images.reflectance == 0).all() and (images.opacity[..., 1:3] == 1).all()
+    np.testing.assert_array_equal(images.opacity[..., 3], oracle.update(CAMERA, [SUN]).reflectance[0])
     with pytest.raises(ValueError, match="lights"):
         fast.update(CAMERA, [SUN] * 5, into=images)
 
