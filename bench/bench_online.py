@@ -142,6 +142,7 @@ def upload_300k(size=(3680, 2560)) -> dict:
     rng = np.random.default_rng(0)
     planes = [rng.random((h, w), dtype=np.float32) for _ in range(3)]
     images = satf.Images.new(h, w)
+    images.channel(1)  # both buffers
     targets = [bpy.data.images.new(f"bench {n}", w, h, alpha=True, float_buffer=True) for n in range(2)]
 
     def channels(count):

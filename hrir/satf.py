@@ -70,21 +70,25 @@ class Images:
     The native update writes the maps straight into these channels, so an
     upload is one copy an image, and one image for one light."""
 
-    reflectance: np.ndarray
     opacity: np.ndarray
+    reflectance: np.ndarray | None = None  # made when a second light first needs it
     written: tuple = (0, False, False)  # (lights, shadow, world) the last update wrote
 
     @classmethod
     def new(cls, height: int, width: int) -> Images:
         opacity = np.zeros((height, width, 4), np.float32)
         opacity[..., 1:3] = 1.0
-        return cls(np.zeros((height, width, 4), np.float32), opacity)
+        return cls(opacity)
 
     def channel(self, slot: int) -> tuple[np.ndarray, int]:
         """(buffer, channel) of a light slot's reflectance."""
         if not 0 <= slot < IMAGE_LIGHTS:
             raise ValueError(f"light slot {slot}: the images hold {IMAGE_LIGHTS}")
-        return (self.opacity, 3) if slot == 0 else (self.reflectance, slot - 1)
+        if slot == 0:
+            return self.opacity, 3
+        if self.reflectance is None:
+            self.reflectance = np.zeros(self.opacity.shape, np.float32)
+        return self.reflectance, slot - 1
 
     def ready_for(self, lights: int, shadow: bool, world: bool) -> None:
         """Channels the last update wrote and this one will not go back to their

@@ -64,6 +64,8 @@ def write(key: str, maps: satf.Maps) -> None:
             images.opacity[..., 1] = maps.shadow
         if maps.world is not None:
             images.opacity[..., 2] = maps.world  # the world's light reaching the texel
+    if len(names) > 1:
+        images.channel(1)  # the reflectance buffer, made if the maps had none
     for name, rgba in zip(names, (images.opacity, images.reflectance), strict=False):
         bpy.data.images[name].pixels.foreach_set(rgba.ravel())
         bpy.data.images[name].update()

@@ -173,6 +173,8 @@ def test_images_hold_the_maps_as_their_channels(builders):
     their defaults when the lights, the shadow or the world go."""
     fast, oracle = builders
     images = satf.Images.new(fast.height, fast.width)
+    fast.update(CAMERA, [SUN], into=images)
+    assert images.reflectance is None  # one light: the opacity image holds it all
     d, _ = hrir_world.equirect_directions(16, 32)
     sky = hrir_world.from_equirect(np.full(d.shape, 0.5))
     got = fast.update(CAMERA, [SUN, POINT], world=sky, into=images)
