@@ -1,7 +1,7 @@
 """`python -m satf_hair COMMAND ...` on the PyPI bpy module (or the same through
 `blender -b --python-expr`, see the README):
 
-    render SCENE.blend --frames 1-48 --output DIR/####.png
+    render SCENE.blend --frames 1-48 --output DIR/####.png [--workers N | --scheduler ADDR] [--chunk K] [--resume]
     bake-db --preset NAME
     demo [--output DIR]
 """
@@ -17,6 +17,11 @@ def main(argv=None) -> int:
     r.add_argument("blend")
     r.add_argument("--frames", default=None, help="1-48, 7, or 1-10,20 (default: the scene's range)")
     r.add_argument("--output", required=True, help="output path; a run of # is the frame number")
+    r.add_argument("--workers", type=int, default=None, help="render on a local Dask cluster of N worker processes")
+    r.add_argument("--scheduler", default=None, help="render on an existing Dask cluster (tcp://HOST:8786)")
+    r.add_argument("--chunk", type=int, default=1, help="frames a farm task renders (default 1)")
+    r.add_argument("--resume", action="store_true", help="farm: render only the frames missing or corrupt")
+    r.add_argument("--db", default=None, help="use this HRIR-DB file and never build one (what farm tasks run)")
     b = sub.add_parser("bake-db", help="build and cache an HRIR-DB ahead of renders")
     b.add_argument("--preset", default="default")
     d = sub.add_parser("demo", help="the main job: a real groom through the whole pipeline to out/demo.png")
@@ -24,6 +29,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from pathlib import Path
+
+    from .operators import farm_task
+
+    farm_task.die_with_parent()  # a farm task's renderer goes with its worker
 
     import bpy
 
@@ -35,6 +44,14 @@ def main(argv=None) -> int:
     try:
         if args.command == "render":
             frames = batch.parse_frames(args.frames) if args.frames is not None else None
+            if args.workers is not None or args.scheduler is not None:
+                return _farm(args, frames)
+            if args.resume:
+                raise batch.BatchError("--resume is for farm jobs: give --workers N or --scheduler ADDRESS")
+            if args.db is not None:
+                from .operators import cache
+
+                cache.use_db(args.db)
             batch.render(args.blend, frames, args.output)
         elif args.command == "bake-db":
             batch.bake_db(args.preset)
@@ -50,6 +67,21 @@ def main(argv=None) -> int:
         return 1
     except Exception as exc:  # anything else is still a failure with a message, never a silent 0
         print(f"satf_hair {args.command}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _farm(args, frames) -> int:
+    """A farm job (operators/farm.py): 0 when every frame is whole, 1 with the
+    missing ones listed, 128 + the signal when it was cancelled."""
+    from .operators import farm
+
+    result = farm.run(args.blend, frames, args.output, args.workers, args.scheduler, args.chunk, args.resume)
+    print(farm.summary(result))
+    if result.interrupted is not None:
+        return 128 + result.interrupted
+    if result.missing:
+        print(f"satf_hair render: {len(result.missing)} frame(s) missing: {sorted(result.missing)}", file=sys.stderr)
         return 1
     return 0
 

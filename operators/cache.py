@@ -39,3 +39,26 @@ def scene_params(scene) -> hrir_db.DBParams:
     return hrir_db.DBParams(
         samples=s.db_samples, view_bins=s.db_angle_bins, light_bins=s.db_angle_bins, pixels=s.db_pixels, grid=s.db_grid
     )
+
+
+_FIXED = {"path": None, "db": None}  # a DB file this process must use (a farm worker's), loaded once
+
+
+def use_db(path) -> None:
+    """Use the DB file at `path` for every groom and never build one (a farm
+    worker: the client built or found it); None goes back to the cache."""
+    _FIXED.update(path=None if path is None else Path(path), db=None)
+
+
+def scene_db(scene):
+    """The scene's DB: the fixed file when one is set (its parameters must be the
+    scene's), else found in or built into the cache folder."""
+    params = scene_params(scene)
+    if _FIXED["path"] is None:
+        return hrir_db.cached(cache_folder(), params)
+    if _FIXED["db"] is None:
+        _FIXED["db"] = hrir_db.load(_FIXED["path"])
+    db = _FIXED["db"]
+    if db.params != params:
+        raise hrir_db.DBError(f"{_FIXED['path']}: built for {db.params}, the scene asks for {params}")
+    return db

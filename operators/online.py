@@ -270,4 +270,4 @@ def appearance_changed(source, maps: bool = False) -> None:
 
 
 def db_for(scene):
-    return hrir_db.cached(cache.cache_folder(), cache.scene_params(scene))
+    return cache.scene_db(scene)

@@ -1,0 +1,302 @@
+"""Render farms on Dask distributed (issue 16): `python -m satf_hair render
+SCENE.blend --workers N` (a LocalCluster of N worker processes on this machine)
+or `--scheduler tcp://HOST:8786` (an existing cluster: `dask scheduler` and
+`dask worker` on the farm's machines, or dask-jobqueue / dask-kubernetes).
+
+The client opens the .blend, builds or finds the HRIR-DB once in the cache
+folder (content-hashed name, atomic writes, so many readers are safe), splits
+the frames into chunks of `--chunk` and submits one task a chunk
+(operators/farm_task.py, sent by value), retried once when it fails. A worker
+killed mid-task has its task run again elsewhere (its renderer dies with it).
+The client shows one progress line a finished chunk (frames, per worker,
+ETA), keeps a manifest of every whole frame beside them (MANIFEST: path, size,
+checksum), and `resume` renders only the frames that are missing or corrupt.
+SIGINT or SIGTERM cancels the job: the tasks stop at a frame boundary.
+"""
+
+import contextlib
+import dataclasses
+import json
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import bpy
+
+from . import batch, cache, farm_task
+
+MANIFEST = ".satf-farm.json"
+
+
+@dataclasses.dataclass
+class JobSpec:
+    """What every task of a job needs, in plain values (it travels to the workers)."""
+
+    blend: str
+    pattern: str
+    extension: str
+    db: str
+    paths: dict  # frame -> its final path
+    before: dict  # frame -> [size, mtime_ns] of the file its path held when the job started
+    command: list  # the child renderer's argv before "render"
+    env: dict  # added to the child's environment
+    cancel: str  # the Dask Event that cancels the job
+
+    def as_task(self) -> dict:
+        plain = dataclasses.asdict(self)
+        plain.update(
+            paths={str(k): v for k, v in self.paths.items()}, before={str(k): v for k, v in self.before.items()}
+        )
+        return plain
+
+
+@dataclasses.dataclass
+class FarmResult:
+    frames: dict  # frame -> {"path", "size", "sha256"} of every whole frame of the job
+    rendered: list  # frames this job rendered (reported by the task that rendered them)
+    reused: list  # frames a killed worker had finished, found whole by its task's next try
+    skipped: list  # frames already whole (resume)
+    missing: dict  # frame -> why it is missing
+    per_worker: dict  # worker -> frames rendered
+    seconds: float
+    busy_seconds: float  # the tasks' own time, summed
+    db_builds: int  # DB builds for the job: the client's (0 when it was cached); workers never build
+    interrupted: int | None = None  # the signal that cancelled it
+
+
+def child_command() -> tuple[list, dict]:
+    """The renderer a task runs: `blender -b` when SATF_HAIR_BLENDER names a Blender
+    (the extension enabled there), else this Python with the PyPI bpy module and
+    this package on its path (as every worker of a LocalCluster has)."""
+    blender = os.environ.get("SATF_HAIR_BLENDER")
+    if blender:
+        expr = "import sys, satf_hair.__main__ as m; sys.exit(m.main(sys.argv[sys.argv.index('--') + 1:]))"
+        return [blender, "-b", "--python-expr", expr, "--"], {}
+    package = Path(__file__).absolute().parents[1]  # the package as imported (a link keeps its name)
+    path = os.pathsep.join([str(package.parent), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env = {"PYTHONPATH": path} if package.name == "satf_hair" else {}
+    if "BLENDER_USER_RESOURCES" in os.environ:
+        env["BLENDER_USER_RESOURCES"] = os.environ["BLENDER_USER_RESOURCES"]
+    return [sys.executable, "-m", "satf_hair"], env
+
+
+def prepare(blend: str, frames: list[int] | None, output: str, say=print) -> tuple[JobSpec, list[int], int]:
+    """Open the .blend (read-only), check it renders, and build or find its DB once.
+    Returns the job, its frames and the DB builds it took (0 or 1)."""
+    path = Path(blend).resolve()
+    if not path.is_file():
+        raise batch.BatchError(f"{blend}: no such .blend file")
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
+    except RuntimeError as exc:
+        raise batch.BatchError(f"{blend}: Blender cannot open it ({exc})") from None
+    scene = bpy.context.scene
+    if scene.camera is None:
+        raise batch.BatchError(f"{blend}: the scene '{scene.name}' has no camera")
+    if frames is None:
+        frames = list(range(scene.frame_start, scene.frame_end + 1))
+    pattern = os.path.abspath(bpy.path.abspath(os.path.expanduser(output)))
+    extension, why = batch.choose_format(scene, pattern)
+    folder = cache.cache_folder()
+    cached = cache.hrir_db.cache_path(folder, cache.scene_params(scene)).is_file()
+    db = cache.scene_db(scene)
+    say(f"{path.name}: {len(frames)} frame(s), {why}; DB {db.path} ({'cached' if cached else 'built'})")
+    command, env = child_command()
+    spec = JobSpec(
+        blend=str(path),
+        pattern=pattern,
+        extension=extension,
+        db=str(db.path),
+        paths={f: str(batch.output_path(pattern, f, extension)) for f in frames},
+        before={},
+        command=command,
+        env=env,
+        cancel=f"satf-farm-cancel-{uuid.uuid4().hex[:12]}",
+    )
+    return spec, frames, 0 if cached else 1
+
+
+def manifest_path(spec: JobSpec) -> Path:
+    """Beside the frames: the folder of the first frame's path."""
+    return Path(next(iter(spec.paths.values()))).parent / MANIFEST
+
+
+def load_manifest(path: Path) -> dict:
+    try:
+        return {int(k): v for k, v in json.loads(path.read_text())["frames"].items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
+def save_manifest(path: Path, frames: dict) -> None:
+    """Atomically: a temporary beside it, then renamed over it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    temporary.write_text(json.dumps({"frames": {str(k): v for k, v in sorted(frames.items())}}, indent=1))
+    os.replace(temporary, path)
+
+
+def whole(path: str, entry: dict | None) -> bool:
+    """A frame that need not be rendered again: as the manifest recorded it (size
+    and checksum), or, with no record, an image OpenImageIO reads whole."""
+    if not os.path.isfile(path):
+        return False
+    if entry is not None:
+        return os.path.getsize(path) == entry.get("size") and farm_task.checksum(path) == entry.get("sha256")
+    from OpenImageIO import ImageBuf
+
+    buf = ImageBuf(path)
+    return not buf.has_error and buf.spec().width > 0 and buf.get_pixels() is not None and not buf.has_error
+
+
+def chunks(frames: list[int], size: int) -> list[list[int]]:
+    if size < 1:
+        raise batch.BatchError(f"--chunk {size}: at least 1 frame a task")
+    return [frames[i : i + size] for i in range(0, len(frames), size)]
+
+
+class _Cancel:
+    """SIGINT / SIGTERM set the job's Event (its tasks stop at a frame boundary)."""
+
+    def __init__(self, event):
+        self.event, self.received, self._before = event, None, {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._before[sig] = signal.signal(sig, self._note)
+        return self
+
+    def _note(self, signum, _frame):
+        self.received = signum
+        self.event.set()
+
+    def __exit__(self, *_):
+        for sig, handler in self._before.items():
+            signal.signal(sig, handler)
+
+
+def _client(workers: int | None, scheduler: str | None):
+    """A client of the scheduler at `scheduler`, or of a local cluster of `workers`
+    processes [choice: Dask's SubprocessCluster, a LocalCluster whose scheduler and
+    workers are fresh `python -m dask spec` processes: LocalCluster's workers are
+    spawned from this process, inherit the module path bpy set up and fail to
+    import; each worker has a nanny that restarts it when it dies]."""
+    from distributed import Client
+
+    if scheduler:
+        return Client(scheduler), None
+    if workers is None or workers < 1:
+        raise batch.BatchError(f"--workers {workers}: at least 1 worker process")
+    from distributed.deploy.subprocess import SubprocessCluster
+
+    cluster = SubprocessCluster(
+        n_workers=workers, threads_per_worker=1, dashboard_address=None, silence_logs=logging.ERROR
+    )
+    client = Client(cluster)
+    client.wait_for_workers(workers, timeout=120)
+    return client, cluster
+
+
+def run(
+    blend: str,
+    frames: list[int] | None,
+    output: str,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    chunk: int = 1,
+    resume: bool = False,
+    say=print,
+    on_progress=None,
+) -> FarmResult:
+    """Render the frames across a Dask cluster; see the module's docstring.
+    `on_progress(done, total, result)` is called after each finished chunk."""
+    import cloudpickle
+    from distributed import Event, as_completed
+
+    spec, frames, builds = prepare(blend, frames, output, say)
+    manifest = manifest_path(spec)
+    recorded = load_manifest(manifest)
+    skipped = [f for f in frames if resume and whole(spec.paths[f], recorded.get(f))]
+    kept = {f: recorded[f] for f in skipped if f in recorded}
+    for f in skipped:  # found whole without a record: recorded now
+        path = spec.paths[f]
+        kept.setdefault(f, {"path": path, "size": os.path.getsize(path), "sha256": farm_task.checksum(path)})
+    todo = [f for f in frames if f not in set(skipped)]
+    for f in todo:  # what each path holds now: a task's next try tells its own frames from these
+        with contextlib.suppress(OSError):
+            st = os.stat(spec.paths[f])
+            spec.before[f] = [st.st_size, st.st_mtime_ns]
+    parts = chunks(todo, chunk)
+    if resume:
+        say(f"resume: {len(skipped)} frame(s) whole already, {len(todo)} to render")
+    cloudpickle.register_pickle_by_value(farm_task)  # workers need neither bpy nor this package
+    client, cluster = _client(workers, scheduler)
+    started = time.perf_counter()
+    result = FarmResult(kept, [], [], skipped, {}, {}, 0.0, 0.0, builds)
+    try:
+        event = Event(spec.cancel, client=client)
+        task = spec.as_task()
+        futures = {}
+        for part in parts:
+            key = f"satf-frames-{part[0]}-{part[-1]}-{spec.cancel}"
+            futures[client.submit(farm_task.render_chunk, task, part, key=key, retries=1, pure=False)] = part
+        with _Cancel(event) as cancel:
+            pending = as_completed(futures, with_results=False)
+            done_frames = 0
+            for future in pending:
+                part = futures[future]
+                try:
+                    out = future.result()
+                except Exception as exc:  # a chunk that failed twice, or whose workers kept dying
+                    for f in part:
+                        if f not in result.frames:
+                            result.missing[f] = f"{type(exc).__name__}: {str(exc).strip()[-2000:]}"
+                    continue
+                for entry in out["frames"]:
+                    result.frames[entry["frame"]] = {k: entry[k] for k in ("path", "size", "sha256")}
+                result.rendered += out["rendered"]
+                result.reused += out["reused"]
+                result.busy_seconds += out["seconds"]
+                result.per_worker[out["worker"]] = result.per_worker.get(out["worker"], 0) + len(out["rendered"])
+                for f in part:
+                    if f not in result.frames:
+                        result.missing[f] = "cancelled" if out["cancelled"] else "not written"
+                save_manifest(manifest, result.frames)
+                done_frames += len(part)
+                elapsed = time.perf_counter() - started
+                eta = elapsed / done_frames * (len(todo) - done_frames)
+                workers_said = ", ".join(f"{w.rsplit('/', 1)[-1]}: {n}" for w, n in sorted(result.per_worker.items()))
+                say(f"[farm] {done_frames}/{len(todo)} frames ({workers_said}), ETA {eta:.0f} s")
+                if on_progress is not None:
+                    on_progress(done_frames, len(todo), result)
+                if cancel.received is not None and not any(not f.done() for f in futures):
+                    break
+            if cancel.received is not None:
+                result.interrupted = cancel.received
+                client.cancel(list(futures))
+    finally:
+        result.seconds = time.perf_counter() - started
+        save_manifest(manifest, result.frames)
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return result
+
+
+def summary(result: FarmResult) -> str:
+    """The job's closing lines: what was rendered where, what is missing and why."""
+    lines = [
+        f"farm: {len(result.rendered) + len(result.reused)} frame(s) rendered, {len(result.skipped)} whole already, "
+        f"{len(result.missing)} missing, in {result.seconds:.1f} s; DB builds: {result.db_builds}"
+    ]
+    for worker, n in sorted(result.per_worker.items()):
+        lines.append(f"  {worker}: {n} frame(s)")
+    for frame, why in sorted(result.missing.items()):
+        lines.append(f"  frame {frame} missing: {why.splitlines()[0] if why else ''}")
+    return "\n".join(lines)

@@ -1,0 +1,151 @@
+"""Render farms on Dask (issue 16): a LocalCluster of 2 worker processes renders
+the ponytail tail's 8 frames exactly as one process does; a worker SIGKILLed
+mid-job, every frame still rendered exactly once; --resume renders only the
+frames that are missing or corrupt; a frame that fails twice is reported; the
+DB is built once, by the client, and never by a worker."""
+
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+
+from hrir import groom as hrir_groom
+from hrir import synthetic
+
+from .test_cli import command, run
+
+pytest.importorskip("distributed")
+pytestmark = [pytest.mark.bpy, pytest.mark.slow, pytest.mark.usefixtures("fresh_file")]
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx" / "ponytail_tail.tfx"
+FRAMES = list(range(1, 9))
+
+
+@pytest.fixture
+def farm_blend(addon, tmp_path):
+    """The ponytail tail, 64², Cycles 1 sample, 8 frames of a camera moving round it."""
+    from mathutils import Vector
+    from satf_hair.operators.curves import object_from_groom
+
+    g = hrir_groom.load(DATA) if DATA.exists() else synthetic.scalp_groom(300, 16, length=0.3)
+    object_from_groom(bpy.context, g)
+    scene = bpy.context.scene
+    lo, hi = g.bounds()
+    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    cam = scene.camera
+    cam.data.clip_end = 100 * size
+    for frame, side in ((1, -0.6), (8, 0.6)):
+        cam.location = Vector(centre + np.array([side * size, -1.6 * size, 0.2 * size]))
+        cam.rotation_euler = (Vector(centre) - cam.location).to_track_quat("-Z", "Y").to_euler()
+        cam.keyframe_insert("location", frame=frame)
+        cam.keyframe_insert("rotation_euler", frame=frame)
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.cycles.seed = 7
+    scene.render.resolution_x = scene.render.resolution_y = 64
+    scene.frame_start, scene.frame_end = FRAMES[0], FRAMES[-1]
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    path = tmp_path / "farm.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+def pixels(path) -> np.ndarray:
+    from OpenImageIO import ImageBuf
+
+    buf = ImageBuf(str(path))
+    assert not buf.has_error, buf.geterror()
+    return buf.get_pixels()
+
+
+def farm():
+    from satf_hair.operators import farm as module
+
+    return module
+
+
+def test_two_workers_render_what_one_process_does(farm_blend, tmp_path):
+    single = run(["render", str(farm_blend), "--output", str(tmp_path / "one" / "####.png")], tmp_path)
+    assert single.returncode == 0, single.stderr[-3000:]
+    lines = []
+    result = farm().run(str(farm_blend), None, str(tmp_path / "two" / "####.png"), workers=2, chunk=2, say=lines.append)
+    assert not result.missing and sorted(result.rendered) == FRAMES and not result.reused, farm().summary(result)
+    assert result.db_builds <= 1 and len(result.per_worker) == 2  # both workers took chunks
+    assert sum(result.per_worker.values()) == len(FRAMES)
+    assert any(line.startswith("[farm] 8/8 frames") for line in lines)
+    for f in FRAMES:
+        np.testing.assert_array_equal(
+            pixels(tmp_path / "two" / f"{f:04d}.png"), pixels(tmp_path / "one" / f"{f:04d}.png")
+        )
+    assert not [p for p in (tmp_path / "two").iterdir() if ".partial" in p.name]
+
+
+def test_a_killed_worker_loses_no_frame_and_renders_none_twice(farm_blend, tmp_path):
+    """SIGKILL one worker after the first chunk: its task runs again elsewhere, every
+    frame is whole and was rendered exactly once (a frame renamed into place before
+    the kill is not rendered again)."""
+    from distributed import get_client
+
+    killed = []
+
+    def kill_one(done, total, result):
+        if not killed:
+            pids = get_client().run(os.getpid)
+            victim = sorted(pids.values())[0]
+            os.kill(victim, signal.SIGKILL)
+            killed.append(victim)
+
+    out = tmp_path / "killed" / "####.png"
+    result = farm().run(str(farm_blend), None, str(out), workers=2, chunk=2, say=lambda _: None, on_progress=kill_one)
+    assert killed and not result.missing, farm().summary(result)
+    # each once: a frame the killed worker finished is found whole by the retry, not rendered again
+    assert sorted(result.rendered + result.reused) == FRAMES and sorted(result.frames) == FRAMES
+    for f in FRAMES:
+        assert pixels(out.parent / f"{f:04d}.png").size
+
+
+def test_resume_renders_only_what_is_missing_or_corrupt(farm_blend, tmp_path):
+    out = tmp_path / "resume" / "####.png"
+    first = farm().run(str(farm_blend), None, str(out), workers=2, chunk=4, say=lambda _: None)
+    assert not first.missing
+    (out.parent / "0003.png").unlink()
+    (out.parent / "0006.png").write_bytes(b"not a png")  # corrupt: its checksum no longer matches
+    again = farm().run(str(farm_blend), None, str(out), workers=2, chunk=4, resume=True, say=lambda _: None)
+    assert sorted(again.rendered) == [3, 6] and sorted(again.skipped) == [1, 2, 4, 5, 7, 8]
+    assert not again.missing and again.db_builds == 0  # cached by the first job
+    for f in FRAMES:
+        assert pixels(out.parent / f"{f:04d}.png").size
+
+
+def test_a_frame_that_fails_twice_is_reported_and_the_job_fails(farm_blend, tmp_path):
+    out = tmp_path / "fails"
+    (out / "0005.png").mkdir(parents=True)  # frame 5's file cannot be written: a folder holds its name
+    proc = run(["render", str(farm_blend), "--output", str(out / "####.png"), "--workers", "2"], tmp_path)
+    assert proc.returncode == 1, proc.stderr[-3000:]
+    assert "frame(s) missing: [5]" in proc.stderr and "frame 5 missing" in proc.stdout
+    assert sorted(p.name for p in out.iterdir() if p.suffix == ".png" and p.is_file()) == [
+        f"{f:04d}.png" for f in FRAMES if f != 5
+    ]
+
+
+def test_sigint_cancels_the_job_at_a_frame_boundary(farm_blend, tmp_path):
+    out = tmp_path / "sigint"
+    proc = subprocess.Popen(
+        **command(["render", str(farm_blend), "--output", str(out / "####.png"), "--workers", "2"], tmp_path),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    for line in proc.stdout:
+        if line.startswith("[farm] "):
+            break
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr[-3000:]
+    frames = [p for p in out.iterdir() if p.suffix == ".png"]
+    assert 1 <= len(frames) < len(FRAMES)
+    for p in frames:  # whole, none half-written under its final name
+        assert pixels(p).size and ".partial" not in p.name
