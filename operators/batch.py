@@ -111,14 +111,16 @@ def choose_format(scene, pattern: str) -> tuple[str, str]:
     return scene.render.file_extension, f"{settings.file_format} (the .blend's output format; no extension given)"
 
 
-class _Signals:
+class Signals:
     """SIGINT and SIGTERM only set a flag while frames render: the job stops at the
     next frame boundary (a KeyboardInterrupt inside a render callback was
-    swallowed by Blender and every frame rendered anyway)."""
+    swallowed by Blender and every frame rendered anyway). `on_signal(signum)`
+    is told too (a farm job cancels its tasks)."""
 
-    def __init__(self):
+    def __init__(self, on_signal=None):
         self.received = None
         self._before = {}
+        self._on_signal = on_signal
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
@@ -128,6 +130,8 @@ class _Signals:
 
     def _note(self, signum, _frame):
         self.received = signum
+        if self._on_signal is not None:
+            self._on_signal(signum)
 
     def __exit__(self, *_):
         for sig, handler in self._before.items():
@@ -187,7 +191,7 @@ def render(blend: str, frames: list[int] | None, output: str, say=print) -> list
     grooms = session.grooms(scene)
     say(f"{path.name}: scene '{scene.name}', {len(frames)} frame(s), {len(grooms)} groom(s) with shells, {why}")
     written = []
-    with _Signals() as signals:
+    with Signals() as signals:
         for n, frame in enumerate(frames, 1):
             signals.check(n - 1, len(frames))
             started = time.perf_counter()

@@ -19,9 +19,7 @@ import dataclasses
 import json
 import logging
 import os
-import signal
 import sys
-import threading
 import time
 import uuid
 from pathlib import Path
@@ -160,27 +158,6 @@ def chunks(frames: list[int], size: int) -> list[list[int]]:
     return [frames[i : i + size] for i in range(0, len(frames), size)]
 
 
-class _Cancel:
-    """SIGINT / SIGTERM set the job's Event (its tasks stop at a frame boundary)."""
-
-    def __init__(self, event):
-        self.event, self.received, self._before = event, None, {}
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._before[sig] = signal.signal(sig, self._note)
-        return self
-
-    def _note(self, signum, _frame):
-        self.received = signum
-        self.event.set()
-
-    def __exit__(self, *_):
-        for sig, handler in self._before.items():
-            signal.signal(sig, handler)
-
-
 def _client(workers: int | None, scheduler: str | None):
     """A client of the scheduler at `scheduler`, or of a local cluster of `workers`
     processes [choice: Dask's SubprocessCluster, a LocalCluster whose scheduler and
@@ -246,7 +223,7 @@ def run(
         for part in parts:
             key = f"satf-frames-{part[0]}-{part[-1]}-{spec.cancel}"
             futures[client.submit(farm_task.render_chunk, task, part, key=key, retries=1, pure=False)] = part
-        with _Cancel(event) as cancel:
+        with batch.Signals(on_signal=lambda _: event.set()) as cancel:
             pending = as_completed(futures, with_results=False)
             done_frames = 0
             for future in pending:
