@@ -7,7 +7,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE), str(HERE.parent)]
 
-BENCHES = ("db_build", "lookup", "clusters", "online", "frame", "eevee", "scene", "study", "study_scene")
+BENCHES = ("db_build", "lookup", "clusters", "online", "frame", "eevee", "scene", "study", "study_scene", "farm")
 
 
 def main(names: list[str]) -> int:
