@@ -68,13 +68,9 @@ class FarmResult:
 
 
 def child_command() -> tuple[list, dict]:
-    """The renderer a task runs: `blender -b` when SATF_HAIR_BLENDER names a Blender
-    (the extension enabled there), else this Python with the PyPI bpy module and
-    this package on its path (as every worker of a LocalCluster has)."""
-    blender = os.environ.get("SATF_HAIR_BLENDER")
-    if blender:
-        expr = "import sys, satf_hair.__main__ as m; sys.exit(m.main(sys.argv[sys.argv.index('--') + 1:]))"
-        return [blender, "-b", "--python-expr", expr, "--"], {}
+    """The renderer the client suggests to its tasks (a worker's SATF_HAIR_BLENDER or
+    SATF_HAIR_PYTHON wins, farm_task.renderer): this Python with the PyPI bpy
+    module and this package on its path, right for workers on this machine."""
     package = Path(__file__).absolute().parents[1]  # the package as imported (a link keeps its name)
     path = os.pathsep.join([str(package.parent), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     env = {"PYTHONPATH": path} if package.name == "satf_hair" else {}

@@ -61,6 +61,21 @@ def die_with_parent() -> None:
         os._exit(3)
 
 
+BLENDER_EXPR = "import sys, satf_hair.__main__ as m; sys.exit(m.main(sys.argv[sys.argv.index('--') + 1:]))"
+
+
+def renderer(spec: dict) -> list:
+    """The child renderer's argv before "render": the worker's own choice where it
+    makes one (SATF_HAIR_BLENDER: a Blender with the extension enabled, run as
+    `blender -b`; SATF_HAIR_PYTHON: a Python with the bpy module and satf_hair),
+    else the client's (its own Python, right for a cluster on its machine)."""
+    if os.environ.get("SATF_HAIR_BLENDER"):
+        return [os.environ["SATF_HAIR_BLENDER"], "-b", "--python-expr", BLENDER_EXPR, "--"]
+    if os.environ.get("SATF_HAIR_PYTHON"):
+        return [os.environ["SATF_HAIR_PYTHON"], "-m", "satf_hair"]
+    return list(spec["command"])
+
+
 def _cancelled(name: str) -> bool:
     if not name:
         return False
@@ -93,7 +108,7 @@ def render_chunk(spec: dict, frames: list[int]) -> dict:
     todo = [f for f in frames if not written(f)]
     tail, code, cancelled = [], 0, _cancelled(spec["cancel"])
     if todo and not cancelled:
-        argv = [*spec["command"], "render", spec["blend"], "--frames", ",".join(map(str, todo))]
+        argv = [*renderer(spec), "render", spec["blend"], "--frames", ",".join(map(str, todo))]
         argv += ["--output", spec["pattern"], "--db", spec["db"]]
         child = subprocess.Popen(
             argv,

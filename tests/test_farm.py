@@ -149,3 +149,64 @@ def test_sigint_cancels_the_job_at_a_frame_boundary(farm_blend, tmp_path):
     assert 1 <= len(frames) < len(FRAMES)
     for p in frames:  # whole, none half-written under its final name
         assert pixels(p).size and ".partial" not in p.name
+
+
+def test_a_scheduler_address_renders_on_an_existing_cluster(farm_blend, tmp_path):
+    """`dask scheduler` and `dask worker` started as a farm's machines would start
+    them; render --scheduler ADDRESS uses them and builds nothing there."""
+    import json
+    import sys
+    import time
+
+    file = tmp_path / "scheduler.json"
+    started = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "distributed.cli.dask_scheduler",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                str(file),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
+    try:
+        for _ in range(300):
+            if file.exists() and file.stat().st_size:
+                break
+            time.sleep(0.1)
+        address = json.loads(file.read_text())["address"]
+        started.append(
+            subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "distributed.cli.dask_worker",
+                    address,
+                    "--nworkers",
+                    "2",
+                    "--nthreads",
+                    "1",
+                    "--no-dashboard",
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+        out = tmp_path / "remote"
+        proc = run(
+            ["render", str(farm_blend), "--output", str(out / "####.png"), "--scheduler", address, "--chunk", "4"],
+            tmp_path,
+        )
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        assert "8 frame(s) rendered" in proc.stdout and "DB builds: 0" in proc.stdout  # the fixture cached it
+        assert sorted(p.name for p in out.glob("*.png")) == [f"{f:04d}.png" for f in FRAMES]
+    finally:
+        for p in reversed(started):
+            p.terminate()
+            p.wait(timeout=60)
