@@ -61,14 +61,19 @@ def die_with_parent() -> None:
         os._exit(3)
 
 
-BLENDER_EXPR = "import sys, satf_hair.__main__ as m; sys.exit(m.main(sys.argv[sys.argv.index('--') + 1:]))"
+BLENDER_EXPR = (  # the extension's command line inside `blender -b` (its module: SATF_HAIR_MODULE, default below)
+    "import importlib, os, sys; "
+    "m = importlib.import_module(os.environ.get('SATF_HAIR_MODULE', 'bl_ext.user_default.satf_hair') + '.__main__'); "
+    "sys.exit(m.main(sys.argv[sys.argv.index('--') + 1:]))"
+)
 
 
 def renderer(spec: dict) -> list:
     """The child renderer's argv before "render": the worker's own choice where it
-    makes one (SATF_HAIR_BLENDER: a Blender with the extension enabled, run as
-    `blender -b`; SATF_HAIR_PYTHON: a Python with the bpy module and satf_hair),
-    else the client's (its own Python, right for a cluster on its machine)."""
+    makes one (SATF_HAIR_BLENDER: a Blender with the extension installed, run as
+    `blender -b`, the extension's module SATF_HAIR_MODULE; SATF_HAIR_PYTHON: a
+    Python with the bpy module and satf_hair), else the client's (its own
+    Python, right for a cluster on its machine)."""
     if os.environ.get("SATF_HAIR_BLENDER"):
         return [os.environ["SATF_HAIR_BLENDER"], "-b", "--python-expr", BLENDER_EXPR, "--"]
     if os.environ.get("SATF_HAIR_PYTHON"):
