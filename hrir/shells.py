@@ -283,19 +283,26 @@ def hsv_texels(shells: Shells, pixels: int):
 
 
 def _corner_uv(count, layers, sections, sectors, atlas) -> np.ndarray:
-    """UVs of the four corners of every HSV (see hsv_texels): HSVs x 4 x 2."""
+    """UVs of the four corners of every HSV (see hsv_texels): HSVs x 4 x 2, float32.
+    u depends on the cluster's tile column and the sector, v on the layer, the
+    tile row and the section: found on those axes and broadcast."""
     cols, rows = atlas
-    c, j, i, k = np.unravel_index(
-        np.arange(count * layers * (sections - 1) * sectors), (count, layers, sections - 1, sectors)
-    )
-    u0 = ((c % cols) * sectors + k) / (cols * sectors)
+    c = np.arange(count)
     du = 1.0 / (cols * sectors)
     tile_h = 2 * (sections - 1)
-    v0 = ((j * rows + c // cols) * tile_h + 2 * i + 0.5) / (layers * rows * tile_h)
     dv = 1.0 / (layers * rows * tile_h)
-    u = np.stack([u0, u0 + du, u0 + du, u0], axis=1)
-    v = np.stack([v0, v0, v0 + dv, v0 + dv], axis=1)
-    return np.stack([u, v], axis=2)
+    u0 = ((c % cols)[:, None] * sectors + np.arange(sectors)[None, :]) / (cols * sectors)  # C x U
+    v0 = (
+        (np.arange(layers)[None, :, None] * rows + (c // cols)[:, None, None]) * tile_h
+        + 2 * np.arange(sections - 1)[None, None, :]
+        + 0.5
+    ) / (layers * rows * tile_h)  # C x L x S-1
+    out = np.empty((count, layers, sections - 1, sectors, 4, 2), np.float32)
+    u = u0[:, None, None, :]
+    out[..., 0, 0], out[..., 1, 0], out[..., 2, 0], out[..., 3, 0] = u, u + du, u + du, u
+    v = v0[..., None]
+    out[..., 0, 1], out[..., 1, 1], out[..., 2, 1], out[..., 3, 1] = v, v, v + dv, v + dv
+    return out.reshape(-1, 4, 2)
 
 
 def build(
@@ -347,7 +354,7 @@ def build(
         positions=points.astype(np.float32),
         tangents=tangents.astype(np.float32),
         normals=normals.astype(np.float32),
-        uv=_corner_uv(clusters.count, layers, sections, sectors, atlas).astype(np.float32),
+        uv=_corner_uv(clusters.count, layers, sections, sectors, atlas),
         faces=_faces(clusters.count, layers, sections, sectors),
         tau=tau,
         crossings=crossings,
