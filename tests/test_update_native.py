@@ -228,3 +228,15 @@ def test_cull_keeps_the_texels_of_clusters_out_of_view(builders, groom_shells):
         rows, cols = slice(y0[h], y0[h] + 2), slice(x0[h], x0[h] + p)
         expected = want.alpha if seen[cluster[h]] else kept
         np.testing.assert_array_equal(got.alpha[rows, cols], expected[rows, cols])
+
+
+def test_no_cluster_in_view_keeps_every_texel(builders, groom_shells):
+    """0 visible HSVs (the camera turned away): nothing blended, every texel as it was, finite."""
+    fast, _ = builders
+    first = fast.update(CAMERA, [SUN])
+    kept = first.alpha.copy(), first.reflectance[0].copy()
+    away = Camera.look_at([0.5, -0.6, 0.1], [1.5, -1.8, 0.3])
+    got = fast.update(away, [SUN], into=first, cull=True)
+    assert got.skipped == groom_shells.clusters and got.lookups == 0 and got.uniform == 1.0
+    np.testing.assert_array_equal(got.alpha, kept[0])
+    np.testing.assert_array_equal(got.reflectance[0], kept[1])
