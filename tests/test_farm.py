@@ -210,3 +210,13 @@ def test_a_scheduler_address_renders_on_an_existing_cluster(farm_blend, tmp_path
         for p in reversed(started):
             p.terminate()
             p.wait(timeout=60)
+
+
+def test_chunks_and_arguments_are_checked(addon, tmp_path):
+    from satf_hair.operators import batch
+
+    assert farm().chunks([1, 2, 3, 4, 5], 2) == [[1, 2], [3, 4], [5]]
+    with pytest.raises(batch.BatchError, match="--chunk 0"):
+        farm().chunks([1, 2], 0)
+    proc = run(["render", str(tmp_path / "none.blend"), "--output", str(tmp_path / "x.png"), "--resume"], tmp_path)
+    assert proc.returncode == 1 and "--resume is for farm jobs" in proc.stderr
