@@ -79,8 +79,24 @@ static void build_range(double *pts, uint32_t *ids, uint8_t *axis, uint32_t lo, 
     build_range(pts, ids, axis, mid + 1, hi);
 }
 
+/* Whether every record's alpha is the same in all its view's light bins (as the
+ * tracer makes them, eq. 5): then a look-up blends alpha from one light bin. */
+static int alpha_per_view(const hrirdb *db)
+{
+    const hrirdb_params *p = &db->header->params;
+    const size_t P = p->pixels, rec = 2 * P, L = p->light_bins;
+    for (size_t sv = 0; sv < (size_t)p->samples * p->view_bins; ++sv) {
+        const float *first = db->records + sv * L * rec + P;
+        for (size_t l = 1; l < L; ++l)
+            if (memcmp(first, first + l * rec, sizeof(float) * P) != 0)
+                return 0;
+    }
+    return 1;
+}
+
 int hrirdb_index_build(hrirdb *db)
 {
+    db->alpha_per_view = alpha_per_view(db);
     const uint32_t S = db->header->params.samples;
     double *pts = malloc(sizeof(double) * 3 * S);
     uint32_t *ids = malloc(sizeof(uint32_t) * S);
@@ -279,8 +295,8 @@ static double bin_position(float phi, uint32_t bins)
 
 /* The k x 2 x 2 records a blended look-up mixes and their weights: the k
  * samples' weights ws times bilinear weights in both angles. Returns their count. */
-int hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l,
-                          const float **r, double *w)
+void hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l,
+                           hrirdb_corners *c)
 {
     const hrirdb_params *p = &db->header->params;
     const uint32_t V = p->view_bins, L = p->light_bins;
@@ -290,75 +306,93 @@ int hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const do
     v0 = v0 < V ? v0 : v0 - V, l0 = l0 < L ? l0 : l0 - L;
     const double fv = xv - (double)(uint32_t)xv, fl = xl - (double)(uint32_t)xl; /* floor: xv, xl >= 0 */
     const uint32_t bv[2] = {v0, v0 + 1 < V ? v0 + 1 : 0}, bl[2] = {l0, l0 + 1 < L ? l0 + 1 : 0};
-    const double wv[2] = {1.0 - fv, fv}, wl[2] = {1.0 - fl, fl};
-    int m = 0;
+    /* one bin around the circle: both neighbours are that bin, whose weights sum to 1 */
+    const double wv[2] = {V > 1 ? 1.0 - fv : 1.0, fv}, wl[2] = {L > 1 ? 1.0 - fl : 1.0, fl};
+    const int nx = V > 1 ? 2 : 1, ny = L > 1 ? 2 : 1;
+    int m = 0, ma = 0;
     for (int s = 0; s < k; ++s)
-        for (int x = 0; x < 2; ++x)
-            for (int y = 0; y < 2; ++y, ++m) {
-                w[m] = ws[s] * wv[x] * wl[y];
-                r[m] = db->records + (((size_t)ids[s] * V + bv[x]) * L + bl[y]) * rec;
+        for (int x = 0; x < nx; ++x) {
+            for (int y = 0; y < ny; ++y, ++m) {
+                c->w[m] = ws[s] * wv[x] * wl[y];
+                c->r[m] = db->records + (((size_t)ids[s] * V + bv[x]) * L + bl[y]) * rec;
             }
-    return m;
+            if (db->alpha_per_view) {
+                c->wa[ma] = ws[s] * wv[x];
+                c->ra[ma++] = c->r[m - ny];
+            }
+        }
+    c->m = m;
+    if (!db->alpha_per_view) {
+        memcpy(c->wa, c->w, sizeof(double) * m);
+        memcpy(c->ra, c->r, sizeof(c->r[0]) * m);
+        ma = m;
+    }
+    c->ma = ma;
 }
 
-void hrirdb_prefetch_corners(const hrirdb *db, const float *const *r, int m)
+void hrirdb_prefetch_corners(const hrirdb *db, const hrirdb_corners *c)
 {
-    const size_t rec = 2u * db->header->params.pixels;
-    for (int q = 0; q < m; ++q)
-        for (size_t line = 0; line < rec; line += 16)
-            __builtin_prefetch(r[q] + line);
+    const size_t P = db->header->params.pixels;
+    for (int q = 0; q < c->m; ++q)
+        for (size_t line = 0; line < P; line += 16)
+            __builtin_prefetch(c->r[q] + line);
+    for (int q = 0; q < c->ma; ++q)
+        for (size_t line = 0; line < P; line += 16)
+            __builtin_prefetch(c->ra[q] + P + line);
 }
 
-/* The records r weighted by w summed over their contiguous pixels, sixteen at a
- * time in float32 registers, in record order (so any lane width gives the same
- * sums: no FMA, no reordering; 16 terms of weights summing to 1 keep float32's
- * relative error near 1e-6, far under a record's own). On x86-64 Linux also an
- * AVX2 clone, chosen at load time. */
+/* Weighted sums of n records' `count` floats from `offset`, sixteen at a time
+ * in float32 registers, in record order (so any lane width gives the same
+ * sums: no FMA, no reordering; weights summing to 1 keep float32's relative
+ * error near 1e-6, far under a record's own). */
+static inline void weighted_sum(const float *const *r, const double *w, int n, size_t offset, size_t count, float *out)
+{
+    float wf[4 * KMAX];
+    for (int q = 0; q < n; ++q)
+        wf[q] = (float)w[q];
+    size_t j = 0;
+    for (; j + 16 <= count; j += 16) {
+        float t[16] = {0};
+        for (int q = 0; q < n; ++q)
+            for (int i = 0; i < 16; ++i)
+                t[i] += wf[q] * r[q][offset + j + i];
+        memcpy(out + j, t, sizeof t);
+    }
+    for (; j < count; ++j) {
+        float t = 0;
+        for (int q = 0; q < n; ++q)
+            t += wf[q] * r[q][offset + j];
+        out[j] = t;
+    }
+}
+
+/* e from its records, alpha from its own (clamped to 1). On x86-64 Linux also
+ * an AVX2 clone, chosen at load time. */
 #if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__) && !defined(__clang__) && !defined(HRIRDB_FUZZING)
 __attribute__((target_clones("avx2", "default")))
 #endif
-void hrirdb_blend_corners(const hrirdb *db, const float *const *r, const double *w, int m, float *oe, float *oa)
+void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa)
 {
     const uint32_t P = db->header->params.pixels;
-    const size_t rec = 2u * P;
-    float acc[2 * HRIRDB_MAX_PIXELS]; /* e, then alpha: a record's layout */
-    float wf[4 * KMAX];
-    for (int q = 0; q < m; ++q)
-        wf[q] = (float)w[q];
-    size_t j = 0;
-    for (; j + 16 <= rec; j += 16) {
-        float t[16] = {0};
-        for (int q = 0; q < m; ++q)
-            for (int i = 0; i < 16; ++i)
-                t[i] += wf[q] * r[q][j + i];
-        memcpy(acc + j, t, sizeof t);
-    }
-    for (; j < rec; ++j) {
-        float t = 0;
-        for (int q = 0; q < m; ++q)
-            t += wf[q] * r[q][j];
-        acc[j] = t;
-    }
-    for (uint32_t i = 0; i < P; ++i) {
-        oe[i] = acc[i];
-        oa[i] = acc[P + i] > 1.0f ? 1.0f : acc[P + i];
-    }
+    weighted_sum(c->r, c->w, c->m, 0, P, oe);
+    weighted_sum(c->ra, c->wa, c->ma, P, P, oa);
+    for (uint32_t i = 0; i < P; ++i)
+        oa[i] = oa[i] > 1.0f ? 1.0f : oa[i];
 }
 
 void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
                          float phi_l, float *oe, float *oa)
 {
-    const float *r[KMAX * 4];
-    double w[KMAX * 4];
-    const int m = hrirdb_record_corners(db, k, ids, ws, phi_v, phi_l, r, w);
-    hrirdb_blend_corners(db, r, w, m, oe, oa);
+    hrirdb_corners c;
+    hrirdb_record_corners(db, k, ids, ws, phi_v, phi_l, &c);
+    hrirdb_blend_corners(db, &c, oe, oa);
 }
 
 void hrirdb_prefetch_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l)
 {
-    const float *r[KMAX * 4];
-    double w[KMAX * 4];
-    hrirdb_prefetch_corners(db, r, hrirdb_record_corners(db, k, ids, ws, phi_v, phi_l, r, w));
+    hrirdb_corners c;
+    hrirdb_record_corners(db, k, ids, ws, phi_v, phi_l, &c);
+    hrirdb_prefetch_corners(db, &c);
 }
 
 /* The blend weights of a k-nearest result: inverse square distance, normalized. */

@@ -42,6 +42,7 @@ struct hrirdb {
     uint32_t *kd_perm;     /* samples: sample index of each kd point */
     void *kd_points;       /* samples x 3 doubles, weighted, in kd order */
     uint8_t *kd_axis;      /* samples: split axis of each node */
+    int alpha_per_view;    /* 1: every record's alpha is its view's, the same in all light bins (eq. 5) */
 };
 
 int hrirdb_fail(hrirdb_error *err, int code, const char *fmt, ...);
@@ -85,12 +86,21 @@ uint64_t hrirdb_trace_one(hrirdb_tracer *t, const double *density,
 int hrirdb_index_build(hrirdb *db);
 /* A blended look-up of one query in two steps: the k x 2 x 2 records it mixes
  * and their weights (the samples' ws times bilinear weights in both finite
- * angles; returns their count, at most 4 HRIRDB_KMAX), then their sum. */
-int hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l,
-                          const float **r, double *w);
-void hrirdb_blend_corners(const hrirdb *db, const float *const *r, const double *w, int m, float *oe, float *oa);
+ * angles), and for alpha, which is the view's alone when the DB's alpha_per_view
+ * holds, the k x 2 records of the first light bin weighted by ws and the view's
+ * bilinear weights (the light's sum to 1); then their sums. */
+typedef struct hrirdb_corners {
+    int m, ma;                          /* records for e, for alpha */
+    const float *r[4 * HRIRDB_KMAX];
+    double w[4 * HRIRDB_KMAX];
+    const float *ra[4 * HRIRDB_KMAX];
+    double wa[4 * HRIRDB_KMAX];
+} hrirdb_corners;
+void hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l,
+                           hrirdb_corners *c);
+void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa);
 /* Ask for the memory of those records (a hint only), a few queries ahead. */
-void hrirdb_prefetch_corners(const hrirdb *db, const float *const *r, int m);
+void hrirdb_prefetch_corners(const hrirdb *db, const hrirdb_corners *c);
 /* Both steps: the arithmetic of hrirdb_blend for one query. */
 void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
                          float phi_l, float *oe, float *oa);

@@ -84,10 +84,9 @@ typedef struct job {
     float world;
     int what;
     int64_t at, also, where;
-    int k, m;                      /* neighbours (0: bad), records */
+    int k;                         /* neighbours (0: bad) */
     uint32_t id[HRIRDB_KMAX];
-    const float *r[4 * HRIRDB_KMAX];
-    double w[4 * HRIRDB_KMAX];
+    hrirdb_corners corners;
 } job;
 
 #define PREFETCH_AHEAD 2 /* jobs whose records are asked for while one is blended */
@@ -98,8 +97,8 @@ static void prepare(const run_ctx *c, job *jb, const float *ang)
     jb->k = neighbours(jb->ids, jb->ws, hrirdb_get_params(c->db)->samples, jb->id);
     if (!jb->k)
         return;
-    jb->m = hrirdb_record_corners(c->db, jb->k, jb->id, jb->ws, ang[0], ang[1], jb->r, jb->w);
-    hrirdb_prefetch_corners(c->db, jb->r, jb->m);
+    hrirdb_record_corners(c->db, jb->k, jb->id, jb->ws, ang[0], ang[1], &jb->corners);
+    hrirdb_prefetch_corners(c->db, &jb->corners);
 }
 
 static void copy_pixels(float *restrict to, const float *restrict from, uint32_t n, int64_t stride)
@@ -127,7 +126,7 @@ static int write_record(const run_ctx *c, const job *jb, const float *phi, const
     const int passes = u->n_lights ? u->n_lights : 1;
     for (int n = 0; n < passes; ++n) {
         if (n == 0)
-            hrirdb_blend_corners(c->db, jb->r, jb->w, jb->m, e, a);
+            hrirdb_blend_corners(c->db, &jb->corners, e, a);
         else
             hrirdb_blend_record(c->db, jb->k, jb->id, jb->ws, phi[0], phi[1 + n], e, a);
         if (n == 0) {
