@@ -69,12 +69,13 @@ ctest-asan: build/ctest-asan/test_hrirdb
 	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 build/ctest-asan/test_hrirdb
 
 # libFuzzer over the DB loader (and the look-ups behind it) and over the compositor's
-# native frame, and atheris over the groom readers: a short run in `make test`, a long one
+# native frame and the on-line update, and atheris over the groom readers: a short run in `make test`, a long one
 # in `make fuzz`. native/tests/fuzz_corpus, native/tests/fuzz_frame_corpus and
 # tests/fuzz_groom_corpus hold the seeds and every input that ever crashed them
 # (regress-*), all re-run each time (and by pytest, for the groom readers).
 FUZZ_SECONDS ?= 20
 FRAME_FUZZ_SECONDS ?= 10
+UPDATE_FUZZ_SECONDS ?= 10
 GROOM_FUZZ_SECONDS ?= 10
 
 clang:
@@ -90,9 +91,14 @@ build/fuzz/fuzz_frame: native/tests/fuzz_frame.c $(NATIVE_SRC) | clang
 	clang $(CFLAGS_C) -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
 	   native/src/*.c $< -lm -lpthread -o $@
 
-fuzz-smoke fuzz: build/fuzz/fuzz_load build/fuzz/fuzz_frame $(DEPS)
-	rm -rf build/fuzz/corpus build/fuzz/frame-corpus build/fuzz/groom-corpus
-	mkdir -p build/fuzz/corpus build/fuzz/frame-corpus build/fuzz/groom-corpus
+build/fuzz/fuzz_update: native/tests/fuzz_update.c $(NATIVE_SRC) | clang
+	mkdir -p $(@D)
+	clang $(CFLAGS_C) -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
+	   native/src/*.c $< -lm -lpthread -o $@
+
+fuzz-smoke fuzz: build/fuzz/fuzz_load build/fuzz/fuzz_frame build/fuzz/fuzz_update $(DEPS)
+	rm -rf build/fuzz/corpus build/fuzz/frame-corpus build/fuzz/update-corpus build/fuzz/groom-corpus
+	mkdir -p build/fuzz/corpus build/fuzz/frame-corpus build/fuzz/update-corpus build/fuzz/groom-corpus
 	build/fuzz/fuzz_load -max_total_time=$(if $(filter fuzz,$@),600,$(FUZZ_SECONDS)) -max_len=4096 \
 	   -print_final_stats=1 -artifact_prefix=build/fuzz/ build/fuzz/corpus native/tests/fuzz_corpus 2>&1 | \
 	   grep -E "^(stat::number_of_executed_units|stat::new_units_added|==|SUMMARY|Done)" ; \
@@ -100,6 +106,11 @@ fuzz-smoke fuzz: build/fuzz/fuzz_load build/fuzz/fuzz_frame $(DEPS)
 	# the CPU compositor's frame over crafted meshes, cameras and lights
 	build/fuzz/fuzz_frame -max_total_time=$(if $(filter fuzz,$@),600,$(FRAME_FUZZ_SECONDS)) -max_len=2048 \
 	   -print_final_stats=1 -artifact_prefix=build/fuzz/frame- build/fuzz/frame-corpus native/tests/fuzz_frame_corpus 2>&1 | \
+	   grep -E "^(stat::number_of_executed_units|stat::new_units_added|==|SUMMARY|Done)" ; \
+	   test $${PIPESTATUS[0]} -eq 0
+	# the on-line update over crafted layouts, neighbours, texels, views and shares
+	build/fuzz/fuzz_update -max_total_time=$(if $(filter fuzz,$@),600,$(UPDATE_FUZZ_SECONDS)) -max_len=4096 \
+	   -print_final_stats=1 -artifact_prefix=build/fuzz/update- build/fuzz/update-corpus native/tests/fuzz_update_corpus 2>&1 | \
 	   grep -E "^(stat::number_of_executed_units|stat::new_units_added|==|SUMMARY|Done)" ; \
 	   test $${PIPESTATUS[0]} -eq 0
 	# atheris over the groom readers (.hair, .tfx); failures land in build/fuzz/groom-*

@@ -24,7 +24,7 @@ typedef struct run_ctx {
     atomic_uint_fast64_t where;    /* its sector or HSV */
 } run_ctx;
 
-enum { BAD_DIRECTION = 1, BAD_SECTOR_NEIGHBOURS, BAD_HSV_NEIGHBOURS, BAD_TEXEL };
+enum { BAD_DIRECTION = 1, BAD_SECTOR_NEIGHBOURS, BAD_HSV_NEIGHBOURS, BAD_TEXEL, BAD_SHARE };
 
 /* Note the first failure of any worker (what, where); returns EINVAL. */
 static int fail(run_ctx *c, int what, uint64_t where)
@@ -199,6 +199,15 @@ static void shadow_column(const run_ctx *c, uint32_t cl, uint32_t col)
         }
 }
 
+/* A sector's shares of each light and of the world: in [0, 1], and finite and >= 0. */
+static int share_ok(const satf_update *u, int64_t n)
+{
+    for (int i = 0; i < u->n_lights; ++i)
+        if (u->lit[i] && !(u->lit[i][n] >= 0.0 && u->lit[i][n] <= 1.0))
+            return 0;
+    return !u->world_lit || (u->world_lit[n] >= 0.0 && isfinite(u->world_lit[n]));
+}
+
 static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
 {
     (void)worker;
@@ -281,6 +290,8 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
                     ang[i] = (float)p[i];
                 for (int i = 0; i < u->n_lights; ++i)
                     lit[i] = u->lit[i] ? u->lit[i][n] : -1.0;
+                if (!share_ok(u, n))
+                    rc = fail(c, BAD_SHARE, (uint64_t)n);
                 jb->ids = u->sector_ids + HRIRDB_KMAX * n, jb->ws = u->sector_w + HRIRDB_KMAX * n;
                 jb->world = u->world_lit ? (float)u->world_lit[n] : 0.0f;
                 jb->at = as_top ? u->texel[above] : u->texel[below] + u->map_width;
@@ -302,12 +313,16 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
                     ang[i] = (float)(top[i] + 0.5 * wrap(bot[i] - top[i]));
                 for (int i = 0; i < u->n_lights; ++i)
                     lit[i] = u->lit[i] ? 0.5 * (u->lit[i][nt] + u->lit[i][nb]) : -1.0;
+                if (!share_ok(u, nt) || !share_ok(u, nb))
+                    rc = fail(c, BAD_SHARE, (uint64_t)(share_ok(u, nt) ? nb : nt));
                 jb->ids = u->mean_ids + HRIRDB_KMAX * h, jb->ws = u->mean_w + HRIRDB_KMAX * h;
                 jb->world = u->world_lit ? (float)(0.5 * (u->world_lit[nt] + u->world_lit[nb])) : 0.0f;
                 jb->at = u->texel[h], jb->also = u->texel[h] + u->map_width;
                 jb->what = BAD_HSV_NEIGHBOURS, jb->where = h;
                 ++n_jobs;
             }
+        if (rc)
+            break;
         /* blended in turn, the records of the one PREFETCH_AHEAD on asked for meanwhile */
         for (size_t i = 0; i < n_jobs && i < PREFETCH_AHEAD; ++i)
             prepare(c, jobs + i, angles + i * m);
@@ -399,6 +414,9 @@ int satf_update_run(const hrirdb *db, const satf_update *u, satf_update_maps *ou
     case BAD_HSV_NEIGHBOURS:
         return hrirdb_fail(err, HRIRDB_EINVAL, "HSV %llu's mean DB neighbours or weights are not samples of this DB "
                            "(0..samples-1, then -1 with weight 0; weights in [0, 1])", where);
+    case BAD_SHARE:
+        return hrirdb_fail(err, HRIRDB_EINVAL, "sector %llu's share of a light is outside [0, 1], or its world "
+                           "light is negative or not finite", where);
     case BAD_TEXEL:
         return hrirdb_fail(err, HRIRDB_EINVAL, "HSV %llu's texel: its two rows of %u leave the %lld x %lld atlas", where,
                            hrirdb_get_params(db)->pixels, (long long)u->map_width, (long long)u->map_height);

@@ -634,6 +634,15 @@ static void test_update(void)
     out.shadow = NULL;
     CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "shadow"));
     CHECK(satf_update_run(NULL, &u, &out, &err) == HRIRDB_ESTATE);
+    out.shadow = shade;
+    double lit[N];
+    for (int i = 0; i < N; ++i)
+        lit[i] = 0.5;
+    lit[5] = NAN;
+    u.lit[0] = lit;
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "sector 5's share"));
+    lit[5] = 0.5;
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_OK);
     hrirdb_release(db);
 }
 

@@ -1,0 +1,132 @@
+/* fuzz_update.c — libFuzzer target: any bytes as an on-line update (update.h)
+ * on a small built DB. The input gives the layout (small), the sector
+ * centres and axes, the DB neighbours and weights (any ids, any weights, NaN
+ * and Inf wherever the bytes say), eq. 6's τ part, the texels (in the atlas or
+ * not), the camera and lights, κ, the shadow form, the stride, the shares and
+ * the skip mask; satf_update_run must refuse or fill, never crash, and maps
+ * it fills must hold finite values. */
+#include "../src/update.h"
+
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct reader {
+    const uint8_t *p;
+    size_t left;
+} reader;
+
+static uint8_t next_byte(reader *r)
+{
+    if (!r->left)
+        return 0;
+    --r->left;
+    return *r->p++;
+}
+
+static double next_double(reader *r)
+{
+    float x = 0; /* floats: NaN, Inf and huge values at 4 bytes each */
+    if (r->left >= 4) {
+        memcpy(&x, r->p, 4);
+        r->p += 4, r->left -= 4;
+    }
+    return x;
+}
+
+static hrirdb *small_db(void)
+{
+    static hrirdb *db;
+    if (!db) {
+        hrirdb_params p;
+        hrirdb_params_default(&p);
+        p.samples = 24, p.view_bins = 4, p.light_bins = 3, p.pixels = 4, p.grid = 6;
+        if (hrirdb_new(&p, &db, NULL) || hrirdb_build(db, 1, NULL, NULL, NULL))
+            abort();
+    }
+    return db;
+}
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    reader r = {data, size};
+    hrirdb *db = small_db();
+    const int P = 4;
+    satf_update u;
+    memset(&u, 0, sizeof u);
+    u.clusters = 1 + next_byte(&r) % 3, u.sections = 1 + next_byte(&r) % 4;
+    u.layers = 1 + next_byte(&r) % 3, u.sectors = 1 + next_byte(&r) % 3;
+    const size_t n = (size_t)u.clusters * u.sections * u.layers * u.sectors;
+    const size_t h = u.sections > 1 ? (size_t)u.clusters * (u.sections - 1) * u.layers * u.sectors : 0;
+    u.map_width = P * (1 + next_byte(&r) % 4), u.map_height = 2 + next_byte(&r) % 12;
+    const int64_t stride = 1 + next_byte(&r) % 4;
+    const size_t texels = (size_t)(u.map_width * u.map_height);
+    double *centres = calloc(3 * n, sizeof(double)), *es = calloc(3 * n, sizeof(double));
+    double *et = calloc(3 * n, sizeof(double)), *sw = calloc(HRIRDB_KMAX * n, sizeof(double));
+    double *mw = calloc(HRIRDB_KMAX * (h + 1), sizeof(double)), *dtau2 = calloc(h + 1, sizeof(double));
+    double *lit = calloc(n, sizeof(double)), *world_lit = calloc(n, sizeof(double));
+    int64_t *sid = calloc(HRIRDB_KMAX * n, sizeof(int64_t)), *mid = calloc(HRIRDB_KMAX * (h + 1), sizeof(int64_t));
+    int64_t *texel = calloc(h + 1, sizeof(int64_t));
+    uint8_t *skip = calloc(u.clusters, 1), *uniform = calloc(h + 1, 1);
+    float *maps = calloc(4 * texels * stride, sizeof(float));
+    if (!centres || !es || !et || !sw || !mw || !dtau2 || !lit || !world_lit || !sid || !mid || !texel || !skip ||
+        !uniform || !maps)
+        abort();
+    for (size_t i = 0; i < 3 * n; ++i)
+        centres[i] = next_double(&r), es[i] = next_double(&r), et[i] = next_double(&r);
+    const int sane = next_byte(&r) & 1; /* half the inputs keep ids and texels in range: deeper paths */
+    for (size_t i = 0; i < HRIRDB_KMAX * n; ++i) {
+        const uint8_t b = next_byte(&r);
+        sid[i] = sane ? (i % HRIRDB_KMAX < 2 ? b % 24 : -1) : (int64_t)(int8_t)b;
+        sw[i] = sane ? (i % HRIRDB_KMAX < 2 ? 0.5 : 0.0) : next_double(&r);
+    }
+    for (size_t i = 0; i < HRIRDB_KMAX * h; ++i) {
+        const uint8_t b = next_byte(&r);
+        mid[i] = sane ? (i % HRIRDB_KMAX == 0 ? b % 24 : -1) : (int64_t)(int8_t)b * 7;
+        mw[i] = sane ? (i % HRIRDB_KMAX == 0 ? 1.0 : 0.0) : next_double(&r);
+    }
+    for (size_t i = 0; i < h; ++i) {
+        dtau2[i] = next_double(&r);
+        const int64_t t = (int64_t)next_byte(&r) * (sane ? P : 1) + (int64_t)next_byte(&r) * u.map_width;
+        texel[i] = sane ? t % (int64_t)(texels - u.map_width - P + 1) / P * P : t - 100;
+    }
+    for (size_t i = 0; i < n; ++i)
+        lit[i] = next_double(&r), world_lit[i] = next_double(&r);
+    for (uint32_t c = 0; c < u.clusters; ++c)
+        skip[c] = next_byte(&r) % 4 == 0;
+    u.centres = centres, u.e_s = es, u.e_t = et, u.sector_ids = sid, u.sector_w = sw;
+    u.mean_ids = mid, u.mean_w = mw, u.dtau2 = dtau2, u.texel = texel;
+    u.skip = next_byte(&r) & 1 ? skip : NULL;
+    u.camera.from_point = next_byte(&r) & 1;
+    for (int i = 0; i < 3; ++i)
+        u.camera.at[i] = next_double(&r);
+    u.n_lights = next_byte(&r) % 4;
+    satf_update_maps out;
+    memset(&out, 0, sizeof out);
+    out.stride = stride;
+    for (int l = 0; l < u.n_lights; ++l) {
+        u.lights[l].from_point = next_byte(&r) & 1;
+        for (int i = 0; i < 3; ++i)
+            u.lights[l].at[i] = next_double(&r);
+        u.lit[l] = next_byte(&r) & 1 ? lit : NULL;
+        out.reflectance[l] = maps + texels * stride * (l % 3) + (stride > 1 ? 1 + l % (stride - 1) : 0);
+    }
+    u.kappa = next_double(&r);
+    u.shadow_form = (int)(next_byte(&r) % 3) - 1;
+    u.k_shadow = next_double(&r);
+    u.world_lit = next_byte(&r) & 1 ? world_lit : NULL;
+    u.threads = 1 + next_byte(&r) % 2;
+    out.alpha = maps + texels * stride * 3;
+    out.shadow = u.shadow_form >= 0 ? maps : NULL; /* a map of its own or a channel beside others: any */
+    out.world = u.world_lit ? maps + texels * stride : NULL;
+    out.uniform = uniform;
+    if (satf_update_run(db, &u, &out, NULL) == HRIRDB_OK) /* one section: refused, by name */
+        for (size_t i = 0; i < 4 * texels * stride; ++i)
+            if (!isfinite(maps[i]))
+                abort(); /* a map it filled holds NaN or Inf */
+    free(centres), free(es), free(et), free(sw), free(mw), free(dtau2), free(lit), free(world_lit);
+    free(sid), free(mid), free(texel), free(skip), free(uniform), free(maps);
+    return 0;
+}
