@@ -46,6 +46,7 @@ MAPS_DEFAULT = {
     "two_sided": True,
     "tangent_spread": True,
     "compositor_samples": composite.SAMPLES,  # the CPU compositor's sub-samples per pixel side
+    "lod": False,  # the update's level of detail by the clusters' size on screen (hrir.satf.lod_levels)
 }
 
 
@@ -90,6 +91,7 @@ SETTINGS = [
     setting("near side only", two_sided=False),
     setting("compositor 1 sample a pixel", compositor_samples=1),
     setting("compositor 3x3 samples", compositor_samples=3),
+    setting("level of detail", lod=True),
     setting(
         "paper: near side, eq. 12, smoothing 1.5, no spread",
         D.replace(smooth_ratio=1.5),
@@ -196,7 +198,7 @@ def run_setting(s, cases, dbs):
             plan = effects.plan([light], centre, radius, look, toggles, eye=cam.position)
 
             def update(c=cam, plan=plan, builder=builder, through=through):
-                return builder.update_planned(c, plan, through)
+                return builder.update_planned(c, plan, through, lod=s["lod"])
 
             online.append(statistics.median(1e3 * common.seconds(update) for _ in range(UPDATES)))
             maps = update()
@@ -229,6 +231,7 @@ def run_setting(s, cases, dbs):
         "two_sided": s["two_sided"],
         "tangent_spread": s["tangent_spread"],
         "compositor_samples": s["compositor_samples"],
+        "lod": s["lod"],
         "hsvs": hsvs,
         "db_build_seconds": db_seconds if db_seconds > 1e-3 else None,
         "fit_seconds": statistics.mean(fits),

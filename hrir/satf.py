@@ -54,6 +54,7 @@ class Maps:
     backend: str = "numpy"  # which made them: "native" or "numpy" (MapBuilder.backend)
     images: Images | None = None  # the RGBA images whose channels these arrays are (views), if any
     skipped: int = 0  # clusters out of view whose texels were kept as they were (update's cull)
+    levels: tuple | None = None  # clusters at each level of detail (update's lod), or None
 
 
 IMAGE_LIGHTS = 4  # light slots the two images hold (hrir.effects.MAX_LIGHTS)
@@ -266,16 +267,19 @@ class MapBuilder:
             self._through = GlobalShadow(self.shells, self.db.params, axes=self.axes)
         return self._through
 
-    def update_planned(self, camera: Camera, plan, through=None, occluders=None, into=None, cull=False) -> Maps:
+    def update_planned(
+        self, camera: Camera, plan, through=None, occluders=None, into=None, cull=False, lod=False
+    ) -> Maps:
         """update() as an hrir.effects.Plan decided it: its lights, its
         appearance's κ, k_shadow and shadow form, its self-shadow decision and
         the lights it gives global shadows (`through`, an
         hrir.global_shadow.GlobalShadow; the builder's own when not given)
         and the other objects' shadows (`occluders`, for the lights in plan.occluded);
-        `into` and `cull` as update's. One mapping for the operators, the study and the tests."""
+        `into`, `cull` and `lod` as update's. One mapping for the operators, the study and the tests."""
         if through is None and (plan.through or plan.world_through):
             through = self.global_shadow
-        return self.update(camera, plan.lights, into=into, cull=cull, **_planned_settings(plan, through, occluders))
+        settings = _planned_settings(plan, through, occluders)
+        return self.update(camera, plan.lights, into=into, cull=cull, lod=lod, **settings)
 
     def world_visibility(self, world, through, occluders, k_shadow: float) -> np.ndarray:
         """How much of the world's light reaches each sector centre (flat, in
@@ -370,6 +374,7 @@ class MapBuilder:
         world_through: bool = False,
         into: Maps | Images | None = None,
         cull: bool = False,
+        lod: bool = False,
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
@@ -386,7 +391,9 @@ class MapBuilder:
         (at most IMAGE_LIGHTS lights). `cull`: clusters the camera cannot see
         (Camera.sees_spheres on their bounding spheres) keep their texels as
         they are, `into`'s last maps (Maps.skipped counts them; the native
-        backend's alone). The backend is the builder's (`backend`);
+        backend's alone). `lod`: a cluster small on screen gets a record for
+        every 2nd or 4th section only, each HSV row its nearest (lod_levels;
+        Maps.levels counts the clusters at each; native alone). The backend is the builder's (`backend`);
         `path_length` is the numpy oracle's alone, and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
@@ -412,7 +419,8 @@ class MapBuilder:
         args = (camera, lights, float(kappa), shares, world_lit, form, float(k_shadow))
         if self.backend == "native" and not path_length:
             skip = ~camera.sees_spheres(*self.cluster_spheres) if cull else None
-            maps = self._native_maps(*args, into, skip)
+            levels = lod_levels(camera, *self.cluster_spheres) if lod else None
+            maps = self._native_maps(*args, into, skip, levels)
         else:
             maps = self._numpy_maps(*args, path_length)
         maps.seconds = {**seconds, **maps.seconds}
@@ -459,7 +467,7 @@ class MapBuilder:
         args = {"alpha": alpha, "reflectance": reflectance, "shadow": shade, "world": world_map}
         return (alpha, reflectance, shade, world_map), args
 
-    def _native_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, into, skip=None) -> Maps:
+    def _native_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, into, skip=None, levels=None):
         """The update by the native code (native/src/update.h): one cluster a
         work unit on every core, the same arithmetic."""
         clock = time.perf_counter()
@@ -490,6 +498,7 @@ class MapBuilder:
             world_lit=world_lit,
             uniform=self._uniform,
             skip=None if skip is None else skip.astype(np.uint8),
+            level=levels,
             **outputs,
         )
         skipped = 0 if skip is None else int(skip.sum())
@@ -506,6 +515,7 @@ class MapBuilder:
             backend="native",
             images=into if isinstance(into, Images) else None,
             skipped=skipped,
+            levels=tuple(np.bincount(levels, minlength=len(LOD_PIXELS) + 1).tolist()) if levels is not None else None,
         )
 
     def _numpy_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, path_length) -> Maps:
@@ -602,6 +612,21 @@ class _Rows:
     def per_row(self, values) -> np.ndarray:
         """Per sector -> per record: a uniform HSV's mean, a needed sector's own."""
         return np.concatenate([0.5 * (values[self.top_u] + values[self.bot_u]), values[self.need]]).astype(np.float32)
+
+
+LOD_PIXELS = (16.0, 6.0)  # a cluster's projected radius in pixels under which it drops to level 1, to level 2
+
+
+def lod_levels(camera: Camera, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Each cluster's level of detail for this view (uint8: 0 full, 1 every 2nd
+    section's records, 2 every 4th) from its bounding sphere's radius on screen
+    [choice: LOD_PIXELS; a sphere the camera is inside or behind stays at 0]."""
+    if camera.ortho_scale is not None:
+        pixels = radii * camera.pixels_per_unit
+    else:
+        depth = (centres - camera.position) @ camera.forward
+        pixels = np.where(depth > radii, radii * camera.pixels_per_unit / np.maximum(depth, 1e-300), np.inf)
+    return sum((pixels < p).astype(np.uint8) for p in LOD_PIXELS).astype(np.uint8)
 
 
 def _bounding_spheres(shells: Shells) -> tuple[np.ndarray, np.ndarray]:

@@ -242,6 +242,7 @@ def _refresh(scene, source, force: bool, occluders) -> bool:
         occluders.key() if plan.occluded or plan.world is not None else b"",
         plan.world.key() if plan.world is not None else b"",  # its shadows are in the maps
         plan.world_through,
+        bool(s.level_of_detail),
     )
     _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
     _write_world(scene, s.groom_key, plan.world)
@@ -252,7 +253,8 @@ def _refresh(scene, source, force: bool, occluders) -> bool:
     if state.images is None or state.images.opacity.shape[:2] != (builder.height, builder.width):
         state.images = satf.Images.new(builder.height, builder.width)
     # clusters out of view keep their texels: the view is in the key, so they are made when seen
-    maps = builder.update_planned(camera, plan, occluders=occluders, into=state.images, cull=True)
+    lod = bool(s.level_of_detail)
+    maps = builder.update_planned(camera, plan, occluders=occluders, into=state.images, cull=True, lod=lod)
     map_images.write(s.groom_key, maps)
     state.last, state.seconds, state.skipped = key, time.perf_counter() - started, maps.skipped
     state.updates += 1

@@ -260,6 +260,13 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     use_secondary: BoolProperty(
         name="Secondary Highlight", default=True, description="Evaluate the secondary highlight", update=_maps_changed
     )
+    level_of_detail: BoolProperty(
+        name="Level of Detail",
+        default=True,
+        description="Clusters small on screen get maps made from every 2nd or 4th section's records: "
+        "the update's work follows the screen (the accuracy study measures what it costs)",
+        update=_maps_changed,
+    )
     see_through: BoolProperty(
         name="See Through",
         default=True,

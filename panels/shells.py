@@ -17,6 +17,7 @@ MAPS = (
     "use_lighting",
     "use_shadows",
     "use_secondary",
+    "level_of_detail",
 )
 
 SETTINGS = (

@@ -240,3 +240,35 @@ def test_no_cluster_in_view_keeps_every_texel(builders, groom_shells):
     assert got.skipped == groom_shells.clusters and got.lookups == 0 and got.uniform == 1.0
     np.testing.assert_array_equal(got.alpha, kept[0])
     np.testing.assert_array_equal(got.reflectance[0], kept[1])
+
+
+def test_level_of_detail_follows_the_screen(builders, groom_shells):
+    """Far away (clusters a few pixels wide) a cluster gets records for every 2nd or
+    4th section only, each HSV row its nearest kept sector's; near, the full maps."""
+    fast, _ = builders
+    near = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0], width=4096, height=4096)
+    assert not satf.lod_levels(near, *fast.cluster_spheres).any()
+    full = fast.update(near, [SUN])
+    same = fast.update(near, [SUN], lod=True)
+    assert same.levels == (groom_shells.clusters, 0, 0)
+    np.testing.assert_array_equal(same.alpha, full.alpha)
+    far = Camera.look_at([5.0, -6.0, 1.0], [0.0, 0.0, 0.0], width=64, height=64)
+    levels = satf.lod_levels(far, *fast.cluster_spheres)
+    assert (levels == 2).all()
+    coarse = fast.update(far, [SUN], lod=True)
+    assert coarse.levels == (0, 0, groom_shells.clusters) and coarse.uniform == 0.0
+    assert coarse.lookups < fast.update(far, [SUN], kappa=0.0).lookups
+    assert np.isfinite(coarse.alpha).all() and np.isfinite(coarse.reflectance[0]).all()
+    _, _, x0, y0 = shells.hsv_texels(groom_shells, fast.db.params.pixels)
+    p, n = fast.db.params.pixels, groom_shells.sections
+    rows = y0.reshape(groom_shells.clusters, groom_shells.layers, n - 1, groom_shells.sectors)
+    cols = x0.reshape(rows.shape)
+    step = 4  # level 2
+    for s in range(n - 1):  # cluster 0, layer 1, sector 2: each row is its nearest kept sector's
+        for side, sector in ((0, s), (1, s + 1)):
+            below = sector // step * step
+            above = min(below + step, n - 1)
+            kept = below if sector - below <= above - sector else above
+            source = rows[0, 1, kept, 2] if kept < n - 1 else rows[0, 1, n - 2, 2] + 1
+            x = slice(cols[0, 1, s, 2], cols[0, 1, s, 2] + p)
+            np.testing.assert_array_equal(coarse.alpha[rows[0, 1, s, 2] + side, x], coarse.alpha[source, x])

@@ -504,6 +504,7 @@ static const update_array UPDATE_ARRAYS[] = {
     {"texel", 'q', 'h', 1, 0, 0, offsetof(satf_update, texel)},
     {"world_lit", 'd', 's', 1, 0, 1, offsetof(satf_update, world_lit)},
     {"skip", 'B', 'c', 1, 0, 1, offsetof(satf_update, skip)},
+    {"level", 'B', 'c', 1, 0, 1, offsetof(satf_update, level)},
     {"alpha", 'f', 'm', 1, 1, 0, offsetof(satf_update_maps, alpha)},
     {"shadow", 'f', 'm', 1, 1, 1, offsetof(satf_update_maps, shadow)},
     {"world", 'f', 'm', 1, 1, 1, offsetof(satf_update_maps, world)},

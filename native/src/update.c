@@ -199,6 +199,60 @@ static void shadow_column(const run_ctx *c, uint32_t cl, uint32_t col)
         }
 }
 
+/* The section step of a cluster's level of detail (1: every sector its own record). */
+static uint32_t lod_step(const satf_update *u, uint32_t cl)
+{
+    if (!u->level || !u->level[cl])
+        return 1;
+    const uint32_t level = u->level[cl] < 8 ? u->level[cl] : 8, most = u->sections - 1;
+    const uint32_t step = 1u << level;
+    return step < most ? step : (most > 1 ? most : 1);
+}
+
+/* The kept sector nearest to sector s (multiples of step, and the last): a lower one on ties. */
+static uint32_t kept_sector(uint32_t s, uint32_t step, uint32_t S)
+{
+    const uint32_t below = s / step * step, above = below + step < S - 1 ? below + step : S - 1;
+    return s - below <= above - s ? below : above;
+}
+
+static void copy_texels(const run_ctx *c, int64_t from, int64_t to)
+{
+    const int64_t st = c->out->stride, P = hrirdb_get_params(c->db)->pixels;
+    for (int64_t j = 0; j < P; ++j) {
+        c->out->alpha[(to + j) * st] = c->out->alpha[(from + j) * st];
+        for (int n = 0; n < c->u->n_lights; ++n)
+            c->out->reflectance[n][(to + j) * st] = c->out->reflectance[n][(from + j) * st];
+        if (c->out->world)
+            c->out->world[(to + j) * st] = c->out->world[(from + j) * st];
+    }
+}
+
+/* At a coarser level every HSV row shows its nearest kept sector's record:
+ * from the row that record was written to (a kept sector's top row, the
+ * last sector's bottom row). */
+static void copy_kept_rows(const run_ctx *c, uint32_t cl, uint32_t col, uint32_t step)
+{
+    const satf_update *u = c->u;
+    const uint32_t L = u->layers, S = u->sections, U = u->sectors;
+    for (uint32_t l = 0; l < L; ++l) {
+        const int64_t base = ((int64_t)cl * L + l) * (S - 1);
+#define HSV_ROW(s) (u->texel[(base + (s)) * U + col])
+#define SECTOR_ROW(k) ((k) + 1 < S ? HSV_ROW(k) : HSV_ROW(S - 2) + u->map_width)
+        for (uint32_t s = 0; s + 1 < S; ++s) {
+            const int64_t top = HSV_ROW(s), bottom = top + u->map_width;
+            const int64_t from_top = SECTOR_ROW(kept_sector(s, step, S));
+            const int64_t from_bottom = SECTOR_ROW(kept_sector(s + 1, step, S));
+            if (from_top != top)
+                copy_texels(c, from_top, top);
+            if (from_bottom != bottom)
+                copy_texels(c, from_bottom, bottom);
+        }
+#undef SECTOR_ROW
+#undef HSV_ROW
+    }
+}
+
 /* A sector's shares of each light and of the world: in [0, 1], and finite and >= 0. */
 static int share_ok(const satf_update *u, int64_t n)
 {
@@ -270,6 +324,14 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
             }
         if (rc)
             break;
+        const uint32_t step = lod_step(u, cl);
+        if (step > 1) /* a coarser level: every sector step apart its own record, the rest copied */
+            for (uint32_t l = 0; l < L; ++l)
+                for (uint32_t s = 0; s + 1 < S; ++s) {
+                    uni[s * L + l] = 0;
+                    if (c->out->uniform)
+                        c->out->uniform[(((int64_t)cl * L + l) * (S - 1) + s) * U + col] = 0;
+                }
         /* the records the column needs, as jobs: each sector's own where an HSV
          * it bounds is not uniform, then a uniform HSV's one at its mean */
         size_t n_jobs = 0;
@@ -277,10 +339,15 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
             for (uint32_t s = 0; s < S; ++s) {
                 const int64_t below = s > 0 ? (((int64_t)cl * L + l) * (S - 1) + s - 1) * U + col : -1;
                 const int64_t above = s + 1 < S ? (((int64_t)cl * L + l) * (S - 1) + s) * U + col : -1;
-                const int as_bottom = below >= 0 && !uni[(s - 1) * L + l];
+                int as_bottom = below >= 0 && !uni[(s - 1) * L + l];
                 const int as_top = above >= 0 && !uni[s * L + l];
                 if (!as_bottom && !as_top)
                     continue;
+                if (step > 1) {
+                    if (s % step && s + 1 != S)
+                        continue; /* copied from a kept sector below */
+                    as_bottom = !as_top; /* only the last section's is written as a bottom row */
+                }
                 const int64_t n = (((int64_t)cl * S + s) * L + l) * U + col;
                 const double *p = phi + ((size_t)s * L + l) * m;
                 job *jb = jobs + n_jobs;
@@ -334,6 +401,8 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
                 rc = fail(c, jb->what, (uint64_t)jb->where);
         }
         lookups += n_jobs;
+        if (step > 1 && !rc)
+            copy_kept_rows(c, cl, col, step);
         if (c->out->shadow && !rc)
             shadow_column(c, cl, col);
     }
