@@ -2,6 +2,7 @@
 scale (NOTES §8: about 40 clusters, 21 K strands, 42 K HSVs), and the time the
 effects planner saves, measured side by side in this run."""
 
+import dataclasses
 import statistics
 import time
 import tracemalloc
@@ -15,6 +16,7 @@ from hrir import world as hrir_world
 from hrir.scene import Camera, Light
 
 RUNS = 15
+LOD_VIEWS = {"1080p": (1920, 1080), "512": (512, 512), "256": (256, 256)}  # the camera's size on screen
 FRAMES = 24
 PAPER_SECTIONS = 32  # 40 clusters x 4 layers x 31 x 8: ~40 K HSVs, the paper's scale (the default too)
 
@@ -81,12 +83,18 @@ def _production_update(camera, key, db) -> dict:
     fast, oracle = satf.MapBuilder(sh, db), satf.MapBuilder(sh, db, backend="numpy")
     images = satf.Images.new(fast.height, fast.width)
     maps = fast.update(camera, [key], into=images)  # warm: the buffers faulted in once
+    views = {size: dataclasses.replace(camera, width=w, height=h) for size, (w, h) in LOD_VIEWS.items()}
     t = common.interleaved(
         RUNS,
         native=lambda: fast.update(camera, [key], into=images),
         native_new_arrays=lambda: fast.update(camera, [key]),
         numpy=lambda: oracle.update(camera, [key]),
+        **{
+            f"lod_{size}": (lambda v=v: fast.update(v, [key], into=images, lod=True, cull=True))
+            for size, v in views.items()
+        },
     )
+    levels = {size: list(fast.update(v, [key], into=images, lod=True).levels) for size, v in views.items()}
     out = {
         "production_update_ms": 1e3 * t["native"],
         "production_update_ms_new_arrays": 1e3 * t["native_new_arrays"],
@@ -95,6 +103,8 @@ def _production_update(camera, key, db) -> dict:
         "production_hsvs": sh.hsv_count,
         "production_atlas": [fast.height, fast.width],
         "production_uniform": maps.uniform,
+        **{f"production_update_ms_lod_{size}": 1e3 * t[f"lod_{size}"] for size in LOD_VIEWS},
+        "production_lod_levels": levels,
     }
     return out
 

@@ -2,8 +2,8 @@
  * on a small built DB. The input gives the layout (small), the sector
  * centres and axes, the DB neighbours and weights (any ids, any weights, NaN
  * and Inf wherever the bytes say), eq. 6's τ part, the texels (in the atlas or
- * not), the camera and lights, κ, the shadow form, the stride, the shares and
- * the skip mask; satf_update_run must refuse or fill, never crash, and maps
+ * not), the camera and lights, κ, the shadow form, the stride, the shares,
+ * the skip mask and the levels of detail; satf_update_run must refuse or fill, never crash, and maps
  * it fills must hold finite values. */
 #include "../src/update.h"
 
@@ -69,10 +69,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     double *lit = calloc(n, sizeof(double)), *world_lit = calloc(n, sizeof(double));
     int64_t *sid = calloc(HRIRDB_KMAX * n, sizeof(int64_t)), *mid = calloc(HRIRDB_KMAX * (h + 1), sizeof(int64_t));
     int64_t *texel = calloc(h + 1, sizeof(int64_t));
-    uint8_t *skip = calloc(u.clusters, 1), *uniform = calloc(h + 1, 1);
+    uint8_t *skip = calloc(u.clusters, 1), *uniform = calloc(h + 1, 1), *level = calloc(u.clusters, 1);
     float *maps = calloc(4 * texels * stride, sizeof(float));
     if (!centres || !es || !et || !sw || !mw || !dtau2 || !lit || !world_lit || !sid || !mid || !texel || !skip ||
-        !uniform || !maps)
+        !uniform || !level || !maps)
         abort();
     for (size_t i = 0; i < 3 * n; ++i)
         centres[i] = next_double(&r), es[i] = next_double(&r), et[i] = next_double(&r);
@@ -95,10 +95,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     for (size_t i = 0; i < n; ++i)
         lit[i] = next_double(&r), world_lit[i] = next_double(&r);
     for (uint32_t c = 0; c < u.clusters; ++c)
-        skip[c] = next_byte(&r) % 4 == 0;
+        skip[c] = next_byte(&r) % 4 == 0, level[c] = next_byte(&r);
     u.centres = centres, u.e_s = es, u.e_t = et, u.sector_ids = sid, u.sector_w = sw;
     u.mean_ids = mid, u.mean_w = mw, u.dtau2 = dtau2, u.texel = texel;
     u.skip = next_byte(&r) & 1 ? skip : NULL;
+    u.level = next_byte(&r) & 1 ? level : NULL;
     u.camera.from_point = next_byte(&r) & 1;
     for (int i = 0; i < 3; ++i)
         u.camera.at[i] = next_double(&r);
@@ -127,6 +128,6 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (!isfinite(maps[i]))
                 abort(); /* a map it filled holds NaN or Inf */
     free(centres), free(es), free(et), free(sw), free(mw), free(dtau2), free(lit), free(world_lit);
-    free(sid), free(mid), free(texel), free(skip), free(uniform), free(maps);
+    free(sid), free(mid), free(texel), free(skip), free(uniform), free(level), free(maps);
     return 0;
 }
