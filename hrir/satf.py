@@ -242,6 +242,7 @@ class MapBuilder:
         self.width, self.height, x0, y0 = hsv_texels(shells, db.params.pixels)
         self.texel = (y0 * self.width + x0).astype(np.int64)  # each HSV's top row's first texel
         self.cluster_spheres = _bounding_spheres(shells)
+        self.section_lengths = _section_lengths(shells)
         self._uniform = None  # the native update's eq. 6 flags, reused
         self._gather = {}  # reused gather buffers by shape
         self._through = None  # the global shadow, made when the plan first needs it
@@ -253,7 +254,7 @@ class MapBuilder:
         centres and axes are found again; the DB neighbours are kept."""
         new = copy.copy(self)
         new.shells, new.axes, new._gather, new._uniform = shells, sector_axes(shells), {}, None
-        new.cluster_spheres = _bounding_spheres(shells)
+        new.cluster_spheres, new.section_lengths = _bounding_spheres(shells), _section_lengths(shells)
         new._world_lit, new._occlusion, new._through = None, {}, None  # the hair moved: its shadows did too
         return new
 
@@ -391,8 +392,9 @@ class MapBuilder:
         (at most IMAGE_LIGHTS lights). `cull`: clusters the camera cannot see
         (Camera.sees_spheres on their bounding spheres) keep their texels as
         they are, `into`'s last maps (Maps.skipped counts them; the native
-        backend's alone). `lod`: a cluster small on screen gets a record for
-        every 2nd or 4th section only, each HSV row its nearest (lod_levels;
+        backend's alone). `lod`: a cluster whose sections are a few pixels
+        long on screen gets a record for every 2nd or 4th section only, each
+        HSV row its nearest (lod_levels;
         Maps.levels counts the clusters at each; native alone). The backend is the builder's (`backend`);
         `path_length` is the numpy oracle's alone, and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
@@ -419,7 +421,7 @@ class MapBuilder:
         args = (camera, lights, float(kappa), shares, world_lit, form, float(k_shadow))
         if self.backend == "native" and not path_length:
             skip = ~camera.sees_spheres(*self.cluster_spheres) if cull else None
-            levels = lod_levels(camera, *self.cluster_spheres) if lod else None
+            levels = lod_levels(camera, *self.cluster_spheres, self.section_lengths) if lod else None
             maps = self._native_maps(*args, into, skip, levels)
         else:
             maps = self._numpy_maps(*args, path_length)
@@ -614,19 +616,27 @@ class _Rows:
         return np.concatenate([0.5 * (values[self.top_u] + values[self.bot_u]), values[self.need]]).astype(np.float32)
 
 
-LOD_PIXELS = (16.0, 6.0)  # a cluster's projected radius in pixels under which it drops to level 1, to level 2
+LOD_PIXELS = (4.0, 2.0)  # a section's length on screen under which a cluster drops to level 1, to level 2
 
 
-def lod_levels(camera: Camera, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+def lod_levels(camera: Camera, centres: np.ndarray, radii: np.ndarray, section_length: np.ndarray) -> np.ndarray:
     """Each cluster's level of detail for this view (uint8: 0 full, 1 every 2nd
-    section's records, 2 every 4th) from its bounding sphere's radius on screen
-    [choice: LOD_PIXELS; a sphere the camera is inside or behind stays at 0]."""
+    section's records, 2 every 4th) from how long one section of it is on
+    screen at its bounding sphere's centre [choice: LOD_PIXELS, so a kept
+    section still spans a few pixels; a sphere the camera is inside or behind
+    stays at 0]."""
     if camera.ortho_scale is not None:
-        pixels = radii * camera.pixels_per_unit
+        pixels = section_length * camera.pixels_per_unit
     else:
         depth = (centres - camera.position) @ camera.forward
-        pixels = np.where(depth > radii, radii * camera.pixels_per_unit / np.maximum(depth, 1e-300), np.inf)
+        pixels = np.where(depth > radii, section_length * camera.pixels_per_unit / np.maximum(depth, 1e-300), np.inf)
     return sum((pixels < p).astype(np.uint8) for p in LOD_PIXELS).astype(np.uint8)
+
+
+def _section_lengths(shells: Shells) -> np.ndarray:
+    """Each cluster's mean distance between consecutive sections along its axis."""
+    steps = np.linalg.norm(np.diff(shells.section_points, axis=1), axis=-1)  # C x S-1
+    return steps.mean(1)
 
 
 def _bounding_spheres(shells: Shells) -> tuple[np.ndarray, np.ndarray]:

@@ -243,17 +243,17 @@ def test_no_cluster_in_view_keeps_every_texel(builders, groom_shells):
 
 
 def test_level_of_detail_follows_the_screen(builders, groom_shells):
-    """Far away (clusters a few pixels wide) a cluster gets records for every 2nd or
+    """Far away (sections a pixel or two long on screen) a cluster gets records for every 2nd or
     4th section only, each HSV row its nearest kept sector's; near, the full maps."""
     fast, _ = builders
     near = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0], width=4096, height=4096)
-    assert not satf.lod_levels(near, *fast.cluster_spheres).any()
+    assert not satf.lod_levels(near, *fast.cluster_spheres, fast.section_lengths).any()
     full = fast.update(near, [SUN])
     same = fast.update(near, [SUN], lod=True)
     assert same.levels == (groom_shells.clusters, 0, 0)
     np.testing.assert_array_equal(same.alpha, full.alpha)
     far = Camera.look_at([5.0, -6.0, 1.0], [0.0, 0.0, 0.0], width=64, height=64)
-    levels = satf.lod_levels(far, *fast.cluster_spheres)
+    levels = satf.lod_levels(far, *fast.cluster_spheres, fast.section_lengths)
     assert (levels == 2).all()
     coarse = fast.update(far, [SUN], lod=True)
     assert coarse.levels == (0, 0, groom_shells.clusters) and coarse.uniform == 0.0
