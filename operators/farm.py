@@ -94,6 +94,9 @@ def prepare(blend: str, frames: list[int] | None, output: str, say=print) -> tup
         raise batch.BatchError(f"{blend}: the scene '{scene.name}' has no camera")
     if frames is None:
         frames = list(range(scene.frame_start, scene.frame_end + 1))
+    if not frames:
+        span = f"{scene.frame_start}-{scene.frame_end}"
+        raise batch.BatchError(f"{blend}: no frames to render (the scene's range is {span})")
     pattern = os.path.abspath(bpy.path.abspath(os.path.expanduser(output)))
     extension, why = batch.choose_format(scene, pattern)
     folder = cache.cache_folder()
