@@ -422,11 +422,13 @@ def _faces(count: int, layers: int, sections: int, sectors: int) -> np.ndarray:
     """One quad per HSV, wound (u, t) -> (u + du, t) -> (u + du, t + dt) -> (u, t + dt): outward."""
     ring = sectors + 1
     base = (
-        np.arange(count * layers)[:, None, None] * (sections * ring)
-        + np.arange(sections - 1)[None, :, None] * ring
-        + np.arange(sectors)[None, None, :]
+        np.arange(count * layers, dtype=np.int32)[:, None, None] * (sections * ring)
+        + np.arange(sections - 1, dtype=np.int32)[None, :, None] * ring
+        + np.arange(sectors, dtype=np.int32)[None, None, :]
     ).ravel()
-    return np.stack([base, base + 1, base + 1 + ring, base + ring], axis=1).astype(np.int32)
+    out = np.empty((len(base), 4), np.int32)
+    out[:, 0], out[:, 1], out[:, 2], out[:, 3] = base, base + 1, base + 1 + ring, base + ring
+    return out
 
 
 def _check_finite(out: Shells) -> None:
