@@ -30,6 +30,7 @@ import numpy as np
 from . import native
 from . import shadow as hrir_shadow
 from . import world as hrir_world
+from .effects import MAX_LIGHTS as MAX_SIMULATED_LIGHTS
 from .scene import Camera, Light
 from .shells import Shells, hsv_texels, layer_radii
 
@@ -57,7 +58,7 @@ class Maps:
     levels: tuple | None = None  # clusters at each level of detail (update's lod), or None
 
 
-IMAGE_LIGHTS = 4  # light slots the two images hold (hrir.effects.MAX_LIGHTS)
+IMAGE_LIGHTS = MAX_SIMULATED_LIGHTS  # light slots the two images hold: the lights the planner simulates
 IMAGE_LAYOUT = 2  # the images' layout version (materials made for another are remade)
 
 
@@ -148,10 +149,9 @@ def azimuths(axes: SectorAxes, towards: np.ndarray) -> np.ndarray:
 def _towards(source, centres: np.ndarray) -> np.ndarray:
     """Directions from the sector centres toward a camera or light; one for all
     when it is the same everywhere (sun, orthographic)."""
-    if isinstance(source, Light) and source.kind == "SUN":
-        return -source.direction
-    if isinstance(source, Camera) and source.ortho_scale is not None:
-        return -source.forward
+    from_point, towards = _source(source)
+    if not from_point:
+        return np.array(towards)
     return source.to_eye(centres) if isinstance(source, Camera) else source.to_light(centres)
 
 
@@ -394,8 +394,8 @@ class MapBuilder:
         they are, `into`'s last maps (Maps.skipped counts them; the native
         backend's alone). `lod`: a cluster whose sections are a few pixels
         long on screen gets a record for every 2nd or 4th section only, each
-        HSV row its nearest (lod_levels;
-        Maps.levels counts the clusters at each; native alone). The backend is the builder's (`backend`);
+        HSV row its nearest (lod_levels; Maps.levels counts the clusters at
+        each; native alone). The backend is the builder's (`backend`);
         `path_length` is the numpy oracle's alone, and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
@@ -647,8 +647,9 @@ def _bounding_spheres(shells: Shells) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _source(source) -> tuple[int, tuple]:
-    """A camera or light as the native update takes it: (from_point, xyz), the
-    direction toward it everywhere (a sun, an orthographic view) or its position."""
+    """A camera or light as the sectors see it (the native update takes it so,
+    _towards reads it): (from_point, xyz), the direction toward it everywhere
+    (a sun, an orthographic view) or its position."""
     if isinstance(source, Light) and source.kind == "SUN":
         return 0, tuple(float(x) for x in -source.direction)
     if isinstance(source, Camera) and source.ortho_scale is not None:

@@ -46,6 +46,18 @@ def run(args, tmp_path, timeout=600, **env):
     return subprocess.run(**command(args, tmp_path, **env), capture_output=True, text=True, timeout=timeout)
 
 
+def interrupted(args, tmp_path, after: str, sig=signal.SIGINT):
+    """`python -m satf_hair ARGS` sent `sig` once a line starting with `after` is
+    printed: (exit status, stderr)."""
+    proc = subprocess.Popen(**command(args, tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in proc.stdout:
+        if line.startswith(after):
+            break
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=300)
+    return proc.returncode, stderr
+
+
 @pytest.fixture
 def small_blend(addon, tmp_path):
     g = synthetic.scalp_groom(120, 8, seed=5)
@@ -156,18 +168,9 @@ def test_a_signal_stops_the_render_at_a_frame_boundary(slow_blend, tmp_path, sig
     """SIGINT / SIGTERM after the first frame: exit 128 + signal, every frame under its
     final name whole, no temporary left (before: every frame rendered, exit 0)."""
     out = tmp_path / "sig"
-    proc = subprocess.Popen(
-        **command(["render", str(slow_blend), "--output", str(out / "####.png")], tmp_path),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    for line in proc.stdout:
-        if line.startswith("[1/40]"):
-            break
-    proc.send_signal(sig)
-    _, stderr = proc.communicate(timeout=300)
-    assert proc.returncode == code, stderr[-2000:]
+    args = ["render", str(slow_blend), "--output", str(out / "####.png")]
+    returncode, stderr = interrupted(args, tmp_path, "[1/40]", sig)
+    assert returncode == code, stderr[-2000:]
     assert f"{signal.Signals(sig).name}: stopped after" in stderr
     frames = sorted(out.iterdir())
     assert 1 <= len(frames) < 40 and all(f.name.endswith(".png") and not f.name.startswith(".") for f in frames)

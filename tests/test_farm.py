@@ -7,50 +7,22 @@ DB is built once, by the client, and never by a worker."""
 import os
 import signal
 import subprocess
-from pathlib import Path
 
-import bpy
 import numpy as np
 import pytest
 
-from hrir import groom as hrir_groom
-from hrir import synthetic
-
-from .test_cli import command, run
+from .farm_scene import save_farm_blend
+from .test_cli import interrupted, run
 
 pytest.importorskip("distributed")
 pytestmark = [pytest.mark.bpy, pytest.mark.slow, pytest.mark.usefixtures("fresh_file")]
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx" / "ponytail_tail.tfx"
 FRAMES = list(range(1, 9))
 
 
 @pytest.fixture
 def farm_blend(addon, tmp_path):
     """The ponytail tail, 64², Cycles 1 sample, 8 frames of a camera moving round it."""
-    from mathutils import Vector
-    from satf_hair.operators.curves import object_from_groom
-
-    g = hrir_groom.load(DATA) if DATA.exists() else synthetic.scalp_groom(300, 16, length=0.3)
-    object_from_groom(bpy.context, g)
-    scene = bpy.context.scene
-    lo, hi = g.bounds()
-    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
-    cam = scene.camera
-    cam.data.clip_end = 100 * size
-    for frame, side in ((1, -0.6), (8, 0.6)):
-        cam.location = Vector(centre + np.array([side * size, -1.6 * size, 0.2 * size]))
-        cam.rotation_euler = (Vector(centre) - cam.location).to_track_quat("-Z", "Y").to_euler()
-        cam.keyframe_insert("location", frame=frame)
-        cam.keyframe_insert("rotation_euler", frame=frame)
-    scene.render.engine = "CYCLES"
-    scene.cycles.samples = 1
-    scene.cycles.seed = 7
-    scene.render.resolution_x = scene.render.resolution_y = 64
-    scene.frame_start, scene.frame_end = FRAMES[0], FRAMES[-1]
-    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
-    path = tmp_path / "farm.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    return path
+    return save_farm_blend(tmp_path / "farm.blend", len(FRAMES))
 
 
 def pixels(path) -> np.ndarray:
@@ -133,18 +105,9 @@ def test_a_frame_that_fails_twice_is_reported_and_the_job_fails(farm_blend, tmp_
 
 def test_sigint_cancels_the_job_at_a_frame_boundary(farm_blend, tmp_path):
     out = tmp_path / "sigint"
-    proc = subprocess.Popen(
-        **command(["render", str(farm_blend), "--output", str(out / "####.png"), "--workers", "2"], tmp_path),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    for line in proc.stdout:
-        if line.startswith("[farm] "):
-            break
-    proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=300)
-    assert proc.returncode == 130, stderr[-3000:]
+    args = ["render", str(farm_blend), "--output", str(out / "####.png"), "--workers", "2"]
+    returncode, stderr = interrupted(args, tmp_path, "[farm] ")
+    assert returncode == 130, stderr[-3000:]
     frames = [p for p in out.iterdir() if p.suffix == ".png"]
     assert 1 <= len(frames) < len(FRAMES)
     for p in frames:  # whole, none half-written under its final name

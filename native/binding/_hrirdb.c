@@ -177,6 +177,23 @@ static PyObject *raise_status(PyObject *module, const hrirdb_error *err)
 
 /* --- buffers ----------------------------------------------------------- */
 
+/* The buffer holds items of `kind`, or ValueError naming it (and the buffer released). */
+static int check_kind(Py_buffer *view, const char *name, char kind)
+{
+    const char *fmt = view->format ? view->format : "B";
+    if (*fmt == '<' || *fmt == '=' || *fmt == '@')
+        ++fmt;
+    const Py_ssize_t size = kind == 'f' ? 4 : (kind == 'B' ? 1 : 8);
+    if (view->itemsize == size && fmt[1] == '\0' &&
+        (fmt[0] == kind || (kind == 'q' && fmt[0] == 'l' && size == sizeof(long))))
+        return 0;
+    PyErr_Format(PyExc_ValueError, "%s must hold %s, not format '%s'", name,
+                 kind == 'f' ? "float32" : (kind == 'd' ? "float64" : (kind == 'B' ? "uint8" : "int64")),
+                 view->format ? view->format : "B");
+    PyBuffer_Release(view);
+    return -1;
+}
+
 /* Get a C-contiguous buffer of `kind` ('f' float32, 'd' float64, 'q' int64, 'B' uint8)
  * with `ndim` dimensions; shape[i] < 0 means any. */
 static int get_array(PyObject *obj, Py_buffer *view, const char *name, char kind,
@@ -189,19 +206,8 @@ static int get_array(PyObject *obj, Py_buffer *view, const char *name, char kind
                      writable ? " writable" : "");
         return -1;
     }
-    const char *fmt = view->format ? view->format : "B";
-    if (*fmt == '<' || *fmt == '=' || *fmt == '@')
-        ++fmt;
-    const Py_ssize_t size = kind == 'f' ? 4 : (kind == 'B' ? 1 : 8);
-    int ok = view->itemsize == size && fmt[1] == '\0' &&
-             (fmt[0] == kind || (kind == 'q' && fmt[0] == 'l' && size == sizeof(long)));
-    if (!ok) {
-        PyErr_Format(PyExc_ValueError, "%s must hold %s, not format '%s'", name,
-                     kind == 'f' ? "float32" : (kind == 'd' ? "float64" : (kind == 'B' ? "uint8" : "int64")),
-                     view->format ? view->format : "B");
-        PyBuffer_Release(view);
+    if (check_kind(view, name, kind) < 0)
         return -1;
-    }
     if (view->ndim != ndim) {
         PyErr_Format(PyExc_ValueError, "%s must have %d dimensions, not %d", name, ndim,
                      view->ndim);
@@ -522,20 +528,10 @@ static int get_flat(PyObject *obj, Py_buffer *b, const char *name, char kind, in
         PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous%s array", name, writable ? " writable" : "");
         return -1;
     }
-    const char *fmt = b->format ? b->format : "B";
-    if (*fmt == '<' || *fmt == '=' || *fmt == '@')
-        ++fmt;
-    const Py_ssize_t size = kind == 'f' ? 4 : (kind == 'B' ? 1 : 8);
-    if (b->itemsize != size || fmt[1] != '\0' ||
-        !(fmt[0] == kind || (kind == 'q' && fmt[0] == 'l' && size == sizeof(long)))) {
-        PyErr_Format(PyExc_ValueError, "%s must hold %s, not format '%s'", name,
-                     kind == 'f' ? "float32" : (kind == 'd' ? "float64" : (kind == 'B' ? "uint8" : "int64")),
-                     b->format ? b->format : "B");
-        PyBuffer_Release(b);
+    if (check_kind(b, name, kind) < 0)
         return -1;
-    }
-    if (b->len / size != n) {
-        PyErr_Format(PyExc_ValueError, "%s holds %zd elements; expected %zd", name, b->len / size, n);
+    if (b->len / b->itemsize != n) {
+        PyErr_Format(PyExc_ValueError, "%s holds %zd elements; expected %zd", name, b->len / b->itemsize, n);
         PyBuffer_Release(b);
         return -1;
     }

@@ -484,6 +484,22 @@ int hrirdb_neighbours(const hrirdb *db, size_t n, const float *tau, int threads,
     return hrirdb_parallel(n, 1024, threads, neighbours_chunk, &c, NULL, NULL);
 }
 
+int hrirdb_query_neighbours(const hrirdb *db, const int64_t *ids, const double *ws, uint32_t *out)
+{
+    const int64_t samples = db->header->params.samples;
+    int k = 0;
+    while (k < KMAX && ids[k] >= 0) {
+        if (ids[k] >= samples || !(ws[k] >= 0.0 && ws[k] <= 1.0))
+            return 0;
+        out[k] = (uint32_t)ids[k];
+        ++k;
+    }
+    for (int s = k; s < KMAX; ++s)
+        if (ids[s] != -1 || ws[s] != 0.0)
+            return 0;
+    return k;
+}
+
 typedef struct blend_ctx {
     const hrirdb *db;
     const int64_t *ids;
@@ -499,20 +515,12 @@ static int blend_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
     const uint32_t P = c->db->header->params.pixels;
     for (uint64_t i = begin; i < end; ++i) {
         uint32_t ids[KMAX];
-        int k = 0;
         if (i + PREFETCH_AHEAD < end) {
             const uint64_t n = i + PREFETCH_AHEAD;
-            while (k < KMAX && c->ids[KMAX * n + k] >= 0) {
-                ids[k] = (uint32_t)c->ids[KMAX * n + k];
-                ++k;
-            }
+            const int k = hrirdb_query_neighbours(c->db, c->ids + KMAX * n, c->weights + KMAX * n, ids);
             hrirdb_prefetch_record(c->db, k, ids, c->weights + KMAX * n, c->phi_v[n], c->phi_l[n]);
-            k = 0;
         }
-        while (k < KMAX && c->ids[KMAX * i + k] >= 0) {
-            ids[k] = (uint32_t)c->ids[KMAX * i + k];
-            ++k;
-        }
+        const int k = hrirdb_query_neighbours(c->db, c->ids + KMAX * i, c->weights + KMAX * i, ids);
         hrirdb_blend_record(c->db, k, ids, c->weights + KMAX * i, c->phi_v[i], c->phi_l[i],
                   c->out_e + i * P, c->out_a + i * P);
     }

@@ -101,6 +101,10 @@ void hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const d
 void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa);
 /* Ask for the memory of those records (a hint only), a few queries ahead. */
 void hrirdb_prefetch_corners(const hrirdb *db, const hrirdb_corners *c);
+/* One query's neighbours (HRIRDB_KMAX ids and weights) as the look-ups take them:
+ * samples of this DB, then -1s of weight 0, weights in [0, 1]; their count, or
+ * 0 for a query that breaks those rules (hrirdb_blend refuses it by name first). */
+int hrirdb_query_neighbours(const hrirdb *db, const int64_t *ids, const double *ws, uint32_t *out);
 /* Both steps: the arithmetic of hrirdb_blend for one query. */
 void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
                          float phi_l, float *oe, float *oa);

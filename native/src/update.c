@@ -57,24 +57,6 @@ static double azimuth(const satf_update_source *src, const double *c, const doub
     return atan2(d[0] * et[0] + d[1] * et[1] + d[2] * et[2], d[0] * es[0] + d[1] * es[1] + d[2] * es[2]);
 }
 
-/* The neighbours of one query as hrirdb_blend_record takes them, checked as
- * hrirdb_blend checks them (samples of this DB, then -1s of weight 0, weights
- * in [0, 1]): their count, or 0 for a bad query. */
-static int neighbours(const int64_t *ids, const double *ws, int64_t samples, uint32_t *out)
-{
-    int k = 0;
-    while (k < HRIRDB_KMAX && ids[k] >= 0) {
-        if (ids[k] >= samples || !(ws[k] >= 0.0 && ws[k] <= 1.0))
-            return 0;
-        out[k] = (uint32_t)ids[k];
-        ++k;
-    }
-    for (int s = k; s < HRIRDB_KMAX; ++s)
-        if (ids[s] != -1 || ws[s] != 0.0)
-            return 0;
-    return k;
-}
-
 /* One record to blend: its neighbours, where it goes, what to name if it is
  * bad, and (once `prepare`d) its neighbours checked and the DB records of its
  * first light with their weights. */
@@ -94,7 +76,7 @@ typedef struct job {
 /* A job's neighbours checked and its first light's records found and asked for. */
 static void prepare(const run_ctx *c, job *jb, const float *ang)
 {
-    jb->k = neighbours(jb->ids, jb->ws, hrirdb_get_params(c->db)->samples, jb->id);
+    jb->k = hrirdb_query_neighbours(c->db, jb->ids, jb->ws, jb->id);
     if (!jb->k)
         return;
     hrirdb_record_corners(c->db, jb->k, jb->id, jb->ws, ang[0], ang[1], &jb->corners);
@@ -288,9 +270,10 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
         const uint32_t cl = (uint32_t)(unit / U), col = (uint32_t)(unit % U);
         if (u->skip && u->skip[cl])
             continue;
-        /* azimuths of every sector of the column: camera, then the lights */
+        const uint32_t step = lod_step(u, cl); /* > 1: every step-th sector its own record, the rest copied */
+        /* azimuths of every sector of the column that gets a record: camera, then the lights */
         for (uint32_t s = 0; s < S && !rc; ++s)
-            for (uint32_t l = 0; l < L; ++l) {
+            for (uint32_t l = 0; l < L && !(step > 1 && s % step && s + 1 != S); ++l) {
                 const int64_t n = (((int64_t)cl * S + s) * L + l) * U + col;
                 double *p = phi + ((size_t)s * L + l) * m;
                 const double *ce = u->centres + 3 * n, *es = u->e_s + 3 * n, *et = u->e_t + 3 * n;
@@ -305,33 +288,27 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
             }
         if (rc)
             break;
-        /* eq. 6 per HSV: the τ part, then each angle's, in the numpy path's order */
+        /* eq. 6 per HSV (not at a coarser level): the τ part, then each angle's, in the numpy path's order */
         for (uint32_t l = 0; l < L; ++l)
             for (uint32_t s = 0; s + 1 < S; ++s) {
                 const int64_t h = (((int64_t)cl * L + l) * (S - 1) + s) * U + col;
-                const double *top = phi + ((size_t)s * L + l) * m, *bot = phi + ((size_t)(s + 1) * L + l) * m;
-                double d2 = u->dtau2[h];
-                for (int i = 0; i < m; ++i) {
-                    const double da = wrap(bot[i] - top[i]) * (2.0 / HRIRDB_TWO_PI); /* 1 / π */
-                    d2 += da * da;
-                }
                 const int64_t t = u->texel[h];
                 if (t < 0 || t % u->map_width > u->map_width - (int64_t)P || t + u->map_width + (int64_t)P > size)
                     rc = fail(c, BAD_TEXEL, (uint64_t)h);
-                uni[s * L + l] = d2 < kappa2;
+                double d2 = u->dtau2[h];
+                if (step == 1) {
+                    const double *top = phi + ((size_t)s * L + l) * m, *bot = phi + ((size_t)(s + 1) * L + l) * m;
+                    for (int i = 0; i < m; ++i) {
+                        const double da = wrap(bot[i] - top[i]) * (2.0 / HRIRDB_TWO_PI); /* 1 / π */
+                        d2 += da * da;
+                    }
+                }
+                uni[s * L + l] = step == 1 && d2 < kappa2;
                 if (c->out->uniform)
                     c->out->uniform[h] = uni[s * L + l];
             }
         if (rc)
             break;
-        const uint32_t step = lod_step(u, cl);
-        if (step > 1) /* a coarser level: every sector step apart its own record, the rest copied */
-            for (uint32_t l = 0; l < L; ++l)
-                for (uint32_t s = 0; s + 1 < S; ++s) {
-                    uni[s * L + l] = 0;
-                    if (c->out->uniform)
-                        c->out->uniform[(((int64_t)cl * L + l) * (S - 1) + s) * U + col] = 0;
-                }
         /* the records the column needs, as jobs: each sector's own where an HSV
          * it bounds is not uniform, then a uniform HSV's one at its mean */
         size_t n_jobs = 0;
