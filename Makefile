@@ -6,18 +6,23 @@ PY        := $(VENV)/bin/python
 DEPS      := $(VENV)/.deps-stamp
 NATIVE    := $(VENV)/.native-stamp
 PKG       := $(VENV)/.pkg-stamp
-WHEEL     := wheels/satf_hair_native-0.1.0-cp311-abi3-linux_x86_64.whl
-NATIVE_SRC := $(wildcard native/src/*.c native/src/*.h native/binding/*.c) native/setup.py native/pyproject.toml \
-              native/satf_hair_native/__init__.py
+# The native library: one wheel a platform, all built here by native/build.py with Zig's clang
+# (this machine's is linux-x64; `make wheels` makes every platform's, `make platforms` checks them).
+NATIVE_VERSION := 0.2.0
+WHEEL     := wheels/satf_hair_native-$(NATIVE_VERSION)-py3-none-manylinux_2_17_x86_64.whl
+WHEELS    := $(WHEEL) $(addprefix wheels/satf_hair_native-$(NATIVE_VERSION)-py3-none-, \
+               manylinux_2_17_aarch64.whl win_amd64.whl macosx_11_0_arm64.whl macosx_10_13_x86_64.whl)
+NATIVE_SRC := $(wildcard native/src/*.c native/src/*.h native/satf_hair_native/*.py) native/build.py
 CFLAGS_C  := -std=c11 -Wall -Wextra -Werror -g
 BENCH     ?=
 
-.PHONY: demo test bench study setup native ctest ctest-asan fuzz-smoke fuzz clang lint format pytest extension clean
+.PHONY: demo test bench study setup native wheels platforms emulators ctest ctest-asan fuzz-smoke fuzz clang lint \
+        format pytest extension clean
 
 demo: $(PKG)
 	$(PY) -m satf_hair demo --output out
 
-test: $(NATIVE) ctest ctest-asan fuzz-smoke lint pytest
+test: $(NATIVE) ctest ctest-asan platforms fuzz-smoke lint pytest
 
 bench: $(PKG)
 	$(PY) bench/run.py $(BENCH)
@@ -42,16 +47,32 @@ $(DEPS): requirements-dev.txt
 	touch $@
 
 $(WHEEL): $(NATIVE_SRC) $(DEPS)
-	rm -rf native/build native/*.egg-info
-	$(PY) -m pip wheel -q --disable-pip-version-check --no-build-isolation --no-deps -w wheels ./native
-	rm -rf native/build native/*.egg-info
-	touch $@
+	$(PY) native/build.py wheel linux-x64 --out wheels
+
+# every other platform's wheel (the extension zips need them all)
+$(filter-out $(WHEEL),$(WHEELS)) &: $(NATIVE_SRC) $(DEPS)
+	$(PY) native/build.py wheel linux-arm64 windows-x64 macos-arm64 macos-x64 --out wheels
+
+wheels: $(WHEELS)
 
 $(NATIVE): $(WHEEL)
+	$(PY) -m pip uninstall -q -y satf_hair_native 2>/dev/null || true
 	$(PY) -m pip install -q --disable-pip-version-check --force-reinstall --no-deps $(WHEEL)
 	touch $@
 
 native: $(NATIVE)
+
+# Wine and qemu-user, from Debian, for the C suite built for Windows and linux-arm64.
+emulators:
+	test -x /usr/lib/wine/wine64 -a -x /usr/bin/qemu-aarch64-static || \
+	  (apt-get update -q && apt-get install -y -q --no-install-recommends wine64 qemu-user-static)
+
+# Each platform's library: format, architecture, the binding's entry points
+# (macOS's are built and read, not run); the C suite under Wine (windows-x64),
+# qemu-user (linux-arm64) and natively (linux-x64, static musl): bench/results/platforms.json.
+platforms: emulators $(DEPS)
+	$(PY) native/build.py tests linux-x64 linux-arm64 windows-x64 --out build/platforms
+	$(PY) native/build.py report --out build/platforms --json bench/results/platforms.json
 
 build/ctest/test_hrirdb: native/tests/test_hrirdb.c $(NATIVE_SRC)
 	mkdir -p $(@D)
@@ -128,17 +149,29 @@ format: $(DEPS)
 	$(VENV)/bin/ruff format .
 	$(VENV)/bin/ruff check --fix .
 
-pytest: $(PKG)
+# Blender 5.x's Python (3.13) with bpy 5.2.3: the Linux zip and wheel are installed there too
+# (tests/test_addon.py, tests/test_db_file.py); skipped, and said, where this machine has no 3.13.
+PY313_VERSION ?= 3.13.0
+VENV313 := .venv313
+$(VENV313)/.stamp:
+	@if PYENV_VERSION=$(PY313_VERSION) python3.13 -c "" 2>/dev/null; then \
+	  PYENV_VERSION=$(PY313_VERSION) python3.13 -m venv $(VENV313) && \
+	  $(VENV313)/bin/pip install -q --disable-pip-version-check bpy==5.2.3 && touch $@; \
+	else echo "no python3.13 on this machine: the bpy 5.2.3 install test will be skipped"; fi
+
+pytest: $(PKG) $(WHEELS) $(VENV313)/.stamp
 	$(PY) -m pytest
 
 # The installable extension zip, made by Blender's own extension tool.
 BLENDER_EXT = $(shell $(PY) -c "import importlib.util as u, pathlib as p; \
   d = p.Path(u.find_spec('bpy').origin).parent; print(next(d.glob('*/scripts/addons_core/bl_pkg/cli/blender_ext.py')))")
 
-extension: $(NATIVE)
+# One zip a platform, each with its platform's wheel alone (Blender's --split-platforms).
+extension: $(NATIVE) $(WHEELS)
 	$(PY) $(BLENDER_EXT) validate .
-	mkdir -p build/extension
-	$(PY) $(BLENDER_EXT) build --source-dir . --output-dir build/extension
+	rm -rf build/extension && mkdir -p build/extension
+	$(PY) $(BLENDER_EXT) build --source-dir . --output-dir build/extension --split-platforms
+	for z in build/extension/*.zip; do $(PY) $(BLENDER_EXT) validate "$$z" || exit 1; done
 
 clean:
 	rm -rf build wheels out native/build native/*.egg-info $(NATIVE) $(PKG)

@@ -7,7 +7,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE), str(HERE.parent)]
 
-BENCHES = ("db_build", "lookup", "clusters", "online", "frame", "eevee", "scene", "study", "study_scene", "farm")
+BENCHES = ("db_build", "lookup", "binding", "clusters", "online", "frame", "eevee", "scene", "study", "study_scene")
+BENCHES += ("farm", "fallback")
 
 
 def main(names: list[str]) -> int:

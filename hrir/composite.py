@@ -163,7 +163,7 @@ def render(
     background=(0.0, 0.0, 0.0),
     two_sided: bool = True,
     samples: int = SAMPLES,
-    native: bool = True,
+    native: bool | None = None,
     threads: int = 0,
     world=None,
 ) -> np.ndarray:
@@ -173,7 +173,7 @@ def render(
     `samples` per pixel side: coverage and eq. 14 per sub-sample, shading once
     per triangle and pixel (multisampling, as a GPU's MSAA does).
     `native` False runs the same arithmetic in numpy (4-17x slower, bench_frame), which
-    the tests hold the native frame to; `threads` for the native frame (0: one
+    the tests hold the native frame to (None: native where the library loaded); `threads` for the native frame (0: one
     a core; any count gives the same image). `world` (an hrir.world.World) adds
     the world's light, shadowed by the self-shadow map as a casting lamp is."""
     look = look or lighting.Appearance()
@@ -182,8 +182,13 @@ def render(
     if not (isinstance(samples, (int, np.integer)) and 1 <= samples <= MAX_SAMPLES):
         raise ValueError(f"samples = {samples!r} must be a whole number from 1 to {MAX_SAMPLES}")
     samples = int(samples)
-    frame = _native_frame if native else _numpy_frame
+    frame = _native_frame if (_native_by_default() if native is None else native) else _numpy_frame
     return frame(shells, maps, camera, lights, look, background, two_sided, samples, threads, world)
+
+
+def _native_by_default() -> bool:
+    """The native frame where the library loaded (hrir.native.AVAILABLE), numpy's elsewhere."""
+    return native.AVAILABLE
 
 
 def _numpy_frame(

@@ -9,14 +9,17 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import ntpath
 import os
 import re
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from . import native
 from .native import ext as _hrirdb
 
 FORMAT_VERSION = _hrirdb.FORMAT_VERSION
@@ -278,9 +281,18 @@ STEPS_PER_CORE_SECOND = 9.0e7
 STEP_SHARE = 0.8
 
 
-def estimate_seconds(params: DBParams, cores: int | None = None) -> float:
-    """A build time estimate before building, from the benchmark's throughput."""
+# Without the native library (hrir/fallback.py, one thread): a cost a sector and
+# a throughput, fitted to `bench fallback`'s draft (0.89 s) and default (6.7 s) builds.
+FALLBACK_SECONDS_PER_SAMPLE = 2.6e-3
+FALLBACK_STEPS_PER_SECOND = 1.26e7
+
+
+def estimate_seconds(params: DBParams, cores: int | None = None, fallback: bool | None = None) -> float:
+    """A build time estimate before building, from the benchmarks' throughput
+    (the fallback's where the native library did not load)."""
     steps = params.samples * params.view_bins * params.light_bins * params.pixels * params.grid * STEP_SHARE
+    if not native.AVAILABLE if fallback is None else fallback:
+        return params.samples * FALLBACK_SECONDS_PER_SAMPLE + steps / FALLBACK_STEPS_PER_SECOND
     return steps / (STEPS_PER_CORE_SECOND * max(1, cores or os.cpu_count() or 1))
 
 
@@ -304,7 +316,30 @@ class CacheError(DBError, OSError):
 
 
 def cache_path(folder: str | os.PathLike, params: DBParams) -> Path:
-    return Path(folder) / f"hrir-{params.content_hash()}.hrirdb"
+    return long_path(Path(folder) / f"hrir-{params.content_hash()}.hrirdb")
+
+
+WINDOWS_PATH_LIMIT = 260  # MAX_PATH: longer paths need the long-path prefix where long paths are not enabled
+
+
+def long_path(path: str | os.PathLike, windows: bool | None = None) -> Path:
+    r"""`path`, made usable past 260 characters on Windows: absolute, with the
+    \\?\ prefix (\\?\UNC\ for a share) when it is that long (Python's own
+    calls then work whatever the system's long-path setting; the native
+    library adds the prefix itself). Unchanged elsewhere."""
+    windows = sys.platform == "win32" if windows is None else windows
+    text = os.fspath(path)
+    if not windows or text.startswith("\\\\?\\") or len(text) < WINDOWS_PATH_LIMIT - 12:
+        return Path(path)
+    full = ntpath.abspath(text) if windows and sys.platform == "win32" else ntpath.normpath(text)
+    if len(full) < WINDOWS_PATH_LIMIT - 12:
+        return Path(full)
+    if full.startswith("\\\\"):
+        return Path("\\\\?\\UNC\\" + full[2:])
+    return Path("\\\\?\\" + full)
+
+
+_UNSAVED: dict = {}  # (folder, params) -> a DB its cache folder could not hold, kept for this process
 
 
 def cached(
@@ -312,13 +347,22 @@ def cached(
     params: DBParams | None = None,
     progress: Callable[[int, int], object] | None = None,
     threads: int = 0,
+    unsaved: Callable[[str], object] | None = None,
 ) -> HRIRDB:
     """Load the DB for `params` from `folder`, building and saving it when absent
     or unusable (a bad cache file is replaced, never trusted). Safe with other
     threads and processes on the same folder: each save writes a temporary
-    file of its own and renames it, so a reader sees a whole DB or none."""
+    file of its own and renames it, so a reader sees a whole DB or none.
+
+    A folder that cannot hold it (read-only, full, not a folder) raises
+    CacheError; with `unsaved` given, that is said to unsaved(message) once
+    instead and the DB (path None) is kept for this process, so that the
+    artist's work goes on and the build is not repeated until the next session."""
     params = params or DBParams()
     path = cache_path(folder, params)
+    key = (os.fspath(path), params)
+    if unsaved is not None and key in _UNSAVED:
+        return _UNSAVED[key]
     if path.exists():
         try:
             db = load(path)
@@ -332,7 +376,12 @@ def cached(
         db.save(path)
     except OSError as exc:
         cause = exc.strerror or str(exc)
-        raise CacheError(f"cannot write the HRIR-DB cache in {path.parent}: {cause}") from exc
+        error = CacheError(f"cannot write the HRIR-DB cache in {path.parent}: {cause}")
+        if unsaved is None:
+            raise error from exc
+        unsaved(f"{error}; the DB is kept in memory for this session and built again in the next")
+        _UNSAVED[key] = db
+        return db
     db.path = path
     return db
 
@@ -352,6 +401,8 @@ def cache_files(folder: str | os.PathLike) -> list[Path]:
 
 
 def _process_alive(pid: int) -> bool:
+    if sys.platform == "win32":
+        return _windows_process_alive(pid)
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -359,6 +410,22 @@ def _process_alive(pid: int) -> bool:
     except (OSError, OverflowError):  # PermissionError among them: someone else's process; keep its file
         return True
     return True
+
+
+def _windows_process_alive(pid: int) -> bool:
+    """Whether process `pid` runs, on Windows, where os.kill(pid, 0) would end it
+    (TerminateProcess): its exit code, STILL_ACTIVE while it runs."""
+    import ctypes
+
+    kernel32 = ctypes.WinDLL("kernel32", use_last_error=True)
+    handle = kernel32.OpenProcess(0x1000, False, pid)  # PROCESS_QUERY_LIMITED_INFORMATION
+    if not handle:
+        return ctypes.get_last_error() == 5  # access denied: someone else's process, alive
+    try:
+        code = ctypes.c_ulong()
+        return not kernel32.GetExitCodeProcess(handle, ctypes.byref(code)) or code.value == 259
+    finally:
+        kernel32.CloseHandle(handle)
 
 
 def stale_temporaries(folder: str | os.PathLike, now: float | None = None) -> list[Path]:

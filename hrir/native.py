@@ -1,11 +1,38 @@
-"""The door to the native extension (native/, `satf_hair_native._hrirdb`): the
+"""The door to the native library (native/, `satf_hair_native._hrirdb`): the
 only hrir module that imports it. hrir/db.py (the HRIR-DB) and hrir/composite.py
-(the CPU compositor's frame) sit on it."""
+(the CPU compositor's frame) sit on it.
+
+Where the library is missing or cannot load (no build for this platform, a
+binary the system blocks, one of another layout), `ext` is hrir/fallback.py,
+the same face in numpy, AVAILABLE is False and PROBLEM says why; the update
+and the frame then take their numpy paths (hrir.satf, hrir.composite). The
+environment variable SATF_HAIR_NATIVE=off forces the fallback (tests, and a
+user working around a bad binary)."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
-from satf_hair_native import _hrirdb as ext
+
+PROBLEM: str | None = None
+try:
+    if os.environ.get("SATF_HAIR_NATIVE", "").strip().lower() in ("0", "off", "no", "false"):
+        raise ImportError("the native library is turned off (SATF_HAIR_NATIVE=off)")
+    from satf_hair_native import _hrirdb as ext
+except (ImportError, OSError) as exc:  # LibraryError is an ImportError
+    from . import fallback as ext
+
+    PROBLEM = str(exc) or type(exc).__name__
+
+AVAILABLE = PROBLEM is None
+
+
+def status() -> str:
+    """One line for the panel and the log: which implementation runs and, if not the native one, why."""
+    if AVAILABLE:
+        return "native library loaded"
+    return f"native library not available ({PROBLEM}); running on numpy: slower, same results"
 
 
 def frame(camera, sizes, look, mesh, maps, lights, out, world=None, world_map=None) -> np.ndarray:

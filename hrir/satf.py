@@ -227,7 +227,8 @@ class MapBuilder:
     sector's τ and of every HSV's mean τ (hrir.db.HRIRDB.neighbours), so an
     update only finds angles, tests eq. 6 and blends records."""
 
-    def __init__(self, shells: Shells, db, backend: str = "native"):
+    def __init__(self, shells: Shells, db, backend: str | None = None):
+        backend = backend or ("native" if native.AVAILABLE else "numpy")
         if backend not in BACKENDS:
             raise ValueError(f"backend {backend!r} is not one of {BACKENDS}")
         self.shells, self.db, self.backend = shells, db, backend

@@ -1,9 +1,12 @@
 """The numpy reference of the native HRIR tracer (NOTES §3–5).
 
-Written for clarity, one record at a time and vectorized only over the P rays
-of a record, so that it can be read against the paper. The native tracer must
-agree with it to 1e-5 (tests/test_db_native.py); the `db_build` benchmark
-measures how much faster the native one is.
+Written for clarity, so that it can be read against the paper: one march a
+view, vectorized over its P rays and over the lights (`_trace`: a ray's path
+and opacity depend on the view alone), for one record (trace_record) or a
+whole sector's (trace_sector, which a DB build without the native library
+uses: hrir/fallback.py). The native tracer must agree with it to 1e-5
+(tests/test_db_native.py); the `db_build` benchmark measures how much faster
+the native one is.
 """
 
 from __future__ import annotations
@@ -109,7 +112,8 @@ def _rays(pixels: int, phi_v: float):
 
 
 def _smooth(params, values: np.ndarray, phi_v: float, sigma_mean: float) -> np.ndarray:
-    """The 1-D Gaussian of smooth_ratio x the strand width, edges replicated (§5)."""
+    """The 1-D Gaussian of smooth_ratio x the strand width along the last axis
+    (every row of a view at once), edges replicated (§5)."""
     extent = abs(math.cos(phi_v)) + abs(math.sin(phi_v))
     sigma_px = params.smooth_ratio * sigma_mean * params.pixels / extent
     if not sigma_px >= 0.05:
@@ -118,8 +122,8 @@ def _smooth(params, values: np.ndarray, phi_v: float, sigma_mean: float) -> np.n
     k = np.arange(-radius, radius + 1)
     kernel = np.exp(-0.5 * (k / sigma_px) ** 2)
     kernel /= kernel.sum()
-    padded = np.pad(values, radius, mode="edge")
-    return np.convolve(padded, kernel, mode="valid")
+    padded = np.pad(values, [(0, 0)] * (values.ndim - 1) + [(radius, radius)], mode="edge")
+    return np.lib.stride_tricks.sliding_window_view(padded, 2 * radius + 1, axis=-1) @ kernel
 
 
 def trace_record(params, density: np.ndarray, sigma_mean: float, phi_v: float, phi_l: float):
@@ -130,18 +134,29 @@ def trace_record(params, density: np.ndarray, sigma_mean: float, phi_v: float, p
 
 def trace_counted(params, density: np.ndarray, sigma_mean: float, phi_v: float, phi_l: float):
     """trace_record, plus the number of ray steps marched (for throughput figures)."""
+    out, steps = _trace(params, density, sigma_mean, np.array([phi_v], float), np.array([phi_l], float))
+    return out[0, 0, 0], out[0, 0, 1], steps
+
+
+def _trace(params, density: np.ndarray, sigma_mean: float, phi_v: np.ndarray, phi_l: np.ndarray):
+    """Records of one sector for every view in phi_v and light in phi_l (V x L x 2 x P)
+    and the ray steps marched, counted per record. A ray's path and opacity
+    depend on its view alone (eq. 5), so the march runs once a view, every
+    light's reflectance beside it."""
     grid, pixels = params.grid, params.pixels
     step = 1.0 / grid
     grad_s = np.gradient(density, step, axis=1)
     grad_t = np.gradient(density, step, axis=0)
-    ox, oy, dx, dy, enter, length = _rays(pixels, phi_v)
+    rays = [_rays(pixels, float(p)) for p in phi_v]
+    ox, oy, enter, length = (np.stack([r[k] for r in rays]) for k in (0, 1, 4, 5))
+    dx, dy = (np.array([r[k] for r in rays])[:, None] for k in (2, 3))
     max_steps = math.ceil(1.5 * grid) + 4
     n = np.minimum(np.floor(length / step + 0.5).astype(int), max_steps)
-    vx, vy = math.cos(phi_v), math.sin(phi_v)
-    lx, ly = math.cos(phi_l), math.sin(phi_l)
-    e = np.zeros(pixels)
-    alpha_r = np.zeros(pixels)
-    live = np.ones(pixels, bool)
+    vx, vy = np.cos(phi_v)[:, None, None], np.sin(phi_v)[:, None, None]
+    lx, ly = np.cos(phi_l)[None, :, None], np.sin(phi_l)[None, :, None]
+    e = np.zeros((len(phi_v), len(phi_l), pixels))
+    alpha_r = np.zeros((len(phi_v), pixels))
+    live = np.ones((len(phi_v), pixels), bool)
     steps = 0
     for k in range(int(n.max(initial=0))):
         active = live & (k < n)
@@ -155,19 +170,23 @@ def trace_counted(params, density: np.ndarray, sigma_mean: float, phi_v: float, 
         g2 = gs * gs + gt * gt
         gn = np.sqrt(g2)
         safe = np.where(gn > 0.0, gn, 1.0)
-        nx = np.where(gn > 0.0, -gs / safe, 0.0)
-        ny = np.where(gn > 0.0, -gt / safe, 0.0)
-        gw = g2 / (g2 + GRAD_FLOOR**2)
+        nx = np.where(gn > 0.0, -gs / safe, 0.0)[:, None, :]
+        ny = np.where(gn > 0.0, -gt / safe, 0.0)[:, None, :]
+        gw = (g2 / (g2 + GRAD_FLOOR**2))[:, None, :]
         ndl = nx * lx + ny * ly
         rdv = np.clip((2.0 * ndl * nx - lx) * vx + (2.0 * ndl * ny - ly) * vy, 0.0, 1.0)
         lit = gw * (params.k_diffuse * ndl + params.k_specular * rdv**params.phong_exponent)
         re = params.k_diffuse / math.pi * (1.0 - gw) + np.where(ndl > 0.0, lit, 0.0)
         w = np.where(active, (1.0 - alpha_r) * a, 0.0)
-        e += w * re
+        e += w[:, None, :] * re
         alpha_r += w
         live &= ~(active & (alpha_r >= 1.0 - params.epsilon))
     alpha_r = np.minimum(alpha_r, 1.0)
-    return _smooth(params, e, phi_v, sigma_mean), _smooth(params, alpha_r, phi_v, sigma_mean), steps
+    out = np.empty((len(phi_v), len(phi_l), 2, pixels))
+    for v, angle in enumerate(phi_v):
+        out[v, :, 0] = _smooth(params, e[v], float(angle), sigma_mean)
+        out[v, :, 1] = _smooth(params, alpha_r[v : v + 1], float(angle), sigma_mean)
+    return out, steps * len(phi_l)
 
 
 def build_records(params, samples=None) -> np.ndarray:
@@ -182,3 +201,12 @@ def build_records(params, samples=None) -> np.ndarray:
                 phi_l = 2.0 * math.pi * bl / params.light_bins
                 out[n, bv, bl] = trace_record(params, density, sigma, phi_v, phi_l)
     return out
+
+
+def trace_sector(params, density: np.ndarray, sigma_mean: float) -> tuple[np.ndarray, int]:
+    """All V x L records of one sector at the DB's angle bins (V x L x 2 x P) and
+    the ray steps marched: what a DB build needs without the native library
+    (hrir/fallback.py), the same arithmetic as trace_record's."""
+    phi_v = 2.0 * math.pi * np.arange(params.view_bins) / params.view_bins
+    phi_l = 2.0 * math.pi * np.arange(params.light_bins) / params.light_bins
+    return _trace(params, density, sigma_mean, phi_v, phi_l)

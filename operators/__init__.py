@@ -2,6 +2,7 @@
 
 import bpy
 
+from ..hrir import native
 from . import build_clusters, build_database, clear_cache, handlers, refresh_maps, remove_shells, viewport
 
 CLASSES = (
@@ -14,6 +15,8 @@ CLASSES = (
 
 
 def register():
+    if not native.AVAILABLE:  # said once a session, in the log; the panel says it while it lasts
+        print(f"SATF Hair: {native.status()}")
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     handlers.register_handlers()

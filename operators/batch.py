@@ -186,7 +186,8 @@ def render(blend: str, frames: list[int] | None, output: str, say=print) -> list
         frames = list(range(scene.frame_start, scene.frame_end + 1))
     if scene.camera is None:
         raise BatchError(f"{blend}: the scene '{scene.name}' has no camera")
-    pattern = bpy.path.abspath(os.path.expanduser(output))  # '//' is the .blend's folder, as in Blender
+    # '//' is the .blend's folder, as in Blender; any other relative path the working folder's
+    pattern = os.path.abspath(bpy.path.abspath(os.path.expanduser(output)))
     extension, why = choose_format(scene, pattern)
     grooms = session.grooms(scene)
     say(f"{path.name}: scene '{scene.name}', {len(frames)} frame(s), {len(grooms)} groom(s) with shells, {why}")

@@ -45,7 +45,7 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
         try:
             clusters, out = pipeline.fit(self._groom, self._settings, self._step)
             self._stage = 3
-            db = hrir_db.cached(*self._db_args, progress=lambda done, total: self._cancel)
+            db = hrir_db.cached(*self._db_args, progress=lambda done, total: self._cancel, unsaved=cache.say_unsaved)
             self._result = (clusters, out, db)
         except Exception as exc:  # handed to the main thread by _finish
             self._error = exc

@@ -41,6 +41,11 @@ def scene_params(scene) -> hrir_db.DBParams:
     )
 
 
+def say_unsaved(message: str) -> None:
+    """A cache folder that cannot hold the DB (read-only, full): said once, in the log."""
+    print(f"SATF Hair: {message}")
+
+
 _FIXED = {"path": None, "db": None}  # a DB file this process must use (a farm worker's), loaded once
 
 
@@ -55,7 +60,7 @@ def scene_db(scene):
     scene's), else found in or built into the cache folder."""
     params = scene_params(scene)
     if _FIXED["path"] is None:
-        return hrir_db.cached(cache_folder(), params)
+        return hrir_db.cached(cache_folder(), params, unsaved=say_unsaved)
     if _FIXED["db"] is None:
         _FIXED["db"] = hrir_db.load(_FIXED["path"])
     db = _FIXED["db"]

@@ -102,6 +102,8 @@ def prepare(blend: str, frames: list[int] | None, output: str, say=print) -> tup
     folder = cache.cache_folder()
     cached = cache.hrir_db.cache_path(folder, cache.scene_params(scene)).is_file()
     db = cache.scene_db(scene)
+    if db.path is None:  # the cache folder could not hold it: the workers could not read it
+        raise cache.hrir_db.CacheError(f"a farm's workers read the DB from the cache folder; {folder} cannot hold it")
     say(f"{path.name}: {len(frames)} frame(s), {why}; DB {db.path} ({'cached' if cached else 'built'})")
     command, env = child_command()
     spec = JobSpec(

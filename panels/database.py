@@ -4,7 +4,7 @@ Object properties' hair panel)."""
 
 import bpy
 
-from ..hrir import accuracy
+from ..hrir import accuracy, native
 from ..hrir import db as hrir_db
 from ..operators import cache
 
@@ -12,6 +12,10 @@ from ..operators import cache
 def draw_database(layout, scene):
     """The scene's DB resolution, its size and build time before building, the cache state."""
     settings = scene.satf
+    if not native.AVAILABLE:
+        box = layout.box()
+        box.label(text="Native library not available: running on numpy", icon="ERROR")
+        box.label(text="(slower, same results; the system console says why)")
     layout.prop(settings, "accuracy_preset")
     if settings.accuracy_preset != "custom":
         layout.label(text=accuracy.describe(settings.accuracy_preset))

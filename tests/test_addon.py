@@ -57,33 +57,72 @@ enabled = "bl_ext.user_default.satf_hair" in bpy.context.preferences.addons
 bpy.context.scene.satf.db_samples = 16
 built = bpy.ops.satf.build_database()
 db_path = bpy.context.scene.satf.db_path
+import importlib
+native = importlib.import_module("bl_ext.user_default.satf_hair.hrir.native")
 import glob, os
-wheel_so = glob.glob(os.path.join(os.environ["BLENDER_USER_RESOURCES"],
-                     "extensions/.local/lib/python3.*/site-packages/satf_hair_native/_hrirdb*.so"))
+wheel_lib = glob.glob(os.path.join(os.environ["BLENDER_USER_RESOURCES"],
+                      "extensions/.local/lib/python3.*/site-packages/satf_hair_native/libsatf_hrirdb.so"))
 import addon_utils
 addon_utils.disable("bl_ext.user_default.satf_hair", default_set=True, handle_error=None)
 print("RESULT", json.dumps({"install": sorted(result), "enabled": enabled, "built": sorted(built),
-      "db": db_path, "wheel_so": wheel_so,
+      "db": db_path, "wheel_lib": wheel_lib, "native": native.AVAILABLE, "python": sys.version[:4],
+      "blender": bpy.app.version_string,
       "disabled": "bl_ext.user_default.satf_hair" not in bpy.context.preferences.addons}))
 """
 
+PLATFORM_WHEELS = {
+    "linux_x64": "manylinux_2_17_x86_64",
+    "linux_arm64": "manylinux_2_17_aarch64",
+    "windows_x64": "win_amd64",
+    "macos_arm64": "macosx_11_0_arm64",
+    "macos_x64": "macosx_10_13_x86_64",
+}
 
-@pytest.mark.slow
-def test_zip_from_blenders_extension_tool_installs_and_enables(tmp_path):
+
+def blender_pythons():
+    """This venv's Python (bpy 5.0.1) and the 3.13 venv's (bpy 5.2.3) where `make` made it."""
+    found = [pytest.param(sys.executable, id="bpy-5.0.1")]
+    other = ROOT / ".venv313" / "bin" / "python"
+    marks = [] if other.is_file() else [pytest.mark.skip(reason="no .venv313 (make .venv313/.stamp)")]
+    return [*found, pytest.param(str(other), id="bpy-5.2.3", marks=marks)]
+
+
+@pytest.fixture(scope="module")
+def platform_zips(tmp_path_factory):
+    """Blender's tool validates the source and builds one zip a platform."""
     tool = next(
         Path(importlib.util.find_spec("bpy").origin).parent.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py")
     )
     run = [sys.executable, str(tool)]
     subprocess.run([*run, "validate", str(ROOT)], check=True, capture_output=True)
-    out = tmp_path / "zip"
-    out.mkdir()
+    out = tmp_path_factory.mktemp("zip")
     subprocess.run(
-        [*run, "build", "--source-dir", str(ROOT), "--output-dir", str(out)], check=True, capture_output=True
+        [*run, "build", "--source-dir", str(ROOT), "--output-dir", str(out), "--split-platforms"],
+        check=True,
+        capture_output=True,
     )
-    (zip_path,) = out.glob("satf_hair-*.zip")
+    zips = {z.stem.split("-")[-1]: z for z in out.glob("satf_hair-*.zip")}
+    for z in zips.values():
+        subprocess.run([*run, "validate", str(z)], check=True, capture_output=True)
+    return zips
+
+
+@pytest.mark.slow
+def test_one_zip_a_platform_each_with_its_own_wheel(platform_zips):
+    import zipfile
+
+    assert sorted(platform_zips) == sorted(PLATFORM_WHEELS)
+    for platform, z in platform_zips.items():
+        wheels = [n for n in zipfile.ZipFile(z).namelist() if n.endswith(".whl")]
+        assert len(wheels) == 1 and wheels[0].endswith(f"-py3-none-{PLATFORM_WHEELS[platform]}.whl"), (z, wheels)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("python", blender_pythons())
+def test_linux_zip_installs_and_enables(platform_zips, tmp_path, python):
     user = tmp_path / "user"
     proc = subprocess.run(
-        [sys.executable, "-c", INSTALL, str(zip_path)],
+        [python, "-c", INSTALL, str(platform_zips["linux_x64"])],
         capture_output=True,
         text=True,
         env={"BLENDER_USER_RESOURCES": str(user), "PATH": "/usr/bin:/bin"},
@@ -94,5 +133,5 @@ def test_zip_from_blenders_extension_tool_installs_and_enables(tmp_path):
     result = json.loads(line[7:])
     assert result == {**result, "install": ["FINISHED"], "enabled": True, "built": ["FINISHED"], "disabled": True}
     assert result["db"].startswith(str(user))
-    # Blender installed the native wheel shipped inside the zip
-    assert len(result["wheel_so"]) == 1
+    # Blender installed the native wheel shipped inside the zip, and the add-on runs on it
+    assert len(result["wheel_lib"]) == 1 and result["native"] is True

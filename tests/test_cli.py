@@ -180,8 +180,10 @@ def test_a_signal_stops_the_render_at_a_frame_boundary(slow_blend, tmp_path, sig
         assert not ImageBuf(str(f)).has_error
 
 
-def test_a_cache_that_cannot_be_written_is_named_with_its_cause(small_blend, tmp_path):
-    """The render's error says why the shells could not be restored and where."""
+def test_a_cache_that_cannot_be_written_is_named_and_the_render_goes_on(small_blend, tmp_path):
+    """A cache folder that cannot hold the DB (read-only, a file in its way): the
+    render says where and why once, keeps the DB in memory and renders; the
+    output path, relative, is the working folder's."""
     blocked = tmp_path / "blocked"
     blocked.mkdir()
     (blocked / "satf_hair").write_text("a file where the cache folder would go")
@@ -190,6 +192,7 @@ def test_a_cache_that_cannot_be_written_is_named_with_its_cause(small_blend, tmp
         tmp_path,
         BLENDER_USER_RESOURCES=str(blocked),
     )
-    assert proc.returncode == 1
-    assert "could not be restored for frame 1: cannot write the HRIR-DB cache in" in proc.stderr
-    assert str(blocked / "satf_hair") in proc.stderr
+    assert proc.returncode == 0, proc.stderr
+    said = [line for line in proc.stdout.splitlines() if "cannot write the HRIR-DB cache in" in line]
+    assert len(said) == 1 and str(blocked / "satf_hair") in said[0] and "kept in memory" in said[0]
+    assert (tmp_path / "x0001.png").is_file()

@@ -130,25 +130,22 @@ def test_progress_is_reported_and_can_cancel(small_params):
         db.build(small_params.replace(samples=3000), progress=boom)
 
 
-def test_the_abi3_wheel_imports_on_python_3_13(tmp_path):
-    """Blender 5.x runs Python 3.13: the one cp311-abi3 wheel must load there too."""
-    import shutil
+def test_the_linux_wheel_imports_on_python_3_13(tmp_path):
+    """Blender 5.x runs Python 3.13: the one py3 wheel (ctypes over a plain library) loads there too."""
     import subprocess
     import zipfile
 
-    candidates = [shutil.which("python3.13"), *map(str, Path.home().glob(".pyenv/versions/3.13*/bin/python3.13"))]
-    working = [c for c in candidates if c and subprocess.run([c, "-c", ""], capture_output=True).returncode == 0]
-    if not working:
-        pytest.skip("python3.13 is not on this machine")
-    py313 = working[0]
     root = Path(__file__).resolve().parent.parent
-    (wheel,) = (root / "wheels").glob("satf_hair_native-*-cp311-abi3-*.whl")
+    py313 = root / ".venv313" / "bin" / "python"  # made by the Makefile (bpy 5.2.3, numpy)
+    if not py313.is_file():
+        pytest.skip("no .venv313 (python3.13 is not on this machine)")
+    (wheel,) = (root / "wheels").glob("satf_hair_native-*-py3-none-manylinux_2_17_x86_64.whl")
     zipfile.ZipFile(wheel).extractall(tmp_path)
     code = (
         "import sys; sys.path.insert(0, sys.argv[1]); from satf_hair_native import _hrirdb as h;"
         "d = h.build({'samples': 4, 'view_bins': 2, 'light_bins': 2}); print(d.info()['checksum'])"
     )
-    out = subprocess.run([py313, "-c", code, str(tmp_path)], capture_output=True, text=True, check=True)
+    out = subprocess.run([str(py313), "-c", code, str(tmp_path)], capture_output=True, text=True, check=True)
     here = db.build(db.DBParams(samples=4, view_bins=2, light_bins=2)).checksum
     assert int(out.stdout) == here
 

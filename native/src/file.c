@@ -1,14 +1,11 @@
-/* file.c — the HRIR-DB file: checksum, atomic save, verified load into memory. */
-#define _POSIX_C_SOURCE 200809L
+/* file.c — the HRIR-DB file: checksum, atomic save, verified load into memory.
+ * The operating system's part (open, read, replace) is platform.h's. */
 #include "internal.h"
+#include "platform.h"
 
-#include <errno.h>
-#include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
 /* A fuzzing build (-DHRIRDB_FUZZING) does not insist on checksums, so that
  * mutated files reach the checks behind them. Never in a release build. */
@@ -105,58 +102,13 @@ void hrirdb_release(hrirdb *db)
     free(db);
 }
 
-/* Write (or read) all of `n` bytes, retrying short transfers and EINTR; -1 on
- * an error or, reading, a file shorter than `n`. */
-static int transfer_all(int fd, unsigned char *p, size_t n, int writing)
-{
-    while (n > 0) {
-        const size_t chunk = n < ((size_t)1 << 30) ? n : ((size_t)1 << 30);
-        const ssize_t k = writing ? write(fd, p, chunk) : read(fd, p, chunk);
-        if (k < 0 && errno == EINTR)
-            continue;
-        if (k <= 0)
-            return -1;
-        p += k;
-        n -= (size_t)k;
-    }
-    return 0;
-}
-
 int hrirdb_save(const hrirdb *db, const char *path, hrirdb_error *err)
 {
     if (!db || !path)
         return hrirdb_fail(err, HRIRDB_EINVAL, "db or path is NULL");
     if (!db->built)
         return hrirdb_fail(err, HRIRDB_ESTATE, "the DB is not built; nothing to save");
-    /* A name no other thread or process can have: the pid says whose it was
-     * (hrir.db finds the stale ones), mkstemp makes it unique within the pid. */
-    size_t len = strlen(path);
-    char *tmp = malloc(len + 48);
-    if (!tmp)
-        return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory");
-    snprintf(tmp, len + 48, "%s.tmp-%ld-XXXXXX", path, (long)getpid());
-    int fd = mkstemp(tmp);
-    if (fd < 0) {
-        int e = errno;
-        free(tmp);
-        return hrirdb_fail(err, HRIRDB_EIO, "cannot create a temporary file beside %s: %s", path,
-                           strerror(e));
-    }
-    int ok = fchmod(fd, 0644) == 0; /* mkstemp makes 0600; the cache is shared */
-    ok = ok && transfer_all(fd, db->base, db->size, 1) == 0 && fsync(fd) == 0;
-    int e = errno;
-    ok = (close(fd) == 0) && ok;
-    if (ok && rename(tmp, path) != 0) {
-        e = errno;
-        ok = 0;
-    }
-    if (!ok) {
-        unlink(tmp);
-        free(tmp);
-        return hrirdb_fail(err, HRIRDB_EIO, "cannot write %s: %s", path, strerror(e));
-    }
-    free(tmp);
-    return HRIRDB_OK;
+    return plat_save(path, db->base, db->size, err);
 }
 
 static uint32_t swap32(uint32_t x)
@@ -287,49 +239,46 @@ int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
     if (!out || !path)
         return hrirdb_fail(err, HRIRDB_EINVAL, "out or path is NULL");
     *out = NULL;
-    /* O_NONBLOCK: opening a FIFO must not wait for a writer; it is refused below */
-    int fd = open(path, O_RDONLY | O_NONBLOCK);
-    if (fd < 0)
-        return hrirdb_fail(err, HRIRDB_EIO, "cannot open %s: %s", path, strerror(errno));
-    struct stat st;
-    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-        close(fd);
-        return hrirdb_fail(err, HRIRDB_EIO, "%s is not a regular file", path);
-    }
-    if ((uint64_t)st.st_size > (uint64_t)PTRDIFF_MAX) {
-        close(fd);
+    plat_file *f = NULL;
+    uint64_t file_size = 0;
+    int rc = plat_open_read(path, &f, &file_size, err);
+    if (rc)
+        return rc;
+    if (file_size > (uint64_t)PTRDIFF_MAX) {
+        plat_close(f);
         return hrirdb_fail(err, HRIRDB_EFORMAT, "%s is too large to be an HRIR-DB", path);
     }
-    /* Read, not mmap: a DB must stay what it was verified to be whatever later
-     * happens to its file (a MAP_PRIVATE page not yet copied follows writes to
-     * the file, and a truncated file raises SIGBUS on access). */
-    const size_t size = (size_t)st.st_size;
+    /* Read, not mapped: a DB must stay what it was verified to be whatever later
+     * happens to its file (a private mapping's page not yet copied follows writes
+     * to the file, and a truncated file raises SIGBUS on access). */
+    const size_t size = (size_t)file_size;
     unsigned char *image = malloc(size ? size : 1);
     if (!image) {
-        close(fd);
+        plat_close(f);
         return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for %s (%zu bytes)", path, size);
     }
     /* header, then the rest in chunks hashed as they arrive (still in cache) */
     const size_t head = size < sizeof(hrirdb_header) ? size : sizeof(hrirdb_header);
-    int got = transfer_all(fd, image, head, 0);
+    int got = plat_read(f, image, head) == (long long)head ? 0 : -1;
     hash_state hs;
     hash_init(&hs);
     const size_t chunk = (size_t)1 << 20; /* a multiple of the hash's 32-byte blocks */
     for (size_t at = head; got == 0 && at < size; at += chunk) {
         const size_t n = size - at < chunk ? size - at : chunk;
-        if ((got = transfer_all(fd, image + at, n, 0)) == 0)
+        if ((got = plat_read(f, image + at, n) == (long long)n ? 0 : -1) == 0)
             hash_blocks(&hs, image + at, n); /* only the last chunk leaves a tail */
     }
-    int e = errno;
     /* one byte more means the file grew while read: what was verified is not the file */
     unsigned char extra;
-    const ssize_t more = got == 0 ? read(fd, &extra, 1) : 0;
-    close(fd);
+    const long long more = got == 0 ? plat_read(f, &extra, 1) : 0;
+    char why[160];
+    snprintf(why, sizeof why, "%s", plat_read_error(f));
+    plat_close(f);
     if (got != 0 || more != 0) {
         free(image);
         if (got != 0)
             return hrirdb_fail(err, HRIRDB_ETRUNCATED, "%s changed size while it was read%s%s",
-                               path, e ? ": " : "", e ? strerror(e) : "");
+                               path, why[0] ? ": " : "", why);
         return hrirdb_fail(err, HRIRDB_EFORMAT, "%s grew while it was read", path);
     }
     payload_digest digest = {0, 0};

@@ -63,7 +63,7 @@ typedef struct satf_frame_inputs {
  * near to far (eq. 14) and the sub-samples averaged. Vertex ids outside the
  * vertices, NaN or Inf settings, tangents, normals or uv, and absurd sizes are
  * refused; triangles with a non-finite corner position are skipped. */
-int satf_frame_render(const satf_frame *f, const satf_frame_inputs *in, float *out,
+HRIRDB_API int satf_frame_render(const satf_frame *f, const satf_frame_inputs *in, float *out,
                         hrirdb_error *err);
 
 #ifdef __cplusplus

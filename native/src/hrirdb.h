@@ -24,6 +24,16 @@
 extern "C" {
 #endif
 
+/* The library's entry points: the only symbols its shared library exports
+ * (built with -fvisibility=hidden; the Python binding opens it with ctypes). */
+#if defined(_WIN32) && defined(HRIRDB_SHARED)
+#define HRIRDB_API __declspec(dllexport)
+#elif defined(_WIN32)
+#define HRIRDB_API
+#else
+#define HRIRDB_API __attribute__((visibility("default")))
+#endif
+
 #define HRIRDB_FORMAT_VERSION 1u
 #define HRIRDB_KMAX 4 /* the samples a blended look-up mixes (hrirdb_neighbours' columns) */
 
@@ -67,15 +77,15 @@ typedef struct hrirdb_params {
 } hrirdb_params;
 
 /* The defaults: a DB of about 16 MiB that builds in seconds on two cores. */
-void hrirdb_params_default(hrirdb_params *p);
+HRIRDB_API void hrirdb_params_default(hrirdb_params *p);
 
 /* Check every field; HRIRDB_EINVAL with the field's name when one is off. */
-int hrirdb_params_check(const hrirdb_params *p, hrirdb_error *err);
+HRIRDB_API int hrirdb_params_check(const hrirdb_params *p, hrirdb_error *err);
 
 typedef struct hrirdb hrirdb;
 
 /* Validate `p` and allocate an empty DB (records not yet traced). */
-int hrirdb_new(const hrirdb_params *p, hrirdb **out, hrirdb_error *err);
+HRIRDB_API int hrirdb_new(const hrirdb_params *p, hrirdb **out, hrirdb_error *err);
 
 /* Progress: called from the calling thread between chunks of work with the
  * number of samples done and the total. Return nonzero to cancel. */
@@ -84,37 +94,37 @@ typedef int (*hrirdb_progress_fn)(uint64_t done, uint64_t total, void *user);
 /* Trace every record of a DB made by hrirdb_new on `threads` threads
  * (0: all cores). The records are bit-identical for a seed whatever the
  * thread count. On cancel returns HRIRDB_ECANCELLED and the DB stays unbuilt. */
-int hrirdb_build(hrirdb *db, int threads, hrirdb_progress_fn progress,
+HRIRDB_API int hrirdb_build(hrirdb *db, int threads, hrirdb_progress_fn progress,
                  void *user, hrirdb_error *err);
 
 /* Read a file written by hrirdb_save into memory the DB owns; header, sizes
  * and checksum verified. Later changes to the file do not reach the DB. Only
  * regular files (a FIFO or a device is refused, never waited on). */
-int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err);
+HRIRDB_API int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err);
 
 /* The same from a file image in memory (copied; the caller keeps `data`). */
-int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error *err);
+HRIRDB_API int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error *err);
 
 /* Write to a unique "<path>.tmp-<pid>-XXXXXX" beside it, fsync, then rename
  * over `path`: readers see the old file or the new one, never a part. */
-int hrirdb_save(const hrirdb *db, const char *path, hrirdb_error *err);
+HRIRDB_API int hrirdb_save(const hrirdb *db, const char *path, hrirdb_error *err);
 
 /* Free a DB (NULL is fine). */
-void hrirdb_release(hrirdb *db);
+HRIRDB_API void hrirdb_release(hrirdb *db);
 
-int hrirdb_is_built(const hrirdb *db);
-const hrirdb_params *hrirdb_get_params(const hrirdb *db);
+HRIRDB_API int hrirdb_is_built(const hrirdb *db);
+HRIRDB_API const hrirdb_params *hrirdb_get_params(const hrirdb *db);
 /* samples x 3 floats: tau = (mean density, centroid s, centroid t). */
-const float *hrirdb_features(const hrirdb *db);
+HRIRDB_API const float *hrirdb_features(const hrirdb *db);
 /* 3 floats: the per-axis weights of the feature distance used by look-ups. */
-const float *hrirdb_feature_weights(const hrirdb *db);
+HRIRDB_API const float *hrirdb_feature_weights(const hrirdb *db);
 /* samples floats: the mean strand width of each sample (0: empty). */
-const float *hrirdb_sigma(const hrirdb *db);
+HRIRDB_API const float *hrirdb_sigma(const hrirdb *db);
 /* samples x view_bins x light_bins x (e[P], alpha[P]) floats. */
-const float *hrirdb_records(const hrirdb *db);
-uint64_t hrirdb_checksum(const hrirdb *db);
+HRIRDB_API const float *hrirdb_records(const hrirdb *db);
+HRIRDB_API uint64_t hrirdb_checksum(const hrirdb *db);
 /* Bytes of the file that valid parameters `p` make (header and payload). */
-size_t hrirdb_file_bytes(const hrirdb_params *p);
+HRIRDB_API size_t hrirdb_file_bytes(const hrirdb_params *p);
 
 typedef enum hrirdb_lookup_mode {
     HRIRDB_LOOKUP_NEAREST = 0, /* nearest sample, nearest angle bins            */
@@ -124,12 +134,12 @@ typedef enum hrirdb_lookup_mode {
 
 /* For n queries: the index of the sample whose weighted tau is nearest
  * (ties to the lower index), on `threads` threads (0: all cores). tau is n x 3. */
-int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau, int threads,
+HRIRDB_API int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau, int threads,
                    int64_t *out_index, hrirdb_error *err);
 
 /* For n queries (tau n x 3, phi_v n, phi_l n, radians, any finite value):
  * the record, into out_e and out_alpha (n x P each). */
-int hrirdb_lookup(const hrirdb *db, size_t n, const float *tau,
+HRIRDB_API int hrirdb_lookup(const hrirdb *db, size_t n, const float *tau,
                   const float *phi_v, const float *phi_l, int mode, int threads,
                   float *out_e, float *out_alpha, hrirdb_error *err);
 
@@ -137,35 +147,41 @@ int hrirdb_lookup(const hrirdb *db, size_t n, const float *tau,
  * (out_ids n x 4, then -1) and their blend weights (inverse square distance,
  * summing to 1; 0 for unused slots). Hair that does not change keeps its tau,
  * so these are found once and blended under many angles by hrirdb_blend. */
-int hrirdb_neighbours(const hrirdb *db, size_t n, const float *tau, int threads,
+HRIRDB_API int hrirdb_neighbours(const hrirdb *db, size_t n, const float *tau, int threads,
                       int64_t *out_ids, double *out_weights, hrirdb_error *err);
 
 /* Records blended from neighbours as hrirdb_neighbours gives them, bilinear in
  * both angles: hrirdb_neighbours then hrirdb_blend gives exactly what
  * hrirdb_lookup(HRIRDB_LOOKUP_BLEND) gives. Ids outside the DB, weights outside
  * [0, 1] and non-finite angles are refused. */
-int hrirdb_blend(const hrirdb *db, size_t n, const int64_t *ids, const double *weights,
+HRIRDB_API int hrirdb_blend(const hrirdb *db, size_t n, const int64_t *ids, const double *weights,
                  const float *phi_v, const float *phi_l, int threads, float *out_e,
                  float *out_alpha, hrirdb_error *err);
 
 /* Sample `index` of the DB's random sectors: density grid (G x G doubles,
  * row t, column s), the mean strand width (0 when the sector is empty), tau. */
-int hrirdb_sample(const hrirdb_params *p, uint32_t index, double *density,
+HRIRDB_API int hrirdb_sample(const hrirdb_params *p, uint32_t index, double *density,
                   double *sigma_mean, float tau[3], hrirdb_error *err);
 
 /* tau of any G x G density grid (NOTES §4). */
-int hrirdb_features_of(uint32_t grid, const double *density, float tau[3],
+HRIRDB_API int hrirdb_features_of(uint32_t grid, const double *density, float tau[3],
                        hrirdb_error *err);
 
 /* One record of any G x G density grid (NOTES §5, eq. 5) into e[P], alpha[P]. */
-int hrirdb_trace(const hrirdb_params *p, const double *density,
+HRIRDB_API int hrirdb_trace(const hrirdb_params *p, const double *density,
                  double sigma_mean, double phi_v, double phi_l, float *out_e,
                  float *out_alpha, hrirdb_error *err);
 
 /* Ray steps of the last build, counted per record: a view is marched once
  * for all its light bins but counted once for each (for throughput figures
  * comparable with a tracer that marches every record). */
-uint64_t hrirdb_build_steps(const hrirdb *db);
+HRIRDB_API uint64_t hrirdb_build_steps(const hrirdb *db);
+
+/* For a binding that mirrors the structs (abi.c): the offset of `field` in the
+ * struct named `type`, its size for field "", (size_t)-1 for a name not known;
+ * and a named constant of these headers (1, or 0 for a name not known). */
+HRIRDB_API size_t hrirdb_abi_offset(const char *type, const char *field);
+HRIRDB_API int hrirdb_abi_constant(const char *name, long long *value);
 
 #ifdef __cplusplus
 }

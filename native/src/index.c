@@ -366,9 +366,12 @@ static inline void weighted_sum(const float *const *r, const double *w, int n, s
     }
 }
 
-/* e from its records, alpha from its own (clamped to 1). On x86-64 Linux also
- * an AVX2 clone, chosen at load time. */
-#if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__) && !defined(__clang__) && !defined(HRIRDB_FUZZING)
+/* e from its records, alpha from its own (clamped to 1). On x86-64 Linux with
+ * glibc (ifuncs; a static musl build has none) also an AVX2 clone, chosen at
+ * load time, by gcc and by a recent clang (Zig's, which builds the wheels);
+ * clang before 16 leaves a clone called from another file unresolved. */
+#if defined(__x86_64__) && defined(__linux__) && defined(__GLIBC__) && defined(__GNUC__) && \
+    !(defined(__clang__) && __clang_major__ < 16) && !defined(HRIRDB_FUZZING)
 __attribute__((target_clones("avx2", "default")))
 #endif
 void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa)

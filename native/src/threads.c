@@ -1,13 +1,10 @@
 /* threads.c — chunked work on a few threads, progress polled from the caller's
  * thread (so a Python callback runs where it may take the GIL). */
-#define _POSIX_C_SOURCE 200809L
 #include "internal.h"
+#include "platform.h"
 
-#include <pthread.h>
 #include <stdatomic.h>
 #include <stdlib.h>
-#include <time.h>
-#include <unistd.h>
 
 #define MAX_THREADS 256
 
@@ -31,10 +28,8 @@ int hrirdb_thread_count(int requested)
 {
     if (requested > 0)
         return requested > MAX_THREADS ? MAX_THREADS : requested;
-    long cores = sysconf(_SC_NPROCESSORS_ONLN);
-    if (cores < 1)
-        cores = 1;
-    return cores > MAX_THREADS ? MAX_THREADS : (int)cores;
+    const int cores = plat_cores();
+    return cores > MAX_THREADS ? MAX_THREADS : cores;
 }
 
 static void *work(void *arg)
@@ -61,12 +56,6 @@ static void *work(void *arg)
     return NULL;
 }
 
-static void nap(long nanoseconds)
-{
-    struct timespec ts = {0, nanoseconds};
-    nanosleep(&ts, NULL);
-}
-
 int hrirdb_parallel(uint64_t n, uint64_t chunk, int threads, hrirdb_chunk_fn fn,
                     void *ctx, hrirdb_progress_fn progress, void *user)
 {
@@ -80,14 +69,14 @@ int hrirdb_parallel(uint64_t n, uint64_t chunk, int threads, hrirdb_chunk_fn fn,
     j.fn = fn;
     j.ctx = ctx;
     threads = hrirdb_thread_count(threads);
-    pthread_t ids[MAX_THREADS];
+    plat_thread ids[MAX_THREADS];
     worker workers[MAX_THREADS];
     atomic_init(&j.running, threads);
     int started = 0;
     for (int i = 0; i < threads; ++i) {
         workers[i].job = &j;
         workers[i].id = i;
-        if (pthread_create(&ids[i], NULL, work, &workers[i]) != 0) {
+        if (plat_thread_start(&ids[i], work, &workers[i]) != 0) {
             atomic_fetch_sub(&j.running, threads - i);
             break;
         }
@@ -106,10 +95,10 @@ int hrirdb_parallel(uint64_t n, uint64_t chunk, int threads, hrirdb_chunk_fn fn,
             cancelled = 1;
             atomic_store(&j.cancel, 1);
         }
-        nap(1000 * 1000); /* 1 ms: a late wake-up costs little */
+        plat_nap_ms(1); /* a late wake-up costs little */
     }
     for (int i = 0; i < started; ++i)
-        pthread_join(ids[i], NULL);
+        plat_thread_join(&ids[i]);
     const int failure = atomic_load(&j.failure);
     if (failure)
         return failure;

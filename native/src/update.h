@@ -69,7 +69,7 @@ typedef struct satf_update_maps {
  * it, a size or texel outside the atlas, a neighbour that is not a sample of
  * `db`, a weight outside [0, 1], a NaN setting or source, and a direction that
  * is not finite at some sector. */
-int satf_update_run(const hrirdb *db, const satf_update *u, satf_update_maps *out, hrirdb_error *err);
+HRIRDB_API int satf_update_run(const hrirdb *db, const satf_update *u, satf_update_maps *out, hrirdb_error *err);
 
 #ifdef __cplusplus
 }

@@ -1,15 +1,25 @@
 /* test_hrirdb.c — the native library's own tests, hard cases of NOTES §5 first.
  * Prints "N passed, N failed" and exits nonzero on any failure. */
+#ifdef _WIN32
+#define WIN32_LEAN_AND_MEAN
+#define UNICODE
+#include <windows.h>
+#else
 #define _POSIX_C_SOURCE 200809L
+#include <dirent.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#endif
 #include "../src/hrirdb.h"
 #include "../src/frame.h"
+#include "../src/platform.h"
 #include "../src/update.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <unistd.h>
+#include <time.h>
 
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
@@ -27,6 +37,96 @@ static const char *current;
             fprintf(stderr, "FAIL %s (%s:%d): %s\n", current, __FILE__, __LINE__, #cond); \
         }                                                                               \
     } while (0)
+
+/* --- the file system, for the tests' own files (the library's is platform.c) --- */
+
+#ifdef _WIN32
+#define SEP '\\'
+#else
+#define SEP '/'
+#endif
+
+/* Where test files go: $TMPDIR, %TEMP% (Wine and Windows set it), else here. */
+static const char *temp_dir(void)
+{
+    const char *names[] = {"TMPDIR", "TEMP", "TMP"};
+    for (int i = 0; i < 3; ++i)
+        if (getenv(names[i]) && getenv(names[i])[0])
+            return getenv(names[i]);
+    return ".";
+}
+
+/* A number no other run of this suite is using now. */
+static unsigned unique(void)
+{
+    static unsigned counter;
+    return (unsigned)time(NULL) * 2654435761u ^ (unsigned)(size_t)&counter ^ ++counter;
+}
+
+static int exists(const char *path)
+{
+#ifdef _WIN32
+    wchar_t *w = plat_wide_path(path);
+    const int yes = w && GetFileAttributesW(w) != INVALID_FILE_ATTRIBUTES;
+    free(w);
+    return yes;
+#else
+    return access(path, F_OK) == 0;
+#endif
+}
+
+static int make_dir(const char *path)
+{
+#ifdef _WIN32
+    wchar_t *w = plat_wide_path(path);
+    const int ok = w && CreateDirectoryW(w, NULL);
+    free(w);
+    return ok ? 0 : -1;
+#else
+    return mkdir(path, 0755);
+#endif
+}
+
+static void remove_path(const char *path, int folder)
+{
+#ifdef _WIN32
+    wchar_t *w = plat_wide_path(path);
+    if (w)
+        folder ? RemoveDirectoryW(w) : DeleteFileW(w);
+    free(w);
+#else
+    folder ? rmdir(path) : unlink(path);
+#endif
+}
+
+/* How many files beside `path` are its save's temporaries ("<name>.tmp-*"). */
+static int temporaries_beside(const char *dir, const char *name)
+{
+    char prefix[512];
+    snprintf(prefix, sizeof prefix, "%s.tmp-", name);
+    int n = 0;
+#ifdef _WIN32
+    char pattern[2048];
+    snprintf(pattern, sizeof pattern, "%s\\%s*", dir, prefix);
+    wchar_t *w = plat_wide_path(pattern);
+    WIN32_FIND_DATAW found;
+    HANDLE h = w ? FindFirstFileW(w, &found) : INVALID_HANDLE_VALUE;
+    free(w);
+    if (h != INVALID_HANDLE_VALUE) {
+        do
+            ++n;
+        while (FindNextFileW(h, &found));
+        FindClose(h);
+    }
+#else
+    DIR *d = opendir(dir);
+    for (struct dirent *e; d && (e = readdir(d));)
+        n += strncmp(e->d_name, prefix, strlen(prefix)) == 0;
+    if (d)
+        closedir(d);
+#endif
+    return n;
+}
 
 static hrirdb_params small(void)
 {
@@ -387,9 +487,10 @@ static void test_file(void)
     CHECK(db != NULL);
     if (!db)
         return;
-    char path[256], bad[256];
-    snprintf(path, sizeof path, "/tmp/hrirdb-test-%ld.hrirdb", (long)getpid());
-    snprintf(bad, sizeof bad, "/tmp/hrirdb-test-%ld-bad.hrirdb", (long)getpid());
+    char path[1024], bad[1024];
+    const unsigned run = unique();
+    snprintf(path, sizeof path, "%s%chrirdb-test-%u.hrirdb", temp_dir(), SEP, run);
+    snprintf(bad, sizeof bad, "%s%chrirdb-test-%u-bad.hrirdb", temp_dir(), SEP, run);
     hrirdb_error err;
     CHECK(hrirdb_save(db, path, &err) == 0);
     hrirdb *back = NULL;
@@ -435,12 +536,139 @@ static void test_file(void)
     hrirdb *none = NULL;
     CHECK(hrirdb_load("/nonexistent/x.hrirdb", &none, &err) == HRIRDB_EIO && none == NULL);
     CHECK(hrirdb_save(db, "/nonexistent/x.hrirdb", &err) == HRIRDB_EIO);
-    CHECK(access("/nonexistent/x.hrirdb.tmp", F_OK) != 0);
+    CHECK(!exists("/nonexistent/x.hrirdb.tmp"));
     free(b);
     free(good);
-    unlink(path);
-    unlink(bad);
+    remove_path(path, 0);
+    remove_path(bad, 0);
     hrirdb_release(db);
+}
+
+/* Save to `path` and load it back: 1 when what comes back is `db`. */
+static int round_trip(const hrirdb *db, const char *path)
+{
+    hrirdb_error err;
+    hrirdb *back = NULL;
+    const int ok = hrirdb_save(db, path, &err) == HRIRDB_OK && hrirdb_load(path, &back, &err) == HRIRDB_OK &&
+                   hrirdb_checksum(back) == hrirdb_checksum(db);
+    if (!ok)
+        fprintf(stderr, "  round trip of %s: %s\n", path, err.message);
+    hrirdb_release(back);
+    return ok;
+}
+
+/* Paths a Windows user has: a user name in another script and with spaces,
+ * and a cache deeper than the 260 characters of MAX_PATH. */
+static void test_platform_paths(void)
+{
+    current = "platform paths";
+    hrirdb_params p = small();
+    p.samples = 8;
+    hrirdb *db = built(&p, 1);
+    CHECK(db != NULL);
+    if (!db)
+        return;
+    char dir[1024], path[2400];
+    snprintf(dir, sizeof dir, "%s%cSATF Hair \xc3\xbc\xc3\xb1\xc3\xaf c\xc3\xb8" "d\xc3\xa9 \xe6\x97\xa5\xe6\x9c\xac %u",
+             temp_dir(), SEP, unique());
+    CHECK(make_dir(dir) == 0);
+    snprintf(path, sizeof path, "%s%cdb file.hrirdb", dir, SEP);
+    CHECK(round_trip(db, path));
+    CHECK(temporaries_beside(dir, "db file.hrirdb") == 0);
+    remove_path(path, 0);
+    /* six folders of 48 characters: over 300 in all */
+    char deep[2048];
+    snprintf(deep, sizeof deep, "%s", dir);
+    int levels = 0;
+    for (; levels < 6; ++levels) {
+        const size_t at = strlen(deep);
+        snprintf(deep + at, sizeof deep - at, "%c%s-%d", SEP, "a-folder-name-of-forty-eight-characters-----", levels);
+        if (make_dir(deep) != 0)
+            break;
+    }
+    CHECK(levels == 6);
+    snprintf(path, sizeof path, "%s%chrir-0123456789abcdef.hrirdb", deep, SEP);
+    CHECK(strlen(path) > 300);
+    CHECK(round_trip(db, path));
+    remove_path(path, 0);
+    while (levels-- > 0) {
+        remove_path(deep, 1);
+        *strrchr(deep, SEP) = '\0';
+    }
+    remove_path(dir, 1);
+    CHECK(!exists(dir));
+    hrirdb_release(db);
+}
+
+/* A DB file another process holds open while it is replaced: Windows refuses
+ * to rename over it, POSIX does not; either way the path ends with the old
+ * file or the new one, never neither, and no temporary is left. A read-only
+ * file (Windows) is kept as it is, said by name. */
+static void test_replace_held_open(void)
+{
+    current = "replace a file held open";
+    hrirdb_params p = small();
+    p.samples = 8;
+    hrirdb *old_db = built(&p, 1);
+    p.seed += 1;
+    hrirdb *new_db = built(&p, 1);
+    CHECK(old_db && new_db && hrirdb_checksum(old_db) != hrirdb_checksum(new_db));
+    if (!old_db || !new_db)
+        return;
+    char dir[1024], path[1100];
+    snprintf(dir, sizeof dir, "%s%csatf-held-%u", temp_dir(), SEP, unique());
+    CHECK(make_dir(dir) == 0);
+    snprintf(path, sizeof path, "%s%cheld.hrirdb", dir, SEP);
+    CHECK(round_trip(old_db, path));
+    hrirdb_error err;
+    hrirdb *now = NULL;
+#ifdef _WIN32
+    /* open as most programs open a file: no FILE_SHARE_DELETE */
+    wchar_t *w = plat_wide_path(path);
+    HANDLE h = CreateFileW(w, GENERIC_READ, FILE_SHARE_READ, NULL, OPEN_EXISTING, 0, NULL);
+    CHECK(h != INVALID_HANDLE_VALUE);
+    const int rc = hrirdb_save(new_db, path, &err);
+    CHECK(rc == HRIRDB_EIO && strstr(err.message, "holds it open") && strstr(err.message, "kept as it was"));
+    CloseHandle(h);
+    CHECK(hrirdb_load(path, &now, &err) == HRIRDB_OK && hrirdb_checksum(now) == hrirdb_checksum(old_db));
+    hrirdb_release(now);
+    now = NULL;
+    CHECK(temporaries_beside(dir, "held.hrirdb") == 0);
+    /* let go: the save goes through */
+    CHECK(round_trip(new_db, path));
+    /* a read-only file is kept, and the reason named */
+    CHECK(SetFileAttributesW(w, FILE_ATTRIBUTE_READONLY));
+    CHECK(hrirdb_save(old_db, path, &err) == HRIRDB_EIO && strstr(err.message, "read-only"));
+    CHECK(hrirdb_load(path, &now, &err) == HRIRDB_OK && hrirdb_checksum(now) == hrirdb_checksum(new_db));
+    SetFileAttributesW(w, FILE_ATTRIBUTE_NORMAL);
+    free(w);
+#else
+    FILE *held = fopen(path, "rb");
+    CHECK(held != NULL);
+    CHECK(hrirdb_save(new_db, path, &err) == HRIRDB_OK);
+    CHECK(hrirdb_load(path, &now, &err) == HRIRDB_OK && hrirdb_checksum(now) == hrirdb_checksum(new_db));
+    /* the holder still reads the whole old file */
+    static unsigned char image[1 << 20];
+    const size_t n = held ? fread(image, 1, sizeof image, held) : 0;
+    hrirdb *was = NULL;
+    CHECK(hrirdb_load_memory(image, n, &was, &err) == HRIRDB_OK && hrirdb_checksum(was) == hrirdb_checksum(old_db));
+    hrirdb_release(was);
+    if (held)
+        fclose(held);
+    CHECK(temporaries_beside(dir, "held.hrirdb") == 0);
+    /* a folder that cannot be written: refused by name, nothing left (root writes anyway) */
+    if (geteuid() != 0) {
+        CHECK(chmod(dir, 0555) == 0);
+        CHECK(hrirdb_save(old_db, path, &err) == HRIRDB_EIO && strstr(err.message, "temporary file"));
+        CHECK(temporaries_beside(dir, "held.hrirdb") == 0);
+        chmod(dir, 0755);
+    }
+#endif
+    hrirdb_release(now);
+    remove_path(path, 0);
+    remove_path(dir, 1);
+    hrirdb_release(old_db);
+    hrirdb_release(new_db);
 }
 
 /* An orthographic camera looking down -z at a unit-per-pixel screen: a quad
@@ -655,6 +883,8 @@ int main(void)
     test_lookup();
     test_progress_and_cancel();
     test_file();
+    test_platform_paths();
+    test_replace_held_open();
     test_frame();
     test_update();
     printf("%d passed, %d failed\n", passed, failed);
