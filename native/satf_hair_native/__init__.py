@@ -1,1 +1,2 @@
-"""The native HRIR-DB; reached from Python only through ``hrir/db.py``."""
+"""The native HRIR-DB: a plain shared library per platform and its ctypes binding (_hrirdb);
+reached from the extension only through ``hrir/native.py``."""

@@ -378,10 +378,10 @@ class DB:
         self._h = handle
         self._p = _lib.hrirdb_get_params(handle).contents
 
-    def __del__(self):
+    def __del__(self, _release=_lib.hrirdb_release):  # bound now: module globals may be gone at exit
         h, self._h = getattr(self, "_h", None), None
         if h:
-            _lib.hrirdb_release(h)
+            _release(h)
 
     def params(self) -> dict:
         """The build parameters as a dict."""
