@@ -79,6 +79,20 @@ static void build_range(double *pts, uint32_t *ids, uint8_t *axis, uint32_t lo, 
     build_range(pts, ids, axis, mid + 1, hi);
 }
 
+/* Whether n floats are the same bits: a loop the compiler vectorizes (memcmp
+ * here became Zig's byte-by-byte bcmp, half of a DB load's time). */
+static int same_bits(const float *a, const float *b, size_t n)
+{
+    uint32_t differ = 0;
+    for (size_t i = 0; i < n; ++i) {
+        uint32_t x, y;
+        memcpy(&x, a + i, sizeof x);
+        memcpy(&y, b + i, sizeof y);
+        differ |= x ^ y;
+    }
+    return differ == 0;
+}
+
 /* Whether every record's alpha is the same in all its view's light bins (as the
  * tracer makes them, eq. 5): then a look-up blends alpha from one light bin. */
 static int alpha_per_view(const hrirdb *db)
@@ -88,7 +102,7 @@ static int alpha_per_view(const hrirdb *db)
     for (size_t sv = 0; sv < (size_t)p->samples * p->view_bins; ++sv) {
         const float *first = db->records + sv * L * rec + P;
         for (size_t l = 1; l < L; ++l)
-            if (memcmp(first, first + l * rec, sizeof(float) * P) != 0)
+            if (!same_bits(first, first + l * rec, P))
                 return 0;
     }
     return 1;
@@ -345,7 +359,8 @@ void hrirdb_prefetch_corners(const hrirdb *db, const hrirdb_corners *c)
  * in float32 registers, in record order (so any lane width gives the same
  * sums: no FMA, no reordering; weights summing to 1 keep float32's relative
  * error near 1e-6, far under a record's own). */
-static inline void weighted_sum(const float *const *r, const double *w, int n, size_t offset, size_t count, float *out)
+static inline __attribute__((always_inline)) void weighted_sum(const float *const *r, const double *w, int n,
+                                                               size_t offset, size_t count, float *out)
 {
     float wf[4 * KMAX];
     for (int q = 0; q < n; ++q)
@@ -366,15 +381,9 @@ static inline void weighted_sum(const float *const *r, const double *w, int n, s
     }
 }
 
-/* e from its records, alpha from its own (clamped to 1). On x86-64 Linux with
- * glibc (ifuncs; a static musl build has none) also an AVX2 clone, chosen at
- * load time, by gcc and by a recent clang (Zig's, which builds the wheels);
- * clang before 16 leaves a clone called from another file unresolved. */
-#if defined(__x86_64__) && defined(__linux__) && defined(__GLIBC__) && defined(__GNUC__) && \
-    !(defined(__clang__) && __clang_major__ < 16) && !defined(HRIRDB_FUZZING)
-__attribute__((target_clones("avx2", "default")))
-#endif
-void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa)
+/* e from its records, alpha from its own (clamped to 1). */
+static inline __attribute__((always_inline)) void blend_body(const hrirdb *db, const hrirdb_corners *c, float *oe,
+                                                             float *oa)
 {
     const uint32_t P = db->header->params.pixels;
     weighted_sum(c->r, c->w, c->m, 0, P, oe);
@@ -382,6 +391,51 @@ void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, 
     for (uint32_t i = 0; i < P; ++i)
         oa[i] = oa[i] > 1.0f ? 1.0f : oa[i];
 }
+
+/* On x86-64 an AVX2 copy of the same arithmetic (no FMA: the same bits),
+ * chosen once by cpuid, with every compiler and operating system: gcc's
+ * target_clones needed glibc's ifuncs, and Zig's clang resolved them to the
+ * default copy. */
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(HRIRDB_FUZZING)
+#include <cpuid.h>
+#include <stdatomic.h>
+
+static __attribute__((target("avx2"))) void blend_avx2(const hrirdb *db, const hrirdb_corners *c, float *oe,
+                                                      float *oa)
+{
+    blend_body(db, c, oe, oa);
+}
+
+static int cpu_has_avx2(void)
+{
+    unsigned a, b, c, d;
+    if (!__get_cpuid(1, &a, &b, &c, &d) || !(c & bit_OSXSAVE) || !(c & bit_AVX))
+        return 0;
+    unsigned lo, hi;
+    __asm__ volatile("xgetbv" : "=a"(lo), "=d"(hi) : "c"(0)); /* the OS saves the YMM registers */
+    (void)hi;
+    if ((lo & 6u) != 6u || !__get_cpuid_count(7, 0, &a, &b, &c, &d))
+        return 0;
+    return (b & bit_AVX2) != 0;
+}
+
+void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa)
+{
+    static atomic_int avx2 = -1; /* -1 not asked yet; every thread finds the same answer */
+    int has = atomic_load_explicit(&avx2, memory_order_relaxed);
+    if (has < 0)
+        atomic_store_explicit(&avx2, has = cpu_has_avx2(), memory_order_relaxed);
+    if (has)
+        blend_avx2(db, c, oe, oa);
+    else
+        blend_body(db, c, oe, oa);
+}
+#else
+void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa)
+{
+    blend_body(db, c, oe, oa);
+}
+#endif
 
 void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
                          float phi_l, float *oe, float *oa)

@@ -83,12 +83,18 @@ static void prepare(const run_ctx *c, job *jb, const float *ang)
     hrirdb_prefetch_corners(c->db, &jb->corners);
 }
 
+/* A record's pixels into a map. Stride 1 in blocks of a fixed size, which the
+ * compiler writes as vector moves: as a plain loop clang made it a call to
+ * memcpy, and Zig's memcpy (linked into the library) is slow at 64 bytes. */
 static void copy_pixels(float *restrict to, const float *restrict from, uint32_t n, int64_t stride)
 {
-    if (stride == 1)
-        for (uint32_t j = 0; j < n; ++j)
+    if (stride == 1) {
+        uint32_t j = 0;
+        for (; j + 16 <= n; j += 16)
+            memcpy(to + j, from + j, 16 * sizeof(float));
+        for (; j < n; ++j)
             to[j] = from[j];
-    else
+    } else
         for (uint32_t j = 0; j < n; ++j)
             to[j * stride] = from[j];
 }
