@@ -295,12 +295,13 @@ def _macro_groups(paths: np.ndarray, sizes: np.ndarray, tolerance: float):
     lengths = np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(1)
     macro = np.arange(len(paths))
     motions: dict[int, np.ndarray] = {}
-    reps: list[int] = []
+    reps: dict[int, list[int]] = {}  # representatives by strand count: only equal counts can match
     for i in range(len(paths)):
-        if reps:
-            r = np.array(reps)
+        same = reps.setdefault(int(sizes[i]), [])
+        if same:
+            r = np.array(same)
             limit = tolerance * np.maximum(lengths[r], 1e-300)
-            close = r[(sizes[r] == sizes[i]) & (np.abs(profile[r] - profile[i]).max(1) < 2 * limit)]
+            close = r[np.abs(profile[r] - profile[i]).max(1) < 2 * limit]
             for j in close:
                 u, _, vt = np.linalg.svd(centred[i].T @ centred[j])
                 rot = u @ np.diag([1, 1, np.sign(np.linalg.det(u @ vt))]) @ vt
@@ -309,7 +310,7 @@ def _macro_groups(paths: np.ndarray, sizes: np.ndarray, tolerance: float):
                     motions[i] = rot
                     break
         if macro[i] == i:
-            reps.append(i)
+            same.append(i)
     return macro, motions
 
 
