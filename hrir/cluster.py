@@ -216,9 +216,9 @@ class Cylinder:
         )
 
 
-def _per_cluster(values: np.ndarray, order: np.ndarray, starts: np.ndarray) -> np.ndarray:
-    """Sums of per-strand values over each cluster (strands sorted by `order`)."""
-    return np.add.reduceat(values[order], starts, axis=0)
+def _per_cluster(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Sums of per-strand values over each cluster (strands sorted by cluster, each starting at `starts`)."""
+    return np.add.reduceat(values, starts, axis=0)
 
 
 def fit_cylinders(strands: np.ndarray, labels: np.ndarray, floor: float) -> list[Cylinder]:
@@ -237,27 +237,28 @@ def fit_cylinders(strands: np.ndarray, labels: np.ndarray, floor: float) -> list
     m = strands.shape[1]
     t = np.linspace(0.0, 1.0, m)
     order = np.argsort(labels, kind="stable")
+    strands, labels = strands[order], labels[order]  # sorted by cluster: sums read runs, no gathers
     counts = np.bincount(labels)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    paths = _per_cluster(strands, order, starts) / counts[:, None, None]
+    paths = _per_cluster(strands, starts) / counts[:, None, None]
     ctrl = bspline.fit(t, paths.transpose(1, 0, 2), CTRL_T).transpose(1, 0, 2)  # C x CTRL x 3
     pos, _, r, s = frames(ctrl, np.zeros(len(ctrl)), t)
-    d = strands - pos[labels]
-    x = np.einsum("kmi,kmi->km", d, r[labels])
-    y = np.einsum("kmi,kmi->km", d, s[labels])
-    moments = _per_cluster(np.stack([x * x, y * y, x * y], axis=2), order, starts) / counts[:, None, None]
+    d = strands - np.repeat(pos, counts, axis=0)
+    x = np.einsum("kmi,kmi->km", d, np.repeat(r, counts, axis=0))
+    y = np.einsum("kmi,kmi->km", d, np.repeat(s, counts, axis=0))
+    moments = _per_cluster(np.stack([x * x, y * y, x * y], axis=2), starts) / counts[:, None, None]
     cxx, cyy, cxy = moments[..., 0], moments[..., 1], moments[..., 2]
     psi = 0.5 * np.arctan2(2 * cxy.sum(1), (cxx - cyy).sum(1))
     c, sn = np.cos(psi)[labels, None], np.sin(psi)[labels, None]
     x, y = c * x + sn * y, -sn * x + c * y
-    spread = _per_cluster(np.stack([x * x, y * y], axis=2), order, starts) / counts[:, None, None]
+    spread = _per_cluster(np.stack([x * x, y * y], axis=2), starts) / counts[:, None, None]
     half_a = np.maximum(2 * np.sqrt(spread[..., 0]), floor)  # C x m
     half_b = np.maximum(2 * np.sqrt(spread[..., 1]), floor)
     xa, yb = x / half_a[labels], y / half_b[labels]
     phase = np.arctan2(yb, xa)  # S x m
     advance = np.unwrap(phase - phase[:, :1], axis=1)
     weight = (xa**2 + yb**2).mean(1) + 1e-12
-    theta = np.unwrap(np.angle(_per_cluster(weight[:, None] * np.exp(1j * advance), order, starts)), axis=1)
+    theta = np.unwrap(np.angle(_per_cluster(weight[:, None] * np.exp(1j * advance), starts)), axis=1)
     fits = [bspline.fit(t, v.T, CTRL_PROFILE).T for v in (half_a, half_b, theta)]  # each C x CTRL_PROFILE
     return [Cylinder(ctrl[k], fits[0][k], fits[1][k], fits[2][k], float(psi[k])) for k in range(len(ctrl))]
 
