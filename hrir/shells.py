@@ -148,8 +148,13 @@ def gaussian_moments(grid: int, centre: np.ndarray, sigma: np.ndarray) -> tuple[
     """Σ_i g(x_i) and Σ_i x_i g(x_i) of 1-D Gaussians (peak 1) at the cell centres
     x_i = (i + 0.5)/G: the factors of a separable strand Gaussian (NOTES §3)."""
     x = (np.arange(grid) + 0.5) / grid
-    g = np.exp(-((x[None, :] - centre[:, None]) ** 2) / (2.0 * sigma[:, None] ** 2))
-    return g.sum(1), g @ x
+    total, first = np.empty(len(centre)), np.empty(len(centre))
+    rows = 1 << 16  # a block at a time: 100 K strands' crossings were two 300 MB temporaries
+    for at in range(0, len(centre), rows):
+        c, sg = centre[at : at + rows, None], sigma[at : at + rows, None]
+        g = np.exp(-((x[None, :] - c) ** 2) / (2.0 * sg**2))
+        total[at : at + rows], first[at : at + rows] = g.sum(1), g @ x
+    return total, first
 
 
 def features_from_strands(grid: int, cs, ct, sigma, sector, sectors: int) -> np.ndarray:
