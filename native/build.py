@@ -145,13 +145,24 @@ def run_suite(platform: str, exe: Path) -> dict:
     }
 
 
-def describe(path: Path) -> tuple[str, str, set[str]]:
-    """A shared library's format, machine and exported symbols, read by LIEF
-    (ELF, PE and Mach-O alike; Mach-O's leading underscore dropped)."""
+def _parse(path: Path):
     import lief
 
     lief.logging.disable()
-    b = lief.parse(str(path))
+    return lief, lief.parse(str(path))
+
+
+def signed(path: Path) -> bool:
+    """Whether a Mach-O carries a code signature (Apple silicon loads no unsigned
+    code; Zig's linker signs ad hoc)."""
+    lief, b = _parse(path)
+    return isinstance(b, lief.MachO.Binary) and b.has_code_signature
+
+
+def describe(path: Path) -> tuple[str, str, set[str]]:
+    """A shared library's format, machine and exported symbols, read by LIEF
+    (ELF, PE and Mach-O alike; Mach-O's leading underscore dropped)."""
+    lief, b = _parse(path)
     if isinstance(b, lief.ELF.Binary):
         fmt, machine = "ELF", {"X86_64": "x86-64", "AARCH64": "aarch64"}.get(b.header.machine_type.name, "?")
     elif isinstance(b, lief.PE.Binary):
@@ -172,13 +183,15 @@ def check(platform: str, path: Path) -> dict:
     _, _, _, fmt, machine = PLATFORMS[platform]
     found_fmt, found_machine, names = describe(path)
     needed = set(binding_entry_points())
+    must_sign = platform == "macos-arm64"
     return {
         "platform": platform,
         "file": path.name,
         "bytes": path.stat().st_size,
         "format": found_fmt,
         "machine": found_machine,
-        "format_ok": found_fmt == fmt and found_machine == machine,
+        "signed": signed(path) if fmt == "Mach-O" else None,
+        "format_ok": found_fmt == fmt and found_machine == machine and (not must_sign or signed(path)),
         "exports": len(names),
         "missing_entry_points": sorted(needed - names),
         # the API only (-fvisibility=hidden); the linker's own (leading _) aside

@@ -129,6 +129,7 @@ def test_the_platform_report_says_every_binary_is_what_it_claims():
     assert sorted(rows) == sorted(native_build.PLATFORMS)
     for row in rows.values():
         assert row["format_ok"] and not row["missing_entry_points"] and not row["unexpected_exports"], row
+    assert rows["macos-arm64"]["signed"]  # Apple silicon loads no unsigned code
     for emulated in ("windows-x64", "linux-arm64"):
         suite = rows[emulated]["suite"]
         assert suite["failed"] == 0 and suite["passed"] == suite["total"] > 100, suite
