@@ -135,3 +135,42 @@ def test_linux_zip_installs_and_enables(platform_zips, tmp_path, python):
     assert result["db"].startswith(str(user))
     # Blender installed the native wheel shipped inside the zip, and the add-on runs on it
     assert len(result["wheel_lib"]) == 1 and result["native"] is True
+
+
+BLOCKED = """
+import bpy, json, sys, addon_utils, importlib
+addon_utils.enable("bl_ext.user_default.satf_hair", default_set=True, handle_error=None)
+enabled = "bl_ext.user_default.satf_hair" in bpy.context.preferences.addons
+native = importlib.import_module("bl_ext.user_default.satf_hair.hrir.native")
+bpy.context.scene.satf.db_samples = 16
+built = bpy.ops.satf.build_database()
+print("RESULT", json.dumps({"enabled": enabled, "native": native.AVAILABLE, "problem": native.PROBLEM,
+      "built": sorted(built), "db": bpy.context.scene.satf.db_path}))
+"""
+
+
+@pytest.mark.slow
+def test_an_installed_library_that_cannot_load_leaves_the_numpy_fallback(platform_zips, tmp_path):
+    """A blocked or damaged binary (a virus scanner's quarantine, a truncated download): the
+    extension still enables, says why, and builds its DB on numpy."""
+    user = tmp_path / "user"
+    env = {"BLENDER_USER_RESOURCES": str(user), "PATH": "/usr/bin:/bin"}
+    subprocess.run([sys.executable, "-c", INSTALL, str(platform_zips["linux_x64"])], env=env, check=True,
+                   capture_output=True, timeout=300)  # fmt: skip
+    # the installed extension's own wheel, its library damaged: Blender unpacks it again on enable
+    import zipfile
+
+    (wheel,) = user.glob("extensions/user_default/satf_hair/wheels/*.whl")
+    with zipfile.ZipFile(wheel) as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    with zipfile.ZipFile(wheel, "w") as z:
+        for name, data in members.items():
+            z.writestr(name, b"\x7fELF damaged" if name.endswith("libsatf_hrirdb.so") else data)
+    proc = subprocess.run([sys.executable, "-c", BLOCKED], capture_output=True, text=True, env=env, timeout=300)
+    line = next((x for x in proc.stdout.splitlines() if x.startswith("RESULT ")), None)
+    assert line, proc.stdout + proc.stderr
+    result = json.loads(line[7:])
+    assert result["enabled"] and result["native"] is False and result["built"] == ["FINISHED"], result
+    assert "libsatf_hrirdb.so" in result["problem"] and "cannot be opened" in result["problem"]
+    assert proc.stdout.count("native library not available") == 1
+    assert Path(result["db"]).is_file()
