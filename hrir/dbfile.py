@@ -86,11 +86,10 @@ def file_bytes(p: dict) -> int:
     return HEADER_BYTES + layout(p)["end"]
 
 
-def header(p: dict, version: int, payload: bytes | np.ndarray) -> bytes:
-    """The header of a payload, both checksums set."""
+def header(p: dict, version: int, digest: int) -> bytes:
+    """The header of a payload whose checksum is `digest`, both checksums set."""
     records = p["samples"] * p["view_bins"] * p["light_bins"]
     values = [MAGIC, version, BYTE_ORDER_TAG, HEADER_BYTES, 0, *(p[k] for k in PARAM_ORDER)]
-    digest, _ = checksum(payload)
     blank = HEADER.pack(*values, records, layout(p)["end"], digest, 0)
     return HEADER.pack(*values, records, layout(p)["end"], digest, checksum(blank)[0])
 

@@ -22,8 +22,9 @@ import numpy as np
 
 from . import dbfile, tracer
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 1  # these constants are the native headers'; tests/test_fallback.py holds them equal
 KMAX = 4
+MAX_LIGHTS = 64  # the native update's SATF_UPDATE_MAX_LIGHTS
 STATUS_EFORMAT, STATUS_EVERSION, STATUS_EENDIAN, STATUS_ETRUNCATED, STATUS_ECHECKSUM, STATUS_ENOTDB = 4, 5, 6, 7, 8, 11
 LOOKUP_NEAREST, LOOKUP_BLEND = 0, 1
 PARAM_FIELDS = dbfile.PARAM_ORDER
@@ -119,7 +120,7 @@ class _Params:
 class DB:
     """A built or loaded HRIR-DB, its file image in memory as the native one keeps it."""
 
-    def __init__(self, params: dict, payload: np.ndarray, steps: int = 0):
+    def __init__(self, params: dict, payload: np.ndarray, steps: int = 0, digest: int | None = None):
         self._p = params
         self._payload = payload  # uint8, the file's bytes after the header
         self._steps = steps
@@ -131,7 +132,7 @@ class DB:
         self._sigma = f32[lay["sigma"] // 4 : lay["sigma"] // 4 + s]
         shape = (s, params["view_bins"], params["light_bins"], 2, params["pixels"])
         self._records = f32[lay["records"] // 4 :].reshape(shape)
-        self._checksum, _ = dbfile.checksum(payload)
+        self._checksum = dbfile.checksum(payload)[0] if digest is None else digest  # load hashed it already
         self._points = self._features.astype(np.float64) * self._weights.astype(np.float64)
         a = self._records[:, :, :, 1, :]
         self._alpha_per_view = bool((a == a[:, :, :1, :]).all())
@@ -143,7 +144,8 @@ class DB:
         return {"checksum": self._checksum, "build_steps": self._steps}
 
     def save(self, path) -> None:
-        dbfile.write(os.fsdecode(path), dbfile.header(self._p, FORMAT_VERSION, self._payload) + self._payload.tobytes())
+        head = dbfile.header(self._p, FORMAT_VERSION, self._checksum)
+        dbfile.write(os.fsdecode(path), head + self._payload.tobytes())
 
     def copy_features(self, out):
         out[...] = self._features
@@ -167,7 +169,7 @@ class DB:
         for at in range(0, len(q), rows):
             diff = self._points[None, :, :] - q[at : at + rows, None, :]
             d = diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1] + diff[..., 2] * diff[..., 2]
-            order = np.argsort(d, axis=1, kind="stable")[:, :k]
+            order = _k_smallest(d, k)
             ids[at : at + rows] = order
             d2[at : at + rows] = np.take_along_axis(d, order, axis=1)
         return ids, d2
@@ -240,6 +242,21 @@ class DB:
         out_alpha[...] = np.minimum(a, np.float32(1.0))
 
 
+def _k_smallest(d: np.ndarray, k: int) -> np.ndarray:
+    """Per row the indices of the k smallest values, ascending, ties to the lower
+    index (what a stable sort's first k are, as the native index answers), in
+    O(columns) a row: the k-th value by partition, then every smaller one and
+    the lowest-indexed equal ones."""
+    if k >= d.shape[1]:
+        return np.argsort(d, axis=1, kind="stable")[:, :k]
+    kth = np.partition(d, k - 1, axis=1)[:, k - 1 : k]
+    below, equal = d < kth, d == kth
+    take = below | (equal & (np.cumsum(equal, axis=1) <= k - below.sum(1, keepdims=True)))
+    chosen = np.nonzero(take)[1].reshape(len(d), k)  # in index order
+    by_value = np.argsort(np.take_along_axis(d, chosen, axis=1), axis=1, kind="stable")
+    return np.take_along_axis(chosen, by_value, axis=1)
+
+
 def _finite(x: np.ndarray, name: str):
     bad = np.flatnonzero(~np.isfinite(x))
     if bad.size:
@@ -257,23 +274,30 @@ def _bin_position(phi: np.ndarray, bins: int) -> np.ndarray:
 
 
 def _check_neighbours(ids, weights, phi_v, phi_l, samples: int):
-    """hrirdb_blend's checks, with its messages."""
+    """hrirdb_blend's checks, with its messages, the first failing query's
+    (vectorized: the numpy update passes every record it blends through here)."""
     _finite(phi_v, "phi_v")
     _finite(phi_l, "phi_l")
-    for i in range(len(ids)):
-        ended = False
-        for s in range(KMAX):
-            n, w = int(ids[i, s]), float(weights[i, s])
-            if n < -1 or n >= samples or (n == -1 and w != 0.0) or (n >= 0 and ended):
-                raise ValueError(
-                    f"neighbour {s} of query {i} is {n}: not a sample of this DB "
-                    f"(0..{samples - 1}, then -1 with weight 0)"
-                )
-            if not (math.isfinite(w) and 0.0 <= w <= 1.0):
-                raise ValueError(f"weight {s} of query {i} is {w:g}: not in [0, 1]")
-            ended |= n < 0
-        if ids[i, 0] < 0:
-            raise ValueError(f"query {i} has no neighbour")
+    ids, weights = np.asarray(ids), np.asarray(weights, np.float64)
+    ended = np.zeros(ids.shape, bool)
+    ended[:, 1:] = np.logical_or.accumulate(ids[:, :-1] < 0, axis=1)
+    bad_id = (ids < -1) | (ids >= samples) | ((ids == -1) & (weights != 0.0)) | ((ids >= 0) & ended)
+    with np.errstate(invalid="ignore"):
+        bad_w = ~(np.isfinite(weights) & (weights >= 0.0) & (weights <= 1.0))
+    none = ids[:, 0] < 0
+    if not (bad_id.any() or bad_w.any() or none.any()):
+        return
+    order = np.flatnonzero((bad_id | bad_w).any(axis=1) | none)
+    i = int(order[0])
+    for s in range(KMAX):  # within the query, as the native loop finds them
+        n, w = int(ids[i, s]), float(weights[i, s])
+        if bad_id[i, s]:
+            raise ValueError(
+                f"neighbour {s} of query {i} is {n}: not a sample of this DB (0..{samples - 1}, then -1 with weight 0)"
+            )
+        if bad_w[i, s]:
+            raise ValueError(f"weight {s} of query {i} is {w:g}: not in [0, 1]")
+    raise ValueError(f"query {i} has no neighbour")
 
 
 # --- build and load -------------------------------------------------------------
@@ -370,7 +394,7 @@ def _adopt(raw: bytes, name: str) -> DB:
     weights = payload.view(np.float32)[dbfile.layout(p)["weights"] // 4 :][:3]
     if nonfinite or not (weights > 0).all():
         _fail(f"{name} holds NaN, Inf or out-of-range values", STATUS_EFORMAT)
-    return DB(p, payload)
+    return DB(p, payload, digest=digest)
 
 
 # --- single sectors, for tests and the reference check -------------------------------

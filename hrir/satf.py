@@ -35,7 +35,7 @@ from .scene import Camera, Light
 from .shells import Shells, hsv_texels, layer_radii
 
 TWO_PI = 2.0 * np.pi
-MAX_LIGHTS = 64  # the native update's (native/src/update.h)
+MAX_LIGHTS = native.ext.MAX_LIGHTS  # the native update's (native/src/update.h; the fallback names the same)
 BACKENDS = ("native", "numpy")
 
 
@@ -104,6 +104,19 @@ class Images:
         if was_world != world:  # the atlas padding as the maps' own: 0 with a world
             self.opacity[..., 2] = 0.0 if world else 1.0
         self.written = (lights, shadow, world)
+
+    def hold(self, maps: Maps) -> None:
+        """Maps made in arrays of their own (the numpy backend) into these
+        channels, as the native update writes them (at most IMAGE_LIGHTS lights)."""
+        self.ready_for(min(len(maps.reflectance), IMAGE_LIGHTS), maps.shadow is not None, maps.world is not None)
+        for slot, re in enumerate(maps.reflectance[:IMAGE_LIGHTS]):
+            buffer, channel = self.channel(slot)
+            buffer[..., channel] = re
+        self.opacity[..., 0] = maps.alpha
+        if maps.shadow is not None:
+            self.opacity[..., 1] = maps.shadow
+        if maps.world is not None:
+            self.opacity[..., 2] = maps.world  # the world's light reaching the texel
 
 
 @dataclasses.dataclass(eq=False)
@@ -426,6 +439,9 @@ class MapBuilder:
             maps = self._native_maps(*args, into, skip, levels)
         else:
             maps = self._numpy_maps(*args, path_length)
+            if isinstance(into, Images):  # the session's images, as the native update fills them
+                into.hold(maps)
+                maps.images = into
         maps.seconds = {**seconds, **maps.seconds}
         return maps
 

@@ -184,14 +184,15 @@ def check(platform: str, path: Path) -> dict:
     found_fmt, found_machine, names = describe(path)
     needed = set(binding_entry_points())
     must_sign = platform == "macos-arm64"
+    is_signed = signed(path) if fmt == "Mach-O" else None
     return {
         "platform": platform,
         "file": path.name,
         "bytes": path.stat().st_size,
         "format": found_fmt,
         "machine": found_machine,
-        "signed": signed(path) if fmt == "Mach-O" else None,
-        "format_ok": found_fmt == fmt and found_machine == machine and (not must_sign or signed(path)),
+        "signed": is_signed,
+        "format_ok": found_fmt == fmt and found_machine == machine and (not must_sign or bool(is_signed)),
         "exports": len(names),
         "missing_entry_points": sorted(needed - names),
         # the API only (-fvisibility=hidden); the linker's own (leading _) aside

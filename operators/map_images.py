@@ -54,16 +54,9 @@ def write(key: str, maps: satf.Maps) -> None:
             ensure(name, w, h)
         relink(key)
     images = maps.images
-    if images is None:  # maps of their own (the numpy oracle): into the images' layout (hrir.satf.Images)
+    if images is None:  # maps of their own, not made into images: into the images' layout
         images = satf.Images.new(h, w)
-        for slot, re in enumerate(maps.reflectance[: satf.IMAGE_LIGHTS]):
-            buffer, channel = images.channel(slot)
-            buffer[..., channel] = re
-        images.opacity[..., 0] = maps.alpha
-        if maps.shadow is not None:
-            images.opacity[..., 1] = maps.shadow
-        if maps.world is not None:
-            images.opacity[..., 2] = maps.world  # the world's light reaching the texel
+        images.hold(maps)
     if len(names) > 1:
         images.channel(1)  # the reflectance buffer, made if the maps had none
     for name, rgba in zip(names, (images.opacity, images.reflectance), strict=False):

@@ -42,6 +42,14 @@ def small_db(small_params):
 
 
 @pytest.fixture(scope="session")
+def online_db():
+    """The DB those tests look up (8 x 8 angle bins, 6 pixels)."""
+    from hrir import db
+
+    return db.build(db.DBParams(samples=120, view_bins=8, light_bins=8, pixels=6, grid=8))
+
+
+@pytest.fixture(scope="session")
 def frame_groom():
     """A small groom's shells and the draft DB, the native frame's tests' common
     scene: (groom, shells, db, centre, size, a three-quarter camera)."""

@@ -173,3 +173,18 @@ def test_the_main_job_runs_end_to_end_without_the_native_library(tmp_path):
     if native.AVAILABLE:  # the fallback's cache file is the one the native library would have built
         loaded = native.ext.load(made)
         assert loaded.info()["checksum"] == native.ext.build(loaded.params()).info()["checksum"]
+
+
+@needs_native
+def test_its_constants_are_the_native_headers():
+    """The fallback repeats the headers' constants (it runs where the library is not): held equal here."""
+    names = ["FORMAT_VERSION", "KMAX", "MAX_LIGHTS", "LOOKUP_NEAREST", "LOOKUP_BLEND", "PARAM_FIELDS"]
+    names += [n for n in dir(native.ext) if n.startswith("STATUS_")]
+    assert {n: getattr(fallback, n) for n in names} == {n: getattr(native.ext, n) for n in names}
+
+
+def test_the_k_nearest_are_a_stable_sorts_first_k():
+    rng = np.random.default_rng(5)
+    d = rng.integers(0, 6, (500, 40)).astype(np.float64)  # many ties
+    for k in (1, 3, 4, 40):
+        assert np.array_equal(fallback._k_smallest(d, k), np.argsort(d, axis=1, kind="stable")[:, :k])

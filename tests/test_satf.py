@@ -14,11 +14,6 @@ def groom_shells():
     return shells.build(fit, layers=3, sections=9, sectors=6)
 
 
-@pytest.fixture(scope="module")
-def online_db():
-    return hrir_db.build(hrir_db.DBParams(samples=120, view_bins=8, light_bins=8, pixels=6, grid=8))
-
-
 CAMERA = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0])
 SUN = Light("SUN", direction=[-0.3, 0.5, -1.0], name="Sun")
 
@@ -167,8 +162,7 @@ def test_the_builder_owns_its_global_shadow_and_drops_it_when_the_hair_moves():
     """update_planned makes the global shadow when the plan first needs it and keeps it;
     a moved builder makes a new one (the operator no longer reads the builder's parts)."""
     from hrir import cluster as hrir_cluster
-    from hrir import db as hrir_db
-    from hrir import effects, synthetic
+    from hrir import effects
     from hrir import shells as hrir_shells
 
     g = synthetic.scalp_groom(60, 8, seed=2)

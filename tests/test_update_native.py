@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from hrir import cluster, satf, shells, synthetic
-from hrir import db as hrir_db
 from hrir import native as hrir_native
 from hrir import world as hrir_world
 from hrir.scene import Camera, Light
@@ -18,11 +17,6 @@ from hrir.scene import Camera, Light
 def groom_shells():
     fit = cluster.build(synthetic.scalp_groom(400, 16, seed=3), clusters=7)
     return shells.build(fit, layers=3, sections=9, sectors=6)
-
-
-@pytest.fixture(scope="module")
-def online_db():
-    return hrir_db.build(hrir_db.DBParams(samples=120, view_bins=8, light_bins=8, pixels=6, grid=8))
 
 
 @pytest.fixture(scope="module")
@@ -272,3 +266,17 @@ def test_level_of_detail_follows_the_screen(builders, groom_shells):
             source = rows[0, 1, kept, 2] if kept < n - 1 else rows[0, 1, n - 2, 2] + 1
             x = slice(cols[0, 1, s, 2], cols[0, 1, s, 2] + p)
             np.testing.assert_array_equal(coarse.alpha[rows[0, 1, s, 2] + side, x], coarse.alpha[source, x])
+
+
+def test_the_numpy_backend_fills_images_as_the_native_one(builders):
+    """into=Images on the numpy backend (the fallback's session): the same channels, one home for the layout."""
+    fast, oracle = builders
+    d, _ = hrir_world.equirect_directions(16, 32)
+    sky = hrir_world.from_equirect(np.full(d.shape, 0.5))
+    mine, theirs = (satf.Images.new(fast.height, fast.width) for _ in range(2))
+    for lights, world in (([SUN, POINT], sky), ([SUN], None)):
+        got = oracle.update(CAMERA, lights, world=world, into=mine)
+        fast.update(CAMERA, lights, world=world, into=theirs)
+        assert got.images is mine and got.backend == "numpy"
+        np.testing.assert_array_equal(mine.opacity, theirs.opacity)
+        np.testing.assert_array_equal(mine.reflectance, theirs.reflectance)
