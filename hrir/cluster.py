@@ -78,10 +78,10 @@ def _two_level_kmeans(x: np.ndarray, k: int, seed: int, iterations: int) -> np.n
 
 def _dense(labels: np.ndarray) -> np.ndarray:
     """Labels renumbered 0.. in order of first appearance, empty ones dropped."""
-    _, first = np.unique(labels, return_index=True)
+    present, first = np.unique(labels, return_index=True)
     order = np.argsort(first)
     remap = np.empty(labels.max() + 1, int)
-    remap[np.unique(labels)[order]] = np.arange(len(order))
+    remap[present[order]] = np.arange(len(order))
     return remap[labels]
 
 

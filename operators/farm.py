@@ -205,7 +205,8 @@ def run(
     for f in skipped:  # found whole without a record: recorded now
         path = spec.paths[f]
         kept.setdefault(f, {"path": path, "size": os.path.getsize(path), "sha256": farm_task.checksum(path)})
-    todo = [f for f in frames if f not in set(skipped)]
+    whole_already = set(skipped)
+    todo = [f for f in frames if f not in whole_already]
     for f in todo:  # what each path holds now: a task's next try tells its own frames from these
         with contextlib.suppress(OSError):
             st = os.stat(spec.paths[f])
