@@ -468,7 +468,7 @@ class MapBuilder:
             op, slots = into.opacity, [into.channel(n) for n in range(len(lights))]
             fields = (op[..., 0], [b[..., c] for b, c in slots], op[..., 1] if form else None)
             fields += (op[..., 2] if world_lit is not None else None,)
-            args = {"stride": 4, "alpha": (op, 0), "reflectance": slots}
+            args = {"stride": 4, "whole_texels": True, "alpha": (op, 0), "reflectance": slots}
             args.update(shadow=(op, 1) if form else None, world=(op, 2) if world_lit is not None else None)
             return fields, args
         old = into if isinstance(into, Maps) and into.alpha.shape == shape and into.images is None else None

@@ -128,6 +128,7 @@ class Update(ct.Structure):
 class UpdateMaps(ct.Structure):
     _fields_ = [
         ("stride", ct.c_int64),
+        ("whole_texels", ct.c_int64),
         ("alpha", _P),
         ("reflectance", _P * MAX_LIGHTS),
         ("shadow", _P),
@@ -487,7 +488,7 @@ _UPDATE_ARRAYS = {
     "uniform": ("B", "h", 1, True, True),
 }
 _UPDATE_SETTINGS = {"layout", "map_size", "camera", "lights", "lit", "reflectance", "stride", "kappa", "k_shadow"}
-_UPDATE_SETTINGS |= {"shadow_form", "threads"}
+_UPDATE_SETTINGS |= {"shadow_form", "threads", "whole_texels"}
 
 
 def _source(value, name: str, into: Source):
@@ -543,6 +544,7 @@ def _update(handle, named: dict) -> int:
     _source(named["camera"], "camera", u.camera)
     if "stride" in named:
         out.stride = _int(named["stride"], "stride", 1, 4, "stride = {x}: 1 (one map an array) to 4 (RGBA images)")
+    out.whole_texels = bool(named.get("whole_texels", False))
     u.kappa = float(named.get("kappa", 0.0))
     u.k_shadow = float(named.get("k_shadow", 0.0))
     for name in ("shadow_form", "threads"):

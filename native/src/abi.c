@@ -31,7 +31,7 @@ static const abi_field FIELDS[] = {
     AT(satf_update, map_width), AT(satf_update, map_height), AT(satf_update, camera), AT(satf_update, lights),
     AT(satf_update, n_lights), AT(satf_update, kappa), AT(satf_update, lit), AT(satf_update, world_lit),
     AT(satf_update, shadow_form), AT(satf_update, k_shadow), AT(satf_update, threads),
-    SIZE(satf_update_maps), AT(satf_update_maps, stride), AT(satf_update_maps, alpha),
+    SIZE(satf_update_maps), AT(satf_update_maps, stride), AT(satf_update_maps, whole_texels), AT(satf_update_maps, alpha),
     AT(satf_update_maps, reflectance), AT(satf_update_maps, shadow), AT(satf_update_maps, world),
     AT(satf_update_maps, uniform), AT(satf_update_maps, lookups),
     SIZE(satf_light), AT(satf_light, kind), AT(satf_light, shadow), AT(satf_light, position),

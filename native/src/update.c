@@ -1,8 +1,9 @@
-/* update.c — the on-line SATF maps (update.h), one cluster a work unit and in
- * it one sector column after another: the column's azimuths, eq. 6 for its
- * HSVs, each record it needs blended once, then eq. 12 over its layers. No
- * two units write the same texel, none waits for another, and a cluster's
- * tile (its rows of every map) stays in cache while it is written. */
+/* update.c — the on-line SATF maps (update.h), one cluster a work unit: its
+ * sectors' azimuths, eq. 6 for its HSVs, each record it needs blended once
+ * into the worker's tile (the cluster's texels of every map, in cache), eq. 12
+ * over the tile's layers, then the tile into the atlases in the order their
+ * texels lie, a whole RGBA texel a store where the maps are hrir.satf.Images'
+ * channels. No two units write the same texel and none waits for another. */
 #include "update.h"
 
 #include "internal.h"
@@ -22,6 +23,7 @@ typedef struct run_ctx {
     atomic_uint_fast64_t lookups;
     atomic_int what;               /* the first failure's kind (BAD_*), 0: none */
     atomic_uint_fast64_t where;    /* its sector or HSV */
+    struct scratch *scratch;       /* one per worker */
 } run_ctx;
 
 enum { BAD_DIRECTION = 1, BAD_SECTOR_NEIGHBOURS, BAD_HSV_NEIGHBOURS, BAD_TEXEL, BAD_SHARE };
@@ -99,92 +101,130 @@ static void copy_pixels(float *restrict to, const float *restrict from, uint32_t
             to[j * stride] = from[j];
 }
 
+/* One worker's scratch for a cluster: its sectors' azimuths, its HSVs' eq. 6,
+ * the records it needs as jobs with their angles and shares, and its tile:
+ * every map's texels of its HSVs, HSV by HSV (C x L x (S-1) x U order), each a
+ * top and a bottom row of P. The maps are made there, where they stay in
+ * cache, then written into the atlases in the order their texels lie. */
+typedef struct scratch {
+    double *phi, *lits;
+    uint8_t *uni;
+    job *jobs;
+    float *angles, *carried;
+    float *alpha, *shadow, *world, *reflectance; /* the tile's maps; reflectance: one tile a light */
+    size_t tile;                                 /* floats a map of the tile */
+} scratch;
+
+static void scratch_free(scratch *w)
+{
+    free(w->phi), free(w->lits), free(w->uni), free(w->jobs), free(w->angles), free(w->carried);
+    free(w->alpha), free(w->shadow), free(w->world), free(w->reflectance);
+    memset(w, 0, sizeof *w);
+}
+
+static int scratch_alloc(scratch *w, const satf_update *u, const satf_update_maps *out, uint32_t P, int m)
+{
+    const size_t sectors = (size_t)u->sections * u->layers * u->sectors, most = 2 * sectors;
+    const int nl = u->n_lights ? u->n_lights : 1;
+    w->tile = (size_t)u->layers * (u->sections - 1) * u->sectors * 2 * P;
+    w->phi = malloc(sizeof(double) * sectors * m), w->lits = malloc(sizeof(double) * most * nl);
+    w->uni = malloc(sectors), w->jobs = malloc(sizeof(job) * most), w->angles = malloc(sizeof(float) * most * m);
+    w->carried = malloc(sizeof(float) * u->sectors * P);
+    w->alpha = malloc(sizeof(float) * w->tile);
+    w->reflectance = u->n_lights ? malloc(sizeof(float) * w->tile * u->n_lights) : NULL;
+    w->shadow = out->shadow ? malloc(sizeof(float) * w->tile) : NULL;
+    w->world = out->world ? malloc(sizeof(float) * w->tile) : NULL;
+    if (w->phi && w->lits && w->uni && w->jobs && w->angles && w->carried && w->alpha &&
+        (w->reflectance || !u->n_lights) && (w->shadow || !out->shadow) && (w->world || !out->world))
+        return HRIRDB_OK;
+    scratch_free(w);
+    return HRIRDB_ENOMEM;
+}
+
 /* One record per light at the job's neighbours and these angles, into the
- * texels at `at` (and `also`, when >= 0): α once, re = e / α times the share
+ * tile rows `at` (and `also`, when >= 0): α once, re = e / α times the share
  * lit, the world's light repeated over the record's pixels. */
-static int write_record(const run_ctx *c, const job *jb, const float *phi, const double *lit, int has_world)
+static int write_record(const run_ctx *c, const scratch *w, const job *jb, const float *phi, const double *lit)
 {
     const satf_update *u = c->u;
     const uint32_t P = hrirdb_get_params(c->db)->pixels;
-    const int64_t st = c->out->stride, at = jb->at * st, also = jb->also >= 0 ? jb->also * st : -1;
-    const float world = jb->world;
+    const size_t at = (size_t)jb->at * P;
+    const int64_t also = jb->also >= 0 ? jb->also * (int64_t)P : -1;
     if (!jb->k)
         return HRIRDB_EINVAL;
-    float e[HRIRDB_MAX_PIXELS], a[HRIRDB_MAX_PIXELS], re[HRIRDB_MAX_PIXELS];
+    float e[HRIRDB_MAX_PIXELS], a_n[HRIRDB_MAX_PIXELS], *a = w->alpha + at;
     const int passes = u->n_lights ? u->n_lights : 1;
     for (int n = 0; n < passes; ++n) {
+        const float *an = a; /* this light's α: the map's, unless the DB keeps one per light bin */
         if (n == 0)
             hrirdb_blend_corners(c->db, &jb->corners, e, a);
-        else
-            hrirdb_blend_record(c->db, jb->k, jb->id, jb->ws, phi[0], phi[1 + n], e, a);
-        if (n == 0) {
-            copy_pixels(c->out->alpha + at, a, P, st);
-            if (also >= 0)
-                copy_pixels(c->out->alpha + also, a, P, st);
+        else {
+            hrirdb_blend_record(c->db, jb->k, jb->id, jb->ws, phi[0], phi[1 + n], e, a_n);
+            an = a_n;
         }
         if (!u->n_lights)
             break;
         const float share = lit[n] < 0 ? 1.0f : (float)lit[n];
+        float *re = w->reflectance + (size_t)n * w->tile + at;
         for (uint32_t j = 0; j < P; ++j) {
-            float r = a[j] <= ALPHA_FLOOR ? 0.0f : e[j] / (a[j] > ALPHA_FLOOR ? a[j] : ALPHA_FLOOR);
+            float r = an[j] <= ALPHA_FLOOR ? 0.0f : e[j] / (an[j] > ALPHA_FLOOR ? an[j] : ALPHA_FLOOR);
             re[j] = lit[n] < 0 ? r : r * share;
         }
-        copy_pixels(c->out->reflectance[n] + at, re, P, st);
         if (also >= 0)
-            copy_pixels(c->out->reflectance[n] + also, re, P, st);
+            memcpy(re + (also - (int64_t)at), re, sizeof(float) * P);
     }
-    if (has_world)
-        for (uint32_t j = 0; j < P; ++j) {
-            c->out->world[at + j * st] = world;
-            if (also >= 0)
-                c->out->world[also + j * st] = world;
-        }
+    if (also >= 0)
+        memcpy(a + (also - (int64_t)at), a, sizeof(float) * P);
+    if (w->world) {
+        for (uint32_t j = 0; j < P; ++j)
+            w->world[at + j] = jb->world;
+        if (also >= 0)
+            memcpy(w->world + also, w->world + at, sizeof(float) * P);
+    }
     return HRIRDB_OK;
 }
 
 static float clip01(float x) { return x < 0 ? 0 : (x > 1 ? 1 : x); }
 
-/* Eq. 12 over one unit's layers at every texel of its HSVs, from the outside
- * in, a record's pixels at a time (the arithmetic of hrir.shadow.self_shadow). */
-static void shadow_column(const run_ctx *c, uint32_t cl, uint32_t col)
+/* Eq. 12 over the tile's layers at every texel, from the outside in (the
+ * arithmetic of hrir.shadow.self_shadow): a layer's HSV rows are one plane of
+ * the tile, (S-1) x U x 2 x P floats. */
+static void shadow_tile(const run_ctx *c, const scratch *w)
 {
     const satf_update *u = c->u;
-    const uint32_t L = u->layers, S = u->sections, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
+    const uint32_t L = u->layers;
+    const size_t plane = w->tile / L;
     const float k = (float)u->k_shadow, minus_k = (float)-u->k_shadow;
-    const float *alpha = c->out->alpha;
-    float *shadow = c->out->shadow;
-    const int64_t st = c->out->stride;
-    float carried[HRIRDB_MAX_PIXELS];
-    for (uint32_t s = 0; s + 1 < S; ++s)
-        for (int64_t row = 0; row < 2; ++row) {
-            int64_t at[64];
-            for (uint32_t l = 0; l < L; ++l)
-                at[l] = (u->texel[(((int64_t)cl * L + l) * (S - 1) + s) * U + col] + row * u->map_width) * st;
-            const float *a = alpha + at[L - 1];
-            float *o = shadow + at[L - 1];
-            for (uint32_t j = 0; j < P; ++j) {
-                o[j * st] = 1.0f;
-                carried[j] = u->shadow_form == SATF_SHADOW_SUM ? clip01(a[j * st]) : clip01(1.0f - k * clip01(a[j * st]));
-            }
-            for (int l = (int)L - 2; l >= 0; --l) {
-                a = alpha + at[l], o = shadow + at[l];
-                if (u->shadow_form == SATF_SHADOW_SUM) {
-                    for (uint32_t j = 0; j < P; ++j) {
-                        const float x = carried[j] * minus_k + 1.0f;
-                        o[j * st] = x > 0 ? x : 0;
-                    }
-                    if (l)
-                        for (uint32_t j = 0; j < P; ++j)
-                            carried[j] += clip01(a[j * st]);
-                } else {
-                    for (uint32_t j = 0; j < P; ++j)
-                        o[j * st] = carried[j];
-                    if (l)
-                        for (uint32_t j = 0; j < P; ++j)
-                            carried[j] *= clip01(clip01(a[j * st]) * minus_k + 1.0f);
+    const int sum = u->shadow_form == SATF_SHADOW_SUM;
+    const size_t step = u->sectors * (size_t)hrirdb_get_params(c->db)->pixels; /* the carried buffer's floats */
+    for (size_t from = 0; from < plane; from += step) {
+        float *carry = w->carried;
+        const float *a = w->alpha + (L - 1) * plane + from;
+        float *o = w->shadow + (L - 1) * plane + from;
+        const size_t n = from + step <= plane ? step : plane - from;
+        for (size_t j = 0; j < n; ++j) {
+            o[j] = 1.0f;
+            carry[j] = sum ? clip01(a[j]) : clip01(1.0f - k * clip01(a[j]));
+        }
+        for (int l = (int)L - 2; l >= 0; --l) {
+            a = w->alpha + l * plane + from, o = w->shadow + l * plane + from;
+            if (sum) {
+                for (size_t j = 0; j < n; ++j) {
+                    const float x = carry[j] * minus_k + 1.0f;
+                    o[j] = x > 0 ? x : 0;
                 }
+                if (l)
+                    for (size_t j = 0; j < n; ++j)
+                        carry[j] += clip01(a[j]);
+            } else {
+                for (size_t j = 0; j < n; ++j)
+                    o[j] = carry[j];
+                if (l)
+                    for (size_t j = 0; j < n; ++j)
+                        carry[j] *= clip01(clip01(a[j]) * minus_k + 1.0f);
             }
         }
+    }
 }
 
 /* The section step of a cluster's level of detail (1: every sector its own record). */
@@ -204,41 +244,91 @@ static uint32_t kept_sector(uint32_t s, uint32_t step, uint32_t S)
     return s - below <= above - s ? below : above;
 }
 
-static void copy_texels(const run_ctx *c, int64_t from, int64_t to)
+/* The tile row of HSV (l, s, col)'s top (row 0) or bottom (row 1) texels. */
+static int64_t tile_row(const satf_update *u, uint32_t l, uint32_t s, uint32_t col, int row)
 {
-    const int64_t st = c->out->stride, P = hrirdb_get_params(c->db)->pixels;
-    for (int64_t j = 0; j < P; ++j) {
-        c->out->alpha[(to + j) * st] = c->out->alpha[(from + j) * st];
-        for (int n = 0; n < c->u->n_lights; ++n)
-            c->out->reflectance[n][(to + j) * st] = c->out->reflectance[n][(from + j) * st];
-        if (c->out->world)
-            c->out->world[(to + j) * st] = c->out->world[(from + j) * st];
-    }
+    return (((int64_t)l * (u->sections - 1) + s) * u->sectors + col) * 2 + row;
+}
+
+static void copy_row(const run_ctx *c, const scratch *w, int64_t from, int64_t to)
+{
+    const size_t P = hrirdb_get_params(c->db)->pixels;
+    memcpy(w->alpha + to * P, w->alpha + from * P, sizeof(float) * P);
+    for (int n = 0; n < c->u->n_lights; ++n)
+        memcpy(w->reflectance + n * w->tile + to * P, w->reflectance + n * w->tile + from * P, sizeof(float) * P);
+    if (w->world)
+        memcpy(w->world + to * P, w->world + from * P, sizeof(float) * P);
 }
 
 /* At a coarser level every HSV row shows its nearest kept sector's record:
  * from the row that record was written to (a kept sector's top row, the
  * last sector's bottom row). */
-static void copy_kept_rows(const run_ctx *c, uint32_t cl, uint32_t col, uint32_t step)
+static void copy_kept_rows(const run_ctx *c, const scratch *w, uint32_t step)
 {
     const satf_update *u = c->u;
     const uint32_t L = u->layers, S = u->sections, U = u->sectors;
-    for (uint32_t l = 0; l < L; ++l) {
-        const int64_t base = ((int64_t)cl * L + l) * (S - 1);
-#define HSV_ROW(s) (u->texel[(base + (s)) * U + col])
-#define SECTOR_ROW(k) ((k) + 1 < S ? HSV_ROW(k) : HSV_ROW(S - 2) + u->map_width)
-        for (uint32_t s = 0; s + 1 < S; ++s) {
-            const int64_t top = HSV_ROW(s), bottom = top + u->map_width;
-            const int64_t from_top = SECTOR_ROW(kept_sector(s, step, S));
-            const int64_t from_bottom = SECTOR_ROW(kept_sector(s + 1, step, S));
-            if (from_top != top)
-                copy_texels(c, from_top, top);
-            if (from_bottom != bottom)
-                copy_texels(c, from_bottom, bottom);
+    for (uint32_t l = 0; l < L; ++l)
+        for (uint32_t col = 0; col < U; ++col)
+            for (uint32_t s = 0; s + 1 < S; ++s)
+                for (int row = 0; row < 2; ++row) {
+                    const uint32_t k = kept_sector(s + (uint32_t)row, step, S);
+                    const int64_t from = k + 1 < S ? tile_row(u, l, k, col, 0) : tile_row(u, l, S - 2, col, 1);
+                    const int64_t to = tile_row(u, l, s, col, row);
+                    if (from != to)
+                        copy_row(c, w, from, to);
+                }
+}
+
+/* Stores that bypass the cache where the compiler has them: the atlases are
+ * far larger than any cache and are read next by the upload, not by us. */
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#define HAVE_STREAM 1
+static void store_texel(float *to, __m128 v)
+{
+    if (((uintptr_t)to & 15) == 0)
+        _mm_stream_ps(to, v);
+    else
+        _mm_storeu_ps(to, v);
+}
+#endif
+
+/* The tile's maps into the atlases at each HSV's texels, HSV by HSV in face
+ * order (within a layer that is the atlas' row order for hrir.shells.hsv_texels). */
+static void flush_tile(const run_ctx *c, const scratch *w, uint32_t cl)
+{
+    const satf_update *u = c->u;
+    const satf_update_maps *out = c->out;
+    const int64_t H = (int64_t)u->layers * (u->sections - 1) * u->sectors, st = out->stride;
+    const uint32_t P = hrirdb_get_params(c->db)->pixels;
+    for (int64_t h = 0; h < H; ++h)
+        for (int row = 0; row < 2; ++row) {
+            const int64_t at = (u->texel[(int64_t)cl * H + h] + row * u->map_width) * st;
+            const size_t from = (size_t)(h * 2 + row) * P;
+            if (out->whole_texels) { /* R α, G shadow (1 without), B world (1 without), A light 0's (0 without) */
+                float *to = out->alpha + at;
+                for (uint32_t j = 0; j < P; ++j) {
+                    const float t[4] = {w->alpha[from + j], w->shadow ? w->shadow[from + j] : 1.0f,
+                                        w->world ? w->world[from + j] : 1.0f,
+                                        u->n_lights ? w->reflectance[from + j] : 0.0f};
+#ifdef HAVE_STREAM
+                    store_texel(to + 4 * j, _mm_loadu_ps(t));
+#else
+                    memcpy(to + 4 * j, t, sizeof t);
+#endif
+                }
+                for (int n = 1; n < u->n_lights; ++n)
+                    copy_pixels(out->reflectance[n] + at, w->reflectance + n * w->tile + from, P, st);
+                continue;
+            }
+            copy_pixels(out->alpha + at, w->alpha + from, P, st);
+            for (int n = 0; n < u->n_lights; ++n)
+                copy_pixels(out->reflectance[n] + at, w->reflectance + n * w->tile + from, P, st);
+            if (out->shadow)
+                copy_pixels(out->shadow + at, w->shadow + from, P, st);
+            if (out->world)
+                copy_pixels(out->world + at, w->world + from, P, st);
         }
-#undef SECTOR_ROW
-#undef HSV_ROW
-    }
 }
 
 /* A sector's shares of each light and of the world: in [0, 1], and finite and >= 0. */
@@ -250,80 +340,81 @@ static int share_ok(const satf_update *u, int64_t n)
     return !u->world_lit || (u->world_lit[n] >= 0.0 && isfinite(u->world_lit[n]));
 }
 
-static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
+/* Azimuths of every sector of cluster cl that gets a record (camera, then the
+ * lights), in the sectors' order: phi[sector in the cluster][m]. */
+static int cluster_azimuths(run_ctx *c, uint32_t cl, uint32_t step, double *phi)
 {
-    (void)worker;
-    run_ctx *c = arg;
     const satf_update *u = c->u;
     const uint32_t S = u->sections, L = u->layers, U = u->sectors;
     const int m = c->n_phi;
-    const double kappa2 = u->kappa * u->kappa;
-    const uint32_t P = hrirdb_get_params(c->db)->pixels;
-    const int64_t size = u->map_width * u->map_height;
-    const int nl = u->n_lights ? u->n_lights : 1;
-    const size_t most = 2 * (size_t)S * L; /* jobs a column can need */
-    double *phi = malloc(sizeof(double) * S * L * m), *lits = malloc(sizeof(double) * most * nl);
-    uint8_t *uni = malloc((size_t)S * L);
-    job *jobs = malloc(sizeof(job) * most);
-    float *angles = malloc(sizeof(float) * most * m);
-    if (!phi || !uni || !jobs || !angles || !lits) {
-        free(phi), free(uni), free(jobs), free(angles), free(lits);
-        return HRIRDB_ENOMEM;
+    for (uint32_t s = 0; s < S; ++s) {
+        if (step > 1 && s % step && s + 1 != S)
+            continue; /* copied from a kept sector */
+        for (uint32_t q = 0; q < L * U; ++q) {
+            const int64_t local = (int64_t)s * L * U + q, n = (int64_t)cl * S * L * U + local;
+            double *p = phi + local * m;
+            const double *ce = u->centres + 3 * n, *es = u->e_s + 3 * n, *et = u->e_t + 3 * n;
+            p[0] = azimuth(&u->camera, ce, es, et);
+            for (int i = 0; i < u->n_lights; ++i)
+                p[1 + i] = azimuth(&u->lights[i], ce, es, et);
+            if (!u->n_lights)
+                p[1] = 0.0;
+            for (int i = 0; i < m; ++i)
+                if (!isfinite(p[i]))
+                    return fail(c, BAD_DIRECTION, (uint64_t)n);
+        }
     }
-    uint64_t lookups = 0;
-    int rc = HRIRDB_OK;
-    for (uint64_t unit = begin * U; unit < end * U && !rc; ++unit) { /* a cluster's columns in turn: its tile stays in cache */
-        const uint32_t cl = (uint32_t)(unit / U), col = (uint32_t)(unit % U);
-        if (u->skip && u->skip[cl])
-            continue;
-        const uint32_t step = lod_step(u, cl); /* > 1: every step-th sector its own record, the rest copied */
-        /* azimuths of every sector of the column that gets a record: camera, then the lights */
-        for (uint32_t s = 0; s < S && !rc; ++s)
-            for (uint32_t l = 0; l < L && !(step > 1 && s % step && s + 1 != S); ++l) {
-                const int64_t n = (((int64_t)cl * S + s) * L + l) * U + col;
-                double *p = phi + ((size_t)s * L + l) * m;
-                const double *ce = u->centres + 3 * n, *es = u->e_s + 3 * n, *et = u->e_t + 3 * n;
-                p[0] = azimuth(&u->camera, ce, es, et);
-                for (int i = 0; i < u->n_lights; ++i)
-                    p[1 + i] = azimuth(&u->lights[i], ce, es, et);
-                if (!u->n_lights)
-                    p[1] = 0.0;
-                for (int i = 0; i < m; ++i)
-                    if (!isfinite(p[i]))
-                        rc = fail(c, BAD_DIRECTION, (uint64_t)n);
-            }
-        if (rc)
-            break;
-        /* eq. 6 per HSV (not at a coarser level): the τ part, then each angle's, in the numpy path's order */
-        for (uint32_t l = 0; l < L; ++l)
-            for (uint32_t s = 0; s + 1 < S; ++s) {
-                const int64_t h = (((int64_t)cl * L + l) * (S - 1) + s) * U + col;
+    return HRIRDB_OK;
+}
+
+/* Eq. 6 per HSV of cluster cl (not at a coarser level): the τ part, then each
+ * angle's, in the numpy path's order; uni[HSV in the cluster]. */
+static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double *phi, uint8_t *uni)
+{
+    const satf_update *u = c->u;
+    const uint32_t S = u->sections, L = u->layers, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
+    const int m = c->n_phi;
+    const double kappa2 = u->kappa * u->kappa;
+    const int64_t size = u->map_width * u->map_height, first = (int64_t)cl * L * (S - 1) * U;
+    for (uint32_t l = 0; l < L; ++l)
+        for (uint32_t s = 0; s + 1 < S; ++s)
+            for (uint32_t col = 0; col < U; ++col) {
+                const int64_t local = ((int64_t)l * (S - 1) + s) * U + col, h = first + local;
                 const int64_t t = u->texel[h];
                 if (t < 0 || t % u->map_width > u->map_width - (int64_t)P || t + u->map_width + (int64_t)P > size)
-                    rc = fail(c, BAD_TEXEL, (uint64_t)h);
+                    return fail(c, BAD_TEXEL, (uint64_t)h);
                 double d2 = u->dtau2[h];
                 if (step == 1) {
-                    const double *top = phi + ((size_t)s * L + l) * m, *bot = phi + ((size_t)(s + 1) * L + l) * m;
+                    const double *top = phi + (((int64_t)s * L + l) * U + col) * m, *bot = top + (int64_t)L * U * m;
                     for (int i = 0; i < m; ++i) {
                         const double da = wrap(bot[i] - top[i]) * (2.0 / HRIRDB_TWO_PI); /* 1 / π */
                         d2 += da * da;
                     }
                 }
-                uni[s * L + l] = step == 1 && d2 < kappa2;
+                uni[local] = step == 1 && d2 < kappa2;
                 if (c->out->uniform)
-                    c->out->uniform[h] = uni[s * L + l];
+                    c->out->uniform[h] = uni[local];
             }
-        if (rc)
-            break;
-        /* the records the column needs, as jobs: each sector's own where an HSV
-         * it bounds is not uniform, then a uniform HSV's one at its mean */
-        size_t n_jobs = 0;
-        for (uint32_t l = 0; l < L; ++l)
-            for (uint32_t s = 0; s < S; ++s) {
-                const int64_t below = s > 0 ? (((int64_t)cl * L + l) * (S - 1) + s - 1) * U + col : -1;
-                const int64_t above = s + 1 < S ? (((int64_t)cl * L + l) * (S - 1) + s) * U + col : -1;
-                int as_bottom = below >= 0 && !uni[(s - 1) * L + l];
-                const int as_top = above >= 0 && !uni[s * L + l];
+    return HRIRDB_OK;
+}
+
+/* The records cluster cl needs, as jobs, in the order their texels lie: per
+ * layer and section, each sector's own where an HSV it bounds is not uniform
+ * (its HSV above's top row, its HSV below's bottom row), then each uniform
+ * HSV's one at its mean. Returns the count, or -1 after fail(). */
+static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratch *w)
+{
+    const satf_update *u = c->u;
+    const uint32_t S = u->sections, L = u->layers, U = u->sectors;
+    const int m = c->n_phi, nl = u->n_lights ? u->n_lights : 1;
+    const int64_t hsv0 = (int64_t)cl * L * (S - 1) * U, sector0 = (int64_t)cl * S * L * U;
+    int64_t n_jobs = 0;
+    for (uint32_t l = 0; l < L; ++l)
+        for (uint32_t s = 0; s < S; ++s) {
+            for (uint32_t col = 0; col < U; ++col) {
+                const int64_t hb = ((int64_t)l * (S - 1) + s - 1) * U + col, ha = hb + U; /* in the cluster */
+                int as_bottom = s > 0 && !w->uni[hb];
+                const int as_top = s + 1 < S && !w->uni[ha];
                 if (!as_bottom && !as_top)
                     continue;
                 if (step > 1) {
@@ -331,66 +422,91 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
                         continue; /* copied from a kept sector below */
                     as_bottom = !as_top; /* only the last section's is written as a bottom row */
                 }
-                const int64_t n = (((int64_t)cl * S + s) * L + l) * U + col;
-                const double *p = phi + ((size_t)s * L + l) * m;
-                job *jb = jobs + n_jobs;
-                float *ang = angles + n_jobs * m;
-                double *lit = lits + n_jobs * (size_t)nl;
+                const int64_t local = ((int64_t)s * L + l) * U + col, n = sector0 + local;
+                const double *p = w->phi + local * m;
+                job *jb = w->jobs + n_jobs;
+                float *ang = w->angles + n_jobs * m;
+                double *lit = w->lits + n_jobs * nl;
                 for (int i = 0; i < m; ++i)
                     ang[i] = (float)p[i];
                 for (int i = 0; i < u->n_lights; ++i)
                     lit[i] = u->lit[i] ? u->lit[i][n] : -1.0;
                 if (!share_ok(u, n))
-                    rc = fail(c, BAD_SHARE, (uint64_t)n);
+                    return fail(c, BAD_SHARE, (uint64_t)n), -1;
                 jb->ids = u->sector_ids + HRIRDB_KMAX * n, jb->ws = u->sector_w + HRIRDB_KMAX * n;
                 jb->world = u->world_lit ? (float)u->world_lit[n] : 0.0f;
-                jb->at = as_top ? u->texel[above] : u->texel[below] + u->map_width;
-                jb->also = as_top && as_bottom ? u->texel[below] + u->map_width : -1;
+                jb->at = as_top ? 2 * ha : 2 * hb + 1; /* tile rows */
+                jb->also = as_top && as_bottom ? 2 * hb + 1 : -1;
                 jb->what = BAD_SECTOR_NEIGHBOURS, jb->where = n;
                 ++n_jobs;
             }
-        for (uint32_t l = 0; l < L; ++l)
-            for (uint32_t s = 0; s + 1 < S; ++s) {
-                if (!uni[s * L + l])
+            for (uint32_t col = 0; s + 1 < S && col < U; ++col) {
+                const int64_t local = ((int64_t)l * (S - 1) + s) * U + col, h = hsv0 + local;
+                if (!w->uni[local])
                     continue;
-                const int64_t h = (((int64_t)cl * L + l) * (S - 1) + s) * U + col;
-                const int64_t nt = (((int64_t)cl * S + s) * L + l) * U + col, nb = nt + (int64_t)L * U;
-                const double *top = phi + ((size_t)s * L + l) * m, *bot = phi + ((size_t)(s + 1) * L + l) * m;
-                job *jb = jobs + n_jobs;
-                float *ang = angles + n_jobs * m;
-                double *lit = lits + n_jobs * (size_t)nl;
+                const int64_t nt = sector0 + ((int64_t)s * L + l) * U + col, nb = nt + (int64_t)L * U;
+                const double *top = w->phi + (nt - sector0) * m, *bot = w->phi + (nb - sector0) * m;
+                job *jb = w->jobs + n_jobs;
+                float *ang = w->angles + n_jobs * m;
+                double *lit = w->lits + n_jobs * nl;
                 for (int i = 0; i < m; ++i)
                     ang[i] = (float)(top[i] + 0.5 * wrap(bot[i] - top[i]));
                 for (int i = 0; i < u->n_lights; ++i)
                     lit[i] = u->lit[i] ? 0.5 * (u->lit[i][nt] + u->lit[i][nb]) : -1.0;
                 if (!share_ok(u, nt) || !share_ok(u, nb))
-                    rc = fail(c, BAD_SHARE, (uint64_t)(share_ok(u, nt) ? nb : nt));
+                    return fail(c, BAD_SHARE, (uint64_t)(share_ok(u, nt) ? nb : nt)), -1;
                 jb->ids = u->mean_ids + HRIRDB_KMAX * h, jb->ws = u->mean_w + HRIRDB_KMAX * h;
                 jb->world = u->world_lit ? (float)(0.5 * (u->world_lit[nt] + u->world_lit[nb])) : 0.0f;
-                jb->at = u->texel[h], jb->also = u->texel[h] + u->map_width;
+                jb->at = 2 * local, jb->also = 2 * local + 1;
                 jb->what = BAD_HSV_NEIGHBOURS, jb->where = h;
                 ++n_jobs;
             }
-        if (rc)
+        }
+    return n_jobs;
+}
+
+static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
+{
+    run_ctx *c = arg;
+    const satf_update *u = c->u;
+    const int m = c->n_phi, nl = u->n_lights ? u->n_lights : 1;
+    const scratch *w = c->scratch + worker;
+    uint64_t lookups = 0;
+    int rc = HRIRDB_OK;
+    for (uint64_t cl = begin; cl < end && !rc; ++cl) { /* a cluster's tile (its rows of every map) stays in cache */
+        if (u->skip && u->skip[cl])
+            continue;
+        const uint32_t step = lod_step(u, (uint32_t)cl); /* > 1: every step-th sector its own record, the rest copied */
+        if ((rc = cluster_azimuths(c, (uint32_t)cl, step, w->phi)) || (rc = cluster_uniform(c, (uint32_t)cl, step, w->phi, w->uni)))
             break;
+        const int64_t n_jobs = cluster_jobs(c, (uint32_t)cl, step, w);
+        if (n_jobs < 0) {
+            rc = HRIRDB_EINVAL;
+            break;
+        }
         /* blended in turn, the records of the one PREFETCH_AHEAD on asked for meanwhile */
-        for (size_t i = 0; i < n_jobs && i < PREFETCH_AHEAD; ++i)
-            prepare(c, jobs + i, angles + i * m);
-        for (size_t i = 0; i < n_jobs && !rc; ++i) {
+        for (int64_t i = 0; i < n_jobs && i < PREFETCH_AHEAD; ++i)
+            prepare(c, w->jobs + i, w->angles + i * m);
+        for (int64_t i = 0; i < n_jobs && !rc; ++i) {
             if (i + PREFETCH_AHEAD < n_jobs)
-                prepare(c, jobs + i + PREFETCH_AHEAD, angles + (i + PREFETCH_AHEAD) * m);
-            const job *jb = jobs + i;
-            if (write_record(c, jb, angles + i * m, lits + i * (size_t)nl, u->world_lit != NULL))
+                prepare(c, w->jobs + i + PREFETCH_AHEAD, w->angles + (i + PREFETCH_AHEAD) * m);
+            const job *jb = w->jobs + i;
+            if (write_record(c, w, jb, w->angles + i * m, w->lits + i * nl))
                 rc = fail(c, jb->what, (uint64_t)jb->where);
         }
-        lookups += n_jobs;
-        if (step > 1 && !rc)
-            copy_kept_rows(c, cl, col, step);
-        if (c->out->shadow && !rc)
-            shadow_column(c, cl, col);
+        lookups += (uint64_t)n_jobs;
+        if (rc)
+            break;
+        if (step > 1)
+            copy_kept_rows(c, w, step);
+        if (c->out->shadow)
+            shadow_tile(c, w);
+        flush_tile(c, w, (uint32_t)cl);
     }
+#ifdef HAVE_STREAM
+    _mm_sfence(); /* the streamed texels before the caller reads them */
+#endif
     atomic_fetch_add(&c->lookups, lookups * (uint64_t)(u->n_lights ? u->n_lights : 1));
-    free(phi), free(uni), free(jobs), free(angles), free(lits);
     return rc;
 }
 
@@ -421,6 +537,11 @@ static int check(const hrirdb *db, const satf_update *u, const satf_update_maps 
         return hrirdb_fail(err, HRIRDB_EINVAL, "a shadow map needs a shadow form and a form a map");
     if ((u->world_lit != NULL) != (out->world != NULL))
         return hrirdb_fail(err, HRIRDB_EINVAL, "a world map needs the world's light per sector and the light a map");
+    if (out->whole_texels && (out->stride != 4 || (out->shadow && out->shadow != out->alpha + 1) ||
+                              (out->world && out->world != out->alpha + 2) ||
+                              (u->n_lights && out->reflectance[0] != out->alpha + 3)))
+        return hrirdb_fail(err, HRIRDB_EINVAL, "whole texels need stride 4 and the shadow, world and first "
+                           "reflectance maps in the G, B and A channels of alpha's image");
     if (out->stride < 1 || out->stride > 4)
         return hrirdb_fail(err, HRIRDB_EINVAL, "stride = %lld: 1 (one map an array) to 4 (RGBA images)",
                            (long long)out->stride);
@@ -448,13 +569,23 @@ int satf_update_run(const hrirdb *db, const satf_update *u, satf_update_maps *ou
     int rc = check(db, u, out, err);
     if (rc)
         return rc;
-    run_ctx c = {db, u, out, 1 + (u->n_lights ? u->n_lights : 1), 0, 0, 0};
+    run_ctx c = {db, u, out, 1 + (u->n_lights ? u->n_lights : 1), 0, 0, 0, NULL};
     atomic_init(&c.lookups, 0);
     atomic_init(&c.what, 0);
     atomic_init(&c.where, 0);
-    rc = u->threads == 1 || u->clusters < 2
-             ? run_chunk(0, u->clusters, &c, 0)
-             : hrirdb_parallel(u->clusters, 1, u->threads, run_chunk, &c, NULL, NULL);
+    const int workers = u->threads == 1 || u->clusters < 2 ? 1 : hrirdb_thread_count(u->threads);
+    scratch *w = calloc((size_t)workers, sizeof(scratch));
+    for (int i = 0; w && i < workers && !rc; ++i)
+        rc = scratch_alloc(w + i, u, out, hrirdb_get_params(db)->pixels, c.n_phi);
+    if (!w)
+        rc = HRIRDB_ENOMEM;
+    c.scratch = w;
+    if (!rc)
+        rc = workers == 1 ? run_chunk(0, u->clusters, &c, 0)
+                          : hrirdb_parallel(u->clusters, 1, workers, run_chunk, &c, NULL, NULL);
+    for (int i = 0; w && i < workers; ++i)
+        scratch_free(w + i);
+    free(w);
     out->lookups = atomic_load(&c.lookups);
     const unsigned long long where = atomic_load(&c.where);
     switch (atomic_load(&c.what)) {

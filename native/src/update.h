@@ -56,6 +56,10 @@ typedef struct satf_update {
 typedef struct satf_update_maps {
     int64_t stride;                                 /* floats from one texel of a map to the next: 1, or 4 for
                                                        maps that are channels of RGBA images (each pointer at its channel) */
+    int64_t whole_texels;                           /* 1: alpha's image is RGBA (stride 4) with the shadow, world and
+                                                       first reflectance maps in G, B and A; its HSV texels are
+                                                       written whole, a channel without a map this update as
+                                                       hrir.satf.Images holds it (1 shadow, 1 world, 0 reflectance) */
     float *alpha;                                   /* map_height x map_width texels */
     float *reflectance[SATF_UPDATE_MAX_LIGHTS];     /* one per light */
     float *shadow;                                  /* or NULL: with shadow_form SATF_SHADOW_NONE */

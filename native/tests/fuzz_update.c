@@ -123,6 +123,13 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     out.shadow = u.shadow_form >= 0 ? maps : NULL; /* a map of its own or a channel beside others: any */
     out.world = u.world_lit ? maps + texels * stride : NULL;
     out.uniform = uniform;
+    if (stride == 4 && next_byte(&r) & 1) { /* RGBA written whole (hrir.satf.Images) */
+        out.whole_texels = 1;
+        out.shadow = out.shadow ? out.alpha + 1 : NULL;
+        out.world = out.world ? out.alpha + 2 : NULL;
+        if (u.n_lights)
+            out.reflectance[0] = out.alpha + 3;
+    }
     if (satf_update_run(db, &u, &out, NULL) == HRIRDB_OK) /* one section: refused, by name */
         for (size_t i = 0; i < 4 * texels * stride; ++i)
             if (!isfinite(maps[i]))

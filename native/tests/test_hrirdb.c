@@ -805,7 +805,7 @@ static void test_update(void)
     u.n_lights = 1, u.kappa = 0.0, u.shadow_form = SATF_SHADOW_SUM, u.k_shadow = 0.6;
     float alpha[W * HT], re[W * HT], shade[W * HT], alpha2[W * HT], re2[W * HT], shade2[W * HT];
     uint8_t uni[H];
-    satf_update_maps out = {1, alpha, {re}, shade, NULL, uni, 0};
+    satf_update_maps out = {.stride = 1, .alpha = alpha, .reflectance = {re}, .shadow = shade, .uniform = uni};
     hrirdb_error err;
     u.threads = 1;
     CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_OK);
@@ -828,18 +828,41 @@ static void test_update(void)
     for (int j = 0; j < P; ++j)
         worst = fmax(worst, fabs(alpha[texel[0] + W + j] - a1[j]));
     CHECK(worst < 1e-6);
-    satf_update_maps out2 = {1, alpha2, {re2}, shade2, NULL, NULL, 0};
+    satf_update_maps out2 = {.stride = 1, .alpha = alpha2, .reflectance = {re2}, .shadow = shade2};
     u.threads = 3;
     CHECK(satf_update_run(db, &u, &out2, &err) == HRIRDB_OK);
     CHECK(memcmp(alpha, alpha2, sizeof alpha) == 0 && memcmp(re, re2, sizeof re) == 0 && memcmp(shade, shade2, sizeof shade) == 0);
     /* the same maps as channels of one RGBA image */
     float *rgba = calloc((size_t)W * HT * 4, sizeof(float));
-    satf_update_maps out4 = {4, rgba, {rgba + 1}, rgba + 2, NULL, NULL, 0};
+    satf_update_maps out4 = {.stride = 4, .alpha = rgba, .reflectance = {rgba + 1}, .shadow = rgba + 2};
     CHECK(rgba && satf_update_run(db, &u, &out4, &err) == HRIRDB_OK);
     int same = rgba != NULL;
     for (int i = 0; same && i < W * HT; ++i)
         same = rgba[4 * i] == alpha[i] && rgba[4 * i + 1] == re[i] && rgba[4 * i + 2] == shade[i] && rgba[4 * i + 3] == 0;
     CHECK(same);
+    /* written whole: R alpha, G shadow, B 1 (no world), A the light's; the padding as it was */
+    for (int i = 0; rgba && i < W * HT * 4; ++i)
+        rgba[i] = -1.0f;
+    satf_update_maps whole = {.stride = 4, .whole_texels = 1, .alpha = rgba, .reflectance = {rgba + 3}, .shadow = rgba + 1};
+    CHECK(rgba && satf_update_run(db, &u, &whole, &err) == HRIRDB_OK);
+    int hsv_texels = 0;
+    for (int h = 0; same && h < H; ++h)
+        for (int row = 0; row < 2; ++row)
+            for (int j = 0; j < P; ++j, ++hsv_texels) {
+                const int64_t i = texel[h] + row * W + j;
+                same = rgba[4 * i] == alpha[i] && rgba[4 * i + 1] == shade[i] && rgba[4 * i + 2] == 1.0f &&
+                       rgba[4 * i + 3] == re[i];
+                rgba[4 * i] = -1.0f;
+            }
+    for (int i = 0; same && i < W * HT; ++i)
+        same = rgba[4 * i] == -1.0f; /* no texel outside the HSVs' was touched */
+    CHECK(same && hsv_texels == H * 2 * P);
+    whole.shadow = NULL; /* no shadow form: G written as 1 */
+    u.shadow_form = SATF_SHADOW_NONE;
+    CHECK(satf_update_run(db, &u, &whole, &err) == HRIRDB_OK && rgba[4 * texel[0] + 1] == 1.0f);
+    u.shadow_form = SATF_SHADOW_SUM;
+    whole.shadow = rgba + 2; /* another channel than G: refused, by name */
+    CHECK(satf_update_run(db, &u, &whole, &err) == HRIRDB_EINVAL && strstr(err.message, "whole texels"));
     free(rgba);
     out4.stride = 5;
     CHECK(satf_update_run(db, &u, &out4, &err) == HRIRDB_EINVAL && strstr(err.message, "stride"));
