@@ -23,28 +23,41 @@ CTRL_T = 10  # control points of T
 CTRL_PROFILE = 8  # control points of A, B and θ
 
 
+RESAMPLE_BLOCK = 1 << 13  # strands resampled at a time: their temporaries stay small and in cache
+
+
 def resample(groom: Groom, m: int = SAMPLES_T) -> np.ndarray:
     """Every strand at m points equally spaced in its own relative arc length: S x m x 3.
 
-    Vectorized over all strands: with key = 2 x strand + relative arc length,
-    the keys rise through the whole groom, so one searchsorted serves all."""
+    Vectorized over strands: with key = 2 x strand + relative arc length, the
+    keys rise through the whole groom, so one searchsorted serves a block of
+    strands; blocks of RESAMPLE_BLOCK keep each temporary a few MB (at 100 K
+    strands whole-groom temporaries were ~1 GB of fresh pages, a third of the
+    time). The arc lengths are one cumulative sum over the groom, as before."""
     pts = groom.points.astype(np.float64)
     off = groom.offsets
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     seg[off[1:-1] - 1] = 0.0  # no length across the jump between strands
     cum = np.concatenate([[0.0], np.cumsum(seg)])
-    start = np.repeat(cum[off[:-1]], np.diff(off))
-    total = np.repeat(cum[off[1:] - 1] - cum[off[:-1]], np.diff(off))
-    strand = np.repeat(np.arange(groom.strand_count), np.diff(off))
-    key = 2.0 * strand + (cum - start) / total
     u = np.linspace(0.0, 1.0, m)
-    want = (2.0 * np.arange(groom.strand_count)[:, None] + u[None, :]).ravel()
-    hi = np.clip(np.searchsorted(key, want, side="left"), 1, len(key) - 1)
-    hi = np.maximum(hi, np.repeat(off[:-1] + 1, m))  # stay inside the strand
-    lo = hi - 1
-    w = ((want - key[lo]) / np.maximum(key[hi] - key[lo], 1e-300)).clip(0.0, 1.0)
-    out = pts[lo] * (1.0 - w)[:, None] + pts[hi] * w[:, None]
-    return out.reshape(groom.strand_count, m, 3)
+    out = np.empty((groom.strand_count, m, 3))
+    for first in range(0, groom.strand_count, RESAMPLE_BLOCK):
+        last = min(first + RESAMPLE_BLOCK, groom.strand_count)
+        o = off[first : last + 1]
+        counts = np.diff(o)
+        c = cum[o[0] : o[-1]]
+        start = np.repeat(cum[o[:-1]], counts)
+        total = np.repeat(cum[o[1:] - 1] - cum[o[:-1]], counts)
+        strand = np.repeat(np.arange(first, last), counts)
+        key = 2.0 * strand + (c - start) / total
+        want = (2.0 * np.arange(first, last)[:, None] + u[None, :]).ravel()
+        hi = np.clip(np.searchsorted(key, want, side="left"), 1, len(key) - 1)
+        hi = np.maximum(hi, np.repeat(o[:-1] - o[0] + 1, m))  # stay inside the strand
+        lo = hi - 1
+        w = ((want - key[lo]) / np.maximum(key[hi] - key[lo], 1e-300)).clip(0.0, 1.0)
+        p = pts[o[0] : o[-1]]
+        out[first:last] = (p[lo] * (1.0 - w)[:, None] + p[hi] * w[:, None]).reshape(last - first, m, 3)
+    return out
 
 
 DIRECT_KMEANS = 400  # more clusters than this are found in two levels (_two_level_kmeans)
@@ -221,6 +234,31 @@ def _per_cluster(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
     return np.add.reduceat(values, starts, axis=0)
 
 
+PROFILE_BLOCK = 256  # clusters whose profiles are fitted at a time (their strands' temporaries stay a few MB)
+
+
+def _profiles_of(strands, labels, counts, starts, pos, r, s, floor):
+    """ψ, A, B (C x m, before the spline fit) and θ of clusters whose strands
+    (sorted by cluster, labels from 0) are given: fit_cylinders' arithmetic."""
+    d = strands - np.repeat(pos, counts, axis=0)
+    x = np.einsum("kmi,kmi->km", d, np.repeat(r, counts, axis=0))
+    y = np.einsum("kmi,kmi->km", d, np.repeat(s, counts, axis=0))
+    moments = _per_cluster(np.stack([x * x, y * y, x * y], axis=2), starts) / counts[:, None, None]
+    cxx, cyy, cxy = moments[..., 0], moments[..., 1], moments[..., 2]
+    psi = 0.5 * np.arctan2(2 * cxy.sum(1), (cxx - cyy).sum(1))
+    c, sn = np.cos(psi)[labels, None], np.sin(psi)[labels, None]
+    x, y = c * x + sn * y, -sn * x + c * y
+    spread = _per_cluster(np.stack([x * x, y * y], axis=2), starts) / counts[:, None, None]
+    half_a = np.maximum(2 * np.sqrt(spread[..., 0]), floor)  # C x m
+    half_b = np.maximum(2 * np.sqrt(spread[..., 1]), floor)
+    xa, yb = x / half_a[labels], y / half_b[labels]
+    phase = np.arctan2(yb, xa)  # S x m
+    advance = np.unwrap(phase - phase[:, :1], axis=1)
+    weight = (xa**2 + yb**2).mean(1) + 1e-12
+    theta = np.unwrap(np.angle(_per_cluster(weight[:, None] * np.exp(1j * advance), starts)), axis=1)
+    return psi, half_a, half_b, theta
+
+
 def fit_cylinders(strands: np.ndarray, labels: np.ndarray, floor: float) -> list[Cylinder]:
     """Fit {T, A, B, θ} (eq. 1–2) to every cluster at once; strands resampled at
     the same t (S x m x 3), labels dense from 0.
@@ -243,22 +281,14 @@ def fit_cylinders(strands: np.ndarray, labels: np.ndarray, floor: float) -> list
     paths = _per_cluster(strands, starts) / counts[:, None, None]
     ctrl = bspline.fit(t, paths.transpose(1, 0, 2), CTRL_T).transpose(1, 0, 2)  # C x CTRL x 3
     pos, _, r, s = frames(ctrl, np.zeros(len(ctrl)), t)
-    d = strands - np.repeat(pos, counts, axis=0)
-    x = np.einsum("kmi,kmi->km", d, np.repeat(r, counts, axis=0))
-    y = np.einsum("kmi,kmi->km", d, np.repeat(s, counts, axis=0))
-    moments = _per_cluster(np.stack([x * x, y * y, x * y], axis=2), starts) / counts[:, None, None]
-    cxx, cyy, cxy = moments[..., 0], moments[..., 1], moments[..., 2]
-    psi = 0.5 * np.arctan2(2 * cxy.sum(1), (cxx - cyy).sum(1))
-    c, sn = np.cos(psi)[labels, None], np.sin(psi)[labels, None]
-    x, y = c * x + sn * y, -sn * x + c * y
-    spread = _per_cluster(np.stack([x * x, y * y], axis=2), starts) / counts[:, None, None]
-    half_a = np.maximum(2 * np.sqrt(spread[..., 0]), floor)  # C x m
-    half_b = np.maximum(2 * np.sqrt(spread[..., 1]), floor)
-    xa, yb = x / half_a[labels], y / half_b[labels]
-    phase = np.arctan2(yb, xa)  # S x m
-    advance = np.unwrap(phase - phase[:, :1], axis=1)
-    weight = (xa**2 + yb**2).mean(1) + 1e-12
-    theta = np.unwrap(np.angle(_per_cluster(weight[:, None] * np.exp(1j * advance), starts)), axis=1)
+    psi = np.empty(len(ctrl))
+    half_a, half_b, theta = (np.empty((len(ctrl), m)) for _ in range(3))
+    for c0 in range(0, len(ctrl), PROFILE_BLOCK):  # whole clusters a block: their sums are the same runs
+        k = slice(c0, min(c0 + PROFILE_BLOCK, len(ctrl)))
+        first, last = starts[c0], starts[k.stop] if k.stop < len(ctrl) else len(strands)
+        psi[k], half_a[k], half_b[k], theta[k] = _profiles_of(
+            strands[first:last], labels[first:last] - c0, counts[k], starts[k] - first, pos[k], r[k], s[k], floor
+        )
     fits = [bspline.fit(t, v.T, CTRL_PROFILE).T for v in (half_a, half_b, theta)]  # each C x CTRL_PROFILE
     return [Cylinder(ctrl[k], fits[0][k], fits[1][k], fits[2][k], float(psi[k])) for k in range(len(ctrl))]
 

@@ -302,11 +302,11 @@ def _corner_uv(count, layers, sections, sectors, atlas) -> np.ndarray:
         + 2 * np.arange(sections - 1)[None, None, :]
         + 0.5
     ) / (layers * rows * tile_h)  # C x L x S-1
+    corner_u = np.stack([u0, u0 + du, u0 + du, u0], axis=-1).astype(np.float32)  # C x U x 4
+    corner_v = np.stack([v0, v0, v0 + dv, v0 + dv], axis=-1).astype(np.float32)  # C x L x S-1 x 4
     out = np.empty((count, layers, sections - 1, sectors, 4, 2), np.float32)
-    u = u0[:, None, None, :]
-    out[..., 0, 0], out[..., 1, 0], out[..., 2, 0], out[..., 3, 0] = u, u + du, u + du, u
-    v = v0[..., None]
-    out[..., 0, 1], out[..., 1, 1], out[..., 2, 1], out[..., 3, 1] = v, v, v + dv, v + dv
+    out[..., 0] = corner_u[:, None, None, :, :]  # one pass a coordinate
+    out[..., 1] = corner_v[:, :, :, None, :]
     return out.reshape(-1, 4, 2)
 
 
@@ -345,9 +345,7 @@ def build(
         clusters, t, layers, sectors, v_core, width, grid, envelope
     )
     a, b = a * reach[:, None], b * reach[:, None]
-    points, cos, sin = _vertices(pos, r, s, a, b, theta, layers, sectors, v_core)
-    tangents = _tangents(points, t, tan)
-    normals = _normals(cos, sin, a, b, r, s, tangents)
+    points, tangents, normals = _geometry(pos, tan, r, s, a, b, theta, t, layers, sectors, v_core)
     atlas = _atlas(clusters.count)
     out = Shells(
         layers=layers,
@@ -358,7 +356,7 @@ def build(
         grid=int(grid),
         positions=points.astype(np.float32),
         tangents=tangents.astype(np.float32),
-        normals=normals.astype(np.float32),
+        normals=normals,
         uv=_corner_uv(clusters.count, layers, sections, sectors, atlas),
         faces=_faces(clusters.count, layers, sections, sectors),
         tau=tau,
@@ -388,6 +386,27 @@ def _strand_width(clusters: Clusters, strand_width, db_params, grid: int):
     return width, grid
 
 
+GEOMETRY_BLOCK = 256  # clusters whose vertices, tangents and normals are made at a time
+
+
+def _geometry(pos, tan, r, s, a, b, theta, t, layers: int, sectors: int, v_core: float):
+    """Vertices (float64), hair tangents (float64: tangent_spread reads them) and
+    normals (float32) of every cluster, C x L x S x (U+1) x 3, a block of
+    clusters at a time: whole-groom temporaries were ~80 MB each at 100 K strands."""
+    count = len(pos)
+    shape = (count, layers, len(t), sectors + 1, 3)
+    points, tangents, normals = np.empty(shape), np.empty(shape), np.empty(shape, np.float32)
+    blocks = [slice(i, min(i + GEOMETRY_BLOCK, count)) for i in range(0, count, GEOMETRY_BLOCK)]
+    rings = {}
+    for k in blocks:
+        points[k], *rings[k.start] = _vertices(pos[k], r[k], s[k], a[k], b[k], theta[k], layers, sectors, v_core)
+    scale = max(points.max(), -points.min()) if count else 0.0  # the largest |coordinate|, no temporary
+    for k in blocks:
+        tangents[k] = _tangents(points[k], t, tan[k], scale)
+        normals[k] = _normals(*rings.pop(k.start), a[k], b[k], r[k], s[k], tangents[k])
+    return points, tangents, normals
+
+
 def _vertices(pos, r, s, a, b, theta, layers: int, sectors: int, v_core: float):
     """Shell vertices C x L x S x (U+1) x 3 on each layer's ellipse (eq. 3), and the
     cos, sin of their phase (the normals need them)."""
@@ -401,16 +420,17 @@ def _vertices(pos, r, s, a, b, theta, layers: int, sectors: int, v_core: float):
     return points, cos, sin
 
 
-def _tangents(points, t, tan):
+def _tangents(points, t, tan, scale: float):
     """The hair tangent at each vertex: along t at fixed (u, v), the way the
     strands run (twist included); where that line runs more across the hair
     than along it (a fold at a tight bend, a profile changing faster than the
-    cluster advances) or has no length, the trajectory's own tangent stands in."""
+    cluster advances) or has no length (against `scale`, the groom's largest
+    |coordinate|), the trajectory's own tangent stands in."""
     along = np.gradient(points, t, axis=2)
     norm = np.linalg.norm(along, axis=-1, keepdims=True)
     axis = np.broadcast_to(tan[:, None, :, None], points.shape)
     unit = along / np.maximum(norm, 1e-300)
-    ok = (norm > 1e-12 * (1.0 + np.abs(points).max())) & (np.einsum("...i,...i->...", unit, axis)[..., None] > 0.25)
+    ok = (norm > 1e-12 * (1.0 + scale)) & (np.einsum("...i,...i->...", unit, axis)[..., None] > 0.25)
     return np.where(ok, unit, axis)
 
 
@@ -431,9 +451,7 @@ def _faces(count: int, layers: int, sections: int, sectors: int) -> np.ndarray:
         + np.arange(sections - 1, dtype=np.int32)[None, :, None] * ring
         + np.arange(sectors, dtype=np.int32)[None, None, :]
     ).ravel()
-    out = np.empty((len(base), 4), np.int32)
-    out[:, 0], out[:, 1], out[:, 2], out[:, 3] = base, base + 1, base + 1 + ring, base + ring
-    return out
+    return base[:, None] + np.array([0, 1, 1 + ring, ring], np.int32)
 
 
 def _check_finite(out: Shells) -> None:
