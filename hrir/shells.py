@@ -88,6 +88,10 @@ class Shells:
         return np.tile(np.repeat(np.arange(self.layers, dtype=np.int32), per), self.clusters)
 
 
+STRAND_BLOCK = 1 << 13  # strands whose crossings are found at a time (sector_coordinates)
+GEOMETRY_BLOCK = 256  # clusters whose vertices, tangents and normals are made at a time (_geometry)
+
+
 def layer_radii(layers: int, v_core: float) -> np.ndarray:
     """The L + 1 layer boundaries in v, from v_core to 1 (eq. 3's v_j on the ring)."""
     return np.linspace(v_core, 1.0, layers + 1)
@@ -125,15 +129,18 @@ def sector_coordinates(clusters: Clusters, t: np.ndarray, strands: np.ndarray | 
     (v, u) each strands x len(t), v = 1 on the ellipse, u ∈ [0, 2π) measured from
     the phase θ(t_i) as in eq. 1. `strands` limits it to those strand ids."""
     ids = np.arange(clusters.groom.strand_count) if strands is None else np.asarray(strands)
-    labels = clusters.labels[ids]
     cyl = clusters.cylinders
     pos, _, r, s = frames(np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl], np.float64), t)
     a, b, theta = _profiles(clusters, t)
-    d = _strands_at(clusters.resampled[ids], t) - pos[labels]
-    x = np.einsum("kmi,kmi->km", d, r[labels]) / a[labels]
-    y = np.einsum("kmi,kmi->km", d, s[labels]) / b[labels]
-    v = np.hypot(x, y)
-    u = np.mod(np.arctan2(y, x) - theta[labels], 2.0 * np.pi)
+    v, u = np.empty((len(ids), len(t))), np.empty((len(ids), len(t)))
+    for at in range(0, len(ids), STRAND_BLOCK):  # a block of strands at a time: its temporaries stay a few MB
+        k = slice(at, at + STRAND_BLOCK)
+        labels = clusters.labels[ids[k]]
+        d = _strands_at(clusters.resampled[ids[k]], t) - pos[labels]
+        x = np.einsum("kmi,kmi->km", d, r[labels]) / a[labels]
+        y = np.einsum("kmi,kmi->km", d, s[labels]) / b[labels]
+        v[k] = np.hypot(x, y)
+        u[k] = np.mod(np.arctan2(y, x) - theta[labels], 2.0 * np.pi)
     return v, u
 
 
@@ -384,9 +391,6 @@ def _strand_width(clusters: Clusters, strand_width, db_params, grid: int):
         grid = db_params.grid
         width = np.clip(width, db_params.sigma_min, db_params.sigma_max)
     return width, grid
-
-
-GEOMETRY_BLOCK = 256  # clusters whose vertices, tangents and normals are made at a time
 
 
 def _geometry(pos, tan, r, s, a, b, theta, t, layers: int, sectors: int, v_core: float):
