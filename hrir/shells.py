@@ -34,6 +34,8 @@ V_CORE = 0.25
 STRAND_WIDTH = 0.05  # Gaussian σ of a strand in sector units (s, t ∈ [0, 1])
 GRID = 16
 ENVELOPE = 0.0  # the share of a cluster's strands the outer shell encloses; 0: the fitted ellipse
+STRAND_BLOCK = 1 << 13  # strands whose crossings are found at a time (sector_coordinates)
+GEOMETRY_BLOCK = 256  # clusters whose vertices, tangents and normals are made at a time (_geometry)
 
 
 @dataclasses.dataclass(eq=False)
@@ -86,10 +88,6 @@ class Shells:
         """The layer (0 innermost) of every face (HSV)."""
         per = (self.sections - 1) * self.sectors
         return np.tile(np.repeat(np.arange(self.layers, dtype=np.int32), per), self.clusters)
-
-
-STRAND_BLOCK = 1 << 13  # strands whose crossings are found at a time (sector_coordinates)
-GEOMETRY_BLOCK = 256  # clusters whose vertices, tangents and normals are made at a time (_geometry)
 
 
 def layer_radii(layers: int, v_core: float) -> np.ndarray:
