@@ -12,10 +12,15 @@ the DB's convention (hrir.tracer: rays run against the view azimuth).
 Eq. 6's distance [choice]: ‖(w ⊙ Δτ, Δφ_v/π, Δφ_l/π)‖ with w the DB's own
 feature weights (the scale its index measures τ in) and angle differences
 wrapped to [−π, π]; the uniform record is looked up at the mean parameters
-(angles averaged on the circle). An HSV's texels hold its top record in one
-row and its bottom record in the next (hrir.shells.hsv_texels): a uniform
-HSV gets the same record in both, a non-uniform one its two sectors' records,
-and bilinear filtering between the rows is eq. 7.
+(angles averaged on the circle). Each sector's record fills one texel row,
+which the HSVs on both sides of it share (hrir.shells.hsv_texels): an HSV
+spans its two sectors' rows and bilinear filtering between them is eq. 7. A
+uniform HSV sweeps its one record along itself [choice: the rows it shares
+show it, so the neighbour beside it ends on it; those parameters differ from
+the sector's own by less than κ, and where both neighbours of a row are
+uniform the upper one's shows]: a sector is looked up only where neither
+HSV beside it is uniform. With κ = 0 no HSV is uniform and every row is its
+sector's own record (the study measured κ = 0 as accurate as the default).
 """
 
 from __future__ import annotations
@@ -353,23 +358,23 @@ class MapBuilder:
         per_query = np.concatenate([0.5 * (power[top_u] + power[bot_u]), power[need]])
         return (1.0 - np.power(np.clip(1.0 - alpha, 0.0, 1.0), per_query[:, None])).astype(np.float32)
 
-    def _atlas(self, records: np.ndarray, rows_of_hsv: np.ndarray) -> np.ndarray:
-        """Records into the atlas: gathered per HSV as (cluster, layer, section,
-        sector, top/bottom, pixel) into a reused buffer, then one transposed copy
-        to the planes' row-major order (layer, tile row, section, top/bottom,
-        tile column, sector, pixel)."""
+    def _atlas(self, records: np.ndarray, of_sector: np.ndarray) -> np.ndarray:
+        """Records into the atlas: gathered per sector as (cluster, section,
+        layer, sector, pixel) into a reused buffer, then one transposed copy to
+        the planes' row-major order (layer, tile row, section, tile column,
+        sector, pixel)."""
         sh = self.shells
         cols, rows = sh.atlas
         p = records.shape[1]
-        shape = (rows * cols, sh.layers, sh.sections - 1, sh.sectors, 2, p)
+        shape = (rows * cols, sh.sections, sh.layers, sh.sectors, p)
         if shape not in self._gather:
             self._gather[shape] = np.zeros(shape, np.float32)  # the padding clusters stay 0
         gather = self._gather[shape]
-        flat = gather.reshape(-1, 2, p)
-        np.take(records, rows_of_hsv, axis=0, out=flat[: len(rows_of_hsv)], mode="clip")
-        grid = gather.reshape(rows, cols, sh.layers, sh.sections - 1, sh.sectors, 2, p)
-        out = np.empty((sh.layers, rows, sh.sections - 1, 2, cols, sh.sectors, p), np.float32)
-        np.copyto(out, grid.transpose(2, 0, 3, 5, 1, 4, 6))
+        flat = gather.reshape(-1, p)
+        np.take(records, of_sector, axis=0, out=flat[: len(of_sector)], mode="clip")
+        grid = gather.reshape(rows, cols, sh.sections, sh.layers, sh.sectors, p)
+        out = np.empty((sh.layers, rows, sh.sections, cols, sh.sectors, p), np.float32)
+        np.copyto(out, grid.transpose(3, 0, 2, 1, 4, 5))
         return out.reshape(self.height, -1)  # -1: the width, or width / P for one value a record
 
     def update(
@@ -551,16 +556,18 @@ class MapBuilder:
             if alpha is None:
                 if path_length:
                     a = self._longer_paths(a, camera, rows.top_u, rows.bot_u, rows.need)
-                alpha = self._atlas(a, rows.of_hsv)  # α does not depend on the light (eq. 5)
+                alpha = self._atlas(a, rows.of_sector)  # α does not depend on the light (eq. 5)
             if lights:
                 re = unpremultiplied(e, a)
                 if shares[n] is not None:
                     re *= rows.per_row(shares[n])[:, None]
-                reflectance.append(self._atlas(re, rows.of_hsv))
+                reflectance.append(self._atlas(re, rows.of_sector))
         world_map = None
         if world_lit is not None:
             # one value a record, each repeated over its P pixels (the innermost axis)
-            world_map = np.repeat(self._atlas(rows.per_row(world_lit)[:, None], rows.of_hsv), self.db.params.pixels, 1)
+            world_map = np.repeat(
+                self._atlas(rows.per_row(world_lit)[:, None], rows.of_sector), self.db.params.pixels, 1
+            )
         clock["lookups_and_maps"] = time.perf_counter()
         shade = hrir_shadow.self_shadow(alpha, self.shells.layers, k_shadow, form) if form else None
         clock["shadow"] = time.perf_counter()
@@ -586,40 +593,37 @@ class MapBuilder:
         return phis
 
     def _records_needed(self, phis, kappa) -> _Rows:
-        """Eq. 6 and the records each HSV needs: one at the mean parameters per
-        uniform HSV, one per sector of a non-uniform HSV (shared with its neighbour)."""
+        """Eq. 6 and the record each sector's row shows: a uniform HSV's one at
+        its mean parameters on the rows it spans (its top row before its
+        bottom, where two uniform HSVs meet), elsewhere the sector's own."""
         d2 = self.dtau2.copy()
         for phi in phis:
             d2 += _angle_distance2(phi[self.id_top], phi[self.id_bot])
         uniform = d2 < kappa * kappa
         u_idx = np.flatnonzero(uniform)
-        s_idx = np.flatnonzero(~uniform)
-        need = np.zeros(len(phis[0]), bool)
-        need[self.id_top[s_idx]] = True
-        need[self.id_bot[s_idx]] = True
-        need = np.flatnonzero(need)
-        slot = np.empty(len(phis[0]), np.int64)
         n_uniform = len(u_idx)
-        slot[need] = n_uniform + np.arange(len(need))
-        of_hsv = np.empty((len(uniform), 2), np.int64)  # the records of each HSV's top and bottom row
-        of_hsv[u_idx] = np.arange(n_uniform)[:, None]
-        of_hsv[s_idx, 0] = slot[self.id_top[s_idx]]
-        of_hsv[s_idx, 1] = slot[self.id_bot[s_idx]]
+        own = np.ones(len(phis[0]), bool)
+        own[self.id_top[u_idx]] = own[self.id_bot[u_idx]] = False
+        need = np.flatnonzero(own)
+        of_sector = np.empty(len(phis[0]), np.int64)  # the record each sector's row shows
+        of_sector[need] = n_uniform + np.arange(len(need))
+        of_sector[self.id_bot[u_idx]] = np.arange(n_uniform)
+        of_sector[self.id_top[u_idx]] = np.arange(n_uniform)  # a uniform HSV's top row before one's bottom
         ids = np.concatenate([self.mean_ids[u_idx], self.sector_ids[need]])
         weights = np.concatenate([self.mean_w[u_idx], self.sector_w[need]])
-        return _Rows(uniform, self.id_top[u_idx], self.id_bot[u_idx], need, of_hsv, ids, weights)
+        return _Rows(uniform, self.id_top[u_idx], self.id_bot[u_idx], need, of_sector, ids, weights)
 
 
 @dataclasses.dataclass(eq=False)
 class _Rows:
     """The records one update blends (numpy oracle): uniform HSVs' first, then
-    the needed sectors', and which record each HSV's two texel rows show."""
+    the needed sectors', and which record each sector's texel row shows."""
 
     uniform: np.ndarray  # per HSV: eq. 6 passed
     top_u: np.ndarray  # the top and bottom sectors of the uniform HSVs
     bot_u: np.ndarray
-    need: np.ndarray  # the sectors whose own record a non-uniform HSV shows
-    of_hsv: np.ndarray  # HSVs x 2: record of the top and bottom row
+    need: np.ndarray  # the sectors whose own record their row shows
+    of_sector: np.ndarray  # per sector (C x S x L x U): the record its row shows
     ids: np.ndarray  # records x KMAX DB neighbours
     weights: np.ndarray
 

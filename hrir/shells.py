@@ -277,18 +277,21 @@ def hsv_texels(shells: Shells, pixels: int):
     plane the cluster tiles lie on the `atlas` grid (columns, rows), so the
     same (u, t) of every layer is the same place in its plane, one plane apart
     (what eq. 12 reads), and each plane is one contiguous block of memory. A
-    tile is sectors x pixels texels wide and 2 (sections − 1) tall: each HSV
-    owns two texel rows, its top record b⊤ and its bottom record b⊥, and the
-    UVs put the HSV's ends on those rows' centres, so bilinear filtering across
-    the HSV is eq. 7's linear interpolation. Returns (width, height, x0, y0):
-    the atlas size and, per HSV in face order, its first texel."""
+    tile is sectors x pixels texels wide and `sections` tall: each sector owns
+    one texel row, its record, and an HSV spans the rows of its two sectors,
+    b⊤ (its top row) and b⊥ (the next row up, which the HSV above starts on);
+    the UVs put the HSV's ends on those rows' centres, so bilinear filtering
+    across the HSV is eq. 7's linear interpolation [choice: rows shared with
+    the neighbours, not two of its own, halve the atlas; hrir.satf says what
+    a uniform HSV shows]. Returns (width, height, x0, y0): the atlas size and,
+    per HSV in face order, its first texel (its top row's)."""
     cols, rows = shells.atlas
     c, j, i, k = np.unravel_index(
         np.arange(shells.hsv_count), (shells.clusters, shells.layers, shells.sections - 1, shells.sectors)
     )
-    tile_w, tile_h = shells.sectors * pixels, 2 * (shells.sections - 1)
+    tile_w, tile_h = shells.sectors * pixels, shells.sections
     x0 = (c % cols) * tile_w + k * pixels
-    y0 = (j * rows + c // cols) * tile_h + 2 * i
+    y0 = (j * rows + c // cols) * tile_h + i
     return cols * tile_w, shells.layers * rows * tile_h, x0, y0
 
 
@@ -299,12 +302,12 @@ def _corner_uv(count, layers, sections, sectors, atlas) -> np.ndarray:
     cols, rows = atlas
     c = np.arange(count)
     du = 1.0 / (cols * sectors)
-    tile_h = 2 * (sections - 1)
+    tile_h = sections
     dv = 1.0 / (layers * rows * tile_h)
     u0 = ((c % cols)[:, None] * sectors + np.arange(sectors)[None, :]) / (cols * sectors)  # C x U
     v0 = (
         (np.arange(layers)[None, :, None] * rows + (c // cols)[:, None, None]) * tile_h
-        + 2 * np.arange(sections - 1)[None, None, :]
+        + np.arange(sections - 1)[None, None, :]
         + 0.5
     ) / (layers * rows * tile_h)  # C x L x S-1
     corner_u = np.stack([u0, u0 + du, u0 + du, u0], axis=-1).astype(np.float32)  # C x U x 4

@@ -34,14 +34,15 @@ def settings_of(obj) -> dict:
 
 def cost(obj, pixels: int) -> dict:
     """What the object's settings cost before they are built: clusters, HSVs,
-    and the bytes of one float map atlas (records of `pixels`, two rows an HSV)."""
+    and the bytes of one float map atlas (records of `pixels`, one row a sector)."""
     s = settings_of(obj)
     c = s["clusters"]
     strands = len(obj.data.curves)
     count = cluster.cluster_count(max(1, strands), c["clusters"], c["strands_per_cluster"], c["max_clusters"])
     sh = s["shells"]
     hsvs = count * sh["layers"] * (sh["sections"] - 1) * sh["sectors"]
-    return {"clusters": count, "hsvs": hsvs, "map_bytes": hsvs * 2 * pixels * 4}
+    rows = count * sh["layers"] * sh["sections"] * sh["sectors"]
+    return {"clusters": count, "hsvs": hsvs, "map_bytes": rows * pixels * 4}
 
 
 def fit(groom, settings: dict, step=lambda done: None, previous=None):

@@ -58,14 +58,44 @@ def test_texels_hold_the_records_of_their_sectors(groom_shells, online_db):
 
 
 def test_uniform_hsvs_sweep_one_record_at_the_mean(groom_shells, online_db):
-    got = satf.MapBuilder(groom_shells, online_db).update(CAMERA, [SUN], kappa=1e9)
-    _, _, x0, y0 = shells.hsv_texels(groom_shells, online_db.params.pixels)
+    """κ huge: every HSV is uniform and shows its one record at its mean parameters
+    on its top row; its bottom row is the HSV above's top row (that one's record),
+    the last section's its own again."""
+    builder = satf.MapBuilder(groom_shells, online_db)
+    got = builder.update(CAMERA, [SUN], kappa=1e9)
+    axes = satf.sector_axes(groom_shells)
+    phi_v = satf.azimuths(axes, CAMERA.to_eye(axes.centres)).ravel()
+    phi_l = satf.azimuths(axes, SUN.to_light(axes.centres)).ravel()
+    top, bottom = satf._hsv_pairs(np.arange(phi_v.size).reshape(groom_shells.tau.shape[:-1]))
+
+    def mean(phi):
+        return (phi[top] + 0.5 * satf._wrap(phi[bottom] - phi[top])).astype(np.float32)
+
+    _, a = online_db.blend(builder.mean_ids, builder.mean_w, mean(phi_v), mean(phi_l))
+    p, per = online_db.params.pixels, groom_shells.sectors
+    _, _, x0, y0 = shells.hsv_texels(groom_shells, p)
+    last = (np.arange(groom_shells.hsv_count) // per) % (groom_shells.sections - 1) == groom_shells.sections - 2
+    for h in np.random.default_rng(1).choice(groom_shells.hsv_count, 60, replace=False):
+        cols = slice(x0[h], x0[h] + p)
+        np.testing.assert_array_equal(got.alpha[y0[h], cols], a[h])
+        np.testing.assert_array_equal(got.alpha[y0[h] + 1, cols], a[h] if last[h] else a[h + per])
+
+
+def test_rows_are_shared_by_the_hsvs_beside_them(groom_shells, online_db):
+    """The atlas holds one texel row a sector: an HSV's bottom row is the top row
+    of the HSV above it, so the atlas is sections (not 2 (sections − 1)) rows a tile."""
     p = online_db.params.pixels
-    rows = (
-        np.stack([got.alpha[y0, x0 + j] for j in range(p)], 1),
-        np.stack([got.alpha[y0 + 1, x0 + j] for j in range(p)], 1),
-    )
-    np.testing.assert_array_equal(rows[0], rows[1])
+    width, height, x0, y0 = shells.hsv_texels(groom_shells, p)
+    cols, rows = groom_shells.atlas
+    assert height == groom_shells.layers * rows * groom_shells.sections and width == cols * groom_shells.sectors * p
+    per = groom_shells.sectors
+    inner = (np.arange(groom_shells.hsv_count) // per) % (groom_shells.sections - 1) < groom_shells.sections - 2
+    h = np.flatnonzero(inner)
+    assert np.array_equal(y0[h + per], y0[h] + 1) and np.array_equal(x0[h + per], x0[h])
+    texels = set(zip(y0.tolist(), x0.tolist(), strict=True)) | set(zip((y0 + 1).tolist(), x0.tolist(), strict=True))
+    assert len(texels) == groom_shells.tau[..., 0].size  # one row a sector, none shared by two sectors
+    uv = groom_shells.uv.reshape(groom_shells.hsv_count, 4, 2)
+    np.testing.assert_allclose(uv[h + per, 0, 1], uv[h, 3, 1], atol=1e-7)  # the HSV above starts where this ends
 
 
 def test_maps_are_finite_and_in_range_and_skip_what_is_not_asked(groom_shells, online_db):

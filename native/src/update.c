@@ -103,9 +103,9 @@ static void copy_pixels(float *restrict to, const float *restrict from, uint32_t
 
 /* One worker's scratch for a cluster: its sectors' azimuths, its HSVs' eq. 6,
  * the records it needs as jobs with their angles and shares, and its tile:
- * every map's texels of its HSVs, HSV by HSV (C x L x (S-1) x U order), each a
- * top and a bottom row of P. The maps are made there, where they stay in
- * cache, then written into the atlases in the order their texels lie. */
+ * every map's row of P texels of each of its sectors, in L x S x U order (an
+ * HSV spans the rows of its two sectors). The maps are made there, where they
+ * stay in cache, then written into the atlases in the order their texels lie. */
 typedef struct scratch {
     double *phi, *lits;
     uint8_t *uni;
@@ -126,7 +126,7 @@ static int scratch_alloc(scratch *w, const satf_update *u, const satf_update_map
 {
     const size_t sectors = (size_t)u->sections * u->layers * u->sectors, most = 2 * sectors;
     const int nl = u->n_lights ? u->n_lights : 1;
-    w->tile = (size_t)u->layers * (u->sections - 1) * u->sectors * 2 * P;
+    w->tile = (size_t)u->layers * u->sections * u->sectors * P;
     w->phi = malloc(sizeof(double) * sectors * m), w->lits = malloc(sizeof(double) * most * nl);
     w->uni = malloc(sectors), w->jobs = malloc(sizeof(job) * most), w->angles = malloc(sizeof(float) * most * m);
     w->carried = malloc(sizeof(float) * u->sectors * P);
@@ -187,8 +187,8 @@ static int write_record(const run_ctx *c, const scratch *w, const job *jb, const
 static float clip01(float x) { return x < 0 ? 0 : (x > 1 ? 1 : x); }
 
 /* Eq. 12 over the tile's layers at every texel, from the outside in (the
- * arithmetic of hrir.shadow.self_shadow): a layer's HSV rows are one plane of
- * the tile, (S-1) x U x 2 x P floats. */
+ * arithmetic of hrir.shadow.self_shadow): a layer's rows are one plane of the
+ * tile, S x U x P floats. */
 static void shadow_tile(const run_ctx *c, const scratch *w)
 {
     const satf_update *u = c->u;
@@ -244,10 +244,10 @@ static uint32_t kept_sector(uint32_t s, uint32_t step, uint32_t S)
     return s - below <= above - s ? below : above;
 }
 
-/* The tile row of HSV (l, s, col)'s top (row 0) or bottom (row 1) texels. */
-static int64_t tile_row(const satf_update *u, uint32_t l, uint32_t s, uint32_t col, int row)
+/* The tile row of sector (s, l, col): the top row of HSV (l, s, col), the bottom row of HSV (l, s - 1, col). */
+static int64_t tile_row(const satf_update *u, uint32_t l, uint32_t s, uint32_t col)
 {
-    return (((int64_t)l * (u->sections - 1) + s) * u->sectors + col) * 2 + row;
+    return ((int64_t)l * u->sections + s) * u->sectors + col;
 }
 
 static void copy_row(const run_ctx *c, const scratch *w, int64_t from, int64_t to)
@@ -260,23 +260,17 @@ static void copy_row(const run_ctx *c, const scratch *w, int64_t from, int64_t t
         memcpy(w->world + to * P, w->world + from * P, sizeof(float) * P);
 }
 
-/* At a coarser level every HSV row shows its nearest kept sector's record:
- * from the row that record was written to (a kept sector's top row, the
- * last sector's bottom row). */
+/* At a coarser level every sector's row shows its nearest kept sector's record. */
 static void copy_kept_rows(const run_ctx *c, const scratch *w, uint32_t step)
 {
     const satf_update *u = c->u;
     const uint32_t L = u->layers, S = u->sections, U = u->sectors;
     for (uint32_t l = 0; l < L; ++l)
-        for (uint32_t col = 0; col < U; ++col)
-            for (uint32_t s = 0; s + 1 < S; ++s)
-                for (int row = 0; row < 2; ++row) {
-                    const uint32_t k = kept_sector(s + (uint32_t)row, step, S);
-                    const int64_t from = k + 1 < S ? tile_row(u, l, k, col, 0) : tile_row(u, l, S - 2, col, 1);
-                    const int64_t to = tile_row(u, l, s, col, row);
-                    if (from != to)
-                        copy_row(c, w, from, to);
-                }
+        for (uint32_t s = 0; s < S; ++s) {
+            const uint32_t k = kept_sector(s, step, S);
+            for (uint32_t col = 0; k != s && col < U; ++col)
+                copy_row(c, w, tile_row(u, l, k, col), tile_row(u, l, s, col));
+        }
 }
 
 /* Stores that bypass the cache where the compiler has them: the atlases are
@@ -293,42 +287,57 @@ static void store_texel(float *to, __m128 v)
 }
 #endif
 
-/* The tile's maps into the atlases at each HSV's texels, HSV by HSV in face
- * order (within a layer that is the atlas' row order for hrir.shells.hsv_texels). */
-static void flush_tile(const run_ctx *c, const scratch *w, uint32_t cl)
+/* One tile row into the atlases at `at` (a texel index). */
+static void flush_row(const run_ctx *c, const scratch *w, size_t from, int64_t at)
 {
     const satf_update *u = c->u;
     const satf_update_maps *out = c->out;
-    const int64_t H = (int64_t)u->layers * (u->sections - 1) * u->sectors, st = out->stride;
+    const int64_t st = out->stride;
     const uint32_t P = hrirdb_get_params(c->db)->pixels;
-    for (int64_t h = 0; h < H; ++h)
-        for (int row = 0; row < 2; ++row) {
-            const int64_t at = (u->texel[(int64_t)cl * H + h] + row * u->map_width) * st;
-            const size_t from = (size_t)(h * 2 + row) * P;
-            if (out->whole_texels) { /* R α, G shadow (1 without), B world (1 without), A light 0's (0 without) */
-                float *to = out->alpha + at;
-                for (uint32_t j = 0; j < P; ++j) {
-                    const float t[4] = {w->alpha[from + j], w->shadow ? w->shadow[from + j] : 1.0f,
-                                        w->world ? w->world[from + j] : 1.0f,
-                                        u->n_lights ? w->reflectance[from + j] : 0.0f};
+    at *= st;
+    if (out->whole_texels) { /* R α, G shadow (1 without), B world (1 without), A light 0's (0 without) */
+        float *to = out->alpha + at;
+        for (uint32_t j = 0; j < P; ++j) {
+            const float t[4] = {w->alpha[from + j], w->shadow ? w->shadow[from + j] : 1.0f,
+                                w->world ? w->world[from + j] : 1.0f, u->n_lights ? w->reflectance[from + j] : 0.0f};
 #ifdef HAVE_STREAM
-                    store_texel(to + 4 * j, _mm_loadu_ps(t));
+            store_texel(to + 4 * j, _mm_loadu_ps(t));
 #else
-                    memcpy(to + 4 * j, t, sizeof t);
+            memcpy(to + 4 * j, t, sizeof t);
 #endif
-                }
-                for (int n = 1; n < u->n_lights; ++n)
-                    copy_pixels(out->reflectance[n] + at, w->reflectance + n * w->tile + from, P, st);
-                continue;
-            }
-            copy_pixels(out->alpha + at, w->alpha + from, P, st);
-            for (int n = 0; n < u->n_lights; ++n)
-                copy_pixels(out->reflectance[n] + at, w->reflectance + n * w->tile + from, P, st);
-            if (out->shadow)
-                copy_pixels(out->shadow + at, w->shadow + from, P, st);
-            if (out->world)
-                copy_pixels(out->world + at, w->world + from, P, st);
         }
+        for (int n = 1; n < u->n_lights; ++n)
+            copy_pixels(out->reflectance[n] + at, w->reflectance + n * w->tile + from, P, st);
+        return;
+    }
+    copy_pixels(out->alpha + at, w->alpha + from, P, st);
+    for (int n = 0; n < u->n_lights; ++n)
+        copy_pixels(out->reflectance[n] + at, w->reflectance + n * w->tile + from, P, st);
+    if (out->shadow)
+        copy_pixels(out->shadow + at, w->shadow + from, P, st);
+    if (out->world)
+        copy_pixels(out->world + at, w->world + from, P, st);
+}
+
+/* The tile's maps into the atlases: every HSV's top row, and its bottom row
+ * unless the HSV above starts on it (the texels hrir.shells.hsv_texels gives
+ * share them; any other layout gets both), HSV by HSV in face order, which
+ * within a layer is the atlas' row order. */
+static void flush_tile(const run_ctx *c, const scratch *w, uint32_t cl)
+{
+    const satf_update *u = c->u;
+    const uint32_t L = u->layers, S = u->sections, U = u->sectors;
+    const size_t P = hrirdb_get_params(c->db)->pixels;
+    const int64_t *texel = u->texel + (int64_t)cl * L * (S - 1) * U;
+    for (uint32_t l = 0; l < L; ++l)
+        for (uint32_t s = 0; s + 1 < S; ++s)
+            for (uint32_t col = 0; col < U; ++col) {
+                const int64_t h = ((int64_t)l * (S - 1) + s) * U + col, top = texel[h];
+                flush_row(c, w, (size_t)tile_row(u, l, s, col) * P, top);
+                if (s + 2 < S && texel[h + U] == top + u->map_width)
+                    continue; /* the HSV above writes it as its top row */
+                flush_row(c, w, (size_t)tile_row(u, l, s + 1, col) * P, top + u->map_width);
+            }
 }
 
 /* A sector's shares of each light and of the world: in [0, 1], and finite and >= 0. */
@@ -398,10 +407,11 @@ static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double 
     return HRIRDB_OK;
 }
 
-/* The records cluster cl needs, as jobs, in the order their texels lie: per
- * layer and section, each sector's own where an HSV it bounds is not uniform
- * (its HSV above's top row, its HSV below's bottom row), then each uniform
- * HSV's one at its mean. Returns the count, or -1 after fail(). */
+/* The records cluster cl needs, as jobs (tile rows to write), in the order
+ * their rows lie: per layer and section, a uniform HSV's one at its mean on
+ * its top row and on its bottom row unless the HSV above is uniform too (that
+ * one's top row before this one's bottom), then each sector's own where
+ * neither HSV beside it is uniform (hrir.satf). Returns the count, or -1 after fail(). */
 static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratch *w)
 {
     const satf_update *u = c->u;
@@ -411,35 +421,6 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
     int64_t n_jobs = 0;
     for (uint32_t l = 0; l < L; ++l)
         for (uint32_t s = 0; s < S; ++s) {
-            for (uint32_t col = 0; col < U; ++col) {
-                const int64_t hb = ((int64_t)l * (S - 1) + s - 1) * U + col, ha = hb + U; /* in the cluster */
-                int as_bottom = s > 0 && !w->uni[hb];
-                const int as_top = s + 1 < S && !w->uni[ha];
-                if (!as_bottom && !as_top)
-                    continue;
-                if (step > 1) {
-                    if (s % step && s + 1 != S)
-                        continue; /* copied from a kept sector below */
-                    as_bottom = !as_top; /* only the last section's is written as a bottom row */
-                }
-                const int64_t local = ((int64_t)s * L + l) * U + col, n = sector0 + local;
-                const double *p = w->phi + local * m;
-                job *jb = w->jobs + n_jobs;
-                float *ang = w->angles + n_jobs * m;
-                double *lit = w->lits + n_jobs * nl;
-                for (int i = 0; i < m; ++i)
-                    ang[i] = (float)p[i];
-                for (int i = 0; i < u->n_lights; ++i)
-                    lit[i] = u->lit[i] ? u->lit[i][n] : -1.0;
-                if (!share_ok(u, n))
-                    return fail(c, BAD_SHARE, (uint64_t)n), -1;
-                jb->ids = u->sector_ids + HRIRDB_KMAX * n, jb->ws = u->sector_w + HRIRDB_KMAX * n;
-                jb->world = u->world_lit ? (float)u->world_lit[n] : 0.0f;
-                jb->at = as_top ? 2 * ha : 2 * hb + 1; /* tile rows */
-                jb->also = as_top && as_bottom ? 2 * hb + 1 : -1;
-                jb->what = BAD_SECTOR_NEIGHBOURS, jb->where = n;
-                ++n_jobs;
-            }
             for (uint32_t col = 0; s + 1 < S && col < U; ++col) {
                 const int64_t local = ((int64_t)l * (S - 1) + s) * U + col, h = hsv0 + local;
                 if (!w->uni[local])
@@ -457,8 +438,32 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
                     return fail(c, BAD_SHARE, (uint64_t)(share_ok(u, nt) ? nb : nt)), -1;
                 jb->ids = u->mean_ids + HRIRDB_KMAX * h, jb->ws = u->mean_w + HRIRDB_KMAX * h;
                 jb->world = u->world_lit ? (float)(0.5 * (u->world_lit[nt] + u->world_lit[nb])) : 0.0f;
-                jb->at = 2 * local, jb->also = 2 * local + 1;
+                jb->at = tile_row(u, l, s, col);
+                jb->also = s + 2 < S && w->uni[local + U] ? -1 : tile_row(u, l, s + 1, col);
                 jb->what = BAD_HSV_NEIGHBOURS, jb->where = h;
+                ++n_jobs;
+            }
+            if (step > 1 && s % step && s + 1 != S)
+                continue; /* copied from a kept sector */
+            for (uint32_t col = 0; col < U; ++col) {
+                const int64_t hb = ((int64_t)l * (S - 1) + s - 1) * U + col, ha = hb + U; /* in the cluster */
+                if ((s > 0 && w->uni[hb]) || (s + 1 < S && w->uni[ha]))
+                    continue; /* a uniform HSV's record shows on its row */
+                const int64_t local = ((int64_t)s * L + l) * U + col, n = sector0 + local;
+                const double *p = w->phi + local * m;
+                job *jb = w->jobs + n_jobs;
+                float *ang = w->angles + n_jobs * m;
+                double *lit = w->lits + n_jobs * nl;
+                for (int i = 0; i < m; ++i)
+                    ang[i] = (float)p[i];
+                for (int i = 0; i < u->n_lights; ++i)
+                    lit[i] = u->lit[i] ? u->lit[i][n] : -1.0;
+                if (!share_ok(u, n))
+                    return fail(c, BAD_SHARE, (uint64_t)n), -1;
+                jb->ids = u->sector_ids + HRIRDB_KMAX * n, jb->ws = u->sector_w + HRIRDB_KMAX * n;
+                jb->world = u->world_lit ? (float)u->world_lit[n] : 0.0f;
+                jb->at = tile_row(u, l, s, col), jb->also = -1;
+                jb->what = BAD_SECTOR_NEIGHBOURS, jb->where = n;
                 ++n_jobs;
             }
         }

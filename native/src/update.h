@@ -2,10 +2,12 @@
  *
  * The arithmetic of hrir/satf.py's numpy path (MapBuilder.update), which the
  * tests hold it to: per sector the view and light azimuths, per HSV eq. 6's
- * uniformity test, one record at the mean parameters for a uniform HSV or each
- * sector's own for the others (eq. 7 is the bilinear filter between the two
- * rows), written into the reflectance, α and world atlases at the texels
- * hrir.shells.hsv_texels gives, then eq. 12's self-shadow from the α of the
+ * uniformity test, one texel row a sector (an HSV spans its two sectors' rows;
+ * eq. 7 is the bilinear filter between them) showing the record at the mean
+ * parameters of a uniform HSV beside it (its top row before its bottom) or
+ * else the sector's own, written into the reflectance, α and world atlases at
+ * the texels hrir.shells.hsv_texels gives (a bottom row that the HSV above
+ * starts on is written once), then eq. 12's self-shadow from the α of the
  * layers outside. The static part (sector axes, DB neighbours, eq. 6's τ
  * part, texels) is the caller's, found once per groom.
  */
