@@ -141,11 +141,15 @@ def production(camera, key) -> dict:
     return out
 
 
-def upload_300k(size=(3680, 2560)) -> dict:
-    """The upload at the production atlas (hrir.satf.Images straight into
+TWO_ROWS_AN_HSV = (3680, 2560)  # the production atlas before its rows were shared by neighbouring HSVs
+
+
+def upload_300k(size) -> dict:
+    """The upload at the production atlas `size` (hrir.satf.Images straight into
     Image.pixels, as operators/map_images.write does): one light's one image
     (slot 0 beside α), two lights' two images, beside the interleaving of two
-    images the maps needed before they were written as the images' channels."""
+    images the maps needed before they were written as the images' channels,
+    and one light's image at the atlas of two rows an HSV (the layout before)."""
     import bpy
 
     h, w = size
@@ -170,13 +174,29 @@ def upload_300k(size=(3680, 2560)) -> dict:
         for target in targets:
             target.update()
 
-    t = common.interleaved(5, one_light=lambda: channels(1), two_lights=lambda: channels(2), interleaved=interleaved)
-    for target in targets:
+    old_h, old_w = TWO_ROWS_AN_HSV
+    before = satf.Images.new(old_h, old_w)
+    old_target = bpy.data.images.new("bench before", old_w, old_h, alpha=True, float_buffer=True)
+
+    def two_rows_an_hsv():
+        old_target.pixels.foreach_set(before.opacity.ravel())
+        old_target.update()
+
+    t = common.interleaved(
+        5,
+        one_light=lambda: channels(1),
+        two_lights=lambda: channels(2),
+        interleaved=interleaved,
+        two_rows_an_hsv=two_rows_an_hsv,
+    )
+    for target in (*targets, old_target):
         bpy.data.images.remove(target)
     return {
         "upload_ms_300k": 1e3 * t["one_light"],
         "upload_ms_300k_two_images": 1e3 * t["two_lights"],
         "upload_ms_300k_interleaved": 1e3 * t["interleaved"],
+        "upload_ms_300k_two_rows_an_hsv": 1e3 * t["two_rows_an_hsv"],
+        "upload_atlas": [h, w],
     }
 
 
@@ -259,8 +279,8 @@ def main():
     }
     figures.update({f"stage_ms_{k}": statistics.median(v) for k, v in stages.items()})
     figures.update(blender_frames())
-    figures.update(upload_300k())
     figures.update(production(camera, key))
+    figures.update(upload_300k(tuple(figures["production_atlas"])))
     settings = {
         "runs": RUNS,
         "groom": "hrir.synthetic.scalp_groom(21000, 32), cluster.build(clusters=40), shells defaults but 32 sections",

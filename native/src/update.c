@@ -111,14 +111,14 @@ typedef struct scratch {
     uint8_t *uni;
     job *jobs;
     float *angles, *carried;
-    float *alpha, *shadow, *world, *reflectance; /* the tile's maps; reflectance: one tile a light */
+    float *alpha, *world, *reflectance;          /* the tile's maps; reflectance: one tile a light */
     size_t tile;                                 /* floats a map of the tile */
 } scratch;
 
 static void scratch_free(scratch *w)
 {
     free(w->phi), free(w->lits), free(w->uni), free(w->jobs), free(w->angles), free(w->carried);
-    free(w->alpha), free(w->shadow), free(w->world), free(w->reflectance);
+    free(w->alpha), free(w->world), free(w->reflectance);
     memset(w, 0, sizeof *w);
 }
 
@@ -129,13 +129,12 @@ static int scratch_alloc(scratch *w, const satf_update *u, const satf_update_map
     w->tile = (size_t)u->layers * u->sections * u->sectors * P;
     w->phi = malloc(sizeof(double) * sectors * m), w->lits = malloc(sizeof(double) * most * nl);
     w->uni = malloc(sectors), w->jobs = malloc(sizeof(job) * most), w->angles = malloc(sizeof(float) * most * m);
-    w->carried = malloc(sizeof(float) * u->sectors * P);
+    w->carried = malloc(sizeof(float) * w->tile / u->layers); /* eq. 12's sums over the layers outside: one plane */
     w->alpha = malloc(sizeof(float) * w->tile);
     w->reflectance = u->n_lights ? malloc(sizeof(float) * w->tile * u->n_lights) : NULL;
-    w->shadow = out->shadow ? malloc(sizeof(float) * w->tile) : NULL;
     w->world = out->world ? malloc(sizeof(float) * w->tile) : NULL;
     if (w->phi && w->lits && w->uni && w->jobs && w->angles && w->carried && w->alpha &&
-        (w->reflectance || !u->n_lights) && (w->shadow || !out->shadow) && (w->world || !out->world))
+        (w->reflectance || !u->n_lights) && (w->world || !out->world))
         return HRIRDB_OK;
     scratch_free(w);
     return HRIRDB_ENOMEM;
@@ -186,44 +185,33 @@ static int write_record(const run_ctx *c, const scratch *w, const job *jb, const
 
 static float clip01(float x) { return x < 0 ? 0 : (x > 1 ? 1 : x); }
 
-/* Eq. 12 over the tile's layers at every texel, from the outside in (the
- * arithmetic of hrir.shadow.self_shadow): a layer's rows are one plane of the
- * tile, S x U x P floats. */
-static void shadow_tile(const run_ctx *c, const scratch *w)
+/* Eq. 12 at one tile row of layer l (the arithmetic of hrir.shadow.self_shadow),
+ * the layers taken from the outside in: `carry` holds, per texel of the row,
+ * the α of the layers outside so far (their sum, or the product's factors). */
+static void shade_row(const run_ctx *c, int l, const float *a, float *carry, float *o, uint32_t P)
 {
     const satf_update *u = c->u;
-    const uint32_t L = u->layers;
-    const size_t plane = w->tile / L;
     const float k = (float)u->k_shadow, minus_k = (float)-u->k_shadow;
     const int sum = u->shadow_form == SATF_SHADOW_SUM;
-    const size_t step = u->sectors * (size_t)hrirdb_get_params(c->db)->pixels; /* the carried buffer's floats */
-    for (size_t from = 0; from < plane; from += step) {
-        float *carry = w->carried;
-        const float *a = w->alpha + (L - 1) * plane + from;
-        float *o = w->shadow + (L - 1) * plane + from;
-        const size_t n = from + step <= plane ? step : plane - from;
-        for (size_t j = 0; j < n; ++j) {
+    if (l == (int)u->layers - 1) {
+        for (uint32_t j = 0; j < P; ++j) {
             o[j] = 1.0f;
             carry[j] = sum ? clip01(a[j]) : clip01(1.0f - k * clip01(a[j]));
         }
-        for (int l = (int)L - 2; l >= 0; --l) {
-            a = w->alpha + l * plane + from, o = w->shadow + l * plane + from;
-            if (sum) {
-                for (size_t j = 0; j < n; ++j) {
-                    const float x = carry[j] * minus_k + 1.0f;
-                    o[j] = x > 0 ? x : 0;
-                }
-                if (l)
-                    for (size_t j = 0; j < n; ++j)
-                        carry[j] += clip01(a[j]);
-            } else {
-                for (size_t j = 0; j < n; ++j)
-                    o[j] = carry[j];
-                if (l)
-                    for (size_t j = 0; j < n; ++j)
-                        carry[j] *= clip01(clip01(a[j]) * minus_k + 1.0f);
-            }
+    } else if (sum) {
+        for (uint32_t j = 0; j < P; ++j) {
+            const float x = carry[j] * minus_k + 1.0f;
+            o[j] = x > 0 ? x : 0;
         }
+        if (l)
+            for (uint32_t j = 0; j < P; ++j)
+                carry[j] += clip01(a[j]);
+    } else {
+        for (uint32_t j = 0; j < P; ++j)
+            o[j] = carry[j];
+        if (l)
+            for (uint32_t j = 0; j < P; ++j)
+                carry[j] *= clip01(clip01(a[j]) * minus_k + 1.0f);
     }
 }
 
@@ -287,8 +275,8 @@ static void store_texel(float *to, __m128 v)
 }
 #endif
 
-/* One tile row into the atlases at `at` (a texel index). */
-static void flush_row(const run_ctx *c, const scratch *w, size_t from, int64_t at)
+/* One tile row (and its eq. 12 shadow `shade`, or NULL) into the atlases at `at` (a texel index). */
+static void flush_row(const run_ctx *c, const scratch *w, size_t from, const float *shade, int64_t at)
 {
     const satf_update *u = c->u;
     const satf_update_maps *out = c->out;
@@ -298,7 +286,7 @@ static void flush_row(const run_ctx *c, const scratch *w, size_t from, int64_t a
     if (out->whole_texels) { /* R α, G shadow (1 without), B world (1 without), A light 0's (0 without) */
         float *to = out->alpha + at;
         for (uint32_t j = 0; j < P; ++j) {
-            const float t[4] = {w->alpha[from + j], w->shadow ? w->shadow[from + j] : 1.0f,
+            const float t[4] = {w->alpha[from + j], shade ? shade[j] : 1.0f,
                                 w->world ? w->world[from + j] : 1.0f, u->n_lights ? w->reflectance[from + j] : 0.0f};
 #ifdef HAVE_STREAM
             store_texel(to + 4 * j, _mm_loadu_ps(t));
@@ -313,30 +301,36 @@ static void flush_row(const run_ctx *c, const scratch *w, size_t from, int64_t a
     copy_pixels(out->alpha + at, w->alpha + from, P, st);
     for (int n = 0; n < u->n_lights; ++n)
         copy_pixels(out->reflectance[n] + at, w->reflectance + n * w->tile + from, P, st);
-    if (out->shadow)
-        copy_pixels(out->shadow + at, w->shadow + from, P, st);
+    if (shade)
+        copy_pixels(out->shadow + at, shade, P, st);
     if (out->world)
         copy_pixels(out->world + at, w->world + from, P, st);
 }
 
-/* The tile's maps into the atlases: every HSV's top row, and its bottom row
- * unless the HSV above starts on it (the texels hrir.shells.hsv_texels gives
- * share them; any other layout gets both), HSV by HSV in face order, which
- * within a layer is the atlas' row order. */
+/* The tile's maps into the atlases, eq. 12 made on the way: layer by layer
+ * from the outside in, each sector's row at the top row of the HSV it starts
+ * and at the bottom row of the HSV it ends, once where the two are the same
+ * texels (as hrir.shells.hsv_texels lays them out; any other layout gets
+ * both), in face order within a layer, which is the atlas' row order. */
 static void flush_tile(const run_ctx *c, const scratch *w, uint32_t cl)
 {
     const satf_update *u = c->u;
-    const uint32_t L = u->layers, S = u->sections, U = u->sectors;
-    const size_t P = hrirdb_get_params(c->db)->pixels;
+    const uint32_t L = u->layers, S = u->sections, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
+    const size_t plane = w->tile / L;
     const int64_t *texel = u->texel + (int64_t)cl * L * (S - 1) * U;
-    for (uint32_t l = 0; l < L; ++l)
-        for (uint32_t s = 0; s + 1 < S; ++s)
+    float shade[HRIRDB_MAX_PIXELS];
+    for (int l = (int)L - 1; l >= 0; --l)
+        for (uint32_t s = 0; s < S; ++s)
             for (uint32_t col = 0; col < U; ++col) {
-                const int64_t h = ((int64_t)l * (S - 1) + s) * U + col, top = texel[h];
-                flush_row(c, w, (size_t)tile_row(u, l, s, col) * P, top);
-                if (s + 2 < S && texel[h + U] == top + u->map_width)
-                    continue; /* the HSV above writes it as its top row */
-                flush_row(c, w, (size_t)tile_row(u, l, s + 1, col) * P, top + u->map_width);
+                const size_t from = (size_t)tile_row(u, (uint32_t)l, s, col) * P;
+                if (c->out->shadow)
+                    shade_row(c, l, w->alpha + from, w->carried + (from - l * plane), shade, P);
+                const int64_t h = ((int64_t)l * (S - 1) + s) * U + col; /* the HSV it starts (s < S - 1) */
+                const int64_t top = s + 1 < S ? texel[h] : -1, bottom = s > 0 ? texel[h - U] + u->map_width : -1;
+                if (top >= 0)
+                    flush_row(c, w, from, c->out->shadow ? shade : NULL, top);
+                if (bottom >= 0 && bottom != top)
+                    flush_row(c, w, from, c->out->shadow ? shade : NULL, bottom);
             }
 }
 
@@ -504,8 +498,6 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
             break;
         if (step > 1)
             copy_kept_rows(c, w, step);
-        if (c->out->shadow)
-            shadow_tile(c, w);
         flush_tile(c, w, (uint32_t)cl);
     }
 #ifdef HAVE_STREAM
