@@ -16,6 +16,32 @@ int hrirdb_layout_of(const hrirdb_params *p, hrirdb_layout *lay)
     return HRIRDB_OK;
 }
 
+unsigned char *hrirdb_image_alloc(size_t size, size_t records_at, int zero, unsigned char **block)
+{
+    *block = NULL;
+    if (size > SIZE_MAX - HRIRDB_RECORD_ALIGN)
+        return NULL;
+    unsigned char *b = zero ? calloc(1, size + HRIRDB_RECORD_ALIGN) : malloc(size + HRIRDB_RECORD_ALIGN);
+    if (!b)
+        return NULL;
+    const uintptr_t at = (uintptr_t)b + records_at % HRIRDB_RECORD_ALIGN;
+    const size_t shift = (HRIRDB_RECORD_ALIGN - at % HRIRDB_RECORD_ALIGN) % HRIRDB_RECORD_ALIGN;
+    *block = b;
+    return b + (shift & ~(size_t)7); /* the header's 8-byte fields stay aligned (records then may not be) */
+}
+
+size_t hrirdb_records_at(const void *header, size_t bytes)
+{
+    hrirdb_header h;
+    if (!header || bytes < sizeof h)
+        return 0;
+    memcpy(&h, header, sizeof h);
+    hrirdb_layout lay;
+    if (hrirdb_params_check(&h.params, NULL) || hrirdb_layout_of(&h.params, &lay))
+        return 0;
+    return sizeof(hrirdb_header) + lay.records;
+}
+
 void hrirdb_bind_pointers(hrirdb *db, const hrirdb_layout *lay)
 {
     unsigned char *payload = db->base + sizeof(hrirdb_header);
@@ -40,7 +66,7 @@ int hrirdb_new(const hrirdb_params *p, hrirdb **out, hrirdb_error *err)
     if (!db)
         return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the DB handle");
     db->size = sizeof(hrirdb_header) + lay.end;
-    db->base = calloc(1, db->size);
+    db->base = hrirdb_image_alloc(db->size, sizeof(hrirdb_header) + lay.records, 1, &db->block);
     if (!db->base) {
         free(db);
         return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for %zu bytes of records",

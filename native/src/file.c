@@ -98,7 +98,7 @@ void hrirdb_release(hrirdb *db)
     if (!db)
         return;
     hrirdb_index_free(db);
-    free(db->base);
+    free(db->block);
     free(db);
 }
 
@@ -180,10 +180,10 @@ typedef struct payload_digest {
     int nonfinite;
 } payload_digest;
 
-/* Verify a whole file image (a malloc block) and wrap it in a handle that owns
- * it; on failure the image is freed here. `digest`, when not NULL, is the
- * hash of everything after the header, taken as it was read. */
-static int adopt(unsigned char *base, size_t size, const payload_digest *digest,
+/* Verify a whole file image (in `block`, from hrirdb_image_alloc) and wrap it
+ * in a handle that owns it; on failure the block is freed here. `digest`, when
+ * not NULL, is the hash of everything after the header, taken as it was read. */
+static int adopt(unsigned char *base, unsigned char *block, size_t size, const payload_digest *digest,
                  const char *name, hrirdb **out, hrirdb_error *err)
 {
     int rc = HRIRDB_OK;
@@ -216,9 +216,10 @@ static int adopt(unsigned char *base, size_t size, const payload_digest *digest,
     if (!rc && !db)
         rc = hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the DB handle");
     if (rc) {
-        free(base);
+        free(block);
         return rc;
     }
+    db->block = block;
     db->base = base;
     db->size = size;
     db->loaded = 1;
@@ -252,14 +253,18 @@ int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
      * happens to its file (a private mapping's page not yet copied follows writes
      * to the file, and a truncated file raises SIGBUS on access). */
     const size_t size = (size_t)file_size;
-    unsigned char *image = malloc(size ? size : 1);
+    /* the header first: where its records start places the image (hrirdb_image_alloc) */
+    unsigned char header[sizeof(hrirdb_header)];
+    const size_t head = size < sizeof(hrirdb_header) ? size : sizeof(hrirdb_header);
+    int got = plat_read(f, header, head) == (long long)head ? 0 : -1;
+    unsigned char *block;
+    unsigned char *image = hrirdb_image_alloc(size, got ? 0 : hrirdb_records_at(header, head), 0, &block);
     if (!image) {
         plat_close(f);
         return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for %s (%zu bytes)", path, size);
     }
-    /* header, then the rest in chunks hashed as they arrive (still in cache) */
-    const size_t head = size < sizeof(hrirdb_header) ? size : sizeof(hrirdb_header);
-    int got = plat_read(f, image, head) == (long long)head ? 0 : -1;
+    memcpy(image, header, head);
+    /* then the rest in chunks hashed as they arrive (still in cache) */
     hash_state hs;
     hash_init(&hs);
     const size_t chunk = (size_t)1 << 20; /* a multiple of the hash's 32-byte blocks */
@@ -275,7 +280,7 @@ int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
     snprintf(why, sizeof why, "%s", plat_read_error(f));
     plat_close(f);
     if (got != 0 || more != 0) {
-        free(image);
+        free(block);
         if (got != 0)
             return hrirdb_fail(err, HRIRDB_ETRUNCATED, "%s changed size while it was read%s%s",
                                path, why[0] ? ": " : "", why);
@@ -285,7 +290,7 @@ int hrirdb_load(const char *path, hrirdb **out, hrirdb_error *err)
     if (size > head)
         digest.hash = hash_finish(&hs, image + size - (size - head) % 32, size - head,
                                   &digest.nonfinite);
-    return adopt(image, size, size > head ? &digest : NULL, path, out, err);
+    return adopt(image, block, size, size > head ? &digest : NULL, path, out, err);
 }
 
 int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error *err)
@@ -293,10 +298,11 @@ int hrirdb_load_memory(const void *data, size_t size, hrirdb **out, hrirdb_error
     if (!out || (!data && size))
         return hrirdb_fail(err, HRIRDB_EINVAL, "out or data is NULL");
     *out = NULL;
-    unsigned char *copy = malloc(size ? size : 1);
+    unsigned char *block;
+    unsigned char *copy = hrirdb_image_alloc(size, hrirdb_records_at(data, size), 0, &block);
     if (!copy)
         return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for %zu bytes", size);
     if (size)
         memcpy(copy, data, size);
-    return adopt(copy, size, NULL, "the buffer", out, err);
+    return adopt(copy, block, size, NULL, "the buffer", out, err);
 }

@@ -28,6 +28,7 @@ typedef struct hrirdb_header {
 #define HRIRDB_BYTE_ORDER_TAG 0x01020304u
 
 struct hrirdb {
+    unsigned char *block;  /* the allocation: base lies in it (hrirdb_image_alloc) */
     unsigned char *base;   /* header, then payload */
     size_t size;
     int loaded;            /* 1: read from a file or a buffer (never rebuilt) */
@@ -51,6 +52,16 @@ int hrirdb_fail(hrirdb_error *err, int code, const char *fmt, ...);
 typedef struct hrirdb_layout {
     size_t features, weights, sigma, records, end;
 } hrirdb_layout;
+/* A DB image of `size` bytes (header, then payload) whose records start at a
+ * multiple of HRIRDB_RECORD_ALIGN in memory, `records_at` bytes into it: a
+ * record's e and α rows (64 bytes each at P = 16) then lie in one cache line
+ * each, not across two (where records_at is a multiple of 8, as the layout
+ * makes it for an even sample count: the header's 8-byte fields stay aligned).
+ * Returns the image (in *block, the allocation to free), or NULL. `zero`: cleared. */
+#define HRIRDB_RECORD_ALIGN 128
+unsigned char *hrirdb_image_alloc(size_t size, size_t records_at, int zero, unsigned char **block);
+/* Where the records of a DB with this header would start (0 when the header is not a valid one). */
+size_t hrirdb_records_at(const void *header, size_t bytes);
 int hrirdb_layout_of(const hrirdb_params *p, hrirdb_layout *lay);
 void hrirdb_bind_pointers(hrirdb *db, const hrirdb_layout *lay);
 

@@ -500,6 +500,8 @@ static void test_file(void)
                      record_floats(&p) * sizeof(float)) == 0);
         CHECK(memcmp(hrirdb_get_params(back), &p, sizeof p) == 0);
         CHECK(hrirdb_build(back, 1, NULL, NULL, &err) == HRIRDB_ESTATE);
+        /* an even sample count: records at 128 bytes in memory, built or loaded (a row one cache line) */
+        CHECK(p.samples % 2 || ((uintptr_t)hrirdb_records(db) % 128 == 0 && (uintptr_t)hrirdb_records(back) % 128 == 0));
     }
     hrirdb_release(back);
     size_t n = 0;
