@@ -163,11 +163,14 @@ static int write_record(const run_ctx *c, const scratch *w, const job *jb, const
         }
         if (!u->n_lights)
             break;
-        const float share = lit[n] < 0 ? 1.0f : (float)lit[n];
         float *re = w->reflectance + (size_t)n * w->tile + at;
-        for (uint32_t j = 0; j < P; ++j) {
-            float r = an[j] <= ALPHA_FLOOR ? 0.0f : e[j] / (an[j] > ALPHA_FLOOR ? an[j] : ALPHA_FLOOR);
-            re[j] = lit[n] < 0 ? r : r * share;
+        if (lit[n] < 0) /* all of the light: re = e / α */
+            for (uint32_t j = 0; j < P; ++j)
+                re[j] = an[j] <= ALPHA_FLOOR ? 0.0f : e[j] / (an[j] > ALPHA_FLOOR ? an[j] : ALPHA_FLOOR);
+        else {
+            const float share = (float)lit[n];
+            for (uint32_t j = 0; j < P; ++j)
+                re[j] = (an[j] <= ALPHA_FLOOR ? 0.0f : e[j] / (an[j] > ALPHA_FLOOR ? an[j] : ALPHA_FLOOR)) * share;
         }
         if (also >= 0)
             memcpy(re + (also - (int64_t)at), re, sizeof(float) * P);
@@ -402,7 +405,7 @@ static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double 
 }
 
 /* The records cluster cl needs, as jobs (tile rows to write), in the order
- * their rows lie: per layer and section, a uniform HSV's one at its mean on
+ * the sectors lie: per section and layer, a uniform HSV's one at its mean on
  * its top row and on its bottom row unless the HSV above is uniform too (that
  * one's top row before this one's bottom), then each sector's own where
  * neither HSV beside it is uniform (hrir.satf). Returns the count, or -1 after fail(). */
@@ -413,8 +416,8 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
     const int m = c->n_phi, nl = u->n_lights ? u->n_lights : 1;
     const int64_t hsv0 = (int64_t)cl * L * (S - 1) * U, sector0 = (int64_t)cl * S * L * U;
     int64_t n_jobs = 0;
-    for (uint32_t l = 0; l < L; ++l)
-        for (uint32_t s = 0; s < S; ++s) {
+    for (uint32_t s = 0; s < S; ++s) /* the sectors' order: their neighbours and shares are read in turn */
+        for (uint32_t l = 0; l < L; ++l) {
             for (uint32_t col = 0; s + 1 < S && col < U; ++col) {
                 const int64_t local = ((int64_t)l * (S - 1) + s) * U + col, h = hsv0 + local;
                 if (!w->uni[local])
