@@ -1,6 +1,8 @@
 """The native tracer and DB against the numpy reference, and the hard cases of NOTES §5."""
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -140,3 +142,39 @@ def test_extreme_parameters_stay_finite():
         params = db.DBParams(grid=8, pixels=8).replace(**changes)
         e, a = db.trace(params, density, min(sigma * 10, 1.0), 0.3, 2.0)
         assert finite_in_range(e, a), changes
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="transparent huge pages are Linux's")
+def test_a_large_db_aligns_its_records_and_asks_for_huge_pages(tmp_path):
+    """The default DB (31 MB): records at 128 bytes (a 64-byte row one cache line), built or
+    loaded, and its memory advised for huge pages (its look-ups land anywhere in it)."""
+    from satf_hair_native import _hrirdb
+
+    if db.native.ext is not _hrirdb:
+        pytest.skip("the numpy fallback is in use")
+    built = db.build()
+    path = tmp_path / "default.hrirdb"
+    built.save(path)
+    loaded = db.load(path)
+    thp = Path("/sys/kernel/mm/transparent_hugepage/enabled")
+    asked = thp.exists() and "[never]" not in thp.read_text()
+    for d in (built, loaded):
+        records = _hrirdb._lib.hrirdb_records(d._native._h)
+        assert records % 128 == 0
+        if asked:  # the mapping holding the records' middle carries the advice ("hg" in VmFlags)
+            p = d.params
+            middle = records + p.samples * p.view_bins * p.light_bins * 2 * p.pixels * 4 // 2
+            assert "hg" in _vm_flags(middle).split()
+
+
+def _vm_flags(address: int) -> str:
+    """The VmFlags of this process's mapping that holds `address` (/proc/self/smaps)."""
+    inside = False
+    for line in Path("/proc/self/smaps").read_text().splitlines():
+        head = line.split()[0]
+        if "-" in head and ":" not in head:
+            lo, hi = (int(x, 16) for x in head.split("-"))
+            inside = lo <= address < hi
+        elif inside and line.startswith("VmFlags:"):
+            return line[len("VmFlags:") :]
+    raise AssertionError(f"no mapping holds {address:#x}")

@@ -1,5 +1,6 @@
 /* build.c — the DB handle: layout, allocation, and the threaded build (NOTES §6). */
 #include "internal.h"
+#include "platform.h"
 
 #include <stdlib.h>
 #include <string.h>
@@ -16,6 +17,8 @@ int hrirdb_layout_of(const hrirdb_params *p, hrirdb_layout *lay)
     return HRIRDB_OK;
 }
 
+#define LARGE_PAGES_FROM ((size_t)4 << 20) /* a DB this large asks for large pages (the default one is 31 MB) */
+
 unsigned char *hrirdb_image_alloc(size_t size, size_t records_at, int zero, unsigned char **block)
 {
     *block = NULL;
@@ -27,6 +30,8 @@ unsigned char *hrirdb_image_alloc(size_t size, size_t records_at, int zero, unsi
     const uintptr_t at = (uintptr_t)b + records_at % HRIRDB_RECORD_ALIGN;
     const size_t shift = (HRIRDB_RECORD_ALIGN - at % HRIRDB_RECORD_ALIGN) % HRIRDB_RECORD_ALIGN;
     *block = b;
+    if (size >= LARGE_PAGES_FROM)
+        plat_prefer_large_pages(b, size + HRIRDB_RECORD_ALIGN); /* before its pages are first touched */
     return b + (shift & ~(size_t)7); /* the header's 8-byte fields stay aligned (records then may not be) */
 }
 

@@ -7,6 +7,7 @@
 #else
 #define _POSIX_C_SOURCE 200809L
 #define _DARWIN_C_SOURCE /* sysconf's _SC_NPROCESSORS_ONLN on macOS */
+#define _DEFAULT_SOURCE  /* madvise's MADV_HUGEPAGE on Linux */
 #endif
 
 #include "platform.h"
@@ -21,6 +22,7 @@
 
 #ifndef _WIN32 /* ------------------------------------------------------ POSIX */
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
@@ -134,6 +136,18 @@ int plat_cores(void)
 {
     const long cores = sysconf(_SC_NPROCESSORS_ONLN);
     return cores < 1 ? 1 : (cores > 1 << 16 ? 1 << 16 : (int)cores);
+}
+
+void plat_prefer_large_pages(void *p, size_t n)
+{
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    const uintptr_t huge = (uintptr_t)1 << 21; /* the 2 MiB pages of transparent huge pages */
+    const uintptr_t lo = ((uintptr_t)p + huge - 1) & ~(huge - 1), hi = ((uintptr_t)p + n) & ~(huge - 1);
+    if (hi > lo)
+        (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE); /* a hint: refused, the pages stay small */
+#else
+    (void)p, (void)n;
+#endif
 }
 
 void plat_nap_ms(int ms)
@@ -351,6 +365,11 @@ int plat_cores(void)
 {
     const DWORD n = GetActiveProcessorCount(ALL_PROCESSOR_GROUPS);
     return n < 1 ? 1 : (n > 1 << 16 ? 1 << 16 : (int)n);
+}
+
+void plat_prefer_large_pages(void *p, size_t n)
+{
+    (void)p, (void)n; /* large pages need a privilege Windows grants no artist by default */
 }
 
 void plat_nap_ms(int ms) { Sleep((DWORD)ms); }

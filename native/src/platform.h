@@ -37,6 +37,10 @@ wchar_t *plat_wide_path(const char *path);
 #endif
 
 int plat_cores(void);
+/* Ask for [p, p + n) to be backed by large pages where the OS does that on
+ * request (Linux's transparent huge pages): a DB's look-ups land anywhere in
+ * tens of MB and then miss the TLB far less. A hint; elsewhere nothing. */
+void plat_prefer_large_pages(void *p, size_t n);
 void plat_nap_ms(int ms);
 
 typedef struct plat_thread {
