@@ -13,7 +13,7 @@ WHEEL     := wheels/satf_hair_native-$(NATIVE_VERSION)-py3-none-manylinux_2_17_x
 WHEELS    := $(WHEEL) $(addprefix wheels/satf_hair_native-$(NATIVE_VERSION)-py3-none-, \
                manylinux_2_17_aarch64.whl win_amd64.whl macosx_11_0_arm64.whl macosx_10_13_x86_64.whl)
 NATIVE_SRC := $(wildcard native/src/*.c native/src/*.h native/satf_hair_native/*.py) native/build.py
-CFLAGS_C  := -std=c11 -Wall -Wextra -Werror -g
+CFLAGS_C  := -std=c11 -Wall -Wextra -Werror -g -ffp-contract=off
 BENCH     ?=
 
 .PHONY: demo test bench study setup native wheels platforms emulators ctest ctest-asan fuzz-smoke fuzz clang lint \

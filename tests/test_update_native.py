@@ -238,7 +238,8 @@ def test_no_cluster_in_view_keeps_every_texel(builders, groom_shells):
 
 def test_level_of_detail_follows_the_screen(builders, groom_shells):
     """Far away (sections a pixel or two long on screen) a cluster gets records for every 2nd or
-    4th section only, each HSV row its nearest kept sector's; near, the full maps."""
+    4th section only, the rows between two kept ones their linear blend by section (eq. 7 across
+    the kept sections, float32 as the native code does it); near, the full maps."""
     fast, _ = builders
     near = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0], width=4096, height=4096)
     assert not satf.lod_levels(near, *fast.cluster_spheres, fast.section_lengths).any()
@@ -250,22 +251,30 @@ def test_level_of_detail_follows_the_screen(builders, groom_shells):
     levels = satf.lod_levels(far, *fast.cluster_spheres, fast.section_lengths)
     assert (levels == 2).all()
     coarse = fast.update(far, [SUN], lod=True)
+    exact = fast.update(far, [SUN], kappa=0.0)  # every sector its own record
     assert coarse.levels == (0, 0, groom_shells.clusters) and coarse.uniform == 0.0
-    assert coarse.lookups < fast.update(far, [SUN], kappa=0.0).lookups
+    assert coarse.lookups < exact.lookups
     assert np.isfinite(coarse.alpha).all() and np.isfinite(coarse.reflectance[0]).all()
     _, _, x0, y0 = shells.hsv_texels(groom_shells, fast.db.params.pixels)
     p, n = fast.db.params.pixels, groom_shells.sections
-    rows = y0.reshape(groom_shells.clusters, groom_shells.layers, n - 1, groom_shells.sectors)
-    cols = x0.reshape(rows.shape)
+    top = y0.reshape(groom_shells.clusters, groom_shells.layers, n - 1, groom_shells.sectors)
+    cols = x0.reshape(top.shape)
+
+    def row(sector, maps, c=0, layer=1, u=2):  # sector's texel row of cluster c, layer, sector column u
+        y = top[c, layer, sector, u] if sector < n - 1 else top[c, layer, n - 2, u] + 1
+        return maps[y, cols[c, layer, 0, u] : cols[c, layer, 0, u] + p]
+
     step = 4  # level 2
-    for s in range(n - 1):  # cluster 0, layer 1, sector 2: each row is its nearest kept sector's
-        for side, sector in ((0, s), (1, s + 1)):
-            below = sector // step * step
-            above = min(below + step, n - 1)
-            kept = below if sector - below <= above - sector else above
-            source = rows[0, 1, kept, 2] if kept < n - 1 else rows[0, 1, n - 2, 2] + 1
-            x = slice(cols[0, 1, s, 2], cols[0, 1, s, 2] + p)
-            np.testing.assert_array_equal(coarse.alpha[rows[0, 1, s, 2] + side, x], coarse.alpha[source, x])
+    for sector in range(n):
+        below = sector // step * step
+        above = min(below + step, n - 1)
+        for got, own in ((coarse.alpha, exact.alpha), (coarse.reflectance[0], exact.reflectance[0])):
+            if sector in (below, above):  # kept: its own record
+                np.testing.assert_array_equal(row(sector, got), row(sector, own))
+                continue
+            t = np.float32(sector - below) / np.float32(above - below)
+            want = (np.float32(1.0) - t) * row(below, own) + t * row(above, own)
+            np.testing.assert_array_equal(row(sector, got), want)
 
 
 def test_the_numpy_backend_fills_images_as_the_native_one(builders):

@@ -228,39 +228,45 @@ static uint32_t lod_step(const satf_update *u, uint32_t cl)
     return step < most ? step : (most > 1 ? most : 1);
 }
 
-/* The kept sector nearest to sector s (multiples of step, and the last): a lower one on ties. */
-static uint32_t kept_sector(uint32_t s, uint32_t step, uint32_t S)
-{
-    const uint32_t below = s / step * step, above = below + step < S - 1 ? below + step : S - 1;
-    return s - below <= above - s ? below : above;
-}
-
 /* The tile row of sector (s, l, col): the top row of HSV (l, s, col), the bottom row of HSV (l, s - 1, col). */
 static int64_t tile_row(const satf_update *u, uint32_t l, uint32_t s, uint32_t col)
 {
     return ((int64_t)l * u->sections + s) * u->sectors + col;
 }
 
-static void copy_row(const run_ctx *c, const scratch *w, int64_t from, int64_t to)
+/* `to` = (1 − t) `lo` + t `hi`, P floats. */
+static void lerp_row(float *to, const float *lo, const float *hi, float t, size_t P)
 {
-    const size_t P = hrirdb_get_params(c->db)->pixels;
-    memcpy(w->alpha + to * P, w->alpha + from * P, sizeof(float) * P);
-    for (int n = 0; n < c->u->n_lights; ++n)
-        memcpy(w->reflectance + n * w->tile + to * P, w->reflectance + n * w->tile + from * P, sizeof(float) * P);
-    if (w->world)
-        memcpy(w->world + to * P, w->world + from * P, sizeof(float) * P);
+    for (size_t j = 0; j < P; ++j)
+        to[j] = (1.0f - t) * lo[j] + t * hi[j];
 }
 
-/* At a coarser level every sector's row shows its nearest kept sector's record. */
-static void copy_kept_rows(const run_ctx *c, const scratch *w, uint32_t step)
+/* At a coarser level only every step-th sector's row (and the last's) has a
+ * record; the rows between two kept ones are their linear blend by section,
+ * eq. 7 across the kept sections: α, each light's re and the world's light.
+ * The numpy twin is in tests/test_update_native.py. */
+static void blend_kept_rows(const run_ctx *c, const scratch *w, uint32_t step)
 {
     const satf_update *u = c->u;
     const uint32_t L = u->layers, S = u->sections, U = u->sectors;
+    const size_t P = hrirdb_get_params(c->db)->pixels;
     for (uint32_t l = 0; l < L; ++l)
         for (uint32_t s = 0; s < S; ++s) {
-            const uint32_t k = kept_sector(s, step, S);
-            for (uint32_t col = 0; k != s && col < U; ++col)
-                copy_row(c, w, tile_row(u, l, k, col), tile_row(u, l, s, col));
+            const uint32_t below = s / step * step, above = below + step < S - 1 ? below + step : S - 1;
+            if (s == below || s == above)
+                continue; /* kept */
+            const float t = (float)(s - below) / (float)(above - below);
+            for (uint32_t col = 0; col < U; ++col) {
+                const size_t to = (size_t)tile_row(u, l, s, col) * P, lo = (size_t)tile_row(u, l, below, col) * P,
+                             hi = (size_t)tile_row(u, l, above, col) * P;
+                lerp_row(w->alpha + to, w->alpha + lo, w->alpha + hi, t, P);
+                for (int n = 0; n < u->n_lights; ++n) {
+                    float *re = w->reflectance + (size_t)n * w->tile;
+                    lerp_row(re + to, re + lo, re + hi, t, P);
+                }
+                if (w->world)
+                    lerp_row(w->world + to, w->world + lo, w->world + hi, t, P);
+            }
         }
 }
 
@@ -355,7 +361,7 @@ static int cluster_azimuths(run_ctx *c, uint32_t cl, uint32_t step, double *phi)
     const int m = c->n_phi;
     for (uint32_t s = 0; s < S; ++s) {
         if (step > 1 && s % step && s + 1 != S)
-            continue; /* copied from a kept sector */
+            continue; /* blended from the kept sectors beside it */
         for (uint32_t q = 0; q < L * U; ++q) {
             const int64_t local = (int64_t)s * L * U + q, n = (int64_t)cl * S * L * U + local;
             double *p = phi + local * m;
@@ -441,7 +447,7 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
                 ++n_jobs;
             }
             if (step > 1 && s % step && s + 1 != S)
-                continue; /* copied from a kept sector */
+                continue; /* blended from the kept sectors beside it */
             for (uint32_t col = 0; col < U; ++col) {
                 const int64_t hb = ((int64_t)l * (S - 1) + s - 1) * U + col, ha = hb + U; /* in the cluster */
                 if ((s > 0 && w->uni[hb]) || (s + 1 < S && w->uni[ha]))
@@ -478,7 +484,7 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
     for (uint64_t cl = begin; cl < end && !rc; ++cl) { /* a cluster's tile (its rows of every map) stays in cache */
         if (u->skip && u->skip[cl])
             continue;
-        const uint32_t step = lod_step(u, (uint32_t)cl); /* > 1: every step-th sector its own record, the rest copied */
+        const uint32_t step = lod_step(u, (uint32_t)cl); /* > 1: every step-th sector its own record, the rest blended */
         if ((rc = cluster_azimuths(c, (uint32_t)cl, step, w->phi)) || (rc = cluster_uniform(c, (uint32_t)cl, step, w->phi, w->uni)))
             break;
         const int64_t n_jobs = cluster_jobs(c, (uint32_t)cl, step, w);
@@ -500,7 +506,7 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
         if (rc)
             break;
         if (step > 1)
-            copy_kept_rows(c, w, step);
+            blend_kept_rows(c, w, step);
         flush_tile(c, w, (uint32_t)cl);
     }
 #ifdef HAVE_STREAM
