@@ -60,8 +60,7 @@ static double azimuth(const satf_update_source *src, const double *c, const doub
 }
 
 /* One record to blend: its neighbours, where it goes, what to name if it is
- * bad, and (once `prepare`d) its neighbours checked and the DB records of its
- * first light with their weights. */
+ * bad, and (once `prepare`d) its neighbours checked. */
 typedef struct job {
     const int64_t *ids;
     const double *ws;
@@ -70,19 +69,19 @@ typedef struct job {
     int64_t at, also, where;
     int k;                         /* neighbours (0: bad) */
     uint32_t id[HRIRDB_KMAX];
-    hrirdb_corners corners;
 } job;
 
 #define PREFETCH_AHEAD 2 /* jobs whose records are asked for while one is blended */
+#define IN_FLIGHT (PREFETCH_AHEAD + 1) /* the jobs whose DB corners are held: a ring, not one a job */
 
-/* A job's neighbours checked and its first light's records found and asked for. */
-static void prepare(const run_ctx *c, job *jb, const float *ang)
+/* A job's neighbours checked and its first light's records found (into `corners`) and asked for. */
+static void prepare(const run_ctx *c, job *jb, const float *ang, hrirdb_corners *corners)
 {
     jb->k = hrirdb_query_neighbours(c->db, jb->ids, jb->ws, jb->id);
     if (!jb->k)
         return;
-    hrirdb_record_corners(c->db, jb->k, jb->id, jb->ws, ang[0], ang[1], &jb->corners);
-    hrirdb_prefetch_corners(c->db, &jb->corners);
+    hrirdb_record_corners(c->db, jb->k, jb->id, jb->ws, ang[0], ang[1], corners);
+    hrirdb_prefetch_corners(c->db, corners);
 }
 
 /* A record's pixels into a map. Stride 1 in blocks of a fixed size, which the
@@ -143,7 +142,8 @@ static int scratch_alloc(scratch *w, const satf_update *u, const satf_update_map
 /* One record per light at the job's neighbours and these angles, into the
  * tile rows `at` (and `also`, when >= 0): α once, re = e / α times the share
  * lit, the world's light repeated over the record's pixels. */
-static int write_record(const run_ctx *c, const scratch *w, const job *jb, const float *phi, const double *lit)
+static int write_record(const run_ctx *c, const scratch *w, const job *jb, const hrirdb_corners *corners,
+                        const float *phi, const double *lit)
 {
     const satf_update *u = c->u;
     const uint32_t P = hrirdb_get_params(c->db)->pixels;
@@ -156,7 +156,7 @@ static int write_record(const run_ctx *c, const scratch *w, const job *jb, const
     for (int n = 0; n < passes; ++n) {
         const float *an = a; /* this light's α: the map's, unless the DB keeps one per light bin */
         if (n == 0)
-            hrirdb_blend_corners(c->db, &jb->corners, e, a);
+            hrirdb_blend_corners(c->db, corners, e, a);
         else {
             hrirdb_blend_record(c->db, jb->k, jb->id, jb->ws, phi[0], phi[1 + n], e, a_n);
             an = a_n;
@@ -493,13 +493,15 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
             break;
         }
         /* blended in turn, the records of the one PREFETCH_AHEAD on asked for meanwhile */
+        hrirdb_corners ring[IN_FLIGHT];
         for (int64_t i = 0; i < n_jobs && i < PREFETCH_AHEAD; ++i)
-            prepare(c, w->jobs + i, w->angles + i * m);
+            prepare(c, w->jobs + i, w->angles + i * m, ring + i % IN_FLIGHT);
         for (int64_t i = 0; i < n_jobs && !rc; ++i) {
-            if (i + PREFETCH_AHEAD < n_jobs)
-                prepare(c, w->jobs + i + PREFETCH_AHEAD, w->angles + (i + PREFETCH_AHEAD) * m);
+            const int64_t next = i + PREFETCH_AHEAD;
+            if (next < n_jobs)
+                prepare(c, w->jobs + next, w->angles + next * m, ring + next % IN_FLIGHT);
             const job *jb = w->jobs + i;
-            if (write_record(c, w, jb, w->angles + i * m, w->lits + i * nl))
+            if (write_record(c, w, jb, ring + i % IN_FLIGHT, w->angles + i * m, w->lits + i * nl))
                 rc = fail(c, jb->what, (uint64_t)jb->where);
         }
         lookups += (uint64_t)n_jobs;
