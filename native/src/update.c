@@ -163,14 +163,14 @@ static int write_record(const run_ctx *c, const scratch *w, const job *jb, const
         }
         if (!u->n_lights)
             break;
+        /* re = e / α (0 where α is at the floor) times the share lit; divided everywhere and
+         * then chosen, so the loop has no branch and is vectorized */
         float *re = w->reflectance + (size_t)n * w->tile + at;
-        if (lit[n] < 0) /* all of the light: re = e / α */
-            for (uint32_t j = 0; j < P; ++j)
-                re[j] = an[j] <= ALPHA_FLOOR ? 0.0f : e[j] / (an[j] > ALPHA_FLOOR ? an[j] : ALPHA_FLOOR);
-        else {
-            const float share = (float)lit[n];
-            for (uint32_t j = 0; j < P; ++j)
-                re[j] = (an[j] <= ALPHA_FLOOR ? 0.0f : e[j] / (an[j] > ALPHA_FLOOR ? an[j] : ALPHA_FLOOR)) * share;
+        const float share = lit[n] < 0 ? 1.0f : (float)lit[n];
+        const int all = lit[n] < 0;
+        for (uint32_t j = 0; j < P; ++j) {
+            const float q = e[j] / (an[j] > ALPHA_FLOOR ? an[j] : ALPHA_FLOOR), r = an[j] <= ALPHA_FLOOR ? 0.0f : q;
+            re[j] = all ? r : r * share;
         }
         if (also >= 0)
             memcpy(re + (also - (int64_t)at), re, sizeof(float) * P);
