@@ -110,6 +110,7 @@ typedef struct scratch {
     uint8_t *uni;
     job *jobs;
     float *angles, *carried;
+    float *ones, *zeros;                         /* P of each: the channels without a map this update */
     float *alpha, *world, *reflectance;          /* the tile's maps; reflectance: one tile a light */
     size_t tile;                                 /* floats a map of the tile */
 } scratch;
@@ -117,6 +118,7 @@ typedef struct scratch {
 static void scratch_free(scratch *w)
 {
     free(w->phi), free(w->lits), free(w->uni), free(w->jobs), free(w->angles), free(w->carried);
+    free(w->ones), free(w->zeros);
     free(w->alpha), free(w->world), free(w->reflectance);
     memset(w, 0, sizeof *w);
 }
@@ -130,9 +132,12 @@ static int scratch_alloc(scratch *w, const satf_update *u, const satf_update_map
     w->uni = malloc(sectors), w->jobs = malloc(sizeof(job) * most), w->angles = malloc(sizeof(float) * most * m);
     w->carried = malloc(sizeof(float) * w->tile / u->layers); /* eq. 12's sums over the layers outside: one plane */
     w->alpha = malloc(sizeof(float) * w->tile);
+    w->ones = malloc(sizeof(float) * P), w->zeros = calloc(P, sizeof(float));
+    for (uint32_t j = 0; w->ones && j < P; ++j)
+        w->ones[j] = 1.0f;
     w->reflectance = u->n_lights ? malloc(sizeof(float) * w->tile * u->n_lights) : NULL;
     w->world = out->world ? malloc(sizeof(float) * w->tile) : NULL;
-    if (w->phi && w->lits && w->uni && w->jobs && w->angles && w->carried && w->alpha &&
+    if (w->phi && w->lits && w->uni && w->jobs && w->angles && w->carried && w->alpha && w->ones && w->zeros &&
         (w->reflectance || !u->n_lights) && (w->world || !out->world))
         return HRIRDB_OK;
     scratch_free(w);
@@ -294,14 +299,20 @@ static void flush_row(const run_ctx *c, const scratch *w, size_t from, const flo
     at *= st;
     if (out->whole_texels) { /* R α, G shadow (1 without), B world (1 without), A light 0's (0 without) */
         float *to = out->alpha + at;
-        for (uint32_t j = 0; j < P; ++j) {
-            const float t[4] = {w->alpha[from + j], shade ? shade[j] : 1.0f,
-                                w->world ? w->world[from + j] : 1.0f, u->n_lights ? w->reflectance[from + j] : 0.0f};
+        const float *R = w->alpha + from, *G = shade ? shade : w->ones, *B = w->world ? w->world + from : w->ones;
+        const float *A = u->n_lights ? w->reflectance + from : w->zeros;
+        uint32_t j = 0;
 #ifdef HAVE_STREAM
-            store_texel(to + 4 * j, _mm_loadu_ps(t));
-#else
-            memcpy(to + 4 * j, t, sizeof t);
+        for (; j + 4 <= P; j += 4) { /* four texels: their four channels transposed into place */
+            __m128 r = _mm_loadu_ps(R + j), g = _mm_loadu_ps(G + j), b = _mm_loadu_ps(B + j), a = _mm_loadu_ps(A + j);
+            _MM_TRANSPOSE4_PS(r, g, b, a);
+            store_texel(to + 4 * j, r), store_texel(to + 4 * j + 4, g);
+            store_texel(to + 4 * j + 8, b), store_texel(to + 4 * j + 12, a);
+        }
 #endif
+        for (; j < P; ++j) {
+            const float t[4] = {R[j], G[j], B[j], A[j]};
+            memcpy(to + 4 * j, t, sizeof t);
         }
         for (int n = 1; n < u->n_lights; ++n)
             copy_pixels(out->reflectance[n] + at, w->reflectance + n * w->tile + from, P, st);
