@@ -323,6 +323,20 @@ void hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const d
     /* one bin around the circle: both neighbours are that bin, whose weights sum to 1 */
     const double wv[2] = {V > 1 ? 1.0 - fv : 1.0, fv}, wl[2] = {L > 1 ? 1.0 - fl : 1.0, fl};
     const int nx = V > 1 ? 2 : 1, ny = L > 1 ? 2 : 1;
+    if (nx == 2 && ny == 2 && db->alpha_per_view) { /* the usual case, unrolled: the same products and pointers */
+        for (int s = 0; s < k; ++s) {
+            const float *sample = db->records + (size_t)ids[s] * V * L * rec;
+            for (int x = 0; x < 2; ++x) {
+                const double wx = ws[s] * wv[x];
+                const float *row = sample + (size_t)bv[x] * L * rec;
+                c->w[4 * s + 2 * x] = wx * wl[0], c->w[4 * s + 2 * x + 1] = wx * wl[1];
+                c->r[4 * s + 2 * x] = row + (size_t)bl[0] * rec, c->r[4 * s + 2 * x + 1] = row + (size_t)bl[1] * rec;
+                c->wa[2 * s + x] = wx, c->ra[2 * s + x] = c->r[4 * s + 2 * x];
+            }
+        }
+        c->m = 4 * k, c->ma = 2 * k;
+        return;
+    }
     int m = 0, ma = 0;
     for (int s = 0; s < k; ++s)
         for (int x = 0; x < nx; ++x) {
