@@ -152,13 +152,39 @@ def test_bad_input_is_named_not_a_crash(builders, groom_shells, online_db):
         )
 
 
-def test_at_production_scale_the_native_path_agrees_on_a_sample(online_db):
-    """A denser groom than the fixtures (many clusters, default shells): the same maps."""
-    fit = cluster.build(synthetic.scalp_groom(3000, 16, seed=5))
-    sh = shells.build(fit, db_params=online_db.params)
-    got = satf.MapBuilder(sh, online_db).update(CAMERA, [SUN])
-    want = satf.MapBuilder(sh, online_db, backend="numpy").update(CAMERA, [SUN])
-    assert_same_maps(got, want)
+def test_at_production_scale_the_native_path_agrees_on_a_sample():
+    """At an artist's scale and settings, not the fixtures': 10 K strands (400 clusters,
+    ~290 K HSVs at the default shells), the default DB (16-pixel records, 16 x 16 angle
+    bins: the whole texels go four at a time), a sky, an object shadowing part of the
+    hair, a sun and a point lamp, into the session's Images: the oracle's maps."""
+    from hrir import db as hrir_db
+    from hrir.occluders import Occluders
+
+    db = hrir_db.build()
+    sh = shells.build(cluster.build(synthetic.scalp_groom(10000, 32, seed=5)), db_params=db.params)
+    fast, oracle = satf.MapBuilder(sh, db), satf.MapBuilder(sh, db, backend="numpy")
+    d, _ = hrir_world.equirect_directions(16, 32)
+    sky = hrir_world.from_equirect(np.clip(0.3 + d[..., 2:3], 0.05, None) * np.array([0.6, 0.7, 1.0]))
+    lo, hi = sh.positions.reshape(-1, 3).min(0), sh.positions.reshape(-1, 3).max(0)
+    mid, top = 0.5 * (lo[0] + hi[0]), hi[2] + 0.5  # a plate over half the hair, between it and the sun
+    plate = np.array(
+        [
+            [[lo[0] - 1, lo[1] - 1, top], [mid, lo[1] - 1, top], [mid, hi[1] + 1, top]],
+            [[lo[0] - 1, lo[1] - 1, top], [mid, hi[1] + 1, top], [lo[0] - 1, hi[1] + 1, top]],
+        ]
+    )
+    settings = {"world": sky, "occluders": Occluders(plate), "occluded_lights": frozenset({0})}
+    images = satf.Images.new(fast.height, fast.width)
+    got = fast.update(CAMERA, [SUN, POINT], into=images, **settings)
+    want = oracle.update(CAMERA, [SUN, POINT], **settings)
+    assert 0.0 < want.uniform < 1.0  # uniform HSVs beside others: the shared rows' rule is exercised
+    assert 0.0 < fast.occlusion(SUN, settings["occluders"]).mean() < 1.0  # the plate shadows part of it
+    np.testing.assert_array_equal(images.opacity[..., 0], want.alpha)
+    np.testing.assert_array_equal(images.opacity[..., 1], want.shadow)
+    np.testing.assert_array_equal(images.opacity[..., 3], want.reflectance[0])
+    np.testing.assert_array_equal(images.reflectance[..., 0], want.reflectance[1])
+    np.testing.assert_array_equal(got.world, want.world)
+    assert_same_maps(fast.update(CAMERA, [SUN, POINT], **settings), want)
 
 
 def test_images_hold_the_maps_as_their_channels(builders):

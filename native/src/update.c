@@ -1,8 +1,8 @@
 /* update.c — the on-line SATF maps (update.h), one cluster a work unit: its
  * sectors' azimuths, eq. 6 for its HSVs, each record it needs blended once
- * into the worker's tile (the cluster's texels of every map, in cache), eq. 12
- * over the tile's layers, then the tile into the atlases in the order their
- * texels lie, a whole RGBA texel a store where the maps are hrir.satf.Images'
+ * into the worker's tile (one row of every map a sector, in cache), then the
+ * tile into the atlases in the order their texels lie with eq. 12 made on the
+ * way, a whole RGBA texel a store where the maps are hrir.satf.Images'
  * channels. No two units write the same texel and none waits for another. */
 #include "update.h"
 
@@ -171,11 +171,10 @@ static int write_record(const run_ctx *c, const scratch *w, const job *jb, const
         /* re = e / α (0 where α is at the floor) times the share lit; divided everywhere and
          * then chosen, so the loop has no branch and is vectorized */
         float *re = w->reflectance + (size_t)n * w->tile + at;
-        const float share = lit[n] < 0 ? 1.0f : (float)lit[n];
-        const int all = lit[n] < 0;
+        const float share = lit[n] < 0 ? 1.0f : (float)lit[n]; /* all of it: × 1 leaves every bit */
         for (uint32_t j = 0; j < P; ++j) {
             const float q = e[j] / (an[j] > ALPHA_FLOOR ? an[j] : ALPHA_FLOOR), r = an[j] <= ALPHA_FLOOR ? 0.0f : q;
-            re[j] = all ? r : r * share;
+            re[j] = r * share;
         }
         if (also >= 0)
             memcpy(re + (also - (int64_t)at), re, sizeof(float) * P);
@@ -339,18 +338,19 @@ static void flush_tile(const run_ctx *c, const scratch *w, uint32_t cl)
     const size_t plane = w->tile / L;
     const int64_t *texel = u->texel + (int64_t)cl * L * (S - 1) * U;
     float shade[HRIRDB_MAX_PIXELS];
+    const float *sh = c->out->shadow ? shade : NULL; /* eq. 12's row, when there is a shadow map */
     for (int l = (int)L - 1; l >= 0; --l)
         for (uint32_t s = 0; s < S; ++s)
             for (uint32_t col = 0; col < U; ++col) {
                 const size_t from = (size_t)tile_row(u, (uint32_t)l, s, col) * P;
-                if (c->out->shadow)
+                if (sh)
                     shade_row(c, l, w->alpha + from, w->carried + (from - l * plane), shade, P);
                 const int64_t h = ((int64_t)l * (S - 1) + s) * U + col; /* the HSV it starts (s < S - 1) */
                 const int64_t top = s + 1 < S ? texel[h] : -1, bottom = s > 0 ? texel[h - U] + u->map_width : -1;
                 if (top >= 0)
-                    flush_row(c, w, from, c->out->shadow ? shade : NULL, top);
+                    flush_row(c, w, from, sh, top);
                 if (bottom >= 0 && bottom != top)
-                    flush_row(c, w, from, c->out->shadow ? shade : NULL, bottom);
+                    flush_row(c, w, from, sh, bottom);
             }
 }
 
@@ -421,6 +421,15 @@ static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double 
     return HRIRDB_OK;
 }
 
+/* A job's record (its DB neighbours and weights), its world light, the tile
+ * rows it fills and what to name if its neighbours are bad. */
+static void set_job(job *jb, const int64_t *ids, const double *ws, float world, int64_t at, int64_t also, int what,
+                    int64_t where)
+{
+    jb->ids = ids, jb->ws = ws, jb->world = world;
+    jb->at = at, jb->also = also, jb->what = what, jb->where = where;
+}
+
 /* The records cluster cl needs, as jobs (tile rows to write), in the order
  * the sectors lie: per section and layer, a uniform HSV's one at its mean on
  * its top row and on its bottom row unless the HSV above is uniform too (that
@@ -450,11 +459,10 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
                     lit[i] = u->lit[i] ? 0.5 * (u->lit[i][nt] + u->lit[i][nb]) : -1.0;
                 if (!share_ok(u, nt) || !share_ok(u, nb))
                     return fail(c, BAD_SHARE, (uint64_t)(share_ok(u, nt) ? nb : nt)), -1;
-                jb->ids = u->mean_ids + HRIRDB_KMAX * h, jb->ws = u->mean_w + HRIRDB_KMAX * h;
-                jb->world = u->world_lit ? (float)(0.5 * (u->world_lit[nt] + u->world_lit[nb])) : 0.0f;
-                jb->at = tile_row(u, l, s, col);
-                jb->also = s + 2 < S && w->uni[local + U] ? -1 : tile_row(u, l, s + 1, col);
-                jb->what = BAD_HSV_NEIGHBOURS, jb->where = h;
+                set_job(jb, u->mean_ids + HRIRDB_KMAX * h, u->mean_w + HRIRDB_KMAX * h,
+                        u->world_lit ? (float)(0.5 * (u->world_lit[nt] + u->world_lit[nb])) : 0.0f,
+                        tile_row(u, l, s, col), s + 2 < S && w->uni[local + U] ? -1 : tile_row(u, l, s + 1, col),
+                        BAD_HSV_NEIGHBOURS, h);
                 ++n_jobs;
             }
             if (step > 1 && s % step && s + 1 != S)
@@ -474,10 +482,9 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
                     lit[i] = u->lit[i] ? u->lit[i][n] : -1.0;
                 if (!share_ok(u, n))
                     return fail(c, BAD_SHARE, (uint64_t)n), -1;
-                jb->ids = u->sector_ids + HRIRDB_KMAX * n, jb->ws = u->sector_w + HRIRDB_KMAX * n;
-                jb->world = u->world_lit ? (float)u->world_lit[n] : 0.0f;
-                jb->at = tile_row(u, l, s, col), jb->also = -1;
-                jb->what = BAD_SECTOR_NEIGHBOURS, jb->where = n;
+                set_job(jb, u->sector_ids + HRIRDB_KMAX * n, u->sector_w + HRIRDB_KMAX * n,
+                        u->world_lit ? (float)u->world_lit[n] : 0.0f, tile_row(u, l, s, col), -1,
+                        BAD_SECTOR_NEIGHBOURS, n);
                 ++n_jobs;
             }
         }
