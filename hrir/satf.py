@@ -61,6 +61,8 @@ class Maps:
     images: Images | None = None  # the RGBA images whose channels these arrays are (views), if any
     skipped: int = 0  # clusters out of view whose texels were kept as they were (update's cull)
     levels: tuple | None = None  # clusters at each level of detail (update's lod), or None
+    cluster_levels: np.ndarray | None = None  # uint8 C: each cluster's level (lod), or None: every one at 0
+    culled: np.ndarray | None = None  # bool C: the clusters whose texels were kept (cull), or None
 
 
 IMAGE_LIGHTS = MAX_SIMULATED_LIGHTS  # light slots the two images hold: the lights the planner simulates
@@ -539,7 +541,9 @@ class MapBuilder:
             backend="native",
             images=into if isinstance(into, Images) else None,
             skipped=skipped,
-            levels=tuple(np.bincount(levels, minlength=len(LOD_PIXELS) + 1).tolist()) if levels is not None else None,
+            levels=tuple(np.bincount(levels, minlength=LEVELS).tolist()) if levels is not None else None,
+            cluster_levels=levels,
+            culled=skip,
         )
 
     def _numpy_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, path_length) -> Maps:
@@ -638,6 +642,7 @@ class _Rows:
 
 
 LOD_PIXELS = (4.0, 2.0)  # a section's length on screen under which a cluster drops to level 1, to level 2
+LEVELS = len(LOD_PIXELS) + 1  # levels of detail: 0 (every section) to 2 (every 4th; shells.kept_sections)
 
 
 def lod_levels(camera: Camera, centres: np.ndarray, radii: np.ndarray, section_length: np.ndarray) -> np.ndarray:

@@ -459,6 +459,45 @@ def _faces(count: int, layers: int, sections: int, sectors: int) -> np.ndarray:
     return base[:, None] + np.array([0, 1, 1 + ring, ring], np.int32)
 
 
+def kept_sections(sections: int, level: int) -> np.ndarray:
+    """The sections a level of detail gives records of their own: every
+    2**level-th and the last (the step at most sections - 1, as
+    native/src/update.c's lod_step). The maps' rows between two kept sections
+    are their blend by section, and a level's mesh spans them (level_mesh)."""
+    most = sections - 1
+    step = 1 if level <= 0 else 1 << min(int(level), 8)
+    if step >= most:
+        step = most if most > 1 else 1
+    return np.union1d(np.arange(0, sections, step), [most]).astype(np.int64)
+
+
+def level_mesh(shells: Shells, cluster: int, level: int):
+    """One cluster's mesh at a level of detail, as quads over the kept sections'
+    rings [choice: the triangle count follows the screen as the update's work
+    does]. A quad spans two kept sections, its corners the fine mesh's there
+    (the first fine HSV's lower corners, the last one's upper), so its UVs run
+    from one kept row's centre to the next: bilinear filtering over the rows
+    between, which the update blends linearly at that level, shows there what
+    the fine quads would. Returns (vertices: indices into the cluster's
+    positions.reshape(-1, 3), faces into those, uv, layer per face); level 0
+    is the shells' own mesh."""
+    n_l, n_s, n_u = shells.layers, shells.sections, shells.sectors
+    kept = kept_sections(n_s, level)
+    per = n_l * (n_s - 1) * n_u
+    ring = np.arange(n_u + 1)
+    faces = shells.faces[cluster * per : (cluster + 1) * per].reshape(n_l, n_s - 1, n_u, 4)
+    faces = faces - cluster * n_l * n_s * len(ring)
+    uv = shells.uv[cluster * per : (cluster + 1) * per].reshape(n_l, n_s - 1, n_u, 4, 2)
+    first, last = kept[:-1], kept[1:] - 1  # the fine HSVs a coarse quad starts and ends on
+    faces = np.concatenate([faces[:, first, :, :2], faces[:, last, :, 2:]], axis=-1).reshape(-1, 4)
+    uv = np.concatenate([uv[:, first, :, :2], uv[:, last, :, 2:]], axis=-2).reshape(-1, 4, 2)
+    vertices = ((np.arange(n_l)[:, None, None] * n_s + kept[None, :, None]) * len(ring) + ring).ravel()
+    index = np.full(n_l * n_s * len(ring), -1, np.int32)
+    index[vertices] = np.arange(len(vertices), dtype=np.int32)
+    layer = np.repeat(np.arange(n_l, dtype=np.int32), (len(kept) - 1) * n_u)
+    return vertices, index[faces], np.ascontiguousarray(uv), layer
+
+
 def _check_finite(out: Shells) -> None:
     """No NaN or Inf leaves the stage."""
     for name in ("positions", "tangents", "normals", "uv", "tau", "tangent_spread"):

@@ -70,7 +70,7 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
             ownership.give_none(obj)  # a copy: its shells and key become its own, the original's stay
         mat = online.attach(context, obj, clusters, out, db)
         first = obj.satf.shells_collection is None
-        shell_mesh.replace_shells(context, obj, out, mat)
+        shell_mesh.replace_shells(context, obj, out, mat, levels=obj.satf.level_of_detail)
         if first:
             visibility.save(obj)
         hidden = visibility.stand_in(obj)

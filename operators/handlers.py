@@ -84,6 +84,12 @@ def on_render_done(*_):
 
 
 @persistent
+def on_undo(*_):
+    """An undo or redo restored the objects as they were: their meshes are set again at the next refresh."""
+    session.meshes_changed()
+
+
+@persistent
 def on_load(*_):
     session.clear()
     _reconcile(force=True)
@@ -109,6 +115,8 @@ HANDLERS = (
     (bpy.app.handlers.render_post, on_render_done),
     (bpy.app.handlers.render_cancel, on_render_done),
     (bpy.app.handlers.load_post, on_load),
+    (bpy.app.handlers.undo_post, on_undo),
+    (bpy.app.handlers.redo_post, on_undo),
     (bpy.app.handlers.save_pre, on_save),
 )
 

@@ -97,9 +97,8 @@ def refit(scene, source) -> GroomState:
     same ones) and replace the shell meshes (the material and images stay,
     resized if the atlas changed)."""
     state = _fit(scene, source, state_of(source))
-    shell_mesh.replace_shells(
-        bpy.context, source, state.shells, bpy.data.materials.get(material_name(source.satf.groom_key))
-    )
+    mat = bpy.data.materials.get(material_name(source.satf.groom_key))
+    shell_mesh.replace_shells(bpy.context, source, state.shells, mat, levels=source.satf.level_of_detail)
     return state
 
 
@@ -247,6 +246,8 @@ def _refresh(scene, source, force: bool, occluders) -> bool:
     _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
     _write_world(scene, s.groom_key, plan.world)
     if key == state.last and not force:
+        if state.meshes_stale:
+            _show_levels(source, state)
         return False
     started = time.perf_counter()
     builder = state.builder
@@ -256,9 +257,28 @@ def _refresh(scene, source, force: bool, occluders) -> bool:
     lod = bool(s.level_of_detail)
     maps = builder.update_planned(camera, plan, occluders=occluders, into=state.images, cull=True, lod=lod)
     map_images.write(s.groom_key, maps)
+    state.levels = _levels_now(state.levels, maps, builder.shells.clusters)
+    _show_levels(source, state)
     state.last, state.seconds, state.skipped = key, time.perf_counter() - started, maps.skipped
     state.updates += 1
     return True
+
+
+def _levels_now(before, maps, clusters: int):
+    """Each cluster's level after this update: the one its maps were made at;
+    a cluster out of view keeps its maps, and so the level they have."""
+    now = np.zeros(clusters, np.uint8) if maps.cluster_levels is None else maps.cluster_levels.copy()
+    if maps.culled is not None and before is not None and len(before) == clusters:
+        now[maps.culled] = before[maps.culled]
+    return now
+
+
+def _show_levels(source, state) -> None:
+    """Each cluster's object shows the mesh of its maps' level (operators/shell_mesh.py)."""
+    collection = source.satf.shells_collection
+    if collection is not None:
+        state.shown = shell_mesh.show_levels(collection.objects, state.shells, state.levels)
+    state.meshes_stale = False
 
 
 def appearance_changed(source, maps: bool = False) -> None:

@@ -30,6 +30,9 @@ class GroomState:
     warnings: list = dataclasses.field(default_factory=list)  # lamps left out, said in the log and the panel
     images: satf.Images | None = None  # the RGBA buffers the update writes and the images are set from
     skipped: int = 0  # clusters out of view the last update kept as they were
+    levels: np.ndarray | None = None  # each cluster's level of detail its maps were last made at (None: all 0)
+    shown: int = 0  # the faces its meshes draw at those levels
+    meshes_stale: bool = True  # whether the objects may show other levels' meshes (new state, an undo)
 
 
 _STATE: dict[str, GroomState] = {}
@@ -125,6 +128,12 @@ def handlers_held():
         yield was
     finally:
         _BUSY[0] = was
+
+
+def meshes_changed() -> None:
+    """An undo or redo may have put other levels' meshes on the shells' objects."""
+    for state in _STATE.values():
+        state.meshes_stale = True
 
 
 def drop_all() -> None:

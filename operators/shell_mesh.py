@@ -12,15 +12,23 @@ which orders the clusters (DESIGN.md, facts checked). Per point:
 `satf_tangent` (hair direction), `satf_normal` (outward cluster surface, also
 the custom normals), `satf_spread` (the strands' tangent spread); per face: `satf_layer`, `satf_far` (1 on the copies);
 per corner: the `UVMap` atlas coordinates the maps are drawn in.
+
+Levels of detail: each object keeps a mesh per level (`satf_level_0` the fine
+one, then every 2nd and 4th section's rings, hrir.shells.level_mesh) in its
+custom properties; show_levels points it at the level the last update made
+its maps at, so the triangle count follows the screen as the maps' work does.
 """
 
 import bpy
 import numpy as np
 
+from ..hrir import satf
+from ..hrir import shells as hrir_shells
 from ..hrir.shells import Shells
 from . import visibility
 
 COLLECTION_PREFIX = "SATF Shells"
+LEVEL_KEYS = tuple(f"satf_level_{n}" for n in range(satf.LEVELS))  # each level's mesh, on its object
 
 
 def is_generated(obj) -> bool:
@@ -29,11 +37,13 @@ def is_generated(obj) -> bool:
 
 
 def remove_objects(objects) -> None:
-    """Delete generated objects and their now unused meshes."""
+    """Delete generated objects and their now unused meshes (every level's)."""
+    meshes = []
     for obj in list(objects):
-        mesh = obj.data
+        meshes += [obj.data, *(m for m in (obj.get(k) for k in LEVEL_KEYS) if isinstance(m, bpy.types.Mesh))]
         bpy.data.objects.remove(obj, do_unlink=True)
-        if mesh is not None and mesh.users == 0:
+    for mesh in {m.name: m for m in meshes if m is not None}.values():
+        if mesh.users == 0:
             bpy.data.meshes.remove(mesh)
 
 
@@ -103,20 +113,14 @@ def two_sided(faces: np.ndarray, uv: np.ndarray, layer: np.ndarray, layers: int)
     )
 
 
-def mesh_from_shells(name: str, shells: Shells, cluster: int, origin):
-    """A new mesh of one cluster's shells, its coordinates relative to `origin`."""
+def _new_mesh(name, pos, faces, uv, layer, layers: int, tangents, normals, spread):
+    """A mesh of one cluster's shells at one level: its vertices (relative to its
+    object's origin) and point attributes, and its faces two-sided."""
     mesh = bpy.data.meshes.new(name)
-    pos = shells.positions[cluster].reshape(-1, 3) - np.asarray(origin, np.float32)
-    per = shells.layers * (shells.sections - 1) * shells.sectors
-    faces, uv, layer, far = two_sided(
-        shells.faces[cluster * per : (cluster + 1) * per] - cluster * len(pos),
-        shells.uv[cluster * per : (cluster + 1) * per],
-        shells.face_layer()[cluster * per : (cluster + 1) * per],
-        shells.layers,
-    )
+    faces, uv, layer, far = two_sided(faces, uv, layer, layers)
     faces = np.ascontiguousarray(faces)
     mesh.vertices.add(len(pos))
-    mesh.vertices.foreach_set("co", pos.ravel())
+    mesh.vertices.foreach_set("co", np.ascontiguousarray(pos, np.float32).ravel())
     mesh.loops.add(faces.size)
     mesh.loops.foreach_set("vertex_index", faces.ravel())
     mesh.polygons.add(len(faces))
@@ -124,21 +128,95 @@ def mesh_from_shells(name: str, shells: Shells, cluster: int, origin):
     mesh.polygons.foreach_set("use_smooth", np.ones(len(faces), bool))
     mesh.update(calc_edges=True)
     mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", np.ascontiguousarray(uv).ravel())
-    for attr, values in (("satf_tangent", shells.tangents), ("satf_normal", shells.normals)):
-        mesh.attributes.new(attr, "FLOAT_VECTOR", "POINT").data.foreach_set("vector", values[cluster].reshape(-1))
+    for attr, values in (("satf_tangent", tangents), ("satf_normal", normals)):
+        mesh.attributes.new(attr, "FLOAT_VECTOR", "POINT").data.foreach_set("vector", values.ravel())
     mesh.attributes.new("satf_layer", "INT", "FACE").data.foreach_set("value", layer)
     mesh.attributes.new("satf_far", "INT", "FACE").data.foreach_set("value", far)
-    spread = np.zeros(len(pos), np.float32)
-    if shells.tangent_spread is not None:
-        spread[:] = shells.tangent_spread[cluster]
     mesh.attributes.new("satf_spread", "FLOAT", "POINT").data.foreach_set("value", spread)
-    mesh.normals_split_custom_set_from_vertices(shells.normals[cluster].reshape(-1, 3))
+    mesh.normals_split_custom_set_from_vertices(normals)
     return mesh
 
 
-def replace_shells(context, source, shells: Shells, material=None):
+def mesh_from_shells(name: str, shells: Shells, cluster: int, origin):
+    """A new mesh of one cluster's shells (level 0: every section), its coordinates relative to `origin`."""
+    pos = shells.positions[cluster].reshape(-1, 3) - np.asarray(origin, np.float32)
+    _, faces, uv, layer = hrir_shells.level_mesh(shells, cluster, 0)
+    spread = np.zeros(len(pos), np.float32)
+    if shells.tangent_spread is not None:
+        spread[:] = shells.tangent_spread[cluster]
+    tangents, normals = shells.tangents[cluster].reshape(-1, 3), shells.normals[cluster].reshape(-1, 3)
+    return _new_mesh(name, pos, faces, uv, layer, shells.layers, tangents, normals, spread)
+
+
+def _point_values(mesh, attr: str, width: int) -> np.ndarray:
+    values = np.empty(len(mesh.vertices) * width, np.float32)
+    mesh.attributes[attr].data.foreach_get("vector" if width == 3 else "value", values)
+    return values.reshape(-1, width) if width > 1 else values
+
+
+def level_from_mesh(fine, shells: Shells, cluster: int, level: int):
+    """Cluster `cluster`'s mesh at a coarser level (hrir.shells.level_mesh), its
+    vertices and point attributes read from its fine mesh, so that it lies where
+    that one does whatever moved since (the shells give faces and UVs only)."""
+    vertices, faces, uv, layer = hrir_shells.level_mesh(shells, cluster, level)
+    if len(fine.vertices) != shells.layers * shells.sections * (shells.sectors + 1):
+        raise ValueError(f"mesh '{fine.name}' has {len(fine.vertices)} vertices, not these shells' cluster's")
+    pos = np.empty(len(fine.vertices) * 3, np.float32)
+    fine.vertices.foreach_get("co", pos)
+    tangents, normals = (_point_values(fine, a, 3)[vertices] for a in ("satf_tangent", "satf_normal"))
+    mesh = _new_mesh(
+        f"{fine.name} L{level}",
+        pos.reshape(-1, 3)[vertices],
+        faces,
+        uv,
+        layer,
+        shells.layers,
+        tangents,
+        normals,
+        _point_values(fine, "satf_spread", 1)[vertices],
+    )
+    for material in fine.materials:
+        mesh.materials.append(material)
+    return mesh
+
+
+def level_of(obj, shells: Shells, level: int):
+    """The object's mesh at `level`, made from its fine mesh the first time it is
+    asked for (and again if it was deleted); kept in the object's custom
+    properties, which make it a user of each, so a saved file keeps them."""
+    fine = obj.get(LEVEL_KEYS[0])
+    if not isinstance(fine, bpy.types.Mesh):  # shells built before levels existed: the data is the fine mesh
+        fine = obj.data
+        obj[LEVEL_KEYS[0]] = fine
+    if level == 0:
+        return fine
+    mesh = obj.get(LEVEL_KEYS[level])
+    if not isinstance(mesh, bpy.types.Mesh):
+        mesh = level_from_mesh(fine, shells, int(obj["satf_cluster"]), level)
+        obj[LEVEL_KEYS[level]] = mesh
+    return mesh
+
+
+def show_levels(objects, shells: Shells, levels) -> int:
+    """Point every cluster's object at its mesh for `levels` (per cluster; None:
+    every one at level 0), so the triangles drawn follow the screen as the
+    maps' work does; returns the faces shown."""
+    shown = 0
+    for obj in objects:
+        if not is_generated(obj):
+            continue
+        c = int(obj["satf_cluster"])
+        mesh = level_of(obj, shells, int(levels[c]) if levels is not None and c < len(levels) else 0)
+        if obj.data != mesh:
+            obj.data = mesh
+        shown += len(mesh.polygons)
+    return shown
+
+
+def replace_shells(context, source, shells: Shells, material=None, levels: bool = True):
     """Put `shells` into the source's generated collection, one object per
-    cluster, replacing what was there. Returns the collection and the objects."""
+    cluster (its fine mesh and, with `levels`, its coarser levels' meshes),
+    replacing what was there. Returns the collection and the objects."""
     collection = shell_collection(context, source)
     inverse = source.matrix_world.inverted()  # vertices are in world space
     made = []
@@ -157,5 +235,8 @@ def replace_shells(context, source, shells: Shells, material=None):
         obj["satf_source"] = source.name
         obj["satf_cluster"] = c
         obj["satf_layers"] = shells.layers
+        obj[LEVEL_KEYS[0]] = mesh
+        for level in range(1, len(LEVEL_KEYS) if levels else 1):
+            level_of(obj, shells, level)
         made.append(obj)
     return collection, made

@@ -72,6 +72,8 @@ def draw_cost(layout, obj):
     if state is not None and state.updates:
         kept = f", {state.skipped} clusters out of view kept" if state.skipped else ""
         layout.label(text=f"Last update {1e3 * state.seconds:.0f} ms for {state.shells.hsv_count:,} HSVs{kept}")
+        if state.shown:  # two-sided: each HSV's quad twice at level 0
+            layout.label(text=f"{state.shown:,} faces shown of {2 * state.shells.hsv_count:,} (level of detail)")
 
 
 def draw_appearance(layout, obj):

@@ -43,9 +43,10 @@ def test_operator_builds_what_the_api_builds():
     moved = groom.points.astype(np.float64) + np.array([1.0, 2.0, 3.0])
     direct = shells.build(cluster.build(hrir_groom.from_arrays(moved, groom.offsets), strands_per_cluster=30), layers=3)
     assert len(made) == direct.clusters  # one object per cluster, so EEVEE sorts clusters back to front
-    assert sum(len(o.data.polygons) for o in made) == 2 * direct.hsv_count  # near faces and far-side copies
-    for c, part in enumerate(made):
-        mesh = part.data
+    fine = [o["satf_level_0"] for o in made]  # each object shows the level its maps were made at
+    assert all(o.data in (o["satf_level_0"], o["satf_level_1"], o["satf_level_2"]) for o in made)
+    assert sum(len(m.polygons) for m in fine) == 2 * direct.hsv_count  # near faces and far-side copies
+    for c, (part, mesh) in enumerate(zip(made, fine, strict=True)):
         co = np.empty(len(mesh.vertices) * 3, np.float32)
         mesh.vertices.foreach_get("co", co)
         world = np.array(part.matrix_world)

@@ -363,3 +363,51 @@ def test_lamps_at_the_edge_of_their_settings_are_said_and_still_render(addon):
         px = np.empty(len(img.pixels), np.float32)
         img.pixels.foreach_get(px)
         assert np.isfinite(px).all()
+
+
+def _levels_shown(obj):
+    """Per cluster object: which of its level meshes it shows (satf_level_N), and the faces drawn."""
+    shown, faces = [], 0
+    for o in obj.satf.shells_collection.objects:
+        levels = [n for n in range(3) if o.get(f"satf_level_{n}") == o.data]
+        assert len(levels) == 1, o.name
+        shown.append(levels[0])
+        faces += len(o.data.polygons)
+    return shown, faces
+
+
+def test_the_meshes_follow_the_level_of_detail_and_are_kept_with_the_file(addon, tmp_path):
+    """Issue 13: the triangle count follows the screen as the maps' work does. Near (1080p) every
+    cluster shows its fine mesh; at 64 x 64 its sections are a pixel long and each object shows
+    its every-4th-section mesh (a quarter of the faces) — in the refresh a render runs too; the
+    level meshes are saved with the file and removed with the shells; Level of Detail off puts
+    the fine meshes back."""
+    obj = groom_object()
+    scene = bpy.context.scene
+    scene.render.resolution_x, scene.render.resolution_y = 1920, 1080
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    st, hsvs = state(addon, obj), state(addon, obj).shells.hsv_count
+    shown, faces = _levels_shown(obj)
+    assert set(shown) == {0} and faces == 2 * hsvs == st.shown  # two-sided
+    scene.render.resolution_x = scene.render.resolution_y = 64
+    bpy.context.view_layer.update()  # the handler remakes the maps for the smaller view
+    shown, faces = _levels_shown(obj)
+    assert set(shown) == {2} and faces == st.shown and faces < hsvs  # a quarter of the sections (+ the last)
+    assert st.levels.tolist() == shown
+    scene.render.engine = addon.operators.material.eevee_engine()
+    scene.render.filepath = str(tmp_path / "far.png")
+    bpy.ops.render.render(write_still=True)  # the render's refresh swaps meshes in render_pre: no crash
+    assert (tmp_path / "far.png").exists()
+    path = tmp_path / "lod.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    obj = bpy.data.objects["Hair"]
+    assert _levels_shown(obj)[0] == shown  # the levels' meshes travel in the file
+    obj.satf.level_of_detail = False
+    bpy.context.view_layer.update()  # the handler (a new session: restored first) remakes maps and meshes
+    shown, faces = _levels_shown(obj)
+    assert set(shown) == {0} and faces == 2 * hsvs
+    meshes = {m.name for m in bpy.data.meshes if m.name.startswith("SATF Shells")}
+    assert len(meshes) == 3 * len(shown)
+    assert bpy.ops.satf.remove_shells() == {"FINISHED"}
+    assert not [m for m in bpy.data.meshes if m.name.startswith("SATF Shells")]  # no orphan level left

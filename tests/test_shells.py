@@ -189,3 +189,63 @@ def test_the_tangent_spread_is_how_far_the_strands_turn_from_the_shells():
     fit = cluster.Clusters(groom.from_strands(list(tilted)), fit.labels, fit.cylinders, fit.macro, tilted)
     spread = shells.build(fit, layers=3).tangent_spread[0]
     assert spread == pytest.approx(np.sin(0.1) / np.sqrt(2), rel=0.02)
+
+
+@pytest.fixture(scope="module")
+def lod_shells():
+    fit = cluster.build(synthetic.scalp_groom(400, 16, seed=3), clusters=7)
+    return shells.build(fit, layers=3, sections=9, sectors=6)
+
+
+def test_a_levels_mesh_spans_the_kept_sections_with_the_fine_uvs(lod_shells):
+    """A level's mesh (the triangle count following the screen): quads over the kept sections'
+    rings only, each corner the fine mesh's vertex and UV there; v is linear along the sections,
+    so at every point of a coarse quad it samples the atlas where the fine quads over the same
+    span do (the rows between, which the update blends at that level, included)."""
+    sh, rng = lod_shells, np.random.default_rng(1)
+    per = sh.layers * (sh.sections - 1) * sh.sectors
+    for level in (1, 2):
+        kept = shells.kept_sections(sh.sections, level)
+        for c in range(sh.clusters):
+            vertices, faces, uv, layer = shells.level_mesh(sh, c, level)
+            assert len(faces) == sh.layers * (len(kept) - 1) * sh.sectors == per // 2**level
+            assert (np.bincount(layer) == (len(kept) - 1) * sh.sectors).all()
+            ring = sh.positions[c].reshape(-1, 3)[vertices].reshape(sh.layers, len(kept), sh.sectors + 1, 3)
+            np.testing.assert_array_equal(ring, sh.positions[c][:, kept])  # no other vertex
+            fine_faces = sh.faces[c * per : (c + 1) * per] - c * sh.layers * sh.sections * (sh.sectors + 1)
+            fine_faces = fine_faces.reshape(sh.layers, sh.sections - 1, sh.sectors, 4)
+            coarse_faces = vertices[faces].reshape(sh.layers, len(kept) - 1, sh.sectors, 4)
+            np.testing.assert_array_equal(coarse_faces[..., :2], fine_faces[:, kept[:-1], :, :2])
+            np.testing.assert_array_equal(coarse_faces[..., 2:], fine_faces[:, kept[1:] - 1, :, 2:])
+            fine_uv = sh.uv[c * per : (c + 1) * per].reshape(sh.layers, sh.sections - 1, sh.sectors, 4, 2)
+            quad = uv.reshape(sh.layers, len(kept) - 1, sh.sectors, 4, 2)
+            a, b = rng.random(32), rng.random(32)  # across the sector, along the span
+            for span in range(len(kept) - 1):
+                at = kept[span] + b * (kept[span + 1] - kept[span])  # the section coordinate
+                hsv = np.minimum(at.astype(int), sh.sections - 2)
+                q, f = quad[:, span], fine_uv[:, hsv]  # L x U x 4 x 2, L x 32 x U x 4 x 2
+
+                def inside(corners, s, t):  # the quad's bilinear point at (s across, t along)
+                    lo = corners[..., 0, :] + s * (corners[..., 1, :] - corners[..., 0, :])
+                    hi = corners[..., 3, :] + s * (corners[..., 2, :] - corners[..., 3, :])
+                    return lo + t * (hi - lo)
+
+                coarse = inside(q[:, None], a[None, :, None, None], b[None, :, None, None])
+                fine = inside(f, a[None, :, None, None], (at - hsv)[None, :, None, None])
+                np.testing.assert_allclose(coarse, fine, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "sections, level, kept", [(9, 1, [0, 2, 4, 6, 8]), (8, 2, [0, 4, 7]), (3, 2, [0, 2]), (2, 3, [0, 1])]
+)
+def test_kept_sections_on_odd_counts_and_level_0_is_the_shells_own_mesh(lod_shells, sections, level, kept):
+    """Every 2**level-th section and the last, as native/src/update.c's lod_step keeps them."""
+    assert list(shells.kept_sections(sections, level)) == kept
+    assert list(shells.kept_sections(sections, 0)) == list(range(sections))
+    sh = lod_shells
+    per = sh.layers * (sh.sections - 1) * sh.sectors
+    vertices, faces, uv, layer = shells.level_mesh(sh, 3, 0)
+    np.testing.assert_array_equal(vertices, np.arange(sh.layers * sh.sections * (sh.sectors + 1)))
+    np.testing.assert_array_equal(faces, sh.faces[3 * per : 4 * per] - 3 * len(vertices))
+    np.testing.assert_array_equal(uv, sh.uv[3 * per : 4 * per])
+    np.testing.assert_array_equal(layer, sh.face_layer()[3 * per : 4 * per])

@@ -279,6 +279,7 @@ def test_level_of_detail_follows_the_screen(builders, groom_shells):
     coarse = fast.update(far, [SUN], lod=True)
     exact = fast.update(far, [SUN], kappa=0.0)  # every sector its own record
     assert coarse.levels == (0, 0, groom_shells.clusters) and coarse.uniform == 0.0
+    assert (coarse.cluster_levels == levels).all() and coarse.culled is None  # what the meshes follow
     assert coarse.lookups < exact.lookups
     assert np.isfinite(coarse.alpha).all() and np.isfinite(coarse.reflectance[0]).all()
     _, _, x0, y0 = shells.hsv_texels(groom_shells, fast.db.params.pixels)
@@ -290,15 +291,15 @@ def test_level_of_detail_follows_the_screen(builders, groom_shells):
         y = top[c, layer, sector, u] if sector < n - 1 else top[c, layer, n - 2, u] + 1
         return maps[y, cols[c, layer, 0, u] : cols[c, layer, 0, u] + p]
 
-    step = 4  # level 2
+    kept = shells.kept_sections(n, 2)  # the rule the level's mesh spans (hrir.shells.level_mesh)
+    assert list(kept) == [0, 4, 8]
     for sector in range(n):
-        below = sector // step * step
-        above = min(below + step, n - 1)
+        below, above = kept[kept <= sector].max(), kept[kept >= sector].min()
         for got, own in ((coarse.alpha, exact.alpha), (coarse.reflectance[0], exact.reflectance[0])):
             if sector in (below, above):  # kept: its own record
                 np.testing.assert_array_equal(row(sector, got), row(sector, own))
                 continue
-            t = np.float32(sector - below) / np.float32(above - below)
+            t = np.float32(sector - below) / np.float32(above - below)  # (below < sector < above)
             want = (np.float32(1.0) - t) * row(below, own) + t * row(above, own)
             np.testing.assert_array_equal(row(sector, got), want)
 
