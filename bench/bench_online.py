@@ -134,6 +134,11 @@ def production(camera, key) -> dict:
             "groom100k_clusters": fit.count,
             "groom100k_hsvs": big.hsv_count,
             "groom100k_update_ms": median_ms(lambda: builder.update(camera, [key], into=big_images), runs=3),
+            # as the session makes it (level of detail and cull on) at this camera's 256²
+            "groom100k_update_ms_session": median_ms(
+                lambda: builder.update(camera, [key], into=big_images, lod=True, cull=True), runs=3
+            ),
+            "groom100k_session_levels": list(builder.update(camera, [key], into=big_images, lod=True).levels),
             "groom100k_state_mib": held / 2**20,
             "groom100k_peak_mib": peak / 2**20,
         }

@@ -42,7 +42,7 @@ from . import world as hrir_world
 from .lights import PACKED
 from .satf import Maps
 from .scene import Camera, Light
-from .shells import Shells
+from .shells import Shells, at_levels
 
 ALPHA_CEILING = 1.0 - 1e-6  # keeps log(1 − α) finite where a layer is opaque
 EDGE_SLACK = 1e-9  # barycentric slack at triangle edges
@@ -175,8 +175,11 @@ def render(
     `native` False runs the same arithmetic in numpy (4-17x slower, bench_frame), which
     the tests hold the native frame to (None: native where the library loaded); `threads` for the native frame (0: one
     a core; any count gives the same image). `world` (an hrir.world.World) adds
-    the world's light, shadowed by the self-shadow map as a casting lamp is."""
+    the world's light, shadowed by the self-shadow map as a casting lamp is.
+    Maps made with a level of detail are drawn on each cluster's level mesh
+    (hrir.shells.at_levels), as Blender shows them."""
     look = look or lighting.Appearance()
+    shells = at_levels(shells, maps.cluster_levels)
     if len(maps.reflectance) != len(lights):
         raise ValueError(f"the maps were made for {len(maps.reflectance)} lights, not {len(lights)}")
     if not (isinstance(samples, (int, np.integer)) and 1 <= samples <= MAX_SAMPLES):

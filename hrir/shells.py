@@ -66,6 +66,8 @@ class Shells:
     atlas: tuple[int, int]  # (columns, rows) of cluster tiles in each layer plane of the map atlas
     clamped: int  # strand crossings outside the ellipse (v > 1), counted in the outer layer
     tangent_spread: np.ndarray | None = None  # float32 C: RMS angle of the strands to the shells' tangent, per axis
+    face_clusters: np.ndarray | None = None  # int32 per face where the faces are not one HSV each (at_levels)
+    face_layers: np.ndarray | None = None  # int32 per face, likewise
 
     @property
     def clusters(self) -> int:
@@ -81,11 +83,15 @@ class Shells:
 
     def face_cluster(self) -> np.ndarray:
         """The cluster of every face (HSV)."""
+        if self.face_clusters is not None:
+            return self.face_clusters
         per = self.layers * (self.sections - 1) * self.sectors
         return np.repeat(np.arange(self.clusters, dtype=np.int32), per)
 
     def face_layer(self) -> np.ndarray:
         """The layer (0 innermost) of every face (HSV)."""
+        if self.face_layers is not None:
+            return self.face_layers
         per = (self.sections - 1) * self.sectors
         return np.tile(np.repeat(np.arange(self.layers, dtype=np.int32), per), self.clusters)
 
@@ -474,11 +480,11 @@ def kept_sections(sections: int, level: int) -> np.ndarray:
 def level_mesh(shells: Shells, cluster: int, level: int):
     """One cluster's mesh at a level of detail, as quads over the kept sections'
     rings [choice: the triangle count follows the screen as the update's work
-    does]. A quad spans two kept sections, its corners the fine mesh's there
-    (the first fine HSV's lower corners, the last one's upper), so its UVs run
-    from one kept row's centre to the next: bilinear filtering over the rows
-    between, which the update blends linearly at that level, shows there what
-    the fine quads would. Returns (vertices: indices into the cluster's
+    does]. A quad spans two kept sections, its corners the fine mesh's vertices
+    there; its UVs are the fine mesh's i-th HSV's, for the update writes the
+    kept sections' rows to the tile's first rows in order (native/src/update.c
+    flush_tile), so bilinear filtering across the quad is eq. 7 between the two
+    kept sections. Returns (vertices: indices into the cluster's
     positions.reshape(-1, 3), faces into those, uv, layer per face); level 0
     is the shells' own mesh."""
     n_l, n_s, n_u = shells.layers, shells.sections, shells.sectors
@@ -487,15 +493,36 @@ def level_mesh(shells: Shells, cluster: int, level: int):
     ring = np.arange(n_u + 1)
     faces = shells.faces[cluster * per : (cluster + 1) * per].reshape(n_l, n_s - 1, n_u, 4)
     faces = faces - cluster * n_l * n_s * len(ring)
-    uv = shells.uv[cluster * per : (cluster + 1) * per].reshape(n_l, n_s - 1, n_u, 4, 2)
-    first, last = kept[:-1], kept[1:] - 1  # the fine HSVs a coarse quad starts and ends on
-    faces = np.concatenate([faces[:, first, :, :2], faces[:, last, :, 2:]], axis=-1).reshape(-1, 4)
-    uv = np.concatenate([uv[:, first, :, :2], uv[:, last, :, 2:]], axis=-2).reshape(-1, 4, 2)
+    faces = np.concatenate([faces[:, kept[:-1], :, :2], faces[:, kept[1:] - 1, :, 2:]], axis=-1).reshape(-1, 4)
+    uv = shells.uv[cluster * per : (cluster + 1) * per].reshape(n_l, n_s - 1, n_u, 4, 2)[:, : len(kept) - 1]
     vertices = ((np.arange(n_l)[:, None, None] * n_s + kept[None, :, None]) * len(ring) + ring).ravel()
     index = np.full(n_l * n_s * len(ring), -1, np.int32)
     index[vertices] = np.arange(len(vertices), dtype=np.int32)
     layer = np.repeat(np.arange(n_l, dtype=np.int32), (len(kept) - 1) * n_u)
-    return vertices, index[faces], np.ascontiguousarray(uv), layer
+    return vertices, index[faces], np.ascontiguousarray(uv.reshape(-1, 4, 2)), layer
+
+
+def at_levels(shells: Shells, levels) -> Shells:
+    """The shells as the level meshes show them, cluster c at levels[c] (None or
+    all 0: the shells themselves): the same vertices, each cluster's faces and
+    UVs at its level, in cluster order (the CPU compositor draws these)."""
+    if levels is None or not np.any(levels):
+        return shells
+    nv = shells.layers * shells.sections * (shells.sectors + 1)
+    faces, uvs, clusters, layers = [], [], [], []
+    for c in range(shells.clusters):
+        vertices, f, uv, layer = level_mesh(shells, c, int(levels[c]))
+        faces.append(vertices[f].astype(np.int32) + np.int32(c * nv))
+        uvs.append(uv)
+        clusters.append(np.full(len(f), c, np.int32))
+        layers.append(layer)
+    return dataclasses.replace(
+        shells,
+        faces=np.concatenate(faces),
+        uv=np.concatenate(uvs),
+        face_clusters=np.concatenate(clusters),
+        face_layers=np.concatenate(layers),
+    )
 
 
 def _check_finite(out: Shells) -> None:

@@ -197,42 +197,48 @@ def lod_shells():
     return shells.build(fit, layers=3, sections=9, sectors=6)
 
 
-def test_a_levels_mesh_spans_the_kept_sections_with_the_fine_uvs(lod_shells):
+def test_a_levels_mesh_spans_the_kept_sections_over_the_tiles_first_rows(lod_shells):
     """A level's mesh (the triangle count following the screen): quads over the kept sections'
-    rings only, each corner the fine mesh's vertex and UV there; v is linear along the sections,
-    so at every point of a coarse quad it samples the atlas where the fine quads over the same
-    span do (the rows between, which the update blends at that level, included)."""
-    sh, rng = lod_shells, np.random.default_rng(1)
+    rings only, each corner the fine mesh's vertex there; span i's UVs are the fine mesh's i-th
+    HSV's, the tile's rows i and i + 1, where the update writes the kept sections' records in
+    order (tests/test_update_native.py), so each quad filters between its two kept sections."""
+    sh = lod_shells
     per = sh.layers * (sh.sections - 1) * sh.sectors
     for level in (1, 2):
         kept = shells.kept_sections(sh.sections, level)
+        spans = len(kept) - 1
         for c in range(sh.clusters):
             vertices, faces, uv, layer = shells.level_mesh(sh, c, level)
-            assert len(faces) == sh.layers * (len(kept) - 1) * sh.sectors == per // 2**level
-            assert (np.bincount(layer) == (len(kept) - 1) * sh.sectors).all()
+            assert len(faces) == sh.layers * spans * sh.sectors == per // 2**level
+            assert (np.bincount(layer) == spans * sh.sectors).all()
             ring = sh.positions[c].reshape(-1, 3)[vertices].reshape(sh.layers, len(kept), sh.sectors + 1, 3)
             np.testing.assert_array_equal(ring, sh.positions[c][:, kept])  # no other vertex
             fine_faces = sh.faces[c * per : (c + 1) * per] - c * sh.layers * sh.sections * (sh.sectors + 1)
             fine_faces = fine_faces.reshape(sh.layers, sh.sections - 1, sh.sectors, 4)
-            coarse_faces = vertices[faces].reshape(sh.layers, len(kept) - 1, sh.sectors, 4)
+            coarse_faces = vertices[faces].reshape(sh.layers, spans, sh.sectors, 4)
             np.testing.assert_array_equal(coarse_faces[..., :2], fine_faces[:, kept[:-1], :, :2])
             np.testing.assert_array_equal(coarse_faces[..., 2:], fine_faces[:, kept[1:] - 1, :, 2:])
             fine_uv = sh.uv[c * per : (c + 1) * per].reshape(sh.layers, sh.sections - 1, sh.sectors, 4, 2)
-            quad = uv.reshape(sh.layers, len(kept) - 1, sh.sectors, 4, 2)
-            a, b = rng.random(32), rng.random(32)  # across the sector, along the span
-            for span in range(len(kept) - 1):
-                at = kept[span] + b * (kept[span + 1] - kept[span])  # the section coordinate
-                hsv = np.minimum(at.astype(int), sh.sections - 2)
-                q, f = quad[:, span], fine_uv[:, hsv]  # L x U x 4 x 2, L x 32 x U x 4 x 2
+            np.testing.assert_array_equal(uv.reshape(sh.layers, spans, sh.sectors, 4, 2), fine_uv[:, :spans])
 
-                def inside(corners, s, t):  # the quad's bilinear point at (s across, t along)
-                    lo = corners[..., 0, :] + s * (corners[..., 1, :] - corners[..., 0, :])
-                    hi = corners[..., 3, :] + s * (corners[..., 2, :] - corners[..., 3, :])
-                    return lo + t * (hi - lo)
 
-                coarse = inside(q[:, None], a[None, :, None, None], b[None, :, None, None])
-                fine = inside(f, a[None, :, None, None], (at - hsv)[None, :, None, None])
-                np.testing.assert_allclose(coarse, fine, rtol=0, atol=1e-6)
+def test_the_shells_at_levels_are_each_clusters_level_mesh(lod_shells):
+    """What the CPU compositor draws for maps made with a level of detail: cluster c's faces and
+    UVs at levels[c], into the same vertex arrays, with each face's cluster and layer."""
+    sh = lod_shells
+    assert shells.at_levels(sh, None) is sh and shells.at_levels(sh, np.zeros(sh.clusters, np.uint8)) is sh
+    levels = np.arange(sh.clusters, dtype=np.uint8) % 3
+    mixed = shells.at_levels(sh, levels)
+    nv = sh.layers * sh.sections * (sh.sectors + 1)
+    at = 0
+    for c in range(sh.clusters):
+        vertices, faces, uv, layer = shells.level_mesh(sh, c, int(levels[c]))
+        got = slice(at, at + len(faces))
+        np.testing.assert_array_equal(mixed.faces[got], vertices[faces] + c * nv)
+        np.testing.assert_array_equal(mixed.uv[got], uv)
+        assert (mixed.face_cluster()[got] == c).all() and (mixed.face_layer()[got] == layer).all()
+        at += len(faces)
+    assert at == len(mixed.faces) < len(sh.faces)
 
 
 @pytest.mark.parametrize(

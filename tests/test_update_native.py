@@ -4,10 +4,12 @@ on every lamp kind, shadow form, world and shadow share, and on the hard
 cases of issue 13 (camera inside the hair, a view down a cluster's axis, an
 orthographic view, every HSV uniform or none); bad input named, never a crash."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from hrir import cluster, satf, shells, synthetic
+from hrir import cluster, composite, satf, shells, synthetic
 from hrir import native as hrir_native
 from hrir import world as hrir_world
 from hrir.scene import Camera, Light
@@ -263,9 +265,10 @@ def test_no_cluster_in_view_keeps_every_texel(builders, groom_shells):
 
 
 def test_level_of_detail_follows_the_screen(builders, groom_shells):
-    """Far away (sections a pixel or two long on screen) a cluster gets records for every 2nd or
-    4th section only, the rows between two kept ones their linear blend by section (eq. 7 across
-    the kept sections, float32 as the native code does it); near, the full maps."""
+    """Far away (sections a pixel or two long on screen) a cluster gets records for every 4th
+    section (and the last) only, written in order to its tile's first rows, where its level mesh
+    samples them (hrir.shells.level_mesh); the rows after them keep what they held; near, the
+    full maps."""
     fast, _ = builders
     near = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0], width=4096, height=4096)
     assert not satf.lod_levels(near, *fast.cluster_spheres, fast.section_lengths).any()
@@ -276,8 +279,10 @@ def test_level_of_detail_follows_the_screen(builders, groom_shells):
     far = Camera.look_at([5.0, -6.0, 1.0], [0.0, 0.0, 0.0], width=64, height=64)
     levels = satf.lod_levels(far, *fast.cluster_spheres, fast.section_lengths)
     assert (levels == 2).all()
-    coarse = fast.update(far, [SUN], lod=True)
     exact = fast.update(far, [SUN], kappa=0.0)  # every sector its own record
+    before = fast.update(near, [SUN])
+    held = before.alpha.copy(), before.reflectance[0].copy()
+    coarse = fast.update(far, [SUN], lod=True, into=before)
     assert coarse.levels == (0, 0, groom_shells.clusters) and coarse.uniform == 0.0
     assert (coarse.cluster_levels == levels).all() and coarse.culled is None  # what the meshes follow
     assert coarse.lookups < exact.lookups
@@ -287,21 +292,38 @@ def test_level_of_detail_follows_the_screen(builders, groom_shells):
     top = y0.reshape(groom_shells.clusters, groom_shells.layers, n - 1, groom_shells.sectors)
     cols = x0.reshape(top.shape)
 
-    def row(sector, maps, c=0, layer=1, u=2):  # sector's texel row of cluster c, layer, sector column u
-        y = top[c, layer, sector, u] if sector < n - 1 else top[c, layer, n - 2, u] + 1
+    def row(i, maps, c=0, layer=1, u=2):  # texel row i of cluster c's tile, layer, sector column u
+        y = top[c, layer, i, u] if i < n - 1 else top[c, layer, n - 2, u] + 1
         return maps[y, cols[c, layer, 0, u] : cols[c, layer, 0, u] + p]
 
     kept = shells.kept_sections(n, 2)  # the rule the level's mesh spans (hrir.shells.level_mesh)
     assert list(kept) == [0, 4, 8]
-    for sector in range(n):
-        below, above = kept[kept <= sector].max(), kept[kept >= sector].min()
-        for got, own in ((coarse.alpha, exact.alpha), (coarse.reflectance[0], exact.reflectance[0])):
-            if sector in (below, above):  # kept: its own record
-                np.testing.assert_array_equal(row(sector, got), row(sector, own))
-                continue
-            t = np.float32(sector - below) / np.float32(above - below)  # (below < sector < above)
-            want = (np.float32(1.0) - t) * row(below, own) + t * row(above, own)
-            np.testing.assert_array_equal(row(sector, got), want)
+    for c in range(groom_shells.clusters):
+        for layer in range(groom_shells.layers):
+            for u in range(groom_shells.sectors):
+                for got, own, old in zip(
+                    (coarse.alpha, coarse.reflectance[0]), (exact.alpha, exact.reflectance[0]), held, strict=True
+                ):
+                    for i in range(n):
+                        want = row(kept[i], own, c, layer, u) if i < len(kept) else row(i, old, c, layer, u)
+                        np.testing.assert_array_equal(row(i, got, c, layer, u), want)
+
+
+def test_the_compositor_draws_lod_maps_on_the_level_meshes(builders, groom_shells):
+    """A frame of maps made at a coarser level, drawn as Blender shows them (each cluster's level
+    mesh over its compact rows), is the full frame but for the detail between kept sections; drawn
+    on the fine meshes (the wrong rows) it is not."""
+    fast, _ = builders
+    far = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0], width=64, height=64)
+    coarse = fast.update(far, [SUN], lod=True)
+    assert coarse.levels == (0, groom_shells.clusters, 0)  # every 2nd section's records
+    full = fast.update(far, [SUN])
+    want = composite.render(groom_shells, full, far, [SUN])
+    got = composite.render(groom_shells, coarse, far, [SUN])
+    wrong = composite.render(groom_shells, dataclasses.replace(coarse, cluster_levels=None), far, [SUN])
+    assert np.isfinite(got).all()
+    err, err_wrong = np.abs(got - want).mean(), np.abs(wrong - want).mean()
+    assert err < 0.5 * err_wrong and err < 0.2 * np.abs(want).mean(), (err, err_wrong)  # measured: 0.14, 0.54
 
 
 def test_the_numpy_backend_fills_images_as_the_native_one(builders):

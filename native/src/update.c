@@ -238,42 +238,6 @@ static int64_t tile_row(const satf_update *u, uint32_t l, uint32_t s, uint32_t c
     return ((int64_t)l * u->sections + s) * u->sectors + col;
 }
 
-/* `to` = (1 − t) `lo` + t `hi`, P floats. */
-static void lerp_row(float *to, const float *lo, const float *hi, float t, size_t P)
-{
-    for (size_t j = 0; j < P; ++j)
-        to[j] = (1.0f - t) * lo[j] + t * hi[j];
-}
-
-/* At a coarser level only every step-th sector's row (and the last's) has a
- * record; the rows between two kept ones are their linear blend by section,
- * eq. 7 across the kept sections: α, each light's re and the world's light.
- * The numpy twin is in tests/test_update_native.py. */
-static void blend_kept_rows(const run_ctx *c, const scratch *w, uint32_t step)
-{
-    const satf_update *u = c->u;
-    const uint32_t L = u->layers, S = u->sections, U = u->sectors;
-    const size_t P = hrirdb_get_params(c->db)->pixels;
-    for (uint32_t l = 0; l < L; ++l)
-        for (uint32_t s = 0; s < S; ++s) {
-            const uint32_t below = s / step * step, above = below + step < S - 1 ? below + step : S - 1;
-            if (s == below || s == above)
-                continue; /* kept */
-            const float t = (float)(s - below) / (float)(above - below);
-            for (uint32_t col = 0; col < U; ++col) {
-                const size_t to = (size_t)tile_row(u, l, s, col) * P, lo = (size_t)tile_row(u, l, below, col) * P,
-                             hi = (size_t)tile_row(u, l, above, col) * P;
-                lerp_row(w->alpha + to, w->alpha + lo, w->alpha + hi, t, P);
-                for (int n = 0; n < u->n_lights; ++n) {
-                    float *re = w->reflectance + (size_t)n * w->tile;
-                    lerp_row(re + to, re + lo, re + hi, t, P);
-                }
-                if (w->world)
-                    lerp_row(w->world + to, w->world + lo, w->world + hi, t, P);
-            }
-        }
-}
-
 /* Stores that bypass the cache where the compiler has them: the atlases are
  * far larger than any cache and are read next by the upload, not by us. */
 #if defined(__SSE2__)
@@ -330,28 +294,34 @@ static void flush_row(const run_ctx *c, const scratch *w, size_t from, const flo
  * from the outside in, each sector's row at the top row of the HSV it starts
  * and at the bottom row of the HSV it ends, once where the two are the same
  * texels (as hrir.shells.hsv_texels lays them out; any other layout gets
- * both), in face order within a layer, which is the atlas' row order. */
-static void flush_tile(const run_ctx *c, const scratch *w, uint32_t cl)
+ * both), in face order within a layer, which is the atlas' row order. At a
+ * coarser level (step > 1) only the kept sections have rows, written to the
+ * tile's first rows in order (hrir.shells.kept_sections, whose level meshes
+ * span them so); the rows after those are left as they are. */
+static void flush_tile(const run_ctx *c, const scratch *w, uint32_t cl, uint32_t step)
 {
     const satf_update *u = c->u;
     const uint32_t L = u->layers, S = u->sections, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
+    const uint32_t rows = step > 1 ? (S - 2) / step + 2 : S; /* every step-th section and the last */
     const size_t plane = w->tile / L;
     const int64_t *texel = u->texel + (int64_t)cl * L * (S - 1) * U;
     float shade[HRIRDB_MAX_PIXELS];
     const float *sh = c->out->shadow ? shade : NULL; /* eq. 12's row, when there is a shadow map */
     for (int l = (int)L - 1; l >= 0; --l)
-        for (uint32_t s = 0; s < S; ++s)
+        for (uint32_t i = 0; i < rows; ++i) {
+            const uint32_t s = i * step < S - 1 ? i * step : S - 1; /* the section whose records row i shows */
             for (uint32_t col = 0; col < U; ++col) {
                 const size_t from = (size_t)tile_row(u, (uint32_t)l, s, col) * P;
                 if (sh)
                     shade_row(c, l, w->alpha + from, w->carried + (from - l * plane), shade, P);
-                const int64_t h = ((int64_t)l * (S - 1) + s) * U + col; /* the HSV it starts (s < S - 1) */
-                const int64_t top = s + 1 < S ? texel[h] : -1, bottom = s > 0 ? texel[h - U] + u->map_width : -1;
+                const int64_t h = ((int64_t)l * (S - 1) + i) * U + col; /* the HSV it starts (i < S - 1) */
+                const int64_t top = i + 1 < S ? texel[h] : -1, bottom = i > 0 ? texel[h - U] + u->map_width : -1;
                 if (top >= 0)
                     flush_row(c, w, from, sh, top);
                 if (bottom >= 0 && bottom != top)
                     flush_row(c, w, from, sh, bottom);
             }
+        }
 }
 
 /* A sector's shares of each light and of the world: in [0, 1], and finite and >= 0. */
@@ -372,7 +342,7 @@ static int cluster_azimuths(run_ctx *c, uint32_t cl, uint32_t step, double *phi)
     const int m = c->n_phi;
     for (uint32_t s = 0; s < S; ++s) {
         if (step > 1 && s % step && s + 1 != S)
-            continue; /* blended from the kept sectors beside it */
+            continue; /* not kept at this level: no row of its own */
         for (uint32_t q = 0; q < L * U; ++q) {
             const int64_t local = (int64_t)s * L * U + q, n = (int64_t)cl * S * L * U + local;
             double *p = phi + local * m;
@@ -466,7 +436,7 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
                 ++n_jobs;
             }
             if (step > 1 && s % step && s + 1 != S)
-                continue; /* blended from the kept sectors beside it */
+                continue; /* not kept at this level: no row of its own */
             for (uint32_t col = 0; col < U; ++col) {
                 const int64_t hb = ((int64_t)l * (S - 1) + s - 1) * U + col, ha = hb + U; /* in the cluster */
                 if ((s > 0 && w->uni[hb]) || (s + 1 < S && w->uni[ha]))
@@ -502,7 +472,7 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
     for (uint64_t cl = begin; cl < end && !rc; ++cl) { /* a cluster's tile (its rows of every map) stays in cache */
         if (u->skip && u->skip[cl])
             continue;
-        const uint32_t step = lod_step(u, (uint32_t)cl); /* > 1: every step-th sector its own record, the rest blended */
+        const uint32_t step = lod_step(u, (uint32_t)cl); /* > 1: every step-th section's sectors (and the last's) */
         if ((rc = cluster_azimuths(c, (uint32_t)cl, step, w->phi)) || (rc = cluster_uniform(c, (uint32_t)cl, step, w->phi, w->uni)))
             break;
         const int64_t n_jobs = cluster_jobs(c, (uint32_t)cl, step, w);
@@ -525,9 +495,7 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
         lookups += (uint64_t)n_jobs;
         if (rc)
             break;
-        if (step > 1)
-            blend_kept_rows(c, w, step);
-        flush_tile(c, w, (uint32_t)cl);
+        flush_tile(c, w, (uint32_t)cl, step);
     }
 #ifdef HAVE_STREAM
     _mm_sfence(); /* the streamed texels before the caller reads them */

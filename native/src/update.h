@@ -41,8 +41,9 @@ typedef struct satf_update {
     const uint8_t *skip;                               /* per cluster: 1 keeps its texels as they are (out of view), or NULL */
     const uint8_t *level;                              /* per cluster: level of detail, or NULL (all 0): at level n
                                                           only every 2^n-th section's sectors (and the last's) get a
-                                                          record of their own, the rows between two kept ones their
-                                                          linear blend by section (eq. 7 across them; eq. 6 not tested) */
+                                                          record, written in order to the tile's first rows (where
+                                                          hrir.shells.level_mesh's quads sample them; the rows after
+                                                          are left as they are; eq. 6 not tested) */
     int64_t map_width, map_height;                     /* the atlases; a bottom row is one width above its top */
     /* this view and these lights */
     satf_update_source camera;
