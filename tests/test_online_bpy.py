@@ -411,3 +411,21 @@ def test_the_meshes_follow_the_level_of_detail_and_are_kept_with_the_file(addon,
     assert len(meshes) == 3 * len(shown)
     assert bpy.ops.satf.remove_shells() == {"FINISHED"}
     assert not [m for m in bpy.data.meshes if m.name.startswith("SATF Shells")]  # no orphan level left
+
+
+def test_after_an_undo_the_objects_show_their_maps_level_again(addon):
+    """An undo restores the objects as they were at its step, possibly with another level's mesh;
+    the maps' key has not changed, so no update runs, but the next refresh points every object
+    at its maps' level again (handlers.on_undo marks the meshes stale)."""
+    obj = groom_object()
+    scene = bpy.context.scene
+    scene.render.resolution_x = scene.render.resolution_y = 64
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    st = state(addon, obj)
+    assert set(_levels_shown(obj)[0]) == {2}
+    for o in obj.satf.shells_collection.objects:  # what an undo to before the last refresh would leave
+        o.data = o["satf_level_0"]
+    updates = st.updates
+    addon.operators.handlers.on_undo()
+    assert not addon.operators.online.refresh(scene, obj)  # the same key: no new maps
+    assert st.updates == updates and set(_levels_shown(obj)[0]) == {2}
