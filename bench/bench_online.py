@@ -83,11 +83,18 @@ def _production_update(camera, key, db) -> dict:
     fast, oracle = satf.MapBuilder(sh, db), satf.MapBuilder(sh, db, backend="numpy")
     images = satf.Images.new(fast.height, fast.width)
     maps = fast.update(camera, [key], into=images)  # warm: the buffers faulted in once
+    shadow = {"through": fast.global_shadow, "through_lights": frozenset({0})}  # the planner's for a casting sun
+    fast.update(camera, [key], into=images, **shadow)
     views = {size: dataclasses.replace(camera, width=w, height=h) for size, (w, h) in LOD_VIEWS.items()}
     t = common.interleaved(
         RUNS,
         native=lambda: fast.update(camera, [key], into=images),
         native_new_arrays=lambda: fast.update(camera, [key]),
+        global_shadow_new_light=lambda: (
+            fast.global_shadow.forget(),
+            fast.update(camera, [key], into=images, **shadow),
+        ),
+        global_shadow_kept=lambda: fast.update(camera, [key], into=images, **shadow),
         numpy=lambda: oracle.update(camera, [key]),
         **{
             f"lod_{size}": (lambda v=v: fast.update(v, [key], into=images, lod=True, cull=True))
@@ -98,6 +105,9 @@ def _production_update(camera, key, db) -> dict:
     out = {
         "production_update_ms": 1e3 * t["native"],
         "production_update_ms_new_arrays": 1e3 * t["native_new_arrays"],
+        # with the global shadow the planner adds for a casting sun: a new light's, and a new view's (kept)
+        "production_update_ms_global_shadow_new_light": 1e3 * t["global_shadow_new_light"],
+        "production_update_ms_global_shadow_kept": 1e3 * t["global_shadow_kept"],
         "production_numpy_update_ms": 1e3 * t["numpy"],
         "production_vs_numpy": t["numpy"] / t["native"],
         "production_hsvs": sh.hsv_count,
@@ -259,7 +269,11 @@ def main():
     t = common.interleaved(
         RUNS,
         one_update=lambda: builder.update(camera, [key]),
-        with_global_shadow=lambda: builder.update(camera, [key], through=through, through_lights=frozenset({0})),
+        with_global_shadow=lambda: (
+            through.forget(),  # a new light: splatted again
+            builder.update(camera, [key], through=through, through_lights=frozenset({0})),
+        ),
+        with_global_shadow_kept=lambda: builder.update(camera, [key], through=through, through_lights=frozenset({0})),
         unplanned_two_lights=lambda: builder.update(camera, everything),
         planned_two_lights=lambda: builder.update(camera, planned.lights),
         shadow_for_fill=lambda: builder.update(camera, [no_shadow], shadow=True),
@@ -277,6 +291,8 @@ def main():
         "clusters": fit.count,
         "strands": groom.strand_count,
         "global_shadow_ms_per_light": ms["with_global_shadow"] - ms["one_update"],
+        # a new view, the same light: its transmittance kept
+        "global_shadow_ms_per_light_kept": ms["with_global_shadow_kept"] - ms["one_update"],
         "saved_ms_unreachable_light": ms["unplanned_two_lights"] - ms["planned_two_lights"],
         "saved_ms_light_without_shadows": ms["shadow_for_fill"] - ms["no_shadow_for_fill"],
         "saved_ms_no_light": ms["one_update"] - ms["no_light"],

@@ -26,6 +26,8 @@ from .satf import SectorAxes, sector_axes
 from .scene import Light
 from .shells import Shells, layer_radii
 
+KEEP = 4  # transmittances kept (one a light of the planner's simulated lights, MAX_SIMULATED_LIGHTS)
+
 
 def _corners(g: np.ndarray, n: int):
     """Flat cell indices (8 x M) and trilinear weights (8 x M) of grid points g (M x 3) in an n³ grid."""
@@ -75,11 +77,11 @@ class GlobalShadow:
         volume = np.broadcast_to(thick * arc * step, shells.tau.shape[:-1])
         self.mass = (model.extinction * shells.tau[..., 0] * volume).ravel()  # ∫ extinction over the sector
         self.shape = self.axes.centres.shape[:-1]
+        self._kept = {}  # (direction, k_shadow) -> transmittance, oldest first
 
     def optical_depth(self, light: Light) -> np.ndarray:
         """τ toward `light` at every sector centre (C x S x L x U)."""
-        towards = light.to_light(self.centre[None])[0]  # a sun's direction; else toward the light from the centre
-        w = towards / np.linalg.norm(towards)
+        w = self._towards(light)
         u = np.cross(w, np.eye(3)[np.argmin(np.abs(w))])
         u /= np.linalg.norm(u)
         basis = np.stack([u, np.cross(w, u), w], axis=1)  # columns: u, v, w (w toward the light)
@@ -94,4 +96,24 @@ class GlobalShadow:
         return np.maximum((weight * above[index]).sum(0), 0.0).reshape(self.shape)
 
     def transmittance(self, light: Light, k_shadow: float) -> np.ndarray:
-        return np.exp(-k_shadow * self.optical_depth(light))
+        """exp(−k_shadow τ) toward `light` at every sector centre (C x S x L x U),
+        read-only: kept for the last KEEP directions and k_shadow, so an update
+        for a new view (an orbit, the viewport) does not splat the same light again."""
+        key = (tuple(np.round(self._towards(light), 12).tolist()), float(k_shadow))  # to 1e-12: the same ray
+        kept = self._kept.pop(key, None)
+        if kept is None:
+            kept = np.exp(-k_shadow * self.optical_depth(light))
+            kept.setflags(write=False)
+        self._kept[key] = kept  # the newest last
+        while len(self._kept) > KEEP:
+            self._kept.pop(next(iter(self._kept)))
+        return kept
+
+    def forget(self) -> None:
+        """Drop the kept transmittances: the next one is splatted again (what a new light costs)."""
+        self._kept.clear()
+
+    def _towards(self, light: Light) -> np.ndarray:
+        """The unit direction the light's grid is aligned with: a sun's, else from the hair's centre to the light."""
+        towards = light.to_light(self.centre[None])[0]
+        return towards / np.linalg.norm(towards)

@@ -57,3 +57,24 @@ def test_turning_the_hair_and_the_light_together_changes_nothing(small_params):
     )
     assert np.abs(after - before).mean() < 0.02 and np.abs(after - before).max() < 0.15
     assert before.min() < 0.9  # there is a shadow to compare
+
+
+def test_a_lights_transmittance_is_kept_for_the_next_view(small_params):
+    """An orbit moves the camera, not the light: the transmittance toward a light is splatted once
+    and kept (read-only, the same values as made afresh) for the last KEEP directions and k_shadow;
+    a point light elsewhere on the same ray from the hair's centre has the same grid."""
+    _, out = two_bundles()
+    gs = global_shadow.GlobalShadow(out, small_params)
+    sun = Light("SUN", direction=[1.0, 0.2, -0.3])
+    first = gs.transmittance(sun, 0.6)
+    assert gs.transmittance(sun, 0.6) is first and not first.flags.writeable
+    np.testing.assert_array_equal(first, global_shadow.GlobalShadow(out, small_params).transmittance(sun, 0.6))
+    assert gs.transmittance(sun, 0.3) is not first  # another k_shadow: made again
+    towards = -sun.direction / np.linalg.norm(sun.direction)
+    near, far = (Light("POINT", position=gs.centre + d * towards) for d in (5.0, 50.0))
+    assert gs.transmittance(near, 0.6) is gs.transmittance(far, 0.6)
+    others = [Light("SUN", direction=[1.0, -0.1 * n, -0.3]) for n in range(1, global_shadow.KEEP + 1)]
+    for light in others:
+        gs.transmittance(light, 0.6)
+    assert gs.transmittance(sun, 0.6) is not first  # the oldest gone
+    np.testing.assert_array_equal(gs.transmittance(sun, 0.6), first)
