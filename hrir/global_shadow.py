@@ -95,15 +95,20 @@ class GlobalShadow:
         above = (np.cumsum(kappa[:, :, ::-1], axis=2)[:, :, ::-1] - kappa).ravel() * h
         return np.maximum((weight * above[index]).sum(0), 0.0).reshape(self.shape)
 
-    def transmittance(self, light: Light, k_shadow: float) -> np.ndarray:
+    def transmittance(self, light: Light, k_shadow: float, keep: bool = True) -> np.ndarray:
         """exp(−k_shadow τ) toward `light` at every sector centre (C x S x L x U),
         read-only: kept for the last KEEP directions and k_shadow, so an update
-        for a new view (an orbit, the viewport) does not splat the same light again."""
+        for a new view (an orbit, the viewport) does not splat the same light
+        again; `keep` False for a one-off (the world's directions, whose sum is
+        kept instead), which then pushes no lamp's out."""
         key = (tuple(np.round(self._towards(light), 12).tolist()), float(k_shadow))  # to 1e-12: the same ray
-        kept = self._kept.pop(key, None)
+        kept = self._kept.get(key)
         if kept is None:
             kept = np.exp(-k_shadow * self.optical_depth(light))
             kept.setflags(write=False)
+        if not keep:
+            return kept
+        self._kept.pop(key, None)
         self._kept[key] = kept  # the newest last
         while len(self._kept) > KEEP:
             self._kept.pop(next(iter(self._kept)))

@@ -320,7 +320,7 @@ class MapBuilder:
             sun = Light("SUN", direction=-d, name="world")
             seen = np.ones_like(lit)
             if through is not None:
-                seen *= through.transmittance(sun, k_shadow).ravel()
+                seen *= through.transmittance(sun, k_shadow, keep=False).ravel()  # the sum is kept
             if occluders is not None and len(occluders):
                 seen *= self.occlusion(sun, occluders)
             lit += w * seen

@@ -78,3 +78,18 @@ def test_a_lights_transmittance_is_kept_for_the_next_view(small_params):
         gs.transmittance(light, 0.6)
     assert gs.transmittance(sun, 0.6) is not first  # the oldest gone
     np.testing.assert_array_equal(gs.transmittance(sun, 0.6), first)
+
+
+def test_the_worlds_directions_push_no_lamp_out(small_params):
+    """The world's light sums a transmittance over many directions once (MapBuilder keeps the sum):
+    those one-offs neither stay nor push out the lamps' kept transmittances."""
+    _, out = two_bundles()
+    gs = global_shadow.GlobalShadow(out, small_params)
+    lamp = Light("SUN", direction=[1.0, 0.2, -0.3])
+    kept = gs.transmittance(lamp, 0.6)
+    for n in range(2 * global_shadow.KEEP):
+        once = gs.transmittance(Light("SUN", direction=[0.3 * n - 1.0, 1.0, -0.5]), 0.6, keep=False)
+        assert gs.transmittance(Light("SUN", direction=[0.3 * n - 1.0, 1.0, -0.5]), 0.6, keep=False) is not once
+    assert gs.transmittance(lamp, 0.6) is kept
+    assert gs.transmittance(lamp, 0.6, keep=False) is kept  # a kept one is handed out, and stays
+    assert gs.transmittance(lamp, 0.6) is kept
