@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import native as hrir_native
 from .reference import model_of
 from .satf import SectorAxes, sector_axes
 from .scene import Light
@@ -79,15 +80,25 @@ class GlobalShadow:
         self.shape = self.axes.centres.shape[:-1]
         self._kept = {}  # (direction, k_shadow) -> transmittance, oldest first
 
-    def optical_depth(self, light: Light) -> np.ndarray:
-        """τ toward `light` at every sector centre (C x S x L x U)."""
+    def optical_depth(self, light: Light, native: bool | None = None) -> np.ndarray:
+        """τ toward `light` at every sector centre (C x S x L x U). `native` False
+        runs the numpy path the native one (native/src/global_shadow.h, ~10x
+        faster) is held to bit for bit (None: native where the library loaded)."""
         w = self._towards(light)
         u = np.cross(w, np.eye(3)[np.argmin(np.abs(w))])
         u /= np.linalg.norm(u)
         basis = np.stack([u, np.cross(w, u), w], axis=1)  # columns: u, v, w (w toward the light)
         n = self.cells
         h = 2 * self.half / (n - 1)
-        g = ((self.centres - self.centre) @ basis + self.half) / h
+        if hrir_native.AVAILABLE if native is None else native:
+            out = np.empty(len(self.centres))
+            hrir_native.shadow_depth(self.centres, self.mass, self.centre, basis, self.half, h, h**3, n, out)
+            return out.reshape(self.shape)
+        d = self.centres - self.centre  # the products summed one axis after another, as the native code does
+        g = d[:, 0:1] * basis[0] + d[:, 1:2] * basis[1]
+        g += d[:, 2:3] * basis[2]
+        g += self.half
+        g /= h
         index, weight = _corners(g, n)
         kappa = np.bincount(index.ravel(), (weight * self.mass).ravel(), n**3).reshape(n, n, n) / h**3
         # optical depth from the light (high w) down to each cell, less the cell

@@ -51,3 +51,11 @@ def update(db, **named) -> int:
     output arrays given; hrir.satf.MapBuilder names the arguments. Returns
     the records blended."""
     return db.handle.update(**named)
+
+
+def shadow_depth(centres, mass, origin, basis, half: float, h: float, volume: float, cells: int, out) -> np.ndarray:
+    """One light's optical depth through the hair at the sector centres by the
+    native code (native/src/global_shadow.h; hrir.global_shadow packs the grid:
+    origin, basis with columns u, v, w, half size, cell size and volume, cells
+    a side); fills and returns out f64[M]."""
+    return ext.shadow_depth(centres, mass, origin, basis, half, h, volume, cells, out)

@@ -1,8 +1,9 @@
 """Global shadows (NOTES §7.4): the hair between a sector and the light darkens it."""
 
 import numpy as np
+import pytest
 
-from hrir import cluster, global_shadow, groom, shells, synthetic
+from hrir import cluster, global_shadow, groom, native, shells, synthetic
 from hrir.scene import Light
 
 
@@ -93,3 +94,39 @@ def test_the_worlds_directions_push_no_lamp_out(small_params):
     assert gs.transmittance(lamp, 0.6) is kept
     assert gs.transmittance(lamp, 0.6, keep=False) is kept  # a kept one is handed out, and stays
     assert gs.transmittance(lamp, 0.6) is kept
+
+
+@pytest.mark.parametrize("kind", ["SUN", "POINT"])
+def test_the_native_depth_is_the_numpy_one_bit_for_bit(small_params, kind):
+    """native/src/global_shadow.c repeats the numpy path's clips, corner order and sums."""
+    out = shells.build(cluster.build(synthetic.scalp_groom(400, 12), clusters=8))
+    gs = global_shadow.GlobalShadow(out, small_params)
+    light = Light(kind, direction=[0.2, 0.3, -1.0], position=[0.3, -0.2, 1.5])
+    fast, slow = gs.optical_depth(light, native=True), gs.optical_depth(light, native=False)
+    assert fast.shape == slow.shape == out.tau.shape[:-1] and (slow > 0).any()
+    np.testing.assert_array_equal(fast, slow)
+
+
+def test_the_native_depth_refuses_bad_input_by_name():
+    """Points outside the grid are clipped into it (as numpy's path); non-finite ones, absurd sizes
+    and mismatched buffers are refused with their names."""
+    pts, mass, out = np.full((3, 3), 0.5), np.ones(3), np.empty(3)
+    grid = {"origin": np.zeros(3), "basis": np.eye(3), "half": 1.0, "h": 0.5, "volume": 0.125, "cells": 5}
+
+    def depth(p=pts, m=mass, o=out, **changed):
+        return native.shadow_depth(p, m, **{**grid, **changed}, out=o)
+
+    assert np.isfinite(depth(pts * [1, 1, 100])).all()  # far above the grid: clipped into it, finite
+    bad = pts.copy()
+    bad[1, 2] = np.nan
+    with pytest.raises(ValueError, match="point 1"):
+        depth(bad)
+    with pytest.raises(ValueError, match="cells"):
+        depth(cells=1)
+    with pytest.raises(ValueError, match="cell size"):
+        depth(h=0.0)
+    with pytest.raises(ValueError, match="basis"):
+        depth(basis=np.full((3, 3), np.inf))
+    with pytest.raises(ValueError, match="mass"):
+        depth(m=np.ones(2))
+    assert len(depth(np.empty((0, 3)), np.empty(0), np.empty(0))) == 0

@@ -176,6 +176,15 @@ class FrameInputs(ct.Structure):
     ]
 
 
+class ShadowGrid(ct.Structure):
+    _fields_ = [
+        ("origin", _D3),
+        ("basis", _D3 * 3),
+        *[(n, ct.c_double) for n in ("half", "h", "volume")],
+        ("cells", ct.c_int),
+    ]
+
+
 MIRRORED = {
     "hrirdb_error": Error,
     "hrirdb_params": Params,
@@ -185,6 +194,7 @@ MIRRORED = {
     "satf_light": Light,
     "satf_frame": Frame,
     "satf_frame_inputs": FrameInputs,
+    "satf_global_shadow_grid": ShadowGrid,
 }
 
 
@@ -229,6 +239,7 @@ _SIGNATURES = {
     "hrirdb_trace": (ct.c_int, [ct.POINTER(Params), _P, ct.c_double, ct.c_double, ct.c_double, _P, _P, _PE]),
     "satf_update_run": (ct.c_int, [_P, ct.POINTER(Update), ct.POINTER(UpdateMaps), _PE]),
     "satf_frame_render": (ct.c_int, [ct.POINTER(Frame), ct.POINTER(FrameInputs), _P, _PE]),
+    "satf_global_shadow_depth": (ct.c_int, [ct.POINTER(ShadowGrid), _P, _P, ct.c_size_t, ct.c_int, _P, _PE]),
 }
 ENTRY_POINTS = ("hrirdb_abi_offset", "hrirdb_abi_constant", *_SIGNATURES)
 for _name, (_res, _args) in _SIGNATURES.items():
@@ -743,3 +754,22 @@ def frame(
         raise ValueError(f"image size {f.width} x {f.height} is empty")
     o = _array(out, "out", "f", True, (f.height, f.width, 4))
     _call(_lib.satf_frame_render, ct.byref(f), ct.byref(fin), o.ctypes.data)
+
+
+def shadow_depth(centres, mass, origin, basis, half: float, h: float, volume: float, cells: int, out, threads=0):
+    """shadow_depth(centres f64[M, 3], mass f64[M], origin (3), basis (3 x 3: columns u, v, w), half,
+    h, volume, cells, out f64[M], threads): one light's optical depth at M points through its grid
+    (native/src/global_shadow.h); fills and returns out."""
+    pts = _array(centres, "centres", "d", False, (-1, 3))
+    w = _flat(mass, "mass", "d", False, len(pts))
+    o = _flat(out, "out", "d", True, len(pts))
+    grid = ShadowGrid()
+    grid.origin[:] = [float(x) for x in np.asarray(origin, np.float64).reshape(3)]
+    b = np.asarray(basis, np.float64).reshape(3, 3)
+    for i in range(3):
+        grid.basis[i][:] = [float(x) for x in b[i]]
+    grid.half, grid.h, grid.volume = float(half), float(h), float(volume)
+    grid.cells = _int(cells, "cells", 2, _constant("SATF_GLOBAL_SHADOW_MAX_CELLS"), "{name} = {x}: 2 to 1024 a side")
+    t = _int(threads, "threads", 0, 256, "{name} = {x} must be 0 (one a core) to 256")
+    _call(_lib.satf_global_shadow_depth, ct.byref(grid), _ptr(pts), _ptr(w), len(pts), t, _ptr(o))
+    return o

@@ -4,6 +4,7 @@
  * headers) and a library of another layout is refused when it is opened. */
 #include "frame.h"
 #include "hrirdb.h"
+#include "global_shadow.h"
 #include "update.h"
 
 #include <string.h>
@@ -24,6 +25,9 @@ static const abi_field FIELDS[] = {
     AT(hrirdb_params, c_alpha), AT(hrirdb_params, k_diffuse), AT(hrirdb_params, k_specular),
     AT(hrirdb_params, phong_exponent), AT(hrirdb_params, epsilon), AT(hrirdb_params, smooth_ratio),
     SIZE(satf_update_source), AT(satf_update_source, from_point), AT(satf_update_source, at),
+    SIZE(satf_global_shadow_grid), AT(satf_global_shadow_grid, origin), AT(satf_global_shadow_grid, basis),
+    AT(satf_global_shadow_grid, half), AT(satf_global_shadow_grid, h), AT(satf_global_shadow_grid, volume),
+    AT(satf_global_shadow_grid, cells),
     SIZE(satf_update), AT(satf_update, clusters), AT(satf_update, sections), AT(satf_update, layers),
     AT(satf_update, sectors), AT(satf_update, centres), AT(satf_update, e_s), AT(satf_update, e_t),
     AT(satf_update, sector_ids), AT(satf_update, sector_w), AT(satf_update, mean_ids), AT(satf_update, mean_w),
@@ -65,6 +69,7 @@ static const abi_constant CONSTANTS[] = {
     CONSTANT(HRIRDB_LOOKUP_NEAREST), CONSTANT(HRIRDB_LOOKUP_BLEND), CONSTANT(SATF_SHADOW_NONE),
     CONSTANT(SATF_SHADOW_SUM), CONSTANT(SATF_SHADOW_PRODUCT), CONSTANT(SATF_LIGHT_SUN),
     CONSTANT(SATF_LIGHT_POINT), CONSTANT(SATF_LIGHT_SPOT), CONSTANT(SATF_LIGHT_AREA),
+    CONSTANT(SATF_GLOBAL_SHADOW_MAX_CELLS),
 };
 
 size_t hrirdb_abi_offset(const char *type, const char *field)

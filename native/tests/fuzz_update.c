@@ -4,7 +4,9 @@
  * and Inf wherever the bytes say), eq. 6's τ part, the texels (in the atlas or
  * not), the camera and lights, κ, the shadow form, the stride, the shares,
  * the skip mask and the levels of detail; satf_update_run must refuse or fill, never crash, and maps
- * it fills must hold finite values. */
+ * it fills must hold finite values. The bytes left make a global shadow's grid over the same centres
+ * (global_shadow.h): refused or finite depths >= 0. */
+#include "../src/global_shadow.h"
 #include "../src/update.h"
 
 #include <math.h>
@@ -134,6 +136,20 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         for (size_t i = 0; i < 4 * texels * stride; ++i)
             if (!isfinite(maps[i]))
                 abort(); /* a map it filled holds NaN or Inf */
+    /* the same bytes as a global shadow's grid over the sector centres (global_shadow.h) */
+    satf_global_shadow_grid grid = {.cells = (int)(next_byte(&r) % 12) - 1};
+    for (int i = 0; i < 3; ++i) {
+        grid.origin[i] = next_double(&r);
+        for (int j = 0; j < 3; ++j)
+            grid.basis[i][j] = next_double(&r);
+    }
+    grid.half = next_double(&r), grid.h = next_double(&r), grid.volume = next_double(&r);
+    double *depth = malloc(sizeof(double) * n);
+    if (depth && satf_global_shadow_depth(&grid, centres, lit, n, 1 + next_byte(&r) % 2, depth, NULL) == HRIRDB_OK)
+        for (size_t i = 0; i < n; ++i)
+            if (!(isfinite(depth[i]) && depth[i] >= 0.0))
+                abort(); /* a depth it gave is NaN, Inf or negative */
+    free(depth);
     free(centres), free(es), free(et), free(sw), free(mw), free(dtau2), free(lit), free(world_lit);
     free(sid), free(mid), free(texel), free(skip), free(uniform), free(level), free(maps);
     return 0;

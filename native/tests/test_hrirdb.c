@@ -12,6 +12,7 @@
 #endif
 #include "../src/hrirdb.h"
 #include "../src/frame.h"
+#include "../src/global_shadow.h"
 #include "../src/platform.h"
 #include "../src/update.h"
 
@@ -770,6 +771,50 @@ static void test_frame(void)
  * κ = 0 makes every HSV show its sectors' own records, which must be
  * hrirdb_blend's at the same neighbours and angles; threads change nothing;
  * bad input is named. */
+static void test_global_shadow(void)
+{
+    current = "global_shadow";
+    hrirdb_error err;
+    satf_global_shadow_grid g = {.origin = {0, 0, 0}, .basis = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}},
+                                 .half = 0.0, .h = 1.0, .volume = 1.0, .cells = 4};
+    /* one unit mass in cell (1, 1, 2): a point half-way between the cells below it has depth 1, itself 0 */
+    double pts[6] = {1, 1, 2, 1, 1, 0.5}, mass[2] = {1, 0}, depth[2];
+    CHECK(satf_global_shadow_depth(&g, pts, mass, 2, 1, depth, &err) == HRIRDB_OK);
+    CHECK(depth[0] == 0.0 && depth[1] == 1.0);
+    enum { M = 5000 };
+    double *many = malloc(sizeof(double) * 3 * M), *w = malloc(sizeof(double) * M);
+    double *one = malloc(sizeof(double) * M), *three = malloc(sizeof(double) * M);
+    CHECK(many && w && one && three);
+    if (many && w && one && three) {
+        uint64_t r = 7;
+        for (int i = 0; i < 3 * M; ++i)
+            r = r * 6364136223846793005ull + 1442695040888963407ull, many[i] = (double)(r >> 11) / 9007199254740992.0 * 5 - 1;
+        for (int i = 0; i < M; ++i)
+            w[i] = 0.5 + many[3 * i] * 0.1;
+        g.cells = 6, g.half = 0.5, g.h = 0.9, g.volume = 0.729;
+        CHECK(satf_global_shadow_depth(&g, many, w, M, 1, one, &err) == HRIRDB_OK);
+        CHECK(satf_global_shadow_depth(&g, many, w, M, 3, three, &err) == HRIRDB_OK);
+        CHECK(memcmp(one, three, sizeof(double) * M) == 0); /* any thread count, the same depths */
+        int ok = 1;
+        for (int i = 0; i < M; ++i)
+            ok &= isfinite(one[i]) && one[i] >= 0.0;
+        CHECK(ok);
+    }
+    free(many), free(w), free(one), free(three);
+    pts[4] = NAN;
+    CHECK(satf_global_shadow_depth(&g, pts, mass, 2, 1, depth, &err) == HRIRDB_EINVAL && strstr(err.message, "point 1"));
+    pts[4] = 1.0;
+    g.cells = 1;
+    CHECK(satf_global_shadow_depth(&g, pts, mass, 2, 1, depth, &err) == HRIRDB_EINVAL && strstr(err.message, "cells"));
+    g.cells = 4, g.volume = 0.0;
+    CHECK(satf_global_shadow_depth(&g, pts, mass, 2, 1, depth, &err) == HRIRDB_EINVAL && strstr(err.message, "volume"));
+    g.volume = 1e-300, mass[0] = 1e300;
+    CHECK(satf_global_shadow_depth(&g, pts, mass, 2, 1, depth, &err) == HRIRDB_EINVAL &&
+          strstr(err.message, "overflows"));
+    CHECK(satf_global_shadow_depth(NULL, pts, mass, 2, 1, depth, &err) == HRIRDB_EINVAL);
+    CHECK(satf_global_shadow_depth(&g, NULL, NULL, 0, 1, NULL, &err) == HRIRDB_OK); /* no points: nothing */
+}
+
 static void test_update(void)
 {
     current = "update";
@@ -912,6 +957,7 @@ int main(void)
     test_replace_held_open();
     test_frame();
     test_update();
+    test_global_shadow();
     printf("%d passed, %d failed\n", passed, failed);
     return failed ? 1 : 0;
 }
