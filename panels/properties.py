@@ -263,8 +263,9 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     level_of_detail: BoolProperty(
         name="Level of Detail",
         default=True,
-        description="Clusters small on screen get maps made from every 2nd or 4th section's records: "
-        "the update's work follows the screen (the accuracy study measures what it costs)",
+        description="Clusters small on screen get maps made from every 2nd or 4th section's records and show "
+        "a mesh over those sections only: the update's work and the triangles follow the screen (the accuracy "
+        "study measures what it costs)",
         update=_maps_changed,
     )
     see_through: BoolProperty(
