@@ -429,3 +429,36 @@ def test_after_an_undo_the_objects_show_their_maps_level_again(addon):
     addon.operators.handlers.on_undo()
     assert not addon.operators.online.refresh(scene, obj)  # the same key: no new maps
     assert st.updates == updates and set(_levels_shown(obj)[0]) == {2}
+
+
+def test_a_cluster_out_of_view_keeps_its_level_with_its_maps(addon):
+    """Maps.culled clusters kept their texels, so they keep the level those were made at; the
+    rest take this update's (none without a level of detail: all at 0)."""
+    import dataclasses
+
+    from hrir import satf
+
+    levels_now = addon.operators.online._levels_now
+    maps = satf.Maps(np.zeros((2, 2), np.float32), [], None, [], 0.0, 0, {})
+    before = np.array([2, 2, 1, 0], np.uint8)
+    made = dataclasses.replace(maps, cluster_levels=np.array([0, 1, 2, 2], np.uint8))
+    culled = dataclasses.replace(made, culled=np.array([True, False, True, False]))
+    assert levels_now(before, made, 4).tolist() == [0, 1, 2, 2]
+    assert levels_now(before, culled, 4).tolist() == [2, 1, 1, 2]
+    assert levels_now(None, culled, 4).tolist() == [0, 1, 2, 2]  # nothing known before: as made
+    assert levels_now(before, maps, 4).tolist() == [0, 0, 0, 0]
+
+
+def test_a_fine_mesh_edited_by_hand_is_named_when_a_level_cannot_be_made_from_it(addon):
+    """The level meshes are made from the fine mesh's vertices; one with other vertices (edited by
+    hand) is refused by name, and the object keeps the mesh it shows."""
+    obj = groom_object()
+    obj.satf.level_of_detail = False  # no level meshes made with the shells
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    part = next(iter(obj.satf.shells_collection.objects))
+    assert part.get("satf_level_1") is None
+    fine = part.data
+    fine.vertices.add(1)
+    with pytest.raises(ValueError, match=fine.name):
+        addon.operators.shell_mesh.level_of(part, state(addon, obj).shells, 1)
+    assert part.data == fine and part.get("satf_level_1") is None
