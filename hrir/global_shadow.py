@@ -71,17 +71,17 @@ class GlobalShadow:
         # each sector's volume: radial thickness x arc x the section step along T
         radii = layer_radii(shells.layers, shells.v_core)
         a, b = shells.section_profile[..., 0], shells.section_profile[..., 1]
-        mean_r = np.sqrt(a * b)[:, :, None, None]  # C x S x 1 x 1
-        thick = (radii[1:] - radii[:-1])[None, None, :, None] * mean_r
-        arc = (2 * np.pi / shells.sectors) * (0.5 * (radii[1:] + radii[:-1]))[None, None, :, None] * mean_r
-        step = np.linalg.norm(np.gradient(shells.section_points, axis=1), axis=-1)[:, :, None, None]
+        mean_r = np.sqrt(a * b)[:, None, :, None]  # C x 1 x S x 1
+        thick = (radii[1:] - radii[:-1])[None, :, None, None] * mean_r
+        arc = (2 * np.pi / shells.sectors) * (0.5 * (radii[1:] + radii[:-1]))[None, :, None, None] * mean_r
+        step = np.linalg.norm(np.gradient(shells.section_points, axis=1), axis=-1)[:, None, :, None]
         volume = np.broadcast_to(thick * arc * step, shells.tau.shape[:-1])
         self.mass = (model.extinction * shells.tau[..., 0] * volume).ravel()  # ∫ extinction over the sector
         self.shape = self.axes.centres.shape[:-1]
         self._kept = {}  # (direction, k_shadow) -> transmittance, oldest first
 
     def optical_depth(self, light: Light, native: bool | None = None) -> np.ndarray:
-        """τ toward `light` at every sector centre (C x S x L x U). `native` False
+        """τ toward `light` at every sector centre (C x L x S x U). `native` False
         runs the numpy path the native one (native/src/global_shadow.h, ~10x
         faster) is held to bit for bit (None: native where the library loaded)."""
         w = self._towards(light)
@@ -107,7 +107,7 @@ class GlobalShadow:
         return np.maximum((weight * above[index]).sum(0), 0.0).reshape(self.shape)
 
     def transmittance(self, light: Light, k_shadow: float, keep: bool = True) -> np.ndarray:
-        """exp(−k_shadow τ) toward `light` at every sector centre (C x S x L x U),
+        """exp(−k_shadow τ) toward `light` at every sector centre (C x L x S x U),
         read-only: kept for the last KEEP directions and k_shadow, so an update
         for a new view (an orbit, the viewport) does not splat the same light
         again; `keep` False for a one-off (the world's directions, whose sum is

@@ -128,7 +128,7 @@ class Images:
 
 @dataclasses.dataclass(eq=False)
 class SectorAxes:
-    """Centres and local axes of every generalized sector: C x S x L x U x 3."""
+    """Centres and local axes of every generalized sector: C x L x S x U x 3 (the geometry's axis order)."""
 
     centres: np.ndarray
     e_s: np.ndarray
@@ -140,12 +140,12 @@ def sector_axes(shells: Shells) -> SectorAxes:
     radii = layer_radii(shells.layers, shells.v_core)
     v = 0.5 * (radii[:-1] + radii[1:])  # L
     u = (np.arange(shells.sectors) + 0.5) * TWO_PI / shells.sectors  # U
-    a, b, theta = (shells.section_profile[..., i][:, :, None, None] for i in range(3))  # C x S x 1 x 1
+    a, b, theta = (shells.section_profile[..., i][:, None, :, None] for i in range(3))  # C x 1 x S x 1
     phase = theta + u[None, None, None, :]
     cos, sin = np.cos(phase), np.sin(phase)
-    tan, r, s = (shells.section_frames[:, :, i][:, :, None, None, :] for i in range(3))
-    radial = (a * cos)[..., None] * r + (b * sin)[..., None] * s  # C x S x 1 x U x 3
-    centres = shells.section_points[:, :, None, None, :] + v[None, None, :, None, None] * radial
+    tan, r, s = (shells.section_frames[:, :, i][:, None, :, None, :] for i in range(3))
+    radial = (a * cos)[..., None] * r + (b * sin)[..., None] * s  # C x 1 x S x U x 3
+    centres = shells.section_points[:, None, :, None, :] + v[None, :, None, None, None] * radial
     e_t = radial / np.maximum(np.linalg.norm(radial, axis=-1, keepdims=True), 1e-300)
     e_s = np.cross(tan, e_t)
     e_s /= np.maximum(np.linalg.norm(e_s, axis=-1, keepdims=True), 1e-300)
@@ -157,7 +157,7 @@ def sector_axes(shells: Shells) -> SectorAxes:
 
 def azimuths(axes: SectorAxes, towards: np.ndarray) -> np.ndarray:
     """φ ∈ (−π, π] of unit directions in each sector's plane: one per sector
-    (C x S x L x U x 3), or one direction (3,) for all (a sun, an orthographic view)."""
+    (C x L x S x U x 3), or one direction (3,) for all (a sun, an orthographic view)."""
     if np.ndim(towards) == 1:
         x, y = axes.e_s @ towards, axes.e_t @ towards
     else:
@@ -235,9 +235,8 @@ def record_mean(db) -> float:
 
 
 def _hsv_pairs(a: np.ndarray):
-    """C x S x L x U [x ...] per sector -> (top, bottom) per HSV in face order (C, L, S-1, U)."""
-    t = np.moveaxis(a, 2, 1)
-    return t[:, :, :-1].reshape(-1, *a.shape[4:]), t[:, :, 1:].reshape(-1, *a.shape[4:])
+    """C x L x S x U [x ...] per sector -> (top, bottom) per HSV in face order (C, L, S-1, U)."""
+    return a[:, :, :-1].reshape(-1, *a.shape[4:]), a[:, :, 1:].reshape(-1, *a.shape[4:])
 
 
 class MapBuilder:
@@ -352,7 +351,7 @@ class MapBuilder:
         floored at 0.2. Off by default: against the exact reference it gained
         ≤ 0.1 dB (the study's groom, two views x two suns), and it costs a
         power over every record's pixels each update."""
-        tan = np.broadcast_to(self.shells.section_frames[:, :, None, None, 0], self.axes.centres.shape).reshape(-1, 3)
+        tan = np.broadcast_to(self.shells.section_frames[:, None, :, None, 0], self.axes.centres.shape).reshape(-1, 3)
         v = _towards(camera, self.axes.centres)
         v = np.broadcast_to(v, self.axes.centres.shape).reshape(-1, 3)
         sin = np.sqrt(np.maximum(0.0, 1.0 - np.einsum("ij,ij->i", tan, v) ** 2))
@@ -361,22 +360,22 @@ class MapBuilder:
         return (1.0 - np.power(np.clip(1.0 - alpha, 0.0, 1.0), per_query[:, None])).astype(np.float32)
 
     def _atlas(self, records: np.ndarray, of_sector: np.ndarray) -> np.ndarray:
-        """Records into the atlas: gathered per sector as (cluster, section,
-        layer, sector, pixel) into a reused buffer, then one transposed copy to
+        """Records into the atlas: gathered per sector as (cluster, layer,
+        section, sector, pixel) into a reused buffer, then one transposed copy to
         the planes' row-major order (layer, tile row, section, tile column,
         sector, pixel)."""
         sh = self.shells
         cols, rows = sh.atlas
         p = records.shape[1]
-        shape = (rows * cols, sh.sections, sh.layers, sh.sectors, p)
+        shape = (rows * cols, sh.layers, sh.sections, sh.sectors, p)
         if shape not in self._gather:
             self._gather[shape] = np.zeros(shape, np.float32)  # the padding clusters stay 0
         gather = self._gather[shape]
         flat = gather.reshape(-1, p)
         np.take(records, of_sector, axis=0, out=flat[: len(of_sector)], mode="clip")
-        grid = gather.reshape(rows, cols, sh.sections, sh.layers, sh.sectors, p)
+        grid = gather.reshape(rows, cols, sh.layers, sh.sections, sh.sectors, p)
         out = np.empty((sh.layers, rows, sh.sections, cols, sh.sectors, p), np.float32)
-        np.copyto(out, grid.transpose(3, 0, 2, 1, 4, 5))
+        np.copyto(out, grid.transpose(2, 0, 3, 1, 4, 5))
         return out.reshape(self.height, -1)  # -1: the width, or width / P for one value a record
 
     def update(
@@ -627,7 +626,7 @@ class _Rows:
     top_u: np.ndarray  # the top and bottom sectors of the uniform HSVs
     bot_u: np.ndarray
     need: np.ndarray  # the sectors whose own record their row shows
-    of_sector: np.ndarray  # per sector (C x S x L x U): the record its row shows
+    of_sector: np.ndarray  # per sector (C x L x S x U): the record its row shows
     ids: np.ndarray  # records x KMAX DB neighbours
     weights: np.ndarray
 

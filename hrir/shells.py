@@ -58,8 +58,8 @@ class Shells:
     normals: np.ndarray  # float32, unit outward cluster-surface normal, ⟂ tangent
     uv: np.ndarray  # float32 HSVs x 4 x 2: atlas coordinates of each face corner (see hsv_texels)
     faces: np.ndarray  # int32 HSVs x 4 vertex indices into positions.reshape(-1, 3)
-    tau: np.ndarray  # float32 C x S x L x U x 3: τ of every generalized sector
-    crossings: np.ndarray  # int32 C x S x L x U: strands counted in each sector
+    tau: np.ndarray  # float32 C x L x S x U x 3: τ of every generalized sector (the geometry's axis order)
+    crossings: np.ndarray  # int32 C x L x S x U: strands counted in each sector
     section_points: np.ndarray  # float64 C x S x 3: T(t_i)
     section_frames: np.ndarray  # float64 C x S x 3 x 3: tangent, r, s at t_i (rows)
     section_profile: np.ndarray  # float64 C x S x 3: A, B, θ at t_i
@@ -203,7 +203,7 @@ def _envelopes(clusters, v, ids, quantile: float) -> np.ndarray:
 
 
 def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile=0.0):
-    """τ (C x S x L x U x 3), crossing counts, the count of crossings beyond the
+    """τ (C x L x S x U x 3), crossing counts, the count of crossings beyond the
     envelope, the envelope (C): the shells' outer radius in units of the
     fitted ellipse (`_envelopes`), and the crossings (strand ids, v within the
     envelope, u) that tangent_spread reuses.
@@ -228,13 +228,13 @@ def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile
     around = u / (2.0 * np.pi) * sectors
     arc = np.minimum(around.astype(int), sectors - 1)
     sector = (
-        (clusters.labels[ids][:, None] * sections + np.arange(sections)[None, :]) * layers + layer
+        (clusters.labels[ids][:, None] * layers + layer) * sections + np.arange(sections)[None, :]
     ) * sectors + arc
     n = count * sections * layers * sectors
     width = np.repeat(np.broadcast_to(width, (clusters.groom.strand_count,))[ids], sections)
     tau = features_from_strands(grid, (around - arc).ravel(), (radial - layer).ravel(), width, sector.ravel(), n)
     crossings = np.bincount(sector.ravel(), minlength=n).astype(np.int32)
-    shape = (count, sections, layers, sectors)
+    shape = (count, layers, sections, sectors)
     tau, crossings = tau.reshape(*shape, 3), crossings.reshape(shape)
     tau, crossings = tau[clusters.macro], crossings[clusters.macro]  # members share their representative's
     return tau, crossings, clamped, envelope, (ids, v, u)

@@ -188,6 +188,7 @@ def level_of(obj, shells: Shells, level: int):
     if not isinstance(fine, bpy.types.Mesh):  # shells built before levels existed: the data is the fine mesh
         fine = obj.data
         obj[LEVEL_KEYS[0]] = fine
+    level = min(max(int(level), 0), len(LEVEL_KEYS) - 1)
     if level == 0:
         return fine
     mesh = obj.get(LEVEL_KEYS[level])

@@ -25,7 +25,7 @@ def test_azimuths_follow_the_sectors_s_and_t_axes(groom_shells):
         off = np.mod(satf.azimuths(axes, towards) - want + np.pi, 2 * np.pi) - np.pi
         np.testing.assert_allclose(off, 0, atol=1e-9)
     # e_t points outward: from the section's axis through the sector centre
-    out = axes.centres - groom_shells.section_points[:, :, None, None]
+    out = axes.centres - groom_shells.section_points[:, None, :, None]  # C x L x S x U, the geometry's order
     assert (np.einsum("...i,...i->...", out, axes.e_t) > 0).all()
 
 

@@ -49,12 +49,13 @@ def test_a_db_sector_seen_in_a_cluster_gives_the_db_tau(small_params, index):
     v = (layer + centres[:, 1]) / layers  # before the ring map v -> v_core + (1 - v_core) v
     fit = straight_clusters(np.column_stack([v * np.cos(u), v * np.sin(u)]))
     out = shells.build(fit, layers=layers, sectors=sectors, v_core=v_core, strand_width=widths, grid=small_params.grid)
-    got = out.tau[0, :, layer, arc]
+    got = out.tau[0, layer, :, arc]  # every section's (C x L x S x U, the geometry's order)
     np.testing.assert_allclose(got, np.broadcast_to(tau, got.shape), rtol=1e-5, atol=1e-6)
-    assert (out.crossings[0, :, layer, arc] == len(centres)).all()
+    assert (out.crossings[0, layer, :, arc] == len(centres)).all()
     empty = np.ones((layers, sectors), bool)
     empty[layer, arc] = False
-    np.testing.assert_array_equal(out.tau[0][:, empty], np.broadcast_to([0, 0.5, 0.5], out.tau[0][:, empty].shape))
+    rest = out.tau[0].transpose(1, 0, 2, 3)[:, empty]  # S x (other sectors) x 3
+    np.testing.assert_array_equal(rest, np.broadcast_to([0, 0.5, 0.5], rest.shape))
 
 
 def test_meshes_are_well_formed():
@@ -63,7 +64,7 @@ def test_meshes_are_well_formed():
     out = shells.build(fit, layers=3, sections=16, sectors=6)
     c, lay, s, u = 60, 3, 16, 6
     assert out.positions.shape == (c, lay, s, u + 1, 3) and out.hsv_count == c * lay * (s - 1) * u
-    assert out.tau.shape == (c, s, lay, u, 3) and out.faces.max() == out.vertex_count - 1
+    assert out.tau.shape == (c, lay, s, u, 3) and out.faces.max() == out.vertex_count - 1  # one axis order
     for name in ("tangents", "normals"):
         np.testing.assert_allclose(np.linalg.norm(getattr(out, name), axis=-1), 1, atol=1e-5)
     np.testing.assert_allclose(np.einsum("...i,...i->...", out.tangents, out.normals), 0, atol=1e-5)
@@ -101,7 +102,7 @@ def test_meshes_are_well_formed():
     assert len(np.unique(texels)) == len(texels) and texels.max() < width * height  # no HSV overlaps another
     # every strand of a representative cluster is counted once per section
     reps = fit.macro == np.arange(fit.count)
-    assert (out.crossings[reps].sum(axis=(2, 3)) == np.bincount(fit.labels)[reps][:, None]).all()
+    assert (out.crossings[reps].sum(axis=(1, 3)) == np.bincount(fit.labels)[reps][:, None]).all()
     assert np.isfinite(out.tau).all() and (out.tau[..., 1:] >= 0).all() and (out.tau[..., 1:] <= 1).all()
 
 

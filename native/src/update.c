@@ -340,23 +340,24 @@ static int cluster_azimuths(run_ctx *c, uint32_t cl, uint32_t step, double *phi)
     const satf_update *u = c->u;
     const uint32_t S = u->sections, L = u->layers, U = u->sectors;
     const int m = c->n_phi;
-    for (uint32_t s = 0; s < S; ++s) {
-        if (step > 1 && s % step && s + 1 != S)
-            continue; /* not kept at this level: no row of its own */
-        for (uint32_t q = 0; q < L * U; ++q) {
-            const int64_t local = (int64_t)s * L * U + q, n = (int64_t)cl * S * L * U + local;
-            double *p = phi + local * m;
-            const double *ce = u->centres + 3 * n, *es = u->e_s + 3 * n, *et = u->e_t + 3 * n;
-            p[0] = azimuth(&u->camera, ce, es, et);
-            for (int i = 0; i < u->n_lights; ++i)
-                p[1 + i] = azimuth(&u->lights[i], ce, es, et);
-            if (!u->n_lights)
-                p[1] = 0.0;
-            for (int i = 0; i < m; ++i)
-                if (!isfinite(p[i]))
-                    return fail(c, BAD_DIRECTION, (uint64_t)n);
+    for (uint32_t l = 0; l < L; ++l)
+        for (uint32_t s = 0; s < S; ++s) {
+            if (step > 1 && s % step && s + 1 != S)
+                continue; /* not kept at this level: no row of its own */
+            for (uint32_t col = 0; col < U; ++col) {
+                const int64_t local = ((int64_t)l * S + s) * U + col, n = (int64_t)cl * S * L * U + local;
+                double *p = phi + local * m;
+                const double *ce = u->centres + 3 * n, *es = u->e_s + 3 * n, *et = u->e_t + 3 * n;
+                p[0] = azimuth(&u->camera, ce, es, et);
+                for (int i = 0; i < u->n_lights; ++i)
+                    p[1 + i] = azimuth(&u->lights[i], ce, es, et);
+                if (!u->n_lights)
+                    p[1] = 0.0;
+                for (int i = 0; i < m; ++i)
+                    if (!isfinite(p[i]))
+                        return fail(c, BAD_DIRECTION, (uint64_t)n);
+            }
         }
-    }
     return HRIRDB_OK;
 }
 
@@ -378,7 +379,7 @@ static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double 
                     return fail(c, BAD_TEXEL, (uint64_t)h);
                 double d2 = u->dtau2[h];
                 if (step == 1) {
-                    const double *top = phi + (((int64_t)s * L + l) * U + col) * m, *bot = top + (int64_t)L * U * m;
+                    const double *top = phi + (((int64_t)l * S + s) * U + col) * m, *bot = top + (int64_t)U * m;
                     for (int i = 0; i < m; ++i) {
                         const double da = wrap(bot[i] - top[i]) * (2.0 / HRIRDB_TWO_PI); /* 1 / π */
                         d2 += da * da;
@@ -412,13 +413,13 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
     const int m = c->n_phi, nl = u->n_lights ? u->n_lights : 1;
     const int64_t hsv0 = (int64_t)cl * L * (S - 1) * U, sector0 = (int64_t)cl * S * L * U;
     int64_t n_jobs = 0;
-    for (uint32_t s = 0; s < S; ++s) /* the sectors' order: their neighbours and shares are read in turn */
-        for (uint32_t l = 0; l < L; ++l) {
+    for (uint32_t l = 0; l < L; ++l) /* the sectors' order: their neighbours and shares are read in turn */
+        for (uint32_t s = 0; s < S; ++s) {
             for (uint32_t col = 0; s + 1 < S && col < U; ++col) {
                 const int64_t local = ((int64_t)l * (S - 1) + s) * U + col, h = hsv0 + local;
                 if (!w->uni[local])
                     continue;
-                const int64_t nt = sector0 + ((int64_t)s * L + l) * U + col, nb = nt + (int64_t)L * U;
+                const int64_t nt = sector0 + ((int64_t)l * S + s) * U + col, nb = nt + (int64_t)U;
                 const double *top = w->phi + (nt - sector0) * m, *bot = w->phi + (nb - sector0) * m;
                 job *jb = w->jobs + n_jobs;
                 float *ang = w->angles + n_jobs * m;
@@ -441,7 +442,7 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
                 const int64_t hb = ((int64_t)l * (S - 1) + s - 1) * U + col, ha = hb + U; /* in the cluster */
                 if ((s > 0 && w->uni[hb]) || (s + 1 < S && w->uni[ha]))
                     continue; /* a uniform HSV's record shows on its row */
-                const int64_t local = ((int64_t)s * L + l) * U + col, n = sector0 + local;
+                const int64_t local = ((int64_t)l * S + s) * U + col, n = sector0 + local;
                 const double *p = w->phi + local * m;
                 job *jb = w->jobs + n_jobs;
                 float *ang = w->angles + n_jobs * m;

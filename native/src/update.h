@@ -31,7 +31,7 @@ typedef struct satf_update_source {
 } satf_update_source;
 
 typedef struct satf_update {
-    /* the groom's layout: sectors C x S x L x U, HSVs in face order C x L x (S-1) x U */
+    /* the groom's layout: sectors C x L x S x U, HSVs in face order C x L x (S-1) x U (the geometry's order) */
     uint32_t clusters, sections, layers, sectors;
     const double *centres, *e_s, *e_t;                /* per sector x 3 */
     const int64_t *sector_ids; const double *sector_w; /* per sector x HRIRDB_KMAX (ids -1 past the last) */

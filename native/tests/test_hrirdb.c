@@ -863,8 +863,9 @@ static void test_update(void)
     for (int h = 0; h < H; ++h)
         none_uniform &= uni[h] == 0;
     CHECK(finite && none_uniform);
-    /* the bottom row of HSV 0 (layer 0, section 0, sector 0) is sector (s 1, l 0, u 0)'s own record */
-    const int n = (1 * L + 0) * U + 0;
+    /* the bottom row of HSV 0 (layer 0, section 0, sector 0) is sector (l 0, s 1, u 0)'s own record
+     * (sectors C x L x S x U, the geometry's order) */
+    const int n = (0 * S + 1) * U + 0;
     double d[3] = {0.3 - centres[3 * n], -0.4 - centres[3 * n + 1], 0.2 - centres[3 * n + 2]};
     const double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
     const float pv = (float)atan2((d[0] * et[3 * n] + d[1] * et[3 * n + 1]) / len, (d[0] * es[3 * n] + d[1] * es[3 * n + 1]) / len);
