@@ -3,6 +3,7 @@ Curves object and the button that builds them, in the 3D viewport sidebar and
 in the Object properties."""
 
 import bpy
+import numpy as np
 
 from ..operators import ownership, pipeline, session, shell_mesh
 from .database import draw_database
@@ -74,6 +75,9 @@ def draw_cost(layout, obj):
         layout.label(text=f"Last update {1e3 * state.seconds:.0f} ms for {state.shells.hsv_count:,} HSVs{kept}")
         if state.shown:  # two-sided: each HSV's quad twice at level 0
             layout.label(text=f"{state.shown:,} faces shown of {2 * state.shells.hsv_count:,} (level of detail)")
+            if state.levels is not None and state.levels.any():
+                counts = " / ".join(f"{n:,}" for n in np.bincount(state.levels, minlength=3))
+                layout.label(text=f"Clusters at levels 0 / 1 / 2: {counts}")
 
 
 def draw_appearance(layout, obj):

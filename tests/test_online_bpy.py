@@ -273,6 +273,13 @@ def test_the_panels_draw_for_a_groom_with_shells(addon):
     hsvs = addon.operators.session.state_of(obj).shells.hsv_count
     assert f"{hsvs:,} HSVs" in next(t for t in layout.labels if "MiB a map" in t)
     assert any(t.startswith("Last update") for t in layout.labels)
+    faces = next(t for t in layout.labels if "faces shown" in t)  # the level meshes' triangles
+    assert faces.endswith(f"of {2 * hsvs:,} (level of detail)")
+    st = addon.operators.session.state_of(obj)
+    st.levels = np.full(st.shells.clusters, 2, np.uint8)
+    layout = Layout()
+    shells_panel.draw_shells(layout, obj)
+    assert f"Clusters at levels 0 / 1 / 2: 0 / 0 / {st.shells.clusters}" in layout.labels
     obj.satf.max_clusters = 1
     layout = Layout()
     shells_panel.draw_shells(layout, obj)
