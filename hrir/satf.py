@@ -413,9 +413,10 @@ class MapBuilder:
         (Camera.sees_spheres on their bounding spheres) keep their texels as
         they are, `into`'s last maps (Maps.skipped counts them; the native
         backend's alone). `lod`: a cluster whose sections are a few pixels
-        long on screen gets a record for every 2nd or 4th section only, the
-        rows between blended linearly by section (lod_levels; Maps.levels
-        counts the clusters at each; native alone). The backend is the builder's (`backend`);
+        long on screen gets records for every 2nd or 4th section only, written
+        in order to its tile's first rows, where its level mesh samples them
+        (lod_levels, hrir.shells.level_mesh; Maps.levels counts the clusters at
+        each, Maps.cluster_levels names them; native alone). The backend is the builder's (`backend`);
         `path_length` is the numpy oracle's alone, and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")

@@ -468,8 +468,8 @@ def _faces(count: int, layers: int, sections: int, sectors: int) -> np.ndarray:
 def kept_sections(sections: int, level: int) -> np.ndarray:
     """The sections a level of detail gives records of their own: every
     2**level-th and the last (the step at most sections - 1, as
-    native/src/update.c's lod_step). The maps' rows between two kept sections
-    are their blend by section, and a level's mesh spans them (level_mesh)."""
+    native/src/update.c's lod_step). The update writes their records in order
+    to a cluster tile's first rows, and a level's mesh spans them (level_mesh)."""
     most = sections - 1
     step = 1 if level <= 0 else 1 << min(int(level), 8)
     if step >= most:
