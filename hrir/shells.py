@@ -505,23 +505,28 @@ def level_mesh(shells: Shells, cluster: int, level: int):
 def at_levels(shells: Shells, levels) -> Shells:
     """The shells as the level meshes show them, cluster c at levels[c] (None or
     all 0: the shells themselves): the same vertices, each cluster's faces and
-    UVs at its level, in cluster order (the CPU compositor draws these)."""
+    UVs at its level, in cluster order (the CPU compositor draws these). The
+    clusters of one level share their mesh's shape: made once a level, offset
+    and given each cluster's UVs."""
     if levels is None or not np.any(levels):
         return shells
+    levels = np.asarray(levels)
     nv = shells.layers * shells.sections * (shells.sectors + 1)
-    faces, uvs, clusters, layers = [], [], [], []
-    for c in range(shells.clusters):
-        vertices, f, uv, layer = level_mesh(shells, c, int(levels[c]))
-        faces.append(vertices[f].astype(np.int32) + np.int32(c * nv))
-        uvs.append(uv)
-        clusters.append(np.full(len(f), c, np.int32))
-        layers.append(layer)
+    uv = shells.uv.reshape(shells.clusters, shells.layers, shells.sections - 1, shells.sectors, 4, 2)
+    parts = []  # (clusters, faces, uv, layer) a level
+    for level in np.unique(levels):
+        at = np.flatnonzero(levels == level)
+        vertices, f, _, layer = level_mesh(shells, int(at[0]), int(level))
+        f = vertices[f].astype(np.int32)  # the mesh's shape, into one cluster's vertices
+        spans = len(layer) // (shells.layers * shells.sectors)
+        parts.append((at, f[None] + (at * nv).astype(np.int32)[:, None, None], uv[at, :, :spans], layer))
+    order = np.argsort(np.concatenate([np.repeat(at, len(layer)) for at, _, _, layer in parts]), kind="stable")
     return dataclasses.replace(
         shells,
-        faces=np.concatenate(faces),
-        uv=np.concatenate(uvs),
-        face_clusters=np.concatenate(clusters),
-        face_layers=np.concatenate(layers),
+        faces=np.concatenate([f.reshape(-1, 4) for _, f, _, _ in parts])[order],
+        uv=np.ascontiguousarray(np.concatenate([u.reshape(-1, 4, 2) for _, _, u, _ in parts])[order]),
+        face_clusters=np.concatenate([np.repeat(at, len(layer)) for at, _, _, layer in parts]).astype(np.int32)[order],
+        face_layers=np.concatenate([np.tile(layer, len(at)) for at, _, _, layer in parts])[order],
     )
 
 

@@ -5,6 +5,7 @@ in the Object properties."""
 import bpy
 import numpy as np
 
+from ..hrir import satf
 from ..operators import ownership, pipeline, session, shell_mesh
 from .database import draw_database
 
@@ -76,8 +77,8 @@ def draw_cost(layout, obj):
         if state.shown:  # two-sided: each HSV's quad twice at level 0
             layout.label(text=f"{state.shown:,} faces shown of {2 * state.shells.hsv_count:,} (level of detail)")
             if state.levels is not None and state.levels.any():
-                counts = " / ".join(f"{n:,}" for n in np.bincount(state.levels, minlength=3))
-                layout.label(text=f"Clusters at levels 0 / 1 / 2: {counts}")
+                counts = " / ".join(f"{n:,}" for n in np.bincount(state.levels, minlength=satf.LEVELS))
+                layout.label(text=f"Clusters at levels {' / '.join(map(str, range(satf.LEVELS)))}: {counts}")
 
 
 def draw_appearance(layout, obj):

@@ -187,6 +187,11 @@ def test_at_production_scale_the_native_path_agrees_on_a_sample():
     np.testing.assert_array_equal(images.reflectance[..., 0], want.reflectance[1])
     np.testing.assert_array_equal(got.world, want.world)
     assert_same_maps(fast.update(CAMERA, [SUN, POINT], **settings), want)
+    # the global shadows at this size: the native grid is the numpy path's, bit for bit
+    for light in (SUN, POINT):
+        depth = fast.global_shadow.optical_depth(light, native=True)
+        assert depth.shape == sh.tau.shape[:-1] and depth.max() > 0
+        np.testing.assert_array_equal(depth, fast.global_shadow.optical_depth(light, native=False))
 
 
 def test_images_hold_the_maps_as_their_channels(builders):

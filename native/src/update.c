@@ -232,11 +232,16 @@ static uint32_t lod_step(const satf_update *u, uint32_t cl)
     return step < most ? step : (most > 1 ? most : 1);
 }
 
-/* The tile row of sector (s, l, col): the top row of HSV (l, s, col), the bottom row of HSV (l, s - 1, col). */
+/* Sector (l, s, col)'s index in its cluster (sectors C x L x S x U), which is
+ * also its tile row: the top row of HSV (l, s, col), the bottom row of HSV (l, s - 1, col). */
 static int64_t tile_row(const satf_update *u, uint32_t l, uint32_t s, uint32_t col)
 {
     return ((int64_t)l * u->sections + s) * u->sectors + col;
 }
+
+/* Whether section s has records of its own at a level's step: every step-th
+ * and the last (hrir.shells.kept_sections). */
+static int kept(uint32_t s, uint32_t step, uint32_t S) { return step == 1 || s % step == 0 || s + 1 == S; }
 
 /* Stores that bypass the cache where the compiler has them: the atlases are
  * far larger than any cache and are read next by the upload, not by us. */
@@ -342,10 +347,10 @@ static int cluster_azimuths(run_ctx *c, uint32_t cl, uint32_t step, double *phi)
     const int m = c->n_phi;
     for (uint32_t l = 0; l < L; ++l)
         for (uint32_t s = 0; s < S; ++s) {
-            if (step > 1 && s % step && s + 1 != S)
-                continue; /* not kept at this level: no row of its own */
+            if (!kept(s, step, S))
+                continue; /* no row of its own at this level */
             for (uint32_t col = 0; col < U; ++col) {
-                const int64_t local = ((int64_t)l * S + s) * U + col, n = (int64_t)cl * S * L * U + local;
+                const int64_t local = tile_row(u, l, s, col), n = (int64_t)cl * S * L * U + local;
                 double *p = phi + local * m;
                 const double *ce = u->centres + 3 * n, *es = u->e_s + 3 * n, *et = u->e_t + 3 * n;
                 p[0] = azimuth(&u->camera, ce, es, et);
@@ -379,7 +384,7 @@ static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double 
                     return fail(c, BAD_TEXEL, (uint64_t)h);
                 double d2 = u->dtau2[h];
                 if (step == 1) {
-                    const double *top = phi + (((int64_t)l * S + s) * U + col) * m, *bot = top + (int64_t)U * m;
+                    const double *top = phi + tile_row(u, l, s, col) * m, *bot = top + (int64_t)U * m;
                     for (int i = 0; i < m; ++i) {
                         const double da = wrap(bot[i] - top[i]) * (2.0 / HRIRDB_TWO_PI); /* 1 / π */
                         d2 += da * da;
@@ -419,7 +424,7 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
                 const int64_t local = ((int64_t)l * (S - 1) + s) * U + col, h = hsv0 + local;
                 if (!w->uni[local])
                     continue;
-                const int64_t nt = sector0 + ((int64_t)l * S + s) * U + col, nb = nt + (int64_t)U;
+                const int64_t nt = sector0 + tile_row(u, l, s, col), nb = nt + (int64_t)U;
                 const double *top = w->phi + (nt - sector0) * m, *bot = w->phi + (nb - sector0) * m;
                 job *jb = w->jobs + n_jobs;
                 float *ang = w->angles + n_jobs * m;
@@ -436,13 +441,13 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
                         BAD_HSV_NEIGHBOURS, h);
                 ++n_jobs;
             }
-            if (step > 1 && s % step && s + 1 != S)
-                continue; /* not kept at this level: no row of its own */
+            if (!kept(s, step, S))
+                continue; /* no row of its own at this level */
             for (uint32_t col = 0; col < U; ++col) {
                 const int64_t hb = ((int64_t)l * (S - 1) + s - 1) * U + col, ha = hb + U; /* in the cluster */
                 if ((s > 0 && w->uni[hb]) || (s + 1 < S && w->uni[ha]))
                     continue; /* a uniform HSV's record shows on its row */
-                const int64_t local = ((int64_t)l * S + s) * U + col, n = sector0 + local;
+                const int64_t local = tile_row(u, l, s, col), n = sector0 + local;
                 const double *p = w->phi + local * m;
                 job *jb = w->jobs + n_jobs;
                 float *ang = w->angles + n_jobs * m;
