@@ -50,6 +50,44 @@ def _corners(g: np.ndarray, n: int):
     return index, weight
 
 
+def sector_masses(shells: Shells, db_params) -> np.ndarray:
+    """Every sector's extinction mass (C x L x S x U): its mean density τ_a
+    times the reference model's extinction and its volume (radial thickness x
+    arc x the section step along T), ∫ extinction over the sector."""
+    model = model_of(shells, db_params)
+    radii = layer_radii(shells.layers, shells.v_core)
+    a, b = shells.section_profile[..., 0], shells.section_profile[..., 1]
+    mean_r = np.sqrt(a * b)[:, None, :, None]  # C x 1 x S x 1
+    thick = (radii[1:] - radii[:-1])[None, :, None, None] * mean_r
+    arc = (2 * np.pi / shells.sectors) * (0.5 * (radii[1:] + radii[:-1]))[None, :, None, None] * mean_r
+    step = np.linalg.norm(np.gradient(shells.section_points, axis=1), axis=-1)[:, None, :, None]
+    volume = np.broadcast_to(thick * arc * step, shells.tau.shape[:-1])
+    return model.extinction * shells.tau[..., 0] * volume
+
+
+def grid_depth(points, mass, origin, basis, half: float, h: float, n: int, native: bool | None = None) -> np.ndarray:
+    """The optical depth toward +w at `points` (M x 3) of their extinction
+    `mass` (M) splatted into an n³ grid of cell h (a point p at
+    ((p − origin) · basis + half) / h; basis' columns u, v, w), each point's
+    own cell left out: native/src/global_shadow.h, or (`native` False, or no
+    library) its numpy twin, bit for bit."""
+    if hrir_native.AVAILABLE if native is None else native:
+        out = np.empty(len(points))
+        hrir_native.shadow_depth(points, mass, origin, basis, half, h, h**3, n, out)
+        return out
+    d = points - origin  # the products summed one axis after another, as the native code does
+    g = d[:, 0:1] * basis[0] + d[:, 1:2] * basis[1]
+    g += d[:, 2:3] * basis[2]
+    g += half
+    g /= h
+    index, weight = _corners(g, n)
+    kappa = np.bincount(index.ravel(), (weight * mass).ravel(), n**3).reshape(n, n, n) / h**3
+    # optical depth from the light (high w) down to each cell, less the cell
+    # itself (its density is the layer's own α: eq. 13 already has it)
+    above = (np.cumsum(kappa[:, :, ::-1], axis=2)[:, :, ::-1] - kappa).ravel() * h
+    return np.maximum((weight * above[index]).sum(0), 0.0)
+
+
 class GlobalShadow:
     """The sectors' extinction masses (static while the hair is), and per light
     the transmittance toward it at every sector."""
@@ -57,7 +95,6 @@ class GlobalShadow:
     def __init__(self, shells: Shells, db_params, resolution: int = 24, axes: SectorAxes | None = None):
         if resolution < 2:
             raise ValueError(f"resolution = {resolution}: a grid needs at least 2 cells a side")
-        model = model_of(shells, db_params)
         self.axes = axes or sector_axes(shells)
         self.centres = self.axes.centres.reshape(-1, 3)
         pts = shells.positions.reshape(-1, 3).astype(np.float64)
@@ -68,15 +105,7 @@ class GlobalShadow:
         self.half = 0.5 * float(np.linalg.norm(hi - lo)) * 1.05 + 1e-12
         voxel = 1.05 * float((hi - lo).max()) / (resolution - 1) + 1e-12
         self.cells = max(2, int(np.ceil(2 * self.half / voxel)) + 1)
-        # each sector's volume: radial thickness x arc x the section step along T
-        radii = layer_radii(shells.layers, shells.v_core)
-        a, b = shells.section_profile[..., 0], shells.section_profile[..., 1]
-        mean_r = np.sqrt(a * b)[:, None, :, None]  # C x 1 x S x 1
-        thick = (radii[1:] - radii[:-1])[None, :, None, None] * mean_r
-        arc = (2 * np.pi / shells.sectors) * (0.5 * (radii[1:] + radii[:-1]))[None, :, None, None] * mean_r
-        step = np.linalg.norm(np.gradient(shells.section_points, axis=1), axis=-1)[:, None, :, None]
-        volume = np.broadcast_to(thick * arc * step, shells.tau.shape[:-1])
-        self.mass = (model.extinction * shells.tau[..., 0] * volume).ravel()  # ∫ extinction over the sector
+        self.mass = sector_masses(shells, db_params).ravel()
         self.shape = self.axes.centres.shape[:-1]
         self._kept = {}  # (direction, k_shadow) -> transmittance, oldest first
 
@@ -90,21 +119,7 @@ class GlobalShadow:
         basis = np.stack([u, np.cross(w, u), w], axis=1)  # columns: u, v, w (w toward the light)
         n = self.cells
         h = 2 * self.half / (n - 1)
-        if hrir_native.AVAILABLE if native is None else native:
-            out = np.empty(len(self.centres))
-            hrir_native.shadow_depth(self.centres, self.mass, self.centre, basis, self.half, h, h**3, n, out)
-            return out.reshape(self.shape)
-        d = self.centres - self.centre  # the products summed one axis after another, as the native code does
-        g = d[:, 0:1] * basis[0] + d[:, 1:2] * basis[1]
-        g += d[:, 2:3] * basis[2]
-        g += self.half
-        g /= h
-        index, weight = _corners(g, n)
-        kappa = np.bincount(index.ravel(), (weight * self.mass).ravel(), n**3).reshape(n, n, n) / h**3
-        # optical depth from the light (high w) down to each cell, less the cell
-        # itself (its density is the layer's own α: eq. 13 already has it)
-        above = (np.cumsum(kappa[:, :, ::-1], axis=2)[:, :, ::-1] - kappa).ravel() * h
-        return np.maximum((weight * above[index]).sum(0), 0.0).reshape(self.shape)
+        return grid_depth(self.centres, self.mass, self.centre, basis, self.half, h, n, native).reshape(self.shape)
 
     def transmittance(self, light: Light, k_shadow: float, keep: bool = True) -> np.ndarray:
         """exp(−k_shadow τ) toward `light` at every sector centre (C x L x S x U),

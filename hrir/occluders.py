@@ -8,7 +8,9 @@ the CPU compositor's rasterizer (hrir.composite), keeping the occluder surface
 nearest the light in every texel; a sector centre farther from the light than
 that surface (less a bias of two texels) is in its shadow. 3 x 3 taps around
 the centre's texel (percentage-closer filtering) give a soft fraction in [0, 1],
-which multiplies the light's reflectance in the maps as the global shadows do.
+which multiplies the light's reflectance in the maps as the global shadows do
+(read where the taps' window holds an edge of the surface; elsewhere its least
+or greatest depth says all nine at once).
 A light inside the hair's bounds has no single frustum: it is left unoccluded
 and the planner says so.
 """
@@ -101,11 +103,29 @@ def visibility(light: Light, points: np.ndarray, centre, radius: float, occluder
     texel = (view.ortho_scale if view.ortho_scale is not None else 2.0 * np.tan(0.5 * view.fov) * z) / view.height
     bias = BIAS_TEXELS * texel
     ix, iy = np.floor(xy[:, 0]).astype(np.int64), np.floor(xy[:, 1]).astype(np.int64)
-    lit = np.zeros(len(points))
+    inside = (ix >= 0) & (ix < view.width) & (iy >= 0) & (iy < view.height) & (z > 0)
+    out = ones.copy()
+    at = np.flatnonzero(inside)
+    x, y, behind = ix[at], iy[at], (z - bias)[at]
+    # the taps' least and greatest depth around each texel decide most points with one read each:
+    # all nine lit, or none; the nine taps are read only where the window holds the surface's edge
+    flat = y * view.width + x
+    lit = np.where(_window(depth, np.minimum).ravel()[flat] >= behind, 9.0, 0.0)
+    edge = np.flatnonzero((lit == 0.0) & (_window(depth, np.maximum).ravel()[flat] >= behind))
+    ex, ey, eb = x[edge], y[edge], behind[edge]
+    taps = np.zeros(len(edge))
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
-            x = np.clip(ix + dx, 0, view.width - 1)
-            y = np.clip(iy + dy, 0, view.height - 1)
-            lit += depth[y, x] >= z - bias
-    inside = (ix >= 0) & (ix < view.width) & (iy >= 0) & (iy < view.height) & (z > 0)
-    return np.where(inside, lit / 9.0, 1.0)
+            taps += depth[np.clip(ey + dy, 0, view.height - 1), np.clip(ex + dx, 0, view.width - 1)] >= eb
+    lit[edge] = taps
+    out[at] = lit / 9.0
+    return out
+
+
+def _window(depth: np.ndarray, pick) -> np.ndarray:
+    """`pick` (np.minimum or np.maximum) over each texel's 3 x 3 taps, the edges
+    clamped as visibility's taps are."""
+    padded = np.pad(depth, 1, mode="edge")
+    h, w = depth.shape
+    rows = pick(pick(padded[:, :-2], padded[:, 1:-1]), padded[:, 2:])  # (h + 2) x w
+    return pick(pick(rows[:-2], rows[1:-1]), rows[2:])[:h, :w]

@@ -268,6 +268,7 @@ class MapBuilder:
         self._through = None  # the global shadow, made when the plan first needs it
         self._world_lit = None  # (key, per-sector share of the world's light), see world_visibility
         self._occlusion = {}  # per lamp: the share of it past the occluders, see occlusion
+        self._hair_sphere = None  # (centre, radius) of the shells' vertices' box, see occlusion
 
     def moved(self, shells: Shells) -> MapBuilder:
         """The same groom moved rigidly (same τ, same layout): only the sector
@@ -276,6 +277,7 @@ class MapBuilder:
         new.shells, new.axes, new._gather, new._uniform = shells, sector_axes(shells), {}, None
         new.cluster_spheres, new.section_lengths = _bounding_spheres(shells), _section_lengths(shells)
         new._world_lit, new._occlusion, new._through = None, {}, None  # the hair moved: its shadows did too
+        new._hair_sphere = None
         return new
 
     @property
@@ -336,12 +338,13 @@ class MapBuilder:
         cache = self._occlusion
         if key in cache:
             return cache[key]
-        pts = self.shells.positions.reshape(-1, 3)
-        lo, hi = pts.min(0), pts.max(0)
-        radius = 0.5 * float(np.linalg.norm(hi - lo))
+        if self._hair_sphere is None:  # the hair's bounds, once: a min and a max over every vertex
+            pts = self.shells.positions.reshape(-1, 3)
+            lo, hi = pts.min(0), pts.max(0)
+            self._hair_sphere = (0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo)))
         if len(cache) > 4 * 16 + 8:  # the lamps and the world's directions of a few scenes
             cache.clear()
-        cache[key] = visibility(light, self.axes.centres.reshape(-1, 3), 0.5 * (lo + hi), radius, occluders)
+        cache[key] = visibility(light, self.axes.centres.reshape(-1, 3), *self._hair_sphere, occluders)
         return cache[key]
 
     def _longer_paths(self, alpha, camera, top_u, bot_u, need):

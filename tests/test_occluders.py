@@ -50,6 +50,38 @@ def test_edges_are_soft_and_bounded_and_bad_triangles_are_dropped():
     assert 0 < vis[len(xs) // 2] < 1  # a penumbra of a few texels at the edge
 
 
+def nine_taps(light, points, centre, radius, occ):
+    """Percentage-closer filtering as written first: every point reads its nine taps."""
+    view = occluders._view_from(light, centre, radius, occ)
+    depth = occluders.depth_map(view, occ)
+    xy, z = view.project(points)
+    texel = (view.ortho_scale if view.ortho_scale is not None else 2.0 * np.tan(0.5 * view.fov) * z) / view.height
+    bias = occluders.BIAS_TEXELS * texel
+    ix, iy = np.floor(xy[:, 0]).astype(np.int64), np.floor(xy[:, 1]).astype(np.int64)
+    lit = np.zeros(len(points))
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            lit += depth[np.clip(iy + dy, 0, view.height - 1), np.clip(ix + dx, 0, view.width - 1)] >= z - bias
+    inside = (ix >= 0) & (ix < view.width) & (iy >= 0) & (iy < view.height) & (z > 0)
+    return np.where(inside, lit / 9.0, 1.0)
+
+
+@pytest.mark.parametrize("light", [Light("SUN", direction=[0.3, -0.2, -1.0]), Light("POINT", position=[0.4, 0.2, 5.0])])
+def test_the_taps_window_gives_the_nine_taps_fraction_bit_for_bit(light):
+    """visibility reads the nine taps only where their window holds an edge of the
+    surface: the same fractions as reading them everywhere, at edges, corners of
+    the map, points outside it and behind the light."""
+    rng = np.random.default_rng(7)
+    tri = np.concatenate([quad(-2.0, -0.1, -2.0, 0.3, 1.0), quad(0.2, 0.25, -0.4, 2.0, 0.6)])
+    shards = rng.normal(0.0, 0.4, (40, 3, 3)) + np.array([0.0, 0.0, 1.5])
+    tri = np.concatenate([tri, shards])
+    occ = occluders.Occluders(tri)
+    pts = np.concatenate([rng.uniform(-1.2, 1.2, (4000, 3)), [[0.0, 0.0, 9.0], [5.0, 5.0, 0.0]]])
+    got = occluders.visibility(light, pts, np.zeros(3), 1.0, occ)
+    np.testing.assert_array_equal(got, nine_taps(light, pts, np.zeros(3), 1.0, occ))
+    assert 0 < np.count_nonzero((got > 0) & (got < 1)) < len(pts)  # edges were met, and most points were not
+
+
 def test_no_occluders_or_a_light_inside_the_hair_leave_the_light_whole():
     vis = occluders.visibility(Light("SUN"), POINTS, np.zeros(3), 1.0, occluders.NONE)
     np.testing.assert_array_equal(vis, 1.0)
