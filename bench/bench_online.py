@@ -135,7 +135,8 @@ def production(camera, key) -> dict:
     big = shells.build(fit, db_params=db.params)
     builder = satf.MapBuilder(big, db)
     big_images = satf.Images.new(builder.height, builder.width)
-    builder.update(camera, [key], into=big_images)
+    session = {"lod": True, "cull": True}  # as the session makes it (its hidden sections' rings included)
+    builder.update(camera, [key], into=big_images, **session)
     held, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     out.update(
@@ -144,16 +145,36 @@ def production(camera, key) -> dict:
             "groom100k_clusters": fit.count,
             "groom100k_hsvs": big.hsv_count,
             "groom100k_update_ms": median_ms(lambda: builder.update(camera, [key], into=big_images), runs=3),
-            # as the session makes it (level of detail and cull on) at this camera's 256²
-            "groom100k_update_ms_session": median_ms(
-                lambda: builder.update(camera, [key], into=big_images, lod=True, cull=True), runs=3
-            ),
             "groom100k_session_levels": list(builder.update(camera, [key], into=big_images, lod=True).levels),
+            # the sections hidden behind the hair in front that the session's update keeps (hrir.hidden),
+            # what finding them costs, and the session's update without them (the frustum alone)
+            "groom100k_hidden_sections": builder.update(camera, [key], into=big_images, cull=True).hidden,
+            "groom100k_sections": big.clusters * big.sections,
+            "groom100k_hidden_ms": median_ms(lambda: builder.hidden_sections(camera), runs=3),
+            **_with_and_without_hidden(builder, lambda: builder.update(camera, [key], into=big_images, **session)),
             "groom100k_state_mib": held / 2**20,
             "groom100k_peak_mib": peak / 2**20,
         }
     )
     return out
+
+
+def _with_and_without_hidden(builder, session, runs: int = 3) -> dict:
+    """The session's update (level of detail and cull on, at the camera's 256²) beside
+    the same with the frustum alone (no hidden sections), alternated run by run."""
+    times = {True: [], False: []}
+    for _ in range(runs):
+        for hidden in (True, False):
+            if not hidden:
+                builder.hidden_sections = lambda camera: None
+            try:
+                times[hidden].append(common.seconds(session))
+            finally:
+                builder.__dict__.pop("hidden_sections", None)
+    return {
+        "groom100k_update_ms_session": 1e3 * statistics.median(times[True]),
+        "groom100k_update_ms_session_frustum_only": 1e3 * statistics.median(times[False]),
+    }
 
 
 TWO_ROWS_AN_HSV = (3680, 2560)  # the production atlas before its rows were shared by neighbouring HSVs

@@ -59,3 +59,11 @@ def shadow_depth(centres, mass, origin, basis, half: float, h: float, volume: fl
     origin, basis with columns u, v, w, half size, cell size and volume, cells
     a side); fills and returns out f64[M]."""
     return ext.shadow_depth(centres, mass, origin, basis, half, h, volume, cells, out)
+
+
+def hidden_depth(rings, order, width: int, height: int, out, threads: int = 0) -> np.ndarray:
+    """The least optical depth in front of each ring of hair, drawn front to back
+    into a width x height buffer by the native code (native/src/hidden.h;
+    hrir.hidden packs the rings; the same depths on any threads); fills and
+    returns out f64[N]."""
+    return ext.hidden_depth(rings, order, width, height, out, threads)

@@ -63,6 +63,7 @@ class Maps:
     levels: tuple | None = None  # clusters at each level of detail (update's lod), or None
     cluster_levels: np.ndarray | None = None  # uint8 C: each cluster's level (lod), or None: every one at 0
     culled: np.ndarray | None = None  # bool C: the clusters whose texels were kept (cull), or None
+    hidden: int = 0  # sections of the clusters in view hidden behind the hair in front (cull; hrir.hidden)
 
 
 IMAGE_LIGHTS = MAX_SIMULATED_LIGHTS  # light slots the two images hold: the lights the planner simulates
@@ -269,6 +270,7 @@ class MapBuilder:
         self._world_lit = None  # (key, per-sector share of the world's light), see world_visibility
         self._occlusion = {}  # per lamp: the share of it past the occluders, see occlusion
         self._hair_sphere = None  # (centre, radius) of the shells' vertices' box, see occlusion
+        self._hidden = None  # hrir.hidden.HiddenSections, made when a culled update first needs it
 
     def moved(self, shells: Shells) -> MapBuilder:
         """The same groom moved rigidly (same τ, same layout): only the sector
@@ -277,7 +279,7 @@ class MapBuilder:
         new.shells, new.axes, new._gather, new._uniform = shells, sector_axes(shells), {}, None
         new.cluster_spheres, new.section_lengths = _bounding_spheres(shells), _section_lengths(shells)
         new._world_lit, new._occlusion, new._through = None, {}, None  # the hair moved: its shadows did too
-        new._hair_sphere = None
+        new._hair_sphere, new._hidden = None, None
         return new
 
     @property
@@ -289,6 +291,25 @@ class MapBuilder:
 
             self._through = GlobalShadow(self.shells, self.db.params, axes=self.axes)
         return self._through
+
+    def sector_alpha(self) -> np.ndarray:
+        """Each sector's mean record α over every view, light and pixel, at its DB
+        neighbours (C x L x S x U): how opaque its shell shows it, on the whole."""
+        rec = self.db.records()  # samples x views x lights x 2 x pixels
+        sample_alpha = rec[:, :, :, 1].mean(axis=(1, 2, 3))
+        ids = self.sector_ids
+        a = (self.sector_w * sample_alpha[np.maximum(ids, 0)] * (ids >= 0)).sum(-1)
+        return a.reshape(self.shells.tau.shape[:-1])
+
+    def hidden_sections(self, camera: Camera) -> np.ndarray | None:
+        """Bool C x S: the sections the camera cannot see through the hair in
+        front (hrir.hidden), or None where the hair is too thin for the view
+        buffer to pay (HiddenSections.worth_drawing)."""
+        if self._hidden is None:
+            from .hidden import HiddenSections  # it builds on hrir.global_shadow, which builds on this module
+
+            self._hidden = HiddenSections(self.shells, self.sector_alpha(), self.db.params)
+        return self._hidden.hidden(camera) if self._hidden.worth_drawing else None
 
     def update_planned(
         self, camera: Camera, plan, through=None, occluders=None, into=None, cull=False, lod=False
@@ -415,9 +436,11 @@ class MapBuilder:
         (at most IMAGE_LIGHTS lights). `cull`: clusters the camera cannot see
         (Camera.sees_spheres on their bounding spheres) keep their texels as
         they are, `into`'s last maps (Maps.skipped counts them; the native
-        backend's alone). `lod`: a cluster whose sections are a few pixels
-        long on screen gets records for every 2nd or 4th section only, written
-        in order to its tile's first rows, where its level mesh samples them
+        backend's alone), and so do the rows of sections hidden behind the
+        hair in front with those beside them (hidden_sections; Maps.hidden).
+        `lod`: a cluster whose sections are a few pixels long on screen gets
+        records for every 2nd or 4th section only, written in order to its
+        tile's first rows, where its level mesh samples them
         (lod_levels, hrir.shells.level_mesh; Maps.levels counts the clusters at
         each, Maps.cluster_levels names them; native alone). The backend is the builder's (`backend`);
         `path_length` is the numpy oracle's alone, and runs there."""
@@ -445,8 +468,9 @@ class MapBuilder:
         args = (camera, lights, float(kappa), shares, world_lit, form, float(k_shadow))
         if self.backend == "native" and not path_length:
             skip = ~camera.sees_spheres(*self.cluster_spheres) if cull else None
+            hidden = self.hidden_sections(camera) if cull else None
             levels = lod_levels(camera, *self.cluster_spheres, self.section_lengths) if lod else None
-            maps = self._native_maps(*args, into, skip, levels)
+            maps = self._native_maps(*args, into, skip, levels, hidden)
         else:
             maps = self._numpy_maps(*args, path_length)
             if isinstance(into, Images):  # the session's images, as the native update fills them
@@ -496,7 +520,9 @@ class MapBuilder:
         args = {"alpha": alpha, "reflectance": reflectance, "shadow": shade, "world": world_map}
         return (alpha, reflectance, shade, world_map), args
 
-    def _native_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, into, skip=None, levels=None):
+    def _native_maps(
+        self, camera, lights, kappa, shares, world_lit, form, k_shadow, into, skip=None, levels=None, hidden=None
+    ):
         """The update by the native code (native/src/update.h): one cluster a
         work unit on every core, the same arithmetic."""
         clock = time.perf_counter()
@@ -527,6 +553,7 @@ class MapBuilder:
             world_lit=world_lit,
             uniform=self._uniform,
             skip=None if skip is None else skip.astype(np.uint8),
+            hidden=None if hidden is None else hidden.astype(np.uint8),
             level=levels,
             **outputs,
         )
@@ -547,6 +574,7 @@ class MapBuilder:
             levels=tuple(np.bincount(levels, minlength=LEVELS).tolist()) if levels is not None else None,
             cluster_levels=levels,
             culled=skip,
+            hidden=0 if hidden is None else int(hidden[~skip].sum() if skip is not None else hidden.sum()),
         )
 
     def _numpy_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, path_length) -> Maps:

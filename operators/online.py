@@ -253,13 +253,15 @@ def _refresh(scene, source, force: bool, occluders) -> bool:
     builder = state.builder
     if state.images is None or state.images.opacity.shape[:2] != (builder.height, builder.width):
         state.images = satf.Images.new(builder.height, builder.width)
-    # clusters out of view keep their texels: the view is in the key, so they are made when seen
+    # clusters out of view, and sections hidden behind the hair in front, keep their texels: the
+    # view is in the key, so they are made when seen
     lod = bool(s.level_of_detail)
     maps = builder.update_planned(camera, plan, occluders=occluders, into=state.images, cull=True, lod=lod)
     map_images.write(s.groom_key, maps)
     state.levels = _levels_now(state.levels, maps, builder.shells.clusters)
     _show_levels(source, state)
     state.last, state.seconds, state.skipped = key, time.perf_counter() - started, maps.skipped
+    state.hidden = maps.hidden
     state.updates += 1
     return True
 

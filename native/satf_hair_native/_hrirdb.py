@@ -110,7 +110,7 @@ class Update(ct.Structure):
     _fields_ = [
         *[(n, ct.c_uint32) for n in ("clusters", "sections", "layers", "sectors")],
         *[(n, _P) for n in ("centres", "e_s", "e_t", "sector_ids", "sector_w", "mean_ids", "mean_w")],
-        *[(n, _P) for n in ("dtau2", "texel", "skip", "level")],
+        *[(n, _P) for n in ("dtau2", "texel", "skip", "hidden", "level")],
         ("map_width", ct.c_int64),
         ("map_height", ct.c_int64),
         ("camera", Source),
@@ -240,6 +240,7 @@ _SIGNATURES = {
     "satf_update_run": (ct.c_int, [_P, ct.POINTER(Update), ct.POINTER(UpdateMaps), _PE]),
     "satf_frame_render": (ct.c_int, [ct.POINTER(Frame), ct.POINTER(FrameInputs), _P, _PE]),
     "satf_global_shadow_depth": (ct.c_int, [ct.POINTER(ShadowGrid), _P, _P, ct.c_size_t, ct.c_int, _P, _PE]),
+    "satf_hidden_depth": (ct.c_int, [_P, _P, ct.c_size_t, ct.c_int, ct.c_int, ct.c_int, _P, _PE]),
 }
 ENTRY_POINTS = ("hrirdb_abi_offset", "hrirdb_abi_constant", *_SIGNATURES)
 for _name, (_res, _args) in _SIGNATURES.items():
@@ -478,8 +479,9 @@ class DB:
 
 
 # The update's arrays by keyword: kind, what each element is per ('s' sector,
-# 'h' HSV, 'c' cluster, 'm' texel of the atlas), elements each, whether written,
-# whether it may be None or left out; where it goes is its name in Update or UpdateMaps.
+# 'h' HSV, 'c' cluster, 'r' ring: cluster x section, 'm' texel of the atlas), elements
+# each, whether written, whether it may be None or left out; where it goes is its
+# name in Update or UpdateMaps.
 _UPDATE_ARRAYS = {
     "centres": ("d", "s", 3, False, False),
     "e_s": ("d", "s", 3, False, False),
@@ -492,6 +494,7 @@ _UPDATE_ARRAYS = {
     "texel": ("q", "h", 1, False, False),
     "world_lit": ("d", "s", 1, False, True),
     "skip": ("B", "c", 1, False, True),
+    "hidden": ("B", "r", 1, False, True),
     "level": ("B", "c", 1, False, True),
     "alpha": ("f", "m", 1, True, False),
     "shadow": ("f", "m", 1, True, True),
@@ -589,7 +592,7 @@ def _update(handle, named: dict) -> int:
         if per == "m":
             setattr(target, name, _map(value, name, texels, out.stride, held))
             continue
-        n = width * {"s": sectors, "h": hsvs, "c": u.clusters}[per]
+        n = width * {"s": sectors, "h": hsvs, "c": u.clusters, "r": u.clusters * u.sections}[per]
         a = _flat(value, name, kind, output, n)
         held.append(a)
         setattr(target, name, a.ctypes.data)
@@ -772,4 +775,19 @@ def shadow_depth(centres, mass, origin, basis, half: float, h: float, volume: fl
     grid.cells = _int(cells, "cells", 2, _constant("SATF_GLOBAL_SHADOW_MAX_CELLS"), "{name} = {x}: 2 to 1024 a side")
     t = _int(threads, "threads", 0, 256, "{name} = {x} must be 0 (one a core) to 256")
     _call(_lib.satf_global_shadow_depth, ct.byref(grid), _ptr(pts), _ptr(w), len(pts), t, _ptr(o))
+    return o
+
+
+def hidden_depth(rings, order, width: int, height: int, out, threads: int = 0):
+    """hidden_depth(rings f64[N, 6] (ax, ay, bx, by, half width in cells, depth), order i64[N] (front
+    to back) or None, width, height, out f64[N], threads): the least optical depth in front of each
+    ring in a width x height buffer (native/src/hidden.h); fills and returns out."""
+    r = _array(rings, "rings", "d", False, (-1, _constant("SATF_HIDDEN_RING")))
+    o = _flat(out, "out", "d", True, len(r))
+    q = None if order is None else _flat(order, "order", "q", False, len(r))
+    most = _constant("SATF_HIDDEN_MAX_CELLS")
+    w = _int(width, "width", 1, most, "{name} = {x}: 1 to " + str(most) + " cells")
+    h = _int(height, "height", 1, most, "{name} = {x}: 1 to " + str(most) + " cells")
+    t = _int(threads, "threads", 0, 256, "{name} = {x} must be 0 (one a core) to 256")
+    _call(_lib.satf_hidden_depth, _ptr(r), _ptr(q), len(r), w, h, t, _ptr(o))
     return o

@@ -5,6 +5,7 @@
 #include "frame.h"
 #include "hrirdb.h"
 #include "global_shadow.h"
+#include "hidden.h"
 #include "update.h"
 
 #include <string.h>
@@ -31,7 +32,8 @@ static const abi_field FIELDS[] = {
     SIZE(satf_update), AT(satf_update, clusters), AT(satf_update, sections), AT(satf_update, layers),
     AT(satf_update, sectors), AT(satf_update, centres), AT(satf_update, e_s), AT(satf_update, e_t),
     AT(satf_update, sector_ids), AT(satf_update, sector_w), AT(satf_update, mean_ids), AT(satf_update, mean_w),
-    AT(satf_update, dtau2), AT(satf_update, texel), AT(satf_update, skip), AT(satf_update, level),
+    AT(satf_update, dtau2), AT(satf_update, texel), AT(satf_update, skip), AT(satf_update, hidden),
+    AT(satf_update, level),
     AT(satf_update, map_width), AT(satf_update, map_height), AT(satf_update, camera), AT(satf_update, lights),
     AT(satf_update, n_lights), AT(satf_update, kappa), AT(satf_update, lit), AT(satf_update, world_lit),
     AT(satf_update, shadow_form), AT(satf_update, k_shadow), AT(satf_update, threads),
@@ -69,7 +71,7 @@ static const abi_constant CONSTANTS[] = {
     CONSTANT(HRIRDB_LOOKUP_NEAREST), CONSTANT(HRIRDB_LOOKUP_BLEND), CONSTANT(SATF_SHADOW_NONE),
     CONSTANT(SATF_SHADOW_SUM), CONSTANT(SATF_SHADOW_PRODUCT), CONSTANT(SATF_LIGHT_SUN),
     CONSTANT(SATF_LIGHT_POINT), CONSTANT(SATF_LIGHT_SPOT), CONSTANT(SATF_LIGHT_AREA),
-    CONSTANT(SATF_GLOBAL_SHADOW_MAX_CELLS),
+    CONSTANT(SATF_GLOBAL_SHADOW_MAX_CELLS), CONSTANT(SATF_HIDDEN_MAX_CELLS), CONSTANT(SATF_HIDDEN_RING),
 };
 
 size_t hrirdb_abi_offset(const char *type, const char *field)

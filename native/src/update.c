@@ -107,7 +107,7 @@ static void copy_pixels(float *restrict to, const float *restrict from, uint32_t
  * stay in cache, then written into the atlases in the order their texels lie. */
 typedef struct scratch {
     double *phi, *lits;
-    uint8_t *uni;
+    uint8_t *uni, *live, *need;                  /* eq. 6 per HSV; per row: written; per section: azimuths */
     job *jobs;
     float *angles, *carried;
     float *ones, *zeros;                         /* P of each: the channels without a map this update */
@@ -117,7 +117,8 @@ typedef struct scratch {
 
 static void scratch_free(scratch *w)
 {
-    free(w->phi), free(w->lits), free(w->uni), free(w->jobs), free(w->angles), free(w->carried);
+    free(w->phi), free(w->lits), free(w->uni), free(w->live), free(w->need), free(w->jobs), free(w->angles);
+    free(w->carried);
     free(w->ones), free(w->zeros);
     free(w->alpha), free(w->world), free(w->reflectance);
     memset(w, 0, sizeof *w);
@@ -130,6 +131,7 @@ static int scratch_alloc(scratch *w, const satf_update *u, const satf_update_map
     w->tile = (size_t)u->layers * u->sections * u->sectors * P;
     w->phi = malloc(sizeof(double) * sectors * m), w->lits = malloc(sizeof(double) * most * nl);
     w->uni = malloc(sectors), w->jobs = malloc(sizeof(job) * most), w->angles = malloc(sizeof(float) * most * m);
+    w->live = malloc(u->sections), w->need = malloc(u->sections);
     w->carried = malloc(sizeof(float) * w->tile / u->layers); /* eq. 12's sums over the layers outside: one plane */
     w->alpha = malloc(sizeof(float) * w->tile);
     w->ones = malloc(sizeof(float) * P), w->zeros = calloc(P, sizeof(float));
@@ -137,7 +139,8 @@ static int scratch_alloc(scratch *w, const satf_update *u, const satf_update_map
         w->ones[j] = 1.0f;
     w->reflectance = u->n_lights ? malloc(sizeof(float) * w->tile * u->n_lights) : NULL;
     w->world = out->world ? malloc(sizeof(float) * w->tile) : NULL;
-    if (w->phi && w->lits && w->uni && w->jobs && w->angles && w->carried && w->alpha && w->ones && w->zeros &&
+    if (w->phi && w->lits && w->uni && w->live && w->need && w->jobs && w->angles && w->carried && w->alpha &&
+        w->ones && w->zeros &&
         (w->reflectance || !u->n_lights) && (w->world || !out->world))
         return HRIRDB_OK;
     scratch_free(w);
@@ -243,6 +246,36 @@ static int64_t tile_row(const satf_update *u, uint32_t l, uint32_t s, uint32_t c
  * and the last (hrir.shells.kept_sections). */
 static int kept(uint32_t s, uint32_t step, uint32_t S) { return step == 1 || s % step == 0 || s + 1 == S; }
 
+/* A level's tile rows: every step-th section and the last. */
+static uint32_t row_count(uint32_t step, uint32_t S) { return step > 1 ? (S - 2) / step + 2 : S; }
+
+/* The section whose records tile row i shows, and the row of a kept section s. */
+static uint32_t section_of(uint32_t i, uint32_t step, uint32_t S) { return i * step < S - 1 ? i * step : S - 1; }
+static uint32_t row_of(uint32_t s, uint32_t step, uint32_t S) { return s + 1 == S ? row_count(step, S) - 1 : s / step; }
+
+/* Which of cluster cl's rows are written (live: the row's section or a kept
+ * one beside it can be seen, update.h's `hidden`) and which sections need
+ * azimuths (a live row's, and at step 1 those beside it, for eq. 6 of the HSVs
+ * that touch it). Returns the live rows. */
+static uint32_t cluster_rows(const satf_update *u, uint32_t cl, uint32_t step, uint8_t *live, uint8_t *need)
+{
+    const uint32_t S = u->sections, rows = row_count(step, S);
+    const uint8_t *h = u->hidden ? u->hidden + (size_t)cl * S : NULL;
+    uint32_t count = 0;
+    for (uint32_t i = 0; i < rows; ++i) {
+        const int seen = !h || !h[section_of(i, step, S)] || (i > 0 && !h[section_of(i - 1, step, S)]) ||
+                         (i + 1 < rows && !h[section_of(i + 1, step, S)]);
+        count += (live[i] = (uint8_t)seen);
+    }
+    for (uint32_t s = 0; s < S; ++s) {
+        const uint32_t i = kept(s, step, S) ? row_of(s, step, S) : rows;
+        need[s] = i < rows && live[i];
+        if (step == 1)
+            need[s] |= (s > 0 && live[s - 1]) || (s + 1 < S && live[s + 1]);
+    }
+    return count;
+}
+
 /* Stores that bypass the cache where the compiler has them: the atlases are
  * far larger than any cache and are read next by the upload, not by us. */
 #if defined(__SSE2__)
@@ -307,14 +340,16 @@ static void flush_tile(const run_ctx *c, const scratch *w, uint32_t cl, uint32_t
 {
     const satf_update *u = c->u;
     const uint32_t L = u->layers, S = u->sections, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
-    const uint32_t rows = step > 1 ? (S - 2) / step + 2 : S; /* every step-th section and the last */
+    const uint32_t rows = row_count(step, S);
     const size_t plane = w->tile / L;
     const int64_t *texel = u->texel + (int64_t)cl * L * (S - 1) * U;
     float shade[HRIRDB_MAX_PIXELS];
     const float *sh = c->out->shadow ? shade : NULL; /* eq. 12's row, when there is a shadow map */
     for (int l = (int)L - 1; l >= 0; --l)
         for (uint32_t i = 0; i < rows; ++i) {
-            const uint32_t s = i * step < S - 1 ? i * step : S - 1; /* the section whose records row i shows */
+            if (!w->live[i])
+                continue; /* hidden: its texels stay as they are */
+            const uint32_t s = section_of(i, step, S); /* the section whose records row i shows */
             for (uint32_t col = 0; col < U; ++col) {
                 const size_t from = (size_t)tile_row(u, (uint32_t)l, s, col) * P;
                 if (sh)
@@ -340,15 +375,15 @@ static int share_ok(const satf_update *u, int64_t n)
 
 /* Azimuths of every sector of cluster cl that gets a record (camera, then the
  * lights), in the sectors' order: phi[sector in the cluster][m]. */
-static int cluster_azimuths(run_ctx *c, uint32_t cl, uint32_t step, double *phi)
+static int cluster_azimuths(run_ctx *c, uint32_t cl, const uint8_t *need, double *phi)
 {
     const satf_update *u = c->u;
     const uint32_t S = u->sections, L = u->layers, U = u->sectors;
     const int m = c->n_phi;
     for (uint32_t l = 0; l < L; ++l)
         for (uint32_t s = 0; s < S; ++s) {
-            if (!kept(s, step, S))
-                continue; /* no row of its own at this level */
+            if (!need[s])
+                continue; /* no row of its own at this level, or hidden with the sections beside it */
             for (uint32_t col = 0; col < U; ++col) {
                 const int64_t local = tile_row(u, l, s, col), n = (int64_t)cl * S * L * U + local;
                 double *p = phi + local * m;
@@ -368,7 +403,8 @@ static int cluster_azimuths(run_ctx *c, uint32_t cl, uint32_t step, double *phi)
 
 /* Eq. 6 per HSV of cluster cl (not at a coarser level): the τ part, then each
  * angle's, in the numpy path's order; uni[HSV in the cluster]. */
-static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double *phi, uint8_t *uni)
+static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double *phi, const uint8_t *live,
+                           uint8_t *uni)
 {
     const satf_update *u = c->u;
     const uint32_t S = u->sections, L = u->layers, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
@@ -383,14 +419,15 @@ static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double 
                 if (t < 0 || t % u->map_width > u->map_width - (int64_t)P || t + u->map_width + (int64_t)P > size)
                     return fail(c, BAD_TEXEL, (uint64_t)h);
                 double d2 = u->dtau2[h];
-                if (step == 1) {
+                const int tested = step == 1 && (live[s] || live[s + 1]); /* a row it touches is written */
+                if (tested) {
                     const double *top = phi + tile_row(u, l, s, col) * m, *bot = top + (int64_t)U * m;
                     for (int i = 0; i < m; ++i) {
                         const double da = wrap(bot[i] - top[i]) * (2.0 / HRIRDB_TWO_PI); /* 1 / π */
                         d2 += da * da;
                     }
                 }
-                uni[local] = step == 1 && d2 < kappa2;
+                uni[local] = tested && d2 < kappa2;
                 if (c->out->uniform)
                     c->out->uniform[h] = uni[local];
             }
@@ -441,8 +478,8 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
                         BAD_HSV_NEIGHBOURS, h);
                 ++n_jobs;
             }
-            if (!kept(s, step, S))
-                continue; /* no row of its own at this level */
+            if (!kept(s, step, S) || !w->live[row_of(s, step, S)])
+                continue; /* no row of its own at this level, or one that stays as it is */
             for (uint32_t col = 0; col < U; ++col) {
                 const int64_t hb = ((int64_t)l * (S - 1) + s - 1) * U + col, ha = hb + U; /* in the cluster */
                 if ((s > 0 && w->uni[hb]) || (s + 1 < S && w->uni[ha]))
@@ -479,7 +516,10 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
         if (u->skip && u->skip[cl])
             continue;
         const uint32_t step = lod_step(u, (uint32_t)cl); /* > 1: every step-th section's sectors (and the last's) */
-        if ((rc = cluster_azimuths(c, (uint32_t)cl, step, w->phi)) || (rc = cluster_uniform(c, (uint32_t)cl, step, w->phi, w->uni)))
+        if (!cluster_rows(u, (uint32_t)cl, step, w->live, w->need))
+            continue; /* every row hidden: the cluster's texels stay as they are */
+        if ((rc = cluster_azimuths(c, (uint32_t)cl, w->need, w->phi)) ||
+            (rc = cluster_uniform(c, (uint32_t)cl, step, w->phi, w->live, w->uni)))
             break;
         const int64_t n_jobs = cluster_jobs(c, (uint32_t)cl, step, w);
         if (n_jobs < 0) {

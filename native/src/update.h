@@ -39,6 +39,10 @@ typedef struct satf_update {
     const double *dtau2;                               /* per HSV: eq. 6's τ part, squared */
     const int64_t *texel;                              /* per HSV: its top row's first texel */
     const uint8_t *skip;                               /* per cluster: 1 keeps its texels as they are (out of view), or NULL */
+    const uint8_t *hidden;                             /* per cluster x section (C x S): 1 where the camera cannot see
+                                                          the section's ring, or NULL (none): a row whose section and
+                                                          the (kept) sections beside it are all hidden keeps its texels
+                                                          and gets no record (its HSVs' eq. 6 not tested) */
     const uint8_t *level;                              /* per cluster: level of detail, or NULL (all 0): at level n
                                                           only every 2^n-th section's sectors (and the last's) get a
                                                           record, written in order to the tile's first rows (where

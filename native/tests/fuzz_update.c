@@ -3,10 +3,12 @@
  * centres and axes, the DB neighbours and weights (any ids, any weights, NaN
  * and Inf wherever the bytes say), eq. 6's τ part, the texels (in the atlas or
  * not), the camera and lights, κ, the shadow form, the stride, the shares,
- * the skip mask and the levels of detail; satf_update_run must refuse or fill, never crash, and maps
- * it fills must hold finite values. The bytes left make a global shadow's grid over the same centres
- * (global_shadow.h): refused or finite depths >= 0. */
+ * the skip mask, the hidden sections and the levels of detail; satf_update_run must refuse or fill,
+ * never crash, and maps it fills must hold finite values. The bytes left make a global shadow's grid
+ * over the same centres (global_shadow.h), then rings of hair in a view buffer (hidden.h): refused or
+ * finite depths >= 0. */
 #include "../src/global_shadow.h"
+#include "../src/hidden.h"
 #include "../src/update.h"
 
 #include <math.h>
@@ -72,9 +74,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     int64_t *sid = calloc(HRIRDB_KMAX * n, sizeof(int64_t)), *mid = calloc(HRIRDB_KMAX * (h + 1), sizeof(int64_t));
     int64_t *texel = calloc(h + 1, sizeof(int64_t));
     uint8_t *skip = calloc(u.clusters, 1), *uniform = calloc(h + 1, 1), *level = calloc(u.clusters, 1);
+    uint8_t *hidden = calloc((size_t)u.clusters * u.sections, 1);
     float *maps = calloc(4 * texels * stride, sizeof(float));
     if (!centres || !es || !et || !sw || !mw || !dtau2 || !lit || !world_lit || !sid || !mid || !texel || !skip ||
-        !uniform || !level || !maps)
+        !uniform || !level || !hidden || !maps)
         abort();
     for (size_t i = 0; i < 3 * n; ++i)
         centres[i] = next_double(&r), es[i] = next_double(&r), et[i] = next_double(&r);
@@ -102,6 +105,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     u.mean_ids = mid, u.mean_w = mw, u.dtau2 = dtau2, u.texel = texel;
     u.skip = next_byte(&r) & 1 ? skip : NULL;
     u.level = next_byte(&r) & 1 ? level : NULL;
+    for (size_t i = 0; i < (size_t)u.clusters * u.sections; ++i)
+        hidden[i] = next_byte(&r) % 3 == 0;
+    u.hidden = next_byte(&r) & 1 ? hidden : NULL;
     u.camera.from_point = next_byte(&r) & 1;
     for (int i = 0; i < 3; ++i)
         u.camera.at[i] = next_double(&r);
@@ -150,7 +156,25 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (!(isfinite(depth[i]) && depth[i] >= 0.0))
                 abort(); /* a depth it gave is NaN, Inf or negative */
     free(depth);
+    /* the same bytes as rings of hair in a view buffer (hidden.h): refused or finite depths >= 0 */
+    const size_t rings = n < 64 ? n : 64;
+    double *ring = malloc(sizeof(double) * SATF_HIDDEN_RING * (rings + 1)), *seen = malloc(sizeof(double) * (rings + 1));
+    int64_t *order = malloc(sizeof(int64_t) * (rings + 1));
+    if (!ring || !seen || !order)
+        abort();
+    for (size_t i = 0; i < rings; ++i) {
+        for (int k = 0; k < SATF_HIDDEN_RING; ++k)
+            ring[i * SATF_HIDDEN_RING + k] = sane ? fmod(fabs(next_double(&r)), 40.0) : next_double(&r);
+        order[i] = sane ? (int64_t)(rings - 1 - i) : (int64_t)(next_byte(&r) % (rings + 1));
+    }
+    const int bw = (int)next_byte(&r) % 40, bh = (int)next_byte(&r) % 40;
+    if (satf_hidden_depth(ring, next_byte(&r) & 1 ? order : NULL, rings, bw, bh, 1 + next_byte(&r) % 2, seen, NULL) ==
+        HRIRDB_OK)
+        for (size_t i = 0; i < rings; ++i)
+            if (!(isfinite(seen[i]) && seen[i] >= 0.0))
+                abort(); /* a depth it gave is NaN, Inf or negative */
+    free(ring), free(seen), free(order);
     free(centres), free(es), free(et), free(sw), free(mw), free(dtau2), free(lit), free(world_lit);
-    free(sid), free(mid), free(texel), free(skip), free(uniform), free(level), free(maps);
+    free(sid), free(mid), free(texel), free(skip), free(uniform), free(level), free(hidden), free(maps);
     return 0;
 }

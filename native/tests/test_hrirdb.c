@@ -13,6 +13,7 @@
 #include "../src/hrirdb.h"
 #include "../src/frame.h"
 #include "../src/global_shadow.h"
+#include "../src/hidden.h"
 #include "../src/platform.h"
 #include "../src/update.h"
 
@@ -942,7 +943,77 @@ static void test_update(void)
     CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "sector 5's share"));
     lit[5] = 0.5;
     CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_OK);
+    /* hidden sections: the last section (and only it, the one beside it hidden too) keeps its rows */
+    uint8_t hidden[S] = {0, 1, 1};
+    float kept[W * HT];
+    for (int i = 0; i < W * HT; ++i)
+        kept[i] = -1.0f;
+    satf_update_maps part = {.stride = 1, .alpha = kept, .reflectance = {re2}, .shadow = shade2};
+    u.hidden = hidden;
+    CHECK(satf_update_run(db, &u, &part, &err) == HRIRDB_OK);
+    int rows_right = 1;
+    for (int h = 0; h < H; ++h) {
+        const int s = (h / U) % (S - 1);
+        for (int j = 0; j < P; ++j) {
+            rows_right &= kept[texel[h] + j] == alpha[texel[h] + j];        /* top rows: sections 0, 1 */
+            rows_right &= s == S - 2 ? kept[texel[h] + W + j] == -1.0f       /* the last section's: kept */
+                                     : kept[texel[h] + W + j] == alpha[texel[h] + W + j];
+        }
+    }
+    CHECK(rows_right);
+    hidden[0] = 1; /* all hidden: nothing looked up, nothing written */
+    for (int i = 0; i < W * HT; ++i)
+        kept[i] = -1.0f;
+    CHECK(satf_update_run(db, &u, &part, &err) == HRIRDB_OK && part.lookups == 0);
+    int untouched = 1;
+    for (int i = 0; i < W * HT; ++i)
+        untouched &= kept[i] == -1.0f;
+    CHECK(untouched);
+    u.hidden = NULL;
     hrirdb_release(db);
+}
+
+static void test_hidden(void)
+{
+    current = "hidden";
+    hrirdb_error err;
+    /* a wide ring in front of a narrow one inside it: the narrow one reads the wide one's chord
+       profile at its cells farthest from the line (1.5 cells of a half width of 8) */
+    double rings[3 * SATF_HIDDEN_RING] = {10, 16, 22, 16, 8, 2, 14, 16, 18, 16, 2, 1, 40, 40, 44, 40, 2, 1};
+    int64_t order[3] = {0, 1, 2};
+    double out[3];
+    CHECK(satf_hidden_depth(rings, order, 3, 64, 64, 1, out, &err) == HRIRDB_OK);
+    const double rho = 1.5 / 8.0, want = 2.0 * 4.0 / 3.14159265358979324 * sqrt(1.0 - rho * rho);
+    CHECK(out[0] == 0.0 && out[2] == 0.0 && fabs(out[1] - want) < 1e-12);
+    int64_t flipped[3] = {1, 0, 2};
+    CHECK(satf_hidden_depth(rings, flipped, 3, 64, 64, 1, out, &err) == HRIRDB_OK && out[1] == 0.0);
+    /* any thread count, the same depths */
+    enum { M = 2000 };
+    double *many = malloc(sizeof(double) * M * SATF_HIDDEN_RING), one[M], three[M];
+    uint32_t state = 12345;
+    for (int i = 0; many && i < M * SATF_HIDDEN_RING; ++i) {
+        state = state * 1664525u + 1013904223u;
+        const double x = (state >> 8) / 16777216.0;
+        many[i] = i % SATF_HIDDEN_RING == 4 ? 6 * x : (i % SATF_HIDDEN_RING == 5 ? 2 * x : 300 * x);
+    }
+    CHECK(many && satf_hidden_depth(many, NULL, M, 300, 260, 1, one, &err) == HRIRDB_OK);
+    CHECK(many && satf_hidden_depth(many, NULL, M, 300, 260, 3, three, &err) == HRIRDB_OK);
+    CHECK(many && memcmp(one, three, sizeof one) == 0);
+    free(many);
+    /* bad input, named */
+    rings[5] = NAN;
+    CHECK(satf_hidden_depth(rings, order, 3, 64, 64, 1, out, &err) == HRIRDB_EINVAL && strstr(err.message, "ring 0"));
+    rings[5] = -1;
+    CHECK(satf_hidden_depth(rings, order, 3, 64, 64, 1, out, &err) == HRIRDB_EINVAL && strstr(err.message, ">= 0"));
+    rings[5] = 2;
+    order[2] = 0;
+    CHECK(satf_hidden_depth(rings, order, 3, 64, 64, 1, out, &err) == HRIRDB_EINVAL && strstr(err.message, "once"));
+    order[2] = 2;
+    CHECK(satf_hidden_depth(rings, order, 3, 0, 64, 1, out, &err) == HRIRDB_EINVAL && strstr(err.message, "buffer"));
+    CHECK(satf_hidden_depth(rings, order, 3, 64, 5000, 1, out, &err) == HRIRDB_EINVAL);
+    CHECK(satf_hidden_depth(rings, order, 3, 64, 64, -1, out, &err) == HRIRDB_EINVAL && strstr(err.message, "threads"));
+    CHECK(satf_hidden_depth(NULL, NULL, 3, 64, 64, 1, out, &err) == HRIRDB_EINVAL);
+    CHECK(satf_hidden_depth(NULL, NULL, 0, 64, 64, 1, NULL, &err) == HRIRDB_OK); /* no rings: nothing */
 }
 
 int main(void)
@@ -959,6 +1030,7 @@ int main(void)
     test_frame();
     test_update();
     test_global_shadow();
+    test_hidden();
     printf("%d passed, %d failed\n", passed, failed);
     return failed ? 1 : 0;
 }
