@@ -136,7 +136,8 @@ def production(camera, key) -> dict:
     builder = satf.MapBuilder(big, db)
     big_images = satf.Images.new(builder.height, builder.width)
     session = {"lod": True, "cull": True}  # as the session makes it (its hidden sections' rings included)
-    builder.update(camera, [key], into=big_images, **session)
+    full_hd = dataclasses.replace(camera, width=1920, height=1080)
+    builder.update(full_hd, [key], into=big_images, **session)
     held, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     out.update(
@@ -146,12 +147,17 @@ def production(camera, key) -> dict:
             "groom100k_hsvs": big.hsv_count,
             "groom100k_update_ms": median_ms(lambda: builder.update(camera, [key], into=big_images), runs=3),
             "groom100k_session_levels": list(builder.update(camera, [key], into=big_images, lod=True).levels),
-            # the sections hidden behind the hair in front that the session's update keeps (hrir.hidden),
-            # what finding them costs, and the session's update without them (the frustum alone)
-            "groom100k_hidden_sections": builder.update(camera, [key], into=big_images, cull=True).hidden,
+            # as the session makes it (level of detail and cull on) at this camera's 256², where half the
+            # clusters are at level 1 and so no hidden sections are looked for (satf.FINE_SHARE)
+            "groom100k_update_ms_session": median_ms(
+                lambda: builder.update(camera, [key], into=big_images, **session), runs=3
+            ),
+            # at 1080p (every cluster at level 0): the sections hidden behind the hair in front that the
+            # session's update keeps (hrir.hidden), what finding them costs, and the update without them
+            "groom100k_hidden_sections_1080p": builder.update(full_hd, [key], into=big_images, **session).hidden,
             "groom100k_sections": big.clusters * big.sections,
-            "groom100k_hidden_ms": median_ms(lambda: builder.hidden_sections(camera), runs=3),
-            **_with_and_without_hidden(builder, lambda: builder.update(camera, [key], into=big_images, **session)),
+            "groom100k_hidden_ms_1080p": median_ms(lambda: builder.hidden_sections(full_hd), runs=3),
+            **_with_and_without_hidden(builder, lambda: builder.update(full_hd, [key], into=big_images, **session)),
             "groom100k_state_mib": held / 2**20,
             "groom100k_peak_mib": peak / 2**20,
         }
@@ -160,8 +166,8 @@ def production(camera, key) -> dict:
 
 
 def _with_and_without_hidden(builder, session, runs: int = 3) -> dict:
-    """The session's update (level of detail and cull on, at the camera's 256²) beside
-    the same with the frustum alone (no hidden sections), alternated run by run."""
+    """The session's update at 1080p beside the same with the frustum alone (no
+    hidden sections looked for), alternated run by run."""
     times = {True: [], False: []}
     for _ in range(runs):
         for hidden in (True, False):
@@ -172,8 +178,8 @@ def _with_and_without_hidden(builder, session, runs: int = 3) -> dict:
             finally:
                 builder.__dict__.pop("hidden_sections", None)
     return {
-        "groom100k_update_ms_session": 1e3 * statistics.median(times[True]),
-        "groom100k_update_ms_session_frustum_only": 1e3 * statistics.median(times[False]),
+        "groom100k_update_ms_session_1080p": 1e3 * statistics.median(times[True]),
+        "groom100k_update_ms_session_1080p_frustum_only": 1e3 * statistics.median(times[False]),
     }
 
 

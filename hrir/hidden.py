@@ -62,12 +62,12 @@ class HiddenSections:
         c, n = shells.clusters, shells.sections
         self.shape = (c, n)
         pts = shells.section_points.astype(np.float64)
-        mid = 0.5 * (pts[:, 1:] + pts[:, :-1])  # halfway between neighbouring sections
         self.points = pts.reshape(-1, 3)
-        self.starts = np.concatenate([pts[:, :1], mid], axis=1).reshape(-1, 3)
-        self.ends = np.concatenate([mid, pts[:, -1:]], axis=1).reshape(-1, 3)
-        ring = shells.positions[:, :, :, : shells.sectors].astype(np.float64)  # C x L x S x U x 3
-        radius = np.linalg.norm(ring - pts[:, None, :, None], axis=-1)  # each shell vertex from the axis
+        axis = pts.astype(np.float32)[:, :, None]
+        radius = np.stack(  # each shell vertex from the axis, C x L x S x U (a layer at a time: less memory)
+            [np.linalg.norm(shells.positions[:, k, :, : shells.sectors] - axis, axis=-1) for k in range(shells.layers)],
+            axis=1,
+        ).astype(np.float64)
         outer = radius[:, -1].max(-1)  # C x S
         self.reach = outer.ravel()
         # side-on, a ray at offset ρ crosses each shell within |ρ| twice: the mean depth across the
@@ -110,14 +110,29 @@ class HiddenSections:
             return out.reshape(self.shape)  # rings too thin on screen for the buffer to judge
         width, height = int(np.ceil(camera.width / cell)), int(np.ceil(camera.height / cell))
         rings = np.empty((len(drawn), 6))
-        rings[:, 0:2] = camera.project(self.starts[drawn])[0] / cell
-        rings[:, 2:4] = camera.project(self.ends[drawn])[0] / cell
+        rings[:, 0:4] = self._stretches(camera, z)[drawn] / cell
         half_width = self.reach[drawn] * px_per_unit / cell
         rings[:, 4] = half_width
         rings[:, 5] = self.ring_depth[drawn]
         order = np.argsort(zd, kind="stable")
         out[drawn] = hrir_native.hidden_depth(rings, order, width, height, np.empty(len(drawn)))
         return out.reshape(self.shape)
+
+    def _stretches(self, camera: Camera, z: np.ndarray) -> np.ndarray:
+        """Every ring's stretch of axis on screen (C S x 4 pixels: start, end), halfway
+        to the projected sections beside it (one projection of the section points;
+        a neighbour at under half the ring's depth lends it none of its half)."""
+        c, n = self.shape
+        p = camera.project(self.points)[0].reshape(c, n, 2)
+        zz = z.reshape(c, n)
+        out = np.empty((c, n, 4))
+        out[..., 0:2], out[..., 2:4] = p, p
+        before = zz[:, :-1] > 0.5 * zz[:, 1:]  # section s - 1 usable for s
+        after = zz[:, 1:] > 0.5 * zz[:, :-1]  # section s + 1 usable for s
+        mid = 0.5 * (p[:, 1:] + p[:, :-1])
+        out[:, 1:, 0:2] = np.where(before[..., None], mid, p[:, 1:])
+        out[:, :-1, 2:4] = np.where(after[..., None], mid, p[:, :-1])
+        return out.reshape(c * n, 4)
 
     def hidden(self, camera: Camera) -> np.ndarray:
         """Bool C x S: the sections the camera cannot see (outside the frustum,

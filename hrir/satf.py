@@ -297,8 +297,9 @@ class MapBuilder:
         neighbours (C x L x S x U): how opaque its shell shows it, on the whole."""
         rec = self.db.records()  # samples x views x lights x 2 x pixels
         sample_alpha = rec[:, :, :, 1].mean(axis=(1, 2, 3))
-        ids = self.sector_ids
-        a = (self.sector_w * sample_alpha[np.maximum(ids, 0)] * (ids >= 0)).sum(-1)
+        a = np.zeros(len(self.sector_ids))
+        for k in range(self.sector_ids.shape[1]):  # a neighbour at a time: no K-wide temporaries at 3 M sectors
+            a += self.sector_w[:, k] * sample_alpha[np.maximum(self.sector_ids[:, k], 0)]  # ids -1 weigh 0
         return a.reshape(self.shells.tau.shape[:-1])
 
     def hidden_sections(self, camera: Camera) -> np.ndarray | None:
@@ -437,7 +438,8 @@ class MapBuilder:
         (Camera.sees_spheres on their bounding spheres) keep their texels as
         they are, `into`'s last maps (Maps.skipped counts them; the native
         backend's alone), and so do the rows of sections hidden behind the
-        hair in front with those beside them (hidden_sections; Maps.hidden).
+        hair in front with those beside them (hidden_sections; Maps.hidden;
+        looked for where FINE_SHARE of the clusters keep every section).
         `lod`: a cluster whose sections are a few pixels long on screen gets
         records for every 2nd or 4th section only, written in order to its
         tile's first rows, where its level mesh samples them
@@ -468,8 +470,12 @@ class MapBuilder:
         args = (camera, lights, float(kappa), shares, world_lit, form, float(k_shadow))
         if self.backend == "native" and not path_length:
             skip = ~camera.sees_spheres(*self.cluster_spheres) if cull else None
-            hidden = self.hidden_sections(camera) if cull else None
             levels = lod_levels(camera, *self.cluster_spheres, self.section_lengths) if lod else None
+            # [measured] hidden rows pay for the view buffer where the clusters keep every section:
+            # at 1080p (all at level 0) 100 K strands' update 344 vs 371 ms; at 256², half at level 1,
+            # 333 vs 304
+            fine = levels is None or float((levels == 0).mean()) >= FINE_SHARE
+            hidden = self.hidden_sections(camera) if cull and fine else None
             maps = self._native_maps(*args, into, skip, levels, hidden)
         else:
             maps = self._numpy_maps(*args, path_length)
@@ -672,6 +678,7 @@ class _Rows:
         return np.concatenate([0.5 * (values[self.top_u] + values[self.bot_u]), values[self.need]]).astype(np.float32)
 
 
+FINE_SHARE = 0.9  # [choice] of the clusters at level 0 for update(cull=True) to look for hidden sections
 LOD_PIXELS = (4.0, 2.0)  # a section's length on screen under which a cluster drops to level 1, to level 2
 LEVELS = len(LOD_PIXELS) + 1  # levels of detail: 0 (every section) to 2 (every 4th; shells.kept_sections)
 

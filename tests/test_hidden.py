@@ -87,11 +87,12 @@ def kept_rows(mask: np.ndarray, kept: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("lod", [False, True])
-def test_hidden_rows_keep_their_texels_and_the_rest_are_the_full_update(small, lod):
+def test_hidden_rows_keep_their_texels_and_the_rest_are_the_full_update(small, lod, monkeypatch):
     """With a hidden mask (here drawn at random) the update writes every row a seen section
     touches exactly as the full update does (eq. 6 decided the same) and leaves the others as
-    they were; Maps.hidden counts the hidden sections."""
+    they were, at a coarser level too; Maps.hidden counts the hidden sections."""
     sh, builder = small
+    monkeypatch.setattr(satf, "FINE_SHARE", 0.0)  # look for them whatever the levels
     far = Camera.look_at([5.0, -6.0, 1.0], [0.0, 0.0, 0.0], width=64, height=64) if lod else CAMERA
     rng = np.random.default_rng(11)
     mask = rng.random((sh.clusters, sh.sections)) < 0.6
@@ -181,3 +182,14 @@ def test_what_it_hides_the_compositor_lets_through_under_a_thousandth(dense, cam
     assert stale.mean() > 0.1, stale.mean()
     assert touching[stale].max() < 1e-3, touching[stale].max()
     assert (hidden.HiddenSections(sh, builder.sector_alpha(), builder.db.params).depth(camera) >= 0).all()
+
+
+def test_coarse_levels_do_not_look_for_hidden_sections(dense):
+    """Where most clusters are at a coarser level the view buffer costs what the rows it keeps
+    save (measured): update(cull=True, lod=True) does not draw it there; without the level of
+    detail it does."""
+    _, builder = dense
+    far = Camera.look_at([3.0, -3.0, 1.0], [0.0, 0.0, 0.0], width=160, height=160)
+    coarse = builder.update(far, [SUN], cull=True, lod=True)
+    assert (coarse.cluster_levels == 0).mean() < satf.FINE_SHARE and coarse.hidden == 0
+    assert builder.update(far, [SUN], cull=True).hidden > 0
