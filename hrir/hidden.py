@@ -114,7 +114,10 @@ class HiddenSections:
         half_width = self.reach[drawn] * px_per_unit / cell
         rings[:, 4] = half_width
         rings[:, 5] = self.ring_depth[drawn]
-        order = np.argsort(zd, kind="stable")
+        # front to back, the depths in 65 536 steps: numpy sorts 16-bit keys by radix (~10x a float sort);
+        # rings within a step of one another are drawn in index order
+        span = max(float(zd.max() - zd.min()), 1e-300)
+        order = np.argsort(((zd - zd.min()) * (65535.0 / span)).astype(np.uint16), kind="stable")
         out[drawn] = hrir_native.hidden_depth(rings, order, width, height, np.empty(len(drawn)))
         return out.reshape(self.shape)
 

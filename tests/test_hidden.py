@@ -193,3 +193,27 @@ def test_coarse_levels_do_not_look_for_hidden_sections(dense):
     coarse = builder.update(far, [SUN], cull=True, lod=True)
     assert (coarse.cluster_levels == 0).mean() < satf.FINE_SHARE and coarse.hidden == 0
     assert builder.update(far, [SUN], cull=True).hidden > 0
+
+
+@pytest.mark.parametrize(
+    "camera",
+    [
+        Camera.look_at([0.0, 0.0, 0.02], [0.3, 0.0, 0.0], width=64, height=64),  # inside the hair
+        Camera.look_at([0.6, -0.6, 0.2], [0.0, 0.0, 0.0], width=1, height=1),  # one pixel
+        Camera.look_at([0.6, -0.6, 0.2], [0.0, 0.0, 0.0], width=1, height=300),  # one pixel wide
+        Camera.look_at([0.6, -0.6, 0.2], [0.0, 0.0, 0.0], width=120, height=90, ortho_scale=0.8),
+        Camera.look_at([0.6, -0.6, 0.2], [1.6, -1.6, 0.5], width=64, height=64),  # turned away
+        Camera.look_at([0.0, 0.0, 3.0], [0.0, 0.0, 0.0], up=(0.0, 1.0, 0.0), width=4096, height=4096),
+    ],
+    ids=["inside", "one-pixel", "one-pixel-wide", "orthographic", "away", "huge"],
+)
+def test_hard_views_give_finite_depths_and_finite_maps(dense, camera):
+    """The issue's hard cases through the view buffer: finite depths >= 0, a mask of the
+    groom's shape, and finite maps from the update that uses it."""
+    sh, builder = dense
+    rings = builder._hidden or hidden.HiddenSections(sh, builder.sector_alpha(), builder.db.params)
+    depth = rings.depth(camera)
+    assert depth.shape == (sh.clusters, sh.sections) and np.isfinite(depth).all() and (depth >= 0).all()
+    maps = builder.update(camera, [SUN], cull=True)
+    assert np.isfinite(maps.alpha).all() and np.isfinite(maps.reflectance[0]).all()
+    assert 0 <= maps.hidden <= sh.clusters * sh.sections
