@@ -53,30 +53,6 @@ static int ifloor(double v)
     return t - ((double)t > v);
 }
 
-/* Narrow [*lo, *hi) to the cells of row y whose centres c satisfy
- * |(c − m) · (ax, ay)| <= half (one slab of the rectangle; inv_ax = 1 / ax). */
-static void slab(double ax, double ay, double inv_ax, const footprint *f, double half, int y, int *lo, int *hi)
-{
-    const double off = (y + 0.5 - f->my) * ay; /* the row's part of the product */
-    if (fabs(ax) < 1e-9) {
-        if (fabs(off) > half)
-            *hi = *lo;
-        return;
-    }
-    double a = (-half - off) * inv_ax + f->mx - 0.5, b = (half - off) * inv_ax + f->mx - 0.5;
-    if (a > b) {
-        const double t = a;
-        a = b, b = t;
-    }
-    a = a > -2.0 ? (a < 1e9 ? a : 1e9) : -2.0; /* the row's cells lie in [0, 2^12): clamped for the casts */
-    b = b > -2.0 ? (b < 1e9 ? b : 1e9) : -2.0;
-    const int first = iceil(a), last = ifloor(b) + 1;
-    if (first > *lo)
-        *lo = first < *hi ? first : *hi;
-    if (last < *hi)
-        *hi = last > *lo ? last : *lo;
-}
-
 #define MAX_STRIPE (SATF_HIDDEN_MAX_CELLS / 8) /* rows a stripe, at most */
 
 /* One ring's rows [y0, y1) of the buffer (at most MAX_STRIPE): the least depth
@@ -84,13 +60,37 @@ static void slab(double ax, double ay, double inv_ax, const footprint *f, double
  * then its own depth added to them (the chord profile at each centre). */
 static double draw_rows(const footprint *f, double depth, int y0, int y1, int width, double *buffer)
 {
-    const double inv_ux = fabs(f->ux) >= 1e-9 ? 1.0 / f->ux : 0.0, inv_uy = fabs(f->uy) >= 1e-9 ? 1.0 / f->uy : 0.0;
+    /* each slab's x bounds of the centres are lines in y: a + y da and b + y da (slab() per row made them) */
+    double a[2], b[2], da[2];
+    int flat[2]; /* a slab parallel to the rows: a test on y alone */
+    const double ax[2] = {f->ux, -f->uy}, ay[2] = {f->uy, f->ux}, half[2] = {f->half_length, f->half_width};
+    for (int k = 0; k < 2; ++k) {
+        flat[k] = fabs(ax[k]) < 1e-9;
+        const double inv = flat[k] ? 0.0 : 1.0 / ax[k], off0 = (0.5 - f->my) * ay[k];
+        a[k] = (-half[k] - off0) * inv + f->mx - 0.5, b[k] = (half[k] - off0) * inv + f->mx - 0.5;
+        da[k] = -ay[k] * inv;
+        if (a[k] > b[k]) { /* ax < 0: the bounds swap (both move with y alike) */
+            const double t = a[k];
+            a[k] = b[k], b[k] = t;
+        }
+    }
     double least = INFINITY;
     int spans[2 * MAX_STRIPE];
     for (int y = y0; y < y1; ++y) {
         int lo = f->x0, hi = f->x1;
-        slab(f->ux, f->uy, inv_ux, f, f->half_length, y, &lo, &hi);  /* along the line */
-        slab(-f->uy, f->ux, -inv_uy, f, f->half_width, y, &lo, &hi); /* across it */
+        for (int k = 0; k < 2; ++k) {
+            if (flat[k]) {
+                if (fabs((y + 0.5 - f->my) * ay[k]) > half[k])
+                    hi = lo;
+                continue;
+            }
+            double p = a[k] + y * da[k], q = b[k] + y * da[k];
+            p = p > -2.0 ? (p < 1e9 ? p : 1e9) : -2.0; /* the row's cells lie in [0, 2^12): clamped for the casts */
+            q = q > -2.0 ? (q < 1e9 ? q : 1e9) : -2.0;
+            const int first = iceil(p), last = ifloor(q) + 1;
+            lo = first > lo ? first : lo, hi = last < hi ? last : hi;
+        }
+        hi = hi > lo ? hi : lo;
         spans[2 * (y - y0)] = lo, spans[2 * (y - y0) + 1] = hi;
         const double *row = buffer + (size_t)y * width;
         for (int x = lo; x < hi; ++x)
