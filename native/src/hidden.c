@@ -139,8 +139,9 @@ static int draw_stripes(uint64_t begin, uint64_t end, void *arg, int worker)
     return HRIRDB_OK;
 }
 
-int satf_hidden_depth(const double *rings, const int64_t *order, size_t n, int width, int height, int threads,
-                      double *out, hrirdb_error *err)
+/* The rings' values and the order, checked; 0 or the failure's code. */
+static int check(const double *rings, const int64_t *order, size_t n, int width, int height, int threads,
+                 const double *out, hrirdb_error *err)
 {
     if (width < 1 || height < 1 || width > SATF_HIDDEN_MAX_CELLS || height > SATF_HIDDEN_MAX_CELLS)
         return hrirdb_fail(err, HRIRDB_EINVAL, "buffer %d x %d: 1 to %d cells a side", width, height,
@@ -161,62 +162,86 @@ int satf_hidden_depth(const double *rings, const int64_t *order, size_t n, int w
             return hrirdb_fail(err, HRIRDB_EINVAL, "ring %llu: half width %g and depth %g must be >= 0",
                                (unsigned long long)i, r[4], r[5]);
     }
-    const int stripe = height < 128 ? 16 : (height + 7) / 8, stripes = (height + stripe - 1) / stripe;
-    unsigned char *seen = order ? calloc(n ? n : 1, 1) : NULL;
-    double *buffer = calloc((size_t)width * height, sizeof(double));
-    double *least = NULL; /* per stripe entry, once the stripes are listed */
-    footprint *feet = malloc(sizeof(footprint) * (n ? n : 1));
-    double *depth = malloc(sizeof(double) * (n ? n : 1));
+    if (!order)
+        return HRIRDB_OK;
+    unsigned char *seen = calloc(n ? n : 1, 1);
+    if (!seen)
+        return hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for %llu rings", (unsigned long long)n);
     int rc = HRIRDB_OK;
-    if (!buffer || !feet || !depth || (order && !seen))
-        rc = hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for a %d x %d buffer and %llu rings", width, height,
-                         (unsigned long long)n);
-    for (size_t i = 0; !rc && order && i < n; ++i) {
+    for (size_t i = 0; !rc && i < n; ++i) {
         if (order[i] < 0 || (uint64_t)order[i] >= n || seen[order[i]])
             rc = hrirdb_fail(err, HRIRDB_EINVAL, "order[%llu] = %lld: the order must name each of the %llu rings once",
                              (unsigned long long)i, (long long)order[i], (unsigned long long)n);
         else
             seen[order[i]] = 1;
     }
-    if (!rc) {
+    free(seen);
+    return rc;
+}
+
+/* Each stripe's rings in drawing order (a ring in every stripe its rows meet):
+ * from (stripes + 1) and *list (allocated here, its length in *entries). */
+static int list_stripes(const footprint *feet, size_t n, int stripe, int stripes, uint32_t *from, uint32_t **list,
+                        size_t *entries)
+{
+    *entries = 0;
+    for (size_t i = 0; i < n; ++i)
+        for (int st = feet[i].y0 / stripe; feet[i].y0 < feet[i].y1 && st * stripe < feet[i].y1; ++st)
+            ++from[st + 1], ++*entries;
+    uint32_t *fill = malloc(sizeof(uint32_t) * (size_t)stripes);
+    *list = malloc(sizeof(uint32_t) * (*entries ? *entries : 1));
+    if (!fill || !*list) {
+        free(fill);
+        return HRIRDB_ENOMEM;
+    }
+    for (int st = 0; st < stripes; ++st)
+        from[st + 1] += from[st];
+    memcpy(fill, from, sizeof(uint32_t) * (size_t)stripes);
+    for (size_t i = 0; i < n; ++i)
+        for (int st = feet[i].y0 / stripe; feet[i].y0 < feet[i].y1 && st * stripe < feet[i].y1; ++st)
+            (*list)[fill[st]++] = (uint32_t)i;
+    free(fill);
+    return HRIRDB_OK;
+}
+
+int satf_hidden_depth(const double *rings, const int64_t *order, size_t n, int width, int height, int threads,
+                      double *out, hrirdb_error *err)
+{
+    int rc = check(rings, order, n, width, height, threads, out, err);
+    if (rc)
+        return rc;
+    const int stripe = height < 128 ? 16 : (height + 7) / 8, stripes = (height + stripe - 1) / stripe;
+    double *buffer = calloc((size_t)width * height, sizeof(double)), *least = NULL;
+    footprint *feet = malloc(sizeof(footprint) * (n ? n : 1));
+    double *depth = malloc(sizeof(double) * (n ? n : 1)); /* each ring's mean depth, then the least in front */
+    uint32_t *from = calloc((size_t)stripes + 1, sizeof(uint32_t)), *list = NULL;
+    size_t entries = 0;
+    if (buffer && feet && depth && from) {
         for (size_t i = 0; i < n; ++i) { /* in drawing order */
             const size_t k = order ? (size_t)order[i] : i;
             feet[i] = footprint_of(rings + k * SATF_HIDDEN_RING, width, height);
             depth[i] = rings[k * SATF_HIDDEN_RING + 5];
         }
-        /* each stripe's rings, in drawing order: a ring is listed in every stripe its rows meet */
-        uint32_t *from = calloc((size_t)stripes + 1, sizeof(uint32_t)), *list = NULL;
-        size_t entries = 0;
-        for (size_t i = 0; from && i < n; ++i)
-            for (int st = feet[i].y0 / stripe; feet[i].y0 < feet[i].y1 && st * stripe < feet[i].y1; ++st)
-                ++from[st + 1], ++entries;
-        if (from && (list = malloc(sizeof(uint32_t) * (entries ? entries : 1))) &&
-            (least = malloc(sizeof(double) * (entries ? entries : 1)))) {
-            for (int st = 0; st < stripes; ++st)
-                from[st + 1] += from[st];
-            uint32_t *fill = malloc(sizeof(uint32_t) * (size_t)stripes);
-            if (fill) {
-                memcpy(fill, from, sizeof(uint32_t) * (size_t)stripes);
-                for (size_t i = 0; i < n; ++i)
-                    for (int st = feet[i].y0 / stripe; feet[i].y0 < feet[i].y1 && st * stripe < feet[i].y1; ++st)
-                        list[fill[st]++] = (uint32_t)i;
-                draw_ctx c = {feet, depth, list, from, n, width, height, stripe, buffer, least};
-                const int workers = threads == 1 || stripes < 2 ? 1 : hrirdb_thread_count(threads);
-                rc = workers == 1 ? draw_stripes(0, (uint64_t)stripes, &c, 0)
-                                  : hrirdb_parallel((uint64_t)stripes, 1, workers, draw_stripes, &c, NULL, NULL);
-                for (size_t i = 0; i < n; ++i) /* reused: the least over a ring's stripes */
-                    depth[i] = INFINITY;
-                for (size_t j = 0; !rc && j < entries; ++j)
-                    depth[list[j]] = least[j] < depth[list[j]] ? least[j] : depth[list[j]];
-                for (size_t i = 0; !rc && i < n; ++i) /* no centre in it: nothing known in front */
-                    out[order ? (size_t)order[i] : i] = isfinite(depth[i]) ? depth[i] : 0.0;
-                free(fill);
-            } else
-                rc = hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the rings' stripes");
-        } else
-            rc = hrirdb_fail(err, HRIRDB_ENOMEM, "out of memory for the rings' stripes");
-        free(from), free(list);
+        rc = list_stripes(feet, n, stripe, stripes, from, &list, &entries);
+    } else
+        rc = HRIRDB_ENOMEM;
+    if (!rc && !(least = malloc(sizeof(double) * (entries ? entries : 1))))
+        rc = HRIRDB_ENOMEM;
+    if (!rc) {
+        draw_ctx c = {feet, depth, list, from, n, width, height, stripe, buffer, least};
+        const int workers = threads == 1 || stripes < 2 ? 1 : hrirdb_thread_count(threads);
+        rc = workers == 1 ? draw_stripes(0, (uint64_t)stripes, &c, 0)
+                          : hrirdb_parallel((uint64_t)stripes, 1, workers, draw_stripes, &c, NULL, NULL);
+        for (size_t i = 0; i < n; ++i)
+            depth[i] = INFINITY;
+        for (size_t j = 0; !rc && j < entries; ++j) /* the least over a ring's stripes */
+            depth[list[j]] = least[j] < depth[list[j]] ? least[j] : depth[list[j]];
+        for (size_t i = 0; !rc && i < n; ++i) /* no centre in it: nothing known in front */
+            out[order ? (size_t)order[i] : i] = isfinite(depth[i]) ? depth[i] : 0.0;
     }
-    free(seen), free(buffer), free(least), free(feet), free(depth);
-    return rc;
+    free(buffer), free(least), free(feet), free(depth), free(from), free(list);
+    if (rc == HRIRDB_ENOMEM)
+        return hrirdb_fail(err, rc, "out of memory for a %d x %d buffer and %llu rings", width, height,
+                           (unsigned long long)n);
+    return rc ? hrirdb_fail(err, rc, "the view buffer stopped (status %d)", rc) : HRIRDB_OK;
 }
