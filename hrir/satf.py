@@ -63,7 +63,7 @@ class Maps:
     levels: tuple | None = None  # clusters at each level of detail (update's lod), or None
     cluster_levels: np.ndarray | None = None  # uint8 C: each cluster's level (lod), or None: every one at 0
     culled: np.ndarray | None = None  # bool C: the clusters whose texels were kept (cull), or None
-    hidden: int = 0  # sections of the clusters in view hidden behind the hair in front (cull; hrir.hidden)
+    hidden: int = 0  # sections of clusters in view it cannot see: behind hair or out of frame (cull; hrir.hidden)
 
 
 IMAGE_LIGHTS = MAX_SIMULATED_LIGHTS  # light slots the two images hold: the lights the planner simulates

@@ -30,7 +30,7 @@ class GroomState:
     warnings: list = dataclasses.field(default_factory=list)  # lamps left out, said in the log and the panel
     images: satf.Images | None = None  # the RGBA buffers the update writes and the images are set from
     skipped: int = 0  # clusters out of view the last update kept as they were
-    hidden: int = 0  # sections behind the hair in front whose rows it kept (hrir.hidden)
+    hidden: int = 0  # sections it could not see (behind the hair in front, out of frame) whose rows it kept
     levels: np.ndarray | None = None  # each cluster's level of detail its maps were last made at (None: all 0)
     shown: int = 0  # the faces its meshes draw at those levels
     meshes_stale: bool = True  # whether the objects may show other levels' meshes (new state, an undo)
