@@ -3,6 +3,7 @@ scale (NOTES §8: about 40 clusters, 21 K strands, 42 K HSVs), and the time the
 effects planner saves, measured side by side in this run."""
 
 import dataclasses
+import itertools
 import statistics
 import time
 import tracemalloc
@@ -86,9 +87,13 @@ def _production_update(camera, key, db) -> dict:
     shadow = {"through": fast.global_shadow, "through_lights": frozenset({0})}  # the planner's for a casting sun
     fast.update(camera, [key], into=images, **shadow)
     views = {size: dataclasses.replace(camera, width=w, height=h) for size, (w, h) in LOD_VIEWS.items()}
+    # a light dragged by the artist: a new direction every update, so no azimuths of it are kept
+    turns = (np.array([0.0, d, 0.0]) for d in (0.02, -0.02))
+    dragged = itertools.cycle([dataclasses.replace(key, direction=key.direction + t) for t in turns])
     t = common.interleaved(
         RUNS,
         native=lambda: fast.update(camera, [key], into=images),
+        native_light_moved=lambda: fast.update(camera, [next(dragged)], into=images),
         native_new_arrays=lambda: fast.update(camera, [key]),
         global_shadow_new_light=lambda: (
             fast.global_shadow.forget(),
@@ -105,6 +110,8 @@ def _production_update(camera, key, db) -> dict:
     out = {
         "production_update_ms": 1e3 * t["native"],
         "production_update_ms_new_arrays": 1e3 * t["native_new_arrays"],
+        # the light moved since the last update: its azimuths made in the update (a standing one's are kept)
+        "production_update_ms_light_moved": 1e3 * t["native_light_moved"],
         # with the global shadow the planner adds for a casting sun: a new light's, and a new view's (kept)
         "production_update_ms_global_shadow_new_light": 1e3 * t["global_shadow_new_light"],
         "production_update_ms_global_shadow_kept": 1e3 * t["global_shadow_kept"],

@@ -53,6 +53,14 @@ def update(db, **named) -> int:
     return db.handle.update(**named)
 
 
+def azimuths(source, centres, e_s, e_t, out) -> np.ndarray:
+    """Each sector's azimuth of a camera or light (hrir.satf._source's form) in
+    its frame, as the native update makes it (native/src/update.h), for a
+    light that stands while the view moves (hrir.satf.MapBuilder keeps them);
+    fills and returns out f64[M]."""
+    return ext.azimuths(source, centres, e_s, e_t, out)
+
+
 def shadow_depth(centres, mass, origin, basis, half: float, h: float, volume: float, cells: int, out) -> np.ndarray:
     """One light's optical depth through the hair at the sector centres by the
     native code (native/src/global_shadow.h; hrir.global_shadow packs the grid:

@@ -343,3 +343,31 @@ def test_the_numpy_backend_fills_images_as_the_native_one(builders):
         assert got.images is mine and got.backend == "numpy"
         np.testing.assert_array_equal(mine.opacity, theirs.opacity)
         np.testing.assert_array_equal(mine.reflectance, theirs.reflectance)
+
+
+def test_a_standing_lights_azimuths_are_kept_and_give_the_same_maps(groom_shells, online_db):
+    """A light that stands as it did in the last update has its azimuths made once
+    (native.azimuths) and kept: the maps are bit for bit those made without; a
+    light that moves every update gets none kept, and moving the hair drops them."""
+    fresh = satf.MapBuilder(groom_shells, online_db, backend="numpy")
+    kept = satf.MapBuilder(groom_shells, online_db)
+    views = [CAMERA, Camera.look_at([-0.4, -0.7, 0.3], [0.0, 0.0, 0.05]), Camera.look_at([0.1, 0.8, 0.0], [0, 0, 0])]
+    for n, view in enumerate(views):
+        maps = kept.update(view, [SUN, POINT])
+        assert len(kept._light_phi) == (0 if n == 0 else 2)  # made on the second update, when they stood
+        assert_same_maps(maps, fresh.update(view, [SUN, POINT]))
+    key = satf._source(SUN)
+    np.testing.assert_allclose(  # the same angles as the oracle's (its dot products round in another order)
+        kept._light_phi[key].reshape(fresh.axes.centres.shape[:-1]),
+        satf.azimuths(fresh.axes, np.array(key[1])),
+        rtol=0,
+        atol=1e-12,
+    )
+    for n in range(3):  # dragged: a new direction every update
+        dragged = dataclasses.replace(SUN, direction=np.array([-0.3, 0.6 + 0.1 * n, -1.0]))
+        assert_same_maps(kept.update(CAMERA, [dragged]), fresh.update(CAMERA, [dragged]))
+        assert kept._light_phi == {}
+    kept.update(CAMERA, [SUN]), kept.update(CAMERA, [SUN])
+    assert kept._light_phi and kept.moved(groom_shells)._light_phi == {}
+    with pytest.raises(ValueError, match="not finite"):
+        hrir_native.azimuths((0, (np.nan, 0.0, 1.0)), *(np.zeros((2, 3)) for _ in range(3)), np.empty(2))

@@ -118,6 +118,7 @@ class Update(ct.Structure):
         ("n_lights", ct.c_int),
         ("kappa", ct.c_double),
         ("lit", _P * MAX_LIGHTS),
+        ("light_phi", _P * MAX_LIGHTS),
         ("world_lit", _P),
         ("shadow_form", ct.c_int),
         ("k_shadow", ct.c_double),
@@ -241,6 +242,7 @@ _SIGNATURES = {
     "satf_frame_render": (ct.c_int, [ct.POINTER(Frame), ct.POINTER(FrameInputs), _P, _PE]),
     "satf_global_shadow_depth": (ct.c_int, [ct.POINTER(ShadowGrid), _P, _P, ct.c_size_t, ct.c_int, _P, _PE]),
     "satf_hidden_depth": (ct.c_int, [_P, _P, ct.c_size_t, ct.c_int, ct.c_int, ct.c_int, _P, _PE]),
+    "satf_update_azimuths": (ct.c_int, [ct.POINTER(Source), _P, _P, _P, ct.c_uint64, ct.c_int, _P, _PE]),
 }
 ENTRY_POINTS = ("hrirdb_abi_offset", "hrirdb_abi_constant", *_SIGNATURES)
 for _name, (_res, _args) in _SIGNATURES.items():
@@ -501,7 +503,8 @@ _UPDATE_ARRAYS = {
     "world": ("f", "m", 1, True, True),
     "uniform": ("B", "h", 1, True, True),
 }
-_UPDATE_SETTINGS = {"layout", "map_size", "camera", "lights", "lit", "reflectance", "stride", "kappa", "k_shadow"}
+_UPDATE_SETTINGS = {"layout", "map_size", "camera", "lights", "lit", "light_phi", "reflectance", "stride", "kappa"}
+_UPDATE_SETTINGS |= {"k_shadow"}
 _UPDATE_SETTINGS |= {"shadow_form", "threads", "whole_texels"}
 
 
@@ -565,14 +568,17 @@ def _update(handle, named: dict) -> int:
         if name in named:
             setattr(u, name, _int(named[name], name, -1, 256, "{name} = {x} is out of range"))
     lights, refl, lit = named["lights"], named["reflectance"], named.get("lit")
+    phis = named.get("light_phi")
     if (
         not isinstance(lights, list)
         or len(lights) > MAX_LIGHTS
         or not isinstance(refl, list)
         or len(refl) != len(lights)
-        or (lit is not None and (not isinstance(lit, list) or len(lit) != len(lights)))
+        or any(x is not None and (not isinstance(x, list) or len(x) != len(lights)) for x in (lit, phis))
     ):
-        raise ValueError(f"lights, lit and reflectance must be lists of one entry a light (at most {MAX_LIGHTS})")
+        raise ValueError(
+            f"lights, lit, light_phi and reflectance must be lists of one entry a light (at most {MAX_LIGHTS})"
+        )
     u.n_lights = len(lights)
     for i, light in enumerate(lights):
         _source(light, "a light", u.lights[i])
@@ -602,6 +608,10 @@ def _update(handle, named: dict) -> int:
             a = _flat(lit[i], "lit", "d", False, sectors)
             held.append(a)
             u.lit[i] = a.ctypes.data
+        if phis is not None and phis[i] is not None:
+            a = _flat(phis[i], "light_phi", "d", False, sectors)
+            held.append(a)
+            u.light_phi[i] = a.ctypes.data
     _call(_lib.satf_update_run, handle, ct.byref(u), ct.byref(out))
     return out.lookups
 
@@ -775,6 +785,20 @@ def shadow_depth(centres, mass, origin, basis, half: float, h: float, volume: fl
     grid.cells = _int(cells, "cells", 2, _constant("SATF_GLOBAL_SHADOW_MAX_CELLS"), "{name} = {x}: 2 to 1024 a side")
     t = _int(threads, "threads", 0, 256, "{name} = {x} must be 0 (one a core) to 256")
     _call(_lib.satf_global_shadow_depth, ct.byref(grid), _ptr(pts), _ptr(w), len(pts), t, _ptr(o))
+    return o
+
+
+def azimuths(source, centres, e_s, e_t, out, threads: int = 0):
+    """azimuths(source (from_point, (x, y, z)), centres, e_s, e_t f64[M, 3], out f64[M], threads):
+    each sector's azimuth of the source in its frame, as the update makes it (native/src/update.h);
+    fills and returns out."""
+    s = Source()
+    _source(source, "source", s)
+    c = _array(centres, "centres", "d", False, (-1, 3))
+    a, b = (_array(x, n, "d", False, c.shape) for x, n in ((e_s, "e_s"), (e_t, "e_t")))
+    o = _flat(out, "out", "d", True, len(c))
+    t = _int(threads, "threads", 0, 256, "{name} = {x} must be 0 (one a core) to 256")
+    _call(_lib.satf_update_azimuths, ct.byref(s), _ptr(c), _ptr(a), _ptr(b), len(c), t, _ptr(o))
     return o
 
 

@@ -35,7 +35,7 @@ static const abi_field FIELDS[] = {
     AT(satf_update, dtau2), AT(satf_update, texel), AT(satf_update, skip), AT(satf_update, hidden),
     AT(satf_update, level),
     AT(satf_update, map_width), AT(satf_update, map_height), AT(satf_update, camera), AT(satf_update, lights),
-    AT(satf_update, n_lights), AT(satf_update, kappa), AT(satf_update, lit), AT(satf_update, world_lit),
+    AT(satf_update, n_lights), AT(satf_update, kappa), AT(satf_update, lit), AT(satf_update, light_phi), AT(satf_update, world_lit),
     AT(satf_update, shadow_form), AT(satf_update, k_shadow), AT(satf_update, threads),
     SIZE(satf_update_maps), AT(satf_update_maps, stride), AT(satf_update_maps, whole_texels), AT(satf_update_maps, alpha),
     AT(satf_update_maps, reflectance), AT(satf_update_maps, shadow), AT(satf_update_maps, world),

@@ -26,7 +26,7 @@ typedef struct run_ctx {
     struct scratch *scratch;       /* one per worker */
 } run_ctx;
 
-enum { BAD_DIRECTION = 1, BAD_SECTOR_NEIGHBOURS, BAD_HSV_NEIGHBOURS, BAD_TEXEL, BAD_SHARE };
+enum { BAD_DIRECTION = 1, BAD_SECTOR_NEIGHBOURS, BAD_HSV_NEIGHBOURS, BAD_TEXEL, BAD_SHARE, BAD_KEPT_AZIMUTH };
 
 /* Note the first failure of any worker (what, where); returns EINVAL. */
 static int fail(run_ctx *c, int what, uint64_t where)
@@ -389,8 +389,15 @@ static int cluster_azimuths(run_ctx *c, uint32_t cl, const uint8_t *need, double
                 double *p = phi + local * m;
                 const double *ce = u->centres + 3 * n, *es = u->e_s + 3 * n, *et = u->e_t + 3 * n;
                 p[0] = azimuth(&u->camera, ce, es, et);
-                for (int i = 0; i < u->n_lights; ++i)
-                    p[1 + i] = azimuth(&u->lights[i], ce, es, et);
+                for (int i = 0; i < u->n_lights; ++i) {
+                    if (!u->light_phi[i]) {
+                        p[1 + i] = azimuth(&u->lights[i], ce, es, et);
+                        continue;
+                    }
+                    p[1 + i] = u->light_phi[i][n]; /* a standing light's, as satf_update_azimuths made it */
+                    if (!(fabs(p[1 + i]) <= 0.5 * HRIRDB_TWO_PI))
+                        return fail(c, BAD_KEPT_AZIMUTH, (uint64_t)n); /* not atan2's: NaN, or out of [-π, π] */
+                }
                 if (!u->n_lights)
                     p[1] = 0.0;
                 for (int i = 0; i < m; ++i)
@@ -552,6 +559,47 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
 
 static int finite3(const double *v) { return isfinite(v[0]) && isfinite(v[1]) && isfinite(v[2]); }
 
+typedef struct azimuths_ctx {
+    const satf_update_source *source;
+    const double *centres, *e_s, *e_t;
+    double *out;
+    atomic_uint_fast64_t bad; /* the first sector (+ 1) whose azimuth is not finite, 0: none */
+} azimuths_ctx;
+
+static int azimuths_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
+{
+    (void)worker;
+    azimuths_ctx *c = arg;
+    for (uint64_t n = begin; n < end; ++n) {
+        c->out[n] = azimuth(c->source, c->centres + 3 * n, c->e_s + 3 * n, c->e_t + 3 * n);
+        if (!isfinite(c->out[n])) {
+            uint_fast64_t none = 0;
+            atomic_compare_exchange_strong(&c->bad, &none, n + 1);
+            return HRIRDB_EINVAL;
+        }
+    }
+    return HRIRDB_OK;
+}
+
+int satf_update_azimuths(const satf_update_source *source, const double *centres, const double *e_s,
+                         const double *e_t, uint64_t n, int threads, double *out, hrirdb_error *err)
+{
+    if (!source || (n && (!centres || !e_s || !e_t || !out)))
+        return hrirdb_fail(err, HRIRDB_EINVAL, "no source, or an input or output buffer is NULL");
+    if (!finite3(source->at))
+        return hrirdb_fail(err, HRIRDB_EINVAL, "the source's position or direction is not finite");
+    if (threads < 0 || threads > 256)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "threads = %d must be 0 (one a core) to 256", threads);
+    azimuths_ctx c = {source, centres, e_s, e_t, out, 0};
+    atomic_init(&c.bad, 0);
+    const int rc = threads == 1 || n < 65536 ? azimuths_chunk(0, n, &c, 0)
+                                              : hrirdb_parallel(n, 16384, threads, azimuths_chunk, &c, NULL, NULL);
+    const unsigned long long bad = atomic_load(&c.bad);
+    if (bad)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "the direction to the source is not finite at sector %llu", bad - 1);
+    return rc ? hrirdb_fail(err, rc, "the azimuths stopped (status %d)", rc) : HRIRDB_OK;
+}
+
 static int check(const hrirdb *db, const satf_update *u, const satf_update_maps *out, hrirdb_error *err)
 {
     if (!db || !hrirdb_is_built(db))
@@ -631,6 +679,8 @@ int satf_update_run(const hrirdb *db, const satf_update *u, satf_update_maps *ou
     switch (atomic_load(&c.what)) {
     case BAD_DIRECTION:
         return hrirdb_fail(err, HRIRDB_EINVAL, "the direction to the camera or a light is not finite at sector %llu", where);
+    case BAD_KEPT_AZIMUTH:
+        return hrirdb_fail(err, HRIRDB_EINVAL, "a light's kept azimuth at sector %llu is not in [-pi, pi]", where);
     case BAD_SECTOR_NEIGHBOURS:
         return hrirdb_fail(err, HRIRDB_EINVAL, "sector %llu's DB neighbours or weights are not samples of this DB "
                            "(0..samples-1, then -1 with weight 0; weights in [0, 1])", where);

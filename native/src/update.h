@@ -55,6 +55,9 @@ typedef struct satf_update {
     int n_lights;                  /* 0: only α, at a light azimuth of 0 */
     double kappa;                  /* eq. 6's threshold */
     const double *lit[SATF_UPDATE_MAX_LIGHTS]; /* per light: the share past shadows per sector, or NULL (all) */
+    const double *light_phi[SATF_UPDATE_MAX_LIGHTS]; /* per light: its azimuth at every sector as
+                                                        satf_update_azimuths makes it (a light that stands
+                                                        between updates: kept by the caller), or NULL (made here) */
     const double *world_lit;       /* per sector: the world's light reaching it, or NULL (no world atlas) */
     int shadow_form;               /* SATF_SHADOW_*: eq. 12 */
     double k_shadow;
@@ -82,6 +85,13 @@ typedef struct satf_update_maps {
  * `db`, a weight outside [0, 1], a NaN setting or source, and a direction that
  * is not finite at some sector. */
 HRIRDB_API int satf_update_run(const hrirdb *db, const satf_update *u, satf_update_maps *out, hrirdb_error *err);
+
+/* Every sector's azimuth of `source` in its frame (the update's own
+ * arithmetic, bit for bit), into out[n]: what satf_update.light_phi takes for
+ * a light that stands while the view moves. Refuses a source that is not
+ * finite and, naming it, a sector where the azimuth is not. */
+HRIRDB_API int satf_update_azimuths(const satf_update_source *source, const double *centres, const double *e_s,
+                                    const double *e_t, uint64_t n, int threads, double *out, hrirdb_error *err);
 
 #ifdef __cplusplus
 }

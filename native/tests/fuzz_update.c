@@ -70,13 +70,13 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     double *centres = calloc(3 * n, sizeof(double)), *es = calloc(3 * n, sizeof(double));
     double *et = calloc(3 * n, sizeof(double)), *sw = calloc(HRIRDB_KMAX * n, sizeof(double));
     double *mw = calloc(HRIRDB_KMAX * (h + 1), sizeof(double)), *dtau2 = calloc(h + 1, sizeof(double));
-    double *lit = calloc(n, sizeof(double)), *world_lit = calloc(n, sizeof(double));
+    double *lit = calloc(n, sizeof(double)), *world_lit = calloc(n, sizeof(double)), *light_phi = calloc(n, sizeof(double));
     int64_t *sid = calloc(HRIRDB_KMAX * n, sizeof(int64_t)), *mid = calloc(HRIRDB_KMAX * (h + 1), sizeof(int64_t));
     int64_t *texel = calloc(h + 1, sizeof(int64_t));
     uint8_t *skip = calloc(u.clusters, 1), *uniform = calloc(h + 1, 1), *level = calloc(u.clusters, 1);
     uint8_t *hidden = calloc((size_t)u.clusters * u.sections, 1);
     float *maps = calloc(4 * texels * stride, sizeof(float));
-    if (!centres || !es || !et || !sw || !mw || !dtau2 || !lit || !world_lit || !sid || !mid || !texel || !skip ||
+    if (!centres || !es || !et || !sw || !mw || !dtau2 || !lit || !world_lit || !light_phi || !sid || !mid || !texel || !skip ||
         !uniform || !level || !hidden || !maps)
         abort();
     for (size_t i = 0; i < 3 * n; ++i)
@@ -98,7 +98,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         texel[i] = sane ? t % (int64_t)(texels - u.map_width - P + 1) / P * P : t - 100;
     }
     for (size_t i = 0; i < n; ++i)
-        lit[i] = next_double(&r), world_lit[i] = next_double(&r);
+        lit[i] = next_double(&r), world_lit[i] = next_double(&r), light_phi[i] = next_double(&r);
     for (uint32_t c = 0; c < u.clusters; ++c)
         skip[c] = next_byte(&r) % 4 == 0, level[c] = next_byte(&r);
     u.centres = centres, u.e_s = es, u.e_t = et, u.sector_ids = sid, u.sector_w = sw;
@@ -120,6 +120,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         for (int i = 0; i < 3; ++i)
             u.lights[l].at[i] = next_double(&r);
         u.lit[l] = next_byte(&r) & 1 ? lit : NULL;
+        u.light_phi[l] = next_byte(&r) & 1 ? light_phi : NULL; /* a standing light's kept azimuths: any doubles */
         out.reflectance[l] = maps + texels * stride * (l % 3) + (stride > 1 ? 1 + l % (stride - 1) : 0);
     }
     u.kappa = next_double(&r);
@@ -142,6 +143,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         for (size_t i = 0; i < 4 * texels * stride; ++i)
             if (!isfinite(maps[i]))
                 abort(); /* a map it filled holds NaN or Inf */
+    /* the camera's azimuths at every sector as a standing light's are kept: refused or in [-π, π] */
+    if (satf_update_azimuths(&u.camera, centres, es, et, n, u.threads, light_phi, NULL) == HRIRDB_OK)
+        for (size_t i = 0; i < n; ++i)
+            if (!(fabs(light_phi[i]) <= 3.14159265358979323846))
+                abort(); /* an azimuth it gave is NaN or outside [-π, π] */
     /* the same bytes as a global shadow's grid over the sector centres (global_shadow.h) */
     satf_global_shadow_grid grid = {.cells = (int)(next_byte(&r) % 12) - 1};
     for (int i = 0; i < 3; ++i) {
@@ -174,7 +180,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (!(isfinite(seen[i]) && seen[i] >= 0.0))
                 abort(); /* a depth it gave is NaN, Inf or negative */
     free(ring), free(seen), free(order);
-    free(centres), free(es), free(et), free(sw), free(mw), free(dtau2), free(lit), free(world_lit);
+    free(centres), free(es), free(et), free(sw), free(mw), free(dtau2), free(lit), free(world_lit), free(light_phi);
     free(sid), free(mid), free(texel), free(skip), free(uniform), free(level), free(hidden), free(maps);
     return 0;
 }

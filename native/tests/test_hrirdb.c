@@ -970,6 +970,31 @@ static void test_update(void)
         untouched &= kept[i] == -1.0f;
     CHECK(untouched);
     u.hidden = NULL;
+    /* a standing light's azimuths made once (satf_update_azimuths): the same maps, bit for bit */
+    double phi[N];
+    CHECK(satf_update_azimuths(&u.lights[0], centres, es, et, N, 1, phi, &err) == HRIRDB_OK);
+    CHECK(fabs(phi[n] - pl) < 1e-6);
+    u.light_phi[0] = phi;
+    float alpha3[W * HT], re3[W * HT], shade3[W * HT];
+    satf_update_maps out3 = {.stride = 1, .alpha = alpha3, .reflectance = {re3}, .shadow = shade3};
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_OK && satf_update_run(db, &u, &out3, &err) == HRIRDB_OK);
+    u.light_phi[0] = NULL;
+    CHECK(satf_update_run(db, &u, &out2, &err) == HRIRDB_OK);
+    CHECK(memcmp(alpha3, alpha2, sizeof alpha3) == 0 && memcmp(re3, re2, sizeof re3) == 0);
+    u.light_phi[0] = phi; /* a kept azimuth that is not finite or not in [-π, π]: refused, naming the sector */
+    phi[4] = INFINITY;
+    CHECK(satf_update_run(db, &u, &out3, &err) == HRIRDB_EINVAL && strstr(err.message, "sector 4"));
+    phi[4] = 4.0; /* finite, but no azimuth atan2 gives */
+    CHECK(satf_update_run(db, &u, &out3, &err) == HRIRDB_EINVAL && strstr(err.message, "kept azimuth at sector 4"));
+    u.light_phi[0] = NULL;
+    satf_update_source bad = {0, {NAN, 0, 1}};
+    CHECK(satf_update_azimuths(&bad, centres, es, et, N, 1, phi, &err) == HRIRDB_EINVAL && strstr(err.message, "source"));
+    CHECK(satf_update_azimuths(&u.lights[0], NULL, es, et, N, 1, phi, &err) == HRIRDB_EINVAL);
+    centres[3 * 7] = NAN; /* from a point: the direction at sector 7 is not finite */
+    CHECK(satf_update_azimuths(&u.camera, centres, es, et, N, 2, phi, &err) == HRIRDB_EINVAL &&
+          strstr(err.message, "sector 7"));
+    centres[3 * 7] = 0.07;
+    CHECK(satf_update_azimuths(&u.camera, centres, es, et, 0, 1, NULL, &err) == HRIRDB_OK);
     hrirdb_release(db);
 }
 
