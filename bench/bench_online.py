@@ -165,6 +165,11 @@ def production(camera, key) -> dict:
             "groom100k_sections": big.clusters * big.sections,
             "groom100k_hidden_ms_1080p": median_ms(lambda: builder.hidden_sections(full_hd), runs=3),
             **_with_and_without_hidden(builder, lambda: builder.update(full_hd, [key], into=big_images, **session)),
+            # the viewport's update while its view moves (operators/viewport.py): every cluster at the coarsest
+            "groom100k_update_ms_moving_1080p": median_ms(
+                lambda: builder.update(full_hd, [key], into=big_images, coarser=satf.MOVING_COARSER, **session),
+                runs=3,
+            ),
             "groom100k_state_mib": held / 2**20,
             "groom100k_peak_mib": peak / 2**20,
         }

@@ -316,18 +316,18 @@ class MapBuilder:
         return self._hidden.hidden(camera) if self._hidden.worth_drawing else None
 
     def update_planned(
-        self, camera: Camera, plan, through=None, occluders=None, into=None, cull=False, lod=False
+        self, camera: Camera, plan, through=None, occluders=None, into=None, cull=False, lod=False, coarser=0
     ) -> Maps:
         """update() as an hrir.effects.Plan decided it: its lights, its
         appearance's κ, k_shadow and shadow form, its self-shadow decision and
         the lights it gives global shadows (`through`, an
         hrir.global_shadow.GlobalShadow; the builder's own when not given)
         and the other objects' shadows (`occluders`, for the lights in plan.occluded);
-        `into`, `cull` and `lod` as update's. One mapping for the operators, the study and the tests."""
+        `into`, `cull`, `lod` and `coarser` as update's. One mapping for the operators, the study and the tests."""
         if through is None and (plan.through or plan.world_through):
             through = self.global_shadow
         settings = _planned_settings(plan, through, occluders)
-        return self.update(camera, plan.lights, into=into, cull=cull, lod=lod, **settings)
+        return self.update(camera, plan.lights, into=into, cull=cull, lod=lod, coarser=coarser, **settings)
 
     def world_visibility(self, world, through, occluders, k_shadow: float) -> np.ndarray:
         """How much of the world's light reaches each sector centre (flat, in
@@ -424,6 +424,7 @@ class MapBuilder:
         into: Maps | Images | None = None,
         cull: bool = False,
         lod: bool = False,
+        coarser: int = 0,
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
@@ -447,12 +448,16 @@ class MapBuilder:
         records for every 2nd or 4th section only, written in order to its
         tile's first rows, where its level mesh samples them
         (lod_levels, hrir.shells.level_mesh; Maps.levels counts the clusters at
-        each, Maps.cluster_levels names them; native alone). The backend is the builder's (`backend`);
+        each, Maps.cluster_levels names them; native alone); `coarser` raises
+        every cluster's level by that many, at most to the coarsest (the
+        viewport's maps while its view moves, operators/viewport.py). The backend is the builder's (`backend`);
         `path_length` is the numpy oracle's alone, and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
         if len(lights) > MAX_LIGHTS:
             raise ValueError(f"{len(lights)} lights: the maps take at most {MAX_LIGHTS}")
+        if not (isinstance(coarser, int | np.integer) and coarser >= 0) or (coarser and not lod):
+            raise ValueError(f"coarser = {coarser!r}: a whole number of levels >= 0, and it needs lod")
         form = None
         if shadow if shadow is not None else any(light.shadow for light in lights):
             form = shadow_form
@@ -474,6 +479,8 @@ class MapBuilder:
         if self.backend == "native" and not path_length:
             skip = ~camera.sees_spheres(*self.cluster_spheres) if cull else None
             levels = lod_levels(camera, *self.cluster_spheres, self.section_lengths) if lod else None
+            if coarser:
+                levels = np.minimum(levels.astype(np.int64) + coarser, LEVELS - 1).astype(np.uint8)
             # [measured] hidden rows pay for the view buffer where the clusters keep every section:
             # at 1080p (all at level 0) 100 K strands' update 344 vs 371 ms; at 256², half at level 1,
             # 333 vs 304
@@ -706,6 +713,9 @@ class _Rows:
 FINE_SHARE = 0.9  # [choice] of the clusters at level 0 for update(cull=True) to look for hidden sections
 LOD_PIXELS = (4.0, 2.0)  # a section's length on screen under which a cluster drops to level 1, to level 2
 LEVELS = len(LOD_PIXELS) + 1  # levels of detail: 0 (every section) to 2 (every 4th; shells.kept_sections)
+# [choice] levels the viewport's maps drop while its view moves (operators/viewport.py): every cluster
+# at the coarsest, made at its own levels once the view rests
+MOVING_COARSER = LEVELS - 1
 
 
 def lod_levels(camera: Camera, centres: np.ndarray, radii: np.ndarray, section_length: np.ndarray) -> np.ndarray:

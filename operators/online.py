@@ -180,14 +180,16 @@ def animated(scene, source) -> dict:
     }
 
 
-def refresh(scene, source, force: bool = False, occluders=None) -> bool:
+def refresh(scene, source, force: bool = False, occluders=None, coarse: bool = False) -> bool:
     """Plan the effects, set the material's shading from the plan, and remake the
     groom's maps if the camera, its lights or the map settings changed (or
     `force`); returns whether the maps were remade. Needs this session's shells.
     `occluders` (the scene's, read once for every groom) are read here if not given.
+    `coarse` (the viewport while its view moves): with level of detail on, every
+    cluster satf.MOVING_COARSER levels down, remade at its own levels once the view rests.
     The handlers wait meanwhile (evaluating the depsgraph here calls them)."""
     with session.handlers_held():
-        return _refresh(scene, source, force, occluders)
+        return _refresh(scene, source, force, occluders, coarse)
 
 
 def scene_occluders(scene, changed=None):
@@ -199,7 +201,7 @@ def scene_occluders(scene, changed=None):
         return scene_read.occluders_of(scene, depsgraph, shell_mesh.is_generated, changed)
 
 
-def _refresh(scene, source, force: bool, occluders) -> bool:
+def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> bool:
     state = state_of(source)
     if state is None:
         if source.satf.shells_collection is None or not source.satf.groom_key:
@@ -242,6 +244,7 @@ def _refresh(scene, source, force: bool, occluders) -> bool:
         plan.world.key() if plan.world is not None else b"",  # its shadows are in the maps
         plan.world_through,
         bool(s.level_of_detail),
+        coarse and bool(s.level_of_detail),  # the view moving: made finer once it rests
     )
     _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
     _write_world(scene, s.groom_key, plan.world)
@@ -256,12 +259,15 @@ def _refresh(scene, source, force: bool, occluders) -> bool:
     # clusters out of view, and sections hidden behind the hair in front, keep their texels: the
     # view is in the key, so they are made when seen
     lod = bool(s.level_of_detail)
-    maps = builder.update_planned(camera, plan, occluders=occluders, into=state.images, cull=True, lod=lod)
+    coarser = satf.MOVING_COARSER if coarse and lod else 0
+    maps = builder.update_planned(
+        camera, plan, occluders=occluders, into=state.images, cull=True, lod=lod, coarser=coarser
+    )
     map_images.write(s.groom_key, maps)
     state.levels = _levels_now(state.levels, maps, builder.shells.clusters)
     _show_levels(source, state)
     state.last, state.seconds, state.skipped = key, time.perf_counter() - started, maps.skipped
-    state.hidden = maps.hidden
+    state.hidden, state.coarse = maps.hidden, bool(coarser)
     state.updates += 1
     return True
 

@@ -33,6 +33,7 @@ class GroomState:
     hidden: int = 0  # sections it could not see (behind the hair in front, out of frame) whose rows it kept
     levels: np.ndarray | None = None  # each cluster's level of detail its maps were last made at (None: all 0)
     shown: int = 0  # the faces its meshes draw at those levels
+    coarse: bool = False  # whether they were made coarser while the view moved (satf.MOVING_COARSER)
     meshes_stale: bool = True  # whether the objects may show other levels' meshes (new state, an undo)
 
 

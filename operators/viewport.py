@@ -5,9 +5,12 @@ the maps are made for that viewport's view; renders use the render camera.
 A timer (the UI only; batch renders have no viewport) reads each 3D viewport's
 view and projection matrices at most every THROTTLE seconds. Bursts of view
 changes coalesce: only the latest view is kept, and one update runs per tick,
-never more. While a render runs (render_pre to render_post or cancel) the
-render camera wins; after it the view's maps are made again. `follow` is the
-entry point, also driven headless by the tests with a view matrix.
+never more. While the view moves the maps are coarser (every cluster at the
+coarsest level of detail, a third to a quarter of the work), and made at
+their own levels on the first look that finds it at rest. While a render
+runs (render_pre to render_post or cancel) the render camera wins; after it
+the view's maps are made again. `follow` is the entry point, also driven
+headless by the tests with a view matrix.
 """
 
 import bpy
@@ -16,6 +19,7 @@ import numpy as np
 from . import online, scene_read, session
 
 THROTTLE = 0.1  # seconds between two looks at the viewports
+_LAST_LOOK = [None]  # the view the last look saw (view_of's), to tell a moving view from one at rest
 SHADED = ("MATERIAL", "RENDERED")  # the shadings that show the shells' material
 
 
@@ -32,9 +36,11 @@ def view_of(area):
     return np.array(r3d.view_matrix), np.array(r3d.window_matrix), region.width, region.height
 
 
-def follow(scene, view_matrix, window_matrix, width: int, height: int) -> int:
+def follow(scene, view_matrix, window_matrix, width: int, height: int, moving: bool = False) -> int:
     """Make every groom's maps for this view (None: the scene camera again);
-    returns how many were remade."""
+    `moving` (the view changed since the last look): coarser maps
+    (hrir.satf.MOVING_COARSER), made at their own levels on the first look at rest.
+    Returns how many were remade."""
     session.set_view(
         None if view_matrix is None else scene_read.camera_of_view(view_matrix, window_matrix, width, height)
     )
@@ -44,7 +50,7 @@ def follow(scene, view_matrix, window_matrix, width: int, height: int) -> int:
         try:
             if occluders is None:  # a view change moves no mesh: what the handlers read stands
                 occluders = online.scene_occluders(scene, changed=set())
-            remade += bool(online.refresh(scene, source, occluders=occluders))
+            remade += bool(online.refresh(scene, source, occluders=occluders, coarse=moving))
         except online.REFRESH_FAILURES as exc:
             print(f"SATF Hair: '{source.name}' not refreshed for the view: {exc}")
     return remade
@@ -58,8 +64,18 @@ def _tick():
         return THROTTLE
     views = [view_of(a) for w in context.window_manager.windows for a in w.screen.areas if a.type == "VIEW_3D"]
     view = next((v for v in views if v is not None), None)
-    follow(scene, *(view or (None, None, 0, 0)))
+    follow(scene, *(view or (None, None, 0, 0)), moving=moved(view))
     return THROTTLE
+
+
+def moved(view) -> bool:
+    """Whether a viewport's view (view_of's, or None) differs from the one
+    the last look saw (the first look, and the camera, count as resting)."""
+    last, _LAST_LOOK[0] = _LAST_LOOK[0], view
+    if view is None or last is None:
+        return False
+    same = (np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b for a, b in zip(view, last, strict=True))
+    return not all(same)
 
 
 def register():
@@ -71,3 +87,4 @@ def unregister():
     if bpy.app.timers.is_registered(_tick):
         bpy.app.timers.unregister(_tick)
     session.set_view(None)
+    _LAST_LOOK[0] = None

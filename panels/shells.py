@@ -74,6 +74,7 @@ def draw_cost(layout, obj):
     if state is not None and state.updates:
         kept = f", {state.skipped} clusters out of view kept" if state.skipped else ""
         kept += f", {state.hidden:,} unseen sections kept" if state.hidden else ""
+        kept += ", coarse while the view moves" if state.coarse else ""
         layout.label(text=f"Last update {1e3 * state.seconds:.0f} ms for {state.shells.hsv_count:,} HSVs{kept}")
         if state.shown:  # two-sided: each HSV's quad twice at level 0
             layout.label(text=f"{state.shown:,} faces shown of {2 * state.shells.hsv_count:,} (level of detail)")

@@ -371,3 +371,30 @@ def test_a_standing_lights_azimuths_are_kept_and_give_the_same_maps(groom_shells
     assert kept._light_phi and kept.moved(groom_shells)._light_phi == {}
     with pytest.raises(ValueError, match="not finite"):
         hrir_native.azimuths((0, (np.nan, 0.0, 1.0)), *(np.zeros((2, 3)) for _ in range(3)), np.empty(2))
+
+
+def test_coarser_raises_every_level_and_checks_the_texels_it_writes(builders, groom_shells, online_db):
+    """`coarser` (the viewport while its view moves): every cluster that many levels down, at most the
+    coarsest, the maps those levels make; its texel check covers the rows it writes; bad values named."""
+    fast, _ = builders
+    near = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0], width=4096, height=4096)
+    far = Camera.look_at([5.0, -6.0, 1.0], [0.0, 0.0, 0.0], width=64, height=64)
+    full = fast.update(near, [SUN], lod=True, kappa=0.0)
+    assert full.levels == (groom_shells.clusters, 0, 0)
+    one = fast.update(near, [SUN], lod=True, kappa=0.0, coarser=1)
+    assert one.levels == (0, groom_shells.clusters, 0) and one.uniform == 0.0
+    moving = fast.update(near, [SUN], lod=True, kappa=0.0, coarser=5)
+    assert moving.levels == (0, 0, groom_shells.clusters)
+    assert moving.lookups < one.lookups < full.lookups
+    already = fast.update(far, [SUN], lod=True)  # at the coarsest already: coarser changes nothing
+    np.testing.assert_array_equal(fast.update(far, [SUN], lod=True, coarser=1).alpha, already.alpha)
+    for bad in (-1, 0.5, 1.5):
+        with pytest.raises(ValueError, match="coarser"):
+            fast.update(near, [SUN], lod=True, coarser=bad)
+    with pytest.raises(ValueError, match="needs lod"):
+        fast.update(near, [SUN], coarser=1)
+    broken = satf.MapBuilder(groom_shells, online_db)
+    broken.texel = broken.texel.copy()
+    broken.texel[1] = broken.width * broken.height  # layer 0, section 0: a row every level writes
+    with pytest.raises(ValueError, match="HSV 1's texel"):
+        broken.update(near, [SUN], lod=True, coarser=2)

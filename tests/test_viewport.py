@@ -95,3 +95,26 @@ def test_odd_views_give_finite_maps(addon, groom):
         assert np.isfinite(px).all() and session.problem_of(groom) is None
     assert st.updates >= 2
     viewport.follow(scene, None, None, 0, 0)
+
+
+def test_a_moving_view_gets_coarser_maps_made_finer_at_rest(addon, groom):
+    """While the view moves (it differs from the last look's) every cluster is at the coarsest
+    level, with the meshes to match; the first look at rest makes the maps at their own levels."""
+    from satf_hair.hrir import satf
+    from satf_hair.operators import session, viewport
+
+    scene = bpy.context.scene
+    st = session.state_of(groom)
+    proj = perspective(math.radians(40))
+    here, there = (view_matrix(eye, (0.0, 0.0, 0.05)) for eye in ((1.3, 0.0, 0.1), (1.2, 0.4, 0.2)))
+    viewport._LAST_LOOK[0] = None
+    assert not viewport.moved((here, proj, 800, 600))  # the first look: at rest
+    assert viewport.moved((there, proj, 800, 600)) and not viewport.moved((there, proj, 800, 600))
+    assert viewport.moved((there, proj, 640, 600)) and not viewport.moved(None)  # resized; the camera again
+    assert viewport.follow(scene, there, proj, 800, 600, moving=True) == 1
+    assert st.coarse and (st.levels == satf.LEVELS - 1).all()
+    coarse_faces = st.shown
+    assert viewport.follow(scene, there, proj, 800, 600) == 1  # at rest: made again at its own levels
+    assert not st.coarse and (st.levels < satf.LEVELS - 1).any() and st.shown > coarse_faces
+    assert viewport.follow(scene, there, proj, 800, 600) == 0  # nothing changed since
+    viewport.follow(scene, None, None, 0, 0)

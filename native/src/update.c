@@ -408,25 +408,56 @@ static int cluster_azimuths(run_ctx *c, uint32_t cl, const uint8_t *need, double
     return HRIRDB_OK;
 }
 
-/* Eq. 6 per HSV of cluster cl (not at a coarser level): the τ part, then each
- * angle's, in the numpy path's order; uni[HSV in the cluster]. */
+/* Whether an HSV's two rows of P texels from t lie inside the atlas, each within one row of it. */
+static int texel_ok(const satf_update *u, int64_t t, uint32_t P)
+{
+    const int64_t size = u->map_width * u->map_height;
+    return t >= 0 && t % u->map_width <= u->map_width - (int64_t)P && t + u->map_width + (int64_t)P <= size;
+}
+
+/* At a coarser level eq. 6 is not tested (no HSV is uniform) and only the
+ * tile's first rows are written, at the texels of each layer's and sector's
+ * first HSVs (flush_tile): those are the texels checked. */
+static int coarse_uniform(run_ctx *c, uint32_t cl, uint32_t step, uint8_t *uni)
+{
+    const satf_update *u = c->u;
+    const uint32_t S = u->sections, L = u->layers, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
+    const uint32_t rows = row_count(step, S), used = rows < S - 1 ? rows : S - 1;
+    const int64_t first = (int64_t)cl * L * (S - 1) * U;
+    const size_t hsvs = (size_t)L * (S - 1) * U;
+    for (uint32_t l = 0; l < L; ++l)
+        for (uint32_t s = 0; s < used; ++s)
+            for (uint32_t col = 0; col < U; ++col) {
+                const int64_t h = first + ((int64_t)l * (S - 1) + s) * U + col;
+                if (!texel_ok(u, u->texel[h], P))
+                    return fail(c, BAD_TEXEL, (uint64_t)h);
+            }
+    memset(uni, 0, hsvs);
+    if (c->out->uniform)
+        memset(c->out->uniform + first, 0, hsvs);
+    return HRIRDB_OK;
+}
+
+/* Eq. 6 per HSV of cluster cl (coarse_uniform's at a coarser level): the τ
+ * part, then each angle's, in the numpy path's order; uni[HSV in the cluster]. */
 static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double *phi, const uint8_t *live,
                            uint8_t *uni)
 {
+    if (step > 1)
+        return coarse_uniform(c, cl, step, uni);
     const satf_update *u = c->u;
     const uint32_t S = u->sections, L = u->layers, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
     const int m = c->n_phi;
     const double kappa2 = u->kappa * u->kappa;
-    const int64_t size = u->map_width * u->map_height, first = (int64_t)cl * L * (S - 1) * U;
+    const int64_t first = (int64_t)cl * L * (S - 1) * U;
     for (uint32_t l = 0; l < L; ++l)
         for (uint32_t s = 0; s + 1 < S; ++s)
             for (uint32_t col = 0; col < U; ++col) {
                 const int64_t local = ((int64_t)l * (S - 1) + s) * U + col, h = first + local;
-                const int64_t t = u->texel[h];
-                if (t < 0 || t % u->map_width > u->map_width - (int64_t)P || t + u->map_width + (int64_t)P > size)
+                if (!texel_ok(u, u->texel[h], P))
                     return fail(c, BAD_TEXEL, (uint64_t)h);
                 double d2 = u->dtau2[h];
-                const int tested = step == 1 && (live[s] || live[s + 1]); /* a row it touches is written */
+                const int tested = live[s] || live[s + 1]; /* a row it touches is written */
                 if (tested) {
                     const double *top = phi + tile_row(u, l, s, col) * m, *bot = top + (int64_t)U * m;
                     for (int i = 0; i < m; ++i) {
