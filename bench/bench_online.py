@@ -144,7 +144,8 @@ def production(camera, key) -> dict:
     big_images = satf.Images.new(builder.height, builder.width)
     session = {"lod": True, "cull": True}  # as the session makes it (its hidden sections' rings included)
     full_hd = dataclasses.replace(camera, width=1920, height=1080)
-    builder.update(full_hd, [key], into=big_images, **session)
+    shown = builder.update(full_hd, [key], into=big_images, **session).cluster_levels
+    coarser = satf.MOVING_COARSER
     held, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     out.update(
@@ -165,9 +166,10 @@ def production(camera, key) -> dict:
             "groom100k_sections": big.clusters * big.sections,
             "groom100k_hidden_ms_1080p": median_ms(lambda: builder.hidden_sections(full_hd), runs=3),
             **_with_and_without_hidden(builder, lambda: builder.update(full_hd, [key], into=big_images, **session)),
-            # the viewport's update while its view moves (operators/viewport.py): every cluster at the coarsest
+            # the viewport's update while its view moves (operators/viewport.py): every cluster's records at
+            # the coarsest level, filling the rows of the meshes shown (those of the view at rest: level 0)
             "groom100k_update_ms_moving_1080p": median_ms(
-                lambda: builder.update(full_hd, [key], into=big_images, coarser=satf.MOVING_COARSER, **session),
+                lambda: builder.update(full_hd, [key], into=big_images, shown=shown, coarser=coarser, **session),
                 runs=3,
             ),
             "groom100k_state_mib": held / 2**20,

@@ -60,8 +60,9 @@ class Maps:
     backend: str = "numpy"  # which made them: "native" or "numpy" (MapBuilder.backend)
     images: Images | None = None  # the RGBA images whose channels these arrays are (views), if any
     skipped: int = 0  # clusters out of view whose texels were kept as they were (update's cull)
-    levels: tuple | None = None  # clusters at each level of detail (update's lod), or None
-    cluster_levels: np.ndarray | None = None  # uint8 C: each cluster's level (lod), or None: every one at 0
+    levels: tuple | None = None  # clusters at each level of detail of their records (update's lod), or None
+    # uint8 C: each cluster's level whose rows its maps fill, the mesh to show (lod), or None: every one at 0
+    cluster_levels: np.ndarray | None = None
     culled: np.ndarray | None = None  # bool C: the clusters whose texels were kept (cull), or None
     hidden: int = 0  # sections of clusters in view it cannot see: behind hair or out of frame (cull; hrir.hidden)
 
@@ -316,18 +317,29 @@ class MapBuilder:
         return self._hidden.hidden(camera) if self._hidden.worth_drawing else None
 
     def update_planned(
-        self, camera: Camera, plan, through=None, occluders=None, into=None, cull=False, lod=False, coarser=0
+        self,
+        camera: Camera,
+        plan,
+        through=None,
+        occluders=None,
+        into=None,
+        cull=False,
+        lod=False,
+        coarser=0,
+        shown=None,
     ) -> Maps:
         """update() as an hrir.effects.Plan decided it: its lights, its
         appearance's κ, k_shadow and shadow form, its self-shadow decision and
         the lights it gives global shadows (`through`, an
         hrir.global_shadow.GlobalShadow; the builder's own when not given)
         and the other objects' shadows (`occluders`, for the lights in plan.occluded);
-        `into`, `cull`, `lod` and `coarser` as update's. One mapping for the operators, the study and the tests."""
+        `into`, `cull`, `lod`, `coarser` and `shown` as update's. One mapping for the operators, the study and
+        the tests."""
         if through is None and (plan.through or plan.world_through):
             through = self.global_shadow
         settings = _planned_settings(plan, through, occluders)
-        return self.update(camera, plan.lights, into=into, cull=cull, lod=lod, coarser=coarser, **settings)
+        views = {"into": into, "cull": cull, "lod": lod, "coarser": coarser, "shown": shown}
+        return self.update(camera, plan.lights, **views, **settings)
 
     def world_visibility(self, world, through, occluders, k_shadow: float) -> np.ndarray:
         """How much of the world's light reaches each sector centre (flat, in
@@ -425,6 +437,7 @@ class MapBuilder:
         cull: bool = False,
         lod: bool = False,
         coarser: int = 0,
+        shown: np.ndarray | None = None,
     ) -> Maps:
         """Reflectance (per light), α and self-shadow atlases for this camera and
         these lights (NOTES §7.1–7.4). With no light only α is made (φ_l = 0).
@@ -450,7 +463,11 @@ class MapBuilder:
         (lod_levels, hrir.shells.level_mesh; Maps.levels counts the clusters at
         each, Maps.cluster_levels names them; native alone); `coarser` raises
         every cluster's level by that many, at most to the coarsest (the
-        viewport's maps while its view moves, operators/viewport.py). The backend is the builder's (`backend`);
+        viewport's maps while its view moves, operators/viewport.py); `shown`
+        (uint8 per cluster, with lod: the level of the mesh each cluster
+        shows) has the maps fill that level's rows, records made at no finer
+        a level and lerped between (eq. 7), so no mesh need change
+        (Maps.cluster_levels is `shown`). The backend is the builder's (`backend`);
         `path_length` is the numpy oracle's alone, and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
@@ -458,6 +475,11 @@ class MapBuilder:
             raise ValueError(f"{len(lights)} lights: the maps take at most {MAX_LIGHTS}")
         if not (isinstance(coarser, int | np.integer) and coarser >= 0) or (coarser and not lod):
             raise ValueError(f"coarser = {coarser!r}: a whole number of levels >= 0, and it needs lod")
+        if shown is not None:
+            shown = np.asarray(shown)
+            ok = lod and shown.shape == (self.shells.clusters,) and shown.dtype.kind in "iub"
+            if not ok or (len(shown) and not 0 <= shown.min() <= shown.max() < LEVELS):
+                raise ValueError(f"shown must be one level (0 to {LEVELS - 1}) a cluster, with lod")
         form = None
         if shadow if shadow is not None else any(light.shadow for light in lights):
             form = shadow_form
@@ -481,12 +503,15 @@ class MapBuilder:
             levels = lod_levels(camera, *self.cluster_spheres, self.section_lengths) if lod else None
             if coarser:
                 levels = np.minimum(levels.astype(np.int64) + coarser, LEVELS - 1).astype(np.uint8)
+            if shown is not None:
+                shown = shown.astype(np.uint8)
+                levels = np.maximum(levels, shown)  # records no finer than the rows they fill
             # [measured] hidden rows pay for the view buffer where the clusters keep every section:
             # at 1080p (all at level 0) 100 K strands' update 344 vs 371 ms; at 256², half at level 1,
-            # 333 vs 304
+            # 333 vs 304; coarser records filling level 0's rows (a moving view's), 214 vs 218
             fine = levels is None or float((levels == 0).mean()) >= FINE_SHARE
             hidden = self.hidden_sections(camera) if cull and fine else None
-            maps = self._native_maps(*args, into, skip, levels, hidden)
+            maps = self._native_maps(*args, into, skip, levels, hidden, shown)
         else:
             maps = self._numpy_maps(*args, path_length)
             if isinstance(into, Images):  # the session's images, as the native update fills them
@@ -537,7 +562,19 @@ class MapBuilder:
         return (alpha, reflectance, shade, world_map), args
 
     def _native_maps(
-        self, camera, lights, kappa, shares, world_lit, form, k_shadow, into, skip=None, levels=None, hidden=None
+        self,
+        camera,
+        lights,
+        kappa,
+        shares,
+        world_lit,
+        form,
+        k_shadow,
+        into,
+        skip=None,
+        levels=None,
+        hidden=None,
+        layout=None,
     ):
         """The update by the native code (native/src/update.h): one cluster a
         work unit on every core, the same arithmetic."""
@@ -573,6 +610,7 @@ class MapBuilder:
             skip=None if skip is None else skip.astype(np.uint8),
             hidden=None if hidden is None else hidden.astype(np.uint8),
             level=levels,
+            mesh_level=layout,
             **outputs,
         )
         skipped = 0 if skip is None else int(skip.sum())
@@ -590,7 +628,7 @@ class MapBuilder:
             images=into if isinstance(into, Images) else None,
             skipped=skipped,
             levels=tuple(np.bincount(levels, minlength=LEVELS).tolist()) if levels is not None else None,
-            cluster_levels=levels,
+            cluster_levels=levels if layout is None else layout,
             culled=skip,
             hidden=0 if hidden is None else int(hidden[~skip].sum() if skip is not None else hidden.sum()),
         )

@@ -186,7 +186,8 @@ def refresh(scene, source, force: bool = False, occluders=None, coarse: bool = F
     `force`); returns whether the maps were remade. Needs this session's shells.
     `occluders` (the scene's, read once for every groom) are read here if not given.
     `coarse` (the viewport while its view moves): with level of detail on, every
-    cluster satf.MOVING_COARSER levels down, remade at its own levels once the view rests.
+    cluster's records satf.MOVING_COARSER levels down, filling the rows of the mesh
+    it shows (no mesh changes), remade at its own levels once the view rests.
     The handlers wait meanwhile (evaluating the depsgraph here calls them)."""
     with session.handlers_held():
         return _refresh(scene, source, force, occluders, coarse)
@@ -260,9 +261,13 @@ def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> boo
     # view is in the key, so they are made when seen
     lod = bool(s.level_of_detail)
     coarser = satf.MOVING_COARSER if coarse and lod else 0
-    maps = builder.update_planned(
-        camera, plan, occluders=occluders, into=state.images, cull=True, lod=lod, coarser=coarser
-    )
+    # while the view moves the records are coarser but fill the rows of the meshes shown: no mesh
+    # changes (a change of every cluster's costs Blender's depsgraph ~0.2 ms an object)
+    shown = None
+    if coarser:
+        shown = state.levels if state.levels is not None else np.zeros(builder.shells.clusters, np.uint8)
+    views = {"into": state.images, "cull": True, "lod": lod, "coarser": coarser, "shown": shown}
+    maps = builder.update_planned(camera, plan, occluders=occluders, **views)
     map_images.write(s.groom_key, maps)
     state.levels = _levels_now(state.levels, maps, builder.shells.clusters)
     _show_levels(source, state)

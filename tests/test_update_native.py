@@ -398,3 +398,60 @@ def test_coarser_raises_every_level_and_checks_the_texels_it_writes(builders, gr
     broken.texel[1] = broken.width * broken.height  # layer 0, section 0: a row every level writes
     with pytest.raises(ValueError, match="HSV 1's texel"):
         broken.update(near, [SUN], lod=True, coarser=2)
+
+
+def test_coarse_records_fill_the_rows_of_the_mesh_shown(builders, groom_shells):
+    """`shown` (the meshes' levels): records at the coarser level, each row of the mesh shown between
+    two record sections their lerp at its place (eq. 7), the record sections' rows those records; so
+    the fine meshes draw the coarse maps without a change of mesh (Maps.cluster_levels is `shown`)."""
+    fast, _ = builders
+    near = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0], width=4096, height=4096)
+    c_n = groom_shells.clusters
+    exact = fast.update(near, [SUN], kappa=0.0)
+    fine = np.zeros(c_n, np.uint8)
+    moving = fast.update(near, [SUN], kappa=0.0, lod=True, coarser=satf.MOVING_COARSER, shown=fine)
+    assert moving.levels == (0, 0, c_n) and (moving.cluster_levels == 0).all()
+    assert np.isfinite(moving.alpha).all() and np.isfinite(moving.shadow).all()
+    _, _, x0, y0 = shells.hsv_texels(groom_shells, fast.db.params.pixels)
+    p, n = fast.db.params.pixels, groom_shells.sections
+    top = y0.reshape(c_n, groom_shells.layers, n - 1, groom_shells.sectors)
+    cols = x0.reshape(top.shape)
+
+    def row(i, maps, c, layer, u):
+        y = top[c, layer, i, u] if i < n - 1 else top[c, layer, n - 2, u] + 1
+        return maps[y, cols[c, layer, 0, u] : cols[c, layer, 0, u] + p]
+
+    kept = list(shells.kept_sections(n, satf.LEVELS - 1))
+    assert kept == [0, 4, 8]
+    for c in range(c_n):
+        for layer in range(groom_shells.layers):
+            for u in range(groom_shells.sectors):
+                for got, own in ((moving.alpha, exact.alpha), (moving.reflectance[0], exact.reflectance[0])):
+                    for s in range(n):
+                        s0 = max(k for k in kept if k <= s)
+                        s1 = min(k for k in kept if k >= s)
+                        if s0 == s:
+                            want = row(s, own, c, layer, u)
+                        else:
+                            f = np.float32(s - s0) / np.float32(s1 - s0)
+                            want = (np.float32(1) - f) * row(s0, own, c, layer, u) + f * row(s1, own, c, layer, u)
+                        np.testing.assert_array_equal(row(s, got, c, layer, u), want)
+    # shown at the records' own level: the compact rows of the level meshes, as without it
+    far = Camera.look_at([5.0, -6.0, 1.0], [0.0, 0.0, 0.0], width=64, height=64)
+    coarse = fast.update(far, [SUN], lod=True)
+    same = fast.update(far, [SUN], lod=True, shown=np.full(c_n, 2, np.uint8))
+    np.testing.assert_array_equal(same.alpha, coarse.alpha)
+    np.testing.assert_array_equal(same.shadow, coarse.shadow)
+    # the CPU compositor on the fine meshes: near the full frame, nearer than the compact rows drawn there
+    small = dataclasses.replace(near, width=96, height=96)
+    want = composite.render(groom_shells, exact, small, [SUN])
+    got = composite.render(groom_shells, moving, small, [SUN])
+    compact = fast.update(near, [SUN], kappa=0.0, lod=True, coarser=satf.MOVING_COARSER)
+    wrong = composite.render(groom_shells, dataclasses.replace(compact, cluster_levels=None), small, [SUN])
+    err, err_wrong = np.abs(got - want).mean(), np.abs(wrong - want).mean()
+    assert err < 0.5 * err_wrong and err < 0.2 * np.abs(want).mean(), (err, err_wrong)
+    for bad in (np.full(c_n, 3), np.zeros(c_n + 1), np.full(c_n, -1), np.zeros(c_n, np.float32)):
+        with pytest.raises(ValueError, match="shown"):
+            fast.update(near, [SUN], lod=True, shown=bad)
+    with pytest.raises(ValueError, match="shown"):
+        fast.update(near, [SUN], shown=fine)

@@ -98,8 +98,9 @@ def test_odd_views_give_finite_maps(addon, groom):
 
 
 def test_a_moving_view_gets_coarser_maps_made_finer_at_rest(addon, groom):
-    """While the view moves (it differs from the last look's) every cluster is at the coarsest
-    level, with the meshes to match; the first look at rest makes the maps at their own levels."""
+    """While the view moves (it differs from the last look's) every cluster's records are at the
+    coarsest level, filling the rows of the meshes shown (none changes); the first look at rest
+    makes the maps at their own levels."""
     from satf_hair.hrir import satf
     from satf_hair.operators import session, viewport
 
@@ -111,10 +112,17 @@ def test_a_moving_view_gets_coarser_maps_made_finer_at_rest(addon, groom):
     assert not viewport.moved((here, proj, 800, 600))  # the first look: at rest
     assert viewport.moved((there, proj, 800, 600)) and not viewport.moved((there, proj, 800, 600))
     assert viewport.moved((there, proj, 640, 600)) and not viewport.moved(None)  # resized; the camera again
+    far = view_matrix((40.0, 0.0, 0.1), (0.0, 0.0, 0.05))  # every cluster small: its coarsest level
+    assert viewport.follow(scene, far, proj, 80, 60) == 1
+    assert (st.levels == satf.LEVELS - 1).all()
+    meshes = {o.name: o.data.name for o in groom.satf.shells_collection.objects}
     assert viewport.follow(scene, there, proj, 800, 600, moving=True) == 1
-    assert st.coarse and (st.levels == satf.LEVELS - 1).all()
-    coarse_faces = st.shown
+    assert st.coarse and (st.levels == satf.LEVELS - 1).all()  # the meshes shown, kept
+    assert {o.name: o.data.name for o in groom.satf.shells_collection.objects} == meshes
     assert viewport.follow(scene, there, proj, 800, 600) == 1  # at rest: made again at its own levels
-    assert not st.coarse and (st.levels < satf.LEVELS - 1).any() and st.shown > coarse_faces
-    assert viewport.follow(scene, there, proj, 800, 600) == 0  # nothing changed since
+    assert not st.coarse and (st.levels < satf.LEVELS - 1).any()
+    assert viewport.follow(scene, here, proj, 800, 600, moving=True) == 1  # moving from there: its meshes
+    assert st.coarse and (st.levels < satf.LEVELS - 1).any()
+    assert viewport.follow(scene, here, proj, 800, 600) == 1 and not st.coarse
+    assert viewport.follow(scene, here, proj, 800, 600) == 0  # nothing changed since
     viewport.follow(scene, None, None, 0, 0)

@@ -110,7 +110,7 @@ class Update(ct.Structure):
     _fields_ = [
         *[(n, ct.c_uint32) for n in ("clusters", "sections", "layers", "sectors")],
         *[(n, _P) for n in ("centres", "e_s", "e_t", "sector_ids", "sector_w", "mean_ids", "mean_w")],
-        *[(n, _P) for n in ("dtau2", "texel", "skip", "hidden", "level")],
+        *[(n, _P) for n in ("dtau2", "texel", "skip", "hidden", "level", "mesh_level")],
         ("map_width", ct.c_int64),
         ("map_height", ct.c_int64),
         ("camera", Source),
@@ -498,6 +498,7 @@ _UPDATE_ARRAYS = {
     "skip": ("B", "c", 1, False, True),
     "hidden": ("B", "r", 1, False, True),
     "level": ("B", "c", 1, False, True),
+    "mesh_level": ("B", "c", 1, False, True),
     "alpha": ("f", "m", 1, True, False),
     "shadow": ("f", "m", 1, True, True),
     "world": ("f", "m", 1, True, True),

@@ -33,7 +33,7 @@ static const abi_field FIELDS[] = {
     AT(satf_update, sectors), AT(satf_update, centres), AT(satf_update, e_s), AT(satf_update, e_t),
     AT(satf_update, sector_ids), AT(satf_update, sector_w), AT(satf_update, mean_ids), AT(satf_update, mean_w),
     AT(satf_update, dtau2), AT(satf_update, texel), AT(satf_update, skip), AT(satf_update, hidden),
-    AT(satf_update, level),
+    AT(satf_update, level), AT(satf_update, mesh_level),
     AT(satf_update, map_width), AT(satf_update, map_height), AT(satf_update, camera), AT(satf_update, lights),
     AT(satf_update, n_lights), AT(satf_update, kappa), AT(satf_update, lit), AT(satf_update, light_phi), AT(satf_update, world_lit),
     AT(satf_update, shadow_form), AT(satf_update, k_shadow), AT(satf_update, threads),

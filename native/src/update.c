@@ -225,14 +225,22 @@ static void shade_row(const run_ctx *c, int l, const float *a, float *carry, flo
     }
 }
 
-/* The section step of a cluster's level of detail (1: every sector its own record). */
-static uint32_t lod_step(const satf_update *u, uint32_t cl)
+/* The section step of a level of detail (1: every sector its own record). */
+static uint32_t level_step(const satf_update *u, uint8_t level)
 {
-    if (!u->level || !u->level[cl])
+    if (!level)
         return 1;
-    const uint32_t level = u->level[cl] < 8 ? u->level[cl] : 8, most = u->sections - 1;
-    const uint32_t step = 1u << level;
+    const uint32_t most = u->sections - 1, step = 1u << (level < 8 ? level : 8);
     return step < most ? step : (most > 1 ? most : 1);
+}
+
+/* Cluster cl's record step (its level's) and layout step (the rows written:
+ * its mesh level's, at most the record step). */
+static uint32_t lod_step(const satf_update *u, uint32_t cl) { return level_step(u, u->level ? u->level[cl] : 0); }
+static uint32_t layout_step(const satf_update *u, uint32_t cl, uint32_t step)
+{
+    const uint32_t lay = u->mesh_level ? level_step(u, u->mesh_level[cl]) : step;
+    return lay < step ? lay : step;
 }
 
 /* Sector (l, s, col)'s index in its cluster (sectors C x L x S x U), which is
@@ -249,31 +257,83 @@ static int kept(uint32_t s, uint32_t step, uint32_t S) { return step == 1 || s %
 /* A level's tile rows: every step-th section and the last. */
 static uint32_t row_count(uint32_t step, uint32_t S) { return step > 1 ? (S - 2) / step + 2 : S; }
 
-/* The section whose records tile row i shows, and the row of a kept section s. */
+/* The section whose records tile row i shows. */
 static uint32_t section_of(uint32_t i, uint32_t step, uint32_t S) { return i * step < S - 1 ? i * step : S - 1; }
-static uint32_t row_of(uint32_t s, uint32_t step, uint32_t S) { return s + 1 == S ? row_count(step, S) - 1 : s / step; }
 
-/* Which of cluster cl's rows are written (live: the row's section or a kept
- * one beside it can be seen, update.h's `hidden`) and which sections need
- * azimuths (a live row's, and at step 1 those beside it, for eq. 6 of the HSVs
- * that touch it). Returns the live rows. */
-static uint32_t cluster_rows(const satf_update *u, uint32_t cl, uint32_t step, uint8_t *live, uint8_t *need)
+/* The record sections (kept at `step`) about section s: s0 <= s <= s1. */
+static void record_sections(uint32_t s, uint32_t step, uint32_t S, uint32_t *s0, uint32_t *s1)
 {
-    const uint32_t S = u->sections, rows = row_count(step, S);
+    *s0 = kept(s, step, S) ? s : s / step * step;
+    *s1 = kept(s, step, S) ? s : (*s0 + step < S - 1 ? *s0 + step : S - 1);
+}
+
+/* Which of cluster cl's rows (at its layout's step `lay`) are written (live:
+ * the row's section or a kept one beside it can be seen, update.h's `hidden`)
+ * and which sections need records and azimuths (the record sections, at
+ * `step`, about a live row's; at step 1 also those beside it, for eq. 6 of
+ * the HSVs that touch it). Returns the live rows. */
+static uint32_t cluster_rows(const satf_update *u, uint32_t cl, uint32_t step, uint32_t lay, uint8_t *live,
+                             uint8_t *need)
+{
+    const uint32_t S = u->sections, rows = row_count(lay, S);
     const uint8_t *h = u->hidden ? u->hidden + (size_t)cl * S : NULL;
     uint32_t count = 0;
     for (uint32_t i = 0; i < rows; ++i) {
-        const int seen = !h || !h[section_of(i, step, S)] || (i > 0 && !h[section_of(i - 1, step, S)]) ||
-                         (i + 1 < rows && !h[section_of(i + 1, step, S)]);
+        const int seen = !h || !h[section_of(i, lay, S)] || (i > 0 && !h[section_of(i - 1, lay, S)]) ||
+                         (i + 1 < rows && !h[section_of(i + 1, lay, S)]);
         count += (live[i] = (uint8_t)seen);
     }
-    for (uint32_t s = 0; s < S; ++s) {
-        const uint32_t i = kept(s, step, S) ? row_of(s, step, S) : rows;
-        need[s] = i < rows && live[i];
-        if (step == 1)
-            need[s] |= (s > 0 && live[s - 1]) || (s + 1 < S && live[s + 1]);
+    memset(need, 0, S);
+    for (uint32_t i = 0; i < rows; ++i) {
+        if (!live[i])
+            continue;
+        uint32_t s0, s1;
+        record_sections(section_of(i, lay, S), step, S, &s0, &s1);
+        need[s0] = need[s1] = 1;
     }
+    for (uint32_t s = 0; step == 1 && s < S; ++s)
+        need[s] |= (s > 0 && live[s - 1]) || (s + 1 < S && live[s + 1]);
     return count;
+}
+
+/* out = (1 − f) a + f b over n floats. */
+static void lerp(float *restrict out, const float *a, const float *b, float f, uint32_t n)
+{
+    const float g = 1.0f - f;
+    for (uint32_t j = 0; j < n; ++j)
+        out[j] = g * a[j] + f * b[j];
+}
+
+/* A layout finer than the records (lay < step): each live layout row whose
+ * section lies between two record sections gets their lerp at its place along
+ * the cluster (α, each light's re, the world's light), as bilinear filtering
+ * between those two sections' rows on the record level's mesh shows it
+ * (eq. 7); its shadow is made from that α in flush_tile. */
+static void expand_tile(const run_ctx *c, const scratch *w, uint32_t step, uint32_t lay)
+{
+    const satf_update *u = c->u;
+    const uint32_t S = u->sections, L = u->layers, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
+    const uint32_t rows = row_count(lay, S);
+    for (uint32_t i = 0; i < rows; ++i) {
+        const uint32_t s = section_of(i, lay, S);
+        uint32_t s0, s1;
+        record_sections(s, step, S, &s0, &s1);
+        if (!w->live[i] || s0 == s)
+            continue; /* not written, or a record section's own */
+        const float f = (float)(s - s0) / (float)(s1 - s0);
+        for (uint32_t l = 0; l < L; ++l)
+            for (uint32_t col = 0; col < U; ++col) {
+                const size_t to = (size_t)tile_row(u, l, s, col) * P, a = (size_t)tile_row(u, l, s0, col) * P;
+                const size_t b = (size_t)tile_row(u, l, s1, col) * P;
+                lerp(w->alpha + to, w->alpha + a, w->alpha + b, f, P);
+                for (int n = 0; n < u->n_lights; ++n) {
+                    float *re = w->reflectance + (size_t)n * w->tile;
+                    lerp(re + to, re + a, re + b, f, P);
+                }
+                if (w->world)
+                    lerp(w->world + to, w->world + a, w->world + b, f, P);
+            }
+    }
 }
 
 /* Stores that bypass the cache where the compiler has them: the atlases are
@@ -416,13 +476,14 @@ static int texel_ok(const satf_update *u, int64_t t, uint32_t P)
 }
 
 /* At a coarser level eq. 6 is not tested (no HSV is uniform) and only the
- * tile's first rows are written, at the texels of each layer's and sector's
- * first HSVs (flush_tile): those are the texels checked. */
-static int coarse_uniform(run_ctx *c, uint32_t cl, uint32_t step, uint8_t *uni)
+ * tile's first rows (as many as the layout's step `lay` has) are written, at
+ * the texels of each layer's and sector's first HSVs (flush_tile): those are
+ * the texels checked. */
+static int coarse_uniform(run_ctx *c, uint32_t cl, uint32_t lay, uint8_t *uni)
 {
     const satf_update *u = c->u;
     const uint32_t S = u->sections, L = u->layers, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
-    const uint32_t rows = row_count(step, S), used = rows < S - 1 ? rows : S - 1;
+    const uint32_t rows = row_count(lay, S), used = rows < S - 1 ? rows : S - 1;
     const int64_t first = (int64_t)cl * L * (S - 1) * U;
     const size_t hsvs = (size_t)L * (S - 1) * U;
     for (uint32_t l = 0; l < L; ++l)
@@ -438,13 +499,14 @@ static int coarse_uniform(run_ctx *c, uint32_t cl, uint32_t step, uint8_t *uni)
     return HRIRDB_OK;
 }
 
-/* Eq. 6 per HSV of cluster cl (coarse_uniform's at a coarser level): the τ
- * part, then each angle's, in the numpy path's order; uni[HSV in the cluster]. */
-static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, const double *phi, const uint8_t *live,
-                           uint8_t *uni)
+/* Eq. 6 per HSV of cluster cl (coarse_uniform's at a coarser level, its rows
+ * at the layout's step `lay`): the τ part, then each angle's, in the numpy
+ * path's order; uni[HSV in the cluster]. */
+static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, uint32_t lay, const double *phi,
+                           const uint8_t *live, uint8_t *uni)
 {
     if (step > 1)
-        return coarse_uniform(c, cl, step, uni);
+        return coarse_uniform(c, cl, lay, uni);
     const satf_update *u = c->u;
     const uint32_t S = u->sections, L = u->layers, U = u->sectors, P = hrirdb_get_params(c->db)->pixels;
     const int m = c->n_phi;
@@ -516,8 +578,8 @@ static int64_t cluster_jobs(run_ctx *c, uint32_t cl, uint32_t step, const scratc
                         BAD_HSV_NEIGHBOURS, h);
                 ++n_jobs;
             }
-            if (!kept(s, step, S) || !w->live[row_of(s, step, S)])
-                continue; /* no row of its own at this level, or one that stays as it is */
+            if (step == 1 ? !w->live[s] : !w->need[s])
+                continue; /* no record of its own at this level, or a row that stays as it is */
             for (uint32_t col = 0; col < U; ++col) {
                 const int64_t hb = ((int64_t)l * (S - 1) + s - 1) * U + col, ha = hb + U; /* in the cluster */
                 if ((s > 0 && w->uni[hb]) || (s + 1 < S && w->uni[ha]))
@@ -554,10 +616,11 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
         if (u->skip && u->skip[cl])
             continue;
         const uint32_t step = lod_step(u, (uint32_t)cl); /* > 1: every step-th section's sectors (and the last's) */
-        if (!cluster_rows(u, (uint32_t)cl, step, w->live, w->need))
+        const uint32_t lay = layout_step(u, (uint32_t)cl, step); /* the rows written: the mesh's level */
+        if (!cluster_rows(u, (uint32_t)cl, step, lay, w->live, w->need))
             continue; /* every row hidden: the cluster's texels stay as they are */
         if ((rc = cluster_azimuths(c, (uint32_t)cl, w->need, w->phi)) ||
-            (rc = cluster_uniform(c, (uint32_t)cl, step, w->phi, w->live, w->uni)))
+            (rc = cluster_uniform(c, (uint32_t)cl, step, lay, w->phi, w->live, w->uni)))
             break;
         const int64_t n_jobs = cluster_jobs(c, (uint32_t)cl, step, w);
         if (n_jobs < 0) {
@@ -579,7 +642,9 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
         lookups += (uint64_t)n_jobs;
         if (rc)
             break;
-        flush_tile(c, w, (uint32_t)cl, step);
+        if (lay < step)
+            expand_tile(c, w, step, lay);
+        flush_tile(c, w, (uint32_t)cl, lay);
     }
 #ifdef HAVE_STREAM
     _mm_sfence(); /* the streamed texels before the caller reads them */

@@ -48,6 +48,11 @@ typedef struct satf_update {
                                                           record, written in order to the tile's first rows (where
                                                           hrir.shells.level_mesh's quads sample them; the rows after
                                                           are left as they are; eq. 6 not tested) */
+    const uint8_t *mesh_level;                         /* per cluster: the level whose rows are written (the mesh
+                                                          it shows), at most its `level`, or NULL (its level's):
+                                                          finer, each row between two record sections gets
+                                                          their lerp at its place (eq. 7), so a moving view's
+                                                          coarser records need no other mesh */
     int64_t map_width, map_height;                     /* the atlases; a bottom row is one width above its top */
     /* this view and these lights */
     satf_update_source camera;

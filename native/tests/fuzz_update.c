@@ -105,6 +105,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     u.mean_ids = mid, u.mean_w = mw, u.dtau2 = dtau2, u.texel = texel;
     u.skip = next_byte(&r) & 1 ? skip : NULL;
     u.level = next_byte(&r) & 1 ? level : NULL;
+    uint8_t *mesh_level = malloc(u.clusters);
+    if (!mesh_level)
+        abort();
+    for (uint32_t c = 0; c < u.clusters; ++c)
+        mesh_level[c] = next_byte(&r); /* any byte: one above the cluster's level is taken as its level */
+    u.mesh_level = next_byte(&r) & 1 ? mesh_level : NULL;
     for (size_t i = 0; i < (size_t)u.clusters * u.sections; ++i)
         hidden[i] = next_byte(&r) % 3 == 0;
     u.hidden = next_byte(&r) & 1 ? hidden : NULL;
@@ -181,6 +187,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                 abort(); /* a depth it gave is NaN, Inf or negative */
     free(ring), free(seen), free(order);
     free(centres), free(es), free(et), free(sw), free(mw), free(dtau2), free(lit), free(world_lit), free(light_phi);
-    free(sid), free(mid), free(texel), free(skip), free(uniform), free(level), free(hidden), free(maps);
+    free(sid), free(mid), free(texel), free(skip), free(uniform), free(level), free(mesh_level), free(hidden);
+    free(maps);
     return 0;
 }

@@ -970,6 +970,28 @@ static void test_update(void)
         untouched &= kept[i] == -1.0f;
     CHECK(untouched);
     u.hidden = NULL;
+    /* records every 2nd section (level 1: sections 0 and 2) filling every section's rows (mesh level 0):
+     * section 1's rows are the lerp of theirs at its place, 0.5 */
+    uint8_t level1 = 1, fine = 0;
+    float lerped[W * HT];
+    satf_update_maps mid_maps = {.stride = 1, .alpha = lerped, .reflectance = {re2}, .shadow = shade2};
+    u.kappa = 0;
+    CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_OK); /* every sector its own record */
+    u.level = &level1, u.mesh_level = &fine;
+    CHECK(satf_update_run(db, &u, &mid_maps, &err) == HRIRDB_OK && mid_maps.lookups == (uint64_t)(2 * L * U));
+    int lerp_right = 1;
+    for (int l = 0; l < L; ++l)
+        for (int c = 0; c < U; ++c) {
+            const int64_t h0 = ((int64_t)l * (S - 1) + 0) * U + c, h1 = h0 + U; /* HSVs (l, 0, c), (l, 1, c) */
+            for (int j = 0; j < P; ++j) {
+                const float a0 = alpha[texel[h0] + j], a2 = alpha[texel[h1] + W + j];
+                lerp_right &= lerped[texel[h0] + j] == a0 && lerped[texel[h1] + W + j] == a2;
+                lerp_right &= lerped[texel[h1] + j] == 0.5f * a0 + 0.5f * a2;            /* section 1's row */
+                lerp_right &= lerped[texel[h0] + W + j] == lerped[texel[h1] + j];       /* at both HSVs beside it */
+            }
+        }
+    CHECK(lerp_right);
+    u.level = NULL, u.mesh_level = NULL;
     /* a standing light's azimuths made once (satf_update_azimuths): the same maps, bit for bit */
     double phi[N];
     CHECK(satf_update_azimuths(&u.lights[0], centres, es, et, N, 1, phi, &err) == HRIRDB_OK);
