@@ -297,10 +297,20 @@ int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau, int threads,
     return hrirdb_parallel(n, 2048, threads, nearest_chunk, &c, NULL, NULL);
 }
 
+/* fmod(phi, 2 pi), out of line: a call the compiler cannot make for every
+ * angle and then choose (it did, for both of a look-up's angles). */
+static __attribute__((noinline, cold)) double whole_turns_off(double phi)
+{
+    static volatile double two_pi = HRIRDB_TWO_PI;
+    return fmod(phi, two_pi);
+}
+
 /* phi in radians to a position in [0, bins) on the bin grid (bin b at 2 pi b / bins). */
 static double bin_position(float phi, uint32_t bins)
 {
-    double u = fabs((double)phi) < HRIRDB_TWO_PI ? (double)phi : fmod((double)phi, HRIRDB_TWO_PI); /* fmod's own value */
+    double u = (double)phi;
+    if (!(fabs(u) < HRIRDB_TWO_PI)) /* rare: fmod's own value */
+        u = whole_turns_off(u);
     if (u < 0.0)
         u += HRIRDB_TWO_PI;
     double x = u * bins / HRIRDB_TWO_PI;
