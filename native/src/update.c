@@ -72,7 +72,9 @@ typedef struct job {
 } job;
 
 #define PREFETCH_AHEAD 2 /* jobs whose records are asked for while one is blended */
+#define NEIGHBOURS_AHEAD 8 /* jobs whose DB neighbours and weights are asked for */
 #define IN_FLIGHT (PREFETCH_AHEAD + 1) /* the jobs whose DB corners are held: a ring, not one a job */
+#define NEIGHBOURS_AHEAD 8 /* jobs whose DB neighbours and weights are asked for */
 
 /* A job's neighbours checked and its first light's records found (into `corners`) and asked for. */
 static void prepare(const run_ctx *c, job *jb, const float *ang, hrirdb_corners *corners)
@@ -632,6 +634,10 @@ static int run_chunk(uint64_t begin, uint64_t end, void *arg, int worker)
         for (int64_t i = 0; i < n_jobs && i < PREFETCH_AHEAD; ++i)
             prepare(c, w->jobs + i, w->angles + i * m, ring + i % IN_FLIGHT);
         for (int64_t i = 0; i < n_jobs && !rc; ++i) {
+            if (i + NEIGHBOURS_AHEAD < n_jobs) { /* the neighbours a prepare() reads, further ahead */
+                __builtin_prefetch(w->jobs[i + NEIGHBOURS_AHEAD].ids);
+                __builtin_prefetch(w->jobs[i + NEIGHBOURS_AHEAD].ws);
+            }
             const int64_t next = i + PREFETCH_AHEAD;
             if (next < n_jobs)
                 prepare(c, w->jobs + next, w->angles + next * m, ring + next % IN_FLIGHT);
