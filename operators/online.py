@@ -185,9 +185,10 @@ def refresh(scene, source, force: bool = False, occluders=None, coarse: bool = F
     groom's maps if the camera, its lights or the map settings changed (or
     `force`); returns whether the maps were remade. Needs this session's shells.
     `occluders` (the scene's, read once for every groom) are read here if not given.
-    `coarse` (the viewport while its view moves): with level of detail on, every
-    cluster's records satf.MOVING_COARSER levels down, filling the rows of the mesh
-    it shows (no mesh changes), remade at its own levels once the view rests.
+    `coarse` (the viewport while its view moves): with level of detail and
+    *Coarse While the View Moves* on, every cluster's records satf.MOVING_COARSER
+    levels down, filling the rows of the mesh it shows (no mesh changes), remade
+    at its own levels once the view rests.
     The handlers wait meanwhile (evaluating the depsgraph here calls them)."""
     with session.handlers_held():
         return _refresh(scene, source, force, occluders, coarse)
@@ -245,7 +246,7 @@ def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> boo
         plan.world.key() if plan.world is not None else b"",  # its shadows are in the maps
         plan.world_through,
         bool(s.level_of_detail),
-        coarse and bool(s.level_of_detail),  # the view moving: made finer once it rests
+        coarse and bool(s.level_of_detail and s.coarse_while_moving),  # the view moving: finer once it rests
     )
     _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
     _write_world(scene, s.groom_key, plan.world)
@@ -260,7 +261,7 @@ def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> boo
     # clusters out of view, and sections hidden behind the hair in front, keep their texels: the
     # view is in the key, so they are made when seen
     lod = bool(s.level_of_detail)
-    coarser = satf.MOVING_COARSER if coarse and lod else 0
+    coarser = satf.MOVING_COARSER if coarse and lod and s.coarse_while_moving else 0
     # while the view moves the records are coarser but fill the rows of the meshes shown: no mesh
     # changes (a change of every cluster's costs Blender's depsgraph ~0.2 ms an object)
     shown = None

@@ -268,6 +268,13 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
         "study measures what it costs)",
         update=_maps_changed,
     )
+    coarse_while_moving: BoolProperty(
+        name="Coarse While the View Moves",
+        default=True,
+        description="While a viewport's view moves, make every cluster's records at the coarsest level of "
+        "detail (filling the rows of the meshes shown) and the full maps once it rests: about two thirds of "
+        "the update's time at 100 K strands. Needs Level of Detail; renders are never coarse",
+    )
     see_through: BoolProperty(
         name="See Through",
         default=True,

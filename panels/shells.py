@@ -20,6 +20,7 @@ MAPS = (
     "use_shadows",
     "use_secondary",
     "level_of_detail",
+    "coarse_while_moving",
 )
 
 SETTINGS = (

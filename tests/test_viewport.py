@@ -125,4 +125,6 @@ def test_a_moving_view_gets_coarser_maps_made_finer_at_rest(addon, groom):
     assert st.coarse and (st.levels < satf.LEVELS - 1).any()
     assert viewport.follow(scene, here, proj, 800, 600) == 1 and not st.coarse
     assert viewport.follow(scene, here, proj, 800, 600) == 0  # nothing changed since
+    groom.satf.coarse_while_moving = False  # the artist's choice: full maps while moving too
+    assert viewport.follow(scene, there, proj, 800, 600, moving=True) == 1 and not st.coarse
     viewport.follow(scene, None, None, 0, 0)
