@@ -473,13 +473,7 @@ class MapBuilder:
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
         if len(lights) > MAX_LIGHTS:
             raise ValueError(f"{len(lights)} lights: the maps take at most {MAX_LIGHTS}")
-        if not (isinstance(coarser, int | np.integer) and coarser >= 0) or (coarser and not lod):
-            raise ValueError(f"coarser = {coarser!r}: a whole number of levels >= 0, and it needs lod")
-        if shown is not None:
-            shown = np.asarray(shown)
-            ok = lod and shown.shape == (self.shells.clusters,) and shown.dtype.kind in "iub"
-            if not ok or (len(shown) and not 0 <= shown.min() <= shown.max() < LEVELS):
-                raise ValueError(f"shown must be one level (0 to {LEVELS - 1}) a cluster, with lod")
+        shown = self._checked_levels(lod, coarser, shown)
         form = None
         if shadow if shadow is not None else any(light.shadow for light in lights):
             form = shadow_form
@@ -500,12 +494,7 @@ class MapBuilder:
         args = (camera, lights, float(kappa), shares, world_lit, form, float(k_shadow))
         if self.backend == "native" and not path_length:
             skip = ~camera.sees_spheres(*self.cluster_spheres) if cull else None
-            levels = lod_levels(camera, *self.cluster_spheres, self.section_lengths) if lod else None
-            if coarser:
-                levels = np.minimum(levels.astype(np.int64) + coarser, LEVELS - 1).astype(np.uint8)
-            if shown is not None:
-                shown = shown.astype(np.uint8)
-                levels = np.maximum(levels, shown)  # records no finer than the rows they fill
+            levels = self._record_levels(camera, coarser, shown) if lod else None
             # [measured] hidden rows pay for the view buffer where the clusters keep every section:
             # at 1080p (all at level 0) 100 K strands' update 344 vs 371 ms; at 256², half at level 1,
             # 333 vs 304; coarser records filling level 0's rows (a moving view's), 214 vs 218
@@ -519,6 +508,28 @@ class MapBuilder:
                 maps.images = into
         maps.seconds = {**seconds, **maps.seconds}
         return maps
+
+    def _checked_levels(self, lod: bool, coarser, shown):
+        """update's `coarser` and `shown` checked (a whole number >= 0; one level
+        a cluster; both need lod); `shown` as uint8, or None."""
+        if not (isinstance(coarser, int | np.integer) and coarser >= 0) or (coarser and not lod):
+            raise ValueError(f"coarser = {coarser!r}: a whole number of levels >= 0, and it needs lod")
+        if shown is None:
+            return None
+        shown = np.asarray(shown)
+        ok = lod and shown.shape == (self.shells.clusters,) and shown.dtype.kind in "iub"
+        if not ok or (len(shown) and not 0 <= shown.min() <= shown.max() < LEVELS):
+            raise ValueError(f"shown must be one level (0 to {LEVELS - 1}) a cluster, with lod")
+        return shown.astype(np.uint8)
+
+    def _record_levels(self, camera: Camera, coarser: int, shown) -> np.ndarray:
+        """Each cluster's level for its records in this view: lod_levels',
+        `coarser` levels down (at most the coarsest), and no finer than the
+        rows it fills (`shown`)."""
+        levels = lod_levels(camera, *self.cluster_spheres, self.section_lengths)
+        if coarser:
+            levels = np.minimum(levels.astype(np.int64) + coarser, LEVELS - 1).astype(np.uint8)
+        return levels if shown is None else np.maximum(levels, shown)
 
     def _share(self, n, light, k_shadow, through, through_lights, occluders, occluded_lights):
         """The share of light n past the hair (global shadows) and the other
@@ -574,7 +585,7 @@ class MapBuilder:
         skip=None,
         levels=None,
         hidden=None,
-        layout=None,
+        mesh_level=None,
     ):
         """The update by the native code (native/src/update.h): one cluster a
         work unit on every core, the same arithmetic."""
@@ -610,7 +621,7 @@ class MapBuilder:
             skip=None if skip is None else skip.astype(np.uint8),
             hidden=None if hidden is None else hidden.astype(np.uint8),
             level=levels,
-            mesh_level=layout,
+            mesh_level=mesh_level,
             **outputs,
         )
         skipped = 0 if skip is None else int(skip.sum())
@@ -628,7 +639,7 @@ class MapBuilder:
             images=into if isinstance(into, Images) else None,
             skipped=skipped,
             levels=tuple(np.bincount(levels, minlength=LEVELS).tolist()) if levels is not None else None,
-            cluster_levels=levels if layout is None else layout,
+            cluster_levels=levels if mesh_level is None else mesh_level,
             culled=skip,
             hidden=0 if hidden is None else int(hidden[~skip].sum() if skip is not None else hidden.sum()),
         )
@@ -639,7 +650,7 @@ class MapBuilder:
         stands), else None (the update finds those it needs): orbiting the view
         under standing lights finds only the camera's. A light that moves every
         update (dragged) gets none made. [measured] one sun, side by side: the
-        update 6–9 % less at 300 K and at 3 M HSVs (bench/bench_online.py:
+        update 6–9 % less at 300 K HSVs (bench/bench_online.py:
         production_update_ms against production_update_ms_light_moved)."""
         kept = {}
         for key in sources:
