@@ -223,6 +223,8 @@ def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> boo
         state.warnings = problems
     look = s.appearance()
     toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary, s.global_shadows, s.see_through)
+    lod = bool(s.level_of_detail)
+    coarse = coarse and lod and bool(s.coarse_while_moving)  # the view moving: finer once it rests
     moving = animated(scene, source)
     if occluders is None:
         occluders = scene_occluders(scene)
@@ -245,8 +247,8 @@ def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> boo
         occluders.key() if plan.occluded or plan.world is not None else b"",
         plan.world.key() if plan.world is not None else b"",  # its shadows are in the maps
         plan.world_through,
-        bool(s.level_of_detail),
-        coarse and bool(s.level_of_detail and s.coarse_while_moving),  # the view moving: finer once it rests
+        lod,
+        coarse,
     )
     _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
     _write_world(scene, s.groom_key, plan.world)
@@ -260,12 +262,11 @@ def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> boo
         state.images = satf.Images.new(builder.height, builder.width)
     # clusters out of view, and sections hidden behind the hair in front, keep their texels: the
     # view is in the key, so they are made when seen
-    lod = bool(s.level_of_detail)
-    coarser = satf.MOVING_COARSER if coarse and lod and s.coarse_while_moving else 0
+    coarser = satf.MOVING_COARSER if coarse else 0
     # while the view moves the records are coarser but fill the rows of the meshes shown: no mesh
-    # changes (a change of every cluster's costs Blender's depsgraph ~0.2 ms an object)
+    # changes (a change of every cluster's costs Blender's depsgraph ~0.15-0.2 ms an object, measured)
     shown = None
-    if coarser:
+    if coarse:
         shown = state.levels if state.levels is not None else np.zeros(builder.shells.clusters, np.uint8)
     views = {"into": state.images, "cull": True, "lod": lod, "coarser": coarser, "shown": shown}
     maps = builder.update_planned(camera, plan, occluders=occluders, **views)
@@ -273,7 +274,7 @@ def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> boo
     state.levels = _levels_now(state.levels, maps, builder.shells.clusters)
     _show_levels(source, state)
     state.last, state.seconds, state.skipped = key, time.perf_counter() - started, maps.skipped
-    state.hidden, state.coarse = maps.hidden, bool(coarser)
+    state.hidden, state.coarse = maps.hidden, coarse
     state.updates += 1
     return True
 

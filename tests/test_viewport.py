@@ -121,8 +121,11 @@ def test_a_moving_view_gets_coarser_maps_made_finer_at_rest(addon, groom):
     assert {o.name: o.data.name for o in groom.satf.shells_collection.objects} == meshes
     assert viewport.follow(scene, there, proj, 800, 600) == 1  # at rest: made again at its own levels
     assert not st.coarse and (st.levels < satf.LEVELS - 1).any()
+    at_rest = st.levels.copy()
+    meshes = {o.name: o.data.name for o in groom.satf.shells_collection.objects}
     assert viewport.follow(scene, here, proj, 800, 600, moving=True) == 1  # moving from there: its meshes
-    assert st.coarse and (st.levels < satf.LEVELS - 1).any()
+    assert st.coarse and (st.levels < satf.LEVELS - 1).any() and (st.levels == at_rest).all()
+    assert {o.name: o.data.name for o in groom.satf.shells_collection.objects} == meshes
     assert viewport.follow(scene, here, proj, 800, 600) == 1 and not st.coarse
     assert viewport.follow(scene, here, proj, 800, 600) == 0  # nothing changed since
     groom.satf.coarse_while_moving = False  # the artist's choice: full maps while moving too

@@ -504,9 +504,8 @@ _UPDATE_ARRAYS = {
     "world": ("f", "m", 1, True, True),
     "uniform": ("B", "h", 1, True, True),
 }
-_UPDATE_SETTINGS = {"layout", "map_size", "camera", "lights", "lit", "light_phi", "reflectance", "stride", "kappa"}
-_UPDATE_SETTINGS |= {"k_shadow"}
-_UPDATE_SETTINGS |= {"shadow_form", "threads", "whole_texels"}
+_UPDATE_SETTINGS = {"layout", "map_size", "camera", "lights", "lit", "light_phi", "reflectance", "stride"}
+_UPDATE_SETTINGS |= {"kappa", "k_shadow", "shadow_form", "threads", "whole_texels"}
 
 
 def _source(value, name: str, into: Source):

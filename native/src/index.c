@@ -301,8 +301,7 @@ int hrirdb_nearest(const hrirdb *db, size_t n, const float *tau, int threads,
  * angle and then choose (it did, for both of a look-up's angles). */
 static __attribute__((noinline, cold)) double whole_turns_off(double phi)
 {
-    static volatile double two_pi = HRIRDB_TWO_PI;
-    return fmod(phi, two_pi);
+    return fmod(phi, HRIRDB_TWO_PI);
 }
 
 /* phi in radians to a position in [0, bins) on the bin grid (bin b at 2 pi b / bins). */

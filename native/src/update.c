@@ -74,7 +74,6 @@ typedef struct job {
 #define PREFETCH_AHEAD 2 /* jobs whose records are asked for while one is blended */
 #define NEIGHBOURS_AHEAD 8 /* jobs whose DB neighbours and weights are asked for */
 #define IN_FLIGHT (PREFETCH_AHEAD + 1) /* the jobs whose DB corners are held: a ring, not one a job */
-#define NEIGHBOURS_AHEAD 8 /* jobs whose DB neighbours and weights are asked for */
 
 /* A job's neighbours checked and its first light's records found (into `corners`) and asked for. */
 static void prepare(const run_ctx *c, job *jb, const float *ang, hrirdb_corners *corners)
