@@ -256,6 +256,70 @@ def upload_300k(size) -> dict:
     }
 
 
+def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) -> dict:
+    """How long the UI waits for one viewport update of a production-size groom
+    in Blender (scalp_groom(strands, 32) at the default strands a cluster, the
+    cluster cap lifted unless `capped`, the view at 1080p): the timer's update made on a worker thread
+    (operators/background_update.py: the UI waits for the look and the upload
+    alone) beside the same update made on the main thread, alternated; two views
+    taken in turn, so every follow remakes the maps."""
+    import importlib
+    import math
+
+    import bpy
+
+    with common.registered_addon() as addon:
+        viewport, jobs = addon.operators.viewport, addon.operators.background_update
+        bpy.ops.wm.read_homefile(app_template="")
+        sc = bpy.context.scene
+        for o in list(sc.objects):
+            if o.type == "MESH":
+                bpy.data.objects.remove(o)
+        g = synthetic.scalp_groom(strands, 32)
+        obj = importlib.import_module("satf_hair.operators.curves").object_from_groom(bpy.context, g)
+        obj.satf.max_clusters = obj.satf.max_clusters if capped else 0  # 0: no cap
+        sc.camera.location, sc.camera.rotation_euler = (0.0, -0.9, 0.05), (1.57, 0.0, 0.0)
+        assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+        f = 1.0 / math.tan(math.radians(20))
+        proj = np.array([[f * 1080 / 1920, 0, 0, 0], [0, f, 0, 0], [0, 0, -1.0002, -0.02], [0, 0, -1, 0]])
+        views = [_look_from(eye) for eye in ((0.9, -0.9, 0.3), (-0.9, -0.9, 0.3))]
+        turn = itertools.cycle(views)
+        viewport.follow(sc, next(turn), proj, 1920, 1080)  # warm: the images at the atlas size
+        blocked = {"main_thread": [], "worker_thread": [], "worker_wall": []}
+        for _ in range(runs):
+            blocked["main_thread"].append(common.seconds(lambda: viewport.follow(sc, next(turn), proj, 1920, 1080)))
+            started = time.perf_counter()
+            look = common.seconds(lambda: viewport.follow(sc, next(turn), proj, 1920, 1080, background=True))
+            jobs._JOB[0].thread.join()  # the UI goes on meanwhile
+            made = time.perf_counter() - started
+            upload = common.seconds(jobs.settle)
+            blocked["worker_thread"].append(look + upload)
+            blocked["worker_wall"].append(made + upload)
+        viewport.follow(sc, None, None, 0, 0)
+        clusters = len(obj.satf.shells_collection.objects)
+    ms = {k: 1e3 * statistics.median(v) for k, v in blocked.items()}
+    name = f"viewport{strands // 1000}k"
+    return {
+        f"{name}_ui_blocked_ms_main_thread": ms["main_thread"],
+        f"{name}_ui_blocked_ms_worker_thread": ms["worker_thread"],
+        f"{name}_update_wall_ms_worker_thread": ms["worker_wall"],
+        f"{name}_clusters": clusters,
+    }
+
+
+def _look_from(eye, target=(0.0, 0.0, 0.05)) -> np.ndarray:
+    """A view matrix (world to view) from eye toward target, z up."""
+    eye, target = np.asarray(eye, float), np.asarray(target, float)
+    back = (eye - target) / np.linalg.norm(eye - target)
+    right = np.cross([0.0, 0.0, 1.0], back)
+    right /= np.linalg.norm(right)
+    up = np.cross(back, right)
+    rot = np.stack([right, up, back])
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = rot, -rot @ eye
+    return m
+
+
 def _sphere(centre, radius, rings=16, segments=32):
     """A UV sphere's triangles, the head the hair grows from."""
     from hrir.occluders import Occluders
@@ -341,6 +405,8 @@ def main():
     }
     figures.update({f"stage_ms_{k}": statistics.median(v) for k, v in stages.items()})
     figures.update(blender_frames())
+    figures.update(viewport_blocking())
+    figures.update(viewport_blocking(100000, runs=3, capped=False))
     figures.update(production(camera, key))
     figures.update(upload_300k(tuple(figures["production_atlas"])))
     settings = {

@@ -6,7 +6,7 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
-from . import online, session
+from . import online, scene_read, session
 
 
 def _refresh_all(scene, moved=None, changed=None) -> None:
@@ -50,6 +50,7 @@ def _reconcile(force: bool = False) -> None:
     for line in ownership.reconcile():
         print(f"SATF Hair: {line}")
     _CENSUS[0] = ownership.census()
+    session.meshes_changed()  # objects came or went: the next refresh points every one at its level's mesh
 
 
 @persistent
@@ -85,13 +86,16 @@ def on_render_done(*_):
 
 @persistent
 def on_undo(*_):
-    """An undo or redo restored the objects as they were: their meshes are set again at the next refresh."""
+    """An undo or redo restored the objects as they were: their meshes are set again at the next
+    refresh, and the scene's occluders read again."""
     session.meshes_changed()
+    scene_read.forget_occluders()
 
 
 @persistent
 def on_load(*_):
     session.clear()
+    scene_read.forget_occluders()
     _reconcile(force=True)
 
 

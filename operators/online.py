@@ -6,6 +6,7 @@ the map settings changed, and only then. operators/handlers.py calls it.
 """
 
 import contextlib
+import dataclasses
 import time
 
 import bpy
@@ -16,7 +17,7 @@ from ..hrir import effects, satf
 from ..hrir import shells as hrir_shells
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.shells import Shells
-from . import cache, map_images, material, pipeline, scene_read, session, shell_mesh, world_read
+from . import background_update, cache, map_images, material, pipeline, scene_read, session, shell_mesh, world_read
 from .session import GroomState, hair_digest, image_names, material_name, state_of
 
 REFRESH_FAILURES = (ValueError, FloatingPointError, hrir_db.DBError, OSError)
@@ -96,6 +97,7 @@ def refit(scene, source) -> GroomState:
     """The curves changed: fit again (only the cylinders, when the strands are the
     same ones) and replace the shell meshes (the material and images stay,
     resized if the atlas changed)."""
+    background_update.settle()  # the viewport's update in flight uses the state replaced here
     state = _fit(scene, source, state_of(source))
     mat = bpy.data.materials.get(material_name(source.satf.groom_key))
     shell_mesh.replace_shells(bpy.context, source, state.shells, mat, levels=source.satf.level_of_detail)
@@ -104,6 +106,7 @@ def refit(scene, source) -> GroomState:
 
 def follow(scene, source, state: GroomState) -> GroomState:
     """The object moved, its curves did not: move the arrays, keep the meshes."""
+    background_update.settle()  # the viewport's update in flight uses the builder moved here
     now = np.array(source.matrix_world)
     shells = hrir_shells.transformed(state.shells, now @ np.linalg.inv(state.matrix))
     moved = session.keep(source.satf.groom_key, state.clusters, shells, state.builder.moved(shells), state.hair, now)
@@ -116,6 +119,7 @@ def forget(source) -> None:
     key = source.satf.groom_key
     if not key:
         return
+    background_update.discard()
     session.drop(key)
     mat = bpy.data.materials.get(material_name(key))
     if mat is not None:
@@ -188,10 +192,14 @@ def refresh(scene, source, force: bool = False, occluders=None, coarse: bool = F
     `coarse` (the viewport while its view moves): with level of detail and
     *Coarse While the View Moves* on, every cluster's records satf.MOVING_COARSER
     levels down, filling the rows of the mesh it shows (no mesh changes), remade
-    at its own levels once the view rests.
+    at its own levels once the view rests. The viewport's update in flight
+    (operators/background_update.py) is settled first.
     The handlers wait meanwhile (evaluating the depsgraph here calls them)."""
-    with session.handlers_held():
-        return _refresh(scene, source, force, occluders, coarse)
+    pending = prepare(scene, source, force, occluders, coarse)
+    if pending is None:
+        return False
+    finish(source, pending, make(pending))
+    return True
 
 
 def scene_occluders(scene, changed=None):
@@ -203,11 +211,35 @@ def scene_occluders(scene, changed=None):
         return scene_read.occluders_of(scene, depsgraph, shell_mesh.is_generated, changed)
 
 
-def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> bool:
+@dataclasses.dataclass
+class Pending:
+    """A refresh decided on the main thread whose maps are still to be made:
+    what make() needs (no bpy), and what finish() records."""
+
+    state: GroomState
+    key: tuple
+    camera: object  # hrir.scene.Camera
+    plan: effects.Plan
+    occluders: object
+    views: dict  # update's into, cull, lod, coarser and shown
+    coarse: bool
+    seconds: float = 0.0  # spent making the maps (make) and writing them (finish)
+
+
+def prepare(scene, source, force: bool = False, occluders=None, coarse: bool = False) -> Pending | None:
+    """refresh()'s first part, on the main thread: the plan and the material set,
+    the lights' and the world's properties written; the maps to make (a
+    Pending), or None where they stand. The update in flight is settled first."""
+    background_update.settle()
+    with session.handlers_held():
+        return _pending(scene, source, force, occluders, coarse)
+
+
+def _pending(scene, source, force: bool, occluders, coarse: bool) -> Pending | None:
     state = state_of(source)
     if state is None:
         if source.satf.shells_collection is None or not source.satf.groom_key:
-            return False
+            return None
         state = restore(scene, source)
     s = source.satf
     view = session.view()
@@ -255,8 +287,7 @@ def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> boo
     if key == state.last and not force:
         if state.meshes_stale:
             _show_levels(source, state)
-        return False
-    started = time.perf_counter()
+        return None
     builder = state.builder
     if state.images is None or state.images.opacity.shape[:2] != (builder.height, builder.width):
         state.images = satf.Images.new(builder.height, builder.width)
@@ -269,14 +300,31 @@ def _refresh(scene, source, force: bool, occluders, coarse: bool = False) -> boo
     if coarse:
         shown = state.levels if state.levels is not None else np.zeros(builder.shells.clusters, np.uint8)
     views = {"into": state.images, "cull": True, "lod": lod, "coarser": coarser, "shown": shown}
-    maps = builder.update_planned(camera, plan, occluders=occluders, **views)
-    map_images.write(s.groom_key, maps)
-    state.levels = _levels_now(state.levels, maps, builder.shells.clusters)
-    _show_levels(source, state)
-    state.last, state.seconds, state.skipped = key, time.perf_counter() - started, maps.skipped
-    state.hidden, state.coarse = maps.hidden, coarse
+    return Pending(state, key, camera, plan, occluders, views, coarse)
+
+
+def make(pending: Pending) -> satf.Maps:
+    """The maps of a Pending (no bpy: the viewport runs it on a worker thread)."""
+    started = time.perf_counter()
+    p = pending
+    maps = p.state.builder.update_planned(p.camera, p.plan, occluders=p.occluders, **p.views)
+    pending.seconds += time.perf_counter() - started
+    return maps
+
+
+def finish(source, pending: Pending, maps: satf.Maps) -> None:
+    """refresh()'s last part, on the main thread: the maps into the groom's images,
+    each cluster's object at its maps' level, the state's record of them."""
+    started = time.perf_counter()
+    state = pending.state
+    with session.handlers_held():
+        map_images.write(source.satf.groom_key, maps)
+        state.levels = _levels_now(state.levels, maps, state.builder.shells.clusters)
+        _show_levels(source, state)
+    state.last, state.skipped = pending.key, maps.skipped
+    state.seconds = pending.seconds + time.perf_counter() - started
+    state.hidden, state.coarse = maps.hidden, pending.coarse
     state.updates += 1
-    return True
 
 
 def _levels_now(before, maps, clusters: int):
@@ -289,11 +337,16 @@ def _levels_now(before, maps, clusters: int):
 
 
 def _show_levels(source, state) -> None:
-    """Each cluster's object shows the mesh of its maps' level (operators/shell_mesh.py)."""
+    """Each cluster's object shows the mesh of its maps' level (operators/shell_mesh.py);
+    nothing to do where they are the levels shown last and no undo came between
+    (walking 3 998 cluster objects cost ~25 ms an update, measured)."""
+    levels = b"" if state.levels is None else state.levels.tobytes()
+    if not state.meshes_stale and state.shown_levels == levels:
+        return
     collection = source.satf.shells_collection
     if collection is not None:
         state.shown = shell_mesh.show_levels(collection.objects, state.shells, state.levels)
-    state.meshes_stale = False
+    state.meshes_stale, state.shown_levels = False, levels
 
 
 def appearance_changed(source, maps: bool = False) -> None:

@@ -131,6 +131,7 @@ def view_key(camera: Camera, lights: list[Light]) -> tuple:
 
 
 _OCCLUDERS: dict[str, tuple] = {}  # per object: (polygon count, digest, world-space triangles) as last read
+_LAST_READ: dict[str, Occluders] = {}  # per scene: occluders_of's last result, which a view change keeps
 
 
 def _mesh_triangles(obj, depsgraph) -> tuple[np.ndarray, bytes]:
@@ -176,6 +177,19 @@ def occluders_of(scene, depsgraph, generated, changed=None) -> Occluders:
             digest.update(key)
     for gone in set(_OCCLUDERS) - set(scene.objects.keys()):
         del _OCCLUDERS[gone]
-    if not parts:
-        return Occluders(np.zeros((0, 3, 3)))
-    return Occluders(np.concatenate(parts), tuple(names), digest.digest())
+    read = Occluders(np.concatenate(parts), tuple(names), digest.digest()) if parts else Occluders(np.zeros((0, 3, 3)))
+    _LAST_READ[scene.name] = read
+    return read
+
+
+def last_occluders(scene) -> Occluders | None:
+    """The scene's occluders as occluders_of last read them (the handlers read
+    them again after every depsgraph update), or None since forget_occluders:
+    a viewport's view change moves no mesh, and walking thousands of cluster
+    objects again cost ~85 ms a look at 3 998 (measured)."""
+    return _LAST_READ.get(scene.name)
+
+
+def forget_occluders() -> None:
+    """A new file, an undo: the next read walks the scene again."""
+    _LAST_READ.clear()

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..hrir import effects, satf
 from ..hrir.shells import Shells
+from . import background_update
 
 
 @dataclasses.dataclass
@@ -35,6 +36,7 @@ class GroomState:
     shown: int = 0  # the faces its meshes draw at those levels
     coarse: bool = False  # whether they were made coarser while the view moved (satf.MOVING_COARSER)
     meshes_stale: bool = True  # whether the objects may show other levels' meshes (new state, an undo)
+    shown_levels: bytes | None = None  # the levels the objects were last pointed at (levels' bytes)
 
 
 _STATE: dict[str, GroomState] = {}
@@ -139,12 +141,15 @@ def meshes_changed() -> None:
 
 
 def drop_all() -> None:
-    """The extension unregistered: no groom is kept."""
+    """The extension unregistered: no groom is kept (nor the viewport's update in flight)."""
+    background_update.discard()
     _STATE.clear()
 
 
 def clear() -> None:
-    """A new file, or the extension unregistered: no groom, problem or view is kept."""
+    """A new file, or the extension unregistered: no groom, problem, view or
+    update in flight (its maps are the last file's) is kept."""
+    background_update.discard()
     _STATE.clear()
     _PROBLEMS.clear()
     _VIEW[0] = None

@@ -9,17 +9,23 @@ never more. While the view moves the maps are coarser (every cluster's
 records at the coarsest level of detail, filling the rows of the mesh it
 shows: no mesh changes; 0.64 of the update's time at 100 K strands, 1080p,
 measured), and made at their own levels on the first look that finds it at
-rest. While a render runs (render_pre to render_post or cancel) the render
-camera wins; after it the view's maps are made again. `follow` is the entry
-point, also driven headless by the tests with a view matrix.
+rest. The timer's maps are made off the UI thread
+(operators/background_update.py): the UI waits only for their upload, and the
+next look is taken once they are written (POLL). While a render runs
+(render_pre to render_post or cancel) the render camera wins; after it the
+view's maps are made again. `follow` is the entry point, also driven
+headless by the tests with a view matrix.
 """
+
+import traceback
 
 import bpy
 import numpy as np
 
-from . import online, scene_read, session
+from . import background_update, online, scene_read, session
 
 THROTTLE = 0.1  # seconds between two looks at the viewports
+POLL = 0.02  # seconds between two asks whether the update in flight is done
 _LAST_LOOK = [None]  # the view the last look saw (view_of's), to tell a moving view from one at rest
 SHADED = ("MATERIAL", "RENDERED")  # the shadings that show the shells' material
 
@@ -37,35 +43,81 @@ def view_of(area):
     return np.array(r3d.view_matrix), np.array(r3d.window_matrix), region.width, region.height
 
 
-def follow(scene, view_matrix, window_matrix, width: int, height: int, moving: bool = False) -> int:
+def follow(
+    scene, view_matrix, window_matrix, width: int, height: int, moving: bool = False, background: bool = False
+) -> int:
     """Make every groom's maps for this view (None: the scene camera again);
     `moving` (the view changed since the last look): coarser maps
     (hrir.satf.MOVING_COARSER), made at their own levels on the first look at rest.
-    Returns how many were remade."""
+    `background`: the maps are made on a worker thread and written by
+    background_update.settle() (the timer's next look, or anything that needs
+    the state first). Returns how many are remade."""
     session.set_view(
         None if view_matrix is None else scene_read.camera_of_view(view_matrix, window_matrix, width, height)
     )
     remade = 0
     occluders = None
+    pending = []
     for source in session.grooms(scene):
         try:
-            if occluders is None:  # a view change moves no mesh: what the handlers read stands
+            if occluders is None:  # a view change moves no mesh: what the handlers read last stands
+                occluders = scene_read.last_occluders(scene)
+            if occluders is None:
                 occluders = online.scene_occluders(scene, changed=set())
-            remade += bool(online.refresh(scene, source, occluders=occluders, coarse=moving))
+            if not background:
+                remade += bool(online.refresh(scene, source, occluders=occluders, coarse=moving))
+            elif (p := online.prepare(scene, source, occluders=occluders, coarse=moving)) is not None:
+                pending.append((source.name, p))
         except online.REFRESH_FAILURES as exc:
             print(f"SATF Hair: '{source.name}' not refreshed for the view: {exc}")
-    return remade
+    if pending:
+        background_update.start(lambda: _make_all(pending), lambda made: _finish_all(pending, made))
+    return remade + len(pending)
+
+
+def _make_all(pending) -> list:
+    """The worker thread: each groom's maps, or the failure that stopped them."""
+    made = []
+    for _, p in pending:
+        try:
+            made.append(online.make(p))
+        except online.REFRESH_FAILURES as exc:
+            made.append(exc)
+    return made
+
+
+def _finish_all(pending, made) -> None:
+    """The main thread: each groom's maps written, unless its object or its
+    session state went away meanwhile (those maps are dropped)."""
+    if isinstance(made, BaseException):
+        raise made  # not a refusal: a fault, shown where it can be seen
+    for (name, p), maps in zip(pending, made, strict=True):
+        source = bpy.data.objects.get(name)
+        if source is None or session.state_of(source) is not p.state:
+            continue
+        if isinstance(maps, BaseException):
+            print(f"SATF Hair: '{name}' not refreshed for the view: {maps}")
+        else:
+            online.finish(source, p, maps)
 
 
 def _tick():
-    """The timer: the first viewport that shows the material decides the view."""
+    """The timer: the first viewport that shows the material decides the view.
+    While an update is being made the UI goes on; once it is, its maps are
+    written and the view looked at again."""
     context = bpy.context
     scene = context.scene
     if scene is None or session.rendering():
         return THROTTLE
+    if background_update.busy():
+        return POLL
+    try:
+        background_update.settle()
+    except Exception:  # a fault in the update: said, and the timer keeps running
+        traceback.print_exc()
     views = [view_of(a) for w in context.window_manager.windows for a in w.screen.areas if a.type == "VIEW_3D"]
     view = next((v for v in views if v is not None), None)
-    follow(scene, *(view or (None, None, 0, 0)), moving=moved(view))
+    follow(scene, *(view or (None, None, 0, 0)), moving=moved(view), background=True)
     return THROTTLE
 
 
@@ -87,5 +139,6 @@ def register():
 def unregister():
     if bpy.app.timers.is_registered(_tick):
         bpy.app.timers.unregister(_tick)
+    background_update.discard()
     session.set_view(None)
     _LAST_LOOK[0] = None

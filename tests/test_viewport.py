@@ -131,3 +131,130 @@ def test_a_moving_view_gets_coarser_maps_made_finer_at_rest(addon, groom):
     groom.satf.coarse_while_moving = False  # the artist's choice: full maps while moving too
     assert viewport.follow(scene, there, proj, 800, 600, moving=True) == 1 and not st.coarse
     viewport.follow(scene, None, None, 0, 0)
+
+
+def _opacity_pixels(groom) -> np.ndarray:
+    from satf_hair.operators import session
+
+    img = bpy.data.images[session.image_names(groom.satf.groom_key)[1]]
+    px = np.empty(len(img.pixels), np.float32)
+    img.pixels.foreach_get(px)
+    return px
+
+
+def test_the_timers_maps_are_made_off_the_ui_thread_and_written_when_settled(addon, groom):
+    """The timer's follow(background=True) makes the maps on a worker thread; they reach the
+    images only when settled (on the main thread), the same maps a synchronous follow makes."""
+    from satf_hair.operators import background_update, session, viewport
+
+    scene = bpy.context.scene
+    st = session.state_of(groom)
+    proj = perspective(math.radians(40))
+    side, other = (view_matrix(eye, (0.0, 0.0, 0.05)) for eye in ((1.3, 0.0, 0.1), (0.9, -0.9, 0.3)))
+    assert viewport.follow(scene, side, proj, 80, 60) == 1
+    synchronous = _opacity_pixels(groom)
+    viewport.follow(scene, other, proj, 80, 60)
+    made, before = st.updates, _opacity_pixels(groom)
+    assert viewport.follow(scene, side, proj, 80, 60, background=True) == 1
+    background_update._JOB[0].thread.join()  # made, not yet written
+    assert st.updates == made and np.array_equal(_opacity_pixels(groom), before)
+    background_update.settle()
+    assert st.updates == made + 1 and not background_update.busy()
+    np.testing.assert_array_equal(_opacity_pixels(groom), synchronous)
+    assert viewport.follow(scene, side, proj, 80, 60, background=True) == 0  # the same view: no work
+    viewport.follow(scene, None, None, 0, 0)
+
+
+def test_anything_that_needs_the_state_settles_the_update_in_flight(addon, groom):
+    """A refresh by the handlers (here a render's) waits for the update in flight and writes it
+    first, then makes its own: the two never share the builder at once."""
+    from satf_hair.operators import background_update, session, viewport
+
+    scene = bpy.context.scene
+    st = session.state_of(groom)
+    side = view_matrix((1.3, 0.0, 0.1), (0.0, 0.0, 0.05))
+    made = st.updates
+    assert viewport.follow(scene, side, perspective(math.radians(40)), 80, 60, background=True) == 1
+    addon.operators.handlers.on_render_pre(scene)  # the render camera's maps, after the view's
+    assert st.updates == made + 2 and background_update._JOB[0] is None
+    addon.operators.handlers.on_render_done(scene)
+    viewport.follow(scene, None, None, 0, 0)
+
+
+def test_an_update_whose_state_went_away_is_dropped_and_faults_are_raised(addon, groom, monkeypatch, capsys):
+    """Maps made for a state that was replaced meanwhile (a refit, a new file) are not written;
+    a refusal in the worker is said like the synchronous path's; a fault is raised at settle."""
+    from satf_hair.operators import background_update, online, session, viewport
+
+    scene = bpy.context.scene
+    st = session.state_of(groom)
+    proj = perspective(math.radians(40))
+    views = [view_matrix(eye, (0.0, 0.0, 0.05)) for eye in ((1.3, 0.0, 0.1), (0.9, -0.9, 0.3), (0.0, 1.3, 0.2))]
+    made, before = st.updates, _opacity_pixels(groom)
+    assert viewport.follow(scene, views[0], proj, 80, 60, background=True) == 1
+    key = groom.satf.groom_key
+    again = session.keep(key, st.clusters, st.shells, st.builder, st.hair, st.matrix)  # replaced meanwhile
+    background_update.settle()
+    assert st.updates == made and again.updates == 0 and again.last is None  # not written
+    np.testing.assert_array_equal(_opacity_pixels(groom), before)
+
+    def refused(pending):
+        raise ValueError("a refusal")
+
+    monkeypatch.setattr(online, "make", refused)
+    assert viewport.follow(scene, views[1], proj, 80, 60, background=True) == 1
+    background_update.settle()
+    assert "not refreshed for the view: a refusal" in capsys.readouterr().out
+
+    def fault(pending):
+        raise RuntimeError("a fault")
+
+    monkeypatch.setattr(online, "make", fault)
+    assert viewport.follow(scene, views[2], proj, 80, 60, background=True) == 1
+    with pytest.raises(RuntimeError, match="a fault"):
+        background_update.settle()
+    assert not background_update.busy() and background_update._JOB[0] is None
+    monkeypatch.undo()
+    viewport.follow(scene, None, None, 0, 0)
+
+
+def test_a_view_change_keeps_the_occluders_last_read(addon, groom, monkeypatch):
+    """A view change moves no mesh: follow() takes the scene's occluders as last read, and reads
+    them again once they were forgotten (a new file, an undo)."""
+    from satf_hair.operators import scene_read, viewport
+
+    scene = bpy.context.scene
+    proj = perspective(math.radians(40))
+    viewport.follow(scene, view_matrix((1.3, 0.0, 0.1), (0.0, 0.0, 0.05)), proj, 80, 60)
+    kept = scene_read.last_occluders(scene)
+    assert kept is not None
+    reads = []
+    real = scene_read.occluders_of
+    monkeypatch.setattr(scene_read, "occluders_of", lambda *a, **k: reads.append(1) or real(*a, **k))
+    assert viewport.follow(scene, view_matrix((0.9, -0.9, 0.3), (0.0, 0.0, 0.05)), proj, 80, 60) == 1
+    assert not reads and scene_read.last_occluders(scene) is kept
+    addon.operators.handlers.on_undo()
+    assert scene_read.last_occluders(scene) is None
+    assert viewport.follow(scene, view_matrix((0.0, 1.3, 0.2), (0.0, 0.0, 0.05)), proj, 80, 60) == 1
+    assert reads == [1] and scene_read.last_occluders(scene) is not None
+    viewport.follow(scene, None, None, 0, 0)
+
+
+def test_the_cluster_objects_are_walked_only_when_their_levels_change(addon, groom, monkeypatch):
+    """An update at the levels the objects show already points no object at another mesh and
+    walks none; other levels, an undo, or objects that came or went walk them again."""
+    from satf_hair.operators import shell_mesh, viewport
+
+    scene = bpy.context.scene
+    proj = perspective(math.radians(40))
+    near, far = ((1.3, 0.0, 0.1), (0.9, -0.9, 0.3)), view_matrix((40.0, 0.0, 0.1), (0.0, 0.0, 0.05))
+    viewport.follow(scene, view_matrix(near[0], (0.0, 0.0, 0.05)), proj, 800, 600)
+    walks = []
+    real = shell_mesh.show_levels
+    monkeypatch.setattr(shell_mesh, "show_levels", lambda *a: walks.append(1) or real(*a))
+    assert viewport.follow(scene, view_matrix(near[1], (0.0, 0.0, 0.05)), proj, 800, 600) == 1
+    assert walks == []  # the same levels: nothing to point anew
+    assert viewport.follow(scene, far, proj, 80, 60) == 1 and walks == [1]  # every cluster coarser
+    addon.operators.handlers.on_undo()
+    assert viewport.follow(scene, far, proj, 80, 60) == 0 and walks == [1, 1]  # the meshes set again
+    viewport.follow(scene, None, None, 0, 0)
