@@ -17,6 +17,7 @@ view's maps are made again. `follow` is the entry point, also driven
 headless by the tests with a view matrix.
 """
 
+import atexit
 import traceback
 
 import bpy
@@ -134,11 +135,13 @@ def moved(view) -> bool:
 def register():
     if not bpy.app.background and not bpy.app.timers.is_registered(_tick):
         bpy.app.timers.register(_tick, first_interval=THROTTLE, persistent=True)
+    atexit.register(background_update.discard)  # Blender quitting waits for the update in flight
 
 
 def unregister():
     if bpy.app.timers.is_registered(_tick):
         bpy.app.timers.unregister(_tick)
     background_update.discard()
+    atexit.unregister(background_update.discard)
     session.set_view(None)
     _LAST_LOOK[0] = None
