@@ -15,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from . import bspline, checks
+from . import bspline, checks, vectors
 from .groom import Groom
 
 SAMPLES_T = 32  # samples along t for fitting
@@ -36,7 +36,7 @@ def resample(groom: Groom, m: int = SAMPLES_T) -> np.ndarray:
     time). The arc lengths are one cumulative sum over the groom, as before."""
     pts = groom.points.astype(np.float64)
     off = groom.offsets
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    seg = vectors.lengths(np.diff(pts, axis=0))
     seg[off[1:-1] - 1] = 0.0  # no length across the jump between strands
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     u = np.linspace(0.0, 1.0, m)
@@ -148,7 +148,7 @@ def reference_normal(tangent: np.ndarray) -> np.ndarray:
     tangent = np.asarray(tangent, np.float64)
     axis = np.eye(3)[np.argmin(np.abs(tangent), axis=-1)]
     r = np.cross(tangent, axis)
-    return r / np.linalg.norm(r, axis=-1, keepdims=True)
+    return r / vectors.lengths(r, keepdims=True)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -180,7 +180,7 @@ def rotation_minimizing_frames(points: np.ndarray, tangents: np.ndarray):
         nxt = np.where(turned, rl - (2 / np.where(turned, c2, 1.0)) * _dot(v2, rl) * v2, rl)
         nxt = np.where(moved, nxt, r[:, i])
         nxt -= _dot(nxt, tangents[:, i + 1]) * tangents[:, i + 1]
-        r[:, i + 1] = nxt / np.linalg.norm(nxt, axis=-1, keepdims=True)
+        r[:, i + 1] = nxt / vectors.lengths(nxt, keepdims=True)
     s = np.cross(tangents, r)
     return (r[0], s[0]) if single else (r, s)
 
@@ -196,7 +196,7 @@ def frames(trajectories: np.ndarray, orientation: np.ndarray, t):
     ctrl = np.asarray(trajectories, np.float64)
     pos = np.einsum("gk,ckd->cgd", bspline.basis(grid, ctrl.shape[1]), ctrl)
     tan = np.gradient(pos, grid, axis=1)
-    tan /= np.maximum(np.linalg.norm(tan, axis=2, keepdims=True), 1e-300)
+    tan /= np.maximum(vectors.lengths(tan, keepdims=True), 1e-300)
     r, s = rotation_minimizing_frames(pos, tan)
     at = np.searchsorted(grid, t)
     c = np.cos(orientation)[:, None, None]
@@ -322,8 +322,8 @@ def _macro_groups(paths: np.ndarray, sizes: np.ndarray, tolerance: float):
     centroid, so only clusters whose distance profiles already agree are aligned."""
     centroid = paths.mean(axis=1, keepdims=True)
     centred = paths - centroid
-    profile = np.linalg.norm(centred, axis=2)
-    lengths = np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(1)
+    profile = vectors.lengths(centred)
+    lengths = vectors.lengths(np.diff(paths, axis=1)).sum(1)
     macro = np.arange(len(paths))
     motions: dict[int, np.ndarray] = {}
     reps: dict[int, list[int]] = {}  # representatives by strand count: only equal counts can match

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import vectors
+
 
 class GroomError(ValueError):
     """A groom that cannot be used as given; the message names the file or strand."""
@@ -45,14 +47,14 @@ class Groom:
 
     def lengths(self) -> np.ndarray:
         """Arc length of every strand."""
-        seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        seg = vectors.lengths(np.diff(self.points, axis=0))
         inner = np.ones(len(self.points) - 1, bool)
         inner[self.offsets[1:-1] - 1] = False  # the jumps between strands
         cum = np.concatenate([[0.0], np.cumsum(np.where(inner, seg, 0.0))])
         return cum[self.offsets[1:] - 1] - cum[self.offsets[:-1]]
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.points.min(axis=0), self.points.max(axis=0)
+        return vectors.bounds(self.points)
 
 
 # A strand shorter than this share of the groom's size, or than MIN_LENGTH world

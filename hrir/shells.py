@@ -24,7 +24,7 @@ import dataclasses
 
 import numpy as np
 
-from . import bspline
+from . import bspline, vectors
 from .cluster import Clusters, frames
 
 LAYERS = 4
@@ -256,7 +256,7 @@ def tangent_spread(clusters: Clusters, t, tangents, v_core: float, crossed) -> n
         return out
     pts = _strands_at(clusters.resampled[ids], t)
     along = np.gradient(pts, t, axis=1)
-    along /= np.maximum(np.linalg.norm(along, axis=-1, keepdims=True), 1e-300)
+    along /= np.maximum(vectors.lengths(along, keepdims=True), 1e-300)
     layers, sections, ring = tangents.shape[1], tangents.shape[2], tangents.shape[3]
     ring_v = v_core + (1.0 - v_core) * np.minimum(v, 1.0)
     layer = np.clip(np.round((ring_v - v_core) / (1.0 - v_core) * layers - 0.5).astype(int), 0, layers - 1)
@@ -438,7 +438,7 @@ def _tangents(points, t, tan, scale: float):
     cluster advances) or has no length (against `scale`, the groom's largest
     |coordinate|), the trajectory's own tangent stands in."""
     along = np.gradient(points, t, axis=2)
-    norm = np.linalg.norm(along, axis=-1, keepdims=True)
+    norm = vectors.lengths(along, keepdims=True)
     axis = np.broadcast_to(tan[:, None, :, None], points.shape)
     unit = along / np.maximum(norm, 1e-300)
     ok = (norm > 1e-12 * (1.0 + scale)) & (np.einsum("...i,...i->...", unit, axis)[..., None] > 0.25)
@@ -451,7 +451,7 @@ def _normals(cos, sin, a, b, r, s, tangents):
         :, None, :, None
     ]
     grad = grad - np.einsum("...i,...i->...", grad, tangents)[..., None] * tangents
-    return grad / np.maximum(np.linalg.norm(grad, axis=-1, keepdims=True), 1e-300)
+    return grad / np.maximum(vectors.lengths(grad, keepdims=True), 1e-300)
 
 
 def _faces(count: int, layers: int, sections: int, sectors: int) -> np.ndarray:
@@ -546,7 +546,7 @@ def transformed(shells: Shells, delta: np.ndarray) -> Shells:
 
     def turn(v):
         w = v @ lin.T
-        return w / np.maximum(np.linalg.norm(w, axis=-1, keepdims=True), 1e-30)
+        return w / np.maximum(vectors.lengths(w, keepdims=True), 1e-30)
 
     profile = shells.section_profile.copy()
     profile[..., :2] *= scale
