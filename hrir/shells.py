@@ -20,7 +20,9 @@ Clusters of one macro-cluster share their representative's τ (NOTES §1).
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
+import os
 
 import numpy as np
 
@@ -36,6 +38,7 @@ GRID = 16
 ENVELOPE = 0.0  # the share of a cluster's strands the outer shell encloses; 0: the fitted ellipse
 STRAND_BLOCK = 1 << 13  # strands whose crossings are found at a time (sector_coordinates)
 GEOMETRY_BLOCK = 256  # clusters whose vertices, tangents and normals are made at a time (_geometry)
+GEOMETRY_THREADS = min(4, os.cpu_count() or 1)  # [measured] threads for _geometry's blocks
 
 
 @dataclasses.dataclass(eq=False)
@@ -409,12 +412,19 @@ def _geometry(pos, tan, r, s, a, b, theta, t, layers: int, sectors: int, v_core:
     points, tangents, normals = np.empty(shape), np.empty(shape), np.empty(shape, np.float32)
     blocks = [slice(i, min(i + GEOMETRY_BLOCK, count)) for i in range(0, count, GEOMETRY_BLOCK)]
     rings = {}
-    for k in blocks:
+
+    def place(k):
         points[k], *rings[k.start] = _vertices(pos[k], r[k], s[k], a[k], b[k], theta[k], layers, sectors, v_core)
-    scale = max(points.max(), -points.min()) if count else 0.0  # the largest |coordinate|, no temporary
-    for k in blocks:
+
+    def orient(k):
         tangents[k] = _tangents(points[k], t, tan[k], scale)
         normals[k] = _normals(*rings.pop(k.start), a[k], b[k], r[k], s[k], tangents[k])
+
+    # the blocks on a few threads (numpy's loops let go of the GIL); each writes its own clusters
+    with concurrent.futures.ThreadPoolExecutor(GEOMETRY_THREADS) as pool:
+        list(pool.map(place, blocks))
+        scale = max(points.max(), -points.min()) if count else 0.0  # the largest |coordinate|, no temporary
+        list(pool.map(orient, blocks))
     return points, tangents, normals
 
 
