@@ -4,8 +4,8 @@ the maps are made for that viewport's view; renders use the render camera.
 
 A timer (the UI only; batch renders have no viewport) reads each 3D viewport's
 view and projection matrices at most every THROTTLE seconds. Bursts of view
-changes coalesce: only the latest view is kept, and one update runs per tick,
-never more. While the view moves the maps are coarser (every cluster's
+changes coalesce: only the latest view is kept, and one update is in flight
+at a time, never more. While the view moves the maps are coarser (every cluster's
 records at the coarsest level of detail, filling the rows of the mesh it
 shows: no mesh changes; 0.64 of the update's time at 100 K strands, 1080p,
 measured), and made at their own levels on the first look that finds it at

@@ -6,7 +6,7 @@ import bpy
 import numpy as np
 
 from ..hrir import satf
-from ..operators import ownership, pipeline, session, shell_mesh
+from ..operators import background_update, ownership, pipeline, session, shell_mesh
 from .database import draw_database
 
 APPEARANCE = ("hair_colour", "k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
@@ -77,6 +77,8 @@ def draw_cost(layout, obj):
         kept += f", {state.hidden:,} unseen sections kept" if state.hidden else ""
         kept += ", coarse while the view moves" if state.coarse else ""
         layout.label(text=f"Last update {1e3 * state.seconds:.0f} ms for {state.shells.hsv_count:,} HSVs{kept}")
+        if background_update.busy():  # the viewport's update, off the UI thread
+            layout.label(text="Making the maps for the view…", icon="TIME")
         if state.shown:  # two-sided: each HSV's quad twice at level 0
             layout.label(text=f"{state.shown:,} faces shown of {2 * state.shells.hsv_count:,} (level of detail)")
             if state.levels is not None and state.levels.any():

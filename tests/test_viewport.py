@@ -258,3 +258,38 @@ def test_the_cluster_objects_are_walked_only_when_their_levels_change(addon, gro
     addon.operators.handlers.on_undo()
     assert viewport.follow(scene, far, proj, 80, 60) == 0 and walks == [1, 1]  # the meshes set again
     viewport.follow(scene, None, None, 0, 0)
+
+
+def test_the_panel_says_while_the_views_maps_are_being_made(addon, groom, monkeypatch):
+    """While the update is in flight the panel says so; once written, it says the last update."""
+    import threading
+
+    from satf_hair.operators import background_update, online, viewport
+
+    class Layout:
+        def __init__(self):
+            self.labels = []
+
+        def __getattr__(self, _):
+            return lambda *a, **k: self
+
+        def label(self, text="", **_):
+            self.labels.append(text)
+
+    def panel_lines():
+        layout = Layout()
+        addon.panels.shells.draw_cost(layout, groom)
+        return layout.labels
+
+    go, real = threading.Event(), online.make
+    monkeypatch.setattr(online, "make", lambda p: go.wait(30) and real(p))
+    side = view_matrix((1.3, 0.0, 0.1), (0.0, 0.0, 0.05))
+    assert viewport.follow(bpy.context.scene, side, perspective(math.radians(40)), 80, 60, background=True) == 1
+    assert background_update.busy() and "Making the maps for the view…" in panel_lines()
+    go.set()
+    background_update._JOB[0].thread.join()
+    background_update.settle()
+    assert "Making the maps for the view…" not in panel_lines()
+    assert any(t.startswith("Last update") for t in panel_lines())
+    monkeypatch.undo()
+    viewport.follow(bpy.context.scene, None, None, 0, 0)
