@@ -293,3 +293,34 @@ def test_the_panel_says_while_the_views_maps_are_being_made(addon, groom, monkey
     assert any(t.startswith("Last update") for t in panel_lines())
     monkeypatch.undo()
     viewport.follow(bpy.context.scene, None, None, 0, 0)
+
+
+def test_a_view_change_in_the_middle_of_an_update(addon, groom, monkeypatch):
+    """The view changes while its update is in flight: that update is written first (its maps
+    are its view's, recorded as such), then the new view's is made; the images end with the new
+    view's maps, bit for bit the synchronous path's, and no update is lost or shown for another."""
+    import threading
+
+    from satf_hair.operators import background_update, online, session, viewport
+
+    scene = bpy.context.scene
+    st = session.state_of(groom)
+    proj = perspective(math.radians(40))
+    first, second = (view_matrix(eye, (0.0, 0.0, 0.05)) for eye in ((1.3, 0.0, 0.1), (0.9, -0.9, 0.3)))
+    viewport.follow(scene, second, proj, 80, 60)
+    want = _opacity_pixels(groom)
+    viewport.follow(scene, None, None, 0, 0)
+    made = st.updates
+    go, real, keys = threading.Event(), online.make, []
+    monkeypatch.setattr(online, "make", lambda p: keys.append(p.key) or (go.wait(30) and real(p)))
+    assert viewport.follow(scene, first, proj, 80, 60, background=True) == 1
+    assert background_update.busy()
+    threading.Timer(0.2, go.set).start()  # the first update finishes while the second view waits for it
+    assert viewport.follow(scene, second, proj, 80, 60, background=True) == 1
+    assert st.updates == made + 1 and st.last == keys[0]  # the first written, for its own view
+    background_update._JOB[0].thread.join()
+    background_update.settle()
+    assert st.updates == made + 2 and st.last == keys[1] and keys[0] != keys[1]
+    np.testing.assert_array_equal(_opacity_pixels(groom), want)
+    monkeypatch.undo()
+    viewport.follow(scene, None, None, 0, 0)
