@@ -38,7 +38,7 @@ GRID = 16
 ENVELOPE = 0.0  # the share of a cluster's strands the outer shell encloses; 0: the fitted ellipse
 STRAND_BLOCK = 1 << 13  # strands whose crossings are found at a time (sector_coordinates)
 GEOMETRY_BLOCK = 256  # clusters whose vertices, tangents and normals are made at a time (_geometry)
-GEOMETRY_THREADS = min(4, os.cpu_count() or 1)  # [measured] threads for _geometry's blocks
+GEOMETRY_THREADS = min(4, os.cpu_count() or 1)  # [choice] for _geometry (2 here: the 100 K build 4.47 vs 5.11 s)
 
 
 @dataclasses.dataclass(eq=False)
