@@ -290,7 +290,7 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
             blocked["main_thread"].append(common.seconds(lambda: viewport.follow(sc, next(turn), proj, 1920, 1080)))
             started = time.perf_counter()
             look = common.seconds(lambda: viewport.follow(sc, next(turn), proj, 1920, 1080, background=True))
-            jobs._JOB[0].thread.join()  # the UI goes on meanwhile
+            jobs.wait()  # the UI goes on meanwhile
             made = time.perf_counter() - started
             upload = common.seconds(jobs.settle)
             blocked["worker_thread"].append(look + upload)
@@ -308,16 +308,12 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
 
 
 def _look_from(eye, target=(0.0, 0.0, 0.05)) -> np.ndarray:
-    """A view matrix (world to view) from eye toward target, z up."""
-    eye, target = np.asarray(eye, float), np.asarray(target, float)
-    back = (eye - target) / np.linalg.norm(eye - target)
-    right = np.cross([0.0, 0.0, 1.0], back)
-    right /= np.linalg.norm(right)
-    up = np.cross(back, right)
-    rot = np.stack([right, up, back])
-    m = np.eye(4)
-    m[:3, :3], m[:3, 3] = rot, -rot @ eye
-    return m
+    """A view matrix (world to view) from eye toward target, z up, as a viewport's region_3d has it."""
+    from mathutils import Matrix, Vector
+
+    eye, target = Vector(eye), Vector(target)
+    pose = Matrix.Translation(eye) @ (target - eye).to_track_quat("-Z", "Y").to_matrix().to_4x4()
+    return np.array(pose.inverted())
 
 
 def _sphere(centre, radius, rings=16, segments=32):

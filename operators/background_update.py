@@ -45,6 +45,13 @@ def busy() -> bool:
     return job is not None and job.thread.is_alive()
 
 
+def wait() -> None:
+    """Wait until the update in flight, if any, is made (not yet written: settle())."""
+    job = _JOB[0]
+    if job is not None:
+        job.thread.join()
+
+
 def settle() -> None:
     """Wait for the update in flight, if any, and finish it here (the main thread)."""
     job, _JOB[0] = _JOB[0], None

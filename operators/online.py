@@ -222,7 +222,6 @@ class Pending:
     plan: effects.Plan
     occluders: object
     views: dict  # update's into, cull, lod, coarser and shown
-    coarse: bool
     seconds: float = 0.0  # spent making the maps (make) and writing them (finish)
 
 
@@ -285,8 +284,7 @@ def _pending(scene, source, force: bool, occluders, coarse: bool) -> Pending | N
     _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
     _write_world(scene, s.groom_key, plan.world)
     if key == state.last and not force:
-        if state.meshes_stale:
-            _show_levels(source, state)
+        _show_levels(source, state)  # after an undo: set again
         return None
     builder = state.builder
     if state.images is None or state.images.opacity.shape[:2] != (builder.height, builder.width):
@@ -300,14 +298,14 @@ def _pending(scene, source, force: bool, occluders, coarse: bool) -> Pending | N
     if coarse:
         shown = state.levels if state.levels is not None else np.zeros(builder.shells.clusters, np.uint8)
     views = {"into": state.images, "cull": True, "lod": lod, "coarser": coarser, "shown": shown}
-    return Pending(state, key, camera, plan, occluders, views, coarse)
+    return Pending(state, key, camera, plan, occluders, views)
 
 
 def make(pending: Pending) -> satf.Maps:
     """The maps of a Pending (no bpy: the viewport runs it on a worker thread)."""
     started = time.perf_counter()
-    p = pending
-    maps = p.state.builder.update_planned(p.camera, p.plan, occluders=p.occluders, **p.views)
+    builder = pending.state.builder
+    maps = builder.update_planned(pending.camera, pending.plan, occluders=pending.occluders, **pending.views)
     pending.seconds += time.perf_counter() - started
     return maps
 
@@ -323,7 +321,7 @@ def finish(source, pending: Pending, maps: satf.Maps) -> None:
         _show_levels(source, state)
     state.last, state.skipped = pending.key, maps.skipped
     state.seconds = pending.seconds + time.perf_counter() - started
-    state.hidden, state.coarse = maps.hidden, pending.coarse
+    state.hidden, state.coarse = maps.hidden, bool(pending.views["coarser"])
     state.updates += 1
 
 
@@ -341,12 +339,12 @@ def _show_levels(source, state) -> None:
     nothing to do where they are the levels shown last and no undo came between
     (walking 3 998 cluster objects cost ~25 ms an update, measured)."""
     levels = b"" if state.levels is None else state.levels.tobytes()
-    if not state.meshes_stale and state.shown_levels == levels:
+    if state.shown_levels == levels:
         return
     collection = source.satf.shells_collection
     if collection is not None:
         state.shown = shell_mesh.show_levels(collection.objects, state.shells, state.levels)
-    state.meshes_stale, state.shown_levels = False, levels
+    state.shown_levels = levels
 
 
 def appearance_changed(source, maps: bool = False) -> None:

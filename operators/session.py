@@ -35,8 +35,8 @@ class GroomState:
     levels: np.ndarray | None = None  # each cluster's level of detail its maps were last made at (None: all 0)
     shown: int = 0  # the faces its meshes draw at those levels
     coarse: bool = False  # whether they were made coarser while the view moved (satf.MOVING_COARSER)
-    meshes_stale: bool = True  # whether the objects may show other levels' meshes (new state, an undo)
-    shown_levels: bytes | None = None  # the levels the objects were last pointed at (levels' bytes)
+    # the levels the objects were last pointed at (levels' bytes), None: not known (new state, an undo)
+    shown_levels: bytes | None = None
 
 
 _STATE: dict[str, GroomState] = {}
@@ -137,7 +137,7 @@ def handlers_held():
 def meshes_changed() -> None:
     """An undo or redo may have put other levels' meshes on the shells' objects."""
     for state in _STATE.values():
-        state.meshes_stale = True
+        state.shown_levels = None
 
 
 def drop_all() -> None:

@@ -156,7 +156,7 @@ def test_the_timers_maps_are_made_off_the_ui_thread_and_written_when_settled(add
     viewport.follow(scene, other, proj, 80, 60)
     made, before = st.updates, _opacity_pixels(groom)
     assert viewport.follow(scene, side, proj, 80, 60, background=True) == 1
-    background_update._JOB[0].thread.join()  # made, not yet written
+    background_update.wait()  # made, not yet written
     assert st.updates == made and np.array_equal(_opacity_pixels(groom), before)
     background_update.settle()
     assert st.updates == made + 1 and not background_update.busy()
@@ -287,7 +287,7 @@ def test_the_panel_says_while_the_views_maps_are_being_made(addon, groom, monkey
     assert viewport.follow(bpy.context.scene, side, perspective(math.radians(40)), 80, 60, background=True) == 1
     assert background_update.busy() and "Making the maps for the view…" in panel_lines()
     go.set()
-    background_update._JOB[0].thread.join()
+    background_update.wait()
     background_update.settle()
     assert "Making the maps for the view…" not in panel_lines()
     assert any(t.startswith("Last update") for t in panel_lines())
@@ -318,7 +318,7 @@ def test_a_view_change_in_the_middle_of_an_update(addon, groom, monkeypatch):
     threading.Timer(0.2, go.set).start()  # the first update finishes while the second view waits for it
     assert viewport.follow(scene, second, proj, 80, 60, background=True) == 1
     assert st.updates == made + 1 and st.last == keys[0]  # the first written, for its own view
-    background_update._JOB[0].thread.join()
+    background_update.wait()
     background_update.settle()
     assert st.updates == made + 2 and st.last == keys[1] and keys[0] != keys[1]
     np.testing.assert_array_equal(_opacity_pixels(groom), want)
