@@ -297,6 +297,7 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
             blocked["worker_wall"].append(made + upload)
         viewport.follow(sc, None, None, 0, 0)
         clusters = len(obj.satf.shells_collection.objects)
+        drag = {ui: _lamp_drag(sc, addon.operators.handlers, jobs, ui) for ui in (False, True)}
     ms = {k: 1e3 * statistics.median(v) for k, v in blocked.items()}
     name = f"viewport{strands // 1000}k"
     return {
@@ -304,6 +305,45 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
         f"{name}_ui_blocked_ms_worker_thread": ms["worker_thread"],
         f"{name}_update_wall_ms_worker_thread": ms["worker_wall"],
         f"{name}_clusters": clusters,
+        **{f"{name}_lamp_drag_{k}_in_step": v for k, v in drag[False].items()},
+        **{f"{name}_lamp_drag_{k}_worker_thread": v for k, v in drag[True].items()},
+    }
+
+
+def _lamp_drag(sc, handlers, jobs, ui: bool, steps: int = 12) -> dict:
+    """A lamp dragged (a depsgraph update every 1/60 s, as a mouse drag gives them):
+    the UI's wait a step (the handler, and in the UI path the timer's
+    refresh_wanted when no maps are in flight, as it runs there) and how long
+    after the last step's update its maps are written, with the handlers' maps made in
+    step or off the UI thread (handlers.in_ui, which the UI alone says)."""
+    import bpy
+
+    light = next(o for o in sc.objects if o.type == "LIGHT")
+    z, real = light.location.z, handlers.in_ui
+    handlers.in_ui = lambda: ui
+    try:
+        waits = []
+        for i in range(steps):
+            time.sleep(1 / 60)  # the mouse's next move
+            light.location.z = z + 0.02 * (i + 1)
+            last = time.perf_counter()
+            wait = common.seconds(bpy.context.view_layer.update)
+            if ui and not jobs.busy():
+                wait += common.seconds(handlers.refresh_wanted)  # the timer's tick, due now
+            waits.append(wait)
+        while handlers._WANTED or jobs.busy():  # the timer's ticks until the last place's maps are made
+            jobs.wait()
+            handlers.refresh_wanted()
+        jobs.settle()
+        behind = time.perf_counter() - last
+    finally:
+        handlers.in_ui = real
+        light.location.z = z
+        bpy.context.view_layer.update()
+    return {
+        "ui_blocked_ms_median": 1e3 * statistics.median(waits),
+        "ui_blocked_ms_max": 1e3 * max(waits),
+        "maps_behind_ms": 1e3 * behind,
     }
 
 

@@ -1,4 +1,4 @@
-"""The viewport's maps made off the UI thread (issue 13: an artist orbiting a
+"""The viewport's and the handlers' maps made off the UI thread (issue 13: an artist
 100 K-strand groom): one update at a time runs on a worker thread (numpy and
 the native library only, no bpy; the library's calls release the GIL), and
 its maps are written into the images on the main thread once it is done, so

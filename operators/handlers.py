@@ -1,21 +1,31 @@
 """The handlers that keep every groom's maps in step: after a depsgraph update
 (the camera, a light or the hair changed), before each frame and render, on
-load and save; and the repair of copies and hand deletions they run first."""
+load and save; and the repair of copies and hand deletions they run first.
+
+In Blender's UI a depsgraph update's maps (a lamp dragged, a slider, the
+camera moved, a new frame in playback) are made off the UI thread
+(operators/maps_job.py), as the viewport's are: the UI waits only for their
+upload. Updates that come while maps are in flight are merged into one
+refresh, made once those are written (refresh_wanted, a timer), so a drag
+never queues a refresh a step. Renders and batch runs make theirs in step."""
 
 import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
-from . import online, scene_read, session
+from . import background_update, maps_job, online, scene_read, session
 
 
-def _refresh_all(scene, moved=None, changed=None) -> None:
+def _refresh_all(scene, moved=None, changed=None, background: bool = False) -> None:
     """Refresh every groom of the scene; `moved(source)` says whether its hair may
     have changed (then the digest decides whether to fit again); `changed` the
     objects the depsgraph updated (None: not known), so that other objects' meshes
-    are not read again. The occluders are read once for all grooms."""
+    are not read again. The occluders are read once for all grooms.
+    `background`: the maps are made on the worker thread (operators/maps_job.py)
+    and written at the next settle; a fit again stays here."""
     if session.busy():
         return
+    pending = []
     with session.handlers_held():
         occluders = None
         for source in session.grooms(scene):
@@ -28,12 +38,68 @@ def _refresh_all(scene, moved=None, changed=None) -> None:
                         online.follow(scene, source, state)
                 if occluders is None:
                     occluders = online.scene_occluders(scene, changed)
-                online.refresh(scene, source, occluders=occluders)
+                if not background:
+                    online.refresh(scene, source, occluders=occluders)
+                elif (p := online.prepare(scene, source, occluders=occluders)) is not None:
+                    pending.append((source.name, p))
+                    continue  # its problem is said once its maps are made
             except online.REFRESH_FAILURES as exc:  # no camera, hair that cannot be fitted, a cache it cannot write
-                session.set_problem(source, str(exc))
-                print(f"SATF Hair: '{source.name}' not refreshed: {exc}")
+                _said(source.name, exc)
             else:
-                session.set_problem(source, None)
+                _said(source.name, None)
+    if pending:
+        maps_job.start(pending, _said)
+
+
+def _said(name: str, refusal) -> None:
+    """How a groom's refresh fared, on its panel (and the console): a refusal, or None."""
+    source = bpy.data.objects.get(name)
+    if source is not None:
+        session.set_problem(source, None if refusal is None else str(refusal))
+    if refusal is not None:
+        print(f"SATF Hair: '{name}' not refreshed: {refusal}")
+
+
+POLL = 0.02  # seconds between two asks whether the update in flight is done (viewport.POLL's)
+# scene name -> [objects whose hair may have moved, objects updated (None: not known)] since the
+# maps in flight started: one refresh for all of them once they are written (a drag is many updates)
+_WANTED: dict[str, list] = {}
+
+
+def in_ui() -> bool:
+    """Whether the handlers' maps are made off the UI thread: in Blender's UI
+    (a timer runs), outside renders (whose frames wait for their maps)."""
+    return not bpy.app.background and not session.rendering()
+
+
+def _refresh_soon(scene, touched: set, updated: set | None) -> None:
+    """Refresh the scene's grooms for an update or a frame: `touched` names the
+    objects whose hair may have moved, `updated` those the depsgraph updated
+    (None: not known). In the UI their maps are made off the UI thread, and
+    while maps are in flight the refresh is kept, merged with any kept before
+    it, and made by refresh_wanted once those are written."""
+    if not (in_ui() and (background_update.busy() or scene.name in _WANTED)):
+        _refresh_all(scene, lambda source: source.name in touched, updated, background=in_ui())
+        return
+    wanted = _WANTED.setdefault(scene.name, [set(), set()])
+    wanted[0] |= touched
+    wanted[1] = None if updated is None or wanted[1] is None else wanted[1] | updated
+    if not bpy.app.background and not bpy.app.timers.is_registered(refresh_wanted):
+        bpy.app.timers.register(refresh_wanted, first_interval=POLL)
+
+
+def refresh_wanted():
+    """The timer (and the tests): once no update is in flight, the refreshes kept
+    meanwhile are made, one for all of each scene's; polls while one is."""
+    if background_update.busy():
+        return POLL
+    wanted = dict(_WANTED)
+    _WANTED.clear()
+    for name, (touched, updated) in wanted.items():
+        scene = bpy.data.scenes.get(name)
+        if scene is not None:
+            _refresh_all(scene, lambda source, t=touched: source.name in t, updated, background=in_ui())
+    return None
 
 
 _CENSUS = [None]  # objects and collections at the last reconcile
@@ -63,12 +129,13 @@ def on_depsgraph_update(scene, depsgraph):
     if not session.busy():
         with session.handlers_held():
             _reconcile(force=collections)
-    _refresh_all(scene, lambda source: source.name in touched, updated)
+    _refresh_soon(scene, touched, updated)
 
 
 @persistent
 def on_frame_change(scene, depsgraph=None):
-    _refresh_all(scene, lambda source: online.animated(scene, source)["hair"])
+    """A new frame (playback, a scrub, a render's): the grooms whose hair is animated may fit again."""
+    _refresh_soon(scene, {s.name for s in session.grooms(scene) if online.animated(scene, s)["hair"]}, None)
 
 
 @persistent
@@ -94,6 +161,7 @@ def on_undo(*_):
 
 @persistent
 def on_load(*_):
+    _WANTED.clear()  # the scenes they named are gone
     session.clear()
     scene_read.forget_occluders()
     _reconcile(force=True)
@@ -135,4 +203,7 @@ def unregister_handlers():
     for handlers, fn in HANDLERS:
         while fn in handlers:
             handlers.remove(fn)
+    if bpy.app.timers.is_registered(refresh_wanted):
+        bpy.app.timers.unregister(refresh_wanted)
+    _WANTED.clear()
     session.drop_all()

@@ -23,7 +23,7 @@ import traceback
 import bpy
 import numpy as np
 
-from . import background_update, online, scene_read, session
+from . import background_update, maps_job, online, scene_read, session
 
 THROTTLE = 0.1  # seconds between two looks at the viewports
 POLL = 0.02  # seconds between two asks whether the update in flight is done
@@ -72,34 +72,14 @@ def follow(
         except online.REFRESH_FAILURES as exc:
             print(f"SATF Hair: '{source.name}' not refreshed for the view: {exc}")
     if pending:
-        background_update.start(lambda: _make_all(pending), lambda made: _finish_all(pending, made))
+        maps_job.start(pending, _said)
     return remade + len(pending)
 
 
-def _make_all(pending) -> list:
-    """The worker thread: each groom's maps, or the failure that stopped them."""
-    made = []
-    for _, p in pending:
-        try:
-            made.append(online.make(p))
-        except online.REFRESH_FAILURES as exc:
-            made.append(exc)
-    return made
-
-
-def _finish_all(pending, made) -> None:
-    """The main thread: each groom's maps written, unless its object or its
-    session state went away meanwhile (those maps are dropped)."""
-    if isinstance(made, BaseException):
-        raise made  # not a refusal: a fault, shown where it can be seen
-    for (name, p), maps in zip(pending, made, strict=True):
-        source = bpy.data.objects.get(name)
-        if source is None or session.state_of(source) is not p.state:
-            continue
-        if isinstance(maps, BaseException):
-            print(f"SATF Hair: '{name}' not refreshed for the view: {maps}")
-        else:
-            online.finish(source, p, maps)
+def _said(name: str, refusal) -> None:
+    """How a groom's maps for the view fared: a refusal is said, as the synchronous path says it."""
+    if refusal is not None:
+        print(f"SATF Hair: '{name}' not refreshed for the view: {refusal}")
 
 
 def _tick():

@@ -77,8 +77,8 @@ def draw_cost(layout, obj):
         kept += f", {state.hidden:,} unseen sections kept" if state.hidden else ""
         kept += ", coarse while the view moves" if state.coarse else ""
         layout.label(text=f"Last update {1e3 * state.seconds:.0f} ms for {state.shells.hsv_count:,} HSVs{kept}")
-        if background_update.busy():  # the viewport's update, off the UI thread
-            layout.label(text="Making the maps for the view…", icon="TIME")
+        if background_update.busy():  # the viewport's or the handlers' update, off the UI thread
+            layout.label(text="Making the maps…", icon="TIME")
         if state.shown:  # two-sided: each HSV's quad twice at level 0
             layout.label(text=f"{state.shown:,} faces shown of {2 * state.shells.hsv_count:,} (level of detail)")
             if state.levels is not None and state.levels.any():

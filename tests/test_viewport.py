@@ -285,11 +285,11 @@ def test_the_panel_says_while_the_views_maps_are_being_made(addon, groom, monkey
     monkeypatch.setattr(online, "make", lambda p: go.wait(30) and real(p))
     side = view_matrix((1.3, 0.0, 0.1), (0.0, 0.0, 0.05))
     assert viewport.follow(bpy.context.scene, side, perspective(math.radians(40)), 80, 60, background=True) == 1
-    assert background_update.busy() and "Making the maps for the view…" in panel_lines()
+    assert background_update.busy() and "Making the maps…" in panel_lines()
     go.set()
     background_update.wait()
     background_update.settle()
-    assert "Making the maps for the view…" not in panel_lines()
+    assert "Making the maps…" not in panel_lines()
     assert any(t.startswith("Last update") for t in panel_lines())
     monkeypatch.undo()
     viewport.follow(bpy.context.scene, None, None, 0, 0)
@@ -324,3 +324,87 @@ def test_a_view_change_in_the_middle_of_an_update(addon, groom, monkeypatch):
     np.testing.assert_array_equal(_opacity_pixels(groom), want)
     monkeypatch.undo()
     viewport.follow(scene, None, None, 0, 0)
+
+
+def _lamp_maps(groom, z: float) -> np.ndarray:
+    """The opacity image after the scene's lamp is put at height z, refreshed in step."""
+    light = next(o for o in bpy.context.scene.objects if o.type == "LIGHT")
+    light.location.z = z
+    bpy.context.view_layer.update()
+    return _opacity_pixels(groom)
+
+
+def test_a_lamp_moved_in_the_ui_gets_its_maps_off_the_ui_thread(addon, groom, monkeypatch):
+    """In the UI a depsgraph update's maps (a lamp moved) are made on the worker thread and
+    written when settled: the same maps, bit for bit, as the handler makes in step."""
+    from satf_hair.operators import background_update, handlers, session
+
+    st = session.state_of(groom)
+    light = next(o for o in bpy.context.scene.objects if o.type == "LIGHT")
+    z = light.location.z
+    want = _lamp_maps(groom, z + 0.4)
+    before = _lamp_maps(groom, z)
+    assert not np.array_equal(want, before)  # the lamp's height shows in the maps
+    monkeypatch.setattr(handlers, "in_ui", lambda: True)
+    made = st.updates
+    light.location.z = z + 0.4
+    bpy.context.view_layer.update()
+    background_update.wait()  # made, not yet written
+    assert st.updates == made and np.array_equal(_opacity_pixels(groom), before)
+    background_update.settle()
+    assert st.updates == made + 1 and session.problem_of(groom) is None
+    np.testing.assert_array_equal(_opacity_pixels(groom), want)
+
+
+def test_a_lamp_dragged_while_maps_are_in_flight_gets_one_refresh_for_its_last_place(addon, groom, monkeypatch):
+    """A drag is many depsgraph updates: those that come while maps are in flight do not wait
+    for them; they merge into one refresh, made once those maps are written, for the lamp's
+    last place (bit for bit the maps made in step there)."""
+    import threading
+
+    from satf_hair.operators import background_update, handlers, online, session
+
+    st = session.state_of(groom)
+    light = next(o for o in bpy.context.scene.objects if o.type == "LIGHT")
+    z = light.location.z
+    want = _lamp_maps(groom, z + 0.6)
+    _lamp_maps(groom, z)
+    monkeypatch.setattr(handlers, "in_ui", lambda: True)
+    go, real, made_for = threading.Event(), online.make, []
+    monkeypatch.setattr(online, "make", lambda p: made_for.append(p.key) or (go.wait(30) and real(p)))
+    made = st.updates
+    for step in (0.2, 0.4, 0.6):
+        light.location.z = z + step
+        bpy.context.view_layer.update()  # returns while the first step's maps are held in flight
+        assert background_update.busy()
+    assert len(made_for) == 1 and bpy.context.scene.name in handlers._WANTED
+    assert handlers.refresh_wanted() == handlers.POLL  # still in flight: asked again later
+    go.set()
+    background_update.wait()
+    assert handlers.refresh_wanted() is None and not handlers._WANTED  # the first written, the last started
+    assert st.updates == made + 1 and len(made_for) == 2
+    background_update.wait()
+    background_update.settle()
+    assert st.updates == made + 2
+    np.testing.assert_array_equal(_opacity_pixels(groom), want)
+
+
+def test_a_refusal_in_the_handlers_worker_is_said_on_the_groom(addon, groom, monkeypatch, capsys):
+    """A refresh refused on the worker thread names its reason on the groom (its panel), as in step."""
+    from satf_hair.operators import background_update, handlers, online, session
+
+    def refused(pending):
+        raise ValueError("a refusal")
+
+    monkeypatch.setattr(handlers, "in_ui", lambda: True)
+    monkeypatch.setattr(online, "make", refused)
+    light = next(o for o in bpy.context.scene.objects if o.type == "LIGHT")
+    light.location.z += 0.3
+    bpy.context.view_layer.update()
+    background_update.settle()
+    assert session.problem_of(groom) == "a refusal"
+    assert "not refreshed: a refusal" in capsys.readouterr().out
+    monkeypatch.undo()
+    light.location.z -= 0.3
+    bpy.context.view_layer.update()
+    assert session.problem_of(groom) is None
