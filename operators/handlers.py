@@ -134,7 +134,8 @@ def on_depsgraph_update(scene, depsgraph):
 
 @persistent
 def on_frame_change(scene, depsgraph=None):
-    """A new frame (playback, a scrub, a render's): the grooms whose hair is animated may fit again."""
+    """A new frame (playback, a scrub, a render's), once evaluated (frame_change_post: the camera,
+    lamps and hair where the frame puts them): the grooms whose hair is animated may fit again."""
     _refresh_soon(scene, {s.name for s in session.grooms(scene) if online.animated(scene, s)["hair"]}, None)
 
 
@@ -182,7 +183,7 @@ def on_save(*_):
 
 HANDLERS = (
     (bpy.app.handlers.depsgraph_update_post, on_depsgraph_update),
-    (bpy.app.handlers.frame_change_pre, on_frame_change),
+    (bpy.app.handlers.frame_change_post, on_frame_change),
     (bpy.app.handlers.render_pre, on_render_pre),
     (bpy.app.handlers.render_post, on_render_done),
     (bpy.app.handlers.render_cancel, on_render_done),

@@ -408,3 +408,31 @@ def test_a_refusal_in_the_handlers_worker_is_said_on_the_groom(addon, groom, mon
     light.location.z -= 0.3
     bpy.context.view_layer.update()
     assert session.problem_of(groom) is None
+
+
+def test_a_new_frame_in_the_ui_gets_its_maps_off_the_ui_thread(addon, groom, monkeypatch):
+    """Playback in the UI: an animated camera's new frame has its maps made on the worker
+    thread and written when settled, the same as the frame's maps made in step; and those are
+    the frame's own camera's (the handler runs once the frame is evaluated: before it, as
+    frame_change_pre, it read the camera where the last frame left it and the maps lagged one)."""
+    from satf_hair.operators import background_update, handlers, session
+
+    scene = bpy.context.scene
+    cam = scene.camera
+    cam.keyframe_insert("location", frame=1)
+    cam.location.x += 0.3
+    cam.keyframe_insert("location", frame=10)
+    scene.frame_set(10)
+    want = _opacity_pixels(groom)
+    scene.frame_set(1)
+    before = _opacity_pixels(groom)
+    assert not np.array_equal(want, before)
+    st = session.state_of(groom)
+    monkeypatch.setattr(handlers, "in_ui", lambda: True)
+    made = st.updates
+    scene.frame_set(10)
+    background_update.wait()
+    assert st.updates == made and np.array_equal(_opacity_pixels(groom), before)
+    background_update.settle()
+    assert st.updates == made + 1
+    np.testing.assert_array_equal(_opacity_pixels(groom), want)
