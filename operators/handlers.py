@@ -90,8 +90,9 @@ def _refresh_soon(scene, touched: set, updated: set | None) -> None:
 
 def refresh_wanted():
     """The timer (and the tests): once no update is in flight, the refreshes kept
-    meanwhile are made, one for all of each scene's; polls while one is."""
-    if background_update.busy():
+    meanwhile are made, one for all of each scene's; polls while one is, and
+    while a render runs (its render_pre made the render's maps)."""
+    if background_update.busy() or session.rendering():
         return POLL
     wanted = dict(_WANTED)
     _WANTED.clear()

@@ -436,3 +436,18 @@ def test_a_new_frame_in_the_ui_gets_its_maps_off_the_ui_thread(addon, groom, mon
     background_update.settle()
     assert st.updates == made + 1
     np.testing.assert_array_equal(_opacity_pixels(groom), want)
+
+
+def test_refreshes_kept_for_later_wait_while_a_render_runs(addon, groom, monkeypatch):
+    """A refresh kept while maps were in flight is not made during a render (its render_pre made
+    the render's maps in step): the timer asks again, and makes it once the render is done."""
+    from satf_hair.operators import handlers
+
+    scene = bpy.context.scene
+    made = []
+    handlers.on_render_pre(scene)
+    monkeypatch.setattr(handlers, "_refresh_all", lambda *args, **kw: made.append(args[0].name))
+    handlers._WANTED[scene.name] = [set(), {"Light"}]  # as a drag's update kept while maps were in flight
+    assert handlers.refresh_wanted() == handlers.POLL and scene.name in handlers._WANTED and not made
+    handlers.on_render_done(scene)
+    assert handlers.refresh_wanted() is None and not handlers._WANTED and made == [scene.name]
