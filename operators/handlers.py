@@ -16,8 +16,8 @@ from bpy.app.handlers import persistent
 from . import background_update, maps_job, online, scene_read, session
 
 
-def _refresh_all(scene, moved=None, changed=None, background: bool = False) -> None:
-    """Refresh every groom of the scene; `moved(source)` says whether its hair may
+def _refresh_all(scene, touched: set, changed=None, background: bool = False) -> None:
+    """Refresh every groom of the scene; `touched` names the objects whose hair may
     have changed (then the digest decides whether to fit again); `changed` the
     objects the depsgraph updated (None: not known), so that other objects' meshes
     are not read again. The occluders are read once for all grooms.
@@ -25,30 +25,26 @@ def _refresh_all(scene, moved=None, changed=None, background: bool = False) -> N
     and written at the next settle; a fit again stays here."""
     if session.busy():
         return
-    pending = []
     with session.handlers_held():
-        occluders = None
+        occluders, pending = None, []
         for source in session.grooms(scene):
             try:
                 state = session.state_of(source)
-                if state is not None and moved is not None and moved(source):
+                if state is not None and source.name in touched:
                     if session.hair_digest(source, bpy.context.evaluated_depsgraph_get()) != state.hair:
                         online.refit(scene, source)
                     elif not np.allclose(np.array(source.matrix_world), state.matrix, rtol=0, atol=1e-9):
                         online.follow(scene, source, state)
                 if occluders is None:
                     occluders = online.scene_occluders(scene, changed)
-                if not background:
-                    online.refresh(scene, source, occluders=occluders)
-                elif (p := online.prepare(scene, source, occluders=occluders)) is not None:
+                if (p := online.prepare(scene, source, occluders=occluders)) is not None:
                     pending.append((source.name, p))
                     continue  # its problem is said once its maps are made
             except online.REFRESH_FAILURES as exc:  # no camera, hair that cannot be fitted, a cache it cannot write
                 _said(source.name, exc)
             else:
                 _said(source.name, None)
-    if pending:
-        maps_job.start(pending, _said)
+        maps_job.make(pending, _said, background)
 
 
 def _said(name: str, refusal) -> None:
@@ -79,7 +75,7 @@ def _refresh_soon(scene, touched: set, updated: set | None) -> None:
     while maps are in flight the refresh is kept, merged with any kept before
     it, and made by refresh_wanted once those are written."""
     if not (in_ui() and (background_update.busy() or scene.name in _WANTED)):
-        _refresh_all(scene, lambda source: source.name in touched, updated, background=in_ui())
+        _refresh_all(scene, touched, updated, background=in_ui())
         return
     wanted = _WANTED.setdefault(scene.name, [set(), set()])
     wanted[0] |= touched
@@ -99,7 +95,7 @@ def refresh_wanted():
     for name, (touched, updated) in wanted.items():
         scene = bpy.data.scenes.get(name)
         if scene is not None:
-            _refresh_all(scene, lambda source, t=touched: source.name in t, updated, background=in_ui())
+            _refresh_all(scene, touched, updated, background=in_ui())
     return None
 
 
@@ -137,7 +133,7 @@ def on_depsgraph_update(scene, depsgraph):
 def on_frame_change(scene, depsgraph=None):
     """A new frame (playback, a scrub, a render's), once evaluated (frame_change_post: the camera,
     lamps and hair where the frame puts them): the grooms whose hair is animated may fit again."""
-    _refresh_soon(scene, {s.name for s in session.grooms(scene) if online.animated(scene, s)["hair"]}, None)
+    _refresh_soon(scene, {s.name for s in session.grooms(scene) if online.hair_moves(s)}, None)
 
 
 @persistent

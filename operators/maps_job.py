@@ -1,9 +1,9 @@
-"""Every groom's refresh made off the UI thread as one job (operators/
-background_update.py): online.prepare's Pendings on the main thread, their
-maps on the worker (online.make: no bpy), each written by online.finish on
-the main thread once settled. The viewport's follow and the handlers' refreshes
-(a lamp dragged, a slider) both start theirs here; `report(name, refusal)`
-says how each groom fared (None: its maps written)."""
+"""The maps of every groom's refresh, made in step or off the UI thread as one
+job (operators/background_update.py): online.prepare's Pendings on the main
+thread, their maps made (online.make: no bpy) here or on the worker, each
+written by online.finish on the main thread. The viewport's follow and the
+handlers' refreshes (a lamp dragged, a slider) both make theirs here;
+`report(name, refusal)` says how each groom fared (None: its maps written)."""
 
 from collections.abc import Callable
 
@@ -14,10 +14,15 @@ from . import background_update, online, session
 Report = Callable[[str, BaseException | None], None]
 
 
-def start(pending: list, report: Report) -> None:
-    """Make the maps of `pending` ((object name, online.Pending) pairs) on the
-    worker thread; they are written at the next settle."""
-    background_update.start(lambda: _make_all(pending), lambda made: _finish_all(pending, made, report))
+def make(pending: list, report: Report, background: bool) -> None:
+    """Make and write the maps of `pending` ((object name, online.Pending) pairs);
+    `background`: made on the worker thread and written at the next settle."""
+    if not pending:
+        return
+    if background:
+        background_update.start(lambda: _make_all(pending), lambda made: _finish_all(pending, made, report))
+    else:
+        _finish_all(pending, _make_all(pending), report)
 
 
 def _make_all(pending) -> list:

@@ -172,16 +172,22 @@ def _write_world(scene, key: str, world) -> bool:
 
 def animated(scene, source) -> dict:
     """Which of camera, lights and hair have animation (the planner's 'moves')."""
-
-    def moves(obj):
-        return obj is not None and (obj.animation_data is not None and obj.animation_data.action is not None)
-
     lights = [o for o in scene.objects if o.type == "LIGHT"]
     return {
-        "camera": moves(scene.camera),
-        "lights": any(moves(o) or moves(o.data) for o in lights),
-        "hair": moves(source) or bool(source.modifiers),
+        "camera": _has_action(scene.camera),
+        "lights": any(_has_action(o) or _has_action(o.data) for o in lights),
+        "hair": hair_moves(source),
     }
+
+
+def hair_moves(source) -> bool:
+    """Whether the groom's curves may change from frame to frame (animated, or
+    modifiers): the frame handler's question, without animated()'s walk of the lights."""
+    return _has_action(source) or bool(source.modifiers)
+
+
+def _has_action(obj) -> bool:
+    return obj is not None and obj.animation_data is not None and obj.animation_data.action is not None
 
 
 def refresh(scene, source, force: bool = False, occluders=None, coarse: bool = False) -> bool:

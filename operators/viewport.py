@@ -56,7 +56,6 @@ def follow(
     session.set_view(
         None if view_matrix is None else scene_read.camera_of_view(view_matrix, window_matrix, width, height)
     )
-    remade = 0
     occluders = None
     pending = []
     for source in session.grooms(scene):
@@ -65,19 +64,16 @@ def follow(
                 occluders = scene_read.last_occluders(scene)
             if occluders is None:
                 occluders = online.scene_occluders(scene, changed=set())
-            if not background:
-                remade += bool(online.refresh(scene, source, occluders=occluders, coarse=moving))
-            elif (p := online.prepare(scene, source, occluders=occluders, coarse=moving)) is not None:
+            if (p := online.prepare(scene, source, occluders=occluders, coarse=moving)) is not None:
                 pending.append((source.name, p))
         except online.REFRESH_FAILURES as exc:
-            print(f"SATF Hair: '{source.name}' not refreshed for the view: {exc}")
-    if pending:
-        maps_job.start(pending, _said)
-    return remade + len(pending)
+            _said(source.name, exc)
+    maps_job.make(pending, _said, background)
+    return len(pending)
 
 
 def _said(name: str, refusal) -> None:
-    """How a groom's maps for the view fared: a refusal is said, as the synchronous path says it."""
+    """How a groom's maps for the view fared: a refusal is said (in step or off the UI thread alike)."""
     if refusal is not None:
         print(f"SATF Hair: '{name}' not refreshed for the view: {refusal}")
 
