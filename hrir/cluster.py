@@ -135,7 +135,10 @@ def _direct_kmeans(x: np.ndarray, k: int, seed: int, iterations: int = 25) -> np
         if iteration > 0 and changed * 1000 < len(fit):
             break
         counts = np.bincount(labels, minlength=k)
-        sums = np.stack([np.bincount(labels, weights=fit[:, d], minlength=k) for d in range(x.shape[1])], axis=1)
+        # every dimension's sums in one bincount (key: label x dims + dimension), each summed in point order
+        dims = x.shape[1]
+        keys = (labels[:, None] * dims + np.arange(dims)[None, :]).ravel()
+        sums = np.bincount(keys, weights=fit.ravel(), minlength=k * dims).reshape(k, dims)
         filled = counts > 0
         c[filled] = sums[filled] / counts[filled, None]
     if len(fit) < n:
@@ -197,8 +200,9 @@ def frames(trajectories: np.ndarray, orientation: np.ndarray, t):
     pos = np.einsum("gk,ckd->cgd", bspline.basis(grid, ctrl.shape[1]), ctrl)
     tan = np.gradient(pos, grid, axis=1)
     tan /= np.maximum(vectors.lengths(tan, keepdims=True), 1e-300)
-    r, s = rotation_minimizing_frames(pos, tan)
     at = np.searchsorted(grid, t)
+    end = int(at.max()) + 1 if len(at) else 1  # marched only as far as t reaches (t = [0] needs no march)
+    r, s = rotation_minimizing_frames(pos[:, :end], tan[:, :end])
     c = np.cos(orientation)[:, None, None]
     sn = np.sin(orientation)[:, None, None]
     r, s = r[:, at], s[:, at]

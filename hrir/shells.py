@@ -131,14 +131,22 @@ def _strands_at(resampled: np.ndarray, t: np.ndarray) -> np.ndarray:
     return resampled[:, lo] * (1.0 - w) + resampled[:, lo + 1] * w
 
 
-def sector_coordinates(clusters: Clusters, t: np.ndarray, strands: np.ndarray | None = None):
+def _along(clusters: Clusters, t: np.ndarray):
+    """Every cylinder at t: positions, tangents, the frame's r and s (each
+    C x len(t) x 3) and A, B, θ (each C x len(t)); made once a build, for the
+    meshes and the sector features alike."""
+    cyl = clusters.cylinders
+    trajectories, orientations = np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl])
+    return (*frames(trajectories, orientations.astype(np.float64), t), *_profiles(clusters, t))
+
+
+def sector_coordinates(clusters: Clusters, t: np.ndarray, strands: np.ndarray | None = None, along=None):
     """Every strand's crossing of every cross section t_i in ellipse coordinates:
     (v, u) each strands x len(t), v = 1 on the ellipse, u ∈ [0, 2π) measured from
-    the phase θ(t_i) as in eq. 1. `strands` limits it to those strand ids."""
+    the phase θ(t_i) as in eq. 1. `strands` limits it to those strand ids;
+    `along`: _along(clusters, t), when the caller has it."""
     ids = np.arange(clusters.groom.strand_count) if strands is None else np.asarray(strands)
-    cyl = clusters.cylinders
-    pos, _, r, s = frames(np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl], np.float64), t)
-    a, b, theta = _profiles(clusters, t)
+    pos, _, r, s, a, b, theta = _along(clusters, t) if along is None else along
     v, u = np.empty((len(ids), len(t))), np.empty((len(ids), len(t)))
     for at in range(0, len(ids), STRAND_BLOCK):  # a block of strands at a time: its temporaries stay a few MB
         k = slice(at, at + STRAND_BLOCK)
@@ -205,7 +213,7 @@ def _envelopes(clusters, v, ids, quantile: float) -> np.ndarray:
     return out[clusters.macro]
 
 
-def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile=0.0):
+def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile=0.0, along=None):
     """τ (C x L x S x U x 3), crossing counts, the count of crossings beyond the
     envelope, the envelope (C): the shells' outer radius in units of the
     fitted ellipse (`_envelopes`), and the crossings (strand ids, v within the
@@ -216,11 +224,12 @@ def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile
     inner strands outward keeps every strand's density instead of dropping
     it]; crossings outside the fitted ellipse (v > 1) count at the outer
     boundary. A strand counts in the one sector its centre falls in, as in the
-    DB, whose sectors hold only the strands centred in them."""
+    DB, whose sectors hold only the strands centred in them. `along` as
+    sector_coordinates'."""
     count, sections = clusters.count, len(t)
     reps = np.flatnonzero(clusters.macro == np.arange(count))
     ids = np.flatnonzero(np.isin(clusters.labels, reps))
-    v, u = sector_coordinates(clusters, t, ids)
+    v, u = sector_coordinates(clusters, t, ids, along)
     envelope = _envelopes(clusters, v, ids, quantile)
     v = v / envelope[clusters.labels[ids]][:, None]
     clamped = int((v > 1.0).sum())
@@ -355,14 +364,13 @@ def build(
     for w in (width.min(), width.max()):
         _check(layers, sections, sectors, v_core, float(w), grid)
     t = np.linspace(0.0, 1.0, sections)
-    cyl = clusters.cylinders
-    pos, tan, r, s = frames(np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl]), t)
-    a, b, theta = _profiles(clusters, t)
+    along = _along(clusters, t)
+    pos, tan, r, s, a, b, theta = along
     tau, crossings, clamped, reach, crossed = _sector_features(
-        clusters, t, layers, sectors, v_core, width, grid, envelope
+        clusters, t, layers, sectors, v_core, width, grid, envelope, along
     )
     a, b = a * reach[:, None], b * reach[:, None]
-    points, tangents, normals = _geometry(pos, tan, r, s, a, b, theta, t, layers, sectors, v_core)
+    points32, tangents, tangents32, normals = _geometry(pos, tan, r, s, a, b, theta, t, layers, sectors, v_core)
     atlas = _atlas(clusters.count)
     out = Shells(
         layers=layers,
@@ -371,8 +379,8 @@ def build(
         v_core=float(v_core),
         strand_width=float(width.mean()),
         grid=int(grid),
-        positions=points.astype(np.float32),
-        tangents=tangents.astype(np.float32),
+        positions=points32,
+        tangents=tangents32,
         normals=normals,
         uv=_corner_uv(clusters.count, layers, sections, sectors, atlas),
         faces=_faces(clusters.count, layers, sections, sectors),
@@ -404,12 +412,14 @@ def _strand_width(clusters: Clusters, strand_width, db_params, grid: int):
 
 
 def _geometry(pos, tan, r, s, a, b, theta, t, layers: int, sectors: int, v_core: float):
-    """Vertices (float64), hair tangents (float64: tangent_spread reads them) and
-    normals (float32) of every cluster, C x L x S x (U+1) x 3, a block of
-    clusters at a time: whole-groom temporaries were ~80 MB each at 100 K strands."""
+    """Vertices, hair tangents (float64, which tangent_spread reads, and
+    float32 for the Shells), and normals of every cluster, C x L x S x (U+1)
+    x 3: (vertices32, tangents, tangents32, normals32). A block of clusters at
+    a time: whole-groom temporaries were ~80 MB each at 100 K strands."""
     count = len(pos)
     shape = (count, layers, len(t), sectors + 1, 3)
-    points, tangents, normals = np.empty(shape), np.empty(shape), np.empty(shape, np.float32)
+    points, tangents = np.empty(shape), np.empty(shape)
+    points32, tangents32, normals = (np.empty(shape, np.float32) for _ in range(3))
     blocks = [slice(i, min(i + GEOMETRY_BLOCK, count)) for i in range(0, count, GEOMETRY_BLOCK)]
     rings = {}
 
@@ -419,13 +429,14 @@ def _geometry(pos, tan, r, s, a, b, theta, t, layers: int, sectors: int, v_core:
     def orient(k):
         tangents[k] = _tangents(points[k], t, tan[k], scale)
         normals[k] = _normals(*rings.pop(k.start), a[k], b[k], r[k], s[k], tangents[k])
+        points32[k], tangents32[k] = points[k], tangents[k]  # the Shells' copies, made on the threads
 
     # the blocks on a few threads (numpy's loops let go of the GIL); each writes its own clusters
     with concurrent.futures.ThreadPoolExecutor(GEOMETRY_THREADS) as pool:
         list(pool.map(place, blocks))
         scale = max(points.max(), -points.min()) if count else 0.0  # the largest |coordinate|, no temporary
         list(pool.map(orient, blocks))
-    return points, tangents, normals
+    return points32, tangents, tangents32, normals
 
 
 def _vertices(pos, r, s, a, b, theta, layers: int, sectors: int, v_core: float):
