@@ -144,9 +144,9 @@ def test_bad_input_is_named_not_a_crash(builders, groom_shells, online_db):
             centres=np.zeros(3),
             e_s=np.zeros(3),
             e_t=np.zeros(3),
-            sector_ids=np.zeros(4, np.int64),  # 2 sectors need 8
+            sector_ids=np.zeros(4, np.int32),  # 2 sectors need 8
             sector_w=np.zeros(8),
-            mean_ids=np.zeros(4, np.int64),
+            mean_ids=np.zeros(4, np.int32),
             mean_w=np.zeros(4),
             dtau2=np.zeros(1),
             texel=np.zeros(1, np.int64),

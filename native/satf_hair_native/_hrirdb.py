@@ -331,8 +331,14 @@ def file_bytes(d) -> int:
 
 # --- arrays -------------------------------------------------------------------
 
-_DTYPES = {"f": np.dtype(np.float32), "d": np.dtype(np.float64), "q": np.dtype(np.int64), "B": np.dtype(np.uint8)}
-_DTYPE_NAMES = {"f": "float32", "d": "float64", "q": "int64", "B": "uint8"}
+_DTYPES = {
+    "f": np.dtype(np.float32),
+    "d": np.dtype(np.float64),
+    "q": np.dtype(np.int64),
+    "i": np.dtype(np.int32),
+    "B": np.dtype(np.uint8),
+}
+_DTYPE_NAMES = {"f": "float32", "d": "float64", "q": "int64", "i": "int32", "B": "uint8"}
 
 
 def _buffer(obj, name: str, kind: str, writable: bool) -> np.ndarray:
@@ -488,9 +494,9 @@ _UPDATE_ARRAYS = {
     "centres": ("d", "s", 3, False, False),
     "e_s": ("d", "s", 3, False, False),
     "e_t": ("d", "s", 3, False, False),
-    "sector_ids": ("q", "s", KMAX, False, False),
+    "sector_ids": ("i", "s", KMAX, False, False),
     "sector_w": ("d", "s", KMAX, False, False),
-    "mean_ids": ("q", "h", KMAX, False, False),
+    "mean_ids": ("i", "h", KMAX, False, False),
     "mean_w": ("d", "h", KMAX, False, False),
     "dtau2": ("d", "h", 1, False, False),
     "texel": ("q", "h", 1, False, False),

@@ -580,6 +580,14 @@ int hrirdb_query_neighbours(const hrirdb *db, const int64_t *ids, const double *
     return k;
 }
 
+int hrirdb_query_neighbours32(const hrirdb *db, const int32_t *ids, const double *ws, uint32_t *out)
+{
+    int64_t wide[KMAX];
+    for (int k = 0; k < KMAX; ++k)
+        wide[k] = ids[k];
+    return hrirdb_query_neighbours(db, wide, ws, out);
+}
+
 typedef struct blend_ctx {
     const hrirdb *db;
     const int64_t *ids;

@@ -116,6 +116,8 @@ void hrirdb_prefetch_corners(const hrirdb *db, const hrirdb_corners *c);
  * samples of this DB, then -1s of weight 0, weights in [0, 1]; their count, or
  * 0 for a query that breaks those rules (hrirdb_blend refuses it by name first). */
 int hrirdb_query_neighbours(const hrirdb *db, const int64_t *ids, const double *ws, uint32_t *out);
+/* The same for 32-bit ids (the update's, which it holds for millions of sectors). */
+int hrirdb_query_neighbours32(const hrirdb *db, const int32_t *ids, const double *ws, uint32_t *out);
 /* Both steps: the arithmetic of hrirdb_blend for one query. */
 void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
                          float phi_l, float *oe, float *oa);

@@ -62,7 +62,7 @@ static double azimuth(const satf_update_source *src, const double *c, const doub
 /* One record to blend: its neighbours, where it goes, what to name if it is
  * bad, and (once `prepare`d) its neighbours checked. */
 typedef struct job {
-    const int64_t *ids;
+    const int32_t *ids;
     const double *ws;
     float world;
     int what;
@@ -78,7 +78,7 @@ typedef struct job {
 /* A job's neighbours checked and its first light's records found (into `corners`) and asked for. */
 static void prepare(const run_ctx *c, job *jb, const float *ang, hrirdb_corners *corners)
 {
-    jb->k = hrirdb_query_neighbours(c->db, jb->ids, jb->ws, jb->id);
+    jb->k = hrirdb_query_neighbours32(c->db, jb->ids, jb->ws, jb->id);
     if (!jb->k)
         return;
     hrirdb_record_corners(c->db, jb->k, jb->id, jb->ws, ang[0], ang[1], corners);
@@ -537,7 +537,7 @@ static int cluster_uniform(run_ctx *c, uint32_t cl, uint32_t step, uint32_t lay,
 
 /* A job's record (its DB neighbours and weights), its world light, the tile
  * rows it fills and what to name if its neighbours are bad. */
-static void set_job(job *jb, const int64_t *ids, const double *ws, float world, int64_t at, int64_t also, int what,
+static void set_job(job *jb, const int32_t *ids, const double *ws, float world, int64_t at, int64_t also, int what,
                     int64_t where)
 {
     jb->ids = ids, jb->ws = ws, jb->world = world;

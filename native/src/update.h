@@ -34,8 +34,9 @@ typedef struct satf_update {
     /* the groom's layout: sectors C x L x S x U, HSVs in face order C x L x (S-1) x U (the geometry's order) */
     uint32_t clusters, sections, layers, sectors;
     const double *centres, *e_s, *e_t;                /* per sector x 3 */
-    const int64_t *sector_ids; const double *sector_w; /* per sector x HRIRDB_KMAX (ids -1 past the last) */
-    const int64_t *mean_ids; const double *mean_w;     /* per HSV x HRIRDB_KMAX: at each HSV's mean τ */
+    const int32_t *sector_ids; const double *sector_w; /* per sector x HRIRDB_KMAX (ids -1 past the last; a DB
+                                                          has at most 2^20 samples, so 32 bits: half the bytes) */
+    const int32_t *mean_ids; const double *mean_w;     /* per HSV x HRIRDB_KMAX: at each HSV's mean τ */
     const double *dtau2;                               /* per HSV: eq. 6's τ part, squared */
     const int64_t *texel;                              /* per HSV: its top row's first texel */
     const uint8_t *skip;                               /* per cluster: 1 keeps its texels as they are (out of view), or NULL */

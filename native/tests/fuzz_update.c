@@ -71,7 +71,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     double *et = calloc(3 * n, sizeof(double)), *sw = calloc(HRIRDB_KMAX * n, sizeof(double));
     double *mw = calloc(HRIRDB_KMAX * (h + 1), sizeof(double)), *dtau2 = calloc(h + 1, sizeof(double));
     double *lit = calloc(n, sizeof(double)), *world_lit = calloc(n, sizeof(double)), *light_phi = calloc(n, sizeof(double));
-    int64_t *sid = calloc(HRIRDB_KMAX * n, sizeof(int64_t)), *mid = calloc(HRIRDB_KMAX * (h + 1), sizeof(int64_t));
+    int32_t *sid = calloc(HRIRDB_KMAX * n, sizeof(int32_t)), *mid = calloc(HRIRDB_KMAX * (h + 1), sizeof(int32_t));
     int64_t *texel = calloc(h + 1, sizeof(int64_t));
     uint8_t *skip = calloc(u.clusters, 1), *uniform = calloc(h + 1, 1), *level = calloc(u.clusters, 1);
     uint8_t *hidden = calloc((size_t)u.clusters * u.sections, 1);
@@ -84,12 +84,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     const int sane = next_byte(&r) & 1; /* half the inputs keep ids and texels in range: deeper paths */
     for (size_t i = 0; i < HRIRDB_KMAX * n; ++i) {
         const uint8_t b = next_byte(&r);
-        sid[i] = sane ? (i % HRIRDB_KMAX < 2 ? b % 24 : -1) : (int64_t)(int8_t)b;
+        sid[i] = sane ? (i % HRIRDB_KMAX < 2 ? b % 24 : -1) : (int32_t)(int8_t)b;
         sw[i] = sane ? (i % HRIRDB_KMAX < 2 ? 0.5 : 0.0) : next_double(&r);
     }
     for (size_t i = 0; i < HRIRDB_KMAX * h; ++i) {
         const uint8_t b = next_byte(&r);
-        mid[i] = sane ? (i % HRIRDB_KMAX == 0 ? b % 24 : -1) : (int64_t)(int8_t)b * 7;
+        mid[i] = sane ? (i % HRIRDB_KMAX == 0 ? b % 24 : -1) : (int32_t)(int8_t)b * 7;
         mw[i] = sane ? (i % HRIRDB_KMAX == 0 ? 1.0 : 0.0) : next_double(&r);
     }
     for (size_t i = 0; i < h; ++i) {

@@ -827,7 +827,8 @@ static void test_update(void)
     enum { S = 3, L = 2, U = 2, N = S * L * U, H = (S - 1) * L * U };
     const int P = (int)p.pixels, W = U * P, HT = L * 2 * (S - 1);
     double centres[N * 3], es[N * 3], et[N * 3], sw[N * HRIRDB_KMAX], mw[H * HRIRDB_KMAX], dtau2[H];
-    int64_t sid[N * HRIRDB_KMAX], mid[H * HRIRDB_KMAX], texel[H];
+    int32_t sid[N * HRIRDB_KMAX], mid[H * HRIRDB_KMAX]; /* the update's ids are 32-bit */
+    int64_t texel[H];
     for (int n = 0; n < N; ++n) {
         const double a = 0.7 * n;
         centres[3 * n] = 0.01 * n, centres[3 * n + 1] = 0.02 * (n % 3), centres[3 * n + 2] = 0.05;
@@ -872,7 +873,10 @@ static void test_update(void)
     const float pv = (float)atan2((d[0] * et[3 * n] + d[1] * et[3 * n + 1]) / len, (d[0] * es[3 * n] + d[1] * es[3 * n + 1]) / len);
     const float pl = (float)atan2(0.2 * et[3 * n] + 0.5 * et[3 * n + 1], 0.2 * es[3 * n] + 0.5 * es[3 * n + 1]);
     float e1[64], a1[64];
-    CHECK(hrirdb_blend(db, 1, sid + HRIRDB_KMAX * n, sw + HRIRDB_KMAX * n, &pv, &pl, 1, e1, a1, &err) == HRIRDB_OK);
+    int64_t ids_n[HRIRDB_KMAX]; /* hrirdb_blend's are 64-bit */
+    for (int k = 0; k < HRIRDB_KMAX; ++k)
+        ids_n[k] = sid[HRIRDB_KMAX * n + k];
+    CHECK(hrirdb_blend(db, 1, ids_n, sw + HRIRDB_KMAX * n, &pv, &pl, 1, e1, a1, &err) == HRIRDB_OK);
     double worst = 0;
     for (int j = 0; j < P; ++j)
         worst = fmax(worst, fabs(alpha[texel[0] + W + j] - a1[j]));
@@ -919,7 +923,7 @@ static void test_update(void)
     u.camera.at[1] = NAN;
     CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "camera"));
     u.camera.at[1] = -0.4;
-    sid[HRIRDB_KMAX * 3] = (int64_t)p.samples;
+    sid[HRIRDB_KMAX * 3] = (int32_t)p.samples;
     CHECK(satf_update_run(db, &u, &out, &err) == HRIRDB_EINVAL && strstr(err.message, "sector 3"));
     sid[HRIRDB_KMAX * 3] = 0;
     texel[1] = (int64_t)W * HT;
