@@ -56,7 +56,7 @@ def main():
     big = synthetic.scalp_groom(20000, 32)
     rows["synthetic20k"] = stages(big)
     # issue 13: 100 K strands at the default strands a cluster, the cap lifted (~4 000 clusters)
-    rows["synthetic100k"] = stages(synthetic.scalp_groom(100000, 32), runs=1, max_clusters=None)
+    rows["synthetic100k"] = stages(synthetic.scalp_groom(100000, 32), max_clusters=None)
     # the batched fit against one cluster at a time, on the same clusters
     fit = cluster.build(big)
     groups = [fit.resampled[fit.labels == c] for c in range(fit.count)]

@@ -134,9 +134,11 @@ def production(camera, key) -> dict:
     db = hrir_db.build()
     out = _production_update(camera, key, db)  # its maps freed before the 100 K groom's are made
     groom = synthetic.scalp_groom(100000, 32)
-    started = time.perf_counter()
-    shells.build(cluster.build(groom, max_clusters=None), db_params=db.params)
-    built = time.perf_counter() - started
+    # the median of three (this shared machine's speed varies by a third from minute to minute)
+    built = statistics.median(
+        common.seconds(lambda: shells.build(cluster.build(groom, max_clusters=None), db_params=db.params))
+        for _ in range(3)
+    )
     tracemalloc.start()  # the same again, its memory traced (numpy reports its buffers)
     fit = cluster.build(groom, max_clusters=None)
     big = shells.build(fit, db_params=db.params)

@@ -113,39 +113,78 @@ def two_sided(faces: np.ndarray, uv: np.ndarray, layer: np.ndarray, layers: int)
     )
 
 
+_FREE_NORMALS = [None]  # whether this Blender takes custom normals as a `custom_normal` attribute (None: not asked)
+
+
 def _new_mesh(name, pos, faces, uv, layer, layers: int, tangents, normals, spread):
     """A mesh of one cluster's shells at one level: its vertices (relative to its
-    object's origin) and point attributes, and its faces two-sided."""
+    object's origin) and point attributes, and its faces two-sided.
+
+    Written through attributes where this Blender has them (the corners'
+    vertices, the UV map, the custom normals): at 100 K strands a build makes
+    ~12 000 of these meshes, and the RNA paths (loops, uv_layers, split
+    normals) were ~2.5 of a mesh's ~4.5 ms (measured, bpy 5.0)."""
     mesh = bpy.data.meshes.new(name)
     faces, uv, layer, far = two_sided(faces, uv, layer, layers)
-    faces = np.ascontiguousarray(faces)
+    faces = np.ascontiguousarray(faces, np.int32)
     mesh.vertices.add(len(pos))
     mesh.vertices.foreach_set("co", np.ascontiguousarray(pos, np.float32).ravel())
     mesh.loops.add(faces.size)
-    mesh.loops.foreach_set("vertex_index", faces.ravel())
+    corners = mesh.attributes.get(".corner_vert")
+    (corners.data if corners is not None else mesh.loops).foreach_set(
+        "value" if corners is not None else "vertex_index", faces.ravel()
+    )
     mesh.polygons.add(len(faces))
     mesh.polygons.foreach_set("loop_start", np.arange(len(faces), dtype=np.int32) * 4)
-    mesh.polygons.foreach_set("use_smooth", np.ones(len(faces), bool))
+    if len(faces) and ("sharp_face" in mesh.attributes or not mesh.polygons[0].use_smooth):  # smooth since 4.1
+        mesh.polygons.foreach_set("use_smooth", np.ones(len(faces), bool))
     mesh.update(calc_edges=True)
-    mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", np.ascontiguousarray(uv).ravel())
+    mesh.attributes.new("UVMap", "FLOAT2", "CORNER").data.foreach_set("vector", np.ascontiguousarray(uv).ravel())
     for attr, values in (("satf_tangent", tangents), ("satf_normal", normals)):
         mesh.attributes.new(attr, "FLOAT_VECTOR", "POINT").data.foreach_set("vector", values.ravel())
     mesh.attributes.new("satf_layer", "INT", "FACE").data.foreach_set("value", layer)
     mesh.attributes.new("satf_far", "INT", "FACE").data.foreach_set("value", far)
     mesh.attributes.new("satf_spread", "FLOAT", "POINT").data.foreach_set("value", spread)
-    mesh.normals_split_custom_set_from_vertices(normals)
+    _set_normals(mesh, normals)
     return mesh
+
+
+def _set_normals(mesh, normals) -> None:
+    """The custom normals: per point as they are (`custom_normal`, Blender's free
+    normals, where it has them), else through the split normals, which encode
+    them in each corner's fan and bend some corners of the two-sided faces."""
+    if _FREE_NORMALS[0] is not False:
+        free = mesh.attributes.new("custom_normal", "FLOAT_VECTOR", "POINT")
+        free.data.foreach_set("vector", np.ascontiguousarray(normals, np.float32).ravel())
+        if _FREE_NORMALS[0] or mesh.has_custom_normals:
+            _FREE_NORMALS[0] = True
+            return
+        mesh.attributes.remove(free)  # an attribute of that name alone: not normals in this Blender
+        _FREE_NORMALS[0] = False
+    mesh.normals_split_custom_set_from_vertices(normals)
+
+
+def _cluster_points(shells: Shells, cluster: int, origin):
+    """One cluster's point arrays for its meshes: positions relative to `origin`,
+    tangents, normals and the strands' spread (each a row per vertex)."""
+    pos = shells.positions[cluster].reshape(-1, 3) - np.asarray(origin, np.float32)
+    spread = np.zeros(len(pos), np.float32)
+    if shells.tangent_spread is not None:
+        spread[:] = shells.tangent_spread[cluster]
+    return pos, shells.tangents[cluster].reshape(-1, 3), shells.normals[cluster].reshape(-1, 3), spread
+
+
+def _level_mesh(name: str, shells: Shells, cluster: int, level: int, points):
+    """A new mesh of one cluster at `level` (hrir.shells.level_mesh) from its
+    point arrays at level 0 (_cluster_points' order: pos, tangents, normals, spread)."""
+    vertices, faces, uv, layer = hrir_shells.level_mesh(shells, cluster, level)
+    pos, tangents, normals, spread = (a[vertices] for a in points) if level else points
+    return _new_mesh(name, pos, faces, uv, layer, shells.layers, tangents, normals, spread)
 
 
 def mesh_from_shells(name: str, shells: Shells, cluster: int, origin):
     """A new mesh of one cluster's shells (level 0: every section), its coordinates relative to `origin`."""
-    pos = shells.positions[cluster].reshape(-1, 3) - np.asarray(origin, np.float32)
-    _, faces, uv, layer = hrir_shells.level_mesh(shells, cluster, 0)
-    spread = np.zeros(len(pos), np.float32)
-    if shells.tangent_spread is not None:
-        spread[:] = shells.tangent_spread[cluster]
-    tangents, normals = shells.tangents[cluster].reshape(-1, 3), shells.normals[cluster].reshape(-1, 3)
-    return _new_mesh(name, pos, faces, uv, layer, shells.layers, tangents, normals, spread)
+    return _level_mesh(name, shells, cluster, 0, _cluster_points(shells, cluster, origin))
 
 
 def _point_values(mesh, attr: str, width: int) -> np.ndarray:
@@ -158,23 +197,19 @@ def level_from_mesh(fine, shells: Shells, cluster: int, level: int):
     """Cluster `cluster`'s mesh at a coarser level (hrir.shells.level_mesh), its
     vertices and point attributes read from its fine mesh, so that it lies where
     that one does whatever moved since (the shells give faces and UVs only)."""
-    vertices, faces, uv, layer = hrir_shells.level_mesh(shells, cluster, level)
     if len(fine.vertices) != shells.layers * shells.sections * (shells.sectors + 1):
         raise ValueError(f"mesh '{fine.name}' has {len(fine.vertices)} vertices, not these shells' cluster's")
     pos = np.empty(len(fine.vertices) * 3, np.float32)
     fine.vertices.foreach_get("co", pos)
-    tangents, normals = (_point_values(fine, a, 3)[vertices] for a in ("satf_tangent", "satf_normal"))
-    mesh = _new_mesh(
-        f"{fine.name} L{level}",
-        pos.reshape(-1, 3)[vertices],
-        faces,
-        uv,
-        layer,
-        shells.layers,
-        tangents,
-        normals,
-        _point_values(fine, "satf_spread", 1)[vertices],
+    points = (pos.reshape(-1, 3), *(_point_values(fine, a, 3) for a in ("satf_tangent", "satf_normal")))
+    return _with_materials(
+        _level_mesh(f"{fine.name} L{level}", shells, cluster, level, (*points, _point_values(fine, "satf_spread", 1))),
+        fine,
     )
+
+
+def _with_materials(mesh, fine):
+    """`mesh` given the fine mesh's materials."""
     for material in fine.materials:
         mesh.materials.append(material)
     return mesh
@@ -224,7 +259,8 @@ def replace_shells(context, source, shells: Shells, material=None, levels: bool 
     for c in range(shells.clusters):
         origin = shells.section_points[c].mean(axis=0)
         name = f"{COLLECTION_PREFIX}: {source.name} {c:03d}"
-        mesh = mesh_from_shells(name, shells, c, origin)
+        points = _cluster_points(shells, c, origin)
+        mesh = _level_mesh(name, shells, c, 0, points)
         if material is not None:
             mesh.materials.append(material)
         obj = bpy.data.objects.new(name, mesh)
@@ -237,7 +273,9 @@ def replace_shells(context, source, shells: Shells, material=None, levels: bool 
         obj["satf_cluster"] = c
         obj["satf_layers"] = shells.layers
         obj[LEVEL_KEYS[0]] = mesh
-        for level in range(1, len(LEVEL_KEYS) if levels else 1):
-            level_of(obj, shells, level)
+        for level in range(1, len(LEVEL_KEYS) if levels else 1):  # from the arrays in hand, as level_of would
+            obj[LEVEL_KEYS[level]] = _with_materials(
+                _level_mesh(f"{mesh.name} L{level}", shells, c, level, points), mesh
+            )
         made.append(obj)
     return collection, made

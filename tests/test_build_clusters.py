@@ -79,6 +79,29 @@ def test_operator_builds_what_the_api_builds():
     assert abs(made[0].matrix_world.translation.x - x - 5.0) < 1e-6
 
 
+def test_every_level_mesh_has_the_outward_normals_at_every_corner():
+    """The custom normals are the `satf_normal` attribute itself at each corner, on the far-side
+    copies too (whose winding is reversed) and on every level's mesh. Through Blender's split
+    normals (each corner's fan space) some corners of the two-sided faces bent by up to ~1.0."""
+    from satf_hair.operators import shell_mesh
+
+    obj = curves_object(synthetic.scalp_groom(200, 10, seed=2))
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    if not shell_mesh._FREE_NORMALS[0]:
+        pytest.skip("this Blender has no free custom normals")
+    for part in shell_objects(obj):
+        for key in shell_mesh.LEVEL_KEYS:
+            mesh = part[key]
+            assert mesh.has_custom_normals
+            corner = np.empty(len(mesh.loops) * 3, np.float32)
+            mesh.corner_normals.foreach_get("vector", corner)
+            point = np.empty(len(mesh.vertices) * 3, np.float32)
+            mesh.attributes["satf_normal"].data.foreach_get("vector", point)
+            loops = np.empty(len(mesh.loops), np.int32)
+            mesh.loops.foreach_get("vertex_index", loops)
+            np.testing.assert_allclose(corner.reshape(-1, 3), point.reshape(-1, 3)[loops], atol=1e-6)
+
+
 def test_rebuild_replaces_the_generated_collection_as_a_whole():
     obj = curves_object(synthetic.scalp_groom(200, 10))
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
