@@ -255,7 +255,7 @@ def replace_shells(context, source, shells: Shells, material=None, levels: bool 
     replacing what was there. Returns the collection and the objects."""
     collection = shell_collection(context, source)
     inverse = source.matrix_world.inverted()  # vertices are in world space
-    made = []
+    meshes = []  # every mesh before any object: a material given to a mesh is looked for on every object
     for c in range(shells.clusters):
         origin = shells.section_points[c].mean(axis=0)
         name = f"{COLLECTION_PREFIX}: {source.name} {c:03d}"
@@ -263,7 +263,13 @@ def replace_shells(context, source, shells: Shells, material=None, levels: bool 
         mesh = _level_mesh(name, shells, c, 0, points)
         if material is not None:
             mesh.materials.append(material)
-        obj = bpy.data.objects.new(name, mesh)
+        # the coarser levels from the arrays in hand, as level_of would make them from the fine mesh
+        coarser = range(1, len(LEVEL_KEYS) if levels else 1)
+        coarse = [_with_materials(_level_mesh(f"{mesh.name} L{n}", shells, c, n, points), mesh) for n in coarser]
+        meshes.append((origin, name, [mesh, *coarse]))
+    made = []
+    for c, (origin, name, level_meshes) in enumerate(meshes):
+        obj = bpy.data.objects.new(name, level_meshes[0])
         visibility.shells_cast_nothing(obj)
         obj.location = origin
         collection.objects.link(obj)
@@ -272,10 +278,7 @@ def replace_shells(context, source, shells: Shells, material=None, levels: bool 
         obj["satf_source"] = source.name
         obj["satf_cluster"] = c
         obj["satf_layers"] = shells.layers
-        obj[LEVEL_KEYS[0]] = mesh
-        for level in range(1, len(LEVEL_KEYS) if levels else 1):  # from the arrays in hand, as level_of would
-            obj[LEVEL_KEYS[level]] = _with_materials(
-                _level_mesh(f"{mesh.name} L{level}", shells, c, level, points), mesh
-            )
+        for key, mesh in zip(LEVEL_KEYS, level_meshes, strict=False):
+            obj[key] = mesh
         made.append(obj)
     return collection, made

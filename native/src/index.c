@@ -370,10 +370,19 @@ void hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const d
 void hrirdb_prefetch_corners(const hrirdb *db, const hrirdb_corners *c)
 {
     const size_t P = db->header->params.pixels;
-    for (int q = 0; q < c->m; ++q)
+    const int m = c->m, ma = c->ma;
+    if (P <= 16) { /* a record's e, and its α, in one line each (the default DB's): one ask a part. As
+                    * two loops over the lines this was a fifth of the update's instructions (callgrind) */
+        for (int q = 0; q < m; ++q)
+            __builtin_prefetch(c->r[q]);
+        for (int q = 0; q < ma; ++q)
+            __builtin_prefetch(c->ra[q] + P);
+        return;
+    }
+    for (int q = 0; q < m; ++q)
         for (size_t line = 0; line < P; line += 16)
             __builtin_prefetch(c->r[q] + line);
-    for (int q = 0; q < c->ma; ++q)
+    for (int q = 0; q < ma; ++q)
         for (size_t line = 0; line < P; line += 16)
             __builtin_prefetch(c->ra[q] + P + line);
 }
