@@ -123,6 +123,7 @@ def on_depsgraph_update(scene, depsgraph):
     touched = {u.id.original.name for u in objects if u.is_updated_geometry or u.is_updated_transform}
     updated = {u.id.original.name for u in objects}
     collections = depsgraph.id_type_updated("COLLECTION")
+    session.note_change()
     if not session.busy():
         with session.handlers_held():
             _reconcile(force=collections)
@@ -154,6 +155,7 @@ def on_undo(*_):
     """An undo or redo restored the objects as they were: their meshes are set again at the next
     refresh, and the scene's occluders read again."""
     session.meshes_changed()
+    session.note_change()
     scene_read.forget_occluders()
 
 

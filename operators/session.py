@@ -44,6 +44,7 @@ _VIEW = [None]  # the viewport's view the maps follow (operators/viewport.py), o
 _RENDERING = [False]  # between render_pre and render_post / render_cancel: the render camera wins
 _PROBLEMS: dict[str, str] = {}  # source name -> why its last refresh failed (panel, batch)
 _BUSY = [False]  # a refresh writes to the scene, which must not trigger another
+_CHANGES = [0]  # how many times anything the maps may follow changed (a depsgraph update, a render, a file)
 
 
 def new_key() -> str:
@@ -102,6 +103,17 @@ def view():
 
 def set_rendering(on: bool) -> None:
     _RENDERING[0] = on
+    note_change()
+
+
+def note_change() -> None:
+    """Something the maps may follow changed: the viewport's next look is a full one."""
+    _CHANGES[0] += 1
+
+
+def changes() -> int:
+    """A count that grows with every note_change (the viewport compares two looks' counts)."""
+    return _CHANGES[0]
 
 
 def rendering() -> bool:
@@ -153,3 +165,4 @@ def clear() -> None:
     _STATE.clear()
     _PROBLEMS.clear()
     _VIEW[0] = None
+    note_change()

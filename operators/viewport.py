@@ -11,13 +11,18 @@ shows: no mesh changes; 0.64 of the update's time at 100 K strands, 1080p,
 measured), and made at their own levels on the first look that finds it at
 rest. The timer's maps are made off the UI thread
 (operators/background_update.py): the UI waits only for their upload, and the
-next look is taken once they are written (POLL). While a render runs
+next look is taken once they are written (POLL). A look that finds the view
+at rest, as the last one did, with nothing changed since the last full look
+(`idle`: a depsgraph update, a render, an undo or a new file count as
+changes) skips the scene's walk, for at most FULL_LOOK seconds. While a render runs
 (render_pre to render_post or cancel) the render camera wins; after it the
 view's maps are made again. `follow` is the entry point, also driven
 headless by the tests with a view matrix.
 """
 
 import atexit
+import math
+import time
 import traceback
 
 import bpy
@@ -27,7 +32,12 @@ from . import background_update, maps_job, online, scene_read, session
 
 THROTTLE = 0.1  # seconds between two looks at the viewports
 POLL = 0.02  # seconds between two asks whether the update in flight is done
+# [choice] seconds between two full looks while nothing changed: a full look walks the scene's objects
+# for the lamps and grooms (~23 ms every look at 100 K strands' 3 998 cluster objects, measured), which
+# an idle viewport repeated ten times a second
+FULL_LOOK = 1.0
 _LAST_LOOK = [None]  # the view the last look saw (view_of's), to tell a moving view from one at rest
+_LOOKED = {"moving": False, "changes": None, "at": -math.inf}  # the last full look: moving, session.changes(), when
 SHADED = ("MATERIAL", "RENDERED")  # the shadings that show the shells' material
 
 
@@ -94,8 +104,24 @@ def _tick():
         traceback.print_exc()
     views = [view_of(a) for w in context.window_manager.windows for a in w.screen.areas if a.type == "VIEW_3D"]
     view = next((v for v in views if v is not None), None)
-    follow(scene, *(view or (None, None, 0, 0)), moving=moved(view), background=True)
+    moving = moved(view)
+    if not idle(moving):
+        follow(scene, *(view or (None, None, 0, 0)), moving=moving, background=True)
     return THROTTLE
+
+
+def idle(moving: bool) -> bool:
+    """Whether this look may skip follow: the view at rest now and at the last
+    look, nothing changed since the last full look (session.changes: every
+    depsgraph update, render, undo or new file counts) and that look less
+    than FULL_LOOK ago. Otherwise this look is a full one."""
+    now, changes = time.monotonic(), session.changes()
+    rest = not moving and not _LOOKED["moving"] and changes == _LOOKED["changes"]
+    _LOOKED["moving"] = moving
+    if rest and now - _LOOKED["at"] < FULL_LOOK:
+        return True
+    _LOOKED.update(changes=changes, at=now)
+    return False
 
 
 def moved(view) -> bool:
@@ -121,3 +147,4 @@ def unregister():
     atexit.unregister(background_update.discard)
     session.set_view(None)
     _LAST_LOOK[0] = None
+    _LOOKED.update(moving=False, changes=None, at=-math.inf)

@@ -451,3 +451,55 @@ def test_refreshes_kept_for_later_wait_while_a_render_runs(addon, groom, monkeyp
     assert handlers.refresh_wanted() == handlers.POLL and scene.name in handlers._WANTED and not made
     handlers.on_render_done(scene)
     assert handlers.refresh_wanted() is None and not handlers._WANTED and made == [scene.name]
+
+
+def test_an_idle_viewport_skips_the_scenes_walk_until_something_changes(addon, groom, monkeypatch):
+    """The timer's look at a view at rest, as the last look found it, with nothing changed since
+    the last full look, does not walk the scene (follow is not called); a depsgraph update, a
+    render's end, an undo, a view that moved and came to rest, or FULL_LOOK seconds make the next
+    look a full one again. The maps a change calls for are made at that look."""
+    from satf_hair.operators import background_update, handlers, session, viewport
+
+    scene = bpy.context.scene
+    looks = []
+    real = viewport.follow
+    monkeypatch.setattr(viewport, "follow", lambda *a, **kw: looks.append(1) or real(*a, **kw))
+    clock = [1000.0]
+    monkeypatch.setattr(viewport.time, "monotonic", lambda: clock[0])
+
+    def tick():
+        viewport._tick()
+        background_update.wait()
+        background_update.settle()
+        clock[0] += viewport.THROTTLE
+        return len(looks)
+
+    def after_change():
+        """The looks of the next four ticks: a full one first, idle again by the last two."""
+        before = len(looks)
+        counts = [tick() - before for _ in range(4)]
+        assert counts[0] == 1 and counts[-1] == counts[-2], counts
+        return counts
+
+    after_change()  # the first look is a full one
+    looks.clear()
+    assert [tick() for _ in range(3)] == [0, 0, 0]  # idle: no walk
+    light = next(o for o in scene.objects if o.type == "LIGHT")
+    light.location.z += 0.3
+    bpy.context.view_layer.update()  # a depsgraph update (its handler remade the maps in step)
+    after_change()
+    handlers.on_render_pre(scene)
+    handlers.on_render_done(scene)
+    after_change()  # the render's end
+    handlers.on_undo()
+    after_change()
+    assert not viewport.idle(True) and not viewport.idle(False)  # moving, then the first look at rest
+    assert viewport.idle(False)
+    clock[0] += viewport.FULL_LOOK
+    after_change()  # a full look at least every FULL_LOOK seconds
+    st = session.state_of(groom)
+    made = st.updates
+    st.last = None  # as if something changed that no handler saw: the next full look makes the maps
+    clock[0] += viewport.FULL_LOOK
+    after_change()
+    assert st.updates == made + 1
