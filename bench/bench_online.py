@@ -281,7 +281,9 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
         obj = importlib.import_module("satf_hair.operators.curves").object_from_groom(bpy.context, g)
         obj.satf.max_clusters = obj.satf.max_clusters if capped else 0  # 0: no cap
         sc.camera.location, sc.camera.rotation_euler = (0.0, -0.9, 0.05), (1.57, 0.0, 0.0)
-        assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+        started = time.perf_counter()
+        assert bpy.ops.satf.build_clusters() == {"FINISHED"}  # as the artist's button runs it, maps included
+        build_operator = time.perf_counter() - started
         f = 1.0 / math.tan(math.radians(20))
         proj = np.array([[f * 1080 / 1920, 0, 0, 0], [0, f, 0, 0], [0, 0, -1.0002, -0.02], [0, 0, -1, 0]])
         views = [_look_from(eye) for eye in ((0.9, -0.9, 0.3), (-0.9, -0.9, 0.3))]
@@ -307,6 +309,7 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
         f"{name}_ui_blocked_ms_worker_thread": ms["worker_thread"],
         f"{name}_update_wall_ms_worker_thread": ms["worker_wall"],
         f"{name}_clusters": clusters,
+        f"{name}_build_operator_seconds": build_operator,
         **{f"{name}_lamp_drag_{k}_in_step": v for k, v in drag[False].items()},
         **{f"{name}_lamp_drag_{k}_worker_thread": v for k, v in drag[True].items()},
     }

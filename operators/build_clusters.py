@@ -1,8 +1,8 @@
 """satf.build_clusters: the active hair Curves object to clusters, layered shell
 meshes, a material and its maps (NOTES §1–3, §7), in one step.
 
-The curves are read on the main thread; the fit, the shells and the DB run on
-a worker thread while a modal timer shows progress and Esc cancels (scripts
+The curves are read on the main thread; the fit, the shells, the DB and the
+maps' look-ups (satf.MapBuilder) run on a worker thread while a modal timer shows progress and Esc cancels (scripts
 and background mode run it all in execute). Everything is computed before the
 scene is touched, so a failure or a cancel leaves the file as it was; undo
 removes the result.
@@ -13,12 +13,19 @@ import time
 import bpy
 
 from ..hrir import db as hrir_db
+from ..hrir import satf
 from ..hrir.groom import GroomError
 from . import cache, curves, online, ownership, pipeline, shell_mesh, visibility
 from .worker import WorkerOperator
 
 FAILURES = (curves.NotHairCurves, GroomError, ValueError, FloatingPointError, hrir_db.DBError, OSError)
-STAGES = ("reading the curves", "fitting the clusters", "building the shells", "the HRIR database")
+STAGES = (
+    "reading the curves",
+    "fitting the clusters",
+    "building the shells",
+    "the HRIR database",
+    "the maps' look-ups",
+)
 
 
 class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
@@ -46,7 +53,8 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
             clusters, out = pipeline.fit(self._groom, self._settings, self._step)
             self._stage = 3
             db = hrir_db.cached(*self._db_args, progress=lambda done, total: self._cancel, unsaved=cache.say_unsaved)
-            self._result = (clusters, out, db)
+            self._step(4)
+            self._result = (clusters, out, db, satf.MapBuilder(out, db))  # its look-ups here, not on the main thread
         except Exception as exc:  # handed to the main thread by _finish
             self._error = exc
 
@@ -65,10 +73,10 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
             self.report({"ERROR"}, str(self._error))
             return {"CANCELLED"}
         obj, groom = self._obj, self._groom
-        clusters, out, db = self._result
+        clusters, out, db, builder = self._result
         if obj.satf.shells_collection is not None and not ownership.owns(obj):
             ownership.give_none(obj)  # a copy: its shells and key become its own, the original's stay
-        mat = online.attach(context, obj, clusters, out, db)
+        mat = online.attach(context, obj, clusters, out, db, builder)
         first = obj.satf.shells_collection is None
         shell_mesh.replace_shells(context, obj, out, mat, levels=obj.satf.level_of_detail)
         if first:

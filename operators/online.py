@@ -23,9 +23,10 @@ from .session import GroomState, hair_digest, image_names, material_name, state_
 REFRESH_FAILURES = (ValueError, FloatingPointError, hrir_db.DBError, OSError)
 
 
-def _track(key: str, clusters, shells: Shells, db, hair: bytes = b"", matrix=None) -> GroomState:
-    """The session state of a groom's shells, and its two images at the atlas size."""
-    builder = satf.MapBuilder(shells, db)
+def _track(key: str, clusters, shells: Shells, db, hair: bytes = b"", matrix=None, builder=None) -> GroomState:
+    """The session state of a groom's shells, and its two images at the atlas size;
+    `builder` (the shells' satf.MapBuilder), when the caller made it already."""
+    builder = builder if builder is not None else satf.MapBuilder(shells, db)
     re_name, op_name = image_names(key)
     map_images.ensure(re_name, 1, 1)  # at the atlas size once two lights need it
     map_images.ensure(op_name, builder.width, builder.height)
@@ -33,15 +34,16 @@ def _track(key: str, clusters, shells: Shells, db, hair: bytes = b"", matrix=Non
     return session.keep(key, clusters, shells, builder, hair, matrix)
 
 
-def attach(context, source, clusters, shells: Shells, db):
-    """Material, images and session state for a groom's new shells; returns the material."""
+def attach(context, source, clusters, shells: Shells, db, builder=None):
+    """Material, images and session state for a groom's new shells; returns the
+    material. `builder`: their satf.MapBuilder, if made already (off the main
+    thread: at 100 K strands its DB neighbours and axes take ~4 s)."""
     s = source.satf
     if not s.groom_key:
         s.groom_key = session.new_key()
     key = s.groom_key
-    _track(
-        key, clusters, shells, db, hair_digest(source, context.evaluated_depsgraph_get()), np.array(source.matrix_world)
-    )
+    digest = hair_digest(source, context.evaluated_depsgraph_get())
+    _track(key, clusters, shells, db, digest, np.array(source.matrix_world), builder)
     old = bpy.data.materials.get(material_name(key))
     if old is not None:
         bpy.data.materials.remove(old)
