@@ -13,7 +13,7 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
-from . import background_update, maps_job, online, scene_read, session
+from . import background_update, maps_job, online, scene_read, scene_walk, session
 
 
 def _refresh_all(scene, touched: set, changed=None, background: bool = False) -> None:
@@ -25,7 +25,7 @@ def _refresh_all(scene, touched: set, changed=None, background: bool = False) ->
     and written at the next settle; a fit again stays here."""
     if session.busy():
         return
-    with session.handlers_held():
+    with session.handlers_held(), scene_walk.one_walk():  # the grooms, lamps and meshes read in one walk
         occluders, pending = None, []
         for source in session.grooms(scene):
             try:
@@ -134,7 +134,8 @@ def on_depsgraph_update(scene, depsgraph):
 def on_frame_change(scene, depsgraph=None):
     """A new frame (playback, a scrub, a render's), once evaluated (frame_change_post: the camera,
     lamps and hair where the frame puts them): the grooms whose hair is animated may fit again."""
-    _refresh_soon(scene, {s.name for s in session.grooms(scene) if online.hair_moves(s)}, None)
+    with scene_walk.one_walk():
+        _refresh_soon(scene, {s.name for s in session.grooms(scene) if online.hair_moves(s)}, None)
 
 
 @persistent

@@ -17,7 +17,18 @@ from ..hrir import effects, satf
 from ..hrir import shells as hrir_shells
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.shells import Shells
-from . import background_update, cache, map_images, material, pipeline, scene_read, session, shell_mesh, world_read
+from . import (
+    background_update,
+    cache,
+    map_images,
+    material,
+    pipeline,
+    scene_read,
+    scene_walk,
+    session,
+    shell_mesh,
+    world_read,
+)
 from .session import GroomState, hair_digest, image_names, material_name, state_of
 
 REFRESH_FAILURES = (ValueError, FloatingPointError, hrir_db.DBError, OSError)
@@ -174,7 +185,7 @@ def _write_world(scene, key: str, world) -> bool:
 
 def animated(scene, source) -> dict:
     """Which of camera, lights and hair have animation (the planner's 'moves')."""
-    lights = [o for o in scene.objects if o.type == "LIGHT"]
+    lights = scene_walk.objects(scene, "LIGHT")
     return {
         "camera": _has_action(scene.camera),
         "lights": any(_has_action(o) or _has_action(o.data) for o in lights),

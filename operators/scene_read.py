@@ -9,6 +9,7 @@ import numpy as np
 from ..hrir.lights import area_of
 from ..hrir.occluders import Occluders
 from ..hrir.scene import LIGHT_KINDS, Camera, Light
+from . import scene_walk
 
 
 def render_size(scene) -> tuple[int, int]:
@@ -63,8 +64,8 @@ def lights_of(scene, problems: list | None = None) -> list[Light]:
     sun, W for the others), colour linear. A lamp that cannot be simulated (a
     negative strength) is left out and said in `problems`; the rest still light."""
     out = []
-    for obj in scene.objects:
-        if obj.type != "LIGHT" or obj.hide_render or not obj.visible_get():
+    for obj in scene_walk.objects(scene, "LIGHT"):
+        if obj.hide_render or not obj.visible_get():
             continue
         data = obj.data
         m = np.array(obj.matrix_world, np.float64)
@@ -161,8 +162,8 @@ def occluders_of(scene, depsgraph, generated, changed=None) -> Occluders:
     (the object names the depsgraph updated) an object outside it keeps what was
     read last, without reading its vertices again."""
     parts, names, digest = [], [], hashlib.blake2b(digest_size=16)
-    for obj in scene.objects:
-        if obj.type != "MESH" or generated(obj) or obj.hide_render or not obj.visible_get():
+    for obj in scene_walk.objects(scene, "MESH"):
+        if generated(obj) or obj.hide_render or not obj.visible_get():
             continue
         if not getattr(obj, "visible_shadow", True):
             continue
@@ -175,7 +176,7 @@ def occluders_of(scene, depsgraph, generated, changed=None) -> Occluders:
             parts.append(tri)
             names.append(obj.name)
             digest.update(key)
-    for gone in set(_OCCLUDERS) - set(scene.objects.keys()):
+    for gone in [name for name in _OCCLUDERS if name not in scene.objects]:  # the few read, not every object
         del _OCCLUDERS[gone]
     read = Occluders(np.concatenate(parts), tuple(names), digest.digest()) if parts else Occluders(np.zeros((0, 3, 3)))
     _LAST_READ[scene.name] = read

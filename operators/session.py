@@ -12,7 +12,7 @@ import numpy as np
 
 from ..hrir import effects, satf
 from ..hrir.shells import Shells
-from . import background_update
+from . import background_update, scene_walk
 
 
 @dataclasses.dataclass
@@ -88,7 +88,7 @@ def hair_digest(source, depsgraph=None) -> bytes:
 
 def grooms(scene):
     """The scene's hair Curves objects that have shells."""
-    return [o for o in scene.objects if o.type == "CURVES" and o.satf.shells_collection is not None]
+    return [o for o in scene_walk.objects(scene, "CURVES") if o.satf.shells_collection is not None]
 
 
 def set_view(camera) -> None:

@@ -25,7 +25,7 @@ import numpy as np
 from ..hrir import satf
 from ..hrir import shells as hrir_shells
 from ..hrir.shells import Shells
-from . import visibility
+from . import scene_walk, visibility
 
 COLLECTION_PREFIX = "SATF Shells"
 LEVEL_KEYS = tuple(f"satf_level_{n}" for n in range(satf.LEVELS))  # each level's mesh, on its object
@@ -45,6 +45,7 @@ def remove_objects(objects) -> None:
     for mesh in {m.name: m for m in meshes if m is not None}.values():
         if mesh.users == 0:
             bpy.data.meshes.remove(mesh)
+    scene_walk.objects_changed()
 
 
 def _move_out(collection, scene) -> None:
@@ -281,4 +282,5 @@ def replace_shells(context, source, shells: Shells, material=None, levels: bool 
         for key, mesh in zip(LEVEL_KEYS, level_meshes, strict=False):
             obj[key] = mesh
         made.append(obj)
+    scene_walk.objects_changed()
     return collection, made

@@ -28,7 +28,7 @@ import traceback
 import bpy
 import numpy as np
 
-from . import background_update, maps_job, online, scene_read, session
+from . import background_update, maps_job, online, scene_read, scene_walk, session
 
 THROTTLE = 0.1  # seconds between two looks at the viewports
 POLL = 0.02  # seconds between two asks whether the update in flight is done
@@ -66,18 +66,19 @@ def follow(
     session.set_view(
         None if view_matrix is None else scene_read.camera_of_view(view_matrix, window_matrix, width, height)
     )
-    occluders = None
-    pending = []
-    for source in session.grooms(scene):
-        try:
-            if occluders is None:  # a view change moves no mesh: what the handlers read last stands
-                occluders = scene_read.last_occluders(scene)
-            if occluders is None:
-                occluders = online.scene_occluders(scene, changed=set())
-            if (p := online.prepare(scene, source, occluders=occluders, coarse=moving)) is not None:
-                pending.append((source.name, p))
-        except online.REFRESH_FAILURES as exc:
-            _said(source.name, exc)
+    with scene_walk.one_walk():  # the grooms, every groom's lamps and the occluders: one walk of the objects
+        occluders = None
+        pending = []
+        for source in session.grooms(scene):
+            try:
+                if occluders is None:  # a view change moves no mesh: what the handlers read last stands
+                    occluders = scene_read.last_occluders(scene)
+                if occluders is None:
+                    occluders = online.scene_occluders(scene, changed=set())
+                if (p := online.prepare(scene, source, occluders=occluders, coarse=moving)) is not None:
+                    pending.append((source.name, p))
+            except online.REFRESH_FAILURES as exc:
+                _said(source.name, exc)
     maps_job.make(pending, _said, background)
     return len(pending)
 

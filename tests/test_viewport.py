@@ -503,3 +503,29 @@ def test_an_idle_viewport_skips_the_scenes_walk_until_something_changes(addon, g
     clock[0] += viewport.FULL_LOOK
     after_change()
     assert st.updates == made + 1
+
+
+def test_one_walk_shares_the_objects_and_ends_where_objects_come_or_go(addon, groom):
+    """Inside one_walk every ask reads the objects of one walk, in scene.objects' order (the same
+    as a walk of its own); shells replaced inside it (a refit deletes and makes the cluster
+    objects) end what it holds, so nothing deleted is handed out."""
+    from satf_hair.operators import online, scene_walk, shell_mesh
+
+    scene = bpy.context.scene
+
+    def walked(kind):
+        return [o.name for o in scene.objects if o.type == kind]
+
+    with scene_walk.one_walk():
+        for kind in ("LIGHT", "CURVES", "MESH", "CAMERA"):
+            assert [o.name for o in scene_walk.objects(scene, kind)] == walked(kind)
+        lamp = bpy.data.objects.new("Second lamp", bpy.data.lights.new("Second lamp", "POINT"))
+        scene.collection.objects.link(lamp)
+        assert "Second lamp" not in [o.name for o in scene_walk.objects(scene, "LIGHT")]  # held
+        before = {o.name for o in scene_walk.objects(scene, "MESH") if shell_mesh.is_generated(o)}
+        online.refit(scene, groom)  # the cluster objects deleted and made again
+        held = scene_walk.objects(scene, "MESH")
+        assert all(o.name in scene.objects for o in held)  # none of the deleted ones
+        assert {o.name for o in held if shell_mesh.is_generated(o)} == before  # the new ones, same names
+        assert "Second lamp" in [o.name for o in scene_walk.objects(scene, "LIGHT")]
+    assert [o.name for o in scene_walk.objects(scene, "LIGHT")] == walked("LIGHT")  # outside: a walk
