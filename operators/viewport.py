@@ -37,7 +37,7 @@ POLL = 0.02  # seconds between two asks whether the update in flight is done
 # an idle viewport repeated ten times a second
 FULL_LOOK = 1.0
 _LAST_LOOK = [None]  # the view the last look saw (view_of's), to tell a moving view from one at rest
-_LOOKED = {"moving": False, "changes": None, "at": -math.inf}  # the last full look: moving, session.changes(), when
+_LOOKED = {"moving": False, "changes": None, "at": -math.inf}  # the last look changed; the last full one: changes, when
 SHADED = ("MATERIAL", "RENDERED")  # the shadings that show the shells' material
 
 
@@ -103,22 +103,29 @@ def _tick():
         background_update.settle()
     except Exception:  # a fault in the update: said, and the timer keeps running
         traceback.print_exc()
-    views = [view_of(a) for w in context.window_manager.windows for a in w.screen.areas if a.type == "VIEW_3D"]
-    view = next((v for v in views if v is not None), None)
+    view = first_view(context)
+    other = not same_view(view, _LAST_LOOK[0])  # also a viewport that came or went, or the camera's
     moving = moved(view)
-    if not idle(moving):
+    if not idle(moving or other):
         follow(scene, *(view or (None, None, 0, 0)), moving=moving, background=True)
     return THROTTLE
 
 
-def idle(moving: bool) -> bool:
-    """Whether this look may skip follow: the view at rest now and at the last
-    look, nothing changed since the last full look (session.changes: every
-    depsgraph update, render, undo or new file counts) and that look less
-    than FULL_LOOK ago. Otherwise this look is a full one."""
+def first_view(context):
+    """view_of the first 3D viewport that shows the material, or None (the camera's maps)."""
+    views = (view_of(a) for w in context.window_manager.windows for a in w.screen.areas if a.type == "VIEW_3D")
+    return next((v for v in views if v is not None), None)
+
+
+def idle(changed: bool) -> bool:
+    """Whether this look may skip follow: the view the same now as at the last
+    look (`changed` false) and at the one before, nothing changed since the
+    last full look (session.changes: every depsgraph update, render, undo or
+    new file counts) and that look less than FULL_LOOK ago. Otherwise this
+    look is a full one."""
     now, changes = time.monotonic(), session.changes()
-    rest = not moving and not _LOOKED["moving"] and changes == _LOOKED["changes"]
-    _LOOKED["moving"] = moving
+    rest = not changed and not _LOOKED["moving"] and changes == _LOOKED["changes"]
+    _LOOKED["moving"] = changed
     if rest and now - _LOOKED["at"] < FULL_LOOK:
         return True
     _LOOKED.update(changes=changes, at=now)
@@ -129,10 +136,14 @@ def moved(view) -> bool:
     """Whether a viewport's view (view_of's, or None) differs from the one
     the last look saw (the first look, and the camera, count as resting)."""
     last, _LAST_LOOK[0] = _LAST_LOOK[0], view
-    if view is None or last is None:
-        return False
-    same = (np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b for a, b in zip(view, last, strict=True))
-    return not all(same)
+    return view is not None and last is not None and not same_view(view, last)
+
+
+def same_view(a, b) -> bool:
+    """Whether two looks (view_of's, or None: the camera) saw the same view."""
+    if a is None or b is None:
+        return a is b
+    return all(np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y for x, y in zip(a, b, strict=True))
 
 
 def register():

@@ -495,6 +495,11 @@ def test_an_idle_viewport_skips_the_scenes_walk_until_something_changes(addon, g
     after_change()
     assert not viewport.idle(True) and not viewport.idle(False)  # moving, then the first look at rest
     assert viewport.idle(False)
+    side = (view_matrix((1.3, 0.0, 0.1), (0.0, 0.0, 0.05)), perspective(math.radians(40)), 80, 60)
+    monkeypatch.setattr(viewport, "first_view", lambda context: side)  # a viewport turned to Material Preview
+    after_change()  # a view where the camera's was: a full look (its maps), though nothing moved
+    monkeypatch.setattr(viewport, "first_view", lambda context: None)  # back to the camera (or Solid)
+    after_change()
     clock[0] += viewport.FULL_LOOK
     after_change()  # a full look at least every FULL_LOOK seconds
     st = session.state_of(groom)
