@@ -155,12 +155,16 @@ def _set_normals(mesh, normals) -> None:
     normals, where it has them), else through the split normals, which encode
     them in each corner's fan and bend some corners of the two-sided faces."""
     if _FREE_NORMALS[0] is not False:
-        free = mesh.attributes.new("custom_normal", "FLOAT_VECTOR", "POINT")
-        free.data.foreach_set("vector", np.ascontiguousarray(normals, np.float32).ravel())
-        if _FREE_NORMALS[0] or mesh.has_custom_normals:
-            _FREE_NORMALS[0] = True
-            return
-        mesh.attributes.remove(free)  # an attribute of that name alone: not normals in this Blender
+        try:
+            free = mesh.attributes.new("custom_normal", "FLOAT_VECTOR", "POINT")
+        except RuntimeError:  # a name this Blender keeps for itself
+            free = None
+        if free is not None:
+            free.data.foreach_set("vector", np.ascontiguousarray(normals, np.float32).ravel())
+            if _FREE_NORMALS[0] or mesh.has_custom_normals:
+                _FREE_NORMALS[0] = True
+                return
+            mesh.attributes.remove(free)  # an attribute of that name alone: not normals in this Blender
         _FREE_NORMALS[0] = False
     mesh.normals_split_custom_set_from_vertices(normals)
 

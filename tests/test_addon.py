@@ -59,13 +59,22 @@ built = bpy.ops.satf.build_database()
 db_path = bpy.context.scene.satf.db_path
 import importlib
 native = importlib.import_module("bl_ext.user_default.satf_hair.hrir.native")
+# shells on a small groom: this Blender's mesh attributes (corners, UV map, custom normals) as written
+synthetic = importlib.import_module("bl_ext.user_default.satf_hair.hrir.synthetic")
+curves = importlib.import_module("bl_ext.user_default.satf_hair.operators.curves")
+hair = curves.object_from_groom(bpy.context, synthetic.scalp_groom(60, 8, seed=3))
+shells = sorted(bpy.ops.satf.build_clusters())
+meshes = [o.data for o in hair.satf.shells_collection.objects]
+meshes_ok = bool(meshes) and all(m.has_custom_normals and m.uv_layers.get("UVMap") is not None
+                                 and len(m.loops) == 4 * len(m.polygons) for m in meshes)
 import glob, os
 wheel_lib = glob.glob(os.path.join(os.environ["BLENDER_USER_RESOURCES"],
                       "extensions/.local/lib/python3.*/site-packages/satf_hair_native/libsatf_hrirdb.so"))
 import addon_utils
 addon_utils.disable("bl_ext.user_default.satf_hair", default_set=True, handle_error=None)
 print("RESULT", json.dumps({"install": sorted(result), "enabled": enabled, "built": sorted(built),
-      "db": db_path, "wheel_lib": wheel_lib, "native": native.AVAILABLE, "python": sys.version[:4],
+      "shells": shells, "meshes_ok": meshes_ok, "db": db_path, "wheel_lib": wheel_lib, "native": native.AVAILABLE,
+      "python": sys.version[:4],
       "blender": bpy.app.version_string,
       "disabled": "bl_ext.user_default.satf_hair" not in bpy.context.preferences.addons}))
 """
@@ -131,7 +140,15 @@ def test_linux_zip_installs_and_enables(platform_zips, tmp_path, python):
     line = next((x for x in proc.stdout.splitlines() if x.startswith("RESULT ")), None)
     assert line, proc.stdout + proc.stderr
     result = json.loads(line[7:])
-    assert result == {**result, "install": ["FINISHED"], "enabled": True, "built": ["FINISHED"], "disabled": True}
+    assert result == {
+        **result,
+        "install": ["FINISHED"],
+        "enabled": True,
+        "built": ["FINISHED"],
+        "shells": ["FINISHED"],  # and its meshes as this Blender takes them
+        "meshes_ok": True,
+        "disabled": True,
+    }
     assert result["db"].startswith(str(user))
     # Blender installed the native wheel shipped inside the zip, and the add-on runs on it
     assert len(result["wheel_lib"]) == 1 and result["native"] is True
