@@ -54,7 +54,8 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
             self._stage = 3
             db = hrir_db.cached(*self._db_args, progress=lambda done, total: self._cancel, unsaved=cache.say_unsaved)
             self._step(4)
-            self._result = (clusters, out, db, satf.MapBuilder(out, db))  # its look-ups here, not on the main thread
+            builder = satf.MapBuilder(out, db)  # its look-ups and the images' buffer here, not on the main thread
+            self._result = (clusters, out, db, builder, satf.Images.new(builder.height, builder.width))
         except Exception as exc:  # handed to the main thread by _finish
             self._error = exc
 
@@ -73,10 +74,10 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
             self.report({"ERROR"}, str(self._error))
             return {"CANCELLED"}
         obj, groom = self._obj, self._groom
-        clusters, out, db, builder = self._result
+        clusters, out, db, builder, images = self._result
         if obj.satf.shells_collection is not None and not ownership.owns(obj):
             ownership.give_none(obj)  # a copy: its shells and key become its own, the original's stay
-        mat = online.attach(context, obj, clusters, out, db, builder)
+        mat = online.attach(context, obj, clusters, out, db, builder, images)
         first = obj.satf.shells_collection is None
         shell_mesh.replace_shells(context, obj, out, mat, levels=obj.satf.level_of_detail)
         if first:

@@ -45,16 +45,19 @@ def _track(key: str, clusters, shells: Shells, db, hair: bytes = b"", matrix=Non
     return session.keep(key, clusters, shells, builder, hair, matrix)
 
 
-def attach(context, source, clusters, shells: Shells, db, builder=None):
+def attach(context, source, clusters, shells: Shells, db, builder=None, images=None):
     """Material, images and session state for a groom's new shells; returns the
-    material. `builder`: their satf.MapBuilder, if made already (off the main
-    thread: at 100 K strands its DB neighbours and axes take ~4 s)."""
+    material. `builder`: their satf.MapBuilder, and `images` its satf.Images,
+    if made already (off the main thread: at 100 K strands the builder's DB
+    neighbours and axes take ~4 s, the images' 756 MB buffer ~1–2.5 s)."""
     s = source.satf
     if not s.groom_key:
         s.groom_key = session.new_key()
     key = s.groom_key
     digest = hair_digest(source, context.evaluated_depsgraph_get())
-    _track(key, clusters, shells, db, digest, np.array(source.matrix_world), builder)
+    state = _track(key, clusters, shells, db, digest, np.array(source.matrix_world), builder)
+    if images is not None and images.opacity.shape[:2] == (state.builder.height, state.builder.width):
+        state.images = images
     old = bpy.data.materials.get(material_name(key))
     if old is not None:
         bpy.data.materials.remove(old)
