@@ -159,7 +159,14 @@ $(VENV313)/.stamp:
 	  $(VENV313)/bin/pip install -q --disable-pip-version-check bpy==5.2.3 && touch $@; \
 	else echo "no python3.13 on this machine: the bpy 5.2.3 install test will be skipped"; fi
 
-pytest: $(PKG) $(WHEELS) $(VENV313)/.stamp
+# Blender 4.2's (the manifest's blender_version_min) Python module on this 3.11, with its numpy:
+# the Linux zip installs, builds a DB and shells there too (tests/test_addon.py)
+VENV42 := .venv42
+$(VENV42)/.stamp:
+	python3.11 -m venv $(VENV42) && \
+	  $(VENV42)/bin/pip install -q --disable-pip-version-check bpy==4.2.0 numpy==1.26.4 && touch $@
+
+pytest: $(PKG) $(WHEELS) $(VENV313)/.stamp $(VENV42)/.stamp
 	$(PY) -m pytest
 
 # The installable extension zip, made by Blender's own extension tool.

@@ -89,11 +89,14 @@ PLATFORM_WHEELS = {
 
 
 def blender_pythons():
-    """This venv's Python (bpy 5.0.1) and the 3.13 venv's (bpy 5.2.3) where `make` made it."""
+    """This venv's Python (bpy 5.0.1), the 3.13 venv's (bpy 5.2.3) and the 4.2 venv's (bpy 4.2.0,
+    the manifest's blender_version_min) where `make` made them."""
     found = [pytest.param(sys.executable, id="bpy-5.0.1")]
-    other = ROOT / ".venv313" / "bin" / "python"
-    marks = [] if other.is_file() else [pytest.mark.skip(reason="no .venv313 (make .venv313/.stamp)")]
-    return [*found, pytest.param(str(other), id="bpy-5.2.3", marks=marks)]
+    for venv, version in ((".venv313", "5.2.3"), (".venv42", "4.2.0")):
+        other = ROOT / venv / "bin" / "python"
+        marks = [] if other.is_file() else [pytest.mark.skip(reason=f"no {venv} (make {venv}/.stamp)")]
+        found.append(pytest.param(str(other), id=f"bpy-{version}", marks=marks))
+    return found
 
 
 @pytest.fixture(scope="module")
