@@ -236,11 +236,6 @@ def record_mean(db) -> float:
     return _RECORD_MEANS[key]
 
 
-def _narrow_ids(ids: np.ndarray, weights: np.ndarray):
-    """db.neighbours' ids as int32 (a DB has at most 2^20 samples), as the native update takes them."""
-    return ids.astype(np.int32), weights
-
-
 def _hsv_pairs(a: np.ndarray):
     """C x L x S x U [x ...] per sector -> (top, bottom) per HSV in face order (C, L, S-1, U)."""
     return a[:, :, :-1].reshape(-1, *a.shape[4:]), a[:, :, 1:].reshape(-1, *a.shape[4:])
@@ -267,8 +262,10 @@ class MapBuilder:
         tau = shells.tau.reshape(-1, 3)
         weights = db.feature_weights().astype(np.float64)
         self.dtau2 = _tau_distance2(tau[self.id_top], tau[self.id_bot], weights)
-        self.sector_ids, self.sector_w = _narrow_ids(*db.neighbours(tau))
-        self.mean_ids, self.mean_w = _narrow_ids(*db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot])))
+        ids, self.sector_w = db.neighbours(tau)
+        self.sector_ids = ids.astype(np.int32)
+        ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
+        self.mean_ids = ids.astype(np.int32)
         self.width, self.height, x0, y0 = hsv_texels(shells, db.params.pixels)
         self.texel = (y0 * self.width + x0).astype(np.int64)  # each HSV's top row's first texel
         self.cluster_spheres = _bounding_spheres(shells)

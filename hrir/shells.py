@@ -136,8 +136,8 @@ def _along(clusters: Clusters, t: np.ndarray):
     C x len(t) x 3) and A, B, θ (each C x len(t)); made once a build, for the
     meshes and the sector features alike."""
     cyl = clusters.cylinders
-    trajectories, orientations = np.array([c.trajectory for c in cyl]), np.array([c.orientation for c in cyl])
-    return (*frames(trajectories, orientations.astype(np.float64), t), *_profiles(clusters, t))
+    orientations = np.array([c.orientation for c in cyl], np.float64)
+    return (*frames(np.array([c.trajectory for c in cyl]), orientations, t), *_profiles(clusters, t))
 
 
 def sector_coordinates(clusters: Clusters, t: np.ndarray, strands: np.ndarray | None = None, along=None):

@@ -1,8 +1,9 @@
 """satf.build_clusters: the active hair Curves object to clusters, layered shell
 meshes, a material and its maps (NOTES §1–3, §7), in one step.
 
-The curves are read on the main thread; the fit, the shells, the DB and the
-maps' look-ups (satf.MapBuilder) run on a worker thread while a modal timer shows progress and Esc cancels (scripts
+The curves are read on the main thread; the fit, the shells, the DB, the
+maps' look-ups and their images' buffer (satf.MapBuilder, satf.Images) run on
+a worker thread while a modal timer shows progress and Esc cancels (scripts
 and background mode run it all in execute). Everything is computed before the
 scene is touched, so a failure or a cancel leaves the file as it was; undo
 removes the result.

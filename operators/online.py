@@ -55,9 +55,7 @@ def attach(context, source, clusters, shells: Shells, db, builder=None, images=N
         s.groom_key = session.new_key()
     key = s.groom_key
     digest = hair_digest(source, context.evaluated_depsgraph_get())
-    state = _track(key, clusters, shells, db, digest, np.array(source.matrix_world), builder)
-    if images is not None and images.opacity.shape[:2] == (state.builder.height, state.builder.width):
-        state.images = images
+    _track(key, clusters, shells, db, digest, np.array(source.matrix_world), builder).images = images
     old = bpy.data.materials.get(material_name(key))
     if old is not None:
         bpy.data.materials.remove(old)

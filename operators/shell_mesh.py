@@ -132,9 +132,10 @@ def _new_mesh(name, pos, faces, uv, layer, layers: int, tangents, normals, sprea
     mesh.vertices.foreach_set("co", np.ascontiguousarray(pos, np.float32).ravel())
     mesh.loops.add(faces.size)
     corners = mesh.attributes.get(".corner_vert")
-    (corners.data if corners is not None else mesh.loops).foreach_set(
-        "value" if corners is not None else "vertex_index", faces.ravel()
-    )
+    if corners is not None:
+        corners.data.foreach_set("value", faces.ravel())
+    else:
+        mesh.loops.foreach_set("vertex_index", faces.ravel())
     mesh.polygons.add(len(faces))
     mesh.polygons.foreach_set("loop_start", np.arange(len(faces), dtype=np.int32) * 4)
     if len(faces) and ("sharp_face" in mesh.attributes or not mesh.polygons[0].use_smooth):  # smooth since 4.1

@@ -33,11 +33,11 @@ from . import background_update, maps_job, online, scene_read, scene_walk, sessi
 THROTTLE = 0.1  # seconds between two looks at the viewports
 POLL = 0.02  # seconds between two asks whether the update in flight is done
 # [choice] seconds between two full looks while nothing changed: a full look walks the scene's objects
-# for the lamps and grooms (~23 ms every look at 100 K strands' 3 998 cluster objects, measured), which
-# an idle viewport repeated ten times a second
+# for the lamps and grooms (~2.5 ms at 100 K strands' 3 998 cluster objects, ~23 before scene_walk's
+# one walk, measured), which an idle viewport repeated ten times a second
 FULL_LOOK = 1.0
 _LAST_LOOK = [None]  # the view the last look saw (view_of's), to tell a moving view from one at rest
-_LOOKED = {"moving": False, "changes": None, "at": -math.inf}  # the last look changed; the last full one: changes, when
+_LOOKED = {"changed": False, "changes": None, "at": -math.inf}  # the last look's view changed; the last full look
 SHADED = ("MATERIAL", "RENDERED")  # the shadings that show the shells' material
 
 
@@ -104,9 +104,9 @@ def _tick():
     except Exception:  # a fault in the update: said, and the timer keeps running
         traceback.print_exc()
     view = first_view(context)
-    other = not same_view(view, _LAST_LOOK[0])  # also a viewport that came or went, or the camera's
+    changed = not same_view(view, _LAST_LOOK[0])  # moving, or a viewport that came or went
     moving = moved(view)
-    if not idle(moving or other):
+    if not idle(changed):
         follow(scene, *(view or (None, None, 0, 0)), moving=moving, background=True)
     return THROTTLE
 
@@ -124,8 +124,8 @@ def idle(changed: bool) -> bool:
     new file counts) and that look less than FULL_LOOK ago. Otherwise this
     look is a full one."""
     now, changes = time.monotonic(), session.changes()
-    rest = not changed and not _LOOKED["moving"] and changes == _LOOKED["changes"]
-    _LOOKED["moving"] = changed
+    rest = not changed and not _LOOKED["changed"] and changes == _LOOKED["changes"]
+    _LOOKED["changed"] = changed
     if rest and now - _LOOKED["at"] < FULL_LOOK:
         return True
     _LOOKED.update(changes=changes, at=now)
@@ -159,4 +159,4 @@ def unregister():
     atexit.unregister(background_update.discard)
     session.set_view(None)
     _LAST_LOOK[0] = None
-    _LOOKED.update(moving=False, changes=None, at=-math.inf)
+    _LOOKED.update(changed=False, changes=None, at=-math.inf)
