@@ -284,6 +284,7 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
         started = time.perf_counter()
         assert bpy.ops.satf.build_clusters() == {"FINISHED"}  # as the artist's button runs it, maps included
         build_operator = time.perf_counter() - started
+        rebuilt = _rebuilds(addon, jobs)
         f = 1.0 / math.tan(math.radians(20))
         proj = np.array([[f * 1080 / 1920, 0, 0, 0], [0, f, 0, 0], [0, 0, -1.0002, -0.02], [0, 0, -1, 0]])
         views = [_look_from(eye) for eye in ((0.9, -0.9, 0.3), (-0.9, -0.9, 0.3))]
@@ -310,9 +311,31 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
         f"{name}_update_wall_ms_worker_thread": ms["worker_wall"],
         f"{name}_clusters": clusters,
         f"{name}_build_operator_seconds": build_operator,
+        **{f"{name}_rebuild_{k}": v for k, v in rebuilt.items()},
         **{f"{name}_lamp_drag_{k}_in_step": v for k, v in drag[False].items()},
         **{f"{name}_lamp_drag_{k}_worker_thread": v for k, v in drag[True].items()},
     }
+
+
+def _rebuilds(addon, jobs) -> dict:
+    """Build Hair Shells again, as a script runs it (its first maps in step) and
+    as the artist's button does (modal: the first maps made off the UI thread,
+    operators/build_clusters.py `_first_maps`; the worker's part runs inline
+    here in both): the operator's seconds, the maps' wait after it and their
+    upload (the main thread's part)."""
+    import bpy
+
+    op, handlers = addon.operators.build_clusters.SATF_OT_build_clusters, addon.operators.handlers
+    out = {"operator_seconds_maps_in_step": common.seconds(bpy.ops.satf.build_clusters)}
+    real = handlers.in_ui
+    handlers.in_ui, op._thread = (lambda: True), object()  # as the modal run in the UI leaves them
+    try:
+        out["operator_seconds_maps_off_ui_thread"] = common.seconds(bpy.ops.satf.build_clusters)
+        out["maps_after_operator_seconds_off_ui_thread"] = common.seconds(jobs.wait)
+        out["maps_upload_seconds_off_ui_thread"] = common.seconds(jobs.settle)
+    finally:
+        handlers.in_ui, op._thread = real, None
+    return out
 
 
 def _lamp_drag(sc, handlers, jobs, ui: bool, steps: int = 12) -> dict:

@@ -16,7 +16,7 @@ import bpy
 from ..hrir import db as hrir_db
 from ..hrir import satf
 from ..hrir.groom import GroomError
-from . import cache, curves, online, ownership, pipeline, shell_mesh, visibility
+from . import cache, curves, handlers, maps_job, online, ownership, pipeline, shell_mesh, visibility
 from .worker import WorkerOperator
 
 FAILURES = (curves.NotHairCurves, GroomError, ValueError, FloatingPointError, hrir_db.DBError, OSError)
@@ -84,9 +84,10 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
         if first:
             visibility.save(obj)
         hidden = visibility.stand_in(obj)
+        maps = ""
         try:
-            online.refresh(context.scene, obj, force=True)
-        except ValueError as exc:
+            maps = self._first_maps(context, obj)
+        except online.REFRESH_FAILURES as exc:
             self.report({"WARNING"}, f"shells built, maps not made yet: {exc}")
         macro = int((clusters.macro == range(clusters.count)).sum())
         skipped = f", {groom.skipped} bad strands skipped" if groom.skipped else ""
@@ -94,9 +95,22 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
             {"INFO"},
             f"'{obj.name}': {clusters.count} clusters ({macro} macro-clusters), {out.layers} layers, "
             f"{out.hsv_count} HSVs from {groom.strand_count} strands{skipped}, "
-            f"{time.perf_counter() - self._started:.2f} s{hidden}",
+            f"{time.perf_counter() - self._started:.2f} s{hidden}{maps}",
         )
         return {"FINISHED"}
+
+    def _first_maps(self, context, obj) -> str:
+        """The new shells' first maps. Run from the UI (modal), they are made off
+        the UI thread as the handlers' are (operators/maps_job.py; the viewport's
+        timer writes them): at 100 K strands they took ~6 s with the world's and
+        the global shadows, the UI frozen meanwhile. A script or batch run gets
+        them in step. Returns what the report adds."""
+        if self._thread is None or not handlers.in_ui():
+            online.refresh(context.scene, obj, force=True)
+            return ""
+        pending = online.prepare(context.scene, obj, force=True)
+        maps_job.make([] if pending is None else [(obj.name, pending)], handlers.said, background=True)
+        return "; its maps are being made"
 
     def _status(self):
         return self._stage / len(STAGES), f"Hair shells: {STAGES[self._stage]}…"

@@ -41,13 +41,13 @@ def _refresh_all(scene, touched: set, changed=None, background: bool = False) ->
                     pending.append((source.name, p))
                     continue  # its problem is said once its maps are made
             except online.REFRESH_FAILURES as exc:  # no camera, hair that cannot be fitted, a cache it cannot write
-                _said(source.name, exc)
+                said(source.name, exc)
             else:
-                _said(source.name, None)
-        maps_job.make(pending, _said, background)
+                said(source.name, None)
+        maps_job.make(pending, said, background)
 
 
-def _said(name: str, refusal) -> None:
+def said(name: str, refusal) -> None:
     """How a groom's refresh fared, on its panel (and the console): a refusal, or None."""
     source = bpy.data.objects.get(name)
     if source is not None:

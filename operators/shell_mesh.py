@@ -37,14 +37,18 @@ def is_generated(obj) -> bool:
 
 
 def remove_objects(objects) -> None:
-    """Delete generated objects and their now unused meshes (every level's)."""
-    meshes = []
-    for obj in list(objects):
-        meshes += [obj.data, *(m for m in (obj.get(k) for k in LEVEL_KEYS) if isinstance(m, bpy.types.Mesh))]
-        bpy.data.objects.remove(obj, do_unlink=True)
-    for mesh in {m.name: m for m in meshes if m is not None}.values():
-        if mesh.users == 0:
-            bpy.data.meshes.remove(mesh)
+    """Delete generated objects and their now unused meshes (every level's), in
+    one batch each: Blender's removal of one ID looks through every other ID
+    for its users, so one at a time was quadratic (a rebuild at 100 K strands,
+    ~4 000 objects and ~12 000 meshes, spent ~5 minutes there; measured)."""
+    objects = list(objects)
+    meshes = {}
+    for obj in objects:
+        for mesh in (obj.data, *(obj.get(k) for k in LEVEL_KEYS)):
+            if isinstance(mesh, bpy.types.Mesh):
+                meshes[mesh.as_pointer()] = mesh
+    bpy.data.batch_remove(objects)
+    bpy.data.batch_remove([m for m in meshes.values() if m.users == 0])  # one the artist uses elsewhere stays
     scene_walk.objects_changed()
 
 

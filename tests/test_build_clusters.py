@@ -117,6 +117,22 @@ def test_rebuild_replaces_the_generated_collection_as_a_whole():
     assert sum(c.name.startswith("SATF Shells") for c in bpy.data.collections) == 1
 
 
+def test_a_rebuild_keeps_a_shell_mesh_the_artist_uses_elsewhere():
+    """The old shells go in one batch, their meshes with them, but a mesh another object of
+    the artist's shows (a level mesh linked to a prop) stays, with that object."""
+    obj = curves_object(synthetic.scalp_groom(200, 10))
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    old = list(obj.satf.shells_collection.objects)
+    kept = old[0]["satf_level_1"]
+    prop = bpy.data.objects.new("Prop", kept)
+    bpy.context.scene.collection.objects.link(prop)
+    meshes = len(bpy.data.meshes)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    assert prop.data == kept and kept.name in bpy.data.meshes
+    assert len(bpy.data.meshes) == meshes + 1  # the others went with their objects; the new ones came
+
+
 def test_the_operator_can_be_undone():
     assert "UNDO" in bpy.types.SATF_OT_build_clusters.bl_options
 

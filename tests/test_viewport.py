@@ -356,6 +356,35 @@ def test_a_lamp_moved_in_the_ui_gets_its_maps_off_the_ui_thread(addon, groom, mo
     np.testing.assert_array_equal(_opacity_pixels(groom), want)
 
 
+def test_shells_built_from_the_ui_get_their_first_maps_off_the_ui_thread(addon, monkeypatch, capfd):
+    """Build Hair Shells run modal in the UI hands its first maps to the worker thread (at
+    100 K strands they froze the UI ~6 s): the operator ends before they are written, says
+    so, and once settled they are the maps the build makes in step, bit for bit."""
+    from satf_hair.operators import background_update, build_clusters, curves, handlers, session
+
+    obj = curves.object_from_groom(bpy.context, synthetic.scalp_groom(150, 10, seed=4))
+    scene = bpy.context.scene
+    scene.camera.location = (0.0, -1.2, 0.1)
+    scene.camera.rotation_euler = (1.5, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}  # in step (a script's run)
+    want = _opacity_pixels(obj)
+    assert session.state_of(obj).updates == 1
+    op = build_clusters.SATF_OT_build_clusters
+    monkeypatch.setattr(handlers, "in_ui", lambda: True)
+    monkeypatch.setattr(op, "_thread", object(), raising=False)  # as invoke leaves it: run modal
+    capfd.readouterr()
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    state = session.state_of(obj)
+    assert state.updates == 0 and "its maps are being made" in capfd.readouterr().out
+    background_update.wait()  # made, not yet written
+    assert state.updates == 0
+    background_update.settle()
+    assert state.updates == 1 and session.problem_of(obj) is None
+    np.testing.assert_array_equal(_opacity_pixels(obj), want)
+
+
 def test_a_lamp_dragged_while_maps_are_in_flight_gets_one_refresh_for_its_last_place(addon, groom, monkeypatch):
     """A drag is many depsgraph updates: those that come while maps are in flight do not wait
     for them; they merge into one refresh, made once those maps are written, for the lamp's
