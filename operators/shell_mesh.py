@@ -83,11 +83,11 @@ def in_scene(collection, scene) -> bool:
 
 
 def shell_collection(context, source):
-    """The collection generated for `source`, emptied and linked into the scene
-    (again, if it was unlinked by hand); created on first use."""
+    """The collection generated for `source`, linked into the scene (again, if
+    it was unlinked by hand); created on first use. Its generated objects stay:
+    replace_shells fills them again."""
     collection = source.satf.shells_collection
     if collection is not None and collection.name in bpy.data.collections:
-        remove_objects([o for o in collection.objects if is_generated(o)])
         if not in_scene(collection, context.scene):
             context.scene.collection.children.link(collection)
         collection.satf_owner = source
@@ -121,15 +121,21 @@ def two_sided(faces: np.ndarray, uv: np.ndarray, layer: np.ndarray, layers: int)
 _FREE_NORMALS = [None]  # whether this Blender takes custom normals as a `custom_normal` attribute (None: not asked)
 
 
-def _new_mesh(name, pos, faces, uv, layer, layers: int, tangents, normals, spread):
+def _new_mesh(name, pos, faces, uv, layer, layers: int, tangents, normals, spread, into=None):
     """A mesh of one cluster's shells at one level: its vertices (relative to its
-    object's origin) and point attributes, and its faces two-sided.
+    object's origin) and point attributes, and its faces two-sided; `into`: an
+    old mesh of ours to fill again instead (its geometry and materials cleared).
 
     Written through attributes where this Blender has them (the corners'
     vertices, the UV map, the custom normals): at 100 K strands a build makes
     ~12 000 of these meshes, and the RNA paths (loops, uv_layers, split
     normals) were ~2.5 of a mesh's ~4.5 ms (measured, bpy 5.0)."""
-    mesh = bpy.data.meshes.new(name)
+    mesh = into if into is not None else bpy.data.meshes.new(name)
+    if into is not None:
+        mesh.clear_geometry()  # every attribute of ours goes with it
+        mesh.materials.clear()
+        if mesh.name != name:
+            mesh.name = name
     faces, uv, layer, far = two_sided(faces, uv, layer, layers)
     faces = np.ascontiguousarray(faces, np.int32)
     mesh.vertices.add(len(pos))
@@ -184,12 +190,13 @@ def _cluster_points(shells: Shells, cluster: int, origin):
     return pos, shells.tangents[cluster].reshape(-1, 3), shells.normals[cluster].reshape(-1, 3), spread
 
 
-def _level_mesh(name: str, shells: Shells, cluster: int, level: int, points):
-    """A new mesh of one cluster at `level` (hrir.shells.level_mesh) from its
-    point arrays at level 0 (_cluster_points' order: pos, tangents, normals, spread)."""
+def _level_mesh(name: str, shells: Shells, cluster: int, level: int, points, into=None):
+    """A new mesh (or `into` filled again) of one cluster at `level`
+    (hrir.shells.level_mesh) from its point arrays at level 0
+    (_cluster_points' order: pos, tangents, normals, spread)."""
     vertices, faces, uv, layer = hrir_shells.level_mesh(shells, cluster, level)
     pos, tangents, normals, spread = (a[vertices] for a in points) if level else points
-    return _new_mesh(name, pos, faces, uv, layer, shells.layers, tangents, normals, spread)
+    return _new_mesh(name, pos, faces, uv, layer, shells.layers, tangents, normals, spread, into)
 
 
 def mesh_from_shells(name: str, shells: Shells, cluster: int, origin):
@@ -259,37 +266,72 @@ def show_levels(objects, shells: Shells, levels) -> int:
     return shown
 
 
+def _own_meshes(obj) -> list:
+    """The object's level meshes (LEVEL_KEYS' order) that nothing but it uses,
+    so a rebuild may fill them again; None for any other (the artist's too)."""
+    own = []
+    for key in LEVEL_KEYS:
+        mesh = obj.get(key)
+        if not isinstance(mesh, bpy.types.Mesh) or mesh.library is not None:
+            own.append(None)
+            continue
+        ours = (obj.data == mesh) + sum(obj.get(k) == mesh for k in LEVEL_KEYS)
+        own.append(mesh if mesh.users == ours else None)
+    return own
+
+
 def replace_shells(context, source, shells: Shells, material=None, levels: bool = True):
     """Put `shells` into the source's generated collection, one object per
     cluster (its fine mesh and, with `levels`, its coarser levels' meshes),
-    replacing what was there. Returns the collection and the objects."""
+    replacing what was there. The objects and meshes there are filled again
+    where they can be (IDs removed and made anew cost Blender far more: at
+    100 K strands a rebuild spent ~18 of its ~42 s removing them, measured);
+    the rest are removed or made. Returns the collection and the objects."""
     collection = shell_collection(context, source)
+    old = sorted((o for o in collection.objects if is_generated(o)), key=lambda o: int(o["satf_cluster"]))
+    remove_objects(old[shells.clusters :])
+    old = old[: shells.clusters]
     inverse = source.matrix_world.inverted()  # vertices are in world space
-    meshes = []  # every mesh before any object: a material given to a mesh is looked for on every object
+    count = len(LEVEL_KEYS) if levels else 1
+    meshes, unused = [], []  # every mesh before any new object: a material given to a mesh is looked for on each
     for c in range(shells.clusters):
         origin = shells.section_points[c].mean(axis=0)
         name = f"{COLLECTION_PREFIX}: {source.name} {c:03d}"
         points = _cluster_points(shells, c, origin)
-        mesh = _level_mesh(name, shells, c, 0, points)
+        into = _own_meshes(old[c]) if c < len(old) else [None] * len(LEVEL_KEYS)
+        mesh = _level_mesh(name, shells, c, 0, points, into[0])
         if material is not None:
             mesh.materials.append(material)
         # the coarser levels from the arrays in hand, as level_of would make them from the fine mesh
-        coarser = range(1, len(LEVEL_KEYS) if levels else 1)
-        coarse = [_with_materials(_level_mesh(f"{mesh.name} L{n}", shells, c, n, points), mesh) for n in coarser]
+        coarse = [
+            _with_materials(_level_mesh(f"{mesh.name} L{n}", shells, c, n, points, into[n]), mesh)
+            for n in range(1, count)
+        ]
+        unused += [m for m in into[count:] if m is not None]  # levels no longer made
         meshes.append((origin, name, [mesh, *coarse]))
     made = []
     for c, (origin, name, level_meshes) in enumerate(meshes):
-        obj = bpy.data.objects.new(name, level_meshes[0])
+        if c < len(old):
+            obj = old[c]
+            obj.data = level_meshes[0]
+            if obj.name != name:
+                obj.name = name
+        else:
+            obj = bpy.data.objects.new(name, level_meshes[0])
+            collection.objects.link(obj)
         visibility.shells_cast_nothing(obj)
         obj.location = origin
-        collection.objects.link(obj)
         obj.parent = source
         obj.matrix_parent_inverse = inverse
         obj["satf_source"] = source.name
         obj["satf_cluster"] = c
         obj["satf_layers"] = shells.layers
-        for key, mesh in zip(LEVEL_KEYS, level_meshes, strict=False):
-            obj[key] = mesh
+        for n, key in enumerate(LEVEL_KEYS):
+            if n < len(level_meshes):
+                obj[key] = level_meshes[n]
+            elif key in obj:
+                del obj[key]
         made.append(obj)
+    bpy.data.batch_remove([m for m in unused if m.users == 0])
     scene_walk.objects_changed()
     return collection, made

@@ -126,11 +126,68 @@ def test_a_rebuild_keeps_a_shell_mesh_the_artist_uses_elsewhere():
     kept = old[0]["satf_level_1"]
     prop = bpy.data.objects.new("Prop", kept)
     bpy.context.scene.collection.objects.link(prop)
-    meshes = len(bpy.data.meshes)
+    meshes, before = len(bpy.data.meshes), positions_of(kept)
+    obj.satf.layers = 2
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
     assert prop.data == kept and kept.name in bpy.data.meshes
-    assert len(bpy.data.meshes) == meshes + 1  # the others went with their objects; the new ones came
+    np.testing.assert_array_equal(positions_of(kept), before)  # not filled with the new shells
+    assert old[0]["satf_level_1"] != kept and old[0]["satf_layers"] == 2  # the object got a new one
+    assert len(bpy.data.meshes) == meshes + 1  # the others filled again, one made
+
+
+def positions_of(mesh) -> np.ndarray:
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    return co
+
+
+@pytest.mark.parametrize("change", ["fewer clusters", "more clusters", "no levels"])
+def test_a_rebuild_fills_the_old_shells_again_and_removes_what_it_no_longer_needs(change):
+    """A rebuild fills the old objects and meshes again (removing IDs and making them anew is
+    most of a large rebuild's time in Blender), removes the objects and level meshes it no
+    longer needs, makes those it lacks, and its meshes are those a first build makes."""
+    groom = synthetic.scalp_groom(300, 10, seed=2)
+    obj = curves_object(groom)
+    obj.satf.strands_per_cluster = 60 if change == "more clusters" else 20
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    first = shell_objects(obj)
+    if change == "no levels":
+        obj.satf.level_of_detail = False
+    else:
+        obj.satf.strands_per_cluster = 20 if change == "more clusters" else 60
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    made = sorted(shell_objects(obj), key=lambda o: o["satf_cluster"])
+    levels = 1 if change == "no levels" else 3
+    for o in made:
+        assert [k in o for k in ("satf_level_0", "satf_level_1", "satf_level_2")] == [i < levels for i in range(3)]
+    assert {m.name for m in bpy.data.meshes if m.name.startswith("SATF")} == {
+        o[f"satf_level_{n}"].name for o in made for n in range(levels)
+    }  # no mesh of the old shells left over
+    kept = set(first) & set(made)
+    assert len(kept) == min(len(first), len(made)) and len(bpy.data.objects) == len(made) + 4  # cube, lamp, camera
+    # the same meshes as a first build of these settings makes
+    fresh = curves_object(groom, name="Fresh")
+    fresh.satf.strands_per_cluster, fresh.satf.level_of_detail = obj.satf.strands_per_cluster, levels == 3
+    bpy.context.view_layer.objects.active = fresh
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    again = sorted(shell_objects(fresh), key=lambda o: o["satf_cluster"])
+    assert len(again) == len(made)
+    for a, b in zip(made, again, strict=True):
+        for n in range(levels):
+            ma, mb = a[f"satf_level_{n}"], b[f"satf_level_{n}"]
+            np.testing.assert_array_equal(positions_of(ma), positions_of(mb))
+            assert sorted(ma.attributes.keys()) == sorted(mb.attributes.keys())
+            assert len(ma.materials) == len(mb.materials) == 1
+            for attr, width in (("satf_normal", 3), ("satf_layer", 1), ("UVMap", 2)):
+                np.testing.assert_array_equal(attribute(ma, attr, width), attribute(mb, attr, width))
+
+
+def attribute(mesh, name: str, width: int) -> np.ndarray:
+    data = mesh.attributes[name].data
+    out = np.empty(len(data) * width, np.float32 if width > 1 else np.int32)
+    data.foreach_get("vector" if width > 1 else "value", out)
+    return out
 
 
 def test_the_operator_can_be_undone():

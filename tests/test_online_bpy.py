@@ -222,7 +222,6 @@ def test_moving_or_editing_the_hair_fits_the_shells_again(addon):
     moved = addon.operators.session.state_of(obj)
     assert moved is not first  # the sector centres follow the hair
     np.testing.assert_allclose(moved.centre - first.centre, [0.0, 0.0, 0.1], atol=1e-5)
-    parts = set(obj.satf.shells_collection.objects)
     assert moved.builder.sector_ids is first.builder.sector_ids  # a move keeps the DB neighbours
     # and equals a fit from scratch at the new place
     fresh = addon.operators.pipeline.build_for_object(bpy.context, obj)[2]
@@ -232,9 +231,17 @@ def test_moving_or_editing_the_hair_fits_the_shells_again(addon):
     obj.data.position_data.foreach_set("vector", pts * 1.1)
     obj.data.update_tag()
     bpy.context.view_layer.update()
-    assert addon.operators.session.state_of(obj) is not moved
-    assert not parts & set(obj.satf.shells_collection.objects)  # new curves: new meshes
-    assert len(obj.satf.shells_collection.objects) == first.shells.clusters
+    refit = addon.operators.session.state_of(obj)
+    assert refit is not moved
+    made = sorted(obj.satf.shells_collection.objects, key=lambda o: o["satf_cluster"])
+    assert len(made) == refit.shells.clusters
+    for c, part in enumerate(made):  # new curves: the objects' meshes filled again with the refit's shells
+        mesh = part["satf_level_0"]
+        co = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        world = np.array(part.matrix_world)
+        co = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+        np.testing.assert_allclose(co, refit.shells.positions[c].reshape(-1, 3), atol=1e-5)
 
 
 def test_the_panels_draw_for_a_groom_with_shells(addon):
