@@ -321,20 +321,32 @@ def _rebuilds(addon, jobs) -> dict:
     """Build Hair Shells again, as a script runs it (its first maps in step) and
     as the artist's button does (modal: the first maps made off the UI thread,
     operators/build_clusters.py `_first_maps`; the worker's part runs inline
-    here in both): the operator's seconds, the maps' wait after it and their
-    upload (the main thread's part)."""
+    here in both): the operator's seconds, the main thread's in `_first_maps`,
+    and for the modal run the maps' wait after the operator and their upload."""
     import bpy
 
     op, handlers = addon.operators.build_clusters.SATF_OT_build_clusters, addon.operators.handlers
-    out = {"operator_seconds_maps_in_step": common.seconds(bpy.ops.satf.build_clusters)}
+    first_maps, spent = op._first_maps, []
+
+    def timed(self, context, obj):
+        started = time.perf_counter()
+        try:
+            return first_maps(self, context, obj)
+        finally:
+            spent.append(time.perf_counter() - started)
+
+    op._first_maps = timed
     real = handlers.in_ui
-    handlers.in_ui, op._thread = (lambda: True), object()  # as the modal run in the UI leaves them
     try:
+        out = {"operator_seconds_maps_in_step": common.seconds(bpy.ops.satf.build_clusters)}
+        out["first_maps_main_thread_seconds_in_step"] = spent.pop()
+        handlers.in_ui, op._thread = (lambda: True), object()  # as the modal run in the UI leaves them
         out["operator_seconds_maps_off_ui_thread"] = common.seconds(bpy.ops.satf.build_clusters)
+        out["first_maps_main_thread_seconds_off_ui_thread"] = spent.pop()
         out["maps_after_operator_seconds_off_ui_thread"] = common.seconds(jobs.wait)
         out["maps_upload_seconds_off_ui_thread"] = common.seconds(jobs.settle)
     finally:
-        handlers.in_ui, op._thread = real, None
+        handlers.in_ui, op._thread, op._first_maps = real, None, first_maps
     return out
 
 
