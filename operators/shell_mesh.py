@@ -280,6 +280,13 @@ def _own_meshes(obj) -> list:
     return own
 
 
+def _cluster_order(obj):
+    """Old shells in their clusters' order (any value an artist typed in last), so a
+    rebuild gives each cluster the object that had its number."""
+    c = obj.get("satf_cluster")
+    return (0, c, obj.name) if isinstance(c, int) else (1, 0, obj.name)
+
+
 def replace_shells(context, source, shells: Shells, material=None, levels: bool = True):
     """Put `shells` into the source's generated collection, one object per
     cluster (its fine mesh and, with `levels`, its coarser levels' meshes),
@@ -288,7 +295,7 @@ def replace_shells(context, source, shells: Shells, material=None, levels: bool 
     100 K strands a rebuild spent ~18 of its ~42 s removing them, measured);
     the rest are removed or made. Returns the collection and the objects."""
     collection = shell_collection(context, source)
-    old = sorted((o for o in collection.objects if is_generated(o)), key=lambda o: int(o["satf_cluster"]))
+    old = sorted((o for o in collection.objects if is_generated(o)), key=_cluster_order)
     remove_objects(old[shells.clusters :])
     old = old[: shells.clusters]
     inverse = source.matrix_world.inverted()  # vertices are in world space
