@@ -15,6 +15,7 @@ appearance as Value nodes the panel's sliders write to.
 """
 
 import bpy
+import numpy as np
 
 from ..hrir import world as hrir_world
 from ..hrir.effects import MAX_LIGHTS
@@ -487,13 +488,19 @@ def groom_material(
 
 
 def set_appearance(mat, look: Appearance, see_through: bool = True) -> None:
-    """Write the shading settings into the material's Value nodes (no recompile, no refit)."""
+    """Write the shading settings into the material's Value nodes (no recompile,
+    no refit), each only where it changed: every refresh sets them, and a write
+    is a material update, which re-evaluates every shell object (a lamp moved at
+    100 K strands, 4 000 objects: ~150 ms a depsgraph update with the writes,
+    ~60 without; Blender's own ~45, measured)."""
     nodes = mat.node_tree.nodes
+    values = {"hair_colour": (*look.hair_colour, 1.0), **{f: float(getattr(look, f)) for f in APPEARANCE}}
     if "see_through" in nodes:  # absent from materials made before it existed: Build Hair Shells remakes them
-        nodes["see_through"].outputs[0].default_value = float(see_through)
-    nodes["hair_colour"].outputs[0].default_value = (*look.hair_colour, 1.0)
-    for field in APPEARANCE:
-        nodes[field].outputs[0].default_value = float(getattr(look, field))
+        values["see_through"] = float(see_through)
+    for name, value in values.items():
+        socket = nodes[name].outputs[0]
+        if np.any(np.float32(socket.default_value) != np.float32(value)):  # as the socket holds it
+            socket.default_value = value
 
 
 def rekey(mat, old: str, new: str) -> None:

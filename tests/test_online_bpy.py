@@ -244,6 +244,34 @@ def test_moving_or_editing_the_hair_fits_the_shells_again(addon):
         np.testing.assert_allclose(co, refit.shells.positions[c].reshape(-1, 3), atol=1e-5)
 
 
+def test_a_refresh_that_changes_no_setting_leaves_the_material_untouched(addon):
+    """Every refresh sets the material's appearance; one that changes no value writes none, so
+    the material is not updated (an update re-evaluates every shell object: at 100 K strands
+    most of a lamp drag's depsgraph update), and a changed value is still written."""
+    obj = groom_object()
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    scene = bpy.context.scene
+    updated = []
+
+    def seen(_scene, depsgraph):
+        updated.append({u.id.original.name for u in depsgraph.updates if isinstance(u.id, bpy.types.Material)})
+
+    bpy.app.handlers.depsgraph_update_post.append(seen)
+    try:
+        bpy.context.view_layer.update()
+        updated.clear()
+        light = next(o for o in scene.objects if o.type == "LIGHT")
+        light.location.z += 0.2  # new maps, the same appearance
+        bpy.context.view_layer.update()
+        assert updated and not set().union(*updated)
+        updated.clear()
+        obj.satf.k_spe1 += 0.05  # a shading slider: the material's value written
+        bpy.context.view_layer.update()
+        assert set().union(*updated)
+    finally:
+        bpy.app.handlers.depsgraph_update_post.remove(seen)
+
+
 def test_the_panels_draw_for_a_groom_with_shells(addon):
     obj = groom_object()
     bpy.ops.satf.build_clusters()
