@@ -65,8 +65,18 @@ curves = importlib.import_module("bl_ext.user_default.satf_hair.operators.curves
 hair = curves.object_from_groom(bpy.context, synthetic.scalp_groom(60, 8, seed=3))
 shells = sorted(bpy.ops.satf.build_clusters())
 meshes = [o.data for o in hair.satf.shells_collection.objects]
-meshes_ok = bool(meshes) and all(m.has_custom_normals and m.uv_layers.get("UVMap") is not None
-                                 and len(m.loops) == 4 * len(m.polygons) for m in meshes)
+def shells_ok(meshes):
+    return bool(meshes) and all(m.has_custom_normals and m.uv_layers.get("UVMap") is not None
+                                and len(m.loops) == 4 * len(m.polygons) for m in meshes)
+meshes_ok = shells_ok(meshes)
+# built again with fewer layers: the same meshes filled again (clear_geometry, the attributes anew)
+faces = {m.name: len(m.polygons) for m in meshes}
+hair.satf.layers = 2
+bpy.context.view_layer.objects.active = hair
+shells += sorted(bpy.ops.satf.build_clusters())
+again = {o.data.name: o.data for o in hair.satf.shells_collection.objects}
+meshes_ok = meshes_ok and shells_ok(list(again.values())) and set(again) == set(faces)
+meshes_ok = meshes_ok and all(len(m.polygons) < faces[name] for name, m in again.items())
 import glob, os
 wheel_lib = glob.glob(os.path.join(os.environ["BLENDER_USER_RESOURCES"],
                       "extensions/.local/lib/python3.*/site-packages/satf_hair_native/libsatf_hrirdb.so"))
@@ -148,7 +158,7 @@ def test_linux_zip_installs_and_enables(platform_zips, tmp_path, python):
         "install": ["FINISHED"],
         "enabled": True,
         "built": ["FINISHED"],
-        "shells": ["FINISHED"],  # and its meshes as this Blender takes them
+        "shells": ["FINISHED", "FINISHED"],  # built and built again, its meshes as this Blender takes them
         "meshes_ok": True,
         "disabled": True,
     }
