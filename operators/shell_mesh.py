@@ -42,14 +42,15 @@ def remove_objects(objects) -> None:
     for its users, so one at a time was quadratic (a rebuild at 100 K strands,
     ~4 000 objects and ~12 000 meshes, spent ~5 minutes there; measured)."""
     objects = list(objects)
-    meshes = {}
-    for obj in objects:
-        for mesh in (obj.data, *(obj.get(k) for k in LEVEL_KEYS)):
-            if isinstance(mesh, bpy.types.Mesh):
-                meshes[mesh.as_pointer()] = mesh
+    meshes = [m for obj in objects for m in _meshes_of(obj)]
     bpy.data.batch_remove(objects)
-    bpy.data.batch_remove([m for m in meshes.values() if m.users == 0])  # one the artist uses elsewhere stays
+    _remove_unused(meshes)
     scene_walk.objects_changed()
+
+
+def _remove_unused(meshes) -> None:
+    """Those of `meshes` nothing uses any more, in one batch (one the artist uses elsewhere stays)."""
+    bpy.data.batch_remove(list({m.as_pointer(): m for m in meshes if m.users == 0}.values()))
 
 
 def _move_out(collection, scene) -> None:
@@ -272,12 +273,17 @@ def _own_meshes(obj) -> list:
     own = []
     for key in LEVEL_KEYS:
         mesh = obj.get(key)
-        if not isinstance(mesh, bpy.types.Mesh) or mesh.library is not None:
-            own.append(None)
+        if not isinstance(mesh, bpy.types.Mesh) or mesh.library is not None or mesh in own:
+            own.append(None)  # not a mesh, linked from a library, or one level's already
             continue
         ours = (obj.data == mesh) + sum(obj.get(k) == mesh for k in LEVEL_KEYS)
         own.append(mesh if mesh.users == ours else None)
     return own
+
+
+def _meshes_of(obj) -> list:
+    """The meshes an object of ours shows or keeps (its data and its levels')."""
+    return [m for m in (obj.data, *(obj.get(k) for k in LEVEL_KEYS)) if isinstance(m, bpy.types.Mesh)]
 
 
 def _cluster_order(obj):
@@ -300,7 +306,7 @@ def replace_shells(context, source, shells: Shells, material=None, levels: bool 
     old = old[: shells.clusters]
     inverse = source.matrix_world.inverted()  # vertices are in world space
     count = len(LEVEL_KEYS) if levels else 1
-    meshes, unused = [], []  # every mesh before any new object: a material given to a mesh is looked for on each
+    meshes = []  # every mesh before any new object: a material given to a mesh is looked for on each
     for c in range(shells.clusters):
         origin = shells.section_points[c].mean(axis=0)
         name = f"{COLLECTION_PREFIX}: {source.name} {c:03d}"
@@ -314,12 +320,12 @@ def replace_shells(context, source, shells: Shells, material=None, levels: bool 
             _with_materials(_level_mesh(f"{mesh.name} L{n}", shells, c, n, points, into[n]), mesh)
             for n in range(1, count)
         ]
-        unused += [m for m in into[count:] if m is not None]  # levels no longer made
         meshes.append((origin, name, [mesh, *coarse]))
-    made = []
+    made, replaced = [], []  # replaced: the old objects' meshes, those not filled again removed below
     for c, (origin, name, level_meshes) in enumerate(meshes):
         if c < len(old):
             obj = old[c]
+            replaced += _meshes_of(obj)
             obj.data = level_meshes[0]
             if obj.name != name:
                 obj.name = name
@@ -339,6 +345,6 @@ def replace_shells(context, source, shells: Shells, material=None, levels: bool 
             elif key in obj:
                 del obj[key]
         made.append(obj)
-    bpy.data.batch_remove([m for m in unused if m.users == 0])
+    _remove_unused(replaced)  # levels no longer made, and meshes made before the levels were kept
     scene_walk.objects_changed()
     return collection, made

@@ -136,6 +136,22 @@ def test_a_rebuild_keeps_a_shell_mesh_the_artist_uses_elsewhere():
     assert len(bpy.data.meshes) == meshes + 1  # the others filled again, one made
 
 
+def test_a_rebuild_of_shells_made_before_the_levels_leaves_no_mesh_behind():
+    """Shells from before the level meshes keep their mesh as the object's data alone; a rebuild
+    gives every object new meshes and removes the old ones (nothing else uses them)."""
+    obj = curves_object(synthetic.scalp_groom(200, 10))
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    for o in shell_objects(obj):  # as such a file has them
+        o.data = o["satf_level_0"]
+        for key in ("satf_level_0", "satf_level_1", "satf_level_2"):
+            del o[key]
+    bpy.data.orphans_purge()
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.satf.build_clusters() == {"FINISHED"}
+    assert all("satf_level_0" in o for o in shell_objects(obj))
+    assert not [m.name for m in bpy.data.meshes if m.users == 0]
+
+
 def positions_of(mesh) -> np.ndarray:
     co = np.empty(len(mesh.vertices) * 3, np.float32)
     mesh.vertices.foreach_get("co", co)
