@@ -6,7 +6,8 @@ maps' look-ups and their images' buffer (satf.MapBuilder, satf.Images) run on
 a worker thread while a modal timer shows progress and Esc cancels (scripts
 and background mode run it all in execute). Everything is computed before the
 scene is touched, so a failure or a cancel leaves the file as it was; undo
-removes the result.
+removes the result. Run modal from the UI, the first maps are then made off
+the UI thread as every later refresh's are (`_first_maps`).
 """
 
 import time

@@ -39,8 +39,8 @@ def is_generated(obj) -> bool:
 def remove_objects(objects) -> None:
     """Delete generated objects and their now unused meshes (every level's), in
     one batch each: Blender's removal of one ID looks through every other ID
-    for its users, so one at a time was quadratic (a rebuild at 100 K strands,
-    ~4 000 objects and ~12 000 meshes, spent ~5 minutes there; measured)."""
+    for its users, so one at a time was quadratic (measured: 10 of an 18 s
+    rebuild at 802 clusters; a whole rebuild at 3 998 clusters took 378 s)."""
     objects = list(objects)
     meshes = [m for obj in objects for m in _meshes_of(obj)]
     bpy.data.batch_remove(objects)
@@ -198,11 +198,6 @@ def _level_mesh(name: str, shells: Shells, cluster: int, level: int, points, int
     vertices, faces, uv, layer = hrir_shells.level_mesh(shells, cluster, level)
     pos, tangents, normals, spread = (a[vertices] for a in points) if level else points
     return _new_mesh(name, pos, faces, uv, layer, shells.layers, tangents, normals, spread, into)
-
-
-def mesh_from_shells(name: str, shells: Shells, cluster: int, origin):
-    """A new mesh of one cluster's shells (level 0: every section), its coordinates relative to `origin`."""
-    return _level_mesh(name, shells, cluster, 0, _cluster_points(shells, cluster, origin))
 
 
 def _point_values(mesh, attr: str, width: int) -> np.ndarray:
