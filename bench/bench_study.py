@@ -339,13 +339,6 @@ def write_presets(rows) -> None:
     )
 
 
-def chiang_absorption(colour, beta_n: float = 0.3) -> list:
-    """σ_a of a hair colour for a hair BSDF (Chiang et al. 2016, eq. 9), as Cycles' COLOR mode does."""
-    c = np.clip(np.asarray(colour, np.float64), 1e-4, 1.0)
-    denom = 5.969 - 0.215 * beta_n + 2.532 * beta_n**2 - 10.73 * beta_n**3 + 5.574 * beta_n**4 + 0.245 * beta_n**5
-    return (np.log(c) / denom) ** 2
-
-
 def mitsuba_study(g, camera, light, ours_default):
     """Mitsuba 3 (scalar_rgb, `hair` BSDF on `bsplinecurve`) at increasing samples vs its own 256."""
     try:
@@ -387,7 +380,7 @@ def mitsuba_study(g, camera, light, ours_default):
                         "type": "hair",
                         "sigma_a": {
                             "type": "rgb",
-                            "value": chiang_absorption(lighting.Appearance().hair_colour).tolist(),
+                            "value": list(lighting.Appearance().fibre.sigma_a),
                         },
                     },
                 },

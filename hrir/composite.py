@@ -222,7 +222,6 @@ def _numpy_frame(
     where = interp(pos, tri_v)
     uv = interp(shells.uv.reshape(-1, 2).astype(np.float64), tri_c)
     t = interp(shells.tangents.reshape(-1, 3).astype(np.float64), tri_v)
-    n = interp(shells.normals.reshape(-1, 3).astype(np.float64), tri_v)
     v = camera.to_eye(where)
     spread = 0.0
     if shells.tangent_spread is not None:
@@ -230,19 +229,21 @@ def _numpy_frame(
     alpha = np.clip(sample(maps.alpha, uv), 0.0, 1.0)
     shade = sample(maps.shadow, uv) if maps.shadow is not None else None
     colour = np.zeros((len(tri), 3))
+    piece = look.slice()
     for light, re_map in zip(lights, maps.reflectance, strict=True):
         l = light.to_light(where)
         strength = light.irradiance(where)[:, None] * light.colour
-        y = lighting.colour(t, n, l, v, strength, look, spread) * sample(re_map, uv)[:, None]
+        re = maps.re_scale * sample(re_map, uv)
+        y = lighting.colour(t, l, v, strength, look, spread, piece) * re[:, None]
         if light.shadow and shade is not None:
             y *= shade[:, None]
         colour += y
     if world is not None and not world.dark:
-        y = hrir_world.colour(world, t, n, v, look, spread)
+        y = hrir_world.colour(world, t, v, piece)
         if shade is not None:
             y *= shade[:, None]
-        if maps.world is not None:  # its global and other objects' shadows, the records' mean
-            y *= sample(maps.world, uv)[:, None]
+        if maps.world is not None:  # its global and other objects' shadows, times the records' mean
+            y *= maps.re_scale * sample(maps.world, uv)[:, None]
         colour += y
     depth = (where - camera.position) @ camera.forward
     contribution = colour * alpha[:, None]
@@ -275,7 +276,8 @@ def _native_frame(
     ortho = camera.ortho_scale is not None
     axes = [camera.position, camera.forward, camera.right, camera.up, [camera.pixels_per_unit]]
     cam = np.concatenate(axes).astype(np.float64)
-    shading = [*look.hair_colour, look.k_dif, look.k_spe1, look.k_spe2, look.xi1, look.xi2, look.k_h, *background]
+    shading = lighting.packed(look, maps.re_scale, background)
+    piece = look.slice()
     f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
     spread = None
     if shells.tangent_spread is not None:
@@ -296,13 +298,14 @@ def _native_frame(
     return native.frame(
         cam,
         (int(ortho), camera.width, camera.height, samples, int(two_sided), int(threads)),
-        np.array(shading, np.float64),
+        shading,
         mesh,
         planes,
         packed,
         out,
         None if world is None or world.dark else np.ascontiguousarray(world.sh, np.float64),
         lit,
+        (piece.terms, piece.lobes),
     )
 
 

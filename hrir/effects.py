@@ -33,7 +33,6 @@ class Decision:
 class Plan:
     lights: list  # the lights that are simulated, at most MAX_LIGHTS
     shadow: bool  # whether the self-shadow map is made
-    secondary: bool  # whether the secondary highlight is evaluated
     per_frame: bool  # whether maps are remade on every frame of a range
     appearance: Appearance  # the user's, with the terms that do not run set to 0
     decisions: list
@@ -52,7 +51,6 @@ class Toggles:
 
     lighting: bool = True
     shadows: bool = True
-    secondary: bool = True
     global_shadows: str = "auto"  # "auto": where the layers' own shadow cannot do; "on"; "off"
     see_through: bool = True  # both sides of each cluster's layers are drawn (hrir.composite)
 
@@ -140,15 +138,6 @@ def plan(
     for light in used:
         if not light.shadow and shadow:
             decisions.append(Decision(f"shadow of '{light.name}'", False, "its shadows are off"))
-    if not used and not lit_by_world:
-        secondary, why = False, "no light is simulated"
-    elif not toggles.secondary:
-        secondary, why = False, "switched off"
-    elif look.k_spe2 == 0:
-        secondary, why = False, "its weight k_spe2 is 0"
-    else:
-        secondary, why = True, "k_spe2 > 0"
-    decisions.append(Decision("secondary highlight", secondary, why))
     per_frame = bool(moving)
     decisions.append(
         Decision(
@@ -198,13 +187,10 @@ def plan(
             occluded.add(n)
             why = f"{occluders} triangles of other objects may block it"
         decisions.append(Decision(f"shadows of other objects from '{light.name}'", n in occluded, why))
-    adjusted = dataclasses.replace(
-        look, k_spe2=look.k_spe2 if secondary else 0.0, k_shadow=look.k_shadow if shadow else 0.0
-    )
+    adjusted = dataclasses.replace(look, k_shadow=look.k_shadow if shadow else 0.0)
     return Plan(
         used,
         shadow,
-        secondary,
         per_frame,
         adjusted,
         decisions,

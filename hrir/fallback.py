@@ -20,7 +20,7 @@ import stat
 
 import numpy as np
 
-from . import dbfile, tracer
+from . import dbfile, fibre, tracer
 
 FORMAT_VERSION = 1  # these constants are the native headers'; tests/test_fallback.py holds them equal
 KMAX = 4
@@ -421,3 +421,8 @@ def trace(params, density, sigma_mean, phi_v, phi_l, out_e, out_alpha):
     e, a = tracer.trace_record(_Params(check_params(params)), np.asarray(density, np.float64), sigma_mean, phi_v, phi_l)
     out_e[...] = e
     out_alpha[...] = a
+
+
+def fibre_bake(n_theta: int, n_u: int, n_phi: int, n_h: int, ior: float, radial_roughness: float, threads: int = 0):
+    """The fibre's azimuthal table in numpy: hrir.fibre.azimuthal_table, the definition itself."""
+    return fibre.azimuthal_table(ior, radial_roughness, (n_theta, n_u, n_phi, n_h))

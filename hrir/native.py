@@ -35,14 +35,16 @@ def status() -> str:
     return f"native library not available ({PROBLEM}); running on numpy: slower, same results"
 
 
-def frame(camera, sizes, look, mesh, maps, lights, out, world=None, world_map=None) -> np.ndarray:
+def frame(camera, sizes, look, mesh, maps, lights, out, world=None, world_map=None, fibre=None) -> np.ndarray:
     """The CPU compositor's frame by the native code (hrir.composite packs the
     arguments). camera f64[13], sizes (ortho, width, height, samples, two_sided,
-    threads), look f64[12], mesh (positions, tangents, normals, faces, uv,
-    spread), maps (alpha, shadow, reflectance list), lights f64[N, 16]
-    (hrir.lights.Light.packed), world f64[9, 3] SH radiance or None, world_map
-    f32[H, W] (the world's light reaching each texel) or None; fills out (h x w x 4)."""
-    ext.frame(camera, sizes, look, *mesh, *maps, lights, out, world, world_map)
+    threads), look f64[9] (hrir.lighting.packed), mesh (positions, tangents,
+    normals, faces, uv, spread), maps (alpha, shadow, reflectance list), lights
+    f64[N, 16] (hrir.lights.Light.packed), world f64[9, 3] SH radiance or None,
+    world_map f32[H, W] (the world's light reaching each texel) or None, fibre
+    (terms f64[T, F, 10], lobes f64[T, 10]: hrir.fibre.Slice); fills out (h x w x 4)."""
+    terms, albedo = fibre if fibre is not None else (None, None)
+    ext.frame(camera, sizes, look, *mesh, *maps, lights, out, world, world_map, terms, albedo)
     return out
 
 
@@ -75,3 +77,9 @@ def hidden_depth(rings, order, width: int, height: int, out, threads: int = 0) -
     hrir.hidden packs the rings; the same depths on any threads); fills and
     returns out f64[N]."""
     return ext.hidden_depth(rings, order, width, height, out, threads)
+
+
+def fibre_bake(sizes, ior: float, radial_roughness: float, threads: int = 0) -> np.ndarray:
+    """The fibre's azimuthal table (hrir.fibre.azimuthal_table defines it) by the
+    native code (native/src/fibre.h): sizes (n_theta, n_u, n_phi, n_h)."""
+    return ext.fibre_bake(*sizes, ior, radial_roughness, threads)

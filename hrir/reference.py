@@ -356,18 +356,17 @@ def render_once(
     bounds = (np.asarray(bounds[0], np.float64), np.asarray(bounds[1], np.float64))
     colour = np.zeros((len(ray), 3))
     alpha = None
-    hair = np.asarray(look.hair_colour, np.float64)
+    piece = look.slice()
     if world is not None and not world.dark:
         lights = [*lights, *world_as_lights(world)]
     centre = 0.5 * (bounds[0] + bounds[1])
     radius = 0.5 * float(np.linalg.norm(bounds[1] - bounds[0]))
     for light in lights:
         l = light.to_light(where)
-        e, a = _through_strand(model, q0, sin_t, d, t, l, v)
+        _, a = _through_strand(model, q0, sin_t, d, t, l, v)
         alpha = a if alpha is None else alpha
-        dif, spe1, spe2 = lighting.terms(t, seg.normal[k], l, v, look)
         strength = light.irradiance(where)[:, None] * light.colour
-        y = ((dif + spe2)[:, None] * hair + spe1[:, None]) * strength * e[:, None]
+        y = lighting.colour(t, l, v, strength, look, 0.0, piece) * a[:, None]  # each strand its own tangent
         if light.shadow and look.k_shadow > 0:
             tau = _shadow_lookup(model, seg, light, bounds, shadow_resolution, where, on=k)
             y *= np.exp(-look.k_shadow * tau)[:, None]
@@ -378,7 +377,7 @@ def render_once(
         colour += y
     if alpha is None:
         alpha = _through_strand(model, q0, sin_t, d, t, v, v)[1]
-    # per sub-pixel, near to far; Y above is e (= Σ T α re): already weighted by its α
+    # per sub-pixel, near to far; Y above is already weighted by the crossing's α
     n_rays = camera.width * sub * camera.height * sub
     out = front_to_back(ray, s_ray, alpha, colour, n_rays, background, ceiling=1.0 - 1e-9)
     img = out.reshape(camera.height, sub, camera.width, sub, 4).mean(axis=(1, 3))

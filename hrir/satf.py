@@ -65,6 +65,7 @@ class Maps:
     cluster_levels: np.ndarray | None = None
     culled: np.ndarray | None = None  # bool C: the clusters whose texels were kept (cull), or None
     hidden: int = 0  # sections of clusters in view it cannot see: behind hair or out of frame (cull; hrir.hidden)
+    re_scale: float = 1.0  # 1 / record_mean: eq. 13 reads re relative to the records' mean (hrir.lighting)
 
 
 IMAGE_LIGHTS = MAX_SIMULATED_LIGHTS  # light slots the two images hold: the lights the planner simulates
@@ -234,6 +235,12 @@ def record_mean(db) -> float:
         solid = a > 0.05
         _RECORD_MEANS[key] = float(unpremultiplied(e, a)[solid].mean()) if solid.any() else 1.0
     return _RECORD_MEANS[key]
+
+
+def re_scale(db) -> float:
+    """1 / record_mean: what eq. 13 multiplies a map's reflectance by, so that
+    it reads relative to the records' mean (hrir.lighting; Maps.re_scale)."""
+    return 1.0 / max(record_mean(db), 1e-6)
 
 
 def _hsv_pairs(a: np.ndarray):
@@ -512,6 +519,7 @@ class MapBuilder:
                 into.hold(maps)
                 maps.images = into
         maps.seconds = {**seconds, **maps.seconds}
+        maps.re_scale = re_scale(self.db)
         return maps
 
     def _checked_levels(self, lod: bool, coarser, shown):

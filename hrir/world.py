@@ -2,28 +2,25 @@
 
 The world's radiance L(ω) (a colour, or an equirectangular environment
 texture) is projected once per world change onto real spherical harmonics of
-degree ≤ 2: nine RGB coefficients. Every lobe of eq. 9–11 depends on a light
-direction ω only through its angle to one axis (the tangent for the diffuse
-term, the shifted tangent for a highlight), so by the Funk–Hecke theorem its
-integral against L is a weighted sum of the coefficients' bands evaluated at
-that axis:
+degree ≤ 2: nine RGB coefficients. What reaches the fibre is gathered as a
+cylinder along the tangent gathers it: ∫ L(ω) sin(t, ω) dω, by the
+Funk–Hecke theorem a weighted sum of the coefficients' bands at t,
 
-    ∫ L(ω) f(a·ω) dω = Σ_l λ_l Σ_m L_lm Y_lm(a),   λ_l = 2π ∫ f(x) P_l(x) dx.
+    ∫ L(ω) f(t·ω) dω = Σ_l λ_l Σ_m L_lm Y_lm(t),   λ_l = 2π ∫ f(x) P_l(x) dx,
 
-Diffuse (f = sin(t, ω) = √(1 − x²)): λ_0 = π², λ_1 = 0, λ_2 = −π²/8, exactly.
-A highlight (f = max(0, sin(t', ω) sin(t', v) − (t'·ω)(t'·v))^k, c = t'·v)
-peaks at x = −c with width ~1/√k, so λ_l ≈ 2π √(1 − c²) I(k) P_l(−c), with
-I(k) = ∫ cos^k u du ≈ √(2π / (k + ½ + 1/(8k + 4))) (within 0.5 % for k ≥ 1; the whole lobe
-within 3 % of brute-force integration for k ≥ 80, 10 % at k = 20; tested).
+with f = sin(t, ω) = √(1 − x²): λ_0 = π², λ_1 = 0, λ_2 = −π²/8, exactly, and
+a cosine lobe about an axis, max(0, a·ω): π, 2π/3, π/4. The fibre turns them
+into light toward the eye lobe by lobe (`colour`).
 
 Why spherical harmonics and not a few extracted lights: nine coefficients are
 nine view-layer attributes the material reads without a recompile and no map
 slot (the four reflectance channels stay the lamps'); what degree 2 cannot
-hold is a sharp sun in the HDRI, whose highlight it spreads (the README says
-so). The self-shadow map (eq. 12) attenuates the world light as it attenuates
-lamps, and the maps' world atlas carries the rest (hrir.satf: the hair's global
-and other objects' shadows over a few world-weighted directions, times the DB
-records' mean reflectance, `record_mean`).
+hold is a sharp sun in the HDRI (the README says so). The self-shadow map
+(eq. 12) attenuates the world light as it attenuates lamps, and the maps'
+world atlas carries the rest (hrir.satf: the hair's global and other objects'
+shadows over a few world-weighted directions, times the DB records' mean
+reflectance, `record_mean`, which the shading divides out again as it does
+the lamps' reflectance: Maps.re_scale).
 Units are Blender's: a world colour C at strength S is radiance C·S in every
 direction, so a sun of irradiance E and a world of radiance E/π light a
 diffuse surface alike.
@@ -37,7 +34,7 @@ import math
 
 import numpy as np
 
-from . import lighting
+from . import fibre, lighting
 
 SH_COUNT = 9
 DIFFUSE_BANDS = (math.pi**2, 0.0, -(math.pi**2) / 8.0)  # λ_l of sin(t, ω), eq. 9
@@ -171,46 +168,45 @@ def from_equirect(pixels, strength: float = 1.0, rotation=None, source: str = "t
     return World(sh, source)
 
 
-def lobe_integral(k) -> np.ndarray:
-    """I(k) = ∫ cos^k u du over (−π/2, π/2), as √(2π / (k + ½ + 1/(8k + 4))) (a
-    Stirling series of √π Γ((k+1)/2) / Γ(k/2+1)): the material evaluates the same
-    formula (operators/material.py)."""
-    k = np.asarray(k, np.float64)
-    return np.sqrt(2.0 * math.pi / (k + 0.5 + 1.0 / (8.0 * k + 4.0)))
-
-
 def diffuse(world: World, tangent) -> np.ndarray:
-    """∫ L(ω) sin(t, ω) dω at unit tangents (..., 3) -> (..., 3): eq. 9 under the world."""
+    """∫ L(ω) sin(t, ω) dω at unit tangents (..., 3) -> (..., 3): the world's light
+    as a cylinder along t gathers it (Funk–Hecke with DIFFUSE_BANDS)."""
     s = bands(world, tangent)
     return DIFFUSE_BANDS[0] * s[0] + DIFFUSE_BANDS[2] * s[2]
 
 
-def highlight(world: World, shifted, view, k_h) -> np.ndarray:
-    """∫ L(ω) KK(t', ω, v)^k dω (eq. 10–11's lobe, without its weight) at unit
-    shifted tangents and views (..., 3) -> (..., 3)."""
-    c = np.clip(np.einsum("...i,...i->...", shifted, view), -1.0, 1.0)
-    s = bands(world, shifted)
-    p2 = 0.5 * (3.0 * c * c - 1.0)
-    scale = 2.0 * math.pi * np.sqrt(1.0 - c * c) * lobe_integral(k_h)
-    return (s[0] - c[..., None] * s[1] + p2[..., None] * s[2]) * scale[..., None]
+GATHER_BANDS = (math.pi, 2.0 * math.pi / 3.0, math.pi / 4.0)  # λ_l of max(0, a·ω): a cosine lobe about a
+DIRECTIONAL_ERROR = 0.22  # what `colour` is measured within on a smooth HDRI (tests/test_world.py): ±22 %
 
 
-def colour(world: World, t, n, v, look, spread=0.0) -> np.ndarray:
-    """Y of eq. 8 under the world (... x 3): the diffuse term (eq. 9) and both
-    highlights (eq. 10–11, their tangents shifted and spread as a lamp's are)
-    integrated over every direction of the world's light."""
-    t, n, v = (lighting._normalize(np.asarray(a, np.float64)) for a in (t, n, v))
-    k, weight = lighting.spread_lobe(look.k_h, np.asarray(spread, np.float64))
-    hair = np.asarray(look.hair_colour, np.float64)
-    out = look.k_dif * diffuse(world, t) * hair
-    for k_spe, xi, tinted in ((look.k_spe1, look.xi1, False), (look.k_spe2, -look.xi2, True)):
-        if k_spe <= 0:
-            continue
-        s = lighting.shifted(t, n, xi)
-        r2 = np.einsum("...i,...i->...", s, s)  # KK of a shortened tangent shrinks with |t'|², as lighting.kk
-        lobe = highlight(world, lighting._normalize(s), v, k) * (np.power(r2, k) * k_spe * weight)[..., None]
-        out = out + (lobe * hair if tinted else lobe)
-    return out
+def gathered(world: World, axis) -> np.ndarray:
+    """The world's radiance averaged over the hemisphere about unit axes with a
+    cosine weight, (Σ_l λ_l S_l(a)) / π (..., 3): L itself for a uniform world."""
+    s = bands(world, axis)
+    return (GATHER_BANDS[0] * s[0] + GATHER_BANDS[1] * s[1] + GATHER_BANDS[2] * s[2]) / math.pi
+
+
+def colour(world: World, t, v, piece) -> np.ndarray:
+    """The world's light leaving the fibre toward v (... x 3): each lobe's
+    directional albedo at θ_o (hrir.fibre.Slice.lobes, ∫ N̄_p dφ) times the
+    world's light where the lobe gathers it: R and TRT about the mirror
+    direction v − 2(v·t)t (their lobes' centres, φ ≈ 0), TT about −v (φ ≈ π),
+    each as a cosine-weighted mean (`gathered`), the residual (N = 1/2π) as a
+    cylinder along t gathers it, diffuse(world, t) / π².
+
+    Exact for a uniform world (the white furnace: a white fibre in a world of
+    radiance 1 gives 1). For a directional world it keeps where each lobe's
+    light comes from and drops its exact shape (measured within ±22 % on a
+    degree-2 field against brute force, tests/test_world.py; gathering every
+    lobe's light about the tangent alone was ±45 %); a sharp sun in the HDRI is spread
+    as degree 2 spreads it (the README says so)."""
+    t, v = (lighting._normalize(np.asarray(a, np.float64)) for a in (t, v))
+    sin_o = np.einsum("...i,...i->...", v, t)
+    lb = fibre.sample_albedo(piece.lobes, sin_o)
+    mirror = v - 2.0 * sin_o[..., None] * t
+    front, back = gathered(world, mirror), gathered(world, -v)
+    residual = diffuse(world, t) / (math.pi**2)
+    return (lb[..., 0:1] + lb[..., 4:7]) * front + lb[..., 1:4] * back + lb[..., 7:10] * residual
 
 
 def directions(world: World, count: int = 16) -> tuple[np.ndarray, np.ndarray]:

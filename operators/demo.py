@@ -65,14 +65,20 @@ def build_scene(g: hrir_groom.Groom, size: int):
     return sc, obj
 
 
-def principled_hair_material(obj) -> None:
-    """The curves' own material for the plain renders: Principled Hair in the hair colour."""
+def principled_hair_material(obj, melanin: float = 0.65, redness: float = 0.35) -> None:
+    """The curves' own material, which all three renders show (the shells read it,
+    operators/hair_material.py): a Principled Hair (Chiang) by melanin, brown
+    by default (HAIR_SHADING §4.6's preset)."""
     hair = bpy.data.materials.new("Principled Hair")
+    if bpy.app.version < (5, 0, 0):
+        hair.use_nodes = True
     tree = hair.node_tree
     tree.nodes.clear()
     bsdf = tree.nodes.new("ShaderNodeBsdfHairPrincipled")
-    bsdf.parametrization = "COLOR"
-    bsdf.inputs["Color"].default_value = (*obj.satf.hair_colour, 1.0)
+    bsdf.model = "CHIANG"
+    bsdf.parametrization = "MELANIN"
+    bsdf.inputs["Melanin"].default_value = melanin
+    bsdf.inputs["Melanin Redness"].default_value = redness
     tree.links.new(bsdf.outputs[0], tree.nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
     obj.data.materials.append(hair)
 

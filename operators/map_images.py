@@ -7,7 +7,7 @@ import bpy
 
 from ..hrir import satf
 from . import material
-from .session import image_names, material_name
+from .session import fibre_image_name, image_names, material_name
 
 
 def holds_pixels(img, width: int, height: int) -> bool:
@@ -65,7 +65,7 @@ def write(key: str, maps: satf.Maps) -> None:
 
 
 def remove(key: str) -> None:
-    """The groom's images, if there are any."""
-    for name in image_names(key):
+    """The groom's images (its maps and its fibre slice), if there are any."""
+    for name in (*image_names(key), fibre_image_name(key)):
         if name in bpy.data.images:
             bpy.data.images.remove(bpy.data.images[name])

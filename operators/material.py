@@ -1,29 +1,39 @@
-"""The node material of a groom's shells: per pixel, eq. 8–13 from the shell's
-tangent attribute, its normal, the view vector and up to four lights, times
-the reflectance and self-shadow maps; α from the α map (eq. 14 by EEVEE's
+"""The node material of a groom's shells: per pixel, eq. 8 and 13 with the
+fibre model of the curves' own Principled Hair (hrir/fibre.py: Cycles' M_p
+analytic in nodes, the far-field azimuthal terms sampled from the groom's
+slice image, `fibre_image`) for up to four lights and the world, times the
+reflectance and self-shadow maps; α from the α map (eq. 14 by EEVEE's
 blended transparency, faces in index order with back faces culled: each
 cluster's far-side copies outer layer first, then its near side inner layer
-first, operators/shell_mesh.py). The normal is the `satf_normal` attribute
-(outward on both copies); `see_through` 0 makes the far-side copies clear;
-`satf_spread` widens the highlights as the cluster's strands turn.
+first, operators/shell_mesh.py). `see_through` 0 makes the far-side copies
+clear; `satf_spread` widens the lobes as the cluster's strands turn (v + 4σ²,
+hrir.lighting).
 
 Built the glTF-Blender-IO way: one small function per sub-graph, each headed
 by its diagram, nodes placed on a grid. Lights come in as view-layer
 attributes (scene custom properties `satf_<groom>_l<N>_*`, see `light_props`),
 which EEVEE re-reads between frames without recompiling the shader; the
-appearance as Value nodes the panel's sliders write to.
+fibre's variances, offset and the reflectance scale as Value nodes that
+`set_appearance` writes, and its slice as an image it fills.
 """
+
+import math
 
 import bpy
 import numpy as np
 
+from ..hrir import fibre as hrir_fibre
 from ..hrir import world as hrir_world
 from ..hrir.effects import MAX_LIGHTS
 from ..hrir.lighting import Appearance
 from ..hrir.satf import IMAGE_LAYOUT
 
-GROUP = "SATF Hair Lamp"  # renamed with its inputs: groups of older files keep their name
-APPEARANCE = ("k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
+GROUP = "SATF Fibre Lamp"  # renamed with its inputs: groups of older files keep their name
+ANGLES_GROUP = "SATF Fibre Angles"
+LOBES_GROUP = "SATF Fibre Lobes"
+M_GROUP = "SATF Fibre M"
+APPEARANCE = ("v_R", "v_TT", "v_TRT", "v_res", "offset", "re_scale")  # the Value nodes set_appearance writes
+FIBRE_MODEL = 2  # the shading model's version in the material (1: the paper's Kajiya-Kay): others are remade
 GRID = 180
 
 
@@ -71,6 +81,13 @@ class Graph:
             self._feed(n.inputs[3] if op == "SCALE" else n.inputs[1], b)
         return n.outputs["Value"] if op in ("DOT_PRODUCT", "LENGTH") else n.outputs["Vector"]
 
+    def madd(self, a, b, c):
+        """a × b + c (Math Multiply Add)."""
+        n = self.node("ShaderNodeMath", operation="MULTIPLY_ADD")
+        for socket, value in zip(n.inputs, (a, b, c), strict=True):
+            self._feed(socket, value)
+        return n.outputs[0]
+
     def mix_vector(self, fac, a, b):
         n = self.node("ShaderNodeMix", data_type="VECTOR")
         self._feed(n.inputs["Factor"], fac)
@@ -84,32 +101,6 @@ class Graph:
         self._feed(n.inputs[2], a)
         self._feed(n.inputs[3], b)
         return n.outputs[0]
-
-
-def _sin(g, c):
-    # [cos] => [1 − cos²] => [max 0] => [sqrt]
-    return g.math("SQRT", g.math("MAXIMUM", g.math("SUBTRACT", 1.0, g.math("MULTIPLY", c, c)), 0.0))
-
-
-def _kk(g, t, l, v):
-    """max(0, sin(t,l) sin(t,v) − (t·l)(t·v)) (hrir.lighting.kk, the cone sign)."""
-    # [t·l], [t·v] => [sin sin − cos cos] => [max 0]
-    tl, tv = g.vmath("DOT_PRODUCT", t, l), g.vmath("DOT_PRODUCT", t, v)
-    both = g.math("SUBTRACT", g.math("MULTIPLY", _sin(g, tl), _sin(g, tv)), g.math("MULTIPLY", tl, tv))
-    return g.math("MAXIMUM", both, 0.0)
-
-
-def _spread_lobe(g, k_h, spread):
-    """(exponent, weight) of a spread highlight: k/q and 1/√q, q = 1 + 4kσ² (hrir.lighting.spread_lobe)."""
-    # [σ²] => [1 + 4 k σ²] => [k / q], [1 / √q]
-    q = g.math("ADD", 1.0, g.math("MULTIPLY", g.math("MULTIPLY", k_h, 4.0), g.math("MULTIPLY", spread, spread)))
-    return g.math("DIVIDE", k_h, q), g.math("DIVIDE", 1.0, g.math("SQRT", q))
-
-
-def _highlight(g, t, n, l, v, xi, sign, k_spe, k_h):
-    # [t ± ξ n] => [normalize] => [KK] => [^ k_h] => [× k_spe]
-    shifted = g.vmath("NORMALIZE", g.vmath("ADD", t, g.vmath("SCALE", n, g.math("MULTIPLY", xi, sign))))
-    return g.math("MULTIPLY", g.math("POWER", _kk(g, shifted, l, v), k_h), k_spe)
 
 
 def _light_vector(g, position, light_pos, light_dir, is_sun, cone, area):
@@ -142,72 +133,211 @@ def _light_vector(g, position, light_pos, light_dir, is_sun, cone, area):
     return l, g.mix_float(is_sun, lamp, 1.0)
 
 
-def _shading_group(name: str, own: list):
-    """A new node group with the inputs every shading term reads (tangent, normal,
-    view, shadow, spread, hair colour, the appearance) and `own` ones, one
-    Colour output: (tree, graph, group input sockets)."""
+def _new_group(name: str, inputs: list, outputs: list):
+    """A new shader node group with these (name, socket type) inputs and outputs:
+    (tree, graph, group input sockets)."""
     tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
-    common = [("Tangent", "NodeSocketVector"), ("Normal", "NodeSocketVector"), ("View", "NodeSocketVector")]
-    shared = [("Shadow", "NodeSocketFloat"), ("Spread", "NodeSocketFloat"), ("Hair Colour", "NodeSocketColor")]
-    for socket, kind in [*common, *own, *shared, *((f, "NodeSocketFloat") for f in APPEARANCE)]:
+    for socket, kind in inputs:
         tree.interface.new_socket(socket, in_out="INPUT", socket_type=kind)
-    tree.interface.new_socket("Colour", in_out="OUTPUT", socket_type="NodeSocketColor")
+    for socket, kind in outputs:
+        tree.interface.new_socket(socket, in_out="OUTPUT", socket_type=kind)
     g = Graph(tree)
     return tree, g, g.node("NodeGroupInput").outputs
 
 
-def light_group(secondary: bool = True):
-    """The node group of one light's term, eq. 8–13 (without α); without the
-    secondary highlight (eq. 11) when the plan leaves it out."""
-    name = GROUP if secondary else f"{GROUP} (no secondary)"
-    tree = bpy.data.node_groups.get(name)
+def _outputs(g, **sockets):
+    g.next_column()
+    out = g.node("NodeGroupOutput")
+    for name, socket in sockets.items():
+        g.tree.links.new(socket, out.inputs[name])
+
+
+_F, _V = "NodeSocketFloat", "NodeSocketVector"
+
+
+def lamp_group():
+    """(unit vector to the light, its falloff) of one light slot (`_light_vector`)."""
+    tree = bpy.data.node_groups.get(GROUP)
     if tree is not None:
         return tree
-    tree, g, inp = _shading_group(
-        name,
-        [
-            ("Position", "NodeSocketVector"),
-            ("Light Direction", "NodeSocketVector"),
-            ("Light Position", "NodeSocketVector"),
-            ("Light Colour", "NodeSocketColor"),
-            ("Flags", "NodeSocketVector"),  # x: is sun, y: casts shadows, z: enabled
-            ("Light Cone", "NodeSocketVector"),  # x: is spot, y: cos of half its angle, z: its smooth edge
-            ("Light Area", "NodeSocketVector"),  # x: is area, y: its area, z: custom distance (< 0: none)
-            ("Reflectance", "NodeSocketFloat"),
-        ],
-    )
+    ins = [("Position", _V), ("Light Direction", _V), ("Light Position", _V), ("Flags", _V)]
+    ins += [("Light Cone", _V), ("Light Area", _V)]
+    tree, g, inp = _new_group(GROUP, ins, [("To Light", _V), ("Falloff", _F)])
     g.next_column()
-    flags = g.node("ShaderNodeSeparateXYZ")
-    tree.links.new(inp["Flags"], flags.inputs[0])
-    t = g.vmath("NORMALIZE", inp["Tangent"])
-    n = g.vmath("NORMALIZE", inp["Normal"])
-    v = g.vmath("NORMALIZE", inp["View"])
-    g.next_column()
-    cone, area = g.node("ShaderNodeSeparateXYZ"), g.node("ShaderNodeSeparateXYZ")
-    tree.links.new(inp["Light Cone"], cone.inputs[0])
-    tree.links.new(inp["Light Area"], area.inputs[0])
+    flags, cone, area = (g.node("ShaderNodeSeparateXYZ") for _ in range(3))
+    for node, name in ((flags, "Flags"), (cone, "Light Cone"), (area, "Light Area")):
+        tree.links.new(inp[name], node.inputs[0])
     l, falloff = _light_vector(
         g, inp["Position"], inp["Light Position"], inp["Light Direction"], flags.outputs[0], cone.outputs, area.outputs
     )
+    _outputs(g, **{"To Light": l, "Falloff": falloff})
+    return tree
+
+
+def _clamp1(g, x):
+    return g.math("MINIMUM", g.math("MAXIMUM", x, -1.0), 1.0)
+
+
+def angles_group():
+    """(sinθ_i, sinθ_o) about the tangent (hrir.fibre.angles) and where the slice
+    image holds the lobes' terms at (|sinθ_o|, φ = acos cos φ) (hrir.fibre.Slice.packed:
+    columns φ on its nodes, rows |sinθ_o| on its nodes): the lower texel's
+    column and row and the fractions toward the next, for a bilinear look-up
+    done by hand (`_bilinear`: EEVEE's own filtering mipmaps, which blends the
+    tiles where the angles' screen derivatives are large)."""
+    tree = bpy.data.node_groups.get(ANGLES_GROUP)
+    if tree is not None:
+        return tree
+    outs = [("Sin I", _F), ("Sin O", _F), ("Column", _F), ("Column Fraction", _F), ("Row", _F), ("Row Fraction", _F)]
+    tree, g, inp = _new_group(ANGLES_GROUP, [("Tangent", _V), ("View", _V), ("To Light", _V)], outs)
     g.next_column()
-    # Y = ((k_dif sin(t,l) + Y_spe2) hair + Y_spe1) × light × falloff × re × shadow (eq. 8–13)
-    dif = g.math("MULTIPLY", _sin(g, g.vmath("DOT_PRODUCT", t, l)), inp["k_dif"])
-    k_h, weight = _spread_lobe(g, inp["k_h"], inp["Spread"])
-    spe1 = _highlight(g, t, n, l, v, inp["xi1"], 1.0, g.math("MULTIPLY", inp["k_spe1"], weight), k_h)
-    if secondary:
-        spe2 = _highlight(g, t, n, l, v, inp["xi2"], -1.0, g.math("MULTIPLY", inp["k_spe2"], weight), k_h)
-        dif = g.math("ADD", dif, spe2)
+    t, v, l = (g.vmath("NORMALIZE", inp[s]) for s in ("Tangent", "View", "To Light"))
     g.next_column()
-    hair = g.vmath("SCALE", inp["Hair Colour"], dif)
-    lit = g.vmath("ADD", hair, g.vmath("SCALE", (1.0, 1.0, 1.0), spe1))
-    shadow = g.mix_float(flags.outputs[1], 1.0, inp["Shadow"])
-    scale = g.math(
-        "MULTIPLY", g.math("MULTIPLY", falloff, inp["Reflectance"]), g.math("MULTIPLY", shadow, flags.outputs[2])
+    # [l·t], [v·t] => [clamp ±1]; [l − (l·t) t], [v − (v·t) t] => [normalize] => [dot] = cos φ
+    si, so = _clamp1(g, g.vmath("DOT_PRODUCT", l, t)), _clamp1(g, g.vmath("DOT_PRODUCT", v, t))
+    lp = g.vmath("NORMALIZE", g.vmath("SUBTRACT", l, g.vmath("SCALE", t, si)))
+    vp = g.vmath("NORMALIZE", g.vmath("SUBTRACT", v, g.vmath("SCALE", t, so)))
+    g.next_column()
+    phi = g.math("ARCCOSINE", _clamp1(g, g.vmath("DOT_PRODUCT", lp, vp)))
+    n_t, n_f = hrir_fibre.TABLE_THETA, hrir_fibre.TABLE_PHI
+    # [φ (F − 1)/π] => [floor, at most F − 2] and the rest; [|sinθ_o| (T − 1)] likewise
+    x = g.math("MULTIPLY", phi, (n_f - 1) / math.pi)
+    y = g.math("MULTIPLY", g.math("MINIMUM", g.math("ABSOLUTE", so), 1.0), n_t - 1.0)
+    g.next_column()
+    i = g.math("MINIMUM", g.math("FLOOR", x), n_f - 2.0)
+    j = g.math("MINIMUM", g.math("FLOOR", y), n_t - 2.0)
+    outs = {"Sin I": si, "Sin O": so, "Column": i, "Column Fraction": g.math("SUBTRACT", x, i)}
+    _outputs(g, **outs, Row=j, **{"Row Fraction": g.math("SUBTRACT", y, j)})
+    return tree
+
+
+def _texel_uv(g, column, row):
+    """The UV of a texel's centre in the slice image: ((c + ½)/F, (r + ½)/H)."""
+    n_f, height = hrir_fibre.TABLE_PHI, 3 * hrir_fibre.TABLE_THETA + 1
+    return _combine(
+        g, g.math("DIVIDE", g.math("ADD", column, 0.5), n_f), g.math("DIVIDE", g.math("ADD", row, 0.5), height)
     )
+
+
+def _bilinear(g, image, column, row, fx, fy, name, rows=True):
+    """(RGB, alpha) of the slice image between texels (column, row) and the next
+    ones, by hand from Closest look-ups (`rows` False: along the columns only)."""
+    corners = [(0, 0), (1, 0), (0, 1), (1, 1)] if rows else [(0, 0), (1, 0)]
+    got = []
+    for dx, dy in corners:
+        c = g.math("ADD", column, float(dx)) if dx else column
+        r = g.math("ADD", row, float(dy)) if dy else row
+        tex = g.node("ShaderNodeTexImage", image=image, interpolation="Closest", extension="EXTEND")
+        tex.name = tex.label = f"{name} {dx}{dy}"
+        g.tree.links.new(_texel_uv(g, c, r), tex.inputs["Vector"])
+        got.append((tex.outputs["Color"], tex.outputs["Alpha"]))
+    colour = g.mix_vector(fx, got[0][0], got[1][0])
+    alpha = g.mix_float(fx, got[0][1], got[1][1])
+    if rows:
+        colour = g.mix_vector(fy, colour, g.mix_vector(fx, got[2][0], got[3][0]))
+        alpha = g.mix_float(fy, alpha, g.mix_float(fx, got[2][1], got[3][1]))
+    return colour, alpha
+
+
+def _combine(g, x, y):
+    node = g.node("ShaderNodeCombineXYZ")
+    g._feed(node.inputs[0], x)
+    g._feed(node.inputs[1], y)
+    return node.outputs[0]
+
+
+def m_group():
+    """One lobe's M (hrir.fibre.longitudinal): exp(ln I0(a) − b + c(v)), a =
+    cos_i cos_o / v, b = sin_i sin_o / v, Cycles' ln I0 (its ten-term series to
+    12, by Horner, the asymptote above), c(v) = −1/v − ln v − ln(1 − e^{−2/v})."""
+    tree = bpy.data.node_groups.get(M_GROUP)
+    if tree is not None:
+        return tree
+    ins = [("Sin I", _F), ("Cos I", _F), ("Sin O", _F), ("Cos O", _F), ("V", _F)]
+    tree, g, inp = _new_group(M_GROUP, ins, [("M", _F)])
     g.next_column()
-    out = g.vmath("SCALE", g.vmath("MULTIPLY", lit, inp["Light Colour"]), scale)
+    v = g.math("MAXIMUM", inp["V"], 1e-7)
+    a = g.math("DIVIDE", g.math("MULTIPLY", inp["Cos I"], inp["Cos O"]), v)
+    b = g.math("DIVIDE", g.math("MULTIPLY", inp["Sin I"], inp["Sin O"]), v)
     g.next_column()
-    tree.links.new(out, g.node("NodeGroupOutput").inputs["Colour"])
+    # series: y = min(a, 12)²/4, acc = 1 + (y / k²) acc for k = 9 … 1 => ln
+    small = g.math("MINIMUM", a, 12.0)
+    y = g.math("MULTIPLY", g.math("MULTIPLY", small, small), 0.25)
+    acc = 1.0
+    for k in range(9, 0, -1):
+        acc = g.madd(acc, g.math("MULTIPLY", y, 1.0 / (k * k)), 1.0)
+    series = g.math("LOGARITHM", acc, math.e)
+    g.next_column()
+    # asymptote: a + ½ (1/(8a) − ln 2π − ln a), a floored where the series is taken anyway
+    big = g.math("MAXIMUM", a, 12.0)
+    asym = g.math(
+        "ADD",
+        big,
+        g.math(
+            "MULTIPLY",
+            g.math(
+                "SUBTRACT",
+                g.math("SUBTRACT", g.math("DIVIDE", 1.0, g.math("MULTIPLY", big, 8.0)), math.log(2 * math.pi)),
+                g.math("LOGARITHM", big, math.e),
+            ),
+            0.5,
+        ),
+    )
+    log_i0 = g.mix_float(g.math("GREATER_THAN", a, 12.0), series, asym)
+    g.next_column()
+    inv = g.math("DIVIDE", 1.0, v)
+    tail = g.math("LOGARITHM", g.math("SUBTRACT", 1.0, g.math("EXPONENT", g.math("MULTIPLY", inv, -2.0))), math.e)
+    c = g.math("SUBTRACT", g.math("SUBTRACT", g.math("MULTIPLY", inv, -1.0), g.math("LOGARITHM", v, math.e)), tail)
+    g.next_column()
+    m = g.math("EXPONENT", g.math("ADD", g.math("SUBTRACT", log_i0, b), c))
+    _outputs(g, M=m)
+    return tree
+
+
+def _m(g, sin_i, cos_i, sin_o, cos_o, v):
+    node = g.node("ShaderNodeGroup", node_tree=m_group())
+    for socket, source in zip(node.inputs, (sin_i, cos_i, sin_o, cos_o, v), strict=False):
+        g._feed(socket, source)
+    return node.outputs[0]
+
+
+def shade_group():
+    """S̄ (hrir.fibre.bcsdf) from the angles, the slice image's three tiles at
+    them and the fibre's values: Σ M_p N̄_p + M_res Ā_res / 2π, each lobe's
+    variance widened by the tangent spread (v + 4σ²), its view angle tilted by
+    the cuticle (hrir.fibre.tilted)."""
+    tree = bpy.data.node_groups.get(LOBES_GROUP)
+    if tree is not None:
+        return tree
+    ins = [("Sin I", _F), ("Sin O", _F), ("Spread", _F), *((f, _F) for f in APPEARANCE[:5])]
+    ins += [("R", "NodeSocketColor"), ("R Alpha", _F), ("TT", "NodeSocketColor"), ("TRT", "NodeSocketColor")]
+    tree, g, inp = _new_group(LOBES_GROUP, ins, [("Colour", "NodeSocketColor")])
+    g.next_column()
+    si, so = inp["Sin I"], inp["Sin O"]
+    ci = g.math("SQRT", g.math("MAXIMUM", g.math("SUBTRACT", 1.0, g.math("MULTIPLY", si, si)), 0.0))
+    co = g.math("SQRT", g.math("MAXIMUM", g.math("SUBTRACT", 1.0, g.math("MULTIPLY", so, so)), 0.0))
+    a = g.math("MULTIPLY", inp["offset"], -1.0)
+    widen = g.math("MULTIPLY", g.math("MULTIPLY", inp["Spread"], inp["Spread"]), 4.0)
+    g.next_column()
+    lobes = []
+    for factor, sign, name in ((2.0, -1.0, "v_R"), (1.0, 1.0, "v_TT"), (4.0, 1.0, "v_TRT")):
+        # sin(θ_o + k a) and |cos(θ_o + k a)| with k a the lobe's tilt (R: −2a written as so c − co s)
+        angle = g.math("MULTIPLY", a, factor)
+        s, c = g.math("SINE", angle), g.math("COSINE", angle)
+        sin_t = g.math("ADD", g.math("MULTIPLY", so, c), g.math("MULTIPLY", g.math("MULTIPLY", co, s), sign))
+        cos_t = g.math(
+            "ABSOLUTE",
+            g.math("SUBTRACT", g.math("MULTIPLY", co, c), g.math("MULTIPLY", g.math("MULTIPLY", so, s), sign)),
+        )
+        lobes.append(_m(g, si, ci, sin_t, cos_t, g.math("ADD", inp[name], widen)))
+    lobes.append(_m(g, si, ci, so, co, g.math("ADD", inp["v_res"], widen)))
+    g.next_column()
+    # [M_R N̄_R] + [M_TT N̄_TT] + [M_TRT N̄_TRT] + [M_res Ā_res / 2π]
+    total = g.vmath("SCALE", (1.0, 1.0, 1.0), g.math("MULTIPLY", lobes[0], inp["R Alpha"]))
+    total = g.vmath("ADD", total, g.vmath("SCALE", inp["TT"], lobes[1]))
+    total = g.vmath("ADD", total, g.vmath("SCALE", inp["TRT"], lobes[2]))
+    total = g.vmath("ADD", total, g.vmath("SCALE", inp["R"], g.math("DIVIDE", lobes[3], 2.0 * math.pi)))
+    _outputs(g, Colour=total)
     return tree
 
 
@@ -269,23 +399,6 @@ def sh_bands_group():
     return tree
 
 
-def _world_highlight(g, t, n, v, coefficients, xi, sign, k_spe, k, lobe):
-    """One highlight lobe under the world (hrir.world.highlight, eq. 10–11)."""
-    # [t ± ξ n] => [unit, and |t'|² floored as lighting.shifted] => [c = t'·v]
-    s = g.vmath("ADD", t, g.vmath("SCALE", n, g.math("MULTIPLY", xi, sign)))
-    length = g.vmath("LENGTH", s)
-    r = g.math("DIVIDE", length, g.math("MAXIMUM", length, 1e-3))
-    unit = g.vmath("NORMALIZE", s)
-    c = g.math("MINIMUM", g.math("MAXIMUM", g.vmath("DOT_PRODUCT", unit, v), -1.0), 1.0)
-    # [S0 − c S1 + P2(c) S2] × 2π √(1 − c²) I(k) r^(2k) k_spe
-    bands = _bands(g, unit, coefficients)
-    p2 = g.math("MULTIPLY", g.math("SUBTRACT", g.math("MULTIPLY", g.math("MULTIPLY", c, c), 3.0), 1.0), 0.5)
-    mixed = g.vmath("ADD", g.vmath("SUBTRACT", bands[0], g.vmath("SCALE", bands[1], c)), g.vmath("SCALE", bands[2], p2))
-    scale = g.math("MULTIPLY", g.math("MULTIPLY", _sin(g, c), 6.283185307179586), lobe)
-    scale = g.math("MULTIPLY", g.math("MULTIPLY", scale, g.math("POWER", r, g.math("MULTIPLY", k, 2.0))), k_spe)
-    return g.vmath("SCALE", mixed, scale)
-
-
 def _bands(g, axis, coefficients):
     node = g.node("ShaderNodeGroup", node_tree=sh_bands_group())
     g.tree.links.new(axis, node.inputs["Axis"])
@@ -294,47 +407,69 @@ def _bands(g, axis, coefficients):
     return [node.outputs[f"S{band}"] for band in range(3)]
 
 
-def world_group(secondary: bool = True):
-    """The world's term, eq. 8–11 integrated over its SH light (hrir.world.colour),
-    times the self-shadow map."""
-    name = WORLD_GROUP if secondary else f"{WORLD_GROUP} (no secondary)"
+def term_group():
+    """One light's term of eq. 13: S̄ × its colour × falloff × re × re_scale ×
+    the self-shadow (where it casts) × enabled."""
+    name = f"{GROUP} Term"
     tree = bpy.data.node_groups.get(name)
     if tree is not None:
         return tree
-    tree, g, inp = _shading_group(name, [(f"L{k}", "NodeSocketVector") for k in range(9)])
+    ins = [("Fibre", "NodeSocketColor"), ("Light Colour", "NodeSocketColor"), ("Falloff", _F), ("Flags", _V)]
+    ins += [("Reflectance", _F), ("Shadow", _F), ("re_scale", _F)]
+    tree, g, inp = _new_group(name, ins, [("Colour", "NodeSocketColor")])
     g.next_column()
-    t, n, v = (g.vmath("NORMALIZE", inp[s]) for s in ("Tangent", "Normal", "View"))
+    flags = g.node("ShaderNodeSeparateXYZ")
+    tree.links.new(inp["Flags"], flags.inputs[0])
+    shadow = g.mix_float(flags.outputs[1], 1.0, inp["Shadow"])
+    scale = g.math("MULTIPLY", g.math("MULTIPLY", inp["Falloff"], inp["Reflectance"]), inp["re_scale"])
+    scale = g.math("MULTIPLY", scale, g.math("MULTIPLY", shadow, flags.outputs[2]))
+    g.next_column()
+    out = g.vmath("SCALE", g.vmath("MULTIPLY", inp["Fibre"], inp["Light Colour"]), scale)
+    _outputs(g, Colour=out)
+    return tree
+
+
+def _gathered(g, axis, coefficients):
+    """The world's cosine-weighted mean radiance about a unit axis (hrir.world.gathered)."""
+    bands = _bands(g, axis, coefficients)
+    lam = hrir_world.GATHER_BANDS
+    out = g.vmath("SCALE", bands[0], lam[0] / math.pi)
+    out = g.vmath("ADD", out, g.vmath("SCALE", bands[1], lam[1] / math.pi))
+    return g.vmath("ADD", out, g.vmath("SCALE", bands[2], lam[2] / math.pi))
+
+
+def world_group():
+    """The world's term (hrir.world.colour): R's and TRT's albedo times the world
+    gathered about the mirror direction, TT's about −v, the residual's as the
+    fibre's cylinder gathers it ((λ0 S0(t) + λ2 S2(t)) / π²), times the shadow."""
+    tree = bpy.data.node_groups.get(WORLD_GROUP)
+    if tree is not None:
+        return tree
+    ins = [("Tangent", _V), ("View", _V), ("Residual", "NodeSocketColor"), ("R", _F)]
+    ins += [("TT", "NodeSocketColor"), ("TRT", "NodeSocketColor"), ("Shadow", _F)]
+    ins += [(f"L{k}", _V) for k in range(9)]
+    tree, g, inp = _new_group(WORLD_GROUP, ins, [("Colour", "NodeSocketColor")])
+    g.next_column()
+    t, v = g.vmath("NORMALIZE", inp["Tangent"]), g.vmath("NORMALIZE", inp["View"])
     coefficients = [inp[f"L{k}"] for k in range(9)]
+    # [v − 2 (v·t) t], [−v]
+    mirror = g.vmath("SUBTRACT", v, g.vmath("SCALE", t, g.math("MULTIPLY", g.vmath("DOT_PRODUCT", v, t), 2.0)))
+    back = g.vmath("SCALE", v, -1.0)
     g.next_column()
-    # diffuse: (λ0 S0(t) + λ2 S2(t)) k_dif hair (hrir.world.DIFFUSE_BANDS: π², −π²/8)
+    front_l, back_l = _gathered(g, mirror, coefficients), _gathered(g, back, coefficients)
     bands = _bands(g, t, coefficients)
     lam0, _, lam2 = hrir_world.DIFFUSE_BANDS
-    dif = g.vmath("ADD", g.vmath("SCALE", bands[0], lam0), g.vmath("SCALE", bands[2], lam2))
-    k, weight = _spread_lobe(g, inp["k_h"], inp["Spread"])
-    # I(k) = √(2π / (k + ½ + 1/(8k + 4))) (hrir.world.lobe_integral)
-    lobe = g.math(
-        "SQRT",
-        g.math(
-            "DIVIDE",
-            6.283185307179586,
-            g.math("ADD", g.math("ADD", k, 0.5), g.math("DIVIDE", 1.0, g.math("ADD", g.math("MULTIPLY", k, 8.0), 4.0))),
-        ),
+    cylinder = g.vmath(
+        "ADD", g.vmath("SCALE", bands[0], lam0 / math.pi**2), g.vmath("SCALE", bands[2], lam2 / math.pi**2)
     )
     g.next_column()
-    tinted = g.vmath("SCALE", dif, inp["k_dif"])
-    spe1 = _world_highlight(
-        g, t, n, v, coefficients, inp["xi1"], 1.0, g.math("MULTIPLY", inp["k_spe1"], weight), k, lobe
-    )
-    if secondary:
-        spe2 = _world_highlight(
-            g, t, n, v, coefficients, inp["xi2"], -1.0, g.math("MULTIPLY", inp["k_spe2"], weight), k, lobe
-        )
-        tinted = g.vmath("ADD", tinted, spe2)
+    # [(ρ_R + ρ_TRT) front] + [ρ_TT back] + [ρ_res cylinder]
+    r = g.vmath("ADD", g.vmath("SCALE", (1.0, 1.0, 1.0), inp["R"]), inp["TRT"])
+    out = g.vmath("MULTIPLY", r, front_l)
+    out = g.vmath("ADD", out, g.vmath("MULTIPLY", inp["TT"], back_l))
+    out = g.vmath("ADD", out, g.vmath("MULTIPLY", inp["Residual"], cylinder))
     g.next_column()
-    lit = g.vmath("ADD", g.vmath("MULTIPLY", tinted, inp["Hair Colour"]), spe1)
-    out = g.vmath("SCALE", lit, inp["Shadow"])
-    g.next_column()
-    tree.links.new(out, g.node("NodeGroupOutput").inputs["Colour"])
+    _outputs(g, Colour=g.vmath("SCALE", out, inp["Shadow"]))
     return tree
 
 
@@ -361,16 +496,123 @@ def _image_node(g, image, uv, role: str):
     return [split.outputs[i] for i in range(3)] + [tex.outputs["Alpha"]]
 
 
-def shape_of(mat) -> tuple[int, bool, bool, int]:
-    """(light slots, secondary highlight, world light, image layout) a groom
-    material was built with (older materials: every slot, the secondary, no
-    world, layout 1)."""
+def shape_of(mat) -> tuple[int, int, bool, int]:
+    """(light slots, shading model, world light, image layout) a groom material
+    was built with (older materials: every slot, the paper's model 1, no world,
+    layout 1)."""
     return (
         int(mat.get("satf_slots", MAX_LIGHTS)),
-        bool(mat.get("satf_secondary", True)),
+        int(mat.get("satf_model", 1)),
         bool(mat.get("satf_world", False)),
         int(mat.get("satf_layout", 1)),
     )
+
+
+def fibre_values(look: Appearance, re_scale: float = 1.0) -> dict:
+    """The Value nodes' values: the fibre's lobe variances, its cuticle offset
+    and the maps' reflectance scale (hrir.lighting.packed's order)."""
+    values = [*look.fibre.lobe_variances, float(look.fibre.offset), float(re_scale)]
+    return dict(zip(APPEARANCE, values, strict=True))
+
+
+def fill_fibre_image(image, look: Appearance) -> bool:
+    """Write the fibre's slice (hrir.fibre.Slice.packed) into `image`, sized to
+    it, where it differs. True when written."""
+    packed = look.slice().packed()
+    h, w = packed.shape[:2]
+    if tuple(image.size) != (w, h):
+        image.scale(w, h)
+    flat = packed.ravel()
+    held = np.empty(w * h * 4, np.float32)
+    image.pixels.foreach_get(held)
+    if np.array_equal(held, flat) and image.get("satf_fibre") == repr(look.fibre):
+        return False
+    image.pixels.foreach_set(flat)
+    image["satf_fibre"] = repr(look.fibre)
+    image.update()
+    return True
+
+
+def fibre_image(name: str, look: Appearance):
+    """The groom's slice image (float, Non-Color, alpha channel-packed: the R
+    tile's alpha holds N̄_R), made when missing, filled with look's fibre."""
+    image = bpy.data.images.get(name)
+    packed_shape = (3 * _T() + 1, _PHI())
+    if image is None:
+        image = bpy.data.images.new(name, packed_shape[1], packed_shape[0], alpha=True, float_buffer=True)
+    image.colorspace_settings.name = "Non-Color"
+    image.alpha_mode = "CHANNEL_PACKED"
+    fill_fibre_image(image, look)
+    return image
+
+
+def _T() -> int:
+    return hrir_fibre.TABLE_THETA
+
+
+def _PHI() -> int:
+    return hrir_fibre.TABLE_PHI
+
+
+def _light_term(g, key, slot, image, inputs, settings, reflectance, shadow):
+    """One light slot: [lamp] => [angles] => [slice R, TT, TRT] => [lobes] => [term]."""
+    attrs = {
+        part: g.node("ShaderNodeAttribute", attribute_type="VIEW_LAYER", attribute_name=prop).outputs["Vector"]
+        for part, prop in light_props(key, slot).items()
+    }
+    lamp = g.node("ShaderNodeGroup", node_tree=lamp_group(), label=f"light {slot}")
+    for socket, source in (("Position", inputs["Position"]), ("Light Direction", attrs["dir"])):
+        g.tree.links.new(source, lamp.inputs[socket])
+    for socket, part in (("Light Position", "pos"), ("Flags", "flags"), ("Light Cone", "cone"), ("Light Area", "area")):
+        g.tree.links.new(attrs[part], lamp.inputs[socket])
+    angles = g.node("ShaderNodeGroup", node_tree=angles_group(), label=f"angles {slot}")
+    g.tree.links.new(inputs["Tangent"], angles.inputs["Tangent"])
+    g.tree.links.new(inputs["View"], angles.inputs["View"])
+    g.tree.links.new(lamp.outputs["To Light"], angles.inputs["To Light"])
+    a = angles.outputs
+    n_t = hrir_fibre.TABLE_THETA
+    tiles = {}
+    for k, lobe in enumerate(("R", "TT", "TRT")):
+        row = g.math("ADD", a["Row"], float(k * n_t)) if k else a["Row"]
+        tiles[lobe] = _bilinear(
+            g, image, a["Column"], row, a["Column Fraction"], a["Row Fraction"], f"fibre {lobe} {slot}"
+        )
+    lobes = g.node("ShaderNodeGroup", node_tree=shade_group(), label=f"fibre {slot}")
+    links = {"Sin I": angles.outputs["Sin I"], "Sin O": angles.outputs["Sin O"], "Spread": inputs["Spread"]}
+    links.update({f: settings[f] for f in APPEARANCE[:5]})
+    links.update({"R": tiles["R"][0], "R Alpha": tiles["R"][1], "TT": tiles["TT"][0], "TRT": tiles["TRT"][0]})
+    for socket, source in links.items():
+        g.tree.links.new(source, lobes.inputs[socket])
+    term = g.node("ShaderNodeGroup", node_tree=term_group(), label=f"term {slot}")
+    links = {"Fibre": lobes.outputs[0], "Light Colour": attrs["col"], "Falloff": lamp.outputs["Falloff"]}
+    links.update(
+        {"Flags": attrs["flags"], "Reflectance": reflectance, "Shadow": shadow, "re_scale": settings["re_scale"]}
+    )
+    for socket, source in links.items():
+        g.tree.links.new(source, term.inputs[socket])
+    return term.outputs[0]
+
+
+def _world_term(g, key, image, inputs, shadow):
+    """The world: [angles' albedo UVs] => [slice albedos R, TT, TRT] => [world group]."""
+    angles = g.node("ShaderNodeGroup", node_tree=angles_group(), label="angles world")
+    g.tree.links.new(inputs["Tangent"], angles.inputs["Tangent"])
+    g.tree.links.new(inputs["View"], angles.inputs["View"])
+    g.tree.links.new(inputs["View"], angles.inputs["To Light"])  # unused by the albedos' UVs
+    a, n_t = angles.outputs, hrir_fibre.TABLE_THETA
+    runs = {}
+    for k, lobe in enumerate(("R", "TT", "TRT")):  # the last row: runs of T texels at |sinθ_o|
+        column = g.math("ADD", a["Row"], float(k * n_t)) if k else a["Row"]
+        runs[lobe] = _bilinear(g, image, column, 3.0 * n_t, a["Row Fraction"], 0.0, f"albedo {lobe}", rows=False)
+    node = g.node("ShaderNodeGroup", node_tree=world_group(), label="world")
+    links = {"Tangent": inputs["Tangent"], "View": inputs["View"], "Residual": runs["R"][0]}
+    links.update({"R": runs["R"][1], "TT": runs["TT"][0], "TRT": runs["TRT"][0], "Shadow": shadow})
+    for socket, source in links.items():
+        g.tree.links.new(source, node.inputs[socket])
+    for k, prop in enumerate(world_props(key)):
+        attr = g.node("ShaderNodeAttribute", attribute_type="VIEW_LAYER", attribute_name=prop)
+        g.tree.links.new(attr.outputs["Vector"], node.inputs[f"L{k}"])
+    return node.outputs[0]
 
 
 def groom_material(
@@ -380,20 +622,21 @@ def groom_material(
     opacity,
     look: Appearance,
     slots: int = MAX_LIGHTS,
-    secondary: bool = True,
     world: bool = False,
+    fibre=None,
 ):
     """A new material for one groom on the images of hrir.satf.Images' layout:
     `opacity` (R: α, G: self-shadow, B: the world's light reaching the texel,
     A: light slot 0) and `reflectance` (slots 1..3, sampled only with two slots
-    or more); `slots` light groups (the lights
-    the plan simulates: each is evaluated per fragment) and the secondary
-    highlight only where the plan keeps it; the world's light (`world`) from the
-    properties of `world_props`."""
+    or more), and `fibre`, the groom's slice image (`fibre_image`); `slots`
+    light terms (the lights the plan simulates: each is evaluated per fragment)
+    and the world's light (`world`) from the properties of `world_props`."""
     if not 0 <= slots <= MAX_LIGHTS:
         raise ValueError(f"slots = {slots} must be in [0, {MAX_LIGHTS}]")
+    if fibre is None:
+        fibre = fibre_image(f"SATF fibre {key}", look)
     mat = bpy.data.materials.new(name)
-    mat["satf_slots"], mat["satf_secondary"], mat["satf_world"] = slots, int(secondary), int(world)
+    mat["satf_slots"], mat["satf_model"], mat["satf_world"] = slots, FIBRE_MODEL, int(world)
     mat["satf_layout"] = IMAGE_LAYOUT
     if bpy.app.version < (5, 0, 0):  # node trees are always on from 5.0 (use_nodes deprecated)
         mat.use_nodes = True
@@ -403,17 +646,15 @@ def groom_material(
     tree.nodes.clear()
     g = Graph(tree)
     uv = g.node("ShaderNodeUVMap", uv_map="UVMap").outputs["UV"]
-    tangent = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_tangent").outputs["Vector"]
-    normal = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_normal").outputs["Vector"]
-    far = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_far").outputs["Fac"]
-    spread = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name="satf_spread").outputs["Fac"]
+    attr = lambda name, out: g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name=name).outputs[out]  # noqa: E731
     geometry = g.node("ShaderNodeNewGeometry").outputs
+    inputs = {"Tangent": attr("satf_tangent", "Vector"), "Spread": attr("satf_spread", "Fac")}
+    inputs.update({"View": geometry["Incoming"], "Position": geometry["Position"]})
+    far = attr("satf_far", "Fac")
     settings = {}
-    colour = g.node("ShaderNodeRGB", label="hair_colour", name="hair_colour")
-    colour.outputs[0].default_value = (*look.hair_colour, 1.0)
-    for field in APPEARANCE:
+    for field, value in fibre_values(look).items():
         node = g.node("ShaderNodeValue", label=field, name=field)
-        node.outputs[0].default_value = float(getattr(look, field))
+        node.outputs[0].default_value = value
         settings[field] = node.outputs[0]
     see = g.node("ShaderNodeValue", label="see_through", name="see_through")
     see.outputs[0].default_value = 1.0
@@ -421,52 +662,15 @@ def groom_material(
     alpha, shadow, world_lit, slot0 = _image_node(g, opacity, uv, "opacity")
     re = [slot0, *_image_node(g, reflectance, uv, "reflectance")[:3]] if slots > 1 else [slot0]
     g.next_column()
-    group = light_group(secondary)
     total = None
     for slot in range(slots):
-        attrs = {
-            part: g.node("ShaderNodeAttribute", attribute_type="VIEW_LAYER", attribute_name=prop).outputs["Vector"]
-            for part, prop in light_props(key, slot).items()
-        }
-        node = g.node("ShaderNodeGroup", node_tree=group, label=f"light {slot}")
-        links = {
-            "Tangent": tangent,
-            "Normal": normal,
-            "View": geometry["Incoming"],
-            "Position": geometry["Position"],
-            "Light Direction": attrs["dir"],
-            "Light Position": attrs["pos"],
-            "Light Colour": attrs["col"],
-            "Flags": attrs["flags"],
-            "Light Cone": attrs["cone"],
-            "Light Area": attrs["area"],
-            "Reflectance": re[slot],
-            "Shadow": shadow,
-            "Spread": spread,
-            "Hair Colour": colour.outputs[0],
-            **settings,
-        }
-        for socket, source in links.items():
-            tree.links.new(source, node.inputs[socket])
-        total = node.outputs[0] if total is None else g.vmath("ADD", total, node.outputs[0])
+        term = _light_term(g, key, slot, fibre, inputs, settings, re[slot], shadow)
+        total = term if total is None else g.vmath("ADD", total, term)
     if world:
-        node = g.node("ShaderNodeGroup", node_tree=world_group(secondary), label="world")
-        links = {
-            "Tangent": tangent,
-            "Normal": normal,
-            "View": geometry["Incoming"],
-            "Shadow": g.math("MULTIPLY", shadow, world_lit),  # eq. 12 × its global and occluders' shadows
-            "Spread": spread,
-            "Hair Colour": colour.outputs[0],
-            **settings,
-        }
-        for k, prop in enumerate(world_props(key)):
-            links[f"L{k}"] = g.node("ShaderNodeAttribute", attribute_type="VIEW_LAYER", attribute_name=prop).outputs[
-                "Vector"
-            ]
-        for socket, source in links.items():
-            tree.links.new(source, node.inputs[socket])
-        total = node.outputs[0] if total is None else g.vmath("ADD", total, node.outputs[0])
+        # eq. 12 × its global and occluders' shadows (the world map, relative to the records' mean)
+        lit = g.math("MULTIPLY", g.math("MULTIPLY", shadow, world_lit), settings["re_scale"])
+        term = _world_term(g, key, fibre, inputs, lit)
+        total = term if total is None else g.vmath("ADD", total, term)
     if total is None:  # no light and no world: the hair shows its opacity, unlit
         total = g.node("ShaderNodeRGB").outputs[0]
         total.default_value = (0.0, 0.0, 0.0, 1.0)
@@ -487,20 +691,31 @@ def groom_material(
     return mat
 
 
-def set_appearance(mat, look: Appearance, see_through: bool = True) -> None:
-    """Write the shading settings into the material's Value nodes (no recompile,
-    no refit), each only where it changed: every refresh sets them, and a write
-    is a material update, which re-evaluates every shell object (a lamp moved at
-    100 K strands, 4 000 objects: ~150 ms a depsgraph update with the writes,
-    ~60 without; Blender's own ~45, measured)."""
+def fibre_image_of(mat):
+    """The slice image a groom material samples, or None (a material of the paper's model)."""
+    node = mat.node_tree.nodes.get("fibre R 0 00") or mat.node_tree.nodes.get("albedo R 00")
+    return node.image if node is not None else None
+
+
+def set_appearance(mat, look: Appearance, see_through: bool = True, re_scale: float = 1.0) -> None:
+    """Write the shading settings into the material's Value nodes and its slice
+    image (no recompile, no refit), each only where it changed: every refresh
+    sets them, and a write is a material update, which re-evaluates every shell
+    object (a lamp moved at 100 K strands, 4 000 objects: ~150 ms a depsgraph
+    update with the writes, ~60 without; Blender's own ~45, measured)."""
     nodes = mat.node_tree.nodes
-    values = {"hair_colour": (*look.hair_colour, 1.0), **{f: float(getattr(look, f)) for f in APPEARANCE}}
+    values = fibre_values(look, re_scale)
     if "see_through" in nodes:  # absent from materials made before it existed: Build Hair Shells remakes them
         values["see_through"] = float(see_through)
     for name, value in values.items():
+        if name not in nodes:
+            continue
         socket = nodes[name].outputs[0]
         if np.any(np.float32(socket.default_value) != np.float32(value)):  # as the socket holds it
             socket.default_value = value
+    image = fibre_image_of(mat)
+    if image is not None:
+        fill_fibre_image(image, look)
 
 
 def rekey(mat, old: str, new: str) -> None:

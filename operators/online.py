@@ -29,7 +29,7 @@ from . import (
     shell_mesh,
     world_read,
 )
-from .session import GroomState, hair_digest, image_names, material_name, state_of
+from .session import GroomState, fibre_image_name, hair_digest, image_names, material_name, state_of
 
 REFRESH_FAILURES = (ValueError, FloatingPointError, hrir_db.DBError, OSError)
 
@@ -62,27 +62,28 @@ def attach(context, source, clusters, shells: Shells, db, builder=None, images=N
     return _new_material(source)
 
 
-def _new_material(source, slots: int = 1, secondary: bool = True, world: bool = False):
+def _new_material(source, slots: int = 1, world: bool = False):
     """The groom's material (named for its key) on its images; refresh() gives it
     the shape the plan asks for."""
     s = source.satf
     re_name, op_name = image_names(s.groom_key)
     images = bpy.data.images[re_name], bpy.data.images[op_name]
     key, look = s.groom_key, s.appearance()
-    return material.groom_material(material_name(key), key, *images, look, slots, secondary, world)
+    fibre = material.fibre_image(fibre_image_name(key), look)
+    return material.groom_material(material_name(key), key, *images, look, slots, world, fibre)
 
 
 def _reshape(source, mat, plan):
-    """A material with as many light groups as the plan simulates, the secondary
-    highlight only while its toggle is on and the world's term only while the
-    world lights the hair, rebuilt (a shader compile) only when that shape
-    changes; the shells' meshes are pointed at it."""
-    wanted = (len(plan.lights), bool(source.satf.use_secondary), plan.world is not None)
+    """A material with as many light terms as the plan simulates and the world's
+    term only while the world lights the hair, rebuilt (a shader compile) only
+    when that shape changes (or it was made for another shading model); the
+    shells' meshes are pointed at it."""
+    wanted = (len(plan.lights), material.FIBRE_MODEL, plan.world is not None)
     if material.shape_of(mat) == (*wanted, satf.IMAGE_LAYOUT):
         return mat
     name = mat.name
     mat.name = f"{name} (old)"
-    new = _new_material(source, *wanted)
+    new = _new_material(source, wanted[0], wanted[2])
     mat.user_remap(new)
     bpy.data.materials.remove(mat)
     new.name = name
@@ -273,7 +274,7 @@ def _pending(scene, source, force: bool, occluders, coarse: bool) -> Pending | N
             print(f"SATF Hair: '{source.name}': {line}")
         state.warnings = problems
     look = s.appearance()
-    toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.use_secondary, s.global_shadows, s.see_through)
+    toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.global_shadows, s.see_through)
     lod = bool(s.level_of_detail)
     coarse = coarse and lod and bool(s.coarse_while_moving)  # the view moving: finer once it rests
     moving = animated(scene, source)
@@ -286,7 +287,7 @@ def _pending(scene, source, force: bool, occluders, coarse: bool) -> Pending | N
     mat = bpy.data.materials.get(material_name(s.groom_key))
     if mat is not None:
         mat = _reshape(source, mat, plan)
-        material.set_appearance(mat, plan.appearance, s.see_through)
+        material.set_appearance(mat, plan.appearance, s.see_through, satf.re_scale(state.builder.db))
     key = (
         scene_read.view_key(camera, plan.lights),
         plan.shadow,

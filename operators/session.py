@@ -55,6 +55,11 @@ def image_names(key: str) -> tuple[str, str]:
     return f"SATF reflectance {key}", f"SATF opacity {key}"
 
 
+def fibre_image_name(key: str) -> str:
+    """The groom's fibre slice image (operators/material.py, fibre_image)."""
+    return f"SATF fibre {key}"
+
+
 def material_name(key: str) -> str:
     return f"SATF Hair {key}"
 

@@ -7,7 +7,6 @@ from bpy.props import (
     BoolVectorProperty,
     EnumProperty,
     FloatProperty,
-    FloatVectorProperty,
     IntProperty,
     PointerProperty,
     StringProperty,
@@ -195,22 +194,6 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     groom_key: StringProperty(
         name="Groom Key", description="Names this groom's maps, material and light properties", default=""
     )
-    hair_colour: FloatVectorProperty(
-        name="Hair Colour",
-        description="f_dif and f_spe2 of eq. 9 and 11 (linear)",
-        subtype="COLOR",
-        size=3,
-        min=0.0,
-        max=1.0,
-        default=_L.hair_colour,
-        update=_shading_changed,
-    )
-    k_dif: _float("Diffuse", "k_dif: weight of the Kajiya-Kay diffuse term (eq. 9)", _L.k_dif, 2.0)
-    k_spe1: _float("Primary", "k_spe1: weight of the primary highlight (eq. 10)", _L.k_spe1, 2.0)
-    k_spe2: _float("Secondary", "k_spe2: weight of the secondary highlight (eq. 11); 0 skips it", _L.k_spe2, 2.0)
-    xi1: _float("Primary Shift", "ξ1: shift of the primary highlight toward the tip", _L.xi1, 1.0)
-    xi2: _float("Secondary Shift", "ξ2: shift of the secondary highlight toward the root", _L.xi2, 1.0)
-    k_h: _float("Exponent", "k_h: Phong exponent of both highlights", _L.k_h, 500.0, max=1e4)
     k_shadow: _float(
         "Self-Shadow",
         "k_shadow: strength of the layers' self-shadowing (eq. 12)",
@@ -257,9 +240,6 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
         default="auto",
         update=_maps_changed,
     )
-    use_secondary: BoolProperty(
-        name="Secondary Highlight", default=True, description="Evaluate the secondary highlight", update=_maps_changed
-    )
     level_of_detail: BoolProperty(
         name="Level of Detail",
         default=True,
@@ -284,14 +264,13 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     )
 
     def appearance(self) -> hrir_lighting.Appearance:
+        """The shading: the curves' own Principled Hair (operators/hair_material.py,
+        read afresh: a Shader Editor edit reaches the shells on the next
+        refresh) and these settings."""
+        from ..operators import hair_material
+
         return hrir_lighting.Appearance(
-            hair_colour=tuple(self.hair_colour),
-            k_dif=self.k_dif,
-            k_spe1=self.k_spe1,
-            k_spe2=self.k_spe2,
-            xi1=self.xi1,
-            xi2=self.xi2,
-            k_h=self.k_h,
+            fibre=hair_material.fibre_of(self.id_data),
             k_shadow=self.k_shadow,
             shadow_form=self.shadow_form,
             kappa=self.kappa,

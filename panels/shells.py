@@ -6,10 +6,9 @@ import bpy
 import numpy as np
 
 from ..hrir import satf
-from ..operators import background_update, ownership, pipeline, session, shell_mesh
+from ..operators import background_update, hair_material, ownership, pipeline, session, shell_mesh
 from .database import draw_database
 
-APPEARANCE = ("hair_colour", "k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")
 MAPS = (
     "k_shadow",
     "shadow_form",
@@ -18,7 +17,6 @@ MAPS = (
     "global_shadows",
     "use_lighting",
     "use_shadows",
-    "use_secondary",
     "level_of_detail",
     "coarse_while_moving",
 )
@@ -87,12 +85,14 @@ def draw_cost(layout, obj):
 
 
 def draw_appearance(layout, obj):
-    """The shading sliders (live: no refit, no new maps) and the map settings."""
+    """What the shells shade with (the curves' own material, and what of it was
+    taken instead) and the map settings."""
     box = layout.box()
     box.label(text="Appearance", icon="SHADING_RENDERED")
-    col = box.column(align=True)
-    for name in APPEARANCE:
-        col.prop(obj.satf, name)
+    reading = hair_material.read(obj)
+    box.label(text=f"Shaded as {reading.source}", icon="MATERIAL")
+    for note in hair_material.notes_of(obj, reading):
+        box.label(text=note, icon="ERROR" if reading.fallback else "INFO")
     col = box.column(align=True)
     for name in MAPS:
         col.prop(obj.satf, name)

@@ -5,11 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hrir import cluster, composite, groom, lighting, native, satf, shadow, shells
+from hrir import cluster, composite, fibre, groom, lighting, native, satf, shadow, shells
 from hrir.scene import Camera, Light
 
-FLAT = lighting.Appearance(hair_colour=(1.0, 1.0, 1.0), k_dif=1.0, k_spe1=0.0, k_spe2=0.0)
-SIDE_SUN = Light("SUN", direction=[-1.0, 0.0, 0.0], shadow=False)  # l ⟂ t: sin(t, l) = 1
+FLAT = lighting.Appearance(fibre=fibre.Fibre(sigma_a=(0.0, 0.0, 0.0)))  # a white fibre: grey light
+SIDE_SUN = Light("SUN", direction=[-1.0, 0.0, 0.0], shadow=False)  # l ⟂ t, toward the eye on +x
+# what a layer emits per unit re under SIDE_SUN, seen from +x across the tube (t = +z): S̄ at θ_i = θ_o = φ = 0
+Y0 = float(lighting.colour([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 1.0], FLAT)[0])
 
 
 @pytest.fixture(scope="module")
@@ -46,12 +48,12 @@ def test_layers_composite_as_eq_14(tube):
     # looking at the axis between two sector edges, so the centre pixel meets each shell once
     camera = Camera.look_at([30.0, 0.06, 5.0], [0.0, 0.06, 5.0], width=33, height=33, fov=np.radians(10))
     near = {"two_sided": False}
-    # innermost emits 1, the two outside it 0, each at α 0.5: 1 · 0.5 · (1 − 0.5)² = 0.125
+    # innermost emits Y0, the two outside it 0, each at α 0.5: Y0 · 0.5 · (1 − 0.5)² = 0.125 Y0
     img = composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 0, 0]), camera, [SIDE_SUN], FLAT, **near)
-    np.testing.assert_allclose(centre_pixel(img)[:3], 0.125, rtol=2e-3)
+    np.testing.assert_allclose(centre_pixel(img)[:3], 0.125 * Y0, rtol=2e-3)
     np.testing.assert_allclose(centre_pixel(img)[3], 1 - 0.5**3, rtol=1e-4)
     img = composite.render(tube, layered_maps(tube, [0.5] * 3, [0, 0, 1]), camera, [SIDE_SUN], FLAT, **near)
-    np.testing.assert_allclose(centre_pixel(img)[:3], 0.5, rtol=2e-3)  # the outermost, unhidden
+    np.testing.assert_allclose(centre_pixel(img)[:3], 0.5 * Y0, rtol=2e-3)  # the outermost, unhidden
     # the background shows through what the layers leave
     img = composite.render(
         tube, layered_maps(tube, [0.5] * 3, [0, 0, 0]), camera, [SIDE_SUN], FLAT, (0.0, 1.0, 0.0), **near
@@ -70,7 +72,7 @@ def test_both_sides_composite_far_to_near(tube):
     np.testing.assert_allclose(centre_pixel(img)[:3], [0, 0.5**6, 0], atol=1e-4)
     # the innermost layer emits 1 on both sides: 0.5 · 0.5² (near) + 0.5 · 0.5³ (far, behind the near three)
     img = composite.render(tube, layered_maps(tube, [0.5] * 3, [1, 0, 0]), camera, [SIDE_SUN], FLAT)
-    np.testing.assert_allclose(centre_pixel(img)[:3], 0.125 + 0.0625, rtol=3e-3)
+    np.testing.assert_allclose(centre_pixel(img)[:3], (0.125 + 0.0625) * Y0, rtol=3e-3)
 
 
 def test_opaque_layers_and_empty_views_stay_finite(tube):
@@ -125,7 +127,7 @@ def test_the_native_frame_is_the_numpy_arithmetic(frame_groom):
             "AREA", position=centre + np.array([0, 0, 2 * size]), direction=[0, 0, -1], strength=30.0, cutoff=2.5 * size
         ),
     ]
-    look = lighting.Appearance(k_h=60.0)
+    look = lighting.Appearance()
     for camera in (
         Camera.look_at(eye, centre, width=40, height=32),
         Camera.look_at(eye, centre, width=32, height=40, ortho_scale=1.5 * size),
@@ -166,13 +168,23 @@ def test_the_native_frame_refuses_light_kinds_it_does_not_know(kind):
     """The binding reads a light's kind from a float row: one outside 0..3 is refused by name."""
     f32 = np.float32
     camera = np.array([0, 0, 10, 0, 0, -1, 1, 0, 0, 0, 1, 0, 1.0])
-    look = np.array([1, 1, 1, 1, 0, 0, 0, 0, 1, 0, 0, 0.0])
+    look = lighting.packed(FLAT, 1.0, (0.0, 0.0, 0.0))
+    piece = FLAT.slice()
     mesh = (np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.array([[0, 1, 2, 3]]))
     mesh += (np.zeros((1, 4, 2), f32), None)
     maps = (np.ones((2, 2), f32), None, [np.ones((2, 2), f32)])
     light = np.array([[kind, 0, 0, 0, 0, 0, 0, -1, 1, 1, 1, 1, 0.5, -1, 0, 0]])
     with pytest.raises(ValueError, match="kind"):
-        native.frame(camera, (1, 4, 4, 1, 1, 1), look, mesh, maps, light, np.empty((4, 4, 4), f32))
+        native.frame(
+            camera,
+            (1, 4, 4, 1, 1, 1),
+            look,
+            mesh,
+            maps,
+            light,
+            np.empty((4, 4, 4), f32),
+            fibre=(piece.terms, piece.lobes),
+        )
 
 
 def test_maps_and_lights_must_agree(tube):
@@ -194,7 +206,7 @@ def test_the_native_frame_releases_its_buffers_when_it_refuses_threads():
 
     f32 = np.float32
     camera = array.array("d", [0, 0, 10, 0, 0, -1, 1, 0, 0, 0, 1, 0, 1.0])
-    look = array.array("d", [1, 1, 1, 1, 0, 0, 0, 0, 1, 0, 0, 0.0])
+    look = array.array("d", [0.1, 0.1, 0.1, 0.1, 0.0, 1.0, 0.0, 0.0, 0.0])
     mesh = (np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.array([[0, 1, 2, 3]]))
     mesh += (np.zeros((1, 4, 2), f32), None)
     maps = (np.ones((2, 2), f32), None, [np.ones((2, 2), f32)])
@@ -214,7 +226,7 @@ def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic(frame_groom
     d, _ = hrir_world.equirect_directions(32, 64)
     sky = np.clip(0.3 + d[..., 2:3], 0.05, None) * np.array([0.6, 0.7, 1.0])  # brighter above
     sky_world = hrir_world.from_equirect(sky, strength=2.0)
-    look = lighting.Appearance(k_h=60.0)
+    look = lighting.Appearance()
     for lights in ([], [Light("SUN", direction=[0.3, 0.8, -0.5], strength=2.0)]):
         maps = satf.maps(out, db, camera, lights, shadow=True)
         fast = composite.render(out, maps, camera, lights, look, world=sky_world)
@@ -251,7 +263,7 @@ def test_the_worlds_shadows_reach_the_frame_natively_as_in_numpy(frame_groom):
     lit = free.alpha > 0.05
     assert free.world.min() >= 0 and free.world.max() <= mean + 1e-6 and free.world[lit].mean() < mean
     assert covered.world[lit].mean() < 0.8 * free.world[lit].mean()  # the sky above is blocked
-    look = lighting.Appearance(k_h=60.0)
+    look = lighting.Appearance()
     fast = composite.render(out, covered, camera, [], look, world=sky)
     slow = composite.render(out, covered, camera, [], look, world=sky, native=False)
     np.testing.assert_allclose(fast, slow, atol=1e-5 * float(np.abs(slow).max()))

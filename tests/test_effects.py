@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from hrir import effects, lighting
+from hrir import effects
 from hrir.scene import Light
 
 CENTRE, RADIUS = np.zeros(3), 1.0
@@ -15,7 +15,7 @@ def decided(p, effect):
 
 def test_no_light_means_no_lighting_and_no_shadow_map():
     p = effects.plan([], CENTRE, RADIUS)
-    assert p.lights == [] and not p.shadow and not p.secondary
+    assert p.lights == [] and not p.shadow
     assert "no light" in decided(p, "lighting").reason
 
 
@@ -24,13 +24,6 @@ def test_a_light_with_shadows_off_casts_no_shadow_map():
     assert not p.shadow and "casts shadows" in decided(p, "self-shadow map").reason
     both = effects.plan([Light("SUN", shadow=False, name="Key"), Light("SUN", name="Rim")], CENTRE, RADIUS)
     assert both.shadow and not decided(both, "shadow of 'Key'").runs
-
-
-def test_secondary_weight_zero_drops_the_secondary_term():
-    p = effects.plan([Light("SUN")], CENTRE, RADIUS, lighting.Appearance(k_spe2=0.0))
-    assert not p.secondary and p.appearance.k_spe2 == 0 and "k_spe2" in decided(p, "secondary highlight").reason
-    on = effects.plan([Light("SUN")], CENTRE, RADIUS)
-    assert on.secondary and on.appearance.k_spe2 == lighting.Appearance().k_spe2
 
 
 def test_static_scenes_make_maps_once():
@@ -62,10 +55,10 @@ def test_at_most_four_lights_the_strongest():
 
 
 def test_toggles_and_the_report():
-    p = effects.plan([Light("SUN")], CENTRE, RADIUS, toggles=effects.Toggles(shadows=False, secondary=False))
-    assert not p.shadow and not p.secondary and p.appearance.k_shadow == 0
+    p = effects.plan([Light("SUN")], CENTRE, RADIUS, toggles=effects.Toggles(shadows=False))
+    assert not p.shadow and p.appearance.k_shadow == 0
     text = p.report()
-    assert "self-shadow map: off (switched off)" in text and "secondary highlight: off (switched off)" in text
+    assert "self-shadow map: off (switched off)" in text
     off = effects.plan([Light("SUN")], CENTRE, RADIUS, toggles=effects.Toggles(lighting=False))
     assert off.lights == [] and not decided(off, "lighting").runs
 
@@ -91,15 +84,15 @@ def test_global_shadows_for_lights_behind_the_hair():
 
 
 def test_the_world_is_planned_like_a_light():
-    """A black world costs nothing; a lit one lights the hair, keeps the secondary
-    highlight and asks for the self-shadow map even with no lamp; lighting off drops it."""
+    """A black world costs nothing; a lit one lights the hair and asks for the
+    self-shadow map even with no lamp; lighting off drops it."""
     from hrir import world
 
     sky = world.from_colour((0.2, 0.3, 0.5))
     plan = effects.plan([], np.zeros(3), 1.0, world=world.BLACK)
     assert plan.world is None and "world light: off (the world is black)" in plan.report()
     plan = effects.plan([], np.zeros(3), 1.0, world=sky)
-    assert plan.world is sky and plan.shadow and plan.secondary
+    assert plan.world is sky and plan.shadow
     assert "world light: on (radiance from the world's colour)" in plan.report()
     assert "self-shadow map: on (cast by the world's light)" in plan.report()
     plan = effects.plan([], np.zeros(3), 1.0, toggles=effects.Toggles(lighting=False), world=sky)

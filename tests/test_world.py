@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from hrir import lighting, world
+from hrir import fibre, fibre_cache, world
 
 
 def sphere(height=256, width=512):
@@ -50,30 +50,34 @@ def test_the_diffuse_lobe_is_the_integral_of_sin_t_omega(tangent):
     t /= np.linalg.norm(t)
     d, solid = sphere()
     w = world.from_equirect(smooth_env(world.equirect_directions(128, 256)[0]))
-    exact = (w.radiance(d) * (lighting.sin_between(np.broadcast_to(t, d.shape), d) * solid)[:, None]).sum(0)
+    sin_t = np.sqrt(np.maximum(0.0, 1.0 - (d @ t) ** 2))
+    exact = (w.radiance(d) * (sin_t * solid)[:, None]).sum(0)
     np.testing.assert_allclose(world.diffuse(w, t), exact, rtol=2e-3)
 
 
-@pytest.mark.parametrize("k_h", [20.0, 40.0, 80.0, 300.0])
+BROWN = tuple(fibre.absorption_from_melanin(0.65, 0.35, (1, 1, 1), 0.3))
+
+
+@pytest.mark.parametrize("sigma", [(0.0, 0.0, 0.0), BROWN])
 @pytest.mark.parametrize("angle", [20.0, 60.0, 100.0, 150.0])
-def test_a_highlight_lobe_is_its_integral_within_the_narrow_lobe_approximation(k_h, angle):
-    """∫ L KK^k dω by brute force on a fine sphere vs the band formula: within 3 % for
-    k ≥ 80 at any view angle to the tangent; at k = 20 within 10 % (near grazing the
-    lobe reaches the pole, where the narrow-lobe approximation is weakest)."""
-    t = np.array([0.0, 0.0, 1.0])
+def test_the_world_on_the_fibre_against_brute_force(sigma, angle):
+    """∫ L(ω) S̄(ω) dω by brute force on a fine sphere vs hrir.world.colour: exact
+    for the uniform part (the blue channel here, and the white furnace), and
+    within the bound its docstring states for the directional part."""
+    piece = fibre_cache.slice_of(fibre.Fibre(sigma_a=sigma))
+    t = np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81])
     a = math.radians(angle)
     v = np.array([math.sin(a), 0.0, math.cos(a)])
-    d, solid = sphere(1024, 2048)
+    d, solid = sphere(512, 1024)
     w = world.from_equirect(smooth_env(world.equirect_directions(128, 256)[0]))
-    lobe = lighting.kk(np.broadcast_to(t, d.shape), d, np.broadcast_to(v, d.shape)) ** k_h
-    exact = (w.radiance(d) * (lobe * solid)[:, None]).sum(0)
-    np.testing.assert_allclose(world.highlight(w, t, v, k_h), exact, rtol=3e-2 if k_h >= 80 else 0.1)
-
-
-def test_the_lobe_integral_formula_is_within_half_a_percent_for_k_at_least_one():
-    k = np.array([1.0, 2.0, 5.0, 20.0, 80.0, 500.0])
-    exact = [math.sqrt(math.pi) * math.exp(math.lgamma((x + 1) / 2) - math.lgamma(x / 2 + 1)) for x in k]
-    np.testing.assert_allclose(world.lobe_integral(k), exact, rtol=5e-3)
+    s = fibre.bcsdf(piece, np.broadcast_to(t, d.shape), d, np.broadcast_to(v, d.shape))
+    exact = (w.radiance(d) * s * solid[:, None]).sum(0)
+    got = world.colour(w, t, v, piece)
+    assert got[2] == pytest.approx(exact[2], rel=0.015)  # the uniform channel
+    np.testing.assert_allclose(got[:2], exact[:2], rtol=world.DIRECTIONAL_ERROR)
+    white = world.from_colour((1.0, 1.0, 1.0))
+    if sigma == (0.0, 0.0, 0.0):
+        np.testing.assert_allclose(world.colour(white, t, v, piece), 1.0, atol=2e-3)  # the furnace
 
 
 def test_a_mapping_rotation_turns_the_light_with_it():

@@ -155,8 +155,8 @@ class Frame(ct.Structure):
         *[(n, _D3) for n in ("position", "forward", "right", "up")],
         ("scale", ct.c_double),
         *[(n, ct.c_int) for n in ("ortho", "width", "height", "samples", "two_sided", "threads")],
-        ("hair", _D3),
-        *[(n, ct.c_double) for n in ("k_dif", "k_spe1", "k_spe2", "xi1", "xi2", "k_h")],
+        ("lobe_v", ct.c_double * 4),
+        *[(n, ct.c_double) for n in ("offset", "re_scale")],
         ("background", _D3),
     ]
 
@@ -174,6 +174,8 @@ class FrameInputs(ct.Structure):
         ("n_lights", ct.c_int),
         ("world", _P),
         ("world_map", _P),
+        *[(n, _P) for n in ("fibre_terms", "fibre_albedo")],
+        *[(n, ct.c_int) for n in ("fibre_theta", "fibre_phi")],
     ]
 
 
@@ -240,6 +242,10 @@ _SIGNATURES = {
     "hrirdb_trace": (ct.c_int, [ct.POINTER(Params), _P, ct.c_double, ct.c_double, ct.c_double, _P, _P, _PE]),
     "satf_update_run": (ct.c_int, [_P, ct.POINTER(Update), ct.POINTER(UpdateMaps), _PE]),
     "satf_frame_render": (ct.c_int, [ct.POINTER(Frame), ct.POINTER(FrameInputs), _P, _PE]),
+    "satf_fibre_bake": (
+        ct.c_int,
+        [ct.c_int, ct.c_int, ct.c_int, ct.c_int, ct.c_double, ct.c_double, ct.c_int, _P, _PE],
+    ),
     "satf_global_shadow_depth": (ct.c_int, [ct.POINTER(ShadowGrid), _P, _P, ct.c_size_t, ct.c_int, _P, _PE]),
     "satf_hidden_depth": (ct.c_int, [_P, _P, ct.c_size_t, ct.c_int, ct.c_int, ct.c_int, _P, _PE]),
     "satf_update_azimuths": (ct.c_int, [ct.POINTER(Source), _P, _P, _P, ct.c_uint64, ct.c_int, _P, _PE]),
@@ -705,24 +711,25 @@ def _optional(obj, name: str, kind: str, shape: tuple, held: list):
 
 def frame(
     camera, sizes, look, positions, tangents, normals, faces, uv, spread, alpha, shadow, reflectance, lights, out,
-    world=None, world_map=None,
+    world=None, world_map=None, fibre_terms=None, fibre_albedo=None,
 ):  # fmt: skip
-    """frame(camera f64[13], (ortho, w, h, samples, two_sided, threads), look f64[12], positions, tangents,
-    normals, faces, uv, spread, alpha, shadow, reflectance, lights f64[N,16], out, world=None, world_map=None):
-    the CPU compositor's frame"""
+    """frame(camera f64[13], (ortho, w, h, samples, two_sided, threads), look f64[9] (v_R, v_TT, v_TRT,
+    v_res, offset, re_scale, background RGB), positions, tangents, normals, faces, uv, spread, alpha, shadow,
+    reflectance, lights f64[N,16], out, world=None, world_map=None, fibre_terms f64[T, F, 10],
+    fibre_albedo f64[T, 10] (the lobes' albedos)): the CPU compositor's frame"""
     f, fin = Frame(), FrameInputs()
     try:
         f.ortho, f.width, f.height, f.samples, f.two_sided, f.threads = (int(x) for x in sizes)
     except (TypeError, ValueError, OverflowError):
         raise TypeError("sizes must be (ortho, width, height, samples, two_sided, threads)") from None
     cam = _array(camera, "camera", "d", False, (13,))
-    lk = _array(look, "look", "d", False, (12,))
+    lk = _array(look, "look", "d", False, (9,))
     f.position[:], f.forward[:], f.right[:], f.up[:] = cam[0:3], cam[3:6], cam[6:9], cam[9:12]
     f.scale = cam[12]
-    f.hair[:], f.background[:] = lk[0:3], lk[9:12]
+    f.lobe_v[:], f.background[:] = lk[0:4], lk[6:9]
+    f.offset, f.re_scale = lk[4], lk[5]
     if not 0 <= f.threads <= 256:
         raise ValueError(f"threads = {f.threads} must be 0 (one a core) to 256")
-    f.k_dif, f.k_spe1, f.k_spe2, f.xi1, f.xi2, f.k_h = lk[3:9]
     held = []
     pos = _array(positions, "positions", "f", False, (-1, 3))
     nv = pos.shape[0]
@@ -734,6 +741,13 @@ def frame(
     held += [pos, tan, nor, fc, uvs]
     fin.positions, fin.tangents, fin.normals, fin.faces, fin.uv = (a.ctypes.data for a in held)
     fin.n_vertices, fin.n_faces = nv, nq
+    if fibre_terms is None or fibre_albedo is None:
+        raise ValueError("the frame needs the fibre's slice: fibre_terms and fibre_albedo")
+    terms = _array(fibre_terms, "fibre_terms", "d", False, (-1, -1, 10))
+    albedo = _array(fibre_albedo, "fibre_albedo", "d", False, (terms.shape[0], 10))
+    held += [terms, albedo]
+    fin.fibre_terms, fin.fibre_albedo = terms.ctypes.data, albedo.ctypes.data
+    fin.fibre_theta, fin.fibre_phi = terms.shape[0], terms.shape[1]
     fin.spread = _optional(spread, "spread", "f", (nq,), held)
     if spread is not None:
         sp = held[-1]
@@ -773,6 +787,17 @@ def frame(
         raise ValueError(f"image size {f.width} x {f.height} is empty")
     o = _array(out, "out", "f", True, (f.height, f.width, 4))
     _call(_lib.satf_frame_render, ct.byref(f), ct.byref(fin), o.ctypes.data)
+
+
+def fibre_bake(n_theta: int, n_u: int, n_phi: int, n_h: int, ior: float, radial_roughness: float, threads: int = 0):
+    """fibre_bake(n_theta, n_u, n_phi, n_h, ior, radial_roughness, threads) -> f64[n_theta, n_u, n_phi, 4]:
+    the fibre's h-averaged azimuthal table (native/src/fibre.h; hrir.fibre.azimuthal_table defines it)."""
+    sizes = [_int(x, n, 1, 65536, "{name} = {x} is outside the table's sizes") for x, n in (
+        (n_theta, "n_theta"), (n_u, "n_u"), (n_phi, "n_phi"), (n_h, "n_h"))]  # fmt: skip
+    t = _int(threads, "threads", 0, 256, "{name} = {x} must be 0 (one a core) to 256")
+    out = np.empty((sizes[0], sizes[1], sizes[2], 4), np.float64)
+    _call(_lib.satf_fibre_bake, *sizes, float(ior), float(radial_roughness), t, out.ctypes.data)
+    return out
 
 
 def shadow_depth(centres, mass, origin, basis, half: float, h: float, volume: float, cells: int, out, threads=0):

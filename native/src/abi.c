@@ -46,14 +46,15 @@ static const abi_field FIELDS[] = {
     SIZE(satf_frame), AT(satf_frame, position), AT(satf_frame, forward), AT(satf_frame, right),
     AT(satf_frame, up), AT(satf_frame, scale), AT(satf_frame, ortho), AT(satf_frame, width),
     AT(satf_frame, height), AT(satf_frame, samples), AT(satf_frame, two_sided), AT(satf_frame, threads),
-    AT(satf_frame, hair), AT(satf_frame, k_dif), AT(satf_frame, k_spe1), AT(satf_frame, k_spe2),
-    AT(satf_frame, xi1), AT(satf_frame, xi2), AT(satf_frame, k_h), AT(satf_frame, background),
+    AT(satf_frame, lobe_v), AT(satf_frame, offset), AT(satf_frame, re_scale), AT(satf_frame, background),
     SIZE(satf_frame_inputs), AT(satf_frame_inputs, positions), AT(satf_frame_inputs, tangents),
     AT(satf_frame_inputs, normals), AT(satf_frame_inputs, n_vertices), AT(satf_frame_inputs, faces),
     AT(satf_frame_inputs, uv), AT(satf_frame_inputs, spread), AT(satf_frame_inputs, n_faces),
     AT(satf_frame_inputs, alpha), AT(satf_frame_inputs, shadow), AT(satf_frame_inputs, reflectance),
     AT(satf_frame_inputs, map_width), AT(satf_frame_inputs, map_height), AT(satf_frame_inputs, lights),
     AT(satf_frame_inputs, n_lights), AT(satf_frame_inputs, world), AT(satf_frame_inputs, world_map),
+    AT(satf_frame_inputs, fibre_terms), AT(satf_frame_inputs, fibre_albedo), AT(satf_frame_inputs, fibre_theta),
+    AT(satf_frame_inputs, fibre_phi),
 };
 
 typedef struct abi_constant {

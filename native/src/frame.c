@@ -5,6 +5,8 @@
  */
 #include "frame.h"
 
+#include "fibre.h"
+
 #include "internal.h"
 
 #include <math.h>
@@ -53,12 +55,6 @@ static void normalize3(double *a, double floor)
     a[0] /= n, a[1] /= n, a[2] /= n;
 }
 
-static double cross_norm(const double *a, const double *b)
-{
-    const double c[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-    return sqrt(dot3(c, c));
-}
-
 /* Bilinear, clamped edges, texel centres at (i + 0.5) / size (composite.sample). */
 static double sample(const float *map, int w, int h, double u, double v)
 {
@@ -76,28 +72,6 @@ static double sample(const float *map, int w, int h, double u, double v)
     const double top = r0[x0] * (1 - fx) + r0[x1] * fx;
     const double bottom = r1[x0] * (1 - fx) + r1[x1] * fx;
     return top * (1 - fy) + bottom * fy;
-}
-
-/* KK of lighting.kk on a possibly shortened tangent. */
-static double kk(const double *t, const double *l, const double *v)
-{
-    const double c = cross_norm(t, l) * cross_norm(t, v) - dot3(t, l) * dot3(t, v);
-    return c > 0 ? c : 0;
-}
-
-static void shifted(const double *t, const double *n, double xi, double *out)
-{
-    for (int i = 0; i < 3; ++i)
-        out[i] = t[i] + xi * n[i];
-    normalize3(out, 1e-3);
-}
-
-static double sin_between(const double *a, const double *b)
-{
-    double c = dot3(a, b);
-    c = c < -1 ? -1 : (c > 1 ? 1 : c);
-    const double s = 1.0 - c * c;
-    return s > 0 ? sqrt(s) : 0;
 }
 
 /* Irradiance and unit direction to the light at p (hrir/lights.py, Light.irradiance). */
@@ -131,24 +105,72 @@ static double light_at(const satf_light *L, const double *p, double *l)
     return out;
 }
 
-/* Eq. 8–11 with the tangent spread's lobe (lighting.colour), times re. */
-static void shade(const satf_frame *f, const double *t, const double *n, const double *l,
+/* (sin θ_i, sin θ_o, cos φ) of l and v about the unit tangent t (hrir.fibre.angles). */
+static void fibre_angles(const double *t, const double *l, const double *v, double *out)
+{
+    double si = dot3(l, t), so = dot3(v, t);
+    si = si < -1 ? -1 : (si > 1 ? 1 : si);
+    so = so < -1 ? -1 : (so > 1 ? 1 : so);
+    double lp[3], vp[3];
+    for (int i = 0; i < 3; ++i) {
+        lp[i] = l[i] - si * t[i];
+        vp[i] = v[i] - so * t[i];
+    }
+    const double norm = sqrt(dot3(lp, lp)) * sqrt(dot3(vp, vp));
+    double c = norm > 1e-12 ? dot3(lp, vp) / norm : 1.0;
+    out[0] = si;
+    out[1] = so;
+    out[2] = c < -1 ? -1 : (c > 1 ? 1 : c);
+}
+
+/* A slice's terms (theta x phi x 10) at |sin θ_o| and φ = acos(cos φ), bilinear (hrir.fibre.sample_terms). */
+static void fibre_terms(const satf_frame_inputs *in, double sin_o, double cos_phi, double *out)
+{
+    const int nt = in->fibre_theta, np_ = in->fibre_phi;
+    double x = fabs(sin_o);
+    x = (x > 1 ? 1 : x) * (nt - 1);
+    const double y = acos(cos_phi) * ((np_ - 1) / (0.5 * HRIRDB_TWO_PI));
+    int i = (int)x, j = (int)y;
+    i = i > nt - 2 ? nt - 2 : i;
+    j = j > np_ - 2 ? np_ - 2 : j;
+    const double fx = x - i, fy = y - j;
+    const double *a = in->fibre_terms + ((size_t)i * np_ + j) * 10, *b = a + 10;
+    const double *c = a + (size_t)np_ * 10, *d = c + 10;
+    for (int k = 0; k < 10; ++k) {
+        const double top = a[k] * (1 - fy) + b[k] * fy, bottom = c[k] * (1 - fy) + d[k] * fy;
+        out[k] = top * (1 - fx) + bottom * fx;
+    }
+}
+
+/* The tilted view angles of R, TT, TRT (hrir.fibre.tilted, Cycles' hair_alpha_angles, α = −offset). */
+static void fibre_tilted(double so, double co, double offset, double *angles)
+{
+    const double a = -offset, s1 = sin(a), c1 = cos(a);
+    const double s2 = 2 * s1 * c1, c2 = c1 * c1 - s1 * s1, s4 = 2 * s2 * c2, c4 = c2 * c2 - s2 * s2;
+    angles[0] = so * c2 - co * s2;
+    angles[1] = fabs(co * c2 + so * s2);
+    angles[2] = so * c1 + co * s1;
+    angles[3] = fabs(co * c1 - so * s1);
+    angles[4] = so * c4 + co * s4;
+    angles[5] = fabs(co * c4 - so * s4);
+    angles[6] = so;
+    angles[7] = co;
+}
+
+/* S̄ per channel (hrir.fibre.bcsdf): the slice's azimuthal terms times Cycles' M_p,
+ * each lobe's variance widened by the strands' tangent spread σ: v + 4σ² (hrir.fibre.spread_variance). */
+static void shade(const satf_frame *f, const satf_frame_inputs *in, const double *t, const double *l,
                   const double *v, double spread, double *rgb)
 {
-    const double dif = f->k_dif * sin_between(t, l);
-    const double q = 1.0 + 4.0 * f->k_h * spread * spread;
-    const double k = f->k_h / q, weight = 1.0 / sqrt(q);
-    double s[3], spe1 = 0, spe2 = 0;
-    if (f->k_spe1 > 0) {
-        shifted(t, n, f->xi1, s);
-        spe1 = f->k_spe1 * weight * pow(kk(s, l, v), k);
-    }
-    if (f->k_spe2 > 0) {
-        shifted(t, n, -f->xi2, s);
-        spe2 = f->k_spe2 * weight * pow(kk(s, l, v), k);
-    }
-    for (int i = 0; i < 3; ++i)
-        rgb[i] = (dif + spe2) * f->hair[i] + spe1;
+    double a[3], n[10], tilt[8], m[4];
+    fibre_angles(t, l, v, a);
+    fibre_terms(in, a[1], a[2], n);
+    const double ci = sqrt(fmax(1.0 - a[0] * a[0], 0.0)), co = sqrt(fmax(1.0 - a[1] * a[1], 0.0));
+    fibre_tilted(a[1], co, f->offset, tilt);
+    for (int p = 0; p < 4; ++p)
+        m[p] = satf_fibre_longitudinal(a[0], ci, tilt[2 * p], tilt[2 * p + 1], f->lobe_v[p] + 4.0 * spread * spread);
+    for (int c = 0; c < 3; ++c)
+        rgb[c] = m[0] * n[0] + m[1] * n[1 + c] + m[2] * n[4 + c] + m[3] * n[7 + c] / HRIRDB_TWO_PI;
 }
 
 /* S_l(a) = Σ_m L_lm Y_lm(a), l = 0, 1, 2, of SH radiance sh (9 x 3) at unit a (world.bands). */
@@ -169,38 +191,35 @@ static void sh_bands(const double *sh, const double *a, double band[3][3])
             band[degree[k]][c] += Y[k] * sh[3 * k + c];
 }
 
-/* Eq. 8–11 under the world's light (world.colour): the diffuse and both
- * highlight lobes integrated over the SH radiance by Funk–Hecke. */
-static void shade_world(const satf_frame *f, const double *sh, const double *t, const double *n,
-                        const double *v, double spread, double *rgb)
+/* The world's light on the fibre (hrir.world.colour): each lobe's albedo at θ_o times
+ * the world where it gathers it, R and TRT about the mirror direction, TT about −v
+ * (cosine-weighted means: (π S0 + 2π/3 S1 + π/4 S2)/π), the residual as the
+ * fibre's cylinder gathers it, (S0(t) − S2(t)/8). */
+static void shade_world(const satf_frame_inputs *in, const double *sh, const double *t, const double *v, double *rgb)
 {
-    const double pi2 = 0.25 * HRIRDB_TWO_PI * HRIRDB_TWO_PI;
-    double band[3][3];
+    const double so = dot3(v, t);
+    double x = fabs(so);
+    x = (x > 1 ? 1 : x) * (in->fibre_theta - 1);
+    int i = (int)x;
+    i = i > in->fibre_theta - 2 ? in->fibre_theta - 2 : i;
+    const double w = x - i;
+    double lb[10];
+    for (int k = 0; k < 10; ++k)
+        lb[k] = in->fibre_albedo[10 * i + k] * (1 - w) + in->fibre_albedo[10 * (i + 1) + k] * w;
+    double mirror[3], back[3], band[3][3], front_l[3], back_l[3];
+    for (int k = 0; k < 3; ++k) {
+        mirror[k] = v[k] - 2.0 * so * t[k];
+        back[k] = -v[k];
+    }
+    sh_bands(sh, mirror, band);
+    for (int c = 0; c < 3; ++c)
+        front_l[c] = band[0][c] + band[1][c] * (2.0 / 3.0) + band[2][c] * 0.25;
+    sh_bands(sh, back, band);
+    for (int c = 0; c < 3; ++c)
+        back_l[c] = band[0][c] + band[1][c] * (2.0 / 3.0) + band[2][c] * 0.25;
     sh_bands(sh, t, band);
     for (int c = 0; c < 3; ++c)
-        rgb[c] = f->k_dif * (pi2 * band[0][c] - pi2 / 8.0 * band[2][c]) * f->hair[c];
-    const double q = 1.0 + 4.0 * f->k_h * spread * spread;
-    const double k = f->k_h / q, weight = 1.0 / sqrt(q);
-    const double lobe = sqrt(HRIRDB_TWO_PI / (k + 0.5 + 1.0 / (8.0 * k + 4.0)));
-    const double k_spe[2] = {f->k_spe1, f->k_spe2}, xi[2] = {f->xi1, -f->xi2};
-    for (int h = 0; h < 2; ++h) {
-        if (!(k_spe[h] > 0))
-            continue;
-        double s[3];
-        shifted(t, n, xi[h], s); /* unit, or shorter where the shift nearly cancels t */
-        const double r2 = dot3(s, s);
-        normalize3(s, 1e-300);
-        double c = dot3(s, v);
-        c = c < -1 ? -1 : (c > 1 ? 1 : c);
-        const double p2 = 0.5 * (3.0 * c * c - 1.0);
-        const double scale =
-            HRIRDB_TWO_PI * sqrt(1.0 - c * c) * lobe * pow(r2, k) * k_spe[h] * weight;
-        sh_bands(sh, s, band);
-        for (int ch = 0; ch < 3; ++ch) {
-            const double y = (band[0][ch] - c * band[1][ch] + p2 * band[2][ch]) * scale;
-            rgb[ch] += h ? y * f->hair[ch] : y;
-        }
-    }
+        rgb[c] = (lb[0] + lb[4 + c]) * front_l[c] + lb[1 + c] * back_l[c] + lb[7 + c] * (band[0][c] - band[2][c] / 8.0);
 }
 
 static int check_frame(const satf_frame *f, const satf_frame_inputs *in, hrirdb_error *err)
@@ -213,15 +232,30 @@ static int check_frame(const satf_frame *f, const satf_frame_inputs *in, hrirdb_
     if ((uint64_t)f->width * f->height * f->samples * f->samples > (1u << 26))
         return hrirdb_fail(err, HRIRDB_EINVAL, "%d x %d pixels at %d x %d samples is too many",
                            f->width, f->height, f->samples, f->samples);
-    const double *numbers[] = {f->position, f->forward, f->right, f->up, f->hair, f->background};
+    const double *numbers[] = {f->position, f->forward, f->right, f->up, f->background};
     for (size_t i = 0; i < sizeof numbers / sizeof *numbers; ++i)
         for (int k = 0; k < 3; ++k)
             if (!isfinite(numbers[i][k]))
                 return hrirdb_fail(err, HRIRDB_EINVAL, "the camera or appearance holds NaN or Inf");
-    const double scalars[] = {f->scale, f->k_dif, f->k_spe1, f->k_spe2, f->xi1, f->xi2, f->k_h};
+    const double scalars[] = {f->scale, f->lobe_v[0], f->lobe_v[1], f->lobe_v[2], f->lobe_v[3], f->re_scale};
     for (size_t i = 0; i < sizeof scalars / sizeof *scalars; ++i)
         if (!isfinite(scalars[i]) || scalars[i] < 0)
             return hrirdb_fail(err, HRIRDB_EINVAL, "frame setting %zu is not a finite value >= 0", i);
+    for (int p = 0; p < 4; ++p)
+        if (!(f->lobe_v[p] > 0))
+            return hrirdb_fail(err, HRIRDB_EINVAL, "lobe %d's variance %g must be > 0", p, f->lobe_v[p]);
+    if (!isfinite(f->offset) || fabs(f->offset) > 1.5707963267948966 + 1e-9)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "the cuticle offset %g rad is outside ±90°", f->offset);
+    if (!in->fibre_terms || !in->fibre_albedo || in->fibre_theta < 2 || in->fibre_phi < 2 ||
+        in->fibre_theta > 4096 || in->fibre_phi > 4096)
+        return hrirdb_fail(err, HRIRDB_EINVAL, "the fibre's slice is missing or %d x %d is outside 2..4096",
+                           in->fibre_theta, in->fibre_phi);
+    for (size_t k = 0; k < (size_t)in->fibre_theta * in->fibre_phi * 10; ++k)
+        if (!isfinite(in->fibre_terms[k]) || in->fibre_terms[k] < 0)
+            return hrirdb_fail(err, HRIRDB_EINVAL, "the fibre's slice holds %g", in->fibre_terms[k]);
+    for (size_t k = 0; k < (size_t)in->fibre_theta * 10; ++k)
+        if (!isfinite(in->fibre_albedo[k]) || in->fibre_albedo[k] < 0)
+            return hrirdb_fail(err, HRIRDB_EINVAL, "the fibre's albedo holds %g", in->fibre_albedo[k]);
     if (!(f->scale > 0))
         return hrirdb_fail(err, HRIRDB_EINVAL, "the camera's scale must be > 0");
     if (in->map_width < 1 || in->map_height < 1)
@@ -367,8 +401,8 @@ static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, con
                 const satf_light *L = &in->lights[i];
                 double l[3], y[3];
                 const double strength = light_at(L, p, l);
-                shade(f, t, n, l, v, spread, y);
-                double re = sample(in->reflectance[i], in->map_width, in->map_height, uv[0], uv[1]);
+                shade(f, in, t, l, v, spread, y);
+                double re = f->re_scale * sample(in->reflectance[i], in->map_width, in->map_height, uv[0], uv[1]);
                 if (L->shadow && in->shadow)
                     re *= sh;
                 for (int k = 0; k < 3; ++k)
@@ -376,9 +410,10 @@ static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, con
             }
             if (in->world) { /* shadowed by the layers as a casting lamp is */
                 double y[3];
-                shade_world(f, in->world, t, n, v, spread, y);
-                const double lit =
-                    in->world_map ? sample(in->world_map, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
+                shade_world(in, in->world, t, v, y);
+                const double lit = in->world_map ? f->re_scale * sample(in->world_map, in->map_width,
+                                                                        in->map_height, uv[0], uv[1])
+                                                 : 1.0;
                 for (int k = 0; k < 3; ++k)
                     rgb[k] += y[k] * sh * lit;
             }

@@ -1,5 +1,6 @@
 /* frame.h — the CPU compositor's frame in native code (NOTES §7.3–7.6, eq. 8–14):
- * rasterize the shell quads, shade each (pixel, triangle) once, composite near
+ * rasterize the shell quads, shade each (pixel, triangle) once with the
+ * fibre model (hrir/fibre.py: the material's slice and Cycles' M_p), composite near
  * to far. The arithmetic of hrir/composite.py's numpy path, which the tests
  * hold it to; errors as hrirdb.h reports them.
  */
@@ -36,8 +37,9 @@ typedef struct satf_frame {
     int samples;         /* sub-samples per pixel side, 1..8 */
     int two_sided;       /* 1: back faces too */
     int threads;         /* 0: one a core */
-    double hair[3];      /* f_dif and f_spe2 */
-    double k_dif, k_spe1, k_spe2, xi1, xi2, k_h;
+    double lobe_v[4];    /* the fibre's longitudinal variances v_R, v_TT, v_TRT, v_res (hrir.fibre) */
+    double offset;       /* the cuticle tilt, radians (the node's Offset) */
+    double re_scale;     /* 1 / the DB records' mean reflectance: the maps' reflectance relative to it */
     double background[3];
 } satf_frame;
 
@@ -55,6 +57,9 @@ typedef struct satf_frame_inputs {
     int n_lights;
     const double *world; /* 9 x 3 SH radiance coefficients of the world (hrir/world.py), or NULL */
     const float *world_map; /* map_height x map_width: the world's light reaching each texel, or NULL (1) */
+    const double *fibre_terms;  /* fibre_theta x fibre_phi x 10: the material's slice (hrir.fibre.Slice) */
+    const double *fibre_albedo; /* fibre_theta x 10: its lobes' directional albedos (hrir.fibre.Slice.lobes) */
+    int fibre_theta, fibre_phi;
 } satf_frame_inputs;
 
 /* The composited image into out (height x width x 4 floats: RGB and coverage,

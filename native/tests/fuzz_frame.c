@@ -1,5 +1,5 @@
 /* fuzz_frame.c — libFuzzer target: any bytes as a CPU compositor frame. The
- * input is read as floats (camera, appearance, one light, a small mesh with
+ * input is read as floats (camera, the fibre's variances, offset and slice, one light, a small mesh with
  * NaN, Inf and huge values wherever the bytes say) and face corners (any
  * ids, in range or not); satf_frame_render must refuse or render, never
  * crash, and a frame it renders must hold finite values. */
@@ -46,7 +46,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     for (int i = 0; i < 3; ++i) {
         f.position[i] = next_float(&r), f.forward[i] = next_float(&r);
         f.right[i] = next_float(&r), f.up[i] = next_float(&r);
-        f.hair[i] = next_float(&r), f.background[i] = next_float(&r);
+        f.background[i] = next_float(&r);
     }
     f.scale = next_float(&r);
     f.ortho = next_byte(&r) & 1;
@@ -54,8 +54,14 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     f.samples = next_byte(&r) % 10; /* 0 and 9 are refused */
     f.two_sided = next_byte(&r) & 1;
     f.threads = 1 + next_byte(&r) % 3;
-    f.k_dif = next_float(&r), f.k_spe1 = next_float(&r), f.k_spe2 = next_float(&r);
-    f.xi1 = next_float(&r), f.xi2 = next_float(&r), f.k_h = next_float(&r);
+    for (int p = 0; p < 4; ++p)
+        f.lobe_v[p] = next_float(&r);
+    f.offset = next_float(&r), f.re_scale = next_float(&r);
+    double terms[3 * 4 * 10], albedo[3 * 10]; /* a small fibre slice, values as the bytes say */
+    for (int k = 0; k < 3 * 4 * 10; ++k)
+        terms[k] = next_float(&r);
+    for (int k = 0; k < 30; ++k)
+        albedo[k] = next_float(&r);
     satf_light light;
     memset(&light, 0, sizeof light);
     light.kind = next_byte(&r) % 5; /* 4 is refused */
@@ -88,7 +94,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     satf_frame_inputs in = {pos, tan, nor, V, faces, uv, (next_byte(&r) & 1) ? spread : NULL,
                               (size_t)n_faces, alpha, (next_byte(&r) & 1) ? shadow : NULL, refl,
                               map_w, map_h, &light, next_byte(&r) & 1,
-                              (next_byte(&r) & 1) ? world : NULL, (next_byte(&r) & 1) ? alpha : NULL};
+                              (next_byte(&r) & 1) ? world : NULL, (next_byte(&r) & 1) ? alpha : NULL,
+                              (next_byte(&r) & 1) ? terms : NULL, albedo, 2 + next_byte(&r) % 2, 2 + next_byte(&r) % 3};
     float *out = malloc(sizeof(float) * 4 * 24 * 24);
     hrirdb_error err;
     if (out && satf_frame_render(&f, &in, out, &err) == HRIRDB_OK) {

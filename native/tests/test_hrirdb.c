@@ -11,6 +11,7 @@
 #include <unistd.h>
 #endif
 #include "../src/hrirdb.h"
+#include "../src/fibre.h"
 #include "../src/frame.h"
 #include "../src/global_shadow.h"
 #include "../src/hidden.h"
@@ -688,8 +689,22 @@ static void frame_setup(satf_frame *f, int samples)
     f->scale = 1.0;
     f->ortho = 1;
     f->width = 8, f->height = 4, f->samples = samples, f->two_sided = 1;
-    f->hair[0] = f->hair[1] = f->hair[2] = 1.0;
-    f->k_dif = 1.0;
+    f->lobe_v[0] = f->lobe_v[1] = f->lobe_v[2] = f->lobe_v[3] = 1.0;
+    f->re_scale = 1.0;
+}
+
+/* A slice that only the residual lights: Ā_res = 2π, so S̄ = M_res (v = 1). */
+static double frame_terms[2 * 2 * 10], frame_albedo[2 * 10];
+static void frame_slice(satf_frame_inputs *in)
+{
+    memset(frame_terms, 0, sizeof frame_terms);
+    for (int k = 0; k < 4; ++k)
+        for (int c = 0; c < 3; ++c)
+            frame_terms[10 * k + 7 + c] = 6.283185307179586;
+    for (int k = 0; k < 20; ++k)
+        frame_albedo[k] = 0.25;
+    in->fibre_terms = frame_terms, in->fibre_albedo = frame_albedo;
+    in->fibre_theta = in->fibre_phi = 2;
 }
 
 static void test_frame(void)
@@ -710,7 +725,9 @@ static void test_frame(void)
     sun.strength = 1.0;
     sun.cutoff = -1;
     satf_frame_inputs in = {positions, tangents, normals, 4, faces, uv, NULL, 1,
-                              alpha, NULL, refl, 1, 1, &sun, 1, NULL, NULL};
+                              alpha, NULL, refl, 1, 1, &sun, 1, NULL, NULL, NULL, NULL, 0, 0};
+    frame_slice(&in);
+    const float lit = (float)satf_fibre_longitudinal(0.0, 1.0, 0.0, 1.0, 1.0); /* θ_i = θ_o = 0 */
     float out[8 * 4 * 4];
     satf_frame f;
     hrirdb_error err;
@@ -724,7 +741,7 @@ static void test_frame(void)
             const int inside = x < 4 && y >= 2; /* rows top first: the quad is the bottom two */
             covered += o[3];
             exact &= fabsf(o[3] - (inside ? 1.0f : 0.0f)) < 1e-5f;
-            exact &= fabsf(o[0] - (inside ? 1.0f : 0.0f)) < 1e-5f; /* k_dif sin = 1, alpha 1 */
+            exact &= fabsf(o[0] - (inside ? lit : 0.0f)) < 1e-5f; /* S̄ = M_res, alpha 1 */
         }
     CHECK(exact);
     CHECK(fabs(covered - 8.0) < 1e-4);
@@ -772,6 +789,101 @@ static void test_frame(void)
  * κ = 0 makes every HSV show its sectors' own records, which must be
  * hrirdb_blend's at the same neighbours and angles; threads change nothing;
  * bad input is named. */
+/* The white furnace (HAIR_SHADING §4.6): with σ_a = 0 the far-field S̄ of the baked table and
+ * Cycles' M integrates to 1 ± 0.01 over the sphere of light directions, at several views. */
+static void test_fibre_furnace(void)
+{
+    current = "fibre furnace";
+    enum { T = 32, U = 32, F = 128, H = 512 };
+    double *table = malloc(sizeof(double) * T * U * F * 4);
+    hrirdb_error err;
+    CHECK(table && satf_fibre_bake(T, U, F, H, 1.55, 0.3, 2, table, &err) == HRIRDB_OK);
+    if (!table)
+        return;
+    const double v = 0.0846, alpha = 0.0349; /* roughness 0.3, offset 2° */
+    const double lobe_v[4] = {v, v / 4, 4 * v, 4 * v};
+    const double views[3] = {0.0, 0.35, 0.87};
+    for (int w = 0; w < 3; ++w) {
+        const double so = sin(views[w]), co = cos(views[w]);
+        const double x = so * (T - 1);
+        const int i = (int)x < T - 2 ? (int)x : T - 2;
+        const double fx = x - i;
+        const double a = -alpha, s1 = sin(a), c1 = cos(a), s2 = 2 * s1 * c1, c2 = c1 * c1 - s1 * s1;
+        const double s4 = 2 * s2 * c2, c4 = c2 * c2 - s2 * s2;
+        const double tilt[8] = {so * c2 - co * s2, fabs(co * c2 + so * s2), so * c1 + co * s1, fabs(co * c1 - so * s1),
+                                so * c4 + co * s4, fabs(co * c4 - so * s4), so, co};
+        double total = 0;
+        const int nt = 400, nphi = 128;
+        for (int ti = 0; ti < nt; ++ti) {
+            const double th = (ti + 0.5) * M_PI / nt - M_PI / 2, si = sin(th), ci = cos(th);
+            double m[4];
+            for (int p = 0; p < 4; ++p)
+                m[p] = satf_fibre_longitudinal(si, ci, tilt[2 * p], tilt[2 * p + 1], lobe_v[p]);
+            for (int k = 0; k < F; ++k) { /* φ on the table's nodes, the trapezoid over [0, π], twice */
+                const double wk = (k == 0 || k == F - 1) ? 0.5 : 1.0;
+                const double *lo = table + (((size_t)i * U + (U - 1)) * F + k) * 4;
+                const double *hi = table + (((size_t)(i + 1) * U + (U - 1)) * F + k) * 4;
+                double s = 0;
+                for (int p = 0; p < 3; ++p)
+                    s += m[p] * (lo[p] * (1 - fx) + hi[p] * fx);
+                s += m[3] * (lo[3] * (1 - fx) + hi[3] * fx) / (2 * M_PI);
+                total += 2 * wk * s * ci * (M_PI / nt) * (M_PI / (F - 1));
+            }
+        }
+        (void)nphi;
+        CHECK(fabs(total - 1.0) < 0.01);
+    }
+    free(table);
+}
+
+/* The table against a direct quadrature of its definition at one (θ_o, u, φ): TT's h-integral
+ * with 20 000 midpoints and the logistic sampled at the bin's centre, where the bin is far
+ * narrower than the lobe (β_N = 0.6), and the bake's refusals. */
+static void test_fibre_table(void)
+{
+    current = "fibre table";
+    enum { T = 8, U = 8, F = 257, H = 2048 };
+    double *table = malloc(sizeof(double) * T * U * F * 4);
+    hrirdb_error err;
+    CHECK(table && satf_fibre_bake(T, U, F, H, 1.55, 0.6, 1, table, &err) == HRIRDB_OK);
+    if (!table)
+        return;
+    const double eta = 1.55, b = 0.6, s = sqrt(M_PI / 8) * (0.265 * b + 1.194 * b * b + 5.372 * pow(b, 22));
+    const int ti = 3, ui = 5, k = 100;
+    const double so = (double)ti / (T - 1), co = sqrt(1 - so * so), u = (double)ui / (U - 1), phi = k * M_PI / (F - 1);
+    const double st = so / eta, ct = sqrt(1 - st * st);
+    double direct = 0;
+    const int n = 20000;
+    for (int j = 0; j < n; ++j) {
+        const double h = -1 + (j + 0.5) * 2.0 / n, go = asin(h);
+        const double sgt = h * co / sqrt(eta * eta - so * so), gt = asin(sgt);
+        const double c = fabs(co * cos(go)), g = sqrt(eta * eta - 1 + c * c);
+        const double A = (g - c) / (g + c), B = (c * (g + c) - 1) / (c * (g - c) + 1), fr = 0.5 * A * A * (1 + B * B);
+        const double tr = pow(u, 2 * sqrt(1 - sgt * sgt) / ct);
+        double x = phi - (2 * gt - 2 * go + M_PI);
+        x = x - 2 * M_PI * floor((x + M_PI) / (2 * M_PI));
+        const double e = exp(-fabs(x) / s), lg = e / (s * (1 + e) * (1 + e));
+        const double trim = 1 - 2 / (1 + exp(M_PI / s));
+        direct += 0.5 * (1 - fr) * (1 - fr) * tr * lg / trim * (2.0 / n);
+    }
+    const double baked = table[(((size_t)ti * U + ui) * F + k) * 4 + 1];
+    CHECK(fabs(baked - direct) < 1e-3);
+    CHECK(satf_fibre_bake(T, U, F, H, 0.5, 0.3, 1, table, &err) == HRIRDB_EINVAL);
+    CHECK(satf_fibre_bake(T, U, F, H, NAN, 0.3, 1, table, &err) == HRIRDB_EINVAL);
+    CHECK(satf_fibre_bake(1, U, F, H, 1.5, 0.3, 1, table, &err) == HRIRDB_EINVAL);
+    CHECK(satf_fibre_bake(T, U, F, H, 1.5, 0.3, 1, NULL, &err) == HRIRDB_EINVAL);
+    /* the hard cases: IOR 1, radial roughness 0.001 and 1, every value finite and >= 0 */
+    const double cases[3][2] = {{1.0, 0.3}, {3.0, 0.001}, {1.55, 1.0}};
+    for (int c = 0; c < 3; ++c) {
+        CHECK(satf_fibre_bake(T, U, F, H, cases[c][0], cases[c][1], 2, table, &err) == HRIRDB_OK);
+        int finite = 1;
+        for (size_t q = 0; q < (size_t)T * U * F * 4; ++q)
+            finite &= isfinite(table[q]) && table[q] >= 0;
+        CHECK(finite);
+    }
+    free(table);
+}
+
 static void test_global_shadow(void)
 {
     current = "global_shadow";
@@ -1079,6 +1191,8 @@ int main(void)
     test_platform_paths();
     test_replace_held_open();
     test_frame();
+    test_fibre_furnace();
+    test_fibre_table();
     test_update();
     test_global_shadow();
     test_hidden();
