@@ -72,8 +72,9 @@ def main(argv=None) -> int:
 
 
 def _farm(args, frames) -> int:
-    """A farm job (operators/farm.py): 0 when every frame is whole, 1 with the
-    missing ones listed, 128 + the signal when it was cancelled."""
+    """A farm job (operators/farm.py): 0 when every frame is whole and recorded, 1
+    with the missing ones listed (or the manifest unsaved), 128 + the signal when
+    it was cancelled."""
     from .operators import farm
 
     result = farm.run(args.blend, frames, args.output, args.workers, args.scheduler, args.chunk, args.resume)
@@ -82,6 +83,9 @@ def _farm(args, frames) -> int:
         return 128 + result.interrupted
     if result.missing:
         print(f"satf_hair render: {len(result.missing)} frame(s) missing: {sorted(result.missing)}", file=sys.stderr)
+        return 1
+    if result.unsaved:
+        print(f"satf_hair render: the manifest could not be saved: {result.unsaved}", file=sys.stderr)
         return 1
     return 0
 

@@ -55,15 +55,20 @@ def _head(bpy, groom):
     return head, centre, radius
 
 
-def _world(bpy, sc):
-    path = Path(bpy.utils.system_resource("DATAFILES")) / "studiolights" / "world" / HDRI
+def hdri_world(bpy, name: str = HDRI):
+    """A world lit by Blender's bundled HDRI `name` alone (bench_colour's too)."""
+    path = Path(bpy.utils.system_resource("DATAFILES")) / "studiolights" / "world" / name
     world = bpy.data.worlds.new("HDRI")
     tree = world.node_tree if bpy.app.version >= (5, 0, 0) else (setattr(world, "use_nodes", True) or world.node_tree)
     background = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeBackground")
     env = tree.nodes.new("ShaderNodeTexEnvironment")
     env.image = bpy.data.images.load(str(path))
     tree.links.new(env.outputs["Color"], background.inputs["Color"])
-    sc.world = world
+    return world, path
+
+
+def _world(bpy, sc):
+    sc.world, path = hdri_world(bpy)
     return path
 
 
@@ -81,7 +86,9 @@ def _lamp(bpy, sc, kind, location, target, energy, **settings):
     return obj
 
 
-def _render(bpy, sc, engine, samples=None):
+def render_image(bpy, sc, engine, samples=None):
+    """The scene rendered by `engine` to linear float RGBA, and the seconds it took
+    (bench_colour renders with it too)."""
     sc.render.engine = engine
     if samples is not None:
         sc.cycles.samples = samples
@@ -149,11 +156,11 @@ def _run(bpy, addon):
         bpy.context.view_layer.update()
         addon.operators.online.refresh(sc, obj, force=True)
         visibility.render_plain_curves(obj, False)
-        ours, seconds[f"{name}_eevee_s"] = _render(bpy, sc, eevee)
+        ours, seconds[f"{name}_eevee_s"] = render_image(bpy, sc, eevee)
         visibility.render_plain_curves(obj, True)
-        reference, seconds[f"{name}_cycles1024_s"] = _render(bpy, sc, "CYCLES", SAMPLES["reference"])
-        cycles, seconds[f"{name}_cycles256_s"] = _render(bpy, sc, "CYCLES", SAMPLES["cycles"])
-        quick, seconds[f"{name}_cycles16_s"] = _render(bpy, sc, "CYCLES", SAMPLES["quick"])
+        reference, seconds[f"{name}_cycles1024_s"] = render_image(bpy, sc, "CYCLES", SAMPLES["reference"])
+        cycles, seconds[f"{name}_cycles256_s"] = render_image(bpy, sc, "CYCLES", SAMPLES["cycles"])
+        quick, seconds[f"{name}_cycles16_s"] = render_image(bpy, sc, "CYCLES", SAMPLES["quick"])
         hair = reference[..., 3] > 0.5
         figures[f"{name}_psnr_vs_cycles_db"] = _psnr(ours, reference)
         figures[f"{name}_cycles256_psnr_db"] = _psnr(cycles, reference)
@@ -164,9 +171,9 @@ def _run(bpy, addon):
             bpy.context.view_layer.update()
             addon.operators.online.refresh(sc, obj, force=True)
             visibility.render_plain_curves(obj, False)
-            ours_free, _ = _render(bpy, sc, eevee)
+            ours_free, _ = render_image(bpy, sc, eevee)
             visibility.render_plain_curves(obj, True)
-            cycles_free, _ = _render(bpy, sc, "CYCLES", SAMPLES["cycles"])
+            cycles_free, _ = render_image(bpy, sc, "CYCLES", SAMPLES["cycles"])
             head.visible_shadow = True
             lum = lambda img: img[..., :3] @ np.array([0.2126, 0.7152, 0.0722])  # noqa: E731
             shadowed = hair & (lum(cycles) < 0.7 * lum(cycles_free))

@@ -26,8 +26,15 @@ CTRL_PROFILE = 8  # control points of A, B and θ
 RESAMPLE_BLOCK = 1 << 13  # strands resampled at a time: their temporaries stay small and in cache
 
 
-def resample(groom: Groom, m: int = SAMPLES_T) -> np.ndarray:
+def resample(groom: Groom, m: int = SAMPLES_T, extent: np.ndarray | None = None, radii: bool = False):
     """Every strand at m points equally spaced in its own relative arc length: S x m x 3.
+
+    `extent` (S, in (0, 1]): strand i is sampled at the relative arc lengths
+    u / extent_i, u = 0..1 in m steps, so that a strand of extent e reaches
+    its tip at u = e (see `present`, Clusters.extent); the sample past its
+    tip, which the fit weighs in part (`reaching`), continues its last
+    segment straight, the rest stay there. `radii` True returns (points,
+    radii S x m, or None where the groom has none) at the same places.
 
     Vectorized over strands: with key = 2 x strand + relative arc length, the
     keys rise through the whole groom, so one searchsorted serves a block of
@@ -41,6 +48,8 @@ def resample(groom: Groom, m: int = SAMPLES_T) -> np.ndarray:
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     u = np.linspace(0.0, 1.0, m)
     out = np.empty((groom.strand_count, m, 3))
+    rad = groom.radii.astype(np.float64) if radii and groom.radii is not None else None
+    out_r = np.empty((groom.strand_count, m)) if rad is not None else None
     for first in range(0, groom.strand_count, RESAMPLE_BLOCK):
         last = min(first + RESAMPLE_BLOCK, groom.strand_count)
         o = off[first : last + 1]
@@ -50,14 +59,119 @@ def resample(groom: Groom, m: int = SAMPLES_T) -> np.ndarray:
         total = np.repeat(cum[o[1:] - 1] - cum[o[:-1]], counts)
         strand = np.repeat(np.arange(first, last), counts)
         key = 2.0 * strand + (c - start) / total
-        want = (2.0 * np.arange(first, last)[:, None] + u[None, :]).ravel()
+        if extent is None:
+            at = np.broadcast_to(u[None, :], (last - first, m))
+        else:  # past the tip: one step on along the last segment, then held
+            e = extent[first:last, None]
+            at = np.minimum(u[None, :] / e, np.minimum(1.0 + 1.0 / ((m - 1) * e), 1.9))
+        want = (2.0 * np.arange(first, last)[:, None] + at).ravel()
         hi = np.clip(np.searchsorted(key, want, side="left"), 1, len(key) - 1)
         hi = np.maximum(hi, np.repeat(o[:-1] - o[0] + 1, m))  # stay inside the strand
+        hi = np.minimum(hi, np.repeat(o[1:] - o[0] - 1, m))
         lo = hi - 1
-        w = ((want - key[lo]) / np.maximum(key[hi] - key[lo], 1e-300)).clip(0.0, 1.0)
+        w = ((want - key[lo]) / np.maximum(key[hi] - key[lo], 1e-300)).clip(0.0, None)  # > 1: past the tip
         p = pts[o[0] : o[-1]]
         out[first:last] = (p[lo] * (1.0 - w)[:, None] + p[hi] * w[:, None]).reshape(last - first, m, 3)
+        if out_r is not None:
+            r = rad[o[0] : o[-1]]
+            out_r[first:last] = np.maximum(r[lo] * (1.0 - w) + r[hi] * w, 0.0).reshape(last - first, m)
+    return (out, out_r) if radii else out
+
+
+def _mean_paths(strands: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Per cluster the mean of its strands at each t (C x m x 3)."""
+    m = strands.shape[1]
+    count = labels.max() + 1
+    key = (labels[:, None] * m + np.arange(m)[None, :]).ravel()  # (cluster, t) of every sample
+    reached = np.bincount(key, None, count * m)
+    total = [np.bincount(key, strands[..., d].ravel(), count * m) for d in range(3)]
+    return (np.stack(total, axis=-1) / np.maximum(reached, 1e-300)[:, None]).reshape(count, m, 3)
+
+
+def _followed(values: np.ndarray, here: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Per cluster (strands sorted by cluster, each starting at `starts`) the
+    mean of `values` (S x m x k) at t = 0, then moved at each step by the mean
+    step of the strands that reach the next t (weighed by `here`, S x m in
+    [0, 1], `reaching`): C x m x k.
+    Where a strand ends the mean does not jump toward the others, it goes on as
+    they go on (a plain mean of the strands still there kinked the axis, and
+    folded the shells, at every tip)."""
+    first = _per_cluster(values[:, 0], starts) / _per_cluster(np.ones(len(values)), starts)[:, None]
+    step = np.diff(values, axis=1) * here[:, 1:, None]  # a strand reaching t_{k+1} reached t_k
+    moved = _per_cluster(step, starts) / np.maximum(_per_cluster(here[:, 1:], starts), 1e-300)[..., None]
+    return np.concatenate([first[:, None], first[:, None] + np.cumsum(moved, axis=1)], axis=1)
+
+
+def _along_axis(paths: np.ndarray, labels: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Where each point (S x 3) lies along its cluster's axis (`paths`, C x m x 3,
+    a polyline over t = 0..1, continued straight past its end for as long
+    again): the t of its closest point, up to 2."""
+    m = paths.shape[1]
+    end = paths[:, -1] + (paths[:, -1] - paths[:, -2]) * (m - 1)  # the last segment's direction, t up to 2
+    line = np.concatenate([paths, end[:, None]], axis=1)  # C x (m + 1) x 3
+    at = np.linspace(0.0, 1.0, m)
+    at = np.concatenate([at, [2.0]])
+    out = np.empty(len(points))
+    for first in range(0, len(points), RESAMPLE_BLOCK):  # a block of strands: temporaries of a few MB
+        k = slice(first, first + RESAMPLE_BLOCK)
+        a, b = line[labels[k], :-1], line[labels[k], 1:]  # n x m x 3 segments
+        d = b - a
+        f = np.clip(np.einsum("nmi,nmi->nm", points[k, None] - a, d) / np.maximum((d * d).sum(-1), 1e-300), 0, 1)
+        gap = ((a + f[..., None] * d - points[k, None]) ** 2).sum(-1)
+        j = gap.argmin(axis=1)
+        rows = np.arange(len(j))
+        out[k] = at[j] + f[rows, j] * (at[j + 1] - at[j])
     return out
+
+
+def tip_extent(groom: Groom, labels: np.ndarray, m: int, relative: np.ndarray | None = None) -> np.ndarray:
+    """Where each strand ends along its cluster (S, in (0, 1]): the t of its
+    tip on the cluster's axis over the furthest tip's (see Clusters.extent).
+
+    The axis is the strands' mean path, every strand in its own relative arc
+    length (`relative`, as the k-means had them); it ends at the mean of the
+    tips, so it is continued straight past its end and each tip found on it
+    [a second pass, on the axis of the strands so resampled, moved the
+    extents by 0.8 % on average on the TressFX ponytail, as much as a third
+    pass moved them again]. Found along the axis, not from the lengths
+    alone: on a bend the outer strands are longer and still end in the same
+    cross section (e = 1). A strand's length over its cluster's longest is a
+    floor [a strand that curls back has its tip near the root, and is not a
+    short one]; a tip within half a sample step of the furthest counts as
+    reaching it, and e is rounded up to a quarter step [rigid copies, whose
+    float32 points differ by rounding, get the same samples: resampled at
+    tips a millionth apart, 25-long strands moved their fit by 2e-5]."""
+    relative = resample(groom, m) if relative is None else relative
+    lengths = groom.lengths()
+    count = labels.max() + 1
+    longest = np.zeros(count)
+    np.maximum.at(longest, labels, lengths)
+    reach = _along_axis(_mean_paths(relative, labels), labels, relative[:, -1])
+    furthest = np.zeros(count)
+    np.maximum.at(furthest, labels, reach)
+    extent = np.maximum(reach / np.maximum(furthest[labels], 1e-300), lengths / np.maximum(longest[labels], 1e-300))
+    extent = np.clip(extent, 1e-12, 1.0)
+    extent[extent > 1.0 - 0.5 / (m - 1)] = 1.0
+    grain = 4.0 * (m - 1)
+    return np.minimum(np.ceil(extent * grain - 1e-6) / grain, 1.0)
+
+
+def reaching(extent: np.ndarray, m: int) -> np.ndarray:
+    """`present` at the m samples t = 0..1 as weights for the fit (S x m): 1 up
+    to a strand's tip, then falling to 0 over one step [the sample past the
+    tip (`resample` continues the strand one step there) counts by the share
+    of that step the strand covers: all or nothing made the fit jump as a tip
+    crossed a sample, which float32 rounding alone can do]."""
+    t = np.linspace(0.0, 1.0, m)
+    return np.clip(1.0 + (extent[:, None] - t[None, :]) * (m - 1), 0.0, 1.0)
+
+
+def present(extent: np.ndarray | None, t: np.ndarray) -> np.ndarray | None:
+    """Bool S x len(t): whether each strand reaches t along its cluster (t at
+    most its extent, tip_extent); None where the extents are not known."""
+    if extent is None:
+        return None
+    return np.asarray(t, np.float64)[None, :] <= extent[:, None] * (1.0 + 1e-9)
 
 
 DIRECT_KMEANS = 400  # more clusters than this are found in two levels (_two_level_kmeans)
@@ -241,31 +355,46 @@ def _per_cluster(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
 PROFILE_BLOCK = 256  # clusters whose profiles are fitted at a time (their strands' temporaries stay a few MB)
 
 
-def _profiles_of(strands, labels, counts, starts, pos, r, s, floor):
+def _profiles_of(strands, labels, counts, starts, pos, r, s, floor, here=None):
     """ψ, A, B (C x m, before the spline fit) and θ of clusters whose strands
-    (sorted by cluster, labels from 0) are given: fit_cylinders' arithmetic."""
+    (sorted by cluster, labels from 0) are given: fit_cylinders' arithmetic.
+    `here` (S x m in [0, 1], `reaching`) weighs every sum, and θ follows the
+    strands that reach each next t (see _followed); None: every strand
+    everywhere."""
     d = strands - np.repeat(pos, counts, axis=0)
     x = np.einsum("kmi,kmi->km", d, np.repeat(r, counts, axis=0))
     y = np.einsum("kmi,kmi->km", d, np.repeat(s, counts, axis=0))
-    moments = _per_cluster(np.stack([x * x, y * y, x * y], axis=2), starts) / counts[:, None, None]
+    partial = here is not None
+    if here is None:
+        here, reached = np.ones(x.shape), counts[:, None].astype(np.float64)
+    else:
+        reached = _per_cluster(here, starts)  # C x m, at least 1: a cluster's longest strand reaches every t
+    moments = _per_cluster(np.stack([x * x, y * y, x * y], axis=2) * here[..., None], starts) / reached[..., None]
     cxx, cyy, cxy = moments[..., 0], moments[..., 1], moments[..., 2]
     psi = 0.5 * np.arctan2(2 * cxy.sum(1), (cxx - cyy).sum(1))
     c, sn = np.cos(psi)[labels, None], np.sin(psi)[labels, None]
     x, y = c * x + sn * y, -sn * x + c * y
-    spread = _per_cluster(np.stack([x * x, y * y], axis=2), starts) / counts[:, None, None]
+    spread = _per_cluster(np.stack([x * x, y * y], axis=2) * here[..., None], starts) / reached[..., None]
     half_a = np.maximum(2 * np.sqrt(spread[..., 0]), floor)  # C x m
     half_b = np.maximum(2 * np.sqrt(spread[..., 1]), floor)
     xa, yb = x / half_a[labels], y / half_b[labels]
     phase = np.arctan2(yb, xa)  # S x m
-    advance = np.unwrap(phase - phase[:, :1], axis=1)
-    weight = (xa**2 + yb**2).mean(1) + 1e-12
-    theta = np.unwrap(np.angle(_per_cluster(weight[:, None] * np.exp(1j * advance), starts)), axis=1)
+    advance = np.unwrap(phase - phase[:, :1], axis=1)  # a strand's samples past its tip come last: no effect
+    weight = ((xa**2 + yb**2) * here).sum(1) / here.sum(1) + 1e-12
+    if partial:  # the mean turn from t to the next of the strands that reach it, summed (see _followed)
+        turn = _per_cluster(weight[:, None] * here[:, 1:] * np.exp(1j * np.diff(advance, axis=1)), starts)
+        theta = np.concatenate([np.zeros((len(turn), 1)), np.cumsum(np.angle(turn), axis=1)], axis=1)
+    else:
+        theta = np.unwrap(np.angle(_per_cluster(weight[:, None] * here * np.exp(1j * advance), starts)), axis=1)
     return psi, half_a, half_b, theta
 
 
-def fit_cylinders(strands: np.ndarray, labels: np.ndarray, floor: float) -> list[Cylinder]:
+def fit_cylinders(strands: np.ndarray, labels: np.ndarray, floor: float, here=None) -> list[Cylinder]:
     """Fit {T, A, B, θ} (eq. 1–2) to every cluster at once; strands resampled at
-    the same t (S x m x 3), labels dense from 0.
+    the same t (S x m x 3), labels dense from 0. `here` (S x m in [0, 1],
+    `reaching`): where each strand reaches; every moment at t is over the strands that
+    reach t, and T and θ move as those strands move (`_followed`; None: every
+    strand everywhere).
 
     In eq. 1 the ellipse's axes lie along the normal-plane frame and θ is a
     phase: it turns each strand around the ellipse along t (the twist), which
@@ -282,7 +411,13 @@ def fit_cylinders(strands: np.ndarray, labels: np.ndarray, floor: float) -> list
     strands, labels = strands[order], labels[order]  # sorted by cluster: sums read runs, no gathers
     counts = np.bincount(labels)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    paths = _per_cluster(strands, starts) / counts[:, None, None]
+    if here is not None and np.all(here):
+        here = None
+    if here is None:
+        paths = _per_cluster(strands, starts) / counts[:, None, None]
+    else:
+        here = np.asarray(here, np.float64)[order]
+        paths = _followed(strands, here, starts)
     ctrl = bspline.fit(t, paths.transpose(1, 0, 2), CTRL_T).transpose(1, 0, 2)  # C x CTRL x 3
     pos, _, r, s = frames(ctrl, np.zeros(len(ctrl)), t)
     psi = np.empty(len(ctrl))
@@ -291,9 +426,20 @@ def fit_cylinders(strands: np.ndarray, labels: np.ndarray, floor: float) -> list
         k = slice(c0, min(c0 + PROFILE_BLOCK, len(ctrl)))
         first, last = starts[c0], starts[k.stop] if k.stop < len(ctrl) else len(strands)
         psi[k], half_a[k], half_b[k], theta[k] = _profiles_of(
-            strands[first:last], labels[first:last] - c0, counts[k], starts[k] - first, pos[k], r[k], s[k], floor
+            strands[first:last],
+            labels[first:last] - c0,
+            counts[k],
+            starts[k] - first,
+            pos[k],
+            r[k],
+            s[k],
+            floor,
+            None if here is None else here[first:last],
         )
     fits = [bspline.fit(t, v.T, CTRL_PROFILE).T for v in (half_a, half_b, theta)]  # each C x CTRL_PROFILE
+    # control points at least `floor`: a B-spline lies in its control points' hull, so A, B >= floor
+    # everywhere (the least squares undershot below 0 where a cluster's strands end and A, B drop fast)
+    fits[0], fits[1] = np.maximum(fits[0], floor), np.maximum(fits[1], floor)
     return [Cylinder(ctrl[k], fits[0][k], fits[1][k], fits[2][k], float(psi[k])) for k in range(len(ctrl))]
 
 
@@ -308,7 +454,10 @@ class Clusters:
     labels: np.ndarray  # strand -> cluster
     cylinders: list[Cylinder]
     macro: np.ndarray  # cluster -> macro-cluster (the index of its representative cluster)
-    resampled: np.ndarray  # S x m x 3 strands at common t
+    resampled: np.ndarray  # S x m x 3 strands at common t (each over t ∈ [0, its extent], see resample)
+    # S: the t where each strand ends along its cluster, 1 the furthest tip (tip_extent, present); None: all 1
+    extent: np.ndarray | None = None
+    radii: np.ndarray | None = None  # S x m: the strands' radii where `resampled` samples them; None: none known
 
     @property
     def count(self) -> int:
@@ -419,20 +568,34 @@ def build(
     shape = (res[:, :: max(1, SAMPLES_T // 8)] - res[:, :1]).reshape(n, -1) / scale
     features = np.hstack([roots, shape_weight * shape / np.sqrt(shape.shape[1] / 3)])
     labels = _kmeans(features, clusters, seed)
-    return _fit(groom, res, labels, macro_tolerance)
+    return _fit(groom, res.shape[1], labels, macro_tolerance, res)
 
 
-def _fit(groom: Groom, res: np.ndarray, labels: np.ndarray, macro_tolerance: float) -> Clusters:
-    """Cylinders of the labelled strands, then macro-clusters sharing one fit."""
+def _fit(groom: Groom, m: int, labels: np.ndarray, macro_tolerance: float, relative=None) -> Clusters:
+    """Cylinders of the labelled strands, then macro-clusters sharing one fit.
+
+    A cluster's t runs to its furthest tip [issue 29: with every strand in
+    its own relative arc length, as the k-means compares shapes, t = 1 was
+    the mean of the strands' tips, so the shells ended where the average
+    strand does, short of the long ones: 6 px of 128 on the TressFX
+    ponytail, whose strands in a cluster differ by 19 % in length]: a strand
+    ending at e along its cluster (`tip_extent`) is sampled in its relative
+    arc length over t ∈ [0, e] and counts where it reaches (`present`), so
+    the cylinder follows the strands still there and ends at the furthest
+    tip, and the sections past a short strand's tip cross it no more
+    (hrir.shells: the opacity thins toward the tips as the strands end).
+    `relative`: the strands resampled in their own arc length, if made."""
     lengths = groom.lengths()
     radius = float(np.median(groom.radii)) if groom.radii is not None else 0.0
     floor = max(radius, 1e-3 * float(np.median(lengths)))
-    cylinders = fit_cylinders(res, labels, floor)
+    extent = tip_extent(groom, labels, m, relative)
+    res, radii = resample(groom, m, None if (extent == 1.0).all() else extent, radii=True)
+    cylinders = fit_cylinders(res, labels, floor, reaching(extent, m))
     paths = np.array([cyl.trajectory for cyl in cylinders])  # affine-equivariant stand-in for the mean paths
     paths = np.einsum("mk,ckd->cmd", bspline.basis(np.linspace(0, 1, res.shape[1]), CTRL_T), paths)
     macro, motions = _macro_groups(paths, np.bincount(labels), macro_tolerance)
     _share_fits(cylinders, macro, motions, paths.mean(axis=1))
-    return Clusters(groom, labels, cylinders, macro, res)
+    return Clusters(groom, labels, cylinders, macro, res, extent, radii)
 
 
 def refit(previous: Clusters, groom: Groom, macro_tolerance: float = 0.01) -> Clusters:
@@ -444,4 +607,4 @@ def refit(previous: Clusters, groom: Groom, macro_tolerance: float = 0.01) -> Cl
             f"refit: the groom has {groom.strand_count} strands, the clusters were made for "
             f"{previous.groom.strand_count}; build them again"
         )
-    return _fit(groom, resample(groom, previous.resampled.shape[1]), previous.labels, macro_tolerance)
+    return _fit(groom, previous.resampled.shape[1], previous.labels, macro_tolerance)

@@ -233,7 +233,7 @@ def _numpy_frame(
     for light, re_map in zip(lights, maps.reflectance, strict=True):
         l = light.to_light(where)
         strength = light.irradiance(where)[:, None] * light.colour
-        re = maps.re_scale * sample(re_map, uv)
+        re = sample(re_map, uv)
         y = lighting.colour(t, l, v, strength, look, spread, piece) * re[:, None]
         if light.shadow and shade is not None:
             y *= shade[:, None]
@@ -242,8 +242,8 @@ def _numpy_frame(
         y = hrir_world.colour(world, t, v, piece)
         if shade is not None:
             y *= shade[:, None]
-        if maps.world is not None:  # its global and other objects' shadows, times the records' mean
-            y *= maps.re_scale * sample(maps.world, uv)[:, None]
+        if maps.world is not None:  # its global and other objects' shadows
+            y *= sample(maps.world, uv)[:, None]
         colour += y
     depth = (where - camera.position) @ camera.forward
     contribution = colour * alpha[:, None]
@@ -276,7 +276,7 @@ def _native_frame(
     ortho = camera.ortho_scale is not None
     axes = [camera.position, camera.forward, camera.right, camera.up, [camera.pixels_per_unit]]
     cam = np.concatenate(axes).astype(np.float64)
-    shading = lighting.packed(look, maps.re_scale, background)
+    shading = lighting.packed(look, background)
     piece = look.slice()
     f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
     spread = None

@@ -341,6 +341,20 @@ class Slice:
         lb = self.lobes
         return lb[:, 0:1] + lb[:, 1:4] + lb[:, 4:7] + lb[:, 7:10]
 
+    @property
+    def forward_albedo(self) -> np.ndarray:
+        """ā_f (RGB): the share of light crossing a strand at θ = 0 that it
+        scatters into the forward half of the azimuths, |φ| > π/2 (Zinke et
+        al. 2008's forward scattering attenuation; HAIR_SHADING §6): the
+        R, TT and TRT terms integrated over those azimuths, the residual's
+        isotropic half."""
+        t = self.terms[0]  # |sinθ| = 0: light across the strand
+        w = np.full(TABLE_PHI, math.pi / (TABLE_PHI - 1))
+        w[[0, -1]] *= 0.5
+        w[np.arange(TABLE_PHI) < (TABLE_PHI - 1) / 2] = 0.0  # φ on its nodes, 0 to π: the back half out
+        lobe = 2.0 * (w @ t[:, :7])  # ∫ over both sides, |φ| in (π/2, π]
+        return lobe[0] + lobe[1:4] + lobe[4:7] + 0.5 * self.lobes[0, 7:10]
+
     def packed(self) -> np.ndarray:
         """One float32 RGBA image, height 3·TABLE_THETA + 1, width TABLE_PHI,
         rows bottom to top as Blender's images: tile R (RGB Ā_res, A N̄_R),

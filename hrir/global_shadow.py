@@ -51,9 +51,19 @@ def _corners(g: np.ndarray, n: int):
 
 
 def sector_masses(shells: Shells, db_params) -> np.ndarray:
-    """Every sector's extinction mass (C x L x S x U): its mean density τ_a
-    times the reference model's extinction and its volume (radial thickness x
-    arc x the section step along T), ∫ extinction over the sector."""
+    """Every sector's extinction mass (C x L x S x U), ∫ extinction over the
+    sector (m²: a grid cell of side h then holds the optical depth mass / h²
+    per cell crossed).
+
+    Where the shells know their strands' radii (Shells.optical_depth, the
+    strands' Σ 2r ρ Δv / area straight through the ring), the extinction is
+    the strands' own: strands of radius r at n per unit area block 2r n of a
+    line per unit length (Beer–Lambert, hrir.shells.optical_depth), so the
+    mass is the depth over the ring's thickness times the sector's volume,
+    depth x arc x step: the strands' projected area in it, for light across
+    them [choice: light along the strands, rare at a lamp, sees less; not
+    taken]. Without radii, the DB's density stands in: τ_a times the
+    reference model's extinction (hrir.reference.model_of) and the volume."""
     model = model_of(shells, db_params)
     radii = layer_radii(shells.layers, shells.v_core)
     a, b = shells.section_profile[..., 0], shells.section_profile[..., 1]
@@ -61,6 +71,8 @@ def sector_masses(shells: Shells, db_params) -> np.ndarray:
     thick = (radii[1:] - radii[:-1])[None, :, None, None] * mean_r
     arc = (2 * np.pi / shells.sectors) * (0.5 * (radii[1:] + radii[:-1]))[None, :, None, None] * mean_r
     step = np.linalg.norm(np.gradient(shells.section_points, axis=1), axis=-1)[:, None, :, None]
+    if shells.optical_depth is not None:
+        return np.broadcast_to(arc * step, shells.tau.shape[:-1]) * shells.optical_depth.astype(np.float64)
     volume = np.broadcast_to(thick * arc * step, shells.tau.shape[:-1])
     return model.extinction * shells.tau[..., 0] * volume
 

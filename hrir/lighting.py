@@ -3,11 +3,11 @@
 so that the shells show the curves' own material in Cycles' units.
 
 Eq. 13 keeps its form, Y_k = Y_lighting · re_k · s_k: Y_lighting is the fibre's
-S̄ times the light's irradiance; re_k is the DB records' reflectance relative
-to their mean (Maps.re_scale = 1 / hrir.satf.record_mean), so that what the
-records add is their job alone, how a sub-cluster's strands hide each other
-from the light (and the global shadows folded into the maps), while the
-fibre model gives the colour and the lobes; s_k is eq. 12's self-shadow.
+S̄ times the light's irradiance; re_k is the share of the light that reaches
+layer k's strands past the hair and the other objects (hrir.satf.lit_texels:
+the global shadows' Beer–Lambert through the strands' own optical depth, the
+occluders'), while the fibre model gives the colour and the lobes, and the
+records give α, what each layer shows; s_k is eq. 12's self-shadow.
 
 Tangent spread: a shell gives all the strands of a cluster its surface's
 tangent, but the strands turn around it (hrir.shells.tangent_spread: σ, the
@@ -57,8 +57,16 @@ class Appearance:
         """The fibre's slice of its table (baked once per (IOR, radial roughness), hrir.fibre_cache)."""
         return fibre_cache.slice_of(self.fibre)
 
+    def forward_k(self) -> float:
+        """k = 1 − ā_f (luminance): the share of the light that a strand it
+        crosses does not pass on forward (hrir.fibre.Slice.forward_albedo)."""
+        return float(1.0 - np.clip(self.slice().forward_albedo, 0.0, 1.0) @ LUMINANCE)
+
 
 DEFAULT = Appearance()
+
+
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # Rec. 709: a share's one channel
 
 
 def _normalize(v):
@@ -81,11 +89,11 @@ def colour(t, l, v, light_colour, look: Appearance | None = None, spread=0.0, pi
     return hrir_fibre.bcsdf(piece, t, l, v, spread) * np.asarray(light_colour, np.float64)
 
 
-def packed(look: Appearance, re_scale: float, background) -> np.ndarray:
+def packed(look: Appearance, background) -> np.ndarray:
     """The native frame's shading settings (native/src/frame.h): the lobes'
-    variances, the cuticle offset, the reflectance scale and the background."""
+    variances, the cuticle offset and the background."""
     lobes = look.fibre.lobe_variances
-    values = [*lobes, float(look.fibre.offset), float(re_scale), *(float(b) for b in background)]
+    values = [*lobes, float(look.fibre.offset), *(float(b) for b in background)]
     if not all(math.isfinite(x) for x in values):
         raise ValueError(f"the frame's shading settings hold NaN or Inf: {values}")
     return np.array(values, np.float64)

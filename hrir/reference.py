@@ -57,15 +57,22 @@ class Model:
     phong_exponent: float
 
 
-def model_of(shells, db_params) -> Model:
-    """The reference model matching a groom's shells and a DB's parameters."""
+def model_of(shells, db_params, radius: float | None = None) -> Model:
+    """The reference model matching a groom's shells and a DB's parameters.
+
+    With the strands' mean `radius`, a crossing's Gaussian is as opaque as the
+    strand: over the offsets d of a ray at right angles, ∫τ(d) dd =
+    extinction · 2π σ² is the width 2r the strand blocks (the shells' own
+    optical depth, hrir.shells.optical_depth), so extinction = 2r / (2π σ²);
+    without it, the DB's (c_α · grid / s)."""
     a, b = shells.section_profile[..., 0], shells.section_profile[..., 1]
     mean_radius = np.sqrt(a * b).ravel()
     radial = (1.0 - shells.v_core) * mean_radius / shells.layers
     arc = 2.0 * np.pi * (shells.v_core + 0.5 * (1.0 - shells.v_core)) * mean_radius / shells.sectors
     s = float(np.median(np.sqrt(radial * arc)))
-    p = db_params
-    return Model(shells.strand_width * s, p.c_alpha * p.grid / s, s, p.k_diffuse, p.k_specular, p.phong_exponent)
+    p, sigma = db_params, shells.strand_width * s
+    extinction = p.c_alpha * p.grid / s if radius is None else 2.0 * radius / (2.0 * np.pi * sigma**2)
+    return Model(sigma, extinction, s, p.k_diffuse, p.k_specular, p.phong_exponent)
 
 
 @dataclasses.dataclass
@@ -408,7 +415,9 @@ def render(
     until two successive RGB images are within `tolerance_db` PSNR (or after
     `limit` doublings). Returns (image, info)."""
     look = look or lighting.Appearance()
-    model = model_of(shells, db_params)
+    radii = clusters.groom.radii
+    radius = float(np.mean(radii)) if shells.optical_depth is not None and radii is not None else None
+    model = model_of(shells, db_params, radius)
     history, prev, img = [], None, None
     shadow_res = 2 * max(camera.width, camera.height)
     for _ in range(limit + 1):

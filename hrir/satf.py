@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from . import native
+from . import coverage, native
 from . import shadow as hrir_shadow
 from . import world as hrir_world
 from .effects import MAX_LIGHTS as MAX_SIMULATED_LIGHTS
@@ -65,7 +65,6 @@ class Maps:
     cluster_levels: np.ndarray | None = None
     culled: np.ndarray | None = None  # bool C: the clusters whose texels were kept (cull), or None
     hidden: int = 0  # sections of clusters in view it cannot see: behind hair or out of frame (cull; hrir.hidden)
-    re_scale: float = 1.0  # 1 / record_mean: eq. 13 reads re relative to the records' mean (hrir.lighting)
 
 
 IMAGE_LIGHTS = MAX_SIMULATED_LIGHTS  # light slots the two images hold: the lights the planner simulates
@@ -206,41 +205,23 @@ def uniformity(tau_top, tau_bottom, phi_top, phi_bottom, weights) -> np.ndarray:
 ALPHA_FLOOR = 1e-6
 
 
-def unpremultiplied(e: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """A record's reflectance per unit opacity, e / α (0 where α vanishes).
+def lit_texels(alpha: np.ndarray) -> np.ndarray:
+    """A light's reflectance map before its shares: 1 where a record shows
+    strands (α above ALPHA_FLOOR), 0 elsewhere (float32).
 
-    Eq. 5 accumulates e = Σ T α(h) re(h): already weighted by the opacity it
-    saw. Eq. 13–14 weigh Y_k = Y_lighting re_k s_k by α_k once more, as alpha
-    blending (and EEVEE's mix with Transparent) does, so the re-map holds e / α
-    [choice: NOTES §7 leaves it open; with e itself every layer would count its
-    opacity twice, measured ~4x darker than the exact reference]. e ≤ α max re,
-    so the ratio is bounded by the largest local reflectance."""
-    out = np.divide(e, np.maximum(alpha, ALPHA_FLOOR), dtype=np.float32)
-    out[alpha <= ALPHA_FLOOR] = 0.0
+    Eq. 13's re_k is the light reaching layer k's strands. The fibre
+    (hrir.fibre, through hrir.lighting) shades them for the light's direction
+    about each strand, its azimuthal N_p the cylinder's own shading; a
+    record's e (§5: a Phong of its cross section's density normals) is that
+    shading once more, so it is not read (measured on the TressFX ponytail,
+    black hair lit from the camera's side: e / α over its mean made the
+    shells 4.5x Cycles' luminance before shadows). What dims a strand is the
+    hair between it and the light: the global shadows' Beer–Lambert through
+    the strands' own optical depth (hrir.global_shadow) and the other
+    objects' (hrir.occluders), the shares the update multiplies in."""
+    out = np.ones(np.shape(alpha), np.float32)
+    out[np.asarray(alpha) <= ALPHA_FLOOR] = 0.0
     return out
-
-
-_RECORD_MEANS: dict[tuple, float] = {}  # by the DB's parameters and checksum
-
-
-def record_mean(db) -> float:
-    """The DB records' mean reflectance per unit opacity (`unpremultiplied`, where α
-    exceeds 0.05) over every sample, view and light bin: a record's shading of
-    light from one direction, averaged as light from every direction (the
-    world's) sees it; it varies ±10 % with the light's azimuth on the TressFX ponytail."""
-    key = (db.params.content_hash(), db.checksum)
-    if key not in _RECORD_MEANS:
-        rec = db.records()  # samples x views x lights x 2 x pixels
-        e, a = rec[:, :, :, 0], rec[:, :, :, 1]
-        solid = a > 0.05
-        _RECORD_MEANS[key] = float(unpremultiplied(e, a)[solid].mean()) if solid.any() else 1.0
-    return _RECORD_MEANS[key]
-
-
-def re_scale(db) -> float:
-    """1 / record_mean: what eq. 13 multiplies a map's reflectance by, so that
-    it reads relative to the records' mean (hrir.lighting; Maps.re_scale)."""
-    return 1.0 / max(record_mean(db), 1e-6)
 
 
 def _hsv_pairs(a: np.ndarray):
@@ -253,7 +234,10 @@ class MapBuilder:
     hair does not is found once here: sector centres and axes, each HSV's two
     sectors, the τ part of eq. 6, the texels, and the DB neighbours of every
     sector's τ and of every HSV's mean τ (hrir.db.HRIRDB.neighbours), so an
-    update only finds angles, tests eq. 6 and blends records."""
+    update only finds angles, tests eq. 6 and blends records. Where the shells
+    know their strands' optical depth, τ_a and the neighbours' weights are
+    those that make each sector's records show what its strands cover
+    (hrir.coverage); `tau` holds the τ looked up, the same for eq. 6."""
 
     def __init__(self, shells: Shells, db, backend: str | None = None):
         backend = backend or ("native" if native.AVAILABLE else "numpy")
@@ -267,12 +251,23 @@ class MapBuilder:
         sector = np.arange(n_sectors, dtype=np.int32).reshape(shells.tau.shape[:-1])
         self.id_top, self.id_bot = _hsv_pairs(sector)
         tau = shells.tau.reshape(-1, 3)
+        if shells.optical_depth is None:  # no radii: τ_a, the DB's own density, as it is
+            ids, self.sector_w = db.neighbours(tau)
+            mean_ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
+            self._shown_density = None
+        else:
+            target = coverage.sector_targets(shells)
+            tau, ids, self.sector_w = coverage.sector_records(db, tau, target)
+            mean_ids, self.mean_w = coverage.blended_records(
+                db, 0.5 * (tau[self.id_top] + tau[self.id_bot]), 0.5 * (target[self.id_top] + target[self.id_bot])
+            )
+            # τ_a as the records show it (a weight scaled down thins it as much): the shadows' density
+            self._shown_density = (tau[:, 0] * self.sector_w.sum(axis=1)).reshape(shells.tau.shape[:-1])
+        self.tau = tau.reshape(shells.tau.shape)
         weights = db.feature_weights().astype(np.float64)
         self.dtau2 = _tau_distance2(tau[self.id_top], tau[self.id_bot], weights)
-        ids, self.sector_w = db.neighbours(tau)
         self.sector_ids = ids.astype(np.int32)
-        ids, self.mean_w = db.neighbours(0.5 * (tau[self.id_top] + tau[self.id_bot]))
-        self.mean_ids = ids.astype(np.int32)
+        self.mean_ids = mean_ids.astype(np.int32)
         self.width, self.height, x0, y0 = hsv_texels(shells, db.params.pixels)
         self.texel = (y0 * self.width + x0).astype(np.int64)  # each HSV's top row's first texel
         self.cluster_spheres = _bounding_spheres(shells)
@@ -305,8 +300,17 @@ class MapBuilder:
         if self._through is None:
             from .global_shadow import GlobalShadow  # it builds on this module
 
-            self._through = GlobalShadow(self.shells, self.db.params, axes=self.axes)
+            self._through = GlobalShadow(self._density_shells(), self.db.params, axes=self.axes)
         return self._through
+
+    def _density_shells(self) -> Shells:
+        """The shells with τ_a as the records show it (hrir.coverage), for what
+        reads the density itself (the global shadow, the hidden sections)."""
+        if self._shown_density is None:
+            return self.shells
+        tau = self.shells.tau.copy()
+        tau[..., 0] = self._shown_density
+        return dataclasses.replace(self.shells, tau=tau)
 
     def sector_alpha(self) -> np.ndarray:
         """Each sector's mean record α over every view, light and pixel, at its DB
@@ -325,7 +329,7 @@ class MapBuilder:
         if self._hidden is None:
             from .hidden import HiddenSections  # it builds on hrir.global_shadow, which builds on this module
 
-            self._hidden = HiddenSections(self.shells, self.sector_alpha(), self.db.params)
+            self._hidden = HiddenSections(self._density_shells(), self.sector_alpha(), self.db.params)
         return self._hidden.hidden(camera) if self._hidden.worth_drawing else None
 
     def update_planned(
@@ -350,8 +354,27 @@ class MapBuilder:
         if through is None and (plan.through or plan.world_through):
             through = self.global_shadow
         settings = _planned_settings(plan, through, occluders)
+        settings["through_k"] = self.through_k(plan.appearance)
         views = {"into": into, "cull": cull, "lod": lod, "coarser": coarser, "shown": shown}
         return self.update(camera, plan.lights, **views, **settings)
+
+    def through_k(self, look) -> float:
+        """The global shadows' k in T = exp(−k τ) for the appearance `look`.
+
+        With the strands' radii, τ is their own optical depth toward the light
+        (hrir.global_shadow.sector_masses), the mean number of strands a ray
+        crosses on its way in; each passes on the share ā_f of what reaches it
+        (hrir.fibre.Slice.forward_albedo, Zinke et al. 2008), so over a
+        Poisson count of crossings the light that arrives is
+        E[ā_f^n] = exp(−τ (1 − ā_f)): k = 1 − ā_f, its luminance (Rec. 709
+        weights; hrir.lighting.Appearance.forward_k) [choice: Zinke's spread
+        factor d_f not taken; one k for the three channels, so the light deep
+        in the hair keeps the light's colour: a channel's own k is not yet
+        carried by the maps].
+        Without radii, the paper's k_shadow on the DB's density."""
+        if self.shells.optical_depth is None:
+            return float(look.k_shadow)
+        return look.forward_k()
 
     def world_visibility(self, world, through, occluders, k_shadow: float) -> np.ndarray:
         """How much of the world's light reaches each sector centre (flat, in
@@ -440,6 +463,7 @@ class MapBuilder:
         shadow: bool | None = None,
         through=None,
         through_lights: frozenset = frozenset(),
+        through_k: float | None = None,
         path_length: bool = False,
         occluders=None,
         occluded_lights: frozenset = frozenset(),
@@ -456,10 +480,11 @@ class MapBuilder:
         `shadow` (default: whether any light casts shadows) asks for eq. 12.
         `through` (an hrir.global_shadow.GlobalShadow) darkens the reflectance
         of the lights numbered in `through_lights` by the hair between each
-        sector and the light; `occluders` (hrir.occluders.Occluders) those numbered
-        in `occluded_lights` by the other objects between them. With a `world`
+        sector and the light, exp(−`through_k` τ) (None: k_shadow; MapBuilder.through_k);
+        `occluders` (hrir.occluders.Occluders) those numbered in
+        `occluded_lights` by the other objects between them. With a `world`
         (hrir.world.World) the world atlas holds how much of its light reaches
-        each texel (world_visibility) times the records' mean reflectance.
+        each texel (world_visibility).
         `into`: an earlier Maps of this builder whose arrays the native backend
         fills again (no new memory to fault in; that Maps then shows the new
         maps), or Images of the atlas' size to write the maps into as channels
@@ -494,14 +519,17 @@ class MapBuilder:
             if not (np.isfinite(k_shadow) and k_shadow >= 0):
                 raise ValueError(f"k_shadow = {k_shadow} must be a finite value >= 0")
         start = time.perf_counter()
+        k_through = k_shadow if through_k is None else through_k
+        if not (np.isfinite(k_through) and k_through >= 0):
+            raise ValueError(f"through_k = {through_k} must be a finite value >= 0")
         shares = [
-            self._share(n, light, k_shadow, through, through_lights, occluders, occluded_lights)
+            self._share(n, light, k_through, through, through_lights, occluders, occluded_lights)
             for n, light in enumerate(lights)
         ]
         world_lit = None
         if world is not None and not world.dark:
             shading = through if world_through else None
-            world_lit = self.world_visibility(world, shading, occluders, k_shadow) * record_mean(self.db)
+            world_lit = self.world_visibility(world, shading, occluders, k_through)
         seconds = {"shadows_of_objects": time.perf_counter() - start}
         args = (camera, lights, float(kappa), shares, world_lit, form, float(k_shadow))
         if self.backend == "native" and not path_length:
@@ -519,7 +547,6 @@ class MapBuilder:
                 into.hold(maps)
                 maps.images = into
         maps.seconds = {**seconds, **maps.seconds}
-        maps.re_scale = re_scale(self.db)
         return maps
 
     def _checked_levels(self, lod: bool, coarser, shown):
@@ -687,13 +714,13 @@ class MapBuilder:
         clock["uniformity"] = time.perf_counter()
         reflectance, alpha = [], None
         for n in range(max(1, len(lights))):
-            e, a = self.db.blend(rows.ids, rows.weights, rows.angle(phis[0]), rows.angle(phis[1 + n]))
+            _, a = self.db.blend(rows.ids, rows.weights, rows.angle(phis[0]), rows.angle(phis[1 + n]))
             if alpha is None:
                 if path_length:
                     a = self._longer_paths(a, camera, rows.top_u, rows.bot_u, rows.need)
                 alpha = self._atlas(a, rows.of_sector)  # α does not depend on the light (eq. 5)
             if lights:
-                re = unpremultiplied(e, a)
+                re = lit_texels(a)
                 if shares[n] is not None:
                     re *= rows.per_row(shares[n])[:, None]
                 reflectance.append(self._atlas(re, rows.of_sector))

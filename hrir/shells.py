@@ -16,6 +16,11 @@ A Gaussian is separable, so the grid is never built: per strand the sums of
 its 1-D factors along s and t give every moment exactly, in O(G) instead of
 O(G²) (native and numpy agree to float rounding, tests/test_shells.py).
 Clusters of one macro-cluster share their representative's τ (NOTES §1).
+
+Each sector's optical depth comes from the strands' radii (`optical_depth`),
+the opacity the curves themselves show; hrir.coverage makes the DB's records
+show it. A strand crosses a cluster's sections up to its own tip (a
+cluster's t runs along its longest strand, hrir.cluster._fit).
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ import os
 import numpy as np
 
 from . import bspline, vectors
-from .cluster import Clusters, frames
+from .cluster import Clusters, frames, present
 
 LAYERS = 4
 SECTORS = 8
@@ -69,6 +74,9 @@ class Shells:
     atlas: tuple[int, int]  # (columns, rows) of cluster tiles in each layer plane of the map atlas
     clamped: int  # strand crossings outside the ellipse (v > 1), counted in the outer layer
     tangent_spread: np.ndarray | None = None  # float32 C: RMS angle of the strands to the shells' tangent, per axis
+    # float32 C x L x S x U: each sector's optical depth through the layer at normal incidence, from the
+    # strands' radii (see optical_depth); None where the groom has no radii (the DB's τ_a stands for it)
+    optical_depth: np.ndarray | None = None
     face_clusters: np.ndarray | None = None  # int32 per face where the faces are not one HSV each (at_levels)
     face_layers: np.ndarray | None = None  # int32 per face, likewise
 
@@ -123,11 +131,12 @@ def _check(layers: int, sections: int, sectors: int, v_core: float, strand_width
 
 
 def _strands_at(resampled: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Resampled strands (S x m x 3, at m equal steps of t) linearly interpolated at t."""
+    """Resampled strands (S x m x 3, at m equal steps of t; or S x m values)
+    linearly interpolated at t."""
     m = resampled.shape[1]
     x = t * (m - 1)
     lo = np.minimum(x.astype(int), m - 2)
-    w = (x - lo)[None, :, None]
+    w = (x - lo).reshape(1, -1, *([1] * (resampled.ndim - 2)))
     return resampled[:, lo] * (1.0 - w) + resampled[:, lo + 1] * w
 
 
@@ -196,17 +205,18 @@ def features_from_strands(grid: int, cs, ct, sigma, sector, sectors: int) -> np.
     return tau.astype(np.float32)
 
 
-def _envelopes(clusters, v, ids, quantile: float) -> np.ndarray:
+def _envelopes(clusters, v, ids, quantile: float, here=None) -> np.ndarray:
     """Per cluster, how far out its strands reach in units of the fitted
     ellipse: the `quantile` of their radii v, at least 1 (one per cluster;
-    macro members take their representative's)."""
+    macro members take their representative's). `here`: the crossings that
+    exist (a strand ends before its cluster's t = 1)."""
     out = np.ones(clusters.count)
     if quantile <= 0:
         return out
     labels = clusters.labels[ids]
     order = np.argsort(labels, kind="stable")
     bounds = np.searchsorted(labels[order], np.arange(clusters.count + 1))
-    reach = v.max(axis=1)[order]  # a strand's furthest crossing
+    reach = (v if here is None else np.where(here, v, 0.0)).max(axis=1)[order]  # a strand's furthest crossing
     for c in range(clusters.count):
         if bounds[c + 1] > bounds[c]:
             out[c] = max(1.0, float(np.quantile(reach[bounds[c] : bounds[c + 1]], quantile)))
@@ -216,8 +226,11 @@ def _envelopes(clusters, v, ids, quantile: float) -> np.ndarray:
 def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile=0.0, along=None):
     """τ (C x L x S x U x 3), crossing counts, the count of crossings beyond the
     envelope, the envelope (C): the shells' outer radius in units of the
-    fitted ellipse (`_envelopes`), and the crossings (strand ids, v within the
-    envelope, u) that tangent_spread reuses.
+    fitted ellipse (`_envelopes`), the crossings (strand ids, v within the
+    envelope, u, and where they exist or None) that tangent_spread reuses, and
+    per sector the sum of its strands' diameters 2r where they cross it (C x
+    L x S x U, or None without radii; `optical_depth` makes it a depth).
+    A strand crosses the sections up to its own tip (cluster.present).
 
     A strand's radius v ∈ [0, 1] is mapped linearly onto the ring [v_core, 1]
     [choice: the core is empty by construction (NOTES §2), and squeezing the
@@ -230,9 +243,10 @@ def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile
     reps = np.flatnonzero(clusters.macro == np.arange(count))
     ids = np.flatnonzero(np.isin(clusters.labels, reps))
     v, u = sector_coordinates(clusters, t, ids, along)
-    envelope = _envelopes(clusters, v, ids, quantile)
+    here = present(None if clusters.extent is None else clusters.extent[ids], t)
+    envelope = _envelopes(clusters, v, ids, quantile, here)
     v = v / envelope[clusters.labels[ids]][:, None]
-    clamped = int((v > 1.0).sum())
+    clamped = int(((v > 1.0) if here is None else (v > 1.0) & here).sum())
     ring = v_core + (1.0 - v_core) * np.minimum(v, 1.0)
     dv = (1.0 - v_core) / layers
     radial = np.clip((ring - v_core) / dv, 0.0, layers - 1e-9)
@@ -244,12 +258,52 @@ def _sector_features(clusters, t, layers, sectors, v_core, width, grid, quantile
     ) * sectors + arc
     n = count * sections * layers * sectors
     width = np.repeat(np.broadcast_to(width, (clusters.groom.strand_count,))[ids], sections)
-    tau = features_from_strands(grid, (around - arc).ravel(), (radial - layer).ravel(), width, sector.ravel(), n)
-    crossings = np.bincount(sector.ravel(), minlength=n).astype(np.int32)
+    keep = slice(None) if here is None else here.ravel()
+    sector_k = sector.ravel()[keep]
+    tau = features_from_strands(
+        grid, (around - arc).ravel()[keep], (radial - layer).ravel()[keep], width[keep], sector_k, n
+    )
+    crossings = np.bincount(sector_k, minlength=n).astype(np.int32)
     shape = (count, layers, sections, sectors)
     tau, crossings = tau.reshape(*shape, 3), crossings.reshape(shape)
     tau, crossings = tau[clusters.macro], crossings[clusters.macro]  # members share their representative's
-    return tau, crossings, clamped, envelope, (ids, v, u)
+    diameters = None
+    if clusters.radii is not None:
+        two_r = 2.0 * _strands_at(clusters.radii[ids], t)  # each crossing's strand diameter
+        diameters = np.bincount(sector_k, two_r.ravel()[keep], minlength=n).reshape(shape)[clusters.macro]
+    return tau, crossings, clamped, envelope, (ids, v, u, here), diameters
+
+
+def optical_depth(diameters, a, b, theta, layers: int, sectors: int, v_core: float) -> np.ndarray:
+    """Each sector's optical depth through its layer at normal incidence (C x L
+    x S x U, float32), from the sum of its strands' diameters 2r (`diameters`)
+    and the shells' ellipses A, B, θ at each section (C x S).
+
+    Strands of radius r at n per unit area of the cross section, crossed by a
+    line, are met 2r n times per unit length (a strand is hit where the line
+    passes within r of its centre), so a path ℓ through them has the optical
+    depth Σ 2r_i ℓ / area and, strands at independent places, the coverage
+    1 − exp(−that) (Beer–Lambert; what the curves show when rendered). A
+    sector is its layer's ring between v_j and v_{j+1} over one arc of the
+    ellipse: area A B (v_{j+1}² − v_j²) Δu / 2 (x = A v cos, y = B v sin has
+    the Jacobian A B v), and the path at normal incidence its thickness
+    ρ(u) (v_{j+1} − v_j), ρ(u) the ellipse's radius at the sector's middle,
+    so depth = Σ 2r_i ρ (v_{j+1} − v_j) / area. The strands are counted in
+    the ring, where the shells put them (`_sector_features`). A layer's mesh
+    is flat quads, each the chord 2 sin(Δu/2) of an arc Δu, so a face holds
+    its arc's strands over a width shorter by sin(Δu/2) / (Δu/2) (0.974 at
+    8 sectors): the depth is the arc's times (Δu/2) / sin(Δu/2), the same
+    strands over the face's width. hrir.coverage turns it into the records
+    the sectors show."""
+    radii = layer_radii(layers, v_core)
+    v_in, v_out = radii[:-1][None, :, None, None], radii[1:][None, :, None, None]
+    du = 2.0 * np.pi / sectors
+    phase = theta[:, None, :, None] + (np.arange(sectors) + 0.5)[None, None, None, :] * du  # C x 1 x S x U
+    a, b = a[:, None, :, None], b[:, None, :, None]
+    rho = np.hypot(a * np.cos(phase), b * np.sin(phase))
+    area = a * b * (v_out**2 - v_in**2) * (0.5 * du)
+    chord = (0.5 * du) / np.sin(0.5 * du)
+    return (diameters * rho * (v_out - v_in) * chord / np.maximum(area, 1e-300)).astype(np.float32)
 
 
 def tangent_spread(clusters: Clusters, t, tangents, v_core: float, crossed) -> np.ndarray:
@@ -259,9 +313,10 @@ def tangent_spread(clusters: Clusters, t, tangents, v_core: float, crossed) -> n
     The shells give every strand of a cluster its surface's one tangent, so a
     highlight is as sharp as one strand's; the strands around it turn by this
     much, which spreads it (hrir.lighting.terms). Macro members take their
-    representative's, as they take its τ. `crossed`: (strand ids, v, u) of
-    every crossing, as _sector_features found them."""
-    ids, v, u = crossed
+    representative's, as they take its τ. `crossed`: (strand ids, v, u, and
+    where the crossings exist or None) of every crossing, as
+    _sector_features found them."""
+    ids, v, u, here = crossed
     count = clusters.count
     out = np.zeros(count)
     if len(ids) == 0:
@@ -276,7 +331,10 @@ def tangent_spread(clusters: Clusters, t, tangents, v_core: float, crossed) -> n
     labels = clusters.labels[ids]
     shell = tangents[labels[:, None], layer, np.arange(sections)[None, :], vertex]
     cos = np.clip(np.einsum("kmi,kmi->km", along, shell), -1.0, 1.0)
-    per_axis = 0.5 * (1.0 - cos * cos).mean(axis=1)  # per strand
+    if here is None:
+        per_axis = 0.5 * (1.0 - cos * cos).mean(axis=1)  # per strand
+    else:  # over the sections a strand reaches (its root's always)
+        per_axis = 0.5 * ((1.0 - cos * cos) * here).sum(axis=1) / np.maximum(here.sum(axis=1), 1)
     total = np.bincount(labels, per_axis, minlength=count)
     n = np.bincount(labels, minlength=count)
     out = np.sqrt(np.where(n > 0, total / np.maximum(n, 1), 0.0))
@@ -350,9 +408,14 @@ def build(
     """Shell meshes, HSVs and sector features of every cluster (NOTES §2–4).
 
     `strand_width` is the strands' Gaussian σ in sector units, one for all or
-    one per strand [choice: a guide strand stands for many hairs, so its
-    physical radius says little; a width in the DB's units keeps look-ups
-    inside the range it was built on]. With `db_params` (hrir.db.DBParams) the
+    one per strand: it shapes the density whose centroids τ_s, τ_t place a
+    sector's strands [choice: a width in the DB's units keeps look-ups inside
+    the range it was built on]. How opaque a sector is comes from the
+    strands' own radii where the groom has them (`optical_depth`; issue 29:
+    the curves render with their radius, and τ_a of σ-wide Gaussians made
+    the shells 0.63 as opaque as the TressFX ponytail's curves at one
+    radius and 2.7x as opaque at a thirtieth of it); without radii τ_a, the
+    DB's own density, stands for it. With `db_params` (hrir.db.DBParams) the
     grid is the DB's and the width is clamped to its [sigma_min, sigma_max].
 
     `envelope` (0 < q < 1) widens each cluster's shells to enclose that share
@@ -366,10 +429,11 @@ def build(
     t = np.linspace(0.0, 1.0, sections)
     along = _along(clusters, t)
     pos, tan, r, s, a, b, theta = along
-    tau, crossings, clamped, reach, crossed = _sector_features(
+    tau, crossings, clamped, reach, crossed, diameters = _sector_features(
         clusters, t, layers, sectors, v_core, width, grid, envelope, along
     )
     a, b = a * reach[:, None], b * reach[:, None]
+    depth = None if diameters is None else optical_depth(diameters, a, b, theta, layers, sectors, v_core)
     points32, tangents, tangents32, normals = _geometry(pos, tan, r, s, a, b, theta, t, layers, sectors, v_core)
     atlas = _atlas(clusters.count)
     out = Shells(
@@ -392,6 +456,7 @@ def build(
         atlas=atlas,
         clamped=clamped,
         tangent_spread=tangent_spread(clusters, t, tangents, v_core, crossed).astype(np.float32),
+        optical_depth=depth,
     )
     _check_finite(out)
     return out
@@ -553,8 +618,8 @@ def at_levels(shells: Shells, levels) -> Shells:
 
 def _check_finite(out: Shells) -> None:
     """No NaN or Inf leaves the stage."""
-    for name in ("positions", "tangents", "normals", "uv", "tau", "tangent_spread"):
-        if not np.isfinite(getattr(out, name)).all():
+    for name in ("positions", "tangents", "normals", "uv", "tau", "tangent_spread", "optical_depth"):
+        if getattr(out, name) is not None and not np.isfinite(getattr(out, name)).all():
             raise FloatingPointError(f"shells: non-finite {name} (a cluster's fit is degenerate)")
 
 

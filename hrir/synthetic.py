@@ -19,8 +19,10 @@ def scalp_groom(
     head_radius: float = 0.1,
     length: float = 0.25,
     wave: float = 0.01,
+    radius: float = 4e-5,
 ) -> Groom:
-    """strands x points hairs on the upper half of a sphere of `head_radius` (metres, Z up)."""
+    """strands x points hairs on the upper half of a sphere of `head_radius` (metres, Z up),
+    each of `radius` (a human hair's; the shells are as opaque as the strands, hrir.coverage)."""
     if strands < 1 or points < 2:
         raise ValueError(f"strands = {strands}, points = {points}: need at least 1 strand of 2 points")
     rng = np.random.default_rng(seed)
@@ -46,7 +48,7 @@ def scalp_groom(
     sway = wave * np.sin(6.0 * np.pi * t[..., 0] + phase)[..., None] * t
     pts = roots[:, None, :] + path + sway * side[:, None, :]
     offsets = np.arange(strands + 1, dtype=np.int64) * points
-    radii = np.full(strands * points, 4e-5, np.float32)
+    radii = np.full(strands * points, radius, np.float32)
     return from_arrays(pts.reshape(-1, 3).astype(np.float32), offsets, radii=radii, source="synthetic scalp")
 
 

@@ -18,9 +18,8 @@ slot (the four reflectance channels stay the lamps'); what degree 2 cannot
 hold is a sharp sun in the HDRI (the README says so). The self-shadow map
 (eq. 12) attenuates the world light as it attenuates lamps, and the maps'
 world atlas carries the rest (hrir.satf: the hair's global and other objects'
-shadows over a few world-weighted directions, times the DB records' mean
-reflectance, `record_mean`, which the shading divides out again as it does
-the lamps' reflectance: Maps.re_scale).
+shadows over a few world-weighted directions, the share of its light that
+reaches each texel, as the lamps' reflectance maps hold theirs).
 Units are Blender's: a world colour C at strength S is radiance C·S in every
 direction, so a sun of irradiance E and a world of radiance E/π light a
 diffuse surface alike.
@@ -108,9 +107,19 @@ def bands(world: World, axis) -> np.ndarray:
     return np.stack([y[..., band == _BAND, :].sum(-2) for band in range(3)])
 
 
+def checked_strength(strength, source: str) -> float:
+    """A Background's strength, finite and not negative, or a WorldError naming
+    it: the one check of every world source (a negative strength on an
+    environment texture made negative light and black hair, with no word)."""
+    s = float(strength)
+    if not (math.isfinite(s) and s >= 0.0):
+        raise WorldError(f"world {source}: the Background strength {s:g} must be finite and not negative")
+    return s
+
+
 def from_colour(colour, strength: float = 1.0, source: str = "colour", note: str = "") -> World:
     """A uniform world: radiance colour × strength everywhere (L_00 = L · 2√π)."""
-    c = np.asarray(colour, np.float64).reshape(3) * float(strength)
+    c = np.asarray(colour, np.float64).reshape(3) * checked_strength(strength, source)
     if not (np.isfinite(c).all() and (c >= 0).all()):
         raise WorldError(f"world {source}: colour × strength {tuple(c)} must be finite and not negative")
     sh = np.zeros((SH_COUNT, 3))
@@ -153,6 +162,7 @@ def from_equirect(pixels, strength: float = 1.0, rotation=None, source: str = "t
     """Project an equirectangular radiance image (H x W x ≥3, linear, row 0 at the
     top) onto the SH basis. `rotation` is the matrix a Mapping node of type
     POINT applies to the lookup vector (the texture at R·ω lights direction ω)."""
+    strength = checked_strength(strength, source)
     img = np.asarray(pixels, np.float64)
     if img.ndim != 3 or img.shape[2] < 3 or img.shape[0] < 1 or img.shape[1] < 1:
         raise WorldError(f"world {source}: an environment image must be H x W x 3 or more, not {img.shape}")
@@ -164,7 +174,7 @@ def from_equirect(pixels, strength: float = 1.0, rotation=None, source: str = "t
     if rotation is not None:  # ω = Rᵀ d: the direction whose lookup vector is d
         d = d @ np.asarray(rotation, np.float64)
     y = basis(d) * solid[..., None]  # H x W x 9
-    sh = np.einsum("hwk,hwc->kc", y, img) * float(strength)
+    sh = np.einsum("hwk,hwc->kc", y, img) * strength
     return World(sh, source)
 
 

@@ -3,7 +3,16 @@
 import bpy
 
 from ..hrir import native
-from . import build_clusters, build_database, clear_cache, handlers, refresh_maps, remove_shells, viewport
+from . import (
+    build_clusters,
+    build_database,
+    clear_cache,
+    handlers,
+    import_groom,
+    refresh_maps,
+    remove_shells,
+    viewport,
+)
 
 CLASSES = (
     *build_database.CLASSES,
@@ -11,6 +20,7 @@ CLASSES = (
     *refresh_maps.CLASSES,
     *remove_shells.CLASSES,
     *clear_cache.CLASSES,
+    *import_groom.CLASSES,
 )
 
 
@@ -21,9 +31,11 @@ def register():
         bpy.utils.register_class(cls)
     handlers.register_handlers()
     viewport.register()
+    import_groom.register_menu()
 
 
 def unregister():
+    import_groom.unregister_menu()
     viewport.unregister()
     handlers.unregister_handlers()
     for cls in reversed(CLASSES):

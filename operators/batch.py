@@ -5,9 +5,11 @@ any failure (the command line turns it into a non-zero exit); never writes
 into the .blend.
 """
 
+import collections
 import os
 import re
 import signal
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -31,6 +33,10 @@ class Interrupted(BatchError):
 
 
 MAX_FRAMES = 1_000_000
+# Blender's frame range (MINAFRAME / MAXFRAME, ±1 048 574): a frame past it renders the
+# clamped frame under its own number.
+_FRAME = bpy.types.Scene.bl_rna.properties["frame_current"]
+FRAME_RANGE = (_FRAME.hard_min, _FRAME.hard_max)
 
 
 def parse_frames(text: str) -> list[int]:
@@ -48,6 +54,41 @@ def parse_frames(text: str) -> list[int]:
             raise BatchError(f"--frames {text!r}: more than {MAX_FRAMES:,} frames")
         frames.extend(range(lo, hi + 1))
     return frames
+
+
+def checked_frames(frames: list[int], say=print) -> list[int]:
+    """Each frame once, in the order asked, and each in Blender's range: a frame
+    past it would be written under its own number with the clamped frame's image,
+    and a repeat renders one image twice (a farm lost a chunk to it); repeats are
+    said and dropped."""
+    lo, hi = FRAME_RANGE
+    outside = [f for f in frames if not lo <= f <= hi]
+    if outside:
+        raise BatchError(f"frame {outside[0]} is outside Blender's frame range ({lo:,} to {hi:,})")
+    once = list(dict.fromkeys(frames))
+    if len(once) < len(frames):
+        repeated = sorted(f for f, n in collections.Counter(frames).items() if n > 1)
+        say(f"frame(s) {listed(repeated)} asked more than once: each is rendered once ({len(once)} frame(s))")
+    return once
+
+
+def listed(frames: list[int], most: int = 10) -> str:
+    """The first `most` frames, and how many there are when that is not all."""
+    shown = ", ".join(map(str, frames[:most]))
+    return shown if len(frames) <= most else f"{shown}, … ({len(frames)} in all)"
+
+
+def check_output_folder(folder: Path) -> None:
+    """Made and written to once before any frame renders, so that a folder that
+    cannot hold the frames is named with its cause instead of every frame failing."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".satf-write-test-", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        cause = "it is not a folder" if folder.exists() and not folder.is_dir() else exc.strerror or str(exc)
+        raise BatchError(f"--output: cannot write frames in {folder}: {cause}") from None
 
 
 # The image formats an --output extension chooses (Blender's file_format names).
@@ -175,6 +216,8 @@ def render(blend: str, frames: list[int] | None, output: str, say=print) -> list
     refreshed per frame only where the camera, a light or the hair moved. SIGINT
     and SIGTERM stop it between frames (Interrupted); the .blend is never written."""
     path = Path(blend)
+    if frames is not None:
+        frames = checked_frames(frames, say)
     if not path.is_file():
         raise BatchError(f"{blend}: no such .blend file")
     try:
@@ -189,6 +232,8 @@ def render(blend: str, frames: list[int] | None, output: str, say=print) -> list
     # '//' is the .blend's folder, as in Blender; any other relative path the working folder's
     pattern = os.path.abspath(bpy.path.abspath(os.path.expanduser(output)))
     extension, why = choose_format(scene, pattern)
+    if frames:
+        check_output_folder(output_path(pattern, frames[0], extension).parent)
     grooms = session.grooms(scene)
     say(f"{path.name}: scene '{scene.name}', {len(frames)} frame(s), {len(grooms)} groom(s) with shells, {why}")
     written = []

@@ -6,6 +6,10 @@ import numpy as np
 
 from ..hrir import groom as hrir_groom
 
+# The radius Cycles and EEVEE draw a curve at where the Curves have no `radius` attribute (object
+# units; measured on bpy 5.0.1: five curves in an orthographic view covered 2 x 0.00500 each in both)
+DEFAULT_RADIUS = 0.005
+
 
 class NotHairCurves(ValueError):
     """The object is not something the pipeline can read; the message says what to do."""
@@ -39,8 +43,10 @@ def active_groom(operator, context):
 def groom_from_object(obj, depsgraph, *, skip_bad: bool = False) -> hrir_groom.Groom:
     """The evaluated curves of `obj` (modifiers applied) as a world-space Groom.
 
-    Reads positions, curve offsets and the `radius` point attribute when present;
-    never writes to the object."""
+    Reads positions, curve offsets and the `radius` point attribute, or where
+    there is none the DEFAULT_RADIUS the render engines draw the curves at
+    (the shells are as opaque as the curves, hrir.coverage); never writes to
+    the object."""
     check_source(obj)
     data = obj.evaluated_get(depsgraph).data if depsgraph is not None else obj.data
     if len(data.curves) == 0:
@@ -49,10 +55,9 @@ def groom_from_object(obj, depsgraph, *, skip_bad: bool = False) -> hrir_groom.G
     data.position_data.foreach_get("vector", points)
     offsets = np.empty(len(data.curves) + 1, np.int32)
     data.curve_offset_data.foreach_get("value", offsets)
-    radii = None
+    radii = np.full(len(data.points), DEFAULT_RADIUS, np.float32)
     attr = data.attributes.get("radius")
     if attr is not None and attr.domain == "POINT" and attr.data_type == "FLOAT":
-        radii = np.empty(len(data.points), np.float32)
         attr.data.foreach_get("value", radii)
     matrix = np.array(obj.matrix_world, np.float64)
     return hrir_groom.from_curves(

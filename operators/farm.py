@@ -10,7 +10,8 @@ the frames into chunks of `--chunk` and submits one task a chunk
 killed mid-task has its task run again elsewhere (its renderer dies with it).
 The client shows one progress line a finished chunk (frames, per worker,
 ETA), keeps a manifest of every whole frame beside them (MANIFEST: path, size,
-checksum), and `resume` renders only the frames that are missing or corrupt.
+checksum and what made it, merged under a lock with other jobs' records), and
+`resume` keeps only the frames its records vouch for: the rest are rendered.
 SIGINT or SIGTERM cancels the job: the tasks stop at a frame boundary.
 """
 
@@ -44,6 +45,7 @@ class JobSpec:
     command: list  # the child renderer's argv before "render"
     env: dict  # added to the child's environment
     cancel: str  # the Dask Event that cancels the job
+    source: dict  # what makes the frames (frame_source), recorded with each
 
     def as_task(self) -> dict:
         plain = dataclasses.asdict(self)
@@ -55,7 +57,7 @@ class JobSpec:
 
 @dataclasses.dataclass
 class FarmResult:
-    frames: dict  # frame -> {"path", "size", "sha256"} of every whole frame of the job
+    frames: dict  # frame -> {"frame", "path", "size", "sha256", "source"} of every whole frame of the job
     rendered: list  # frames this job rendered (reported by the task that rendered them)
     reused: list  # frames a killed worker had finished, found whole by its task's next try
     skipped: list  # frames already whole (resume)
@@ -65,6 +67,8 @@ class FarmResult:
     busy_seconds: float  # the tasks' own time, summed
     db_builds: int  # DB builds for the job: the client's (0 when it was cached); workers never build
     interrupted: int | None = None  # the signal that cancelled it
+    again: dict = dataclasses.field(default_factory=dict)  # frame -> why resume renders it again
+    unsaved: str | None = None  # why the manifest could not be saved, when it could not
 
 
 def child_command() -> tuple[list, dict]:
@@ -79,9 +83,31 @@ def child_command() -> tuple[list, dict]:
     return [sys.executable, "-m", "satf_hair"], env
 
 
+def frame_source(blend: Path, scene, extension: str) -> dict:
+    """What makes a frame's pixels, recorded with it, so that --resume renders a
+    frame made from another version again instead of keeping it beside new ones:
+    the .blend's content, the scene, and the output settings (--output's
+    extension chooses the format, which the .blend does not hold)."""
+    r, image = scene.render, scene.render.image_settings
+    output = f"{image.file_format} {image.color_mode} {image.color_depth}-bit {extension}"
+    size = f"{r.resolution_x}x{r.resolution_y} at {r.resolution_percentage}%"
+    return {"blend_sha256": farm_task.checksum(str(blend)), "scene": scene.name, "output": f"{output}, {size}"}
+
+
+def _file_id(path: Path):
+    """Changes when a save renames another file over `path`."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return st.st_ino, st.st_size, st.st_mtime_ns
+
+
 def prepare(blend: str, frames: list[int] | None, output: str, say=print) -> tuple[JobSpec, list[int], int]:
     """Open the .blend (read-only), check it renders, and build or find its DB once.
     Returns the job, its frames and the DB builds it took (0 or 1)."""
+    if frames is not None:
+        frames = batch.checked_frames(frames, say)
     path = Path(blend).resolve()
     if not path.is_file():
         raise batch.BatchError(f"{blend}: no such .blend file")
@@ -99,11 +125,14 @@ def prepare(blend: str, frames: list[int] | None, output: str, say=print) -> tup
         raise batch.BatchError(f"{blend}: no frames to render (the scene's range is {span})")
     pattern = os.path.abspath(bpy.path.abspath(os.path.expanduser(output)))
     extension, why = batch.choose_format(scene, pattern)
+    paths = {f: str(batch.output_path(pattern, f, extension)) for f in frames}
+    batch.check_output_folder(Path(paths[frames[0]]).parent)  # before the DB, the cluster and any frame
     folder = cache.cache_folder()
-    cached = cache.hrir_db.cache_path(folder, cache.scene_params(scene)).is_file()
+    found = _file_id(cache.hrir_db.cache_path(folder, cache.scene_params(scene)))
     db = cache.scene_db(scene)
     if db.path is None:  # the cache folder could not hold it: the workers could not read it
         raise cache.hrir_db.CacheError(f"a farm's workers read the DB from the cache folder; {folder} cannot hold it")
+    cached = found is not None and found == _file_id(db.path)  # not rebuilt over a bad file
     say(f"{path.name}: {len(frames)} frame(s), {why}; DB {db.path} ({'cached' if cached else 'built'})")
     command, env = child_command()
     spec = JobSpec(
@@ -111,11 +140,12 @@ def prepare(blend: str, frames: list[int] | None, output: str, say=print) -> tup
         pattern=pattern,
         extension=extension,
         db=str(db.path),
-        paths={f: str(batch.output_path(pattern, f, extension)) for f in frames},
+        paths=paths,
         before={},
         command=command,
         env=env,
         cancel=f"satf-farm-cancel-{uuid.uuid4().hex[:12]}",
+        source=frame_source(path, scene, extension),
     )
     return spec, frames, 0 if cached else 1
 
@@ -125,38 +155,99 @@ def manifest_path(spec: JobSpec) -> Path:
     return Path(next(iter(spec.paths.values()))).parent / MANIFEST
 
 
+MANIFEST_VERSION = 2  # records keyed by file name, each with its source; an older manifest is not trusted
+
+
 def load_manifest(path: Path) -> dict:
+    """The records of the frames in the manifest's folder: file name -> record."""
     try:
-        return {int(k): v for k, v in json.loads(path.read_text())["frames"].items()}
+        data = json.loads(path.read_text())
+        return dict(data["frames"]) if data.get("version") == MANIFEST_VERSION else {}
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return {}
 
 
+@contextlib.contextmanager
+def _locked(path: Path):
+    """An exclusive lock on the file `path` while a job merges its records, so
+    that jobs writing into one folder keep each other's [choice: flock on POSIX,
+    msvcrt.locking on Windows (it waits 10 s at most); the system frees both
+    when the process dies, so no stale lock is left to clean]."""
+    with open(path, "a+b") as f:
+        if sys.platform != "win32":
+            import fcntl
+
+            fcntl.flock(f, fcntl.LOCK_EX)
+            yield
+            return
+        import msvcrt
+
+        f.seek(0)
+        msvcrt.locking(f.fileno(), msvcrt.LK_LOCK, 1)
+        try:
+            yield
+        finally:
+            f.seek(0)
+            msvcrt.locking(f.fileno(), msvcrt.LK_UNLCK, 1)
+
+
 def save_manifest(path: Path, frames: dict) -> None:
-    """Atomically: a temporary beside it, then renamed over it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(f"{path.name}.tmp-{os.getpid()}")
-    temporary.write_text(json.dumps({"frames": {str(k): v for k, v in sorted(frames.items())}}, indent=1))
-    os.replace(temporary, path)
+    """This job's records (frame -> record) merged into the manifest's, under its
+    lock; written atomically: a temporary beside it, then renamed over it."""
+    with _locked(path.with_name(f"{path.name}.lock")):
+        records = load_manifest(path)
+        records.update({Path(entry["path"]).name: entry for entry in frames.values()})
+        temporary = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+        temporary.write_text(
+            json.dumps({"version": MANIFEST_VERSION, "frames": dict(sorted(records.items()))}, indent=1)
+        )
+        os.replace(temporary, path)
 
 
-def whole(path: str, entry: dict | None) -> bool:
-    """A frame that need not be rendered again: as the manifest recorded it (size
-    and checksum), or, with no record, an image OpenImageIO reads whole."""
+SOURCE_WORDS = {
+    "blend_sha256": "another version of the .blend",
+    "scene": "another scene",
+    "output": "other output settings",
+}
+
+
+def why_again(path: str, entry: dict | None, source: dict) -> str | None:
+    """Why --resume renders a frame again, or None to keep it: kept only as its
+    record says it was written (size and checksum) and made from what makes it
+    now (frame_source); a frame without a record is never trusted (an image cut
+    short can still open)."""
     if not os.path.isfile(path):
-        return False
-    if entry is not None:
-        return os.path.getsize(path) == entry.get("size") and farm_task.checksum(path) == entry.get("sha256")
-    from OpenImageIO import ImageBuf
-
-    buf = ImageBuf(path)
-    return not buf.has_error and buf.spec().width > 0 and buf.get_pixels() is not None and not buf.has_error
+        return "missing"
+    if entry is None:
+        return "no record of it"
+    changed = [words for key, words in SOURCE_WORDS.items() if entry.get("source", {}).get(key) != source[key]]
+    if changed:
+        return f"made from {' and '.join(changed)}"
+    if os.path.getsize(path) != entry.get("size") or farm_task.checksum(path) != entry.get("sha256"):
+        return "unlike its record (size or checksum)"
+    return None
 
 
 def chunks(frames: list[int], size: int) -> list[list[int]]:
     if size < 1:
         raise batch.BatchError(f"--chunk {size}: at least 1 frame a task")
     return [frames[i : i + size] for i in range(0, len(frames), size)]
+
+
+def task_key(n: int, part: list[int], job: str) -> str:
+    """Unique for each chunk of a job whatever its frames (Dask merges the tasks of
+    one key: two chunks with the same first and last frame were one)."""
+    return f"satf-frames-{part[0]}-{part[-1]}-chunk{n}-{job}"
+
+
+def _save(manifest: Path, result: "FarmResult") -> None:
+    """Save the records; a failure is noted for the summary, not raised over the
+    job's own outcome (a write failure mid-job hid it, and the summary)."""
+    try:
+        save_manifest(manifest, result.frames)
+        result.unsaved = None
+    except OSError as exc:
+        result.unsaved = f"{manifest}: {exc.strerror or exc}"
 
 
 def _client(workers: int | None, scheduler: str | None):
@@ -199,12 +290,11 @@ def run(
 
     spec, frames, builds = prepare(blend, frames, output, say)
     manifest = manifest_path(spec)
-    recorded = load_manifest(manifest)
-    skipped = [f for f in frames if resume and whole(spec.paths[f], recorded.get(f))]
-    kept = {f: recorded[f] for f in skipped if f in recorded}
-    for f in skipped:  # found whole without a record: recorded now
-        path = spec.paths[f]
-        kept.setdefault(f, {"path": path, "size": os.path.getsize(path), "sha256": farm_task.checksum(path)})
+    recorded = load_manifest(manifest) if resume else {}
+    names = {f: Path(spec.paths[f]).name for f in frames}
+    again = {f: why_again(spec.paths[f], recorded.get(names[f]), spec.source) for f in frames} if resume else {}
+    skipped = [f for f in frames if resume and again[f] is None]
+    kept = {f: recorded[names[f]] for f in skipped}
     whole_already = set(skipped)
     todo = [f for f in frames if f not in whole_already]
     for f in todo:  # what each path holds now: a task's next try tells its own frames from these
@@ -213,17 +303,19 @@ def run(
             spec.before[f] = [st.st_size, st.st_mtime_ns]
     parts = chunks(todo, chunk)
     if resume:
-        say(f"resume: {len(skipped)} frame(s) whole already, {len(todo)} to render")
+        again = {f: again[f] for f in todo}
+        why = "".join(f", {len(fs)} {reason}" for reason, fs in sorted(_by_reason(again).items()))
+        say(f"resume: {len(skipped)} frame(s) whole already, {len(todo)} to render{why}")
     cloudpickle.register_pickle_by_value(farm_task)  # workers need neither bpy nor this package
     client, cluster = _client(workers, scheduler)
     started = time.perf_counter()
-    result = FarmResult(kept, [], [], skipped, {}, {}, 0.0, 0.0, builds)
+    result = FarmResult(kept, [], [], skipped, {}, {}, 0.0, 0.0, builds, again=again)
     try:
         event = Event(spec.cancel, client=client)
         task = spec.as_task()
         futures = {}
-        for part in parts:
-            key = f"satf-frames-{part[0]}-{part[-1]}-{spec.cancel}"
+        for n, part in enumerate(parts):
+            key = task_key(n, part, spec.cancel)
             futures[client.submit(farm_task.render_chunk, task, part, key=key, retries=1, pure=False)] = part
         with batch.Signals(on_signal=lambda _: event.set()) as cancel:
             pending = as_completed(futures, with_results=False)
@@ -238,7 +330,10 @@ def run(
                             result.missing[f] = f"{type(exc).__name__}: {str(exc).strip()[-2000:]}"
                     continue
                 for entry in out["frames"]:
-                    result.frames[entry["frame"]] = {k: entry[k] for k in ("path", "size", "sha256")}
+                    result.frames[entry["frame"]] = {
+                        **{k: entry[k] for k in ("frame", "path", "size", "sha256")},
+                        "source": spec.source,
+                    }
                 result.rendered += out["rendered"]
                 result.reused += out["reused"]
                 result.busy_seconds += out["seconds"]
@@ -246,7 +341,7 @@ def run(
                 for f in part:
                     if f not in result.frames:
                         result.missing[f] = "cancelled" if out["cancelled"] else "not written"
-                save_manifest(manifest, result.frames)
+                _save(manifest, result)
                 done_frames += len(part)
                 elapsed = time.perf_counter() - started
                 eta = elapsed / done_frames * (len(todo) - done_frames)
@@ -261,7 +356,7 @@ def run(
                 client.cancel(list(futures))
     finally:
         result.seconds = time.perf_counter() - started
-        save_manifest(manifest, result.frames)
+        _save(manifest, result)
         client.close()
         if cluster is not None:
             cluster.close()
@@ -276,6 +371,24 @@ def summary(result: FarmResult) -> str:
     ]
     for worker, n in sorted(result.per_worker.items()):
         lines.append(f"  {worker}: {n} frame(s)")
+    for why, frames in sorted(_by_reason(result.again).items()):
+        lines.append(f"  rendered again, {why}: {batch.listed(frames)}")
     for frame, why in sorted(result.missing.items()):
-        lines.append(f"  frame {frame} missing: {why.splitlines()[0] if why else ''}")
+        lines.append(f"  frame {frame} missing: {_cause(why)}")
+    if result.unsaved:
+        lines.append(f"  the manifest could not be saved ({result.unsaved}): --resume will render these frames again")
     return "\n".join(lines)
+
+
+def _by_reason(again: dict) -> dict:
+    """Why -> the frames rendered again for it."""
+    reasons = {}
+    for frame, why in sorted(again.items()):
+        reasons.setdefault(why, []).append(frame)
+    return reasons
+
+
+def _cause(why: str) -> str:
+    """An error's first line and, for a renderer's output, its last (the cause)."""
+    lines = [line for line in why.splitlines() if line.strip()]
+    return " … ".join(lines[:1] + lines[-1:]) if len(lines) > 1 else "".join(lines)

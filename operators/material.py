@@ -32,8 +32,10 @@ GROUP = "SATF Fibre Lamp"  # renamed with its inputs: groups of older files keep
 ANGLES_GROUP = "SATF Fibre Angles"
 LOBES_GROUP = "SATF Fibre Lobes"
 M_GROUP = "SATF Fibre M"
-APPEARANCE = ("v_R", "v_TT", "v_TRT", "v_res", "offset", "re_scale")  # the Value nodes set_appearance writes
-FIBRE_MODEL = 2  # the shading model's version in the material (1: the paper's Kajiya-Kay): others are remade
+APPEARANCE = ("v_R", "v_TT", "v_TRT", "v_res", "offset")  # the Value nodes set_appearance writes
+# the shading model's version in the material (1: the paper's Kajiya-Kay; 2: re scaled by
+# the records' mean; 3: re the share lit): a material of another version is remade
+FIBRE_MODEL = 3
 GRID = 180
 
 
@@ -408,20 +410,21 @@ def _bands(g, axis, coefficients):
 
 
 def term_group():
-    """One light's term of eq. 13: S̄ × its colour × falloff × re × re_scale ×
-    the self-shadow (where it casts) × enabled."""
-    name = f"{GROUP} Term"
+    """One light's term of eq. 13: S̄ × its colour × falloff × re (the share
+    that reaches the strands) × the self-shadow (where it casts) × enabled.
+    (Named apart from the first fibre version's, whose re had a scale input.)"""
+    name = f"{GROUP} Lit Term"
     tree = bpy.data.node_groups.get(name)
     if tree is not None:
         return tree
     ins = [("Fibre", "NodeSocketColor"), ("Light Colour", "NodeSocketColor"), ("Falloff", _F), ("Flags", _V)]
-    ins += [("Reflectance", _F), ("Shadow", _F), ("re_scale", _F)]
+    ins += [("Reflectance", _F), ("Shadow", _F)]
     tree, g, inp = _new_group(name, ins, [("Colour", "NodeSocketColor")])
     g.next_column()
     flags = g.node("ShaderNodeSeparateXYZ")
     tree.links.new(inp["Flags"], flags.inputs[0])
     shadow = g.mix_float(flags.outputs[1], 1.0, inp["Shadow"])
-    scale = g.math("MULTIPLY", g.math("MULTIPLY", inp["Falloff"], inp["Reflectance"]), inp["re_scale"])
+    scale = g.math("MULTIPLY", inp["Falloff"], inp["Reflectance"])
     scale = g.math("MULTIPLY", scale, g.math("MULTIPLY", shadow, flags.outputs[2]))
     g.next_column()
     out = g.vmath("SCALE", g.vmath("MULTIPLY", inp["Fibre"], inp["Light Colour"]), scale)
@@ -508,10 +511,10 @@ def shape_of(mat) -> tuple[int, int, bool, int]:
     )
 
 
-def fibre_values(look: Appearance, re_scale: float = 1.0) -> dict:
-    """The Value nodes' values: the fibre's lobe variances, its cuticle offset
-    and the maps' reflectance scale (hrir.lighting.packed's order)."""
-    values = [*look.fibre.lobe_variances, float(look.fibre.offset), float(re_scale)]
+def fibre_values(look: Appearance) -> dict:
+    """The Value nodes' values: the fibre's lobe variances and its cuticle
+    offset (hrir.lighting.packed's order)."""
+    values = [*look.fibre.lobe_variances, float(look.fibre.offset)]
     return dict(zip(APPEARANCE, values, strict=True))
 
 
@@ -585,9 +588,7 @@ def _light_term(g, key, slot, image, inputs, settings, reflectance, shadow):
         g.tree.links.new(source, lobes.inputs[socket])
     term = g.node("ShaderNodeGroup", node_tree=term_group(), label=f"term {slot}")
     links = {"Fibre": lobes.outputs[0], "Light Colour": attrs["col"], "Falloff": lamp.outputs["Falloff"]}
-    links.update(
-        {"Flags": attrs["flags"], "Reflectance": reflectance, "Shadow": shadow, "re_scale": settings["re_scale"]}
-    )
+    links.update({"Flags": attrs["flags"], "Reflectance": reflectance, "Shadow": shadow})
     for socket, source in links.items():
         g.tree.links.new(source, term.inputs[socket])
     return term.outputs[0]
@@ -667,8 +668,8 @@ def groom_material(
         term = _light_term(g, key, slot, fibre, inputs, settings, re[slot], shadow)
         total = term if total is None else g.vmath("ADD", total, term)
     if world:
-        # eq. 12 × its global and occluders' shadows (the world map, relative to the records' mean)
-        lit = g.math("MULTIPLY", g.math("MULTIPLY", shadow, world_lit), settings["re_scale"])
+        # eq. 12 × its global and occluders' shadows (the world map: the share of its light that reaches)
+        lit = g.math("MULTIPLY", shadow, world_lit)
         term = _world_term(g, key, fibre, inputs, lit)
         total = term if total is None else g.vmath("ADD", total, term)
     if total is None:  # no light and no world: the hair shows its opacity, unlit
@@ -697,14 +698,14 @@ def fibre_image_of(mat):
     return node.image if node is not None else None
 
 
-def set_appearance(mat, look: Appearance, see_through: bool = True, re_scale: float = 1.0) -> None:
+def set_appearance(mat, look: Appearance, see_through: bool = True) -> None:
     """Write the shading settings into the material's Value nodes and its slice
     image (no recompile, no refit), each only where it changed: every refresh
     sets them, and a write is a material update, which re-evaluates every shell
     object (a lamp moved at 100 K strands, 4 000 objects: ~150 ms a depsgraph
     update with the writes, ~60 without; Blender's own ~45, measured)."""
     nodes = mat.node_tree.nodes
-    values = fibre_values(look, re_scale)
+    values = fibre_values(look)
     if "see_through" in nodes:  # absent from materials made before it existed: Build Hair Shells remakes them
         values["see_through"] = float(see_through)
     for name, value in values.items():

@@ -287,7 +287,7 @@ def _pending(scene, source, force: bool, occluders, coarse: bool) -> Pending | N
     mat = bpy.data.materials.get(material_name(s.groom_key))
     if mat is not None:
         mat = _reshape(source, mat, plan)
-        material.set_appearance(mat, plan.appearance, s.see_through, satf.re_scale(state.builder.db))
+        material.set_appearance(mat, plan.appearance, s.see_through)
     key = (
         scene_read.view_key(camera, plan.lights),
         plan.shadow,

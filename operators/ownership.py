@@ -125,9 +125,32 @@ def _rekey(source) -> str:
         for node, name in material.image_nodes(mat, session.image_names(key)):
             if node.image is not None:
                 node.image.name = name
+        _own_fibre_image(mat, session.fibre_image_name(key))
         material.rekey(mat, old, key)
     source.satf.groom_key = key
     return f"'{source.name}' shared its groom key with another object: given its own"
+
+
+def _own_fibre_image(mat, name: str) -> None:
+    """The fibre slice image the material samples, under its new key's name: a
+    copy of it where another material samples it too, so that refreshing one
+    groom's appearance does not rewrite the other's (appended twice, the second
+    kept the first's image name with ".001")."""
+    image = material.fibre_image_of(mat)
+    if image is None:
+        return
+    nodes = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image == image]
+    shared = any(
+        n.bl_idname == "ShaderNodeTexImage" and n.image == image
+        for other in bpy.data.materials
+        if other != mat and other.node_tree is not None
+        for n in other.node_tree.nodes
+    )
+    if shared:
+        image = image.copy()
+        for node in nodes:
+            node.image = image
+    image.name = name
 
 
 def _keeps_key(source) -> bool:

@@ -52,13 +52,15 @@ def online_db():
 @pytest.fixture(scope="session")
 def frame_groom():
     """A small groom's shells and the draft DB, the native frame's tests' common
-    scene: (groom, shells, db, centre, size, a three-quarter camera)."""
+    scene: (groom, shells, db, centre, size, a three-quarter camera). Its 80
+    strands stand in for a head's thousands: ten times a hair's width, so that
+    the shells, as opaque as their strands (hrir.coverage), are seen."""
     import numpy as np
 
     from hrir import cluster, db, shells, synthetic
     from hrir.scene import Camera
 
-    g = synthetic.scalp_groom(80, 12)
+    g = synthetic.scalp_groom(80, 12, radius=4e-4)
     out = shells.build(cluster.build(g, clusters=4), layers=3, sections=9, sectors=6)
     lo, hi = g.bounds()
     centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))

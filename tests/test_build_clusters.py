@@ -39,9 +39,13 @@ def test_operator_builds_what_the_api_builds():
     before = positions(obj)
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
     made = sorted(shell_objects(obj), key=lambda o: o["satf_cluster"])
-    # the same as the scripts' API on the same strands, moved by the object's matrix
+    # the same as the scripts' API on the same strands, moved by the object's matrix, at the radius
+    # the curves render at: they have no `radius` attribute, so the render engines' default (issue 29)
+    from satf_hair.operators.curves import DEFAULT_RADIUS
+
     moved = groom.points.astype(np.float64) + np.array([1.0, 2.0, 3.0])
-    direct = shells.build(cluster.build(hrir_groom.from_arrays(moved, groom.offsets), strands_per_cluster=30), layers=3)
+    strands = hrir_groom.from_arrays(moved, groom.offsets, radii=np.full(len(moved), DEFAULT_RADIUS))
+    direct = shells.build(cluster.build(strands, strands_per_cluster=30), layers=3)
     assert len(made) == direct.clusters  # one object per cluster, so EEVEE sorts clusters back to front
     fine = [o["satf_level_0"] for o in made]  # each object shows the level its maps were made at
     assert all(o.data in (o["satf_level_0"], o["satf_level_1"], o["satf_level_2"]) for o in made)

@@ -168,7 +168,7 @@ def test_the_native_frame_refuses_light_kinds_it_does_not_know(kind):
     """The binding reads a light's kind from a float row: one outside 0..3 is refused by name."""
     f32 = np.float32
     camera = np.array([0, 0, 10, 0, 0, -1, 1, 0, 0, 0, 1, 0, 1.0])
-    look = lighting.packed(FLAT, 1.0, (0.0, 0.0, 0.0))
+    look = lighting.packed(FLAT, (0.0, 0.0, 0.0))
     piece = FLAT.slice()
     mesh = (np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.array([[0, 1, 2, 3]]))
     mesh += (np.zeros((1, 4, 2), f32), None)
@@ -206,7 +206,7 @@ def test_the_native_frame_releases_its_buffers_when_it_refuses_threads():
 
     f32 = np.float32
     camera = array.array("d", [0, 0, 10, 0, 0, -1, 1, 0, 0, 0, 1, 0, 1.0])
-    look = array.array("d", [0.1, 0.1, 0.1, 0.1, 0.0, 1.0, 0.0, 0.0, 0.0])
+    look = array.array("d", [0.1, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 0.0])
     mesh = (np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.array([[0, 1, 2, 3]]))
     mesh += (np.zeros((1, 4, 2), f32), None)
     maps = (np.ones((2, 2), f32), None, [np.ones((2, 2), f32)])
@@ -242,9 +242,9 @@ def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic(frame_groom
 
 
 def test_the_worlds_shadows_reach_the_frame_natively_as_in_numpy(frame_groom):
-    """The world atlas (its global and occluders' shadows x the records' mean): in
-    [0, 1] x that mean, darker under a plate above the hair, and the native frame
-    samples it as the numpy path does."""
+    """The world atlas (its global and occluders' shadows): in [0, 1], below 1 on
+    the whole (the hair's own shadow), darker under a plate above the hair, and
+    the native frame samples it as the numpy path does."""
     from hrir import global_shadow, occluders
     from hrir import world as hrir_world
 
@@ -259,9 +259,8 @@ def test_the_worlds_shadows_reach_the_frame_natively_as_in_numpy(frame_groom):
     plate = occluders.Occluders(lid)
     free = builder.update(camera, [], shadow=True, world=sky, world_through=True, through=through)
     covered = builder.update(camera, [], shadow=True, world=sky, world_through=True, through=through, occluders=plate)
-    mean = satf.record_mean(db)
     lit = free.alpha > 0.05
-    assert free.world.min() >= 0 and free.world.max() <= mean + 1e-6 and free.world[lit].mean() < mean
+    assert free.world.min() >= 0 and free.world.max() <= 1 + 1e-6 and free.world[lit].mean() < 1
     assert covered.world[lit].mean() < 0.8 * free.world[lit].mean()  # the sky above is blocked
     look = lighting.Appearance()
     fast = composite.render(out, covered, camera, [], look, world=sky)

@@ -183,3 +183,138 @@ def test_chunks_and_arguments_are_checked(addon, tmp_path):
         farm().chunks([1, 2], 0)
     proc = run(["render", str(tmp_path / "none.blend"), "--output", str(tmp_path / "x.png"), "--resume"], tmp_path)
     assert proc.returncode == 1 and "--resume is for farm jobs" in proc.stderr
+
+
+def manifest_of(folder):
+    return farm().load_manifest(folder / farm().MANIFEST)
+
+
+def test_repeated_frames_are_rendered_once_each_under_unique_task_keys(farm_blend, tmp_path):
+    """--frames 1,2,3,1,5,3 --chunk 3: the chunks [1,2,3] and [1,5,3] had one task
+    key (first and last frame), one was dropped and frame 5 never rendered."""
+    assert len({farm().task_key(n, part, "job") for n, part in enumerate([[1, 2, 3], [1, 5, 3]])}) == 2
+    lines, out = [], tmp_path / "repeats" / "####.png"
+    result = farm().run(str(farm_blend), [1, 2, 3, 1, 5, 3], str(out), workers=1, chunk=3, say=lines.append)
+    assert sorted(result.rendered) == [1, 2, 3, 5] and not result.missing, farm().summary(result)
+    assert any("frame(s) 1, 3 asked more than once" in line for line in lines), lines
+    assert farm().summary(result).startswith("farm: 4 frame(s) rendered")
+    assert sorted(manifest_of(out.parent)) == ["0001.png", "0002.png", "0003.png", "0005.png"]
+
+
+def test_frames_outside_blenders_range_are_refused_before_the_farm_starts(farm_blend, tmp_path):
+    from satf_hair.operators import batch
+
+    for frame in (2_000_000, -1_048_575):
+        with pytest.raises(batch.BatchError, match=f"frame {frame} is outside Blender's frame range"):
+            farm().run(str(farm_blend), [1, frame], str(tmp_path / "range" / "####.png"), workers=1)
+    assert not (tmp_path / "range").exists()
+
+
+def test_jobs_into_one_folder_keep_each_others_records(farm_blend, tmp_path):
+    """A second job into the folder (no --resume) rewrote the manifest with its own
+    frames; --resume then checked the first job's only by opening them, and a PNG
+    cut short (its IEND chunk gone) passed as whole. Now merged, and every frame
+    kept is checked against its record."""
+    out = tmp_path / "shared" / "####.png"
+    quiet = {"workers": 1, "chunk": 2, "say": lambda _: None}
+    assert not farm().run(str(farm_blend), [1], str(out), **quiet).missing
+    assert not farm().run(str(farm_blend), [2], str(out), **quiet).missing
+    assert sorted(manifest_of(out.parent)) == ["0001.png", "0002.png"]
+    first = out.parent / "0001.png"
+    first.write_bytes(first.read_bytes()[:-12])  # the IEND chunk cut off
+    again = farm().run(str(farm_blend), [1, 2], str(out), resume=True, **quiet)
+    assert again.rendered == [1] and again.skipped == [2], farm().summary(again)
+    assert again.again == {1: "unlike its record (size or checksum)"}
+    assert "rendered again, unlike its record (size or checksum): 1" in farm().summary(again)
+
+
+def test_manifest_records_are_merged_under_a_lock(addon, tmp_path):
+    """Jobs saving into one manifest at once (threads here: each save opens the lock
+    file afresh, so they exclude each other as processes do) lose no record."""
+    import threading
+
+    path = tmp_path / farm().MANIFEST
+
+    def job(k):
+        for i in range(20):
+            f = 100 * k + i
+            farm().save_manifest(path, {f: {"frame": f, "path": str(tmp_path / f"{f:04d}.png"), "size": f}})
+
+    threads = [threading.Thread(target=job, args=(k,)) for k in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(farm().load_manifest(path)) == 6 * 20
+
+
+def test_resume_renders_frames_of_another_version_of_the_blend_again(farm_blend, tmp_path):
+    """Frames 1-2 at 64², the .blend saved at 48², --resume 1-3: all three at 48²
+    (1-2 were kept at 64² beside a 48² frame 3, exit 0, no word)."""
+    import bpy
+
+    out = tmp_path / "versions" / "####.png"
+    quiet = {"workers": 1, "chunk": 3, "say": lambda _: None}
+    assert not farm().run(str(farm_blend), [1, 2], str(out), **quiet).missing
+    bpy.ops.wm.open_mainfile(filepath=str(farm_blend))
+    bpy.context.scene.render.resolution_x = bpy.context.scene.render.resolution_y = 48
+    bpy.ops.wm.save_mainfile()
+    lines = []
+    again = farm().run(str(farm_blend), [1, 2, 3], str(out), resume=True, **{**quiet, "say": lines.append})
+    assert sorted(again.rendered) == [1, 2, 3] and not again.skipped, farm().summary(again)
+    changed = "made from another version of the .blend and other output settings"  # 64² -> 48²
+    assert again.again == {1: changed, 2: changed, 3: "missing"}
+    assert any(f"2 {changed}, 1 missing" in line for line in lines), lines
+    assert f"rendered again, {changed}: 1, 2" in farm().summary(again)
+    for f in (1, 2, 3):
+        assert pixels(out.parent / f"{f:04d}.png").shape[:2] == (48, 48)
+
+
+def test_an_output_folder_that_cannot_be_written_is_refused_before_any_render(farm_blend, tmp_path):
+    """Every chunk was tried twice, then the job ended on the manifest's
+    PermissionError, raised in a `finally` (no summary, the cluster left open)."""
+    from satf_hair.operators import batch
+
+    (tmp_path / "taken").write_text("a file where the output folder would go")
+    with pytest.raises(batch.BatchError, match=r"cannot write frames in .*taken: it is not a folder"):
+        farm().run(str(farm_blend), [1], str(tmp_path / "taken" / "####.png"), workers=1)
+    if os.getuid() != 0:  # root writes a read-only folder all the same
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o555)
+        with pytest.raises(batch.BatchError, match=r"cannot write frames in .*locked: Permission denied"):
+            farm().run(str(farm_blend), [1], str(locked / "####.png"), workers=1)
+
+
+def test_an_output_folder_lost_mid_job_still_ends_on_the_summary(farm_blend, tmp_path):
+    """The folder replaced by a file after the first chunk: frame 2 is reported
+    missing with its cause, the manifest's failure is said, the cluster closes."""
+    out = tmp_path / "lost"
+
+    def lose_folder(done, total, result):
+        if done == 1:
+            out.rename(tmp_path / "moved")
+            out.write_text("a file where the output folder was")
+
+    result = farm().run(
+        str(farm_blend), [1, 2], str(out / "####.png"), workers=1, say=lambda _: None, on_progress=lose_folder
+    )
+    said = farm().summary(result)
+    assert sorted(result.frames) == [1] and sorted(result.missing) == [2], said
+    assert "frame 2 missing: FarmTaskError" in said and f"cannot write frames in {out}: it is not a folder" in said
+    assert "the manifest could not be saved" in said and result.unsaved
+    assert (tmp_path / "moved" / "0001.png").is_file()
+
+
+def test_a_rebuilt_db_is_not_said_to_be_cached(farm_blend, tmp_path):
+    """A cached DB replaced by random bytes is rebuilt; the first line said "(cached)"."""
+    import bpy
+    from satf_hair.operators import cache
+
+    bpy.ops.wm.open_mainfile(filepath=str(farm_blend))
+    db = cache.hrir_db.cache_path(cache.cache_folder(), cache.scene_params(bpy.context.scene))
+    db.parent.mkdir(parents=True, exist_ok=True)
+    db.write_bytes(os.urandom(4096))
+    for said, builds in (("built", 1), ("cached", 0)):
+        lines = []
+        _, _, built = farm().prepare(str(farm_blend), [1], str(tmp_path / "db" / "####.png"), say=lines.append)
+        assert lines[-1].endswith(f"({said})") and built == builds, lines

@@ -183,7 +183,7 @@ def test_hard_cases_stay_finite(case):
     dirs[2, 20:30] = dirs[1, 20:30]  # the tangent along the light
     y = fibre.bcsdf(piece, dirs[2], dirs[0], dirs[1], rng.uniform(0, 0.3, 5000))
     assert np.all(np.isfinite(y)) and np.all(y >= 0)
-    assert np.all(np.isfinite(lighting.packed(lighting.Appearance(fibre=piece.fibre), 1.0, (0, 0, 0))))
+    assert np.all(np.isfinite(lighting.packed(lighting.Appearance(fibre=piece.fibre), (0, 0, 0))))
 
 
 @pytest.mark.parametrize(

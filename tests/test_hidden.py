@@ -132,8 +132,10 @@ def test_thin_hair_does_not_draw_the_buffer(small):
 
 @pytest.fixture(scope="module")
 def dense(online_db):
-    """A dense head of hair (its mean depth past WORTH_DEPTH), small enough to composite."""
-    fit = cluster.build(synthetic.scalp_groom(100000, 16, seed=5), clusters=600)
+    """A dense head of hair (its mean depth past WORTH_DEPTH), small enough to composite. Its
+    strands are 0.2 mm thick: the shells are as opaque as the strands are (issue 29), and 100 K
+    puffed-out strands of a hair's 0.08 mm come to a mean depth of ~4."""
+    fit = cluster.build(synthetic.scalp_groom(100000, 16, seed=5, radius=1e-4), clusters=600)
     sh = shells.build(fit, sections=12, sectors=6, layers=3)
     return sh, satf.MapBuilder(sh, online_db)
 

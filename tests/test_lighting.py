@@ -97,8 +97,9 @@ def test_a_spread_lobe_is_the_mean_of_its_strands_lobes(tilt):
 
 def test_packed_is_what_the_native_frame_reads():
     look = lighting.Appearance(fibre=fibre.Fibre(coat=0.5, offset=-0.1))
-    p = lighting.packed(look, 2.5, (0.1, 0.2, 0.3))
+    p = lighting.packed(look, (0.1, 0.2, 0.3))
+    assert p.shape == (8,)
     np.testing.assert_allclose(p[:4], look.fibre.lobe_variances)
-    np.testing.assert_allclose(p[4:], [-0.1, 2.5, 0.1, 0.2, 0.3])
+    np.testing.assert_allclose(p[4:], [-0.1, 0.1, 0.2, 0.3])
     with pytest.raises(ValueError, match="NaN"):
-        lighting.packed(look, float("nan"), (0, 0, 0))
+        lighting.packed(look, (0, float("nan"), 0))

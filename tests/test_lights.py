@@ -4,7 +4,7 @@ of it per kind (the material's copy is held to the compositor in test_render).""
 import numpy as np
 import pytest
 
-from hrir import composite, lighting, lights, satf
+from hrir import composite, fibre, lighting, lights, satf
 from hrir.scene import Camera, Light
 
 
@@ -67,7 +67,7 @@ def test_the_native_frame_computes_each_kind_as_the_model_does(lamp, frame_groom
     _, out, db, centre, _, _ = frame_groom
     camera = Camera.look_at(centre + np.array([0.2, -1.5, 0.3]), centre, width=40, height=32)
     maps = satf.maps(out, db, camera, [lamp])
-    look = lighting.Appearance(k_h=60.0)
+    look = lighting.Appearance(fibre=fibre.Fibre(roughness=0.2))
     fast = composite.render(out, maps, camera, [lamp], look)
     slow = composite.render(out, maps, camera, [lamp], look, native=False)
     assert fast[..., :3].max() > 0

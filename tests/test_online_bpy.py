@@ -1,5 +1,6 @@
 """bpy tier: maps, material and handlers of the on-line phase, driven as a user would."""
 
+import importlib
 import math
 
 import numpy as np
@@ -118,21 +119,59 @@ def test_a_negative_lamp_is_left_out_with_a_message_and_the_rest_still_lights(ad
     assert [li.name for li in st.plan.lights] == ["Light"]  # the default lamp still lights the hair
 
 
-def test_shading_sliders_update_the_material_without_remaking_maps(addon):
+def hair_material(addon, obj, **inputs):
+    """The curves' own Principled Hair (demo's: Chiang by melanin), inputs set by name."""
+    importlib.import_module("satf_hair.operators.demo").principled_hair_material(obj)
+    node = next(n for n in obj.data.materials[0].node_tree.nodes if n.bl_idname == "ShaderNodeBsdfHairPrincipled")
+    for name, value in inputs.items():
+        node.inputs[name].default_value = value
+    return node
+
+
+def test_a_material_edit_reaches_the_shells_without_remaking_maps(addon):
+    """The curves' Principled Hair is what the shells shade with: an edit in it (a
+    Shader Editor change, or a script's, then refresh_maps) writes the shells'
+    material values and slice image, and the maps stay as they are."""
+    from hrir import fibre
+
     obj = groom_object()
+    node = hair_material(addon, obj)
     bpy.ops.satf.build_clusters()
     st = state(addon, obj)
     last = st.last
     mat = bpy.data.materials[f"SATF Hair {obj.satf.groom_key}"]
-    obj.satf.k_spe1 = 0.9
-    obj.satf.hair_colour = (0.1, 0.2, 0.3)
-    assert abs(mat.node_tree.nodes["k_spe1"].outputs[0].default_value - 0.9) < 1e-6
-    assert tuple(mat.node_tree.nodes["hair_colour"].outputs[0].default_value)[:3] == pytest.approx((0.1, 0.2, 0.3))
+    nodes = mat.node_tree.nodes
+    assert nodes["v_R"].outputs[0].default_value == pytest.approx(float(fibre.variance(0.3)), rel=1e-6)
+    image = addon.operators.material.fibre_image_of(mat)
+    before = np.empty(len(image.pixels), np.float32)
+    image.pixels.foreach_get(before)
+    node.inputs["Roughness"].default_value = 0.6
+    node.inputs["Melanin"].default_value = 0.2  # blonde: less absorption
+    assert bpy.ops.satf.refresh_maps() == {"FINISHED"}
+    assert nodes["v_R"].outputs[0].default_value == pytest.approx(float(fibre.variance(0.6)), rel=1e-6)
+    after = np.empty(len(image.pixels), np.float32)
+    image.pixels.foreach_get(after)
+    assert after.reshape(-1, 4)[:, :3].sum() > before.reshape(-1, 4)[:, :3].sum()  # more light through
+    assert st.last == last  # refresh_maps remade the same maps (the appearance is not in their key)
+    last = st.last
+    node.inputs["Roughness"].default_value = 0.2  # the depsgraph's handler, as in the UI
+    bpy.context.view_layer.update()
+    assert nodes["v_R"].outputs[0].default_value == pytest.approx(float(fibre.variance(0.2)), rel=1e-6)
     assert st.last is last  # the maps were not remade
-    obj.satf.k_spe2 = 0.0  # the planner drops the secondary term: 0 in the material
-    assert mat.node_tree.nodes["k_spe2"].outputs[0].default_value == 0.0
     obj.satf.kappa = 0.5  # a map setting: remade
     assert st.last is not last
+
+
+def test_the_panel_says_what_the_shells_shade_with(addon):
+    """A plain Principled BSDF on the curves: the panel names it and the fallback."""
+    obj = groom_object()
+    bpy.ops.satf.build_clusters()
+    mat = bpy.data.materials.new("Skin")
+    obj.data.materials.append(mat)
+    hair_material_module = importlib.import_module("satf_hair.operators.hair_material")
+    reading = hair_material_module.read(obj)
+    notes = hair_material_module.notes_of(obj, reading)
+    assert reading.fallback and any("Principled BSDF" in n and "default Principled Hair" in n for n in notes)
 
 
 def test_see_through_clears_the_far_sides_and_drops_their_global_shadow(addon):
@@ -208,6 +247,7 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
     mat = bpy.data.materials[f"SATF Hair {key}"]
     assert {n.image.name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"} == {
         f"SATF opacity {key}",  # one light: its reflectance is the opacity image's A (hrir.satf.Images)
+        f"SATF fibre {key}",  # the fibre's slice, sampled by hand (operators/material.py)
     }
 
 
@@ -249,6 +289,7 @@ def test_a_refresh_that_changes_no_setting_leaves_the_material_untouched(addon):
     the material is not updated (an update re-evaluates every shell object: at 100 K strands
     most of a lamp drag's depsgraph update), and a changed value is still written."""
     obj = groom_object()
+    node = hair_material(addon, obj)
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
     scene = bpy.context.scene
     updated = []
@@ -265,9 +306,9 @@ def test_a_refresh_that_changes_no_setting_leaves_the_material_untouched(addon):
         bpy.context.view_layer.update()
         assert updated and not set().union(*updated)
         updated.clear()
-        obj.satf.k_spe1 += 0.05  # a shading slider: the material's value written
+        node.inputs["Roughness"].default_value += 0.05  # the curves' material: the shells' value written
         bpy.context.view_layer.update()
-        assert set().union(*updated)
+        assert f"SATF Hair {obj.satf.groom_key}" in set().union(*updated)
     finally:
         bpy.app.handlers.depsgraph_update_post.remove(seen)
 
@@ -302,7 +343,8 @@ def test_the_panels_draw_for_a_groom_with_shells(addon):
     shells_panel.draw_shells(layout, obj)
     addon.panels.database.draw_database(layout, bpy.context.scene)
     assert any(t.startswith("Build: about") for t in layout.labels) and "satf.build_database" in layout.props
-    assert "satf.build_clusters" in layout.props and "k_spe1" in layout.props and "kappa" in layout.props
+    assert "satf.build_clusters" in layout.props and "kappa" in layout.props
+    assert any(t.startswith("Shaded as ") for t in layout.labels)
     assert any(t.startswith("self-shadow map: on") for t in layout.labels)
     # the cost of the settings, before a build: the HSVs its shells have, and the last update's time
     hsvs = addon.operators.session.state_of(obj).shells.hsv_count
@@ -322,28 +364,33 @@ def test_the_panels_draw_for_a_groom_with_shells(addon):
 
 
 def test_the_material_evaluates_only_the_planned_lights_and_terms(addon):
-    """As many light groups as simulated lights (each costs every fragment), the
-    secondary highlight only while its toggle is on; rebuilt only when that changes."""
+    """As many light terms as simulated lights (each costs every fragment);
+    rebuilt only when that changes, not for a material edit."""
     obj = groom_object()
+    node = hair_material(addon, obj)
     bpy.ops.satf.build_clusters()
     key = obj.satf.groom_key
 
     def groups():
         mat = bpy.data.materials[f"SATF Hair {key}"]
         nodes = mat.node_tree.nodes
-        return [n.node_tree.name for n in nodes if n.bl_idname == "ShaderNodeGroup" and "Lamp" in n.node_tree.name]
+        return [
+            n.node_tree.name
+            for n in nodes
+            if n.bl_idname == "ShaderNodeGroup" and n.node_tree.name == "SATF Fibre Lamp"
+        ]
 
-    assert groups() == ["SATF Hair Lamp"]  # the default scene's one lamp
+    assert groups() == ["SATF Fibre Lamp"]  # the default scene's one lamp
     bpy.ops.object.light_add(type="SUN", location=(0, -2, 2))
     bpy.context.view_layer.update()
-    assert groups() == ["SATF Hair Lamp"] * 2
+    assert groups() == ["SATF Fibre Lamp"] * 2
     mat = bpy.data.materials[f"SATF Hair {key}"]
     assert all(o.data.materials[0] == mat for o in obj.satf.shells_collection.objects)
-    obj.satf.use_secondary = False
-    assert groups() == ["SATF Hair Lamp (no secondary)"] * 2
     assert sum(m.name.startswith("SATF Hair") for m in bpy.data.materials) == 1  # the old ones are gone
     before = bpy.data.materials[f"SATF Hair {key}"].as_pointer()
-    obj.satf.k_spe1 = 0.6  # a slider: same shape, no rebuild
+    node.inputs["Coat"].default_value = 0.6  # a material edit: same shape, no rebuild
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.satf.refresh_maps() == {"FINISHED"}
     assert bpy.data.materials[f"SATF Hair {key}"].as_pointer() == before
 
 

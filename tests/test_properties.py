@@ -1,7 +1,7 @@
 """Property-based tests (hypothesis) over the hrir stages and the native binding,
 with the hard cases of NOTES: zero and saturated density, grazing and parallel
-view/light/tangent, t ± ξn ≈ 0, one-strand and coincident-strand clusters,
-1e-4 and 1e4 scene scales, κ = 0 and κ huge, extreme exponents k_h.
+view/light/tangent, one-strand and coincident-strand clusters,
+1e-4 and 1e4 scene scales, κ = 0 and κ huge, every fibre Cycles accepts.
 
 Assertions: finite outputs, values inside their physical range ([0, 1] for α,
 shadow and transmittance), continuity (a small input change gives a small
@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from hrir import cluster, composite, groom, lighting, satf, shadow, shells, tracer
+from hrir import cluster, composite, fibre, groom, lighting, satf, shadow, shells, tracer
 from hrir import db as hrir_db
 from hrir.scene import Camera, Light
 
@@ -43,68 +43,50 @@ def near(v, which):
     )
 
 
-# --- lighting (eq. 8–11) ------------------------------------------------------------
+# --- lighting (eq. 8 and 13, the fibre of hrir/fibre.py) ------------------------------
 
-looks = st.builds(
-    lighting.Appearance,
-    k_dif=st.floats(0, 5),
-    k_spe1=st.floats(0, 5),
-    k_spe2=st.floats(0, 5),
-    xi1=st.floats(0, 10),
-    xi2=st.floats(0, 10),
-    k_h=st.one_of(st.just(0.0), st.just(1e4), st.floats(0, 1e4)),
+fibres = st.builds(
+    fibre.Fibre,
+    sigma_a=st.tuples(*[st.one_of(st.just(0.0), st.floats(0, 50), st.just(1e6))] * 3),
+    roughness=st.one_of(st.just(0.001), st.just(1.0), st.floats(0.001, 1.0)),
+    radial_roughness=st.one_of(st.just(0.001), st.just(1.0), st.floats(0.001, 1.0)),
+    coat=st.floats(0, 1),
+    ior=st.one_of(st.just(1.0), st.just(3.0), st.floats(1.0, 3.0)),
+    offset=st.floats(-1.5707, 1.5707),
 )
 
 
-@FAST
-@given(t=vec, n=vec, l=vec, v=vec, look=looks, data=st.data())
-def test_lighting_is_finite_non_negative_and_bounded(t, n, l, v, look, data):
+@SLOW
+@given(t=vec, l=vec, v=vec, fib=fibres, spread=st.floats(0.0, 3.0), data=st.data())
+def test_lighting_is_finite_and_non_negative(t, l, v, fib, spread, data):
+    """Every fibre Cycles accepts, parallel and antiparallel directions, any spread."""
     t = unit(t)
     l = data.draw(near(unit(l), t))
     v = data.draw(near(unit(v), t))
-    n = data.draw(st.sampled_from([unit(n), -t / max(look.xi1, 1e-3), t]))  # t + ξ n ≈ 0 and n ∥ t
-    terms = np.array(lighting.terms(t, n, l, v, look))
-    assert np.isfinite(terms).all() and (terms >= 0).all()
-    assert terms[0] <= look.k_dif + 1e-12 and terms[1] <= look.k_spe1 + 1e-9 and terms[2] <= look.k_spe2 + 1e-9
+    y = lighting.colour(t, l, v, (1.0, 1.0, 1.0), lighting.Appearance(fibre=fib), spread)
+    assert np.isfinite(y).all() and (y >= 0).all()
 
 
 @FAST
-@given(t=vec, n=vec, l=vec, v=vec, d=st.tuples(finite, finite, finite))
-def test_lighting_is_continuous(t, n, l, v, d):
-    look = lighting.Appearance(k_h=40.0)
-    t, n, l, v = unit(t), unit(n), unit(l), unit(v)
+@given(t=vec, l=vec, v=vec, d=st.tuples(finite, finite, finite))
+def test_lighting_is_continuous(t, l, v, d):
+    """Away from the tangent (where φ is undefined), a small turn of a direction moves S̄ a little."""
+    t, l, v = unit(t), unit(l), unit(v)
+    if min(abs(1 - abs(t @ l)), abs(1 - abs(t @ v))) < 1e-3:
+        return
     step = 1e-7 * unit(np.add(d, 1e-3))
-    a = np.array(lighting.terms(t, n, l, v, look))
-    b = np.array(lighting.terms(unit(t + step), n, unit(l - step), v, look))
-    assert np.abs(a - b).max() < 1e-3  # Lipschitz-small: sin/cos of nearby unit vectors, powers of [0, 1]
+    a = lighting.colour(t, l, v, (1, 1, 1))
+    b = lighting.colour(unit(t + step), unit(l - step), v, (1, 1, 1))
+    assert np.abs(a - b).max() < 1e-3 * max(1.0, a.max())
 
 
 @FAST
-@given(t=vec, n=vec, l=vec, v=vec, look=looks)
-def test_lighting_in_float32_agrees_with_float64(t, n, l, v, look):
-    args = [unit(x) for x in (t, n, l, v)]
-    a = np.array(lighting.terms(*args, look))
-    b = np.array(lighting.terms(*(x.astype(np.float32) for x in args), look))
-    # float32 rounding moves KK by ~1e-7: KK^k_h then moves by k_h x that where k_h >= 1, but for
-    # 0 < k_h < 1 the power is only Hölder-continuous at KK = 0 and can move by (1e-6)^k_h
-    weights = max(1.0, look.k_spe1 + look.k_spe2 + look.k_dif)
-    tolerance = max(1e-4 * (1.0 + look.k_h), 1e-6 ** min(look.k_h, 1.0) if look.k_h > 0 else 0.0) * weights
-    assert np.abs(a - b).max() <= tolerance
-
-
-@FAST
-@given(t=vec, n=vec, l=vec, v=vec, look=looks, spread=st.floats(0.0, 10.0), d=st.floats(-1e-6, 1e-6))
-def test_a_spread_highlight_stays_finite_bounded_and_continuous_in_the_spread(t, n, l, v, look, spread, d):
-    """σ = 0 is eq. 10–11 as printed; any σ keeps every term finite and within its weight,
-    and a small change of σ changes the terms a little."""
-    t, n, l, v = unit(t), unit(n), unit(l), unit(v)
-    a = np.array(lighting.terms(t, n, l, v, look, spread))
-    assert np.isfinite(a).all() and (a >= 0).all()
-    assert a[1] <= look.k_spe1 + 1e-9 and a[2] <= look.k_spe2 + 1e-9
-    b = np.array(lighting.terms(t, n, l, v, look, max(0.0, spread + d)))
-    assert np.abs(a - b).max() < 1e-3
-    exponent, weight = lighting.spread_lobe(look.k_h, spread)
-    assert 0.0 <= exponent <= look.k_h and 0.0 < weight <= 1.0
+@given(t=vec, l=vec, v=vec)
+def test_lighting_in_float32_agrees_with_float64(t, l, v):
+    args = [unit(x) for x in (t, l, v)]
+    a = lighting.colour(*args, (1, 1, 1))
+    b = lighting.colour(*(x.astype(np.float32) for x in args), (1, 1, 1))
+    assert np.abs(a - b).max() <= 1e-4 * max(1.0, a.max())
 
 
 # --- self-shadow (eq. 12) -----------------------------------------------------------

@@ -11,7 +11,7 @@ from hrir.scene import Camera, Light
 
 @pytest.fixture(scope="module")
 def scene():
-    g = synthetic.scalp_groom(300, 16, seed=3)
+    g = synthetic.scalp_groom(300, 16, seed=3, radius=4e-4)  # 300 strands standing in for thousands
     fit = cluster.build(g, clusters=6)
     out = shells.build(fit)
     lo, hi = g.bounds()

@@ -59,6 +59,9 @@ def scene(addon, tmp_path_factory):
     obj = object_from_groom(bpy.context, g)
     lo, hi = g.bounds()
     centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    # the radius the curves render at, before the shells are built: they are as opaque as it (issue 29)
+    radius = obj.data.attributes.new("radius", "FLOAT", "POINT")
+    radius.data.foreach_set("value", np.full(len(obj.data.points), 1.5e-3 * size, np.float32))
     cam = sc.camera
     cam.data.clip_end = 100 * size
     cam.location = Vector(centre + np.array([0, -1.6 * size, 0.2 * size]))
@@ -117,11 +120,9 @@ def test_eevee_matches_the_cpu_compositor(addon, scene):
 
 
 def test_cycles_principled_hair_agrees_in_footprint_and_hue(addon, scene):
-    sc, obj, folder, size = scene
+    sc, obj, folder, _ = scene
     visibility = importlib.import_module("satf_hair.operators.visibility")
     visibility.render_plain_curves(obj, True)
-    radius = obj.data.attributes.new("radius", "FLOAT", "POINT")
-    radius.data.foreach_set("value", np.full(len(obj.data.points), 1.5e-3 * size, np.float32))
     importlib.import_module("satf_hair.operators.demo").principled_hair_material(obj)
     sc.cycles.samples = 16
     sc.cycles.device = "CPU"

@@ -40,12 +40,14 @@ def test_kappa_chooses_between_one_swept_record_and_two(groom_shells, online_db)
 
 
 def test_texels_hold_the_records_of_their_sectors(groom_shells, online_db):
-    """κ = 0: an HSV's top row is its top sector's record, its bottom row its bottom sector's."""
-    got = satf.MapBuilder(groom_shells, online_db).update(CAMERA, [SUN], kappa=0.0, path_length=False)
+    """κ = 0: an HSV's top row is its top sector's record, its bottom row its bottom sector's
+    (the record the builder looks up for the sector: at its τ as hrir.coverage made it)."""
+    builder = satf.MapBuilder(groom_shells, online_db)
+    got = builder.update(CAMERA, [SUN], kappa=0.0, path_length=False)
     axes = satf.sector_axes(groom_shells)
     phi_v = satf.azimuths(axes, CAMERA.to_eye(axes.centres)).ravel()
     phi_l = satf.azimuths(axes, SUN.to_light(axes.centres)).ravel()
-    e, a = online_db.lookup(groom_shells.tau.reshape(-1, 3), phi_v, phi_l)
+    _, a = online_db.blend(builder.sector_ids, builder.sector_w, phi_v, phi_l)
     p = online_db.params.pixels
     _, _, x0, y0 = shells.hsv_texels(groom_shells, p)
     sector = np.arange(phi_v.size).reshape(groom_shells.tau.shape[:-1])
@@ -54,7 +56,7 @@ def test_texels_hold_the_records_of_their_sectors(groom_shells, online_db):
         cols = slice(x0[h], x0[h] + p)
         np.testing.assert_array_equal(got.alpha[y0[h], cols], a[top[h]])
         np.testing.assert_array_equal(got.alpha[y0[h] + 1, cols], a[bottom[h]])
-        np.testing.assert_array_equal(got.reflectance[0][y0[h] + 1, cols], satf.unpremultiplied(e, a)[bottom[h]])
+        np.testing.assert_array_equal(got.reflectance[0][y0[h] + 1, cols], satf.lit_texels(a)[bottom[h]])
 
 
 def test_uniform_hsvs_sweep_one_record_at_the_mean(groom_shells, online_db):
@@ -163,7 +165,8 @@ def test_oblique_views_see_more_opacity(groom_shells, online_db):
 @pytest.mark.parametrize("toggles", [{}, {"shadows": False}, {"global_shadows": "off"}])
 def test_a_planned_update_is_the_update_the_plan_describes(groom_shells, online_db, toggles):
     """update_planned passes the plan's lights, κ, k_shadow, shadow form, shadow
-    decision and global-shadow lights on, as the operators used to by hand."""
+    decision, global-shadow lights and their k (MapBuilder.through_k) on, as
+    the operators used to by hand."""
     from hrir import effects, global_shadow, lighting
 
     look = lighting.Appearance(kappa=0.2, k_shadow=0.4, shadow_form="product")
@@ -180,6 +183,7 @@ def test_a_planned_update_is_the_update_the_plan_describes(groom_shells, online_
         shadow=plan.shadow,
         through=through,
         through_lights=plan.through,
+        through_k=builder.through_k(look),
     )
     np.testing.assert_array_equal(got.alpha, want.alpha)
     np.testing.assert_array_equal(got.reflectance[0], want.reflectance[0])

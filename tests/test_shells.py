@@ -100,9 +100,13 @@ def test_meshes_are_well_formed():
     np.testing.assert_array_equal(y0[per_layer : 2 * per_layer] - y0[:per_layer], height // lay)
     texels = (y0[:, None] * width + x0[:, None] + np.arange(pixels)).ravel()
     assert len(np.unique(texels)) == len(texels) and texels.max() < width * height  # no HSV overlaps another
-    # every strand of a representative cluster is counted once per section
+    # every strand of a representative cluster is counted once per section it reaches (issue 29: the
+    # scalp's strands differ in length, a short one ends before its cluster's last sections)
     reps = fit.macro == np.arange(fit.count)
-    assert (out.crossings[reps].sum(axis=(1, 3)) == np.bincount(fit.labels)[reps][:, None]).all()
+    reach = cluster.present(fit.extent, np.linspace(0.0, 1.0, s))
+    want = np.stack([np.bincount(fit.labels, reach[:, i], fit.count) for i in range(s)], axis=1)
+    assert (out.crossings[reps].sum(axis=(1, 3)) == want[reps]).all()
+    assert (want[:, 0] == np.bincount(fit.labels)).all() and (want[:, -1] >= 1).all()  # all at the root, one at the tip
     assert np.isfinite(out.tau).all() and (out.tau[..., 1:] >= 0).all() and (out.tau[..., 1:] <= 1).all()
 
 

@@ -17,7 +17,7 @@ from hrir.scene import Camera, Light
 
 @pytest.fixture(scope="module")
 def groom_shells():
-    fit = cluster.build(synthetic.scalp_groom(400, 16, seed=3), clusters=7)
+    fit = cluster.build(synthetic.scalp_groom(400, 16, seed=3, radius=4e-4), clusters=7)
     return shells.build(fit, layers=3, sections=9, sectors=6)
 
 
@@ -319,7 +319,7 @@ def test_the_compositor_draws_lod_maps_on_the_level_meshes(builders, groom_shell
     mesh over its compact rows), is the full frame but for the detail between kept sections; drawn
     on the fine meshes (the wrong rows) it is not."""
     fast, _ = builders
-    far = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0], width=64, height=64)
+    far = Camera.look_at([0.55, -0.66, 0.11], [0.0, 0.0, 0.0], width=64, height=64)
     coarse = fast.update(far, [SUN], lod=True)
     assert coarse.levels == (0, groom_shells.clusters, 0)  # every 2nd section's records
     full = fast.update(far, [SUN])

@@ -115,3 +115,15 @@ def test_negative_pixels_are_no_light():
     clean = img.copy()
     clean[2, 3] = 0.0
     np.testing.assert_allclose(world.from_equirect(img).sh, world.from_equirect(clean).sh)
+
+
+@pytest.mark.parametrize("strength", [-3.0, float("nan"), float("inf")])
+def test_every_world_source_refuses_a_strength_that_is_not_light(strength):
+    """One check for the colour and the environment image alike (issue 31: −3 on an
+    image made SH of −21, black hair and no message)."""
+    sky = np.full((8, 16, 3), 0.5)
+    with pytest.raises(world.WorldError, match=r"Background strength .* must be finite and not negative"):
+        world.from_equirect(sky, strength)
+    with pytest.raises(world.WorldError, match=r"Background strength .* must be finite and not negative"):
+        world.from_colour((0.0, 0.0, 0.0), strength)
+    assert world.from_equirect(sky, 0.0).dark and world.from_colour((1, 1, 1), 1e9).sh[0, 0] > 0

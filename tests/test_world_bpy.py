@@ -82,7 +82,10 @@ def test_an_environment_file_through_a_mapping_node(tmp_path):
     np.testing.assert_allclose(packed.sh, w.sh, atol=0.05 * np.abs(w.sh).max())
 
 
-@pytest.mark.parametrize("case", ["missing file", "nan pixels", "sky texture", "linked strength", "mirror ball"])
+@pytest.mark.parametrize(
+    "case",
+    ["missing file", "nan pixels", "sky texture", "linked strength", "mirror ball", "negative hdri", "negative colour"],
+)
 def test_worlds_that_cannot_be_read_fall_back_to_the_colour_with_a_reason(tmp_path, case):
     world = bpy.context.scene.world
     world.color = (0.3, 0.2, 0.1)
@@ -104,6 +107,13 @@ def test_worlds_that_cannot_be_read_fall_back_to_the_colour_with_a_reason(tmp_pa
     elif case == "linked strength":
         tree.links.new(tree.nodes.new("ShaderNodeValue").outputs[0], background.inputs["Strength"])
         reason = "strength is linked"
+    elif case == "negative hdri":  # its SH reached −21 and the hair rendered black, with no word
+        environment(world, bpy.data.images.load(str(write_exr(tmp_path / "sky.exr", band_sky()))), strength=-3.0)
+        reason = "Background strength -3 must be finite and not negative"
+    elif case == "negative colour":  # a black colour gave 0 × −3 = 0 and passed
+        background.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+        background.inputs["Strength"].default_value = -3.0
+        reason = "Background strength -3 must be finite and not negative"
     else:
         env = environment(world, bpy.data.images.load(str(write_exr(tmp_path / "ball.exr", band_sky()))))
         env.projection = "MIRROR_BALL"

@@ -156,7 +156,7 @@ class Frame(ct.Structure):
         ("scale", ct.c_double),
         *[(n, ct.c_int) for n in ("ortho", "width", "height", "samples", "two_sided", "threads")],
         ("lobe_v", ct.c_double * 4),
-        *[(n, ct.c_double) for n in ("offset", "re_scale")],
+        ("offset", ct.c_double),
         ("background", _D3),
     ]
 
@@ -713,8 +713,8 @@ def frame(
     camera, sizes, look, positions, tangents, normals, faces, uv, spread, alpha, shadow, reflectance, lights, out,
     world=None, world_map=None, fibre_terms=None, fibre_albedo=None,
 ):  # fmt: skip
-    """frame(camera f64[13], (ortho, w, h, samples, two_sided, threads), look f64[9] (v_R, v_TT, v_TRT,
-    v_res, offset, re_scale, background RGB), positions, tangents, normals, faces, uv, spread, alpha, shadow,
+    """frame(camera f64[13], (ortho, w, h, samples, two_sided, threads), look f64[8] (v_R, v_TT, v_TRT,
+    v_res, offset, background RGB), positions, tangents, normals, faces, uv, spread, alpha, shadow,
     reflectance, lights f64[N,16], out, world=None, world_map=None, fibre_terms f64[T, F, 10],
     fibre_albedo f64[T, 10] (the lobes' albedos)): the CPU compositor's frame"""
     f, fin = Frame(), FrameInputs()
@@ -723,11 +723,11 @@ def frame(
     except (TypeError, ValueError, OverflowError):
         raise TypeError("sizes must be (ortho, width, height, samples, two_sided, threads)") from None
     cam = _array(camera, "camera", "d", False, (13,))
-    lk = _array(look, "look", "d", False, (9,))
+    lk = _array(look, "look", "d", False, (8,))
     f.position[:], f.forward[:], f.right[:], f.up[:] = cam[0:3], cam[3:6], cam[6:9], cam[9:12]
     f.scale = cam[12]
-    f.lobe_v[:], f.background[:] = lk[0:4], lk[6:9]
-    f.offset, f.re_scale = lk[4], lk[5]
+    f.lobe_v[:], f.background[:] = lk[0:4], lk[5:8]
+    f.offset = lk[4]
     if not 0 <= f.threads <= 256:
         raise ValueError(f"threads = {f.threads} must be 0 (one a core) to 256")
     held = []

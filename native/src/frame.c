@@ -237,7 +237,7 @@ static int check_frame(const satf_frame *f, const satf_frame_inputs *in, hrirdb_
         for (int k = 0; k < 3; ++k)
             if (!isfinite(numbers[i][k]))
                 return hrirdb_fail(err, HRIRDB_EINVAL, "the camera or appearance holds NaN or Inf");
-    const double scalars[] = {f->scale, f->lobe_v[0], f->lobe_v[1], f->lobe_v[2], f->lobe_v[3], f->re_scale};
+    const double scalars[] = {f->scale, f->lobe_v[0], f->lobe_v[1], f->lobe_v[2], f->lobe_v[3]};
     for (size_t i = 0; i < sizeof scalars / sizeof *scalars; ++i)
         if (!isfinite(scalars[i]) || scalars[i] < 0)
             return hrirdb_fail(err, HRIRDB_EINVAL, "frame setting %zu is not a finite value >= 0", i);
@@ -402,7 +402,7 @@ static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, con
                 double l[3], y[3];
                 const double strength = light_at(L, p, l);
                 shade(f, in, t, l, v, spread, y);
-                double re = f->re_scale * sample(in->reflectance[i], in->map_width, in->map_height, uv[0], uv[1]);
+                double re = sample(in->reflectance[i], in->map_width, in->map_height, uv[0], uv[1]);
                 if (L->shadow && in->shadow)
                     re *= sh;
                 for (int k = 0; k < 3; ++k)
@@ -411,9 +411,8 @@ static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, con
             if (in->world) { /* shadowed by the layers as a casting lamp is */
                 double y[3];
                 shade_world(in, in->world, t, v, y);
-                const double lit = in->world_map ? f->re_scale * sample(in->world_map, in->map_width,
-                                                                        in->map_height, uv[0], uv[1])
-                                                 : 1.0;
+                const double lit =
+                    in->world_map ? sample(in->world_map, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
                 for (int k = 0; k < 3; ++k)
                     rgb[k] += y[k] * sh * lit;
             }

@@ -39,7 +39,6 @@ typedef struct satf_frame {
     int threads;         /* 0: one a core */
     double lobe_v[4];    /* the fibre's longitudinal variances v_R, v_TT, v_TRT, v_res (hrir.fibre) */
     double offset;       /* the cuticle tilt, radians (the node's Offset) */
-    double re_scale;     /* 1 / the DB records' mean reflectance: the maps' reflectance relative to it */
     double background[3];
 } satf_frame;
 

@@ -149,8 +149,8 @@ static int scratch_alloc(scratch *w, const satf_update *u, const satf_update_map
 }
 
 /* One record per light at the job's neighbours and these angles, into the
- * tile rows `at` (and `also`, when >= 0): α once, re = e / α times the share
- * lit, the world's light repeated over the record's pixels. */
+ * tile rows `at` (and `also`, when >= 0): α once, re the share lit where α shows,
+ * the world's light repeated over the record's pixels. */
 static int write_record(const run_ctx *c, const scratch *w, const job *jb, const hrirdb_corners *corners,
                         const float *phi, const double *lit)
 {
@@ -172,14 +172,13 @@ static int write_record(const run_ctx *c, const scratch *w, const job *jb, const
         }
         if (!u->n_lights)
             break;
-        /* re = e / α (0 where α is at the floor) times the share lit; divided everywhere and
-         * then chosen, so the loop has no branch and is vectorized */
+        /* re = the share of the light reaching the texel where its α is above the floor, 0
+         * elsewhere (hrir.satf.lit_texels: the fibre shades the strands, the records' e is
+         * not read); chosen without a branch, so the loop is vectorized */
         float *re = w->reflectance + (size_t)n * w->tile + at;
         const float share = lit[n] < 0 ? 1.0f : (float)lit[n]; /* all of it: × 1 leaves every bit */
-        for (uint32_t j = 0; j < P; ++j) {
-            const float q = e[j] / (an[j] > ALPHA_FLOOR ? an[j] : ALPHA_FLOOR), r = an[j] <= ALPHA_FLOOR ? 0.0f : q;
-            re[j] = r * share;
-        }
+        for (uint32_t j = 0; j < P; ++j)
+            re[j] = an[j] <= ALPHA_FLOOR ? 0.0f : share;
         if (also >= 0)
             memcpy(re + (also - (int64_t)at), re, sizeof(float) * P);
     }

@@ -56,7 +56,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     f.threads = 1 + next_byte(&r) % 3;
     for (int p = 0; p < 4; ++p)
         f.lobe_v[p] = next_float(&r);
-    f.offset = next_float(&r), f.re_scale = next_float(&r);
+    f.offset = next_float(&r);
     double terms[3 * 4 * 10], albedo[3 * 10]; /* a small fibre slice, values as the bytes say */
     for (int k = 0; k < 3 * 4 * 10; ++k)
         terms[k] = next_float(&r);

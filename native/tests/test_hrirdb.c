@@ -690,7 +690,6 @@ static void frame_setup(satf_frame *f, int samples)
     f->ortho = 1;
     f->width = 8, f->height = 4, f->samples = samples, f->two_sided = 1;
     f->lobe_v[0] = f->lobe_v[1] = f->lobe_v[2] = f->lobe_v[3] = 1.0;
-    f->re_scale = 1.0;
 }
 
 /* A slice that only the residual lights: Ā_res = 2π, so S̄ = M_res (v = 1). */
