@@ -16,13 +16,20 @@ NATIVE_SRC := $(wildcard native/src/*.c native/src/*.h native/satf_hair_native/*
 CFLAGS_C  := -std=c11 -Wall -Wextra -Werror -g -ffp-contract=off
 BENCH     ?=
 
-.PHONY: demo test bench study setup native wheels platforms emulators ctest ctest-asan fuzz-smoke fuzz clang lint \
+.PHONY: demo test check bench study setup native wheels platforms emulators ctest ctest-asan fuzz-smoke fuzz clang lint \
         format pytest extension clean
 
 demo: $(PKG)
 	$(PY) -m satf_hair demo --output out
 
 test: $(NATIVE) ctest ctest-asan platforms fuzz-smoke lint pytest
+
+# The quick loop for contributors (about a minute here once set up): ruff, the plain C suite, the
+# tests that need no Blender, and a smoke of the bpy tier. `make test` stays the gate.
+SMOKE := tests/test_world_bpy.py tests/test_import_groom.py tests/test_batch.py
+check: $(PKG) lint ctest
+	$(PY) -m pytest -m "not bpy" --deselect tests/test_platform.py
+	$(PY) -m pytest -m bpy $(SMOKE)
 
 bench: $(PKG)
 	$(PY) bench/run.py $(BENCH)

@@ -40,7 +40,7 @@ import numpy as np
 from . import lighting, native
 from . import world as hrir_world
 from .lights import PACKED
-from .satf import Maps
+from .maps import Maps
 from .scene import Camera, Light
 from .shells import Shells, at_levels
 
@@ -64,7 +64,7 @@ def _bucket(extent: np.ndarray) -> np.ndarray:
     return 2 ** np.ceil(np.log2(np.maximum(extent, 1))).astype(np.int64)
 
 
-def _fragments(camera: Camera, pos: np.ndarray, tri_v: np.ndarray, two_sided: bool = True):
+def fragments(camera: Camera, pos: np.ndarray, tri_v: np.ndarray, two_sided: bool = True):
     """Pixel ids, triangle ids and perspective-correct barycentrics of every
     covered pixel centre, of front faces (and back faces if two_sided).
 
@@ -203,7 +203,7 @@ def _numpy_frame(
     fine = camera
     if samples > 1:
         fine = dataclasses.replace(camera, width=camera.width * samples, height=camera.height * samples)
-    sub, tri, bary = _fragments(fine, pos, tri_v, two_sided)
+    sub, tri, bary = fragments(fine, pos, tri_v, two_sided)
     group = None
     if samples > 1:
         # one shading point per (pixel, triangle): the centroid of its covered sub-samples

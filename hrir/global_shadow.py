@@ -23,8 +23,8 @@ import numpy as np
 
 from . import native as hrir_native
 from .reference import model_of
-from .satf import SectorAxes, sector_axes
 from .scene import Light
+from .sectors import SectorAxes, sector_axes
 from .shells import Shells, layer_radii
 
 KEEP = 4  # transmittances kept (one a light of the planner's simulated lights, MAX_SIMULATED_LIGHTS)

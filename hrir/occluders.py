@@ -22,6 +22,7 @@ import hashlib
 
 import numpy as np
 
+from .composite import fragments  # the CPU compositor's rasterizer
 from .scene import Camera, Light
 
 RESOLUTION = 256  # depth-map texels a side
@@ -76,11 +77,9 @@ def _view_from(light: Light, centre: np.ndarray, radius: float, occluders: Occlu
 
 def depth_map(view: Camera, occluders: Occluders) -> np.ndarray:
     """Per texel the view depth of the occluder surface nearest the light (inf: none)."""
-    from .composite import _fragments  # the CPU compositor's rasterizer
-
     pos = occluders.triangles.reshape(-1, 3)
     tri = np.arange(len(pos)).reshape(-1, 3)
-    pixel, which, bary = _fragments(view, pos, tri, two_sided=True)
+    pixel, which, bary = fragments(view, pos, tri, two_sided=True)
     _, depth = view.project(pos)
     z = np.einsum("fk,fk->f", bary, depth[tri[which]])
     out = np.full(view.width * view.height, np.inf)

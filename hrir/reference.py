@@ -40,8 +40,10 @@ import numpy as np
 
 from . import lighting
 from .composite import front_to_back
+from .occluders import visibility
 from .scene import Camera, Light
 from .tracer import GRAD_FLOOR
+from .world import directions
 
 CROSS_STEPS = 16  # steps through one strand's Gaussian along a ray
 REACH = 3.0  # a strand's Gaussian is cut at 3 σ
@@ -322,8 +324,6 @@ def world_as_lights(world, count: int = WORLD_DIRECTIONS) -> list[Light]:
     the reference integrates the world with, each direction shadowed exactly as a
     lamp is. Not exact for a sharp highlight (the lobe falls between directions);
     the study reads it with that in mind."""
-    from .world import directions
-
     dirs, _ = directions(world, count)
     radiance = np.maximum(world.radiance(dirs), 0.0)  # count x 3
     peak = radiance.max(axis=1)
@@ -378,8 +378,6 @@ def render_once(
             tau = _shadow_lookup(model, seg, light, bounds, shadow_resolution, where, on=k)
             y *= np.exp(-look.k_shadow * tau)[:, None]
         if occluders is not None and len(occluders) and light.shadow:
-            from .occluders import visibility
-
             y *= visibility(light, where, centre, radius, occluders)[:, None]
         colour += y
     if alpha is None:

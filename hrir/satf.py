@@ -35,137 +35,16 @@ import numpy as np
 from . import coverage, native
 from . import shadow as hrir_shadow
 from . import world as hrir_world
-from .effects import MAX_LIGHTS as MAX_SIMULATED_LIGHTS
+from .global_shadow import GlobalShadow
+from .hidden import HiddenSections
+from .maps import IMAGE_LAYOUT, IMAGE_LIGHTS, Images, Maps  # noqa: F401 (IMAGE_LAYOUT: operators/online.py reads it here)
+from .occluders import visibility
 from .scene import Camera, Light
-from .shells import Shells, hsv_texels, layer_radii
+from .sectors import TWO_PI, azimuths, sector_axes
+from .shells import Shells, hsv_texels
 
-TWO_PI = 2.0 * np.pi
 MAX_LIGHTS = native.ext.MAX_LIGHTS  # the native update's (native/src/update.h; the fallback names the same)
 BACKENDS = ("native", "numpy")
-
-
-@dataclasses.dataclass(eq=False)
-class Maps:
-    """Atlases over every shell layer (H x W float32, row 0 at the bottom, as
-    Blender images and UV v = 0 are)."""
-
-    alpha: np.ndarray  # α of eq. 13–14, seen from the camera
-    reflectance: list[np.ndarray]  # re per light (e / α of the records), in the order of `lights`
-    shadow: np.ndarray | None  # eq. 12 from the α atlas; None when no light casts shadows
-    lights: list[str]
-    uniform: float  # fraction of HSVs that passed eq. 6
-    lookups: int  # records looked up in all
-    seconds: dict  # per stage
-    world: np.ndarray | None = None  # the world's light reaching each texel (its shadows x the records' mean)
-    backend: str = "numpy"  # which made them: "native" or "numpy" (MapBuilder.backend)
-    images: Images | None = None  # the RGBA images whose channels these arrays are (views), if any
-    skipped: int = 0  # clusters out of view whose texels were kept as they were (update's cull)
-    levels: tuple | None = None  # clusters at each level of detail of their records (update's lod), or None
-    # uint8 C: each cluster's level whose rows its maps fill, the mesh to show (lod), or None: every one at 0
-    cluster_levels: np.ndarray | None = None
-    culled: np.ndarray | None = None  # bool C: the clusters whose texels were kept (cull), or None
-    hidden: int = 0  # sections of clusters in view it cannot see: behind hair or out of frame (cull; hrir.hidden)
-
-
-IMAGE_LIGHTS = MAX_SIMULATED_LIGHTS  # light slots the two images hold: the lights the planner simulates
-IMAGE_LAYOUT = 2  # the images' layout version (materials made for another are remade)
-
-
-@dataclasses.dataclass(eq=False)
-class Images:
-    """The two RGBA float images the Blender material samples (operators/material.py),
-    as one buffer each, height x width x 4 with row 0 at the bottom: `opacity`
-    holds α (R), the self-shadow (G; 1 without one), the world's light reaching
-    the texel (B; 1 without a world) and light slot 0's reflectance (A);
-    `reflectance` slots 1..3 (R, G, B), needed only with two lights or more.
-    The native update writes the maps straight into these channels, so an
-    upload is one copy an image, and one image for one light."""
-
-    opacity: np.ndarray
-    reflectance: np.ndarray | None = None  # made when a second light first needs it
-    written: tuple = (0, False, False)  # (lights, shadow, world) the last update wrote
-
-    @classmethod
-    def new(cls, height: int, width: int) -> Images:
-        opacity = np.zeros((height, width, 4), np.float32)
-        opacity[..., 1:3] = 1.0
-        return cls(opacity)
-
-    def channel(self, slot: int) -> tuple[np.ndarray, int]:
-        """(buffer, channel) of a light slot's reflectance."""
-        if not 0 <= slot < IMAGE_LIGHTS:
-            raise ValueError(f"light slot {slot}: the images hold {IMAGE_LIGHTS}")
-        if slot == 0:
-            return self.opacity, 3
-        if self.reflectance is None:
-            self.reflectance = np.zeros(self.opacity.shape, np.float32)
-        return self.reflectance, slot - 1
-
-    def ready_for(self, lights: int, shadow: bool, world: bool) -> None:
-        """Channels the last update wrote and this one will not go back to their
-        defaults (0 reflectance, 1 shadow and world light)."""
-        was_lights, was_shadow, was_world = self.written
-        for slot in range(lights, was_lights):
-            buffer, c = self.channel(slot)
-            buffer[..., c] = 0.0
-        if was_shadow and not shadow:
-            self.opacity[..., 1] = 1.0
-        if was_world != world:  # the atlas padding as the maps' own: 0 with a world
-            self.opacity[..., 2] = 0.0 if world else 1.0
-        self.written = (lights, shadow, world)
-
-    def hold(self, maps: Maps) -> None:
-        """Maps made in arrays of their own (the numpy backend) into these
-        channels, as the native update writes them (at most IMAGE_LIGHTS lights)."""
-        self.ready_for(min(len(maps.reflectance), IMAGE_LIGHTS), maps.shadow is not None, maps.world is not None)
-        for slot, re in enumerate(maps.reflectance[:IMAGE_LIGHTS]):
-            buffer, channel = self.channel(slot)
-            buffer[..., channel] = re
-        self.opacity[..., 0] = maps.alpha
-        if maps.shadow is not None:
-            self.opacity[..., 1] = maps.shadow
-        if maps.world is not None:
-            self.opacity[..., 2] = maps.world  # the world's light reaching the texel
-
-
-@dataclasses.dataclass(eq=False)
-class SectorAxes:
-    """Centres and local axes of every generalized sector: C x L x S x U x 3 (the geometry's axis order)."""
-
-    centres: np.ndarray
-    e_s: np.ndarray
-    e_t: np.ndarray
-
-
-def sector_axes(shells: Shells) -> SectorAxes:
-    """Sector centres (mid radius of the layer, mid arc) and their (s, t) axes."""
-    radii = layer_radii(shells.layers, shells.v_core)
-    v = 0.5 * (radii[:-1] + radii[1:])  # L
-    u = (np.arange(shells.sectors) + 0.5) * TWO_PI / shells.sectors  # U
-    a, b, theta = (shells.section_profile[..., i][:, None, :, None] for i in range(3))  # C x 1 x S x 1
-    phase = theta + u[None, None, None, :]
-    cos, sin = np.cos(phase), np.sin(phase)
-    tan, r, s = (shells.section_frames[:, :, i][:, None, :, None, :] for i in range(3))
-    radial = (a * cos)[..., None] * r + (b * sin)[..., None] * s  # C x 1 x S x U x 3
-    centres = shells.section_points[:, None, :, None, :] + v[None, :, None, None, None] * radial
-    e_t = radial / np.maximum(np.linalg.norm(radial, axis=-1, keepdims=True), 1e-300)
-    e_s = np.cross(tan, e_t)
-    e_s /= np.maximum(np.linalg.norm(e_s, axis=-1, keepdims=True), 1e-300)
-    shape = (*centres.shape[:-1], 3)
-    return SectorAxes(
-        centres, np.ascontiguousarray(np.broadcast_to(e_s, shape)), np.ascontiguousarray(np.broadcast_to(e_t, shape))
-    )
-
-
-def azimuths(axes: SectorAxes, towards: np.ndarray) -> np.ndarray:
-    """φ ∈ (−π, π] of unit directions in each sector's plane: one per sector
-    (C x L x S x U x 3), or one direction (3,) for all (a sun, an orthographic view)."""
-    if np.ndim(towards) == 1:
-        x, y = axes.e_s @ towards, axes.e_t @ towards
-    else:
-        x = np.einsum("...i,...i->...", towards, axes.e_s)
-        y = np.einsum("...i,...i->...", towards, axes.e_t)
-    return np.arctan2(y, x)  # the look-ups take any angle
 
 
 def _towards(source, centres: np.ndarray) -> np.ndarray:
@@ -298,8 +177,6 @@ class MapBuilder:
         """The groom's hrir.global_shadow.GlobalShadow, made on first use and kept
         while the hair is (`moved` drops it): the planner's global shadows read it."""
         if self._through is None:
-            from .global_shadow import GlobalShadow  # it builds on this module
-
             self._through = GlobalShadow(self._density_shells(), self.db.params, axes=self.axes)
         return self._through
 
@@ -327,8 +204,6 @@ class MapBuilder:
         front (hrir.hidden), or None where the hair is too thin for the view
         buffer to pay (HiddenSections.worth_drawing)."""
         if self._hidden is None:
-            from .hidden import HiddenSections  # it builds on hrir.global_shadow, which builds on this module
-
             self._hidden = HiddenSections(self._density_shells(), self.sector_alpha(), self.db.params)
         return self._hidden.hidden(camera) if self._hidden.worth_drawing else None
 
@@ -404,8 +279,6 @@ class MapBuilder:
         """The fraction of `light` past the occluders at every sector centre (flat);
         kept per lamp while it, the occluders and the hair are the same (a camera
         move does not rasterize them again)."""
-        from .occluders import visibility
-
         key = (light.kind, *np.round(np.concatenate([light.position, light.direction]), 9), occluders.key())
         cache = self._occlusion
         if key in cache:

@@ -29,8 +29,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 NAME, VERSION = "satf_hair_native", "0.2.0"
-SOURCES = [HERE / "src" / f"{n}.c" for n in ("sector", "trace", "threads", "build", "index", "file", "frame", "fibre")]
-SOURCES += [HERE / "src" / f"{n}.c" for n in ("update", "global_shadow", "hidden", "platform", "abi")]
+SOURCES = [HERE / "src" / f"{n}.c" for n in ("sector", "trace", "threads", "layout", "build", "index", "file", "frame")]
+SOURCES += [HERE / "src" / f"{n}.c" for n in ("fibre", "update", "global_shadow", "hidden", "platform", "abi")]
 # -ffp-contract=off: no a * b + c fused where the target has FMA (arm64 always does): the
 # native update and frame stay bit-identical to their numpy oracles on every platform.
 FLAGS = ["-std=c11", "-O3", "-fno-math-errno", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror"]

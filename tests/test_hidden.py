@@ -145,7 +145,7 @@ def fragment_transmittance(sh, maps, camera):
     (eq. 14: Π (1 − α) of the fragments in front on its pixel)."""
     pos = sh.positions.reshape(-1, 3).astype(np.float64)
     tri_v, tri_c = composite._triangles(sh)
-    pix, tri, bary = composite._fragments(camera, pos, tri_v, True)
+    pix, tri, bary = composite.fragments(camera, pos, tri_v, True)
     uv = np.einsum("fk,fki->fi", bary, sh.uv.reshape(-1, 2).astype(np.float64)[tri_c[tri]])
     where = np.einsum("fk,fki->fi", bary, pos[tri_v[tri]])
     alpha = np.clip(composite.sample(maps.alpha, uv), 0.0, 1.0)
