@@ -90,39 +90,79 @@ def plan(
     """Decide what runs. `animated` says which of "camera", "lights", "hair" move
     over the frame range (absent: nothing moves); `eye` is the camera position
     (for which lights are behind the hair); `world` an hrir.world.World (None:
-    none); `occluders` how many triangles of other objects cast shadows."""
+    none); `occluders` how many triangles of other objects cast shadows. Each
+    decision is one step below, in the order the panel lists them."""
     look = look or Appearance()
     toggles = toggles or Toggles()
-    moving = sorted(k for k, v in (animated or {}).items() if v)
     decisions = []
-    used: list[Light] = []
+    used = _lights_used(lights, hair_centre, hair_radius, toggles, decisions)
+    lit_by_world = _world_lights(world, toggles, decisions)
+    shadow = _self_shadow(used, lit_by_world, look, toggles, decisions)
+    moving = sorted(k for k, v in (animated or {}).items() if v)
+    why = (
+        f"{', '.join(moving)} move(s) over the frame range"
+        if moving
+        else "camera, lights and hair are static: maps made once"
+    )
+    decisions.append(Decision("maps every frame", bool(moving), why))
+    through = _global_shadows(used, look, toggles, eye, hair_centre, decisions)
+    world_through = lit_by_world and _world_through(look, toggles, decisions)
+    occluded = _occluded(used, occluders, hair_centre, hair_radius, decisions)
+    adjusted = dataclasses.replace(look, k_shadow=look.k_shadow if shadow else 0.0)
+    return Plan(
+        used,
+        shadow,
+        bool(moving),
+        adjusted,
+        decisions,
+        frozenset(through),
+        world if lit_by_world else None,
+        frozenset(occluded),
+        world_through,
+    )
+
+
+def _lights_used(lights, hair_centre, hair_radius, toggles: Toggles, decisions: list) -> list[Light]:
+    """The lights simulated, in the scene's order: those that reach the hair, the
+    MAX_LIGHTS strongest of them."""
     if not toggles.lighting:
         decisions.append(Decision("lighting", False, "switched off: the hair shows its opacity only"))
-    elif not lights:
+        return []
+    if not lights:
         decisions.append(Decision("lighting", False, "no light in the scene: no lighting or shadow maps"))
-    else:
-        reach = {id(li): reaches(li, hair_centre, hair_radius) for li in lights}
-        used = [li for li in lights if reach[id(li)][0]]
-        if len(used) > MAX_LIGHTS:
-            used = sorted(used, key=lambda li: -float(li.strength * np.max(li.colour)))[:MAX_LIGHTS]
-        for light in lights:
-            ok, why = reach[id(light)]
-            if ok and light not in used:
-                ok, why = False, f"only the {MAX_LIGHTS} strongest lights are simulated"
-            decisions.append(Decision(f"light '{light.name}'", ok, why))
-        used = [li for li in lights if li in used]  # the scene's order
-        decisions.append(Decision("lighting", bool(used), f"{len(used)} light(s) reach the hair"))
-    lit_by_world = False
+        return []
+    reach = {id(li): reaches(li, hair_centre, hair_radius) for li in lights}
+    used = [li for li in lights if reach[id(li)][0]]
+    if len(used) > MAX_LIGHTS:
+        used = sorted(used, key=lambda li: -float(li.strength * np.max(li.colour)))[:MAX_LIGHTS]
+    for light in lights:
+        ok, why = reach[id(light)]
+        if ok and light not in used:
+            ok, why = False, f"only the {MAX_LIGHTS} strongest lights are simulated"
+        decisions.append(Decision(f"light '{light.name}'", ok, why))
+    used = [li for li in lights if li in used]  # the scene's order
+    decisions.append(Decision("lighting", bool(used), f"{len(used)} light(s) reach the hair"))
+    return used
+
+
+def _world_lights(world, toggles: Toggles, decisions: list) -> bool:
+    """Whether the world's light is simulated."""
     if world is None or world.dark:
         decisions.append(Decision("world light", False, "the world is black" if world is not None else "no world"))
-    elif not toggles.lighting:
+        return False
+    if not toggles.lighting:
         decisions.append(Decision("world light", False, "lighting is switched off"))
-    else:
-        lit_by_world = True
-        note = f"; {world.note}" if world.note else ""
-        decisions.append(Decision("world light", True, f"radiance from the world's {world.source}{note}"))
+        return False
+    note = f"; {world.note}" if world.note else ""
+    decisions.append(Decision("world light", True, f"radiance from the world's {world.source}{note}"))
+    return True
+
+
+def _self_shadow(used, lit_by_world: bool, look: Appearance, toggles: Toggles, decisions: list) -> bool:
+    """Whether eq. 12's self-shadow map is made: a simulated light casts shadows
+    (the world's light is shadowed by the layers as a casting lamp's is)."""
     casting = [repr(li.name) for li in used if li.shadow]
-    if lit_by_world:  # the world's light is shadowed by the layers as a casting lamp's is
+    if lit_by_world:
         casting.append("the world's light")
     if not used and not lit_by_world:
         shadow, why = False, "no light is simulated"
@@ -138,16 +178,11 @@ def plan(
     for light in used:
         if not light.shadow and shadow:
             decisions.append(Decision(f"shadow of '{light.name}'", False, "its shadows are off"))
-    per_frame = bool(moving)
-    decisions.append(
-        Decision(
-            "maps every frame",
-            per_frame,
-            f"{', '.join(moving)} move(s) over the frame range"
-            if moving
-            else "camera, lights and hair are static: maps made once",
-        )
-    )
+    return shadow
+
+
+def _global_shadows(used, look: Appearance, toggles: Toggles, eye, hair_centre, decisions: list) -> set:
+    """The simulated lights (their numbers) whose global shadows are made."""
     through = set()
     for n, light in enumerate(used):
         if not (light.shadow and toggles.shadows and look.k_shadow > 0):
@@ -166,15 +201,24 @@ def plan(
         if on:
             through.add(n)
         decisions.append(Decision(f"global shadow of '{light.name}'", on, why))
-    world_through = False
-    if lit_by_world:
-        if not (toggles.shadows and look.k_shadow > 0):
-            why = "self-shadows are off" if not toggles.shadows else "k_shadow is 0"
-        elif toggles.global_shadows == "off":
-            why = "switched off"
-        else:
-            world_through, why = True, "light from every direction passes through the hair"
-        decisions.append(Decision("global shadow of the world", world_through, why))
+    return through
+
+
+def _world_through(look: Appearance, toggles: Toggles, decisions: list) -> bool:
+    """Whether the world's light goes through the global shadows (a world lights the hair)."""
+    on = False
+    if not (toggles.shadows and look.k_shadow > 0):
+        why = "self-shadows are off" if not toggles.shadows else "k_shadow is 0"
+    elif toggles.global_shadows == "off":
+        why = "switched off"
+    else:
+        on, why = True, "light from every direction passes through the hair"
+    decisions.append(Decision("global shadow of the world", on, why))
+    return on
+
+
+def _occluded(used, occluders: int, hair_centre, hair_radius, decisions: list) -> set:
+    """The simulated lights (their numbers) that other objects' shadows are made for."""
     occluded = set()
     for n, light in enumerate(used):
         if not light.shadow:
@@ -187,18 +231,7 @@ def plan(
             occluded.add(n)
             why = f"{occluders} triangles of other objects may block it"
         decisions.append(Decision(f"shadows of other objects from '{light.name}'", n in occluded, why))
-    adjusted = dataclasses.replace(look, k_shadow=look.k_shadow if shadow else 0.0)
-    return Plan(
-        used,
-        shadow,
-        per_frame,
-        adjusted,
-        decisions,
-        frozenset(through),
-        world if lit_by_world else None,
-        frozenset(occluded),
-        world_through,
-    )
+    return occluded
 
 
 def _behind(eye: np.ndarray, light: Light, centre: np.ndarray) -> bool:

@@ -32,7 +32,8 @@ def status() -> str:
     """One line for the panel and the log: which implementation runs and, if not the native one, why."""
     if AVAILABLE:
         return "native library loaded"
-    return f"native library not available ({PROBLEM}); running on numpy: slower, same results"
+    same = "the same maps and frames (sections hidden behind hair are made, not skipped)"
+    return f"native library not available ({PROBLEM}); running on numpy: slower, {same}"
 
 
 def frame(camera, sizes, look, mesh, maps, lights, out, world=None, world_map=None, fibre=None) -> np.ndarray:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import itertools
 import time
 
@@ -41,7 +42,7 @@ from .maps import IMAGE_LAYOUT, IMAGE_LIGHTS, Images, Maps  # noqa: F401 (IMAGE_
 from .occluders import visibility
 from .scene import Camera, Light
 from .sectors import TWO_PI, azimuths, sector_axes
-from .shells import Shells, hsv_texels
+from .shells import Shells, hsv_texels, kept_sections
 
 MAX_LIGHTS = native.ext.MAX_LIGHTS  # the native update's (native/src/update.h; the fallback names the same)
 BACKENDS = ("native", "numpy")
@@ -358,27 +359,29 @@ class MapBuilder:
         `occluded_lights` by the other objects between them. With a `world`
         (hrir.world.World) the world atlas holds how much of its light reaches
         each texel (world_visibility).
-        `into`: an earlier Maps of this builder whose arrays the native backend
-        fills again (no new memory to fault in; that Maps then shows the new
-        maps), or Images of the atlas' size to write the maps into as channels
+        `into`: an earlier Maps of this builder whose arrays the update fills
+        again (no new memory to fault in; that Maps then shows the new maps),
+        or Images of the atlas' size to write the maps into as channels
         (at most IMAGE_LIGHTS lights). `cull`: clusters the camera cannot see
         (Camera.sees_spheres on their bounding spheres) keep their texels as
-        they are, `into`'s last maps (Maps.skipped counts them; the native
-        backend's alone), and so do the rows of sections hidden behind the
+        they are, `into`'s last maps (Maps.skipped counts them, Maps.culled
+        names them), and so do the rows of sections hidden behind the
         hair in front with those beside them (hidden_sections; Maps.hidden;
         looked for where FINE_SHARE of the clusters keep every section).
         `lod`: a cluster whose sections are a few pixels long on screen gets
         records for every 2nd or 4th section only, written in order to its
         tile's first rows, where its level mesh samples them
         (lod_levels, hrir.shells.level_mesh; Maps.levels counts the clusters at
-        each, Maps.cluster_levels names them; native alone); `coarser` raises
+        each, Maps.cluster_levels names them); `coarser` raises
         every cluster's level by that many, at most to the coarsest (the
         viewport's maps while its view moves, operators/viewport.py); `shown`
         (uint8 per cluster, with lod: the level of the mesh each cluster
         shows) has the maps fill that level's rows, records made at no finer
         a level and lerped between (eq. 7), so no mesh need change
-        (Maps.cluster_levels is `shown`). The backend is the builder's (`backend`);
-        `path_length` is the numpy oracle's alone, and runs there."""
+        (Maps.cluster_levels is `shown`). The backend is the builder's (`backend`):
+        both make the same maps of the same rows (the numpy oracle's
+        arithmetic, _numpy_maps); `path_length` is the numpy oracle's alone,
+        and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
         if len(lights) > MAX_LIGHTS:
@@ -405,20 +408,18 @@ class MapBuilder:
             world_lit = self.world_visibility(world, shading, occluders, k_through)
         seconds = {"shadows_of_objects": time.perf_counter() - start}
         args = (camera, lights, float(kappa), shares, world_lit, form, float(k_shadow))
+        skip = ~camera.sees_spheres(*self.cluster_spheres) if cull else None
+        levels = self._record_levels(camera, coarser, shown) if lod else None
+        # [measured] hidden rows pay for the view buffer where the clusters keep every section:
+        # at 1080p (all at level 0) 100 K strands' update 344 vs 371 ms; at 256², half at level 1,
+        # 333 vs 304; coarser records filling level 0's rows (a moving view's), 214 vs 218
+        fine = levels is None or float((levels == 0).mean()) >= FINE_SHARE
+        hidden = self.hidden_sections(camera) if cull and fine else None
+        views = (into, skip, levels, hidden, shown)  # both backends: the same rows, the same maps
         if self.backend == "native" and not path_length:
-            skip = ~camera.sees_spheres(*self.cluster_spheres) if cull else None
-            levels = self._record_levels(camera, coarser, shown) if lod else None
-            # [measured] hidden rows pay for the view buffer where the clusters keep every section:
-            # at 1080p (all at level 0) 100 K strands' update 344 vs 371 ms; at 256², half at level 1,
-            # 333 vs 304; coarser records filling level 0's rows (a moving view's), 214 vs 218
-            fine = levels is None or float((levels == 0).mean()) >= FINE_SHARE
-            hidden = self.hidden_sections(camera) if cull and fine else None
-            maps = self._native_maps(*args, into, skip, levels, hidden, shown)
+            maps = self._native_maps(*args, *views)
         else:
-            maps = self._numpy_maps(*args, path_length)
-            if isinstance(into, Images):  # the session's images, as the native update fills them
-                into.hold(maps)
-                maps.images = into
+            maps = self._numpy_maps(*args, *views, path_length=path_length)
         maps.seconds = {**seconds, **maps.seconds}
         return maps
 
@@ -506,6 +507,8 @@ class MapBuilder:
         (alpha, reflectance, shade, world_map), outputs = self._outputs(lights, form, world_lit, into)
         if self._uniform is None:
             self._uniform = np.empty(self.shells.hsv_count, np.uint8)
+        if hidden is not None:  # a cluster hidden whole gets no eq. 6 (untested: not uniform), not the last update's
+            self._uniform.fill(0)
         sh = self.shells
         sources = [_source(light) for light in lights]
         lookups = native.update(
@@ -537,7 +540,6 @@ class MapBuilder:
             mesh_level=mesh_level,
             **outputs,
         )
-        skipped = 0 if skip is None else int(skip.sum())
         computed = self._uniform if skip is None else self._uniform.reshape(sh.clusters, -1)[~skip].ravel()
         return Maps(
             alpha,
@@ -550,11 +552,7 @@ class MapBuilder:
             world_map,
             backend="native",
             images=into if isinstance(into, Images) else None,
-            skipped=skipped,
-            levels=tuple(np.bincount(levels, minlength=LEVELS).tolist()) if levels is not None else None,
-            cluster_levels=levels if mesh_level is None else mesh_level,
-            culled=skip,
-            hidden=0 if hidden is None else int(hidden[~skip].sum() if skip is not None else hidden.sum()),
+            **_view_fields(skip, levels, hidden, mesh_level),
         )
 
     def _standing(self, sources) -> list:
@@ -577,46 +575,72 @@ class MapBuilder:
         self._light_phi, self._last_lights = kept, frozenset(sources)
         return [kept.get(key) for key in sources]
 
-    def _numpy_maps(self, camera, lights, kappa, shares, world_lit, form, k_shadow, path_length) -> Maps:
-        """The numpy oracle of the update, stage by stage: angles, eq. 6 and
-        the records each HSV needs, the blended records into the atlases, eq. 12."""
+    def _numpy_maps(
+        self,
+        camera,
+        lights,
+        kappa,
+        shares,
+        world_lit,
+        form,
+        k_shadow,
+        into=None,
+        skip=None,
+        levels=None,
+        hidden=None,
+        mesh_level=None,
+        path_length=False,
+    ) -> Maps:
+        """The numpy oracle of the update, stage by stage: the rows of every
+        cluster's tile this view writes and what each shows (_tiles: levels of
+        detail, culling, hidden sections), angles, eq. 6 and the records those
+        rows need, the blended records into the atlases (a row between two
+        record sections their lerp, eq. 7), eq. 12; the rows not written keep
+        `into`'s texels (_kept)."""
         clock = {"start": time.perf_counter()}
+        tiles = self._tiles(skip, levels, hidden, mesh_level)
         phis = self._angles(camera, lights)
         clock["azimuths"] = time.perf_counter()
-        rows = self._records_needed(phis, kappa)
+        rows = self._records_needed(phis, kappa, tiles)
         clock["uniformity"] = time.perf_counter()
-        reflectance, alpha = [], None
-        for n in range(max(1, len(lights))):
+        alpha, reflectance, world_map = None, [], None
+        for n in range(max(1, len(lights)) if len(rows.ids) else 0):  # no record: no row written
             _, a = self.db.blend(rows.ids, rows.weights, rows.angle(phis[0]), rows.angle(phis[1 + n]))
             if alpha is None:
                 if path_length:
                     a = self._longer_paths(a, camera, rows.top_u, rows.bot_u, rows.need)
-                alpha = self._atlas(a, rows.of_sector)  # α does not depend on the light (eq. 5)
+                alpha = self._atlas(rows.shown(a), rows.of_row)  # α does not depend on the light (eq. 5)
             if lights:
                 re = lit_texels(a)
                 if shares[n] is not None:
                     re *= rows.per_row(shares[n])[:, None]
-                reflectance.append(self._atlas(re, rows.of_sector))
-        world_map = None
-        if world_lit is not None:
+                reflectance.append(self._atlas(rows.shown(re), rows.of_row))
+        if world_lit is not None and alpha is not None:
             # one value a record, each repeated over its P pixels (the innermost axis)
-            world_map = np.repeat(
-                self._atlas(rows.per_row(world_lit)[:, None], rows.of_sector), self.db.params.pixels, 1
-            )
+            world = rows.shown(rows.per_row(world_lit))[:, None]
+            world_map = np.repeat(self._atlas(world, rows.of_row), self.db.params.pixels, 1)
         clock["lookups_and_maps"] = time.perf_counter()
-        shade = hrir_shadow.self_shadow(alpha, self.shells.layers, k_shadow, form) if form else None
+        shade = None
+        if form and alpha is not None:
+            shade = hrir_shadow.self_shadow(alpha, self.shells.layers, k_shadow, form)
         clock["shadow"] = time.perf_counter()
+        made = (alpha, reflectance, shade, world_map)
+        alpha, reflectance, shade, world_map = self._kept(lights, form, world_lit, into, tiles.written, made)
+        clock["kept"] = time.perf_counter()
         stages = list(clock)
+        uniform = rows.uniform if skip is None else rows.uniform.reshape(self.shells.clusters, -1)[~skip]
         return Maps(
             alpha,
             reflectance,
             shade,
             [light.name for light in lights],
-            float(rows.uniform.mean()),
+            float(uniform.mean()) if uniform.size else 1.0,
             len(rows.ids) * max(1, len(lights)),
             {b: clock[b] - clock[a] for a, b in itertools.pairwise(stages)},
             world_map,
             backend="numpy",
+            images=into if isinstance(into, Images) else None,
+            **_view_fields(skip, levels, hidden, mesh_level),
         )
 
     def _angles(self, camera, lights) -> list[np.ndarray]:
@@ -627,40 +651,137 @@ class MapBuilder:
             phis.append(np.zeros_like(phis[0]))
         return phis
 
-    def _records_needed(self, phis, kappa) -> _Rows:
-        """Eq. 6 and the record each sector's row shows: a uniform HSV's one at
-        its mean parameters on the rows it spans (its top row before its
-        bottom, where two uniform HSVs meet), elsewhere the sector's own."""
+    def _tiles(self, skip, levels, hidden, mesh_level) -> _Tiles:
+        """The rows of every cluster's tile an update writes, and what each shows
+        (native/src/update.c: level_step, layout_step, cluster_rows): records at
+        the cluster's level (hrir.shells.kept_sections), rows at its mesh's
+        (`mesh_level`, no finer than its level; its level's without one: the
+        mesh's kept sections in order in the tile's first rows, _level_rows);
+        not written are the rows past those, a row whose section and the
+        mesh's sections beside it are all `hidden` (C x S), and every row of a
+        `skip`ped cluster."""
+        sh = self.shells
+        level = np.zeros(sh.clusters, np.uint8) if levels is None else levels
+        mesh = level if mesh_level is None else np.minimum(mesh_level, level)
+        *rows, keeps_all = _level_table(sh.sections)  # per (level, mesh level): the same rows in every cluster
+        shows, s0, s1, f, has = (r[level, mesh] for r in rows)
+        written = has.copy()
+        if hidden is not None:  # a row is seen where its section or one beside it in the mesh is
+            hid = np.take_along_axis(np.asarray(hidden, bool), shows, 1) | ~has  # past the mesh's rows: none seen
+            h = np.pad(hid, ((0, 0), (1, 1)), constant_values=True)
+            written &= ~(h[:, :-2] & h[:, 1:-1] & h[:, 2:])
+        if skip is not None:
+            written &= ~skip[:, None]
+        full = keeps_all[level]
+        own = np.where(full[:, None], written, False)  # full detail: the rows written, before eq. 6
+        c, i = np.nonzero(written & ~full[:, None])  # coarser: the record sections about the rows written
+        own[c, s0[c, i]] = own[c, s1[c, i]] = True
+        return _Tiles(full, written, own, s0, s1, f)
+
+    def _records_needed(self, phis, kappa, tiles: _Tiles) -> _Rows:
+        """Eq. 6 and the record each tile row shows. At full detail, a uniform
+        HSV's record at its mean parameters on the rows it spans (its top row
+        before its bottom, where two uniform HSVs meet), elsewhere the
+        sector's own; eq. 6 is tested where an HSV touches a row written. At a
+        coarser level no HSV is uniform: each record section's sectors have
+        their own, and a row between two record sections shows their lerp."""
+        sh = self.shells
+        shape = (sh.clusters, sh.layers, sh.sections, sh.sectors)
+
+        def per_sector(rows):  # per cluster and tile row -> per sector (or HSV): the same on every layer and sector
+            return np.broadcast_to(rows[:, None, :, None], (*shape[:2], rows.shape[1], shape[3])).ravel()
+
         d2 = self.dtau2.copy()
         for phi in phis:
             d2 += _angle_distance2(phi[self.id_top], phi[self.id_bot])
-        uniform = d2 < kappa * kappa
+        tested = per_sector((tiles.written[:, :-1] | tiles.written[:, 1:]) & tiles.full[:, None])
+        uniform = tested & (d2 < kappa * kappa)
         u_idx = np.flatnonzero(uniform)
         n_uniform = len(u_idx)
-        own = np.ones(len(phis[0]), bool)
+        own = per_sector(tiles.own).copy()
         own[self.id_top[u_idx]] = own[self.id_bot[u_idx]] = False
         need = np.flatnonzero(own)
-        of_sector = np.empty(len(phis[0]), np.int64)  # the record each sector's row shows
+        of_sector = np.zeros(own.size, np.int64)  # the record each sector's row shows (at its own place)
         of_sector[need] = n_uniform + np.arange(len(need))
         of_sector[self.id_bot[u_idx]] = np.arange(n_uniform)
         of_sector[self.id_top[u_idx]] = np.arange(n_uniform)  # a uniform HSV's top row before one's bottom
         ids = np.concatenate([self.mean_ids[u_idx], self.sector_ids[need]])
         weights = np.concatenate([self.mean_w[u_idx], self.sector_w[need]])
-        return _Rows(uniform, self.id_top[u_idx], self.id_bot[u_idx], need, of_sector, ids, weights)
+        # a tile row shows the record of its own sector's row at full detail; at a coarser level those
+        # of the record sections about the section it shows, below and above, and between them their lerp
+        of_row = of_sector.copy()
+        coarse = np.flatnonzero(~tiles.full)
+        sector = np.arange(own.size).reshape(shape)[coarse]  # where their rows lie (flat, the sectors' order)
+        below, above = (
+            of_sector[np.take_along_axis(sector, s[coarse, None, :, None], 2)] for s in (tiles.s0, tiles.s1)
+        )
+        row_f = np.broadcast_to(tiles.f[coarse, None, :, None], sector.shape)
+        between = (row_f > 0) & tiles.written[coarse, None, :, None]
+        of_row[sector] = below
+        of_row[sector[between]] = len(ids) + np.arange(int(between.sum()))
+        return _Rows(
+            uniform, self.id_top[u_idx], self.id_bot[u_idx], need, ids, weights,
+            of_row, below[between], above[between], row_f[between],
+        )  # fmt: skip
+
+    def _kept(self, lights, form, world_lit, into, written, made):
+        """The maps made (alpha, reflectance, shadow, world), as the native update
+        leaves them: in `into`'s arrays where they fit (_outputs), the texels of
+        the tile rows written (C x S) the new maps', every other as it was;
+        without an `into`, where every row is written, the new arrays."""
+        if into is None and made[0] is not None and written.all():
+            return made
+        fields, _ = self._outputs(lights, form, world_lit, into)
+        if made[0] is not None:
+            texels = self._texels(written)
+            (alpha, reflectance, shade, world_map), (new_alpha, new_reflectance, new_shade, new_world) = fields, made
+            olds, news = (alpha, *reflectance, shade, world_map), (new_alpha, *new_reflectance, new_shade, new_world)
+            for old, new in zip(olds, news, strict=True):
+                if old is not None:
+                    np.copyto(old, new, where=texels)
+        return fields
+
+    def _texels(self, rows: np.ndarray) -> np.ndarray:
+        """Per cluster and tile row (C x S, bool) -> per atlas texel (H x W), as
+        hsv_texels lays the tiles out: a row is every layer's and sector's; the
+        padding tiles False."""
+        sh = self.shells
+        cols, tile_rows = sh.atlas
+        grid = np.zeros((tile_rows * cols, sh.sections), bool)
+        grid[: sh.clusters] = rows
+        plane = grid.reshape(tile_rows, cols, sh.sections).transpose(0, 2, 1)  # tile row, section, tile column
+        texels = (sh.layers, tile_rows, sh.sections, cols, self.width // cols)
+        return np.broadcast_to(plane[None, ..., None], texels).reshape(self.height, self.width)
+
+
+@dataclasses.dataclass(eq=False)
+class _Tiles:
+    """The rows of the cluster tiles one update writes (numpy oracle, MapBuilder._tiles)."""
+
+    full: np.ndarray  # per cluster: every section has records of its own (its level keeps them all)
+    written: np.ndarray  # C x S: tile row i is written (on every layer and sector)
+    own: np.ndarray  # C x S: the sections whose sectors get their own records, before eq. 6 takes some
+    s0: np.ndarray  # C x S: the record sections s0 <= s <= s1 about the section s that tile row i shows
+    s1: np.ndarray
+    f: np.ndarray  # C x S float32: s's place between them, (s − s0) / (s1 − s0), 0 at a record section
 
 
 @dataclasses.dataclass(eq=False)
 class _Rows:
     """The records one update blends (numpy oracle): uniform HSVs' first, then
-    the needed sectors', and which record each sector's texel row shows."""
+    the needed sectors', and which record each tile row shows, a row between
+    two record sections (a coarser level) one more: their lerp."""
 
     uniform: np.ndarray  # per HSV: eq. 6 passed
     top_u: np.ndarray  # the top and bottom sectors of the uniform HSVs
     bot_u: np.ndarray
     need: np.ndarray  # the sectors whose own record their row shows
-    of_sector: np.ndarray  # per sector (C x L x S x U): the record its row shows
     ids: np.ndarray  # records x KMAX DB neighbours
     weights: np.ndarray
+    of_row: np.ndarray  # per tile row (C x L x S x U, where its sector's row lies): the record it shows (`shown`)
+    lerp_below: np.ndarray  # per row between two record sections: their records and its place f
+    lerp_above: np.ndarray
+    lerp_f: np.ndarray
 
     def angle(self, phi) -> np.ndarray:
         """Per sector -> per record: a uniform HSV's mean angle (on the circle), a needed sector's own."""
@@ -670,6 +791,58 @@ class _Rows:
     def per_row(self, values) -> np.ndarray:
         """Per sector -> per record: a uniform HSV's mean, a needed sector's own."""
         return np.concatenate([0.5 * (values[self.top_u] + values[self.bot_u]), values[self.need]]).astype(np.float32)
+
+    def shown(self, records: np.ndarray) -> np.ndarray:
+        """Per record -> per record and row between two record sections: after
+        the records, those rows' (1 − f)·below + f·above (eq. 7), in float32
+        as native/src/update.c's lerp rounds it."""
+        if not len(self.lerp_f):
+            return records
+        f = self.lerp_f.reshape(-1, *[1] * (records.ndim - 1))
+        between = (np.float32(1) - f) * records[self.lerp_below] + f * records[self.lerp_above]
+        return np.concatenate([records, between])
+
+
+def _level_rows(sections: int, level: int, mesh_level: int):
+    """A cluster tile's rows with records at `level` and the mesh at
+    `mesh_level` (no finer than `level`; native/src/update.c): row i shows the
+    mesh's i-th kept section s (hrir.shells.kept_sections), as the records of
+    the record sections s0 <= s <= s1 about it, s at f = (s − s0) / (s1 − s0)
+    between them (0 where s is one; float32, as the native lerp divides).
+    Per tile row (`sections` of them): the section it shows, s0, s1, f, and
+    whether the mesh has row i."""
+    records, rows = kept_sections(sections, level), kept_sections(sections, mesh_level)
+    shows = np.full(sections, sections - 1, np.int64)
+    shows[: len(rows)] = rows
+    s0 = records[np.searchsorted(records, shows, "right") - 1]
+    s1 = records[np.searchsorted(records, shows, "left")]
+    f = (shows - s0).astype(np.float32) / np.maximum(s1 - s0, 1).astype(np.float32)
+    return shows, s0, s1, f, np.arange(sections) < len(rows)
+
+
+@functools.lru_cache(maxsize=8)
+def _level_table(sections: int) -> tuple:
+    """_level_rows of every (level, mesh level), as five arrays indexed [level,
+    mesh level, tile row], and per level whether it keeps every section (no
+    HSV of it is then coarser than the mesh's): made once per section count,
+    read-only."""
+    pairs = [[_level_rows(sections, n, m) for m in range(LEVELS)] for n in range(LEVELS)]
+    table = [np.array([[rows[k] for rows in by_mesh] for by_mesh in pairs]) for k in range(5)]
+    table.append(np.array([len(kept_sections(sections, n)) == sections for n in range(LEVELS)]))
+    for a in table:
+        a.flags.writeable = False
+    return tuple(table)
+
+
+def _view_fields(skip, levels, hidden, mesh_level) -> dict:
+    """The Maps fields that say what an update's culling and levels did (both backends')."""
+    return {
+        "skipped": 0 if skip is None else int(skip.sum()),
+        "levels": None if levels is None else tuple(np.bincount(levels, minlength=LEVELS).tolist()),
+        "cluster_levels": levels if mesh_level is None else mesh_level,
+        "culled": skip,
+        "hidden": 0 if hidden is None else int((hidden if skip is None else hidden[~skip]).sum()),
+    }
 
 
 FINE_SHARE = 0.9  # [choice] of the clusters at level 0 for update(cull=True) to look for hidden sections

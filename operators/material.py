@@ -636,29 +636,9 @@ def groom_material(
         raise ValueError(f"slots = {slots} must be in [0, {MAX_LIGHTS}]")
     if fibre is None:
         fibre = fibre_image(f"SATF fibre {key}", look)
-    mat = bpy.data.materials.new(name)
-    mat["satf_slots"], mat["satf_model"], mat["satf_world"] = slots, FIBRE_MODEL, int(world)
-    mat["satf_layout"] = IMAGE_LAYOUT
-    if bpy.app.version < (5, 0, 0):  # node trees are always on from 5.0 (use_nodes deprecated)
-        mat.use_nodes = True
-    mat.surface_render_method = "BLENDED"
-    mat.use_backface_culling = True
-    tree = mat.node_tree
-    tree.nodes.clear()
-    g = Graph(tree)
-    uv = g.node("ShaderNodeUVMap", uv_map="UVMap").outputs["UV"]
-    attr = lambda name, out: g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name=name).outputs[out]  # noqa: E731
-    geometry = g.node("ShaderNodeNewGeometry").outputs
-    inputs = {"Tangent": attr("satf_tangent", "Vector"), "Spread": attr("satf_spread", "Fac")}
-    inputs.update({"View": geometry["Incoming"], "Position": geometry["Position"]})
-    far = attr("satf_far", "Fac")
-    settings = {}
-    for field, value in fibre_values(look).items():
-        node = g.node("ShaderNodeValue", label=field, name=field)
-        node.outputs[0].default_value = value
-        settings[field] = node.outputs[0]
-    see = g.node("ShaderNodeValue", label="see_through", name="see_through")
-    see.outputs[0].default_value = 1.0
+    mat = _new_material(name, slots, world)
+    g = Graph(mat.node_tree)
+    uv, inputs, far, settings, see = _shading_inputs(g, look)
     g.next_column()
     alpha, shadow, world_lit, slot0 = _image_node(g, opacity, uv, "opacity")
     re = [slot0, *_image_node(g, reflectance, uv, "reflectance")[:3]] if slots > 1 else [slot0]
@@ -676,12 +656,50 @@ def groom_material(
         total = g.node("ShaderNodeRGB").outputs[0]
         total.default_value = (0.0, 0.0, 0.0, 1.0)
     # [far] => [1 − far (1 − see_through)] => [× α]: the far-side copies clear when not seen through
-    hidden = g.math("MULTIPLY", far, g.math("SUBTRACT", 1.0, see.outputs[0]))
-    alpha = g.math("MULTIPLY", alpha, g.math("SUBTRACT", 1.0, hidden))
+    hidden = g.math("MULTIPLY", far, g.math("SUBTRACT", 1.0, see))
+    _emit(g, total, g.math("MULTIPLY", alpha, g.math("SUBTRACT", 1.0, hidden)))
+    return mat
+
+
+def _new_material(name: str, slots: int, world: bool):
+    """An empty blended material marked with what it was made for (its shape, `shape_of`)."""
+    mat = bpy.data.materials.new(name)
+    mat["satf_slots"], mat["satf_model"], mat["satf_world"] = slots, FIBRE_MODEL, int(world)
+    mat["satf_layout"] = IMAGE_LAYOUT
+    if bpy.app.version < (5, 0, 0):  # node trees are always on from 5.0 (use_nodes deprecated)
+        mat.use_nodes = True
+    mat.surface_render_method = "BLENDED"
+    mat.use_backface_culling = True
+    mat.node_tree.nodes.clear()
+    return mat
+
+
+def _shading_inputs(g, look: Appearance):
+    """The first column: the UV map, the shells' attributes and the geometry
+    the terms read, and the Value nodes set_appearance writes. Returns (uv,
+    inputs, far, settings, see_through), each an output socket or a dict of them."""
+    uv = g.node("ShaderNodeUVMap", uv_map="UVMap").outputs["UV"]
+    attr = lambda name, out: g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name=name).outputs[out]  # noqa: E731
+    geometry = g.node("ShaderNodeNewGeometry").outputs
+    inputs = {"Tangent": attr("satf_tangent", "Vector"), "Spread": attr("satf_spread", "Fac")}
+    inputs.update({"View": geometry["Incoming"], "Position": geometry["Position"]})
+    far = attr("satf_far", "Fac")
+    settings = {}
+    for field, value in fibre_values(look).items():
+        node = g.node("ShaderNodeValue", label=field, name=field)
+        node.outputs[0].default_value = value
+        settings[field] = node.outputs[0]
+    see = g.node("ShaderNodeValue", label="see_through", name="see_through")
+    see.outputs[0].default_value = 1.0
+    return uv, inputs, far, settings, see.outputs[0]
+
+
+def _emit(g, colour, alpha) -> None:
+    """[colour] => [Emission] ⟶ [Mix Shader by α with Transparent] => [Output]."""
+    tree = g.tree
     g.next_column()
-    # [Σ lights] => [Emission] ⟶ [Mix Shader by α with Transparent] => [Output]
     emit = g.node("ShaderNodeEmission")
-    tree.links.new(total, emit.inputs["Color"])
+    tree.links.new(colour, emit.inputs["Color"])
     clear = g.node("ShaderNodeBsdfTransparent")
     mix = g.node("ShaderNodeMixShader")
     tree.links.new(alpha, mix.inputs["Fac"])
@@ -689,7 +707,6 @@ def groom_material(
     tree.links.new(emit.outputs[0], mix.inputs[2])
     g.next_column()
     tree.links.new(mix.outputs[0], g.node("ShaderNodeOutputMaterial").inputs["Surface"])
-    return mat
 
 
 def fibre_image_of(mat):

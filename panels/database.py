@@ -15,7 +15,7 @@ def draw_database(layout, scene):
     if not native.AVAILABLE:
         box = layout.box()
         box.label(text="Native library not available: running on numpy", icon="ERROR")
-        box.label(text="(slower, same results; the system console says why)")
+        box.label(text="(slower, the same look; the system console says why)")
     layout.prop(settings, "accuracy_preset")
     if settings.accuracy_preset != "custom":
         layout.label(text=accuracy.describe(settings.accuracy_preset))

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrir import cluster, fallback, native, satf, shells, synthetic
+from hrir import cluster, composite, fallback, native, satf, shells, synthetic
 from hrir import db as hrir_db
 from hrir.scene import Camera, Light
 
@@ -146,6 +146,39 @@ def test_the_numpy_update_on_the_fallback_db_is_the_native_update():
     a, b = fast.update(camera, [sun]), slow.update(camera, [sun])
     assert np.array_equal(a.alpha, b.alpha) and np.array_equal(a.reflectance[0], b.reflectance[0])
     assert np.array_equal(a.shadow, b.shadow)
+
+
+@needs_native
+def test_without_the_library_the_session_renders_the_native_frame():
+    """Issue 31 (8): what runs without the native library (the fallback's DB, the numpy update, the
+    numpy compositor) renders the native path's frame at the session's settings: its maps into its
+    images with culling and the level of detail on, bit for bit, at the default 64² view (every
+    cluster at level 2) and nearer ones (levels 1 and 2, 0 and 1), and while the view moves
+    (coarser records on the meshes shown); the frames within the compositors' own rounding."""
+    g = synthetic.scalp_groom(300, 12, radius=4e-4)  # strands thick enough that the shells are seen
+    out = shells.build(cluster.build(g, clusters=6), layers=3, sections=9, sectors=6)
+    params = hrir_db.PRESETS["draft"].as_dict()
+    fast = satf.MapBuilder(out, hrir_db.HRIRDB(native.ext.build(params)), backend="native")
+    slow = satf.MapBuilder(out, hrir_db.HRIRDB(fallback.build(params)), backend="numpy")
+    lo, hi = g.bounds()
+    sun = Light("SUN", direction=[-0.3, 0.5, -1.0])
+    images = [satf.Images.new(fast.height, fast.width) for _ in range(2)]
+    seen = set()
+    for distance, coarser in ((1.0, 0), (0.8, 0), (0.4, 0), (0.4, satf.MOVING_COARSER)):
+        offset = distance * np.array([0.5, -1.5, 0.3])
+        camera = Camera.look_at((lo + hi) / 2 + offset, (lo + hi) / 2, width=64, height=64)
+        shown = fast.update(camera, [sun], lod=True).cluster_levels if coarser else None
+        views = {"cull": True, "lod": True, "coarser": coarser, "shown": shown}
+        a, b = (m.update(camera, [sun], into=i, **views) for m, i in zip((fast, slow), images, strict=True))
+        assert (a.levels, a.lookups, a.uniform) == (b.levels, b.lookups, b.uniform)
+        np.testing.assert_array_equal(a.cluster_levels, b.cluster_levels)
+        assert np.array_equal(images[0].opacity, images[1].opacity)
+        seen |= {int(n) for n in a.cluster_levels}
+        theirs = composite.render(out, a, camera, [sun], native=True)
+        ours = composite.render(out, b, camera, [sun], native=False)
+        assert theirs[..., 3].max() > 0.1  # the groom is seen
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-5 * float(np.abs(theirs).max()))
+    assert seen == {0, 1, 2}
 
 
 @pytest.mark.slow

@@ -251,6 +251,45 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
     }
 
 
+def opacity_pixels(key):
+    image = bpy.data.images[f"SATF opacity {key}"]
+    px = np.empty(image.size[0] * image.size[1] * 4, np.float32)
+    image.pixels.foreach_get(px)
+    return px
+
+
+@pytest.mark.parametrize("size", [64, 512])
+def test_the_same_view_gives_the_same_maps_before_and_after_a_save(addon, tmp_path, size):
+    """Issue 31 (a reopened file rendered up to 24/255 apart, its remade maps 20 % off
+    the saved ones): the render camera's maps, made in the session that built the
+    shells and again after the file is saved and opened, are the same to the bit,
+    at a size where the clusters take coarser levels (64²) and at level 0 (512²)."""
+    handlers = addon.operators.handlers
+    obj = groom_object()
+    bpy.context.scene.render.resolution_x = bpy.context.scene.render.resolution_y = size
+    bpy.ops.satf.build_clusters()
+    key = obj.satf.groom_key
+
+    def render_maps():
+        handlers.on_render_pre(bpy.context.scene)
+        try:
+            assert bpy.ops.satf.refresh_maps() == {"FINISHED"}
+        finally:
+            handlers.on_render_done()
+        return opacity_pixels(key)
+
+    before = render_maps()
+    path = tmp_path / "groom.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.read_homefile(app_template="")
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    assert addon.operators.session.state_of(bpy.data.objects["Hair"]) is None  # a new session
+    np.testing.assert_array_equal(opacity_pixels(key), before)  # the packed maps
+    after = render_maps()
+    assert (before[0::4] > 0).sum() > 0
+    np.testing.assert_array_equal(after, before)
+
+
 def test_moving_or_editing_the_hair_fits_the_shells_again(addon):
     obj = groom_object()
     bpy.ops.satf.build_clusters()

@@ -48,6 +48,11 @@ def assert_same_maps(a: satf.Maps, b: satf.Maps):
         np.testing.assert_array_equal(x, y)
 
 
+def pick(builders, backend: str):
+    """The builder of that backend (satf.BACKENDS) of the fixture's pair."""
+    return dict(zip(satf.BACKENDS, builders, strict=True))[backend]
+
+
 @pytest.mark.parametrize(
     "lights, settings",
     [
@@ -235,10 +240,12 @@ def test_sees_spheres_is_the_frustum():
     ]
 
 
-def test_cull_keeps_the_texels_of_clusters_out_of_view(builders, groom_shells):
+@pytest.mark.parametrize("backend", satf.BACKENDS)
+def test_cull_keeps_the_texels_of_clusters_out_of_view(builders, groom_shells, backend):
     """A close-up of one cluster: the others keep their last maps (no work), the
     seen ones are the oracle's."""
-    fast, oracle = builders
+    fast = pick(builders, backend)  # the rules hold on either backend
+    oracle = builders[1]
     first = fast.update(CAMERA, [SUN])
     kept = first.alpha.copy()
     c = groom_shells.section_points[0, groom_shells.sections // 2]
@@ -257,9 +264,10 @@ def test_cull_keeps_the_texels_of_clusters_out_of_view(builders, groom_shells):
         np.testing.assert_array_equal(got.alpha[rows, cols], expected[rows, cols])
 
 
-def test_no_cluster_in_view_keeps_every_texel(builders, groom_shells):
+@pytest.mark.parametrize("backend", satf.BACKENDS)
+def test_no_cluster_in_view_keeps_every_texel(builders, groom_shells, backend):
     """0 visible HSVs (the camera turned away): nothing blended, every texel as it was, finite."""
-    fast, _ = builders
+    fast = pick(builders, backend)  # the rules hold on either backend
     first = fast.update(CAMERA, [SUN])
     kept = first.alpha.copy(), first.reflectance[0].copy()
     away = Camera.look_at([0.5, -0.6, 0.1], [1.5, -1.8, 0.3])
@@ -269,12 +277,13 @@ def test_no_cluster_in_view_keeps_every_texel(builders, groom_shells):
     np.testing.assert_array_equal(got.reflectance[0], kept[1])
 
 
-def test_level_of_detail_follows_the_screen(builders, groom_shells):
+@pytest.mark.parametrize("backend", satf.BACKENDS)
+def test_level_of_detail_follows_the_screen(builders, groom_shells, backend):
     """Far away (sections a pixel or two long on screen) a cluster gets records for every 4th
     section (and the last) only, written in order to its tile's first rows, where its level mesh
     samples them (hrir.shells.level_mesh); the rows after them keep what they held; near, the
     full maps."""
-    fast, _ = builders
+    fast = pick(builders, backend)  # the rules hold on either backend
     near = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0], width=4096, height=4096)
     assert not satf.lod_levels(near, *fast.cluster_spheres, fast.section_lengths).any()
     full = fast.update(near, [SUN])
@@ -314,11 +323,12 @@ def test_level_of_detail_follows_the_screen(builders, groom_shells):
                         np.testing.assert_array_equal(row(i, got, c, layer, u), want)
 
 
-def test_the_compositor_draws_lod_maps_on_the_level_meshes(builders, groom_shells):
+@pytest.mark.parametrize("backend", satf.BACKENDS)
+def test_the_compositor_draws_lod_maps_on_the_level_meshes(builders, groom_shells, backend):
     """A frame of maps made at a coarser level, drawn as Blender shows them (each cluster's level
     mesh over its compact rows), is the full frame but for the detail between kept sections; drawn
     on the fine meshes (the wrong rows) it is not."""
-    fast, _ = builders
+    fast = pick(builders, backend)  # the rules hold on either backend
     far = Camera.look_at([0.55, -0.66, 0.11], [0.0, 0.0, 0.0], width=64, height=64)
     coarse = fast.update(far, [SUN], lod=True)
     assert coarse.levels == (0, groom_shells.clusters, 0)  # every 2nd section's records
@@ -400,11 +410,12 @@ def test_coarser_raises_every_level_and_checks_the_texels_it_writes(builders, gr
         broken.update(near, [SUN], lod=True, coarser=2)
 
 
-def test_coarse_records_fill_the_rows_of_the_mesh_shown(builders, groom_shells):
+@pytest.mark.parametrize("backend", satf.BACKENDS)
+def test_coarse_records_fill_the_rows_of_the_mesh_shown(builders, groom_shells, backend):
     """`shown` (the meshes' levels): records at the coarser level, each row of the mesh shown between
     two record sections their lerp at its place (eq. 7), the record sections' rows those records; so
     the fine meshes draw the coarse maps without a change of mesh (Maps.cluster_levels is `shown`)."""
-    fast, _ = builders
+    fast = pick(builders, backend)  # the rules hold on either backend
     near = Camera.look_at([0.5, -0.6, 0.1], [0.0, 0.0, 0.0], width=4096, height=4096)
     c_n = groom_shells.clusters
     exact = fast.update(near, [SUN], kappa=0.0)
