@@ -48,7 +48,8 @@ def groom_from_object(obj, depsgraph, *, skip_bad: bool = False) -> hrir_groom.G
     (the shells are as opaque as the curves, hrir.coverage); never writes to
     the object."""
     check_source(obj)
-    data = obj.evaluated_get(depsgraph).data if depsgraph is not None else obj.data
+    evaluated = obj.evaluated_get(depsgraph) if depsgraph is not None else obj  # matrix too: renders write none back
+    data = evaluated.data
     if len(data.curves) == 0:
         raise hrir_groom.GroomError(f"Curves '{obj.name}': the groom has no strands")
     points = np.empty(len(data.points) * 3, np.float32)
@@ -59,7 +60,7 @@ def groom_from_object(obj, depsgraph, *, skip_bad: bool = False) -> hrir_groom.G
     attr = data.attributes.get("radius")
     if attr is not None and attr.domain == "POINT" and attr.data_type == "FLOAT":
         attr.data.foreach_get("value", radii)
-    matrix = np.array(obj.matrix_world, np.float64)
+    matrix = np.array(evaluated.matrix_world, np.float64)
     return hrir_groom.from_curves(
         points.reshape(-1, 3), offsets, radii, matrix, skip_bad=skip_bad, source=f"Curves '{obj.name}'"
     )

@@ -16,28 +16,34 @@ from bpy.app.handlers import persistent
 from . import background_update, maps_job, online, scene_read, scene_walk, session
 
 
-def _refresh_all(scene, touched: set, changed=None, background: bool = False) -> None:
+def _refresh_all(scene, touched: set, changed=None, background: bool = False, depsgraph=None) -> None:
     """Refresh every groom of the scene; `touched` names the objects whose hair may
     have changed (then the digest decides whether to fit again); `changed` the
     objects the depsgraph updated (None: not known), so that other objects' meshes
     are not read again. The occluders are read once for all grooms.
     `background`: the maps are made on the worker thread (operators/maps_job.py)
-    and written at the next settle; a fit again stays here."""
+    and written at the next settle; a fit again stays here. Everything is read
+    from `depsgraph` (a render's, a frame's), else the scene's own, evaluated
+    again after a fit: never the context's, which may be another scene's (issue
+    31 §9)."""
     if session.busy():
         return
     with session.handlers_held(), scene_walk.one_walk():  # the grooms, lamps and meshes read in one walk
-        occluders, pending = None, []
+        occluders, pending, given = None, [], depsgraph
         for source in session.grooms(scene):
             try:
+                depsgraph = given if given is not None else scene_read.depsgraph_of(scene)
+                if occluders is None:  # before a fit: the objects it makes are not in a given depsgraph yet
+                    occluders = online.scene_occluders(scene, changed, depsgraph)
                 state = session.state_of(source)
                 if state is not None and source.name in touched:
-                    if session.hair_digest(source, bpy.context.evaluated_depsgraph_get()) != state.hair:
-                        online.refit(scene, source)
-                    elif not np.allclose(np.array(source.matrix_world), state.matrix, rtol=0, atol=1e-9):
-                        online.follow(scene, source, state)
-                if occluders is None:
-                    occluders = online.scene_occluders(scene, changed)
-                if (p := online.prepare(scene, source, occluders=occluders)) is not None:
+                    hair = scene_read.holding(source, scene, depsgraph)
+                    matrix = np.array(source.evaluated_get(hair).matrix_world)
+                    if session.hair_digest(source, hair) != state.hair:
+                        online.refit(scene, source, hair)
+                    elif not np.allclose(matrix, state.matrix, rtol=0, atol=1e-9):
+                        online.follow(scene, source, state, hair)
+                if (p := online.prepare(scene, source, occluders=occluders, depsgraph=given)) is not None:
                     pending.append((source.name, p))
                     continue  # its problem is said once its maps are made
             except online.REFRESH_FAILURES as exc:  # no camera, hair that cannot be fitted, a cache it cannot write
@@ -68,14 +74,15 @@ def in_ui() -> bool:
     return not bpy.app.background and not session.rendering()
 
 
-def _refresh_soon(scene, touched: set, updated: set | None) -> None:
+def _refresh_soon(scene, touched: set, updated: set | None, depsgraph=None) -> None:
     """Refresh the scene's grooms for an update or a frame: `touched` names the
     objects whose hair may have moved, `updated` those the depsgraph updated
-    (None: not known). In the UI their maps are made off the UI thread, and
-    while maps are in flight the refresh is kept, merged with any kept before
-    it, and made by refresh_wanted once those are written."""
+    (None: not known); `depsgraph` the frame's (evaluated). In the UI their
+    maps are made off the UI thread, and while maps are in flight the refresh
+    is kept, merged with any kept before it, and made by refresh_wanted once
+    those are written (from the scene's own depsgraph then)."""
     if not (in_ui() and (background_update.busy() or scene.name in _WANTED)):
-        _refresh_all(scene, touched, updated, background=in_ui())
+        _refresh_all(scene, touched, updated, background=in_ui(), depsgraph=depsgraph)
         return
     wanted = _WANTED.setdefault(scene.name, [set(), set()])
     wanted[0] |= touched
@@ -127,22 +134,31 @@ def on_depsgraph_update(scene, depsgraph):
     if not session.busy():
         with session.handlers_held():
             _reconcile(force=collections)
+    # not this update's depsgraph: a repair may have deleted objects it holds; the scene's own, evaluated again
     _refresh_soon(scene, touched, updated)
 
 
 @persistent
 def on_frame_change(scene, depsgraph=None):
     """A new frame (playback, a scrub, a render's), once evaluated (frame_change_post: the camera,
-    lamps and hair where the frame puts them): the grooms whose hair is animated may fit again."""
+    lamps and hair where the frame puts them, in `depsgraph`: a render's own, which writes nothing
+    back to the originals): the grooms whose hair is animated may fit again, and in a render every
+    groom (another scene's, moved by a script, had no depsgraph update to say so)."""
+    rendering = session.rendering()
     with scene_walk.one_walk():
-        _refresh_soon(scene, {s.name for s in session.grooms(scene) if online.hair_moves(s)}, None)
+        touched = {s.name for s in session.grooms(scene) if rendering or online.hair_moves(s)}
+        _refresh_soon(scene, touched, None, depsgraph)
 
 
 @persistent
 def on_render_pre(scene, depsgraph=None):
-    """A render starts: its camera, not a viewport's view, makes the maps."""
+    """A render starts: its camera, not a viewport's view, makes the maps. Another scene's
+    render (render(scene=...), a compositor's or sequencer's) waits for the frame_change_post
+    of its own render depsgraph, which comes before the engine draws (bpy 5.0.1): the maps are
+    made once, without evaluating that scene's viewport depsgraph for nothing."""
     session.set_rendering(True)
-    on_frame_change(scene, depsgraph)
+    if scene == bpy.context.scene:
+        on_frame_change(scene, depsgraph)
 
 
 @persistent

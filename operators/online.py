@@ -20,6 +20,7 @@ from ..hrir.shells import Shells
 from . import (
     background_update,
     cache,
+    curves,
     map_images,
     material,
     pipeline,
@@ -54,8 +55,9 @@ def attach(context, source, clusters, shells: Shells, db, builder=None, images=N
     if not s.groom_key:
         s.groom_key = session.new_key()
     key = s.groom_key
-    digest = hair_digest(source, context.evaluated_depsgraph_get())
-    _track(key, clusters, shells, db, digest, np.array(source.matrix_world), builder).images = images
+    depsgraph = context.evaluated_depsgraph_get()
+    matrix = np.array(source.evaluated_get(depsgraph).matrix_world)
+    _track(key, clusters, shells, db, hair_digest(source, depsgraph), matrix, builder).images = images
     old = bpy.data.materials.get(material_name(key))
     if old is not None:
         bpy.data.materials.remove(old)
@@ -90,39 +92,43 @@ def _reshape(source, mat, plan):
     return new
 
 
-def _fit(scene, source, previous: GroomState | None = None) -> GroomState:
+def _fit(scene, source, previous: GroomState | None = None, depsgraph=None) -> GroomState:
     """The shells' arrays of `source` as its settings and curves give them, and
-    its session state (with `previous`, only the cylinders are fitted again)."""
-    _, clusters, shells = pipeline.build_for_object(
-        bpy.context, source, previous=previous.clusters if previous else None
-    )
-    digest = hair_digest(source, bpy.context.evaluated_depsgraph_get())
+    its session state (with `previous`, only the cylinders are fitted again);
+    the curves as the scene's own depsgraph (or `depsgraph`) evaluated them."""
+    depsgraph = scene_read.holding(source, scene, depsgraph)
+    curves.check_source(source)
+    groom = curves.groom_from_object(source, depsgraph, skip_bad=source.satf.skip_bad)
+    clusters, shells = pipeline.fit(groom, pipeline.settings_of(source), previous=previous and previous.clusters)
+    digest = hair_digest(source, depsgraph)
     db = previous.builder.db if previous else db_for(scene)
-    return _track(source.satf.groom_key, clusters, shells, db, digest, np.array(source.matrix_world))
+    matrix = np.array(source.evaluated_get(depsgraph).matrix_world)
+    return _track(source.satf.groom_key, clusters, shells, db, digest, matrix)
 
 
-def restore(scene, source) -> GroomState:
+def restore(scene, source, depsgraph=None) -> GroomState:
     """After a file is opened: the shells' arrays again (the fit is deterministic
     for the saved settings and curves), the images, the session state; the
     meshes and the material in the file are kept as they are."""
-    return _fit(scene, source)
+    return _fit(scene, source, depsgraph=depsgraph)
 
 
-def refit(scene, source) -> GroomState:
+def refit(scene, source, depsgraph=None) -> GroomState:
     """The curves changed: fit again (only the cylinders, when the strands are the
     same ones) and replace the shell meshes (the material and images stay,
     resized if the atlas changed)."""
     background_update.settle()  # the viewport's update in flight uses the state replaced here
-    state = _fit(scene, source, state_of(source))
+    state = _fit(scene, source, state_of(source), depsgraph)
     mat = bpy.data.materials.get(material_name(source.satf.groom_key))
     shell_mesh.replace_shells(bpy.context, source, state.shells, mat, levels=source.satf.level_of_detail)
     return state
 
 
-def follow(scene, source, state: GroomState) -> GroomState:
-    """The object moved, its curves did not: move the arrays, keep the meshes."""
+def follow(scene, source, state: GroomState, depsgraph=None) -> GroomState:
+    """The object moved, its curves did not: move the arrays, keep the meshes
+    (its matrix as `depsgraph` evaluated it, where given)."""
     background_update.settle()  # the viewport's update in flight uses the builder moved here
-    now = np.array(source.matrix_world)
+    now = np.array(scene_read.evaluated(source, depsgraph).matrix_world)
     shells = hrir_shells.transformed(state.shells, now @ np.linalg.inv(state.matrix))
     moved = session.keep(source.satf.groom_key, state.clusters, shells, state.builder.moved(shells), state.hair, now)
     moved.plan, moved.updates = state.plan, state.updates
@@ -140,11 +146,11 @@ def forget(source) -> None:
     if mat is not None:
         bpy.data.materials.remove(mat)
     map_images.remove(key)
-    scene = bpy.context.scene
     props = [p for slot in range(MAX_LIGHTS) for p in material.light_props(key, slot).values()]
-    for prop in [*props, *material.world_props(key)]:
-        if prop in scene:
-            del scene[prop]
+    for scene in bpy.data.scenes:  # written on the groom's scenes, not only the context's
+        for prop in [*props, *material.world_props(key)]:
+            if prop in scene:
+                del scene[prop]
 
 
 def _write_lights(scene, key: str, lights) -> bool:
@@ -205,7 +211,7 @@ def _has_action(obj) -> bool:
     return obj is not None and obj.animation_data is not None and obj.animation_data.action is not None
 
 
-def refresh(scene, source, force: bool = False, occluders=None, coarse: bool = False) -> bool:
+def refresh(scene, source, force: bool = False, occluders=None, coarse: bool = False, depsgraph=None) -> bool:
     """Plan the effects, set the material's shading from the plan, and remake the
     groom's maps if the camera, its lights or the map settings changed (or
     `force`); returns whether the maps were remade. Needs this session's shells.
@@ -215,20 +221,24 @@ def refresh(scene, source, force: bool = False, occluders=None, coarse: bool = F
     levels down, filling the rows of the mesh it shows (no mesh changes), remade
     at its own levels once the view rests. The viewport's update in flight
     (operators/background_update.py) is settled first.
-    The handlers wait meanwhile (evaluating the depsgraph here calls them)."""
-    pending = prepare(scene, source, force, occluders, coarse)
+    `depsgraph`: the scene's own evaluated one (a render's); by default the
+    scene's (scene_read.depsgraph_of). The handlers wait meanwhile (evaluating
+    the depsgraph here calls them)."""
+    pending = prepare(scene, source, force, occluders, coarse, depsgraph)
     if pending is None:
         return False
     finish(source, pending, make(pending))
     return True
 
 
-def scene_occluders(scene, changed=None):
-    """The scene's shadow-casting meshes other than any groom's shells; `changed`
-    (object names the depsgraph updated) lets the others keep what was read.
+def scene_occluders(scene, changed=None, depsgraph=None):
+    """The scene's shadow-casting meshes other than any groom's shells, as
+    `depsgraph` (by default the scene's own) evaluated them; `changed` (object
+    names the depsgraph updated) lets the others keep what was read.
     The handlers wait meanwhile (evaluating the depsgraph calls them)."""
     with session.handlers_held():
-        depsgraph = bpy.context.evaluated_depsgraph_get()
+        if depsgraph is None:
+            depsgraph = scene_read.depsgraph_of(scene)
         return scene_read.occluders_of(scene, depsgraph, shell_mesh.is_generated, changed)
 
 
@@ -246,26 +256,31 @@ class Pending:
     seconds: float = 0.0  # spent making the maps (make) and writing them (finish)
 
 
-def prepare(scene, source, force: bool = False, occluders=None, coarse: bool = False) -> Pending | None:
+def prepare(scene, source, force: bool = False, occluders=None, coarse: bool = False, depsgraph=None) -> Pending | None:
     """refresh()'s first part, on the main thread: the plan and the material set,
     the lights' and the world's properties written; the maps to make (a
-    Pending), or None where they stand. The update in flight is settled first."""
+    Pending), or None where they stand. The camera, lights and occluders are read
+    from `depsgraph`, by default the scene's own (not the context's: another
+    scene's view layer and stale matrices, issue 31 §9). The update in flight is
+    settled first."""
     background_update.settle()
     with session.handlers_held():
-        return _pending(scene, source, force, occluders, coarse)
+        if depsgraph is None:
+            depsgraph = scene_read.depsgraph_of(scene)
+        return _pending(scene, source, force, occluders, coarse, depsgraph)
 
 
-def _pending(scene, source, force: bool, occluders, coarse: bool) -> Pending | None:
+def _pending(scene, source, force: bool, occluders, coarse: bool, depsgraph) -> Pending | None:
     state = state_of(source)
     if state is None:
         if source.satf.shells_collection is None or not source.satf.groom_key:
             return None
-        state = restore(scene, source)
+        state = restore(scene, source, depsgraph)
     s = source.satf
     view = session.view()
-    camera = view if view is not None else scene_read.camera_of(scene)
+    camera = view if view is not None else scene_read.camera_of(scene, depsgraph=depsgraph)
     problems = []
-    lights = scene_read.lights_of(scene, problems)
+    lights = scene_read.lights_of(scene, problems, depsgraph)
     world = world_read.world_of(scene)
     if world.note:
         problems.append(world.note)
@@ -279,7 +294,7 @@ def _pending(scene, source, force: bool, occluders, coarse: bool) -> Pending | N
     coarse = coarse and lod and bool(s.coarse_while_moving)  # the view moving: finer once it rests
     moving = animated(scene, source)
     if occluders is None:
-        occluders = scene_occluders(scene)
+        occluders = scene_occluders(scene, depsgraph=depsgraph)
     plan = effects.plan(
         lights, state.centre, state.radius, look, toggles, moving, camera.position, world, len(occluders)
     )
@@ -370,8 +385,11 @@ def _show_levels(source, state) -> None:
 
 def appearance_changed(source, maps: bool = False) -> None:
     """Property callbacks: a shading slider only re-plans and writes the material;
-    κ, k_shadow, the shadow form and the toggles remake the maps too."""
-    scene = bpy.context.scene
+    κ, k_shadow, the shadow form and the toggles remake the maps too. In the
+    groom's own scene: a script may set them from another scene's context."""
+    scene, scenes = bpy.context.scene, source.users_scene
+    if scene is None or scene not in scenes:
+        scene = scenes[0] if scenes else None
     if scene is None or state_of(source) is None:
         return
     with contextlib.suppress(ValueError):  # no camera yet: the next refresh reports it

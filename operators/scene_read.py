@@ -4,6 +4,7 @@ of everything the maps depend on, so maps are refreshed only when it changes."""
 import hashlib
 import math
 
+import bpy
 import numpy as np
 
 from ..hrir.lights import area_of
@@ -18,11 +19,44 @@ def render_size(scene) -> tuple[int, int]:
     return max(1, round(r.resolution_x * scale)), max(1, round(r.resolution_y * scale))
 
 
-def camera_of(scene, size: tuple[int, int] | None = None) -> Camera:
-    """The scene camera (world space), its vertical field of view from the sensor fit."""
+def depsgraph_of(scene):
+    """The scene's own evaluated depsgraph: the context's where it is the
+    context's scene, else one of its own view layers' (a window's, or the first
+    one rendered), evaluated here. The context's view layer is another scene's
+    when a script or a compositor renders several (issue 31 §9)."""
+    context = bpy.context
+    if context.scene == scene:
+        return context.evaluated_depsgraph_get()
+    windows = context.window_manager.windows if context.window_manager is not None else ()
+    layer = next((w.view_layer for w in windows if w.scene == scene), None)
+    if layer is None:
+        layer = next((v for v in scene.view_layers if v.use), scene.view_layers[0])
+    with context.temp_override(scene=scene, view_layer=layer):
+        return context.evaluated_depsgraph_get()
+
+
+def holding(obj, scene, depsgraph=None):
+    """`depsgraph` where it evaluated `obj`, else the scene's own: a render's holds
+    nothing hidden in renders (the curves, with Hair Casts Shadows off), and the
+    original curves would read without their modifiers."""
+    if depsgraph is not None and obj.evaluated_get(depsgraph).is_evaluated:
+        return depsgraph
+    return depsgraph_of(scene)
+
+
+def evaluated(obj, depsgraph):
+    """`obj` as `depsgraph` evaluated it: only the context's depsgraph writes its
+    matrices back to the originals, so another scene's would be read stale."""
+    return obj.evaluated_get(depsgraph) if depsgraph is not None else obj
+
+
+def camera_of(scene, size: tuple[int, int] | None = None, depsgraph=None) -> Camera:
+    """The scene camera (world space), its vertical field of view from the sensor
+    fit; as `depsgraph` evaluated it, where one is given."""
     obj = scene.camera
     if obj is None:
         raise ValueError("the scene has no camera: add one, or set Scene > Camera")
+    obj = evaluated(obj, depsgraph)
     width, height = size or render_size(scene)
     m = np.array(obj.matrix_world, np.float64)
     forward, up = -m[:3, 2], m[:3, 1]
@@ -59,16 +93,20 @@ def camera_of_view(view_matrix, window_matrix, width: int, height: int) -> Camer
     return Camera(*pose, fov=2.0 * math.atan(1.0 / proj[1, 1]), **size)
 
 
-def lights_of(scene, problems: list | None = None) -> list[Light]:
+def lights_of(scene, problems: list | None = None, depsgraph=None) -> list[Light]:
     """Every visible light of the scene, strength = Blender's energy (W/m² for a
     sun, W for the others), colour linear. A lamp that cannot be simulated (a
-    negative strength) is left out and said in `problems`; the rest still light."""
+    negative strength) is left out and said in `problems`; the rest still light.
+    With `depsgraph`: visible in its view layer and placed as it evaluated them
+    (without, the context's view layer, which may be another scene's)."""
     out = []
+    layer = depsgraph.view_layer if depsgraph is not None else None
     for obj in scene_walk.objects(scene, "LIGHT"):
-        if obj.hide_render or not obj.visible_get():
+        if obj.hide_render or not obj.visible_get(view_layer=layer):
             continue
-        data = obj.data
-        m = np.array(obj.matrix_world, np.float64)
+        lamp = evaluated(obj, depsgraph)
+        data = lamp.data
+        m = np.array(lamp.matrix_world, np.float64)
         kwargs = {
             "position": m[:3, 3],
             "direction": -m[:3, 2],
@@ -131,53 +169,127 @@ def view_key(camera: Camera, lights: list[Light]) -> tuple:
     return (*names, *numbers)
 
 
-_OCCLUDERS: dict[str, tuple] = {}  # per object: (polygon count, digest, world-space triangles) as last read
+# per plain mesh object, by (depsgraph mode, name): (digest, world-space triangles) as last read
+_OCCLUDERS: dict[tuple, tuple] = {}
+_LOCAL: dict[bytes, np.ndarray] = {}  # an instanced mesh's object-space triangles, by its digest
+LOCAL_KEPT = 256  # instanced meshes kept beyond the last read's
 _LAST_READ: dict[str, Occluders] = {}  # per scene: occluders_of's last result, which a view change keeps
 
 
-def _mesh_triangles(obj, depsgraph) -> tuple[np.ndarray, bytes]:
-    """The evaluated mesh of `obj` as world-space triangles (T x 3 x 3) and a digest
-    of its vertices and matrix; triangulated again only when that digest changed."""
-    evaluated = obj.evaluated_get(depsgraph)
-    mesh = evaluated.data
+def _vertices(mesh):
+    """A mesh's vertices (V x 3) and a digest of them and its face count, still open."""
     co = np.empty(len(mesh.vertices) * 3, np.float32)
     mesh.vertices.foreach_get("co", co)
-    matrix = np.array(evaluated.matrix_world, np.float64)
     digest = hashlib.blake2b(co.tobytes(), digest_size=16)
+    digest.update(len(mesh.polygons).to_bytes(8, "little"))
+    return co.reshape(-1, 3).astype(np.float64), digest
+
+
+def _triangles(mesh, co: np.ndarray) -> np.ndarray:
+    mesh.calc_loop_triangles()
+    tri = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+    mesh.loop_triangles.foreach_get("vertices", tri)
+    return co[tri].reshape(-1, 3, 3)
+
+
+def _mesh_triangles(obj, key: tuple) -> tuple[bytes, np.ndarray]:
+    """An evaluated mesh object as world-space triangles (T x 3 x 3) and a digest
+    of its vertices and matrix; triangulated again only when that digest changed."""
+    co, digest = _vertices(obj.data)
+    matrix = np.array(obj.matrix_world, np.float64)
     digest.update(matrix.tobytes())
     digest = digest.digest()
-    last = _OCCLUDERS.get(obj.name)
-    if last is None or last[:2] != (len(mesh.polygons), digest):
-        mesh.calc_loop_triangles()
-        tri = np.empty(len(mesh.loop_triangles) * 3, np.int32)
-        mesh.loop_triangles.foreach_get("vertices", tri)
-        world = co.reshape(-1, 3).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
-        last = _OCCLUDERS[obj.name] = (len(mesh.polygons), digest, world[tri].reshape(-1, 3, 3))
-    return last[2], digest
+    last = _OCCLUDERS.get(key)
+    if last is None or last[0] != digest:
+        last = _OCCLUDERS[key] = (digest, _triangles(obj.data, co @ matrix[:3, :3].T + matrix[:3, 3]))
+    return last
+
+
+def _local_triangles(mesh, used: set) -> tuple[bytes, np.ndarray]:
+    """An instanced mesh in its own space (T x 3 x 3) and its digest: triangulated once
+    however many instances draw it."""
+    co, digest = _vertices(mesh)
+    digest = digest.digest()
+    tri = _LOCAL.get(digest)
+    if tri is None:
+        tri = _LOCAL[digest] = _triangles(mesh, co)
+    used.add(digest)
+    return digest, tri
+
+
+def _casts(obj, view_layer, generated) -> bool:
+    """Whether the object heading an entry (the instancer of an instance) shadows the
+    hair in renders: not the hair's own (its shells, hair curves: the maps hold their
+    shadow), not hidden in renders nor in the depsgraph's view layer, casting shadows."""
+    return not (
+        generated(obj)
+        or obj.type == "CURVES"
+        or obj.hide_render
+        or not obj.visible_get(view_layer=view_layer)
+        or not getattr(obj, "visible_shadow", True)
+    )
 
 
 def occluders_of(scene, depsgraph, generated, changed=None) -> Occluders:
-    """Every mesh of the scene that casts shadows in renders (not the hair's own
-    shells, named by `generated(obj)`), as world-space triangles. With `changed`
-    (the object names the depsgraph updated) an object outside it keeps what was
-    read last, without reading its vertices again."""
+    """Every mesh that casts shadows in renders, as world-space triangles, read as
+    EEVEE and Cycles read them: from the depsgraph's instances, so collection,
+    geometry-nodes and particle instances count, and curves, text and metaballs by
+    the meshes they evaluate to (they come as their own entries). Left out: the
+    hair's own shells (`generated(obj)`) and hair curves, what `_casts` refuses (for
+    an instance: its instancer's flags and its own, as Cycles takes both). With
+    `changed` (the object names the depsgraph updated) a plain mesh outside it keeps
+    what was read last; instances are read every time, each mesh once, placed by
+    every instance's matrix. Measured (bpy 5.0.1, 2 busy cores): 1 000 Empties
+    instancing a quad ~8-13 ms a read, 1 000 geometry-nodes instances ~4-10 ms;
+    the walk costs ~1.4 ms more than scene.objects' at 4 000 shell objects."""
     parts, names, digest = [], [], hashlib.blake2b(digest_size=16)
-    for obj in scene_walk.objects(scene, "MESH"):
-        if generated(obj) or obj.hide_render or not obj.visible_get():
+    layer, mode = depsgraph.view_layer, depsgraph.mode
+    heads: dict[str, bool] = {}  # whether each entry's head casts, asked once a read
+    meshes: dict[int, tuple] = {}  # the instanced meshes read this time, by address: (digest, triangles)
+    placed: dict[bytes, tuple] = {}  # per instanced mesh: (its triangles, [instance matrices])
+    used, seen = set(), set()
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        if obj.type != "MESH" or obj.hide_render or not getattr(obj, "visible_shadow", True):
             continue
-        if not getattr(obj, "visible_shadow", True):
+        instance = inst.is_instance
+        if not (instance or inst.show_self):  # an instancer that does not show itself
             continue
-        last = _OCCLUDERS.get(obj.name)
-        if changed is not None and obj.name not in changed and last is not None:
-            tri, key = last[2], last[1]
-        else:
-            tri, key = _mesh_triangles(obj, depsgraph)
-        if len(tri):
-            parts.append(tri)
-            names.append(obj.name)
-            digest.update(key)
-    for gone in [name for name in _OCCLUDERS if name not in scene.objects]:  # the few read, not every object
+        head = (inst.parent if instance else obj).original
+        casts = heads.get(head.name)
+        if casts is None:
+            casts = heads[head.name] = _casts(head, layer, generated)
+            if casts:
+                names.append(head.name)
+        if not casts or generated(obj):
+            continue
+        if not instance:
+            key = (mode, head.name)
+            seen.add(key)
+            last = _OCCLUDERS.get(key)
+            if changed is None or head.name in changed or last is None:
+                last = _mesh_triangles(obj, key)
+            parts.append(last[1])
+            digest.update(last[0])
+            continue
+        mesh = obj.data
+        read = meshes.get(mesh.as_pointer())
+        if read is None:
+            read = meshes[mesh.as_pointer()] = _local_triangles(mesh, used)
+        placed.setdefault(read[0], (read[1], []))[1].append(np.array(inst.matrix_world, np.float64))
+    for key, (local, matrices) in placed.items():
+        m = np.array(matrices)
+        world = np.einsum("nij,tkj->ntki", m[:, :3, :3], local) + m[:, None, None, :3, 3]
+        parts.append(world.reshape(-1, 3, 3))
+        digest.update(key)
+        digest.update(m.tobytes())
+    # what this depsgraph no longer draws (deleted, hidden): no name looked up (~0.1 ms each at 4 000 objects)
+    for gone in [key for key in _OCCLUDERS if key[0] == mode and key not in seen]:
         del _OCCLUDERS[gone]
+    if len(_LOCAL) > LOCAL_KEPT + len(used):
+        for stale in [key for key in _LOCAL if key not in used]:
+            del _LOCAL[stale]
+    parts = [p for p in parts if len(p)]
     read = Occluders(np.concatenate(parts), tuple(names), digest.digest()) if parts else Occluders(np.zeros((0, 3, 3)))
     _LAST_READ[scene.name] = read
     return read
