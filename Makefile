@@ -21,6 +21,8 @@ BENCH     ?=
 
 demo: $(PKG)
 	$(PY) -m satf_hair demo --output out
+	mkdir -p docs && $(PY) -c "import OpenImageIO as o; b = o.ImageBuf('out/demo.png'); \
+	  s = b.spec(); o.ImageBufAlgo.resize(b, roi=o.ROI(0, s.width // 2, 0, s.height // 2, 0, 1, 0, 3)).write('docs/demo.png')"
 
 test: $(NATIVE) ctest ctest-asan platforms fuzz-smoke lint pytest
 

@@ -230,11 +230,12 @@ def _numpy_frame(
     shade = sample(maps.shadow, uv) if maps.shadow is not None else None
     colour = np.zeros((len(tri), 3))
     piece = look.slice()
+    tint = lighting.share_tint(look, shells)
     for light, re_map in zip(lights, maps.reflectance, strict=True):
         l = light.to_light(where)
         strength = light.irradiance(where)[:, None] * light.colour
-        re = sample(re_map, uv)
-        y = lighting.colour(t, l, v, strength, look, spread, piece) * re[:, None]
+        re = lighting.tinted(sample(re_map, uv), tint)
+        y = lighting.colour(t, l, v, strength, look, spread, piece) * re
         if light.shadow and shade is not None:
             y *= shade[:, None]
         colour += y
@@ -243,7 +244,7 @@ def _numpy_frame(
         if shade is not None:
             y *= shade[:, None]
         if maps.world is not None:  # its global and other objects' shadows
-            y *= sample(maps.world, uv)[:, None]
+            y *= lighting.tinted(sample(maps.world, uv), tint)
         colour += y
     depth = (where - camera.position) @ camera.forward
     contribution = colour * alpha[:, None]
@@ -276,7 +277,7 @@ def _native_frame(
     ortho = camera.ortho_scale is not None
     axes = [camera.position, camera.forward, camera.right, camera.up, [camera.pixels_per_unit]]
     cam = np.concatenate(axes).astype(np.float64)
-    shading = lighting.packed(look, background)
+    shading = lighting.packed(look, background, lighting.share_tint(look, shells))
     piece = look.slice()
     f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
     spread = None

@@ -62,8 +62,37 @@ class Appearance:
         crosses does not pass on forward (hrir.fibre.Slice.forward_albedo)."""
         return float(1.0 - np.clip(self.slice().forward_albedo, 0.0, 1.0) @ LUMINANCE)
 
+    def depth_tint(self) -> np.ndarray:
+        """(p_R, p_G, p_B): the powers each channel raises a map's share of the
+        light to (hrir.satf.MapBuilder.through_k).
+
+        The hair's share of a light is T = exp(−k τ), k = 1 − ā_f's luminance,
+        the light that a Poisson count of strands with mean τ passes on; a
+        channel's own is exp(−k_c τ), k_c = 1 − ā_f in that channel, which is
+        T^(k_c / k): the light deep in brown or blonde hair takes the colour of
+        what the strands pass on, from the one share the maps hold. An
+        object's shadow, 0 or 1, stays itself under any power > 0 (k_c is kept
+        above 1e-6 for that). Ones where the strands pass on nothing of the
+        light or nearly all of it (k below 1e-6)."""
+        k = np.maximum(1.0 - np.clip(self.slice().forward_albedo, 0.0, 1.0), 1e-6)
+        k_lum = self.forward_k()
+        return k / k_lum if k_lum > 1e-6 else np.ones(3)
+
 
 DEFAULT = Appearance()
+
+
+def share_tint(look: Appearance, shells) -> np.ndarray:
+    """The per-channel powers of the maps' shares (Appearance.depth_tint) where
+    the global shadows go through the strands' own optical depth (the shells
+    know their radii, MapBuilder.through_k), ones where they take k_shadow on
+    the DB's density (a single k, no colour of its own)."""
+    return look.depth_tint() if getattr(shells, "optical_depth", None) is not None else np.ones(3)
+
+
+def tinted(share, tint) -> np.ndarray:
+    """A map's share (...) in each channel (... x 3): share^p_c (Appearance.depth_tint)."""
+    return np.power(np.clip(np.asarray(share, np.float64), 0.0, 1.0)[..., None], np.asarray(tint, np.float64))
 
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # Rec. 709: a share's one channel
@@ -89,11 +118,12 @@ def colour(t, l, v, light_colour, look: Appearance | None = None, spread=0.0, pi
     return hrir_fibre.bcsdf(piece, t, l, v, spread) * np.asarray(light_colour, np.float64)
 
 
-def packed(look: Appearance, background) -> np.ndarray:
+def packed(look: Appearance, background, tint=(1.0, 1.0, 1.0)) -> np.ndarray:
     """The native frame's shading settings (native/src/frame.h): the lobes'
-    variances, the cuticle offset and the background."""
+    variances, the cuticle offset, the shares' per-channel powers (share_tint)
+    and the background."""
     lobes = look.fibre.lobe_variances
-    values = [*lobes, float(look.fibre.offset), *(float(b) for b in background)]
+    values = [*lobes, float(look.fibre.offset), *(float(p) for p in tint), *(float(b) for b in background)]
     if not all(math.isfinite(x) for x in values):
         raise ValueError(f"the frame's shading settings hold NaN or Inf: {values}")
     return np.array(values, np.float64)

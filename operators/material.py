@@ -32,10 +32,12 @@ GROUP = "SATF Fibre Lamp"  # renamed with its inputs: groups of older files keep
 ANGLES_GROUP = "SATF Fibre Angles"
 LOBES_GROUP = "SATF Fibre Lobes"
 M_GROUP = "SATF Fibre M"
-APPEARANCE = ("v_R", "v_TT", "v_TRT", "v_res", "offset")  # the Value nodes set_appearance writes
+# the Value nodes set_appearance writes: the fibre's lobe variances and offset, the shares' powers
+APPEARANCE = ("v_R", "v_TT", "v_TRT", "v_res", "offset", "tint_r", "tint_g", "tint_b")
 # the shading model's version in the material (1: the paper's Kajiya-Kay; 2: re scaled by
-# the records' mean; 3: re the share lit): a material of another version is remade
-FIBRE_MODEL = 3
+# the records' mean; 3: re the share lit; 4: the share per channel): a material of another
+# version is remade
+FIBRE_MODEL = 4
 GRID = 180
 
 
@@ -411,25 +413,52 @@ def _bands(g, axis, coefficients):
 
 def term_group():
     """One light's term of eq. 13: S̄ × its colour × falloff × re (the share
-    that reaches the strands) × the self-shadow (where it casts) × enabled.
-    (Named apart from the first fibre version's, whose re had a scale input.)"""
-    name = f"{GROUP} Lit Term"
+    that reaches the strands, per channel: `tinted_group`) × the self-shadow
+    (where it casts) × enabled. (Named apart from the earlier versions', whose
+    re had a scale input or one channel.)"""
+    name = f"{GROUP} Tinted Term"
     tree = bpy.data.node_groups.get(name)
     if tree is not None:
         return tree
     ins = [("Fibre", "NodeSocketColor"), ("Light Colour", "NodeSocketColor"), ("Falloff", _F), ("Flags", _V)]
-    ins += [("Reflectance", _F), ("Shadow", _F)]
+    ins += [("Reflectance", _V), ("Shadow", _F)]
     tree, g, inp = _new_group(name, ins, [("Colour", "NodeSocketColor")])
     g.next_column()
     flags = g.node("ShaderNodeSeparateXYZ")
     tree.links.new(inp["Flags"], flags.inputs[0])
     shadow = g.mix_float(flags.outputs[1], 1.0, inp["Shadow"])
-    scale = g.math("MULTIPLY", inp["Falloff"], inp["Reflectance"])
-    scale = g.math("MULTIPLY", scale, g.math("MULTIPLY", shadow, flags.outputs[2]))
+    scale = g.math("MULTIPLY", inp["Falloff"], g.math("MULTIPLY", shadow, flags.outputs[2]))
     g.next_column()
-    out = g.vmath("SCALE", g.vmath("MULTIPLY", inp["Fibre"], inp["Light Colour"]), scale)
-    _outputs(g, Colour=out)
+    lit = g.vmath("MULTIPLY", g.vmath("MULTIPLY", inp["Fibre"], inp["Light Colour"]), inp["Reflectance"])
+    _outputs(g, Colour=g.vmath("SCALE", lit, scale))
     return tree
+
+
+def tinted_group():
+    """A map's share in each channel, clamp(share)^p_c (hrir.lighting.tinted;
+    the powers from the Value nodes tint_r, tint_g, tint_b)."""
+    name = f"{GROUP} Tinted Share"
+    tree = bpy.data.node_groups.get(name)
+    if tree is not None:
+        return tree
+    tree, g, inp = _new_group(name, [("Share", _F), ("Tint", _V)], [("Share", _V)])
+    g.next_column()
+    share = g.math("MINIMUM", g.math("MAXIMUM", inp["Share"], 0.0), 1.0)
+    powers = g.node("ShaderNodeSeparateXYZ")
+    tree.links.new(inp["Tint"], powers.inputs[0])
+    g.next_column()
+    out = g.node("ShaderNodeCombineXYZ")
+    for k in range(3):
+        tree.links.new(g.math("POWER", share, powers.outputs[k]), out.inputs[k])
+    _outputs(g, Share=out.outputs[0])
+    return tree
+
+
+def _tinted(g, share, tint):
+    node = g.node("ShaderNodeGroup", node_tree=tinted_group())
+    g.tree.links.new(share, node.inputs["Share"])
+    g.tree.links.new(tint, node.inputs["Tint"])
+    return node.outputs[0]
 
 
 def _gathered(g, axis, coefficients):
@@ -512,9 +541,12 @@ def shape_of(mat) -> tuple[int, int, bool, int]:
 
 
 def fibre_values(look: Appearance) -> dict:
-    """The Value nodes' values: the fibre's lobe variances and its cuticle
-    offset (hrir.lighting.packed's order)."""
-    values = [*look.fibre.lobe_variances, float(look.fibre.offset)]
+    """The Value nodes' values: the fibre's lobe variances, its cuticle offset
+    and the shares' per-channel powers (hrir.lighting.packed's order). The
+    powers are hrir.lighting.share_tint's for shells with radii, which a
+    Blender groom's always have (operators/curves.py gives curves without a
+    radius attribute Cycles' default)."""
+    values = [*look.fibre.lobe_variances, float(look.fibre.offset), *(float(p) for p in look.depth_tint())]
     return dict(zip(APPEARANCE, values, strict=True))
 
 
@@ -588,7 +620,7 @@ def _light_term(g, key, slot, image, inputs, settings, reflectance, shadow):
         g.tree.links.new(source, lobes.inputs[socket])
     term = g.node("ShaderNodeGroup", node_tree=term_group(), label=f"term {slot}")
     links = {"Fibre": lobes.outputs[0], "Light Colour": attrs["col"], "Falloff": lamp.outputs["Falloff"]}
-    links.update({"Flags": attrs["flags"], "Reflectance": reflectance, "Shadow": shadow})
+    links.update({"Flags": attrs["flags"], "Reflectance": _tinted(g, reflectance, settings["tint"]), "Shadow": shadow})
     for socket, source in links.items():
         g.tree.links.new(source, term.inputs[socket])
     return term.outputs[0]
@@ -648,9 +680,9 @@ def groom_material(
         term = _light_term(g, key, slot, fibre, inputs, settings, re[slot], shadow)
         total = term if total is None else g.vmath("ADD", total, term)
     if world:
-        # eq. 12 × its global and occluders' shadows (the world map: the share of its light that reaches)
-        lit = g.math("MULTIPLY", shadow, world_lit)
-        term = _world_term(g, key, fibre, inputs, lit)
+        # eq. 12, then × its global and occluders' shadows (the world map: the share of its light that
+        # reaches, per channel)
+        term = g.vmath("MULTIPLY", _world_term(g, key, fibre, inputs, shadow), _tinted(g, world_lit, settings["tint"]))
         total = term if total is None else g.vmath("ADD", total, term)
     if total is None:  # no light and no world: the hair shows its opacity, unlit
         total = g.node("ShaderNodeRGB").outputs[0]
@@ -689,6 +721,10 @@ def _shading_inputs(g, look: Appearance):
         node = g.node("ShaderNodeValue", label=field, name=field)
         node.outputs[0].default_value = value
         settings[field] = node.outputs[0]
+    tint = g.node("ShaderNodeCombineXYZ")
+    for k, channel in enumerate(("tint_r", "tint_g", "tint_b")):
+        g.tree.links.new(settings[channel], tint.inputs[k])
+    settings["tint"] = tint.outputs[0]
     see = g.node("ShaderNodeValue", label="see_through", name="see_through")
     see.outputs[0].default_value = 1.0
     return uv, inputs, far, settings, see.outputs[0]

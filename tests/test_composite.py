@@ -206,7 +206,7 @@ def test_the_native_frame_releases_its_buffers_when_it_refuses_threads():
 
     f32 = np.float32
     camera = array.array("d", [0, 0, 10, 0, 0, -1, 1, 0, 0, 0, 1, 0, 1.0])
-    look = array.array("d", [0.1, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 0.0])
+    look = array.array("d", [0.1, 0.1, 0.1, 0.1, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
     mesh = (np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.zeros((4, 3), f32), np.array([[0, 1, 2, 3]]))
     mesh += (np.zeros((1, 4, 2), f32), None)
     maps = (np.ones((2, 2), f32), None, [np.ones((2, 2), f32)])

@@ -97,9 +97,37 @@ def test_a_spread_lobe_is_the_mean_of_its_strands_lobes(tilt):
 
 def test_packed_is_what_the_native_frame_reads():
     look = lighting.Appearance(fibre=fibre.Fibre(coat=0.5, offset=-0.1))
-    p = lighting.packed(look, (0.1, 0.2, 0.3))
-    assert p.shape == (8,)
+    p = lighting.packed(look, (0.1, 0.2, 0.3), (1.5, 1.0, 0.5))
+    assert p.shape == (11,)
     np.testing.assert_allclose(p[:4], look.fibre.lobe_variances)
-    np.testing.assert_allclose(p[4:], [-0.1, 0.1, 0.2, 0.3])
+    np.testing.assert_allclose(p[4:], [-0.1, 1.5, 1.0, 0.5, 0.1, 0.2, 0.3])
     with pytest.raises(ValueError, match="NaN"):
         lighting.packed(look, (0, float("nan"), 0))
+
+
+@pytest.mark.parametrize("melanin", [0.0, 0.25, 0.65, 0.95, 1.0])
+def test_each_channel_takes_the_light_its_strands_pass_on(melanin):
+    """share^(k_c / k) is channel c's own Beer–Lambert exp(−k_c τ) from the
+    map's exp(−k τ): brown hair's red passes deeper than its blue; 0 and 1
+    (an object's shadow, a lit texel) stay themselves; finite at every melanin."""
+    look = lighting.Appearance(fibre=fibre.from_node({**fibre.NODE_DEFAULTS, "Melanin": melanin}, "MELANIN")[0])
+    k_c = 1.0 - np.clip(look.slice().forward_albedo, 0.0, 1.0)
+    k = look.forward_k()
+    tint = look.depth_tint()
+    assert np.isfinite(tint).all() and (tint > 0).all()
+    np.testing.assert_allclose(k, np.maximum(k_c, 0.0) @ lighting.LUMINANCE, rtol=1e-12)
+    for tau in (0.0, 0.5, 3.0):
+        np.testing.assert_allclose(lighting.tinted(np.exp(-k * tau), tint), np.exp(-np.maximum(k_c, 1e-6) * tau))
+    np.testing.assert_array_equal(lighting.tinted(np.array([0.0, 1.0]), tint), [[0, 0, 0], [1, 1, 1]])
+    if 0.2 < melanin < 0.9:
+        assert tint[0] < 1.0 < tint[2]  # red passes on more than the mean, blue less
+
+
+def test_the_shares_keep_one_colour_without_the_strands_radii():
+    """Without radii the global shadows take k_shadow on the DB's density: no
+    colour of their own (ones)."""
+    from types import SimpleNamespace
+
+    look = lighting.Appearance(fibre=fibre.from_node({**fibre.NODE_DEFAULTS, "Melanin": 0.65}, "MELANIN")[0])
+    np.testing.assert_array_equal(lighting.share_tint(look, SimpleNamespace(optical_depth=None)), np.ones(3))
+    np.testing.assert_allclose(lighting.share_tint(look, SimpleNamespace(optical_depth=np.ones(1))), look.depth_tint())

@@ -157,6 +157,7 @@ class Frame(ct.Structure):
         *[(n, ct.c_int) for n in ("ortho", "width", "height", "samples", "two_sided", "threads")],
         ("lobe_v", ct.c_double * 4),
         ("offset", ct.c_double),
+        ("tint", _D3),
         ("background", _D3),
     ]
 
@@ -713,9 +714,9 @@ def frame(
     camera, sizes, look, positions, tangents, normals, faces, uv, spread, alpha, shadow, reflectance, lights, out,
     world=None, world_map=None, fibre_terms=None, fibre_albedo=None,
 ):  # fmt: skip
-    """frame(camera f64[13], (ortho, w, h, samples, two_sided, threads), look f64[8] (v_R, v_TT, v_TRT,
-    v_res, offset, background RGB), positions, tangents, normals, faces, uv, spread, alpha, shadow,
-    reflectance, lights f64[N,16], out, world=None, world_map=None, fibre_terms f64[T, F, 10],
+    """frame(camera f64[13], (ortho, w, h, samples, two_sided, threads), look f64[11] (v_R, v_TT, v_TRT,
+    v_res, offset, the shares' powers RGB, background RGB), positions, tangents, normals, faces, uv,
+    spread, alpha, shadow, reflectance, lights f64[N,16], out, world=None, world_map=None, fibre_terms f64[T, F, 10],
     fibre_albedo f64[T, 10] (the lobes' albedos)): the CPU compositor's frame"""
     f, fin = Frame(), FrameInputs()
     try:
@@ -723,10 +724,10 @@ def frame(
     except (TypeError, ValueError, OverflowError):
         raise TypeError("sizes must be (ortho, width, height, samples, two_sided, threads)") from None
     cam = _array(camera, "camera", "d", False, (13,))
-    lk = _array(look, "look", "d", False, (8,))
+    lk = _array(look, "look", "d", False, (11,))
     f.position[:], f.forward[:], f.right[:], f.up[:] = cam[0:3], cam[3:6], cam[6:9], cam[9:12]
     f.scale = cam[12]
-    f.lobe_v[:], f.background[:] = lk[0:4], lk[5:8]
+    f.lobe_v[:], f.tint[:], f.background[:] = lk[0:4], lk[5:8], lk[8:11]
     f.offset = lk[4]
     if not 0 <= f.threads <= 256:
         raise ValueError(f"threads = {f.threads} must be 0 (one a core) to 256")

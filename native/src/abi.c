@@ -46,7 +46,7 @@ static const abi_field FIELDS[] = {
     SIZE(satf_frame), AT(satf_frame, position), AT(satf_frame, forward), AT(satf_frame, right),
     AT(satf_frame, up), AT(satf_frame, scale), AT(satf_frame, ortho), AT(satf_frame, width),
     AT(satf_frame, height), AT(satf_frame, samples), AT(satf_frame, two_sided), AT(satf_frame, threads),
-    AT(satf_frame, lobe_v), AT(satf_frame, offset), AT(satf_frame, background),
+    AT(satf_frame, lobe_v), AT(satf_frame, offset), AT(satf_frame, tint), AT(satf_frame, background),
     SIZE(satf_frame_inputs), AT(satf_frame_inputs, positions), AT(satf_frame_inputs, tangents),
     AT(satf_frame_inputs, normals), AT(satf_frame_inputs, n_vertices), AT(satf_frame_inputs, faces),
     AT(satf_frame_inputs, uv), AT(satf_frame_inputs, spread), AT(satf_frame_inputs, n_faces),

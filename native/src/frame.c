@@ -142,6 +142,14 @@ static void fibre_terms(const satf_frame_inputs *in, double sin_o, double cos_ph
     }
 }
 
+/* A map's share of the light in one channel, share^p (hrir.lighting.tinted: the
+ * share clipped to [0, 1], then the power; p = 1 leaves it as it is). */
+static double tinted(double share, double p)
+{
+    const double x = share < 0 ? 0 : share > 1 ? 1 : share;
+    return p == 1.0 ? x : pow(x, p);
+}
+
 /* The tilted view angles of R, TT, TRT (hrir.fibre.tilted, Cycles' hair_alpha_angles, α = −offset). */
 static void fibre_tilted(double so, double co, double offset, double *angles)
 {
@@ -246,6 +254,9 @@ static int check_frame(const satf_frame *f, const satf_frame_inputs *in, hrirdb_
             return hrirdb_fail(err, HRIRDB_EINVAL, "lobe %d's variance %g must be > 0", p, f->lobe_v[p]);
     if (!isfinite(f->offset) || fabs(f->offset) > 1.5707963267948966 + 1e-9)
         return hrirdb_fail(err, HRIRDB_EINVAL, "the cuticle offset %g rad is outside ±90°", f->offset);
+    for (int k = 0; k < 3; ++k)
+        if (!(isfinite(f->tint[k]) && f->tint[k] > 0 && f->tint[k] <= 1e6))
+            return hrirdb_fail(err, HRIRDB_EINVAL, "the shares' power %g (channel %d) must be in (0, 1e6]", f->tint[k], k);
     if (!in->fibre_terms || !in->fibre_albedo || in->fibre_theta < 2 || in->fibre_phi < 2 ||
         in->fibre_theta > 4096 || in->fibre_phi > 4096)
         return hrirdb_fail(err, HRIRDB_EINVAL, "the fibre's slice is missing or %d x %d is outside 2..4096",
@@ -402,11 +413,10 @@ static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, con
                 double l[3], y[3];
                 const double strength = light_at(L, p, l);
                 shade(f, in, t, l, v, spread, y);
-                double re = sample(in->reflectance[i], in->map_width, in->map_height, uv[0], uv[1]);
-                if (L->shadow && in->shadow)
-                    re *= sh;
+                const double re = sample(in->reflectance[i], in->map_width, in->map_height, uv[0], uv[1]);
+                const double s = L->shadow && in->shadow ? sh : 1.0;
                 for (int k = 0; k < 3; ++k)
-                    rgb[k] += y[k] * strength * L->colour[k] * re;
+                    rgb[k] += y[k] * strength * L->colour[k] * (tinted(re, f->tint[k]) * s);
             }
             if (in->world) { /* shadowed by the layers as a casting lamp is */
                 double y[3];
@@ -414,7 +424,7 @@ static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, con
                 const double lit =
                     in->world_map ? sample(in->world_map, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
                 for (int k = 0; k < 3; ++k)
-                    rgb[k] += y[k] * sh * lit;
+                    rgb[k] += y[k] * (sh * tinted(lit, f->tint[k]));
             }
             const double d[3] = {p[0] - f->position[0], p[1] - f->position[1], p[2] - f->position[2]};
             fragment frag = {0, tri, dot3(d, f->forward), (float)alpha,

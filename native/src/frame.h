@@ -39,6 +39,7 @@ typedef struct satf_frame {
     int threads;         /* 0: one a core */
     double lobe_v[4];    /* the fibre's longitudinal variances v_R, v_TT, v_TRT, v_res (hrir.fibre) */
     double offset;       /* the cuticle tilt, radians (the node's Offset) */
+    double tint[3];      /* the powers > 0 each channel raises the maps' shares to (hrir.lighting.share_tint) */
     double background[3];
 } satf_frame;
 

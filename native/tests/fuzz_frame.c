@@ -96,6 +96,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                               map_w, map_h, &light, next_byte(&r) & 1,
                               (next_byte(&r) & 1) ? world : NULL, (next_byte(&r) & 1) ? alpha : NULL,
                               (next_byte(&r) & 1) ? terms : NULL, albedo, 2 + next_byte(&r) % 2, 2 + next_byte(&r) % 3};
+    for (int k = 0; k < 3; ++k) /* read last, so older inputs keep their meaning: mostly in range, now and then raw */
+        f.tint[k] = (next_byte(&r) & 0x80) ? next_float(&r) : 0.25 * (1 + next_byte(&r) % 16);
     float *out = malloc(sizeof(float) * 4 * 24 * 24);
     hrirdb_error err;
     if (out && satf_frame_render(&f, &in, out, &err) == HRIRDB_OK) {

@@ -690,6 +690,7 @@ static void frame_setup(satf_frame *f, int samples)
     f->ortho = 1;
     f->width = 8, f->height = 4, f->samples = samples, f->two_sided = 1;
     f->lobe_v[0] = f->lobe_v[1] = f->lobe_v[2] = f->lobe_v[3] = 1.0;
+    f->tint[0] = f->tint[1] = f->tint[2] = 1.0;
 }
 
 /* A slice that only the residual lights: Ā_res = 2π, so S̄ = M_res (v = 1). */
@@ -779,6 +780,21 @@ static void test_frame(void)
     sun.kind = 7;
     CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
     sun.kind = SATF_LIGHT_SUN;
+    /* the shares' per-channel powers: re = 1/2 lights channel k by (1/2)^tint[k] */
+    float half[1] = {0.5f};
+    const float *refl_half[1] = {half};
+    in.reflectance = refl_half;
+    f.tint[0] = 2.0, f.tint[1] = 1.0, f.tint[2] = 0.5;
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_OK);
+    const float *o = out + 4 * (3 * 8 + 1); /* inside the quad */
+    CHECK(fabsf(o[0] - 0.25f * lit) < 1e-5f && fabsf(o[1] - 0.5f * lit) < 1e-5f);
+    CHECK(fabsf(o[2] - (float)sqrt(0.5) * lit) < 1e-5f);
+    in.reflectance = refl;
+    f.tint[1] = 0.0; /* a power of 0 would light an object's shadow (0^0 = 1): refused */
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL && strstr(err.message, "power"));
+    f.tint[1] = NAN;
+    CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL && strstr(err.message, "power"));
+    frame_setup(&f, 1);
     in.map_width = 0;
     CHECK(satf_frame_render(&f, &in, out, &err) == HRIRDB_EINVAL);
 }
