@@ -3,6 +3,7 @@
 
     render SCENE.blend --frames 1-48 --output DIR/####.png [--workers N | --scheduler ADDR] [--chunk K] [--resume]
     bake-db --preset NAME
+    farm-renderer SCENE.blend --output PATTERN --db PATH   (a farm worker's kept renderer: operators/farm_task.py)
     demo [--output DIR]
 """
 
@@ -24,6 +25,10 @@ def main(argv=None) -> int:
     r.add_argument("--db", default=None, help="use this HRIR-DB file and never build one (what farm tasks run)")
     b = sub.add_parser("bake-db", help="build and cache an HRIR-DB ahead of renders")
     b.add_argument("--preset", default="default")
+    f = sub.add_parser("farm-renderer", help="what a farm worker keeps running: renders the frames sent on stdin")
+    f.add_argument("blend")
+    f.add_argument("--output", required=True, help="the job's output path (its extension chooses the format)")
+    f.add_argument("--db", required=True, help="the HRIR-DB file (never built)")
     d = sub.add_parser("demo", help="the main job: a real groom through the whole pipeline to out/demo.png")
     d.add_argument("--output", default="out")
     args = parser.parse_args(argv)
@@ -53,6 +58,10 @@ def main(argv=None) -> int:
 
                 cache.use_db(args.db)
             batch.render(args.blend, frames, args.output)
+        elif args.command == "farm-renderer":
+            from .operators import farm
+
+            return farm.serve(args.blend, args.output, args.db)
         elif args.command == "bake-db":
             batch.bake_db(args.preset)
         else:

@@ -211,13 +211,10 @@ def _restored(grooms, frame: int) -> None:
             raise BatchError(f"'{source.name}': its shells could not be restored for frame {frame}: {cause}")
 
 
-def render(blend: str, frames: list[int] | None, output: str, say=print) -> list[Path]:
-    """Render `frames` (default: the scene's range) of `blend` to `output`, maps
-    refreshed per frame only where the camera, a light or the hair moved. SIGINT
-    and SIGTERM stop it between frames (Interrupted); the .blend is never written."""
+def open_scene(blend: str):
+    """Open the .blend (never to be written) and return its scene, which must have
+    a camera: the batch's, the farm client's and each farm renderer's start."""
     path = Path(blend)
-    if frames is not None:
-        frames = checked_frames(frames, say)
     if not path.is_file():
         raise BatchError(f"{blend}: no such .blend file")
     try:
@@ -225,10 +222,21 @@ def render(blend: str, frames: list[int] | None, output: str, say=print) -> list
     except RuntimeError as exc:
         raise BatchError(f"{blend}: Blender cannot open it ({exc})") from None
     scene = bpy.context.scene
-    if frames is None:
-        frames = list(range(scene.frame_start, scene.frame_end + 1))
     if scene.camera is None:
         raise BatchError(f"{blend}: the scene '{scene.name}' has no camera")
+    return scene
+
+
+def render(blend: str, frames: list[int] | None, output: str, say=print) -> list[Path]:
+    """Render `frames` (default: the scene's range) of `blend` to `output`, maps
+    refreshed per frame only where the camera, a light or the hair moved. SIGINT
+    and SIGTERM stop it between frames (Interrupted); the .blend is never written."""
+    path = Path(blend)
+    if frames is not None:
+        frames = checked_frames(frames, say)
+    scene = open_scene(blend)
+    if frames is None:
+        frames = list(range(scene.frame_start, scene.frame_end + 1))
     # '//' is the .blend's folder, as in Blender; any other relative path the working folder's
     pattern = os.path.abspath(bpy.path.abspath(os.path.expanduser(output)))
     extension, why = choose_format(scene, pattern)

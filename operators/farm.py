@@ -6,8 +6,11 @@ or `--scheduler tcp://HOST:8786` (an existing cluster: `dask scheduler` and
 The client opens the .blend, builds or finds the HRIR-DB once in the cache
 folder (content-hashed name, atomic writes, so many readers are safe), splits
 the frames into chunks of `--chunk` and submits one task a chunk
-(operators/farm_task.py, sent by value), retried once when it fails. A worker
-killed mid-task has its task run again elsewhere (its renderer dies with it).
+(operators/farm_task.py, sent by value), retried once when it fails. Each
+worker keeps one renderer a job (`serve`: bpy imported, the .blend opened and
+the DB loaded once) and streams its tasks' frames to it; one that dies is
+replaced, and the job's renderers are closed when it ends. A worker killed
+mid-task has its task run again elsewhere (its renderer dies with it).
 The client shows one progress line a finished chunk (frames, per worker,
 ETA), keeps a manifest of every whole frame beside them (MANIFEST: path, size,
 checksum and what made it, merged under a lock with other jobs' records), and
@@ -20,14 +23,16 @@ import dataclasses
 import json
 import logging
 import os
+import queue
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
 
 import bpy
 
-from . import batch, cache, farm_task
+from . import batch, cache, farm_task, session
 
 MANIFEST = ".satf-farm.json"
 
@@ -69,6 +74,9 @@ class FarmResult:
     interrupted: int | None = None  # the signal that cancelled it
     again: dict = dataclasses.field(default_factory=dict)  # frame -> why resume renders it again
     unsaved: str | None = None  # why the manifest could not be saved, when it could not
+    renderers: dict = dataclasses.field(default_factory=dict)  # worker -> {renderer pid: frames it rendered}
+    renderer_starts: int = 0  # renderers started (bpy, the .blend and the DB loaded): one a worker, and replacements
+    scheduler_seconds: float | None = None  # the scheduler process's CPU time during the job (None: not known)
 
 
 def child_command() -> tuple[list, dict]:
@@ -109,15 +117,7 @@ def prepare(blend: str, frames: list[int] | None, output: str, say=print) -> tup
     if frames is not None:
         frames = batch.checked_frames(frames, say)
     path = Path(blend).resolve()
-    if not path.is_file():
-        raise batch.BatchError(f"{blend}: no such .blend file")
-    try:
-        bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
-    except RuntimeError as exc:
-        raise batch.BatchError(f"{blend}: Blender cannot open it ({exc})") from None
-    scene = bpy.context.scene
-    if scene.camera is None:
-        raise batch.BatchError(f"{blend}: the scene '{scene.name}' has no camera")
+    scene = batch.open_scene(blend)
     if frames is None:
         frames = list(range(scene.frame_start, scene.frame_end + 1))
     if not frames:
@@ -250,6 +250,23 @@ def _save(manifest: Path, result: "FarmResult") -> None:
         result.unsaved = f"{manifest}: {exc.strerror or exc}"
 
 
+def by_value(function):
+    """`function` (of farm_task) as the scheduler and the workers must receive it:
+    its code and farm_task's by value, never a reference to this package, which
+    they do not have [found: Dask pickles a task with plain pickle first, which
+    names a module's function by reference, so the scheduler and every worker
+    imported satf_hair, and bpy with it (1-2 s before the first task), and would
+    fail where it is not installed; a copy under a module no process has cannot
+    be named, so it goes through cloudpickle, which sends farm_task by value]."""
+    import types
+
+    copy = types.FunctionType(
+        function.__code__, function.__globals__, function.__name__, function.__defaults__, function.__closure__
+    )
+    copy.__qualname__, copy.__doc__, copy.__module__ = function.__qualname__, function.__doc__, farm_task.BY_VALUE
+    return copy
+
+
 def _client(workers: int | None, scheduler: str | None):
     """A client of the scheduler at `scheduler`, or of a local cluster of `workers`
     processes [choice: Dask's SubprocessCluster, a LocalCluster whose scheduler and
@@ -313,11 +330,12 @@ def run(
     try:
         event = Event(spec.cancel, client=client)
         task = spec.as_task()
-        futures = {}
+        cpu = _scheduler_cpu(client)
+        futures, render_chunk = {}, by_value(farm_task.render_chunk)
         for n, part in enumerate(parts):
             key = task_key(n, part, spec.cancel)
-            futures[client.submit(farm_task.render_chunk, task, part, key=key, retries=1, pure=False)] = part
-        with batch.Signals(on_signal=lambda _: event.set()) as cancel:
+            futures[client.submit(render_chunk, task, part, key=key, retries=1, pure=False)] = part
+        with batch.Signals(on_signal=lambda _: _cancel(client, event, spec.cancel)) as cancel:
             pending = as_completed(futures, with_results=False)
             done_frames = 0
             for future in pending:
@@ -338,6 +356,9 @@ def run(
                 result.reused += out["reused"]
                 result.busy_seconds += out["seconds"]
                 result.per_worker[out["worker"]] = result.per_worker.get(out["worker"], 0) + len(out["rendered"])
+                for pid, done in out["renderers"].items():
+                    result.renderers.setdefault(out["worker"], {}).setdefault(pid, []).extend(done)
+                result.renderer_starts += out["renderer_starts"]
                 for f in part:
                     if f not in result.frames:
                         result.missing[f] = "cancelled" if out["cancelled"] else "not written"
@@ -354,23 +375,46 @@ def run(
             if cancel.received is not None:
                 result.interrupted = cancel.received
                 client.cancel(list(futures))
+        now = _scheduler_cpu(client)
+        result.scheduler_seconds = None if cpu is None or now is None else now - cpu
     finally:
         result.seconds = time.perf_counter() - started
         _save(manifest, result)
+        with contextlib.suppress(Exception):  # the job's renderers closed (one left idle also exits by itself)
+            client.run(by_value(farm_task.release), spec.cancel)
         client.close()
         if cluster is not None:
             cluster.close()
     return result
 
 
+def _cancel(client, event, job: str) -> None:
+    """Cancel the job: its Event set (a task looks at it when it starts), and the
+    word pushed to every worker (a running task looks between frames at no cost
+    to the scheduler; farm_task.CHECK_EVERY)."""
+    event.set()
+    with contextlib.suppress(Exception):
+        client.run(by_value(farm_task.cancel), job, wait=False)
+
+
+def _scheduler_cpu(client) -> float | None:
+    """The scheduler process's CPU seconds so far (None where it will not run a
+    function: a scheduler may refuse pickled code)."""
+    try:
+        return float(client.run_on_scheduler(time.process_time))
+    except Exception:
+        return None
+
+
 def summary(result: FarmResult) -> str:
     """The job's closing lines: what was rendered where, what is missing and why."""
     lines = [
         f"farm: {len(result.rendered) + len(result.reused)} frame(s) rendered, {len(result.skipped)} whole already, "
-        f"{len(result.missing)} missing, in {result.seconds:.1f} s; DB builds: {result.db_builds}"
+        f"{len(result.missing)} missing, in {result.seconds:.1f} s; DB builds: {result.db_builds}; "
+        f"renderers started: {result.renderer_starts}"
     ]
     for worker, n in sorted(result.per_worker.items()):
-        lines.append(f"  {worker}: {n} frame(s)")
+        lines.append(f"  {worker}: {n} frame(s), {len(result.renderers.get(worker, {}))} renderer(s)")
     for why, frames in sorted(_by_reason(result.again).items()):
         lines.append(f"  rendered again, {why}: {batch.listed(frames)}")
     for frame, why in sorted(result.missing.items()):
@@ -392,3 +436,72 @@ def _cause(why: str) -> str:
     """An error's first line and, for a renderer's output, its last (the cause)."""
     lines = [line for line in why.splitlines() if line.strip()]
     return " … ".join(lines[:1] + lines[-1:]) if len(lines) > 1 else "".join(lines)
+
+
+def serve(blend: str, output: str, db: str) -> int:
+    """The renderer a farm worker keeps (operators/farm_task.py, whose docstring
+    has the protocol): the .blend opened and the DB loaded once, then each frame
+    it is sent on stdin rendered as `render` renders it (maps refreshed where
+    something moved, written under a temporary name and renamed) and answered on
+    stdout. Ends on `quit`, on its stdin closing, when its worker is gone, after
+    farm_task.IDLE seconds without a frame, or on SIGINT / SIGTERM (after the
+    frame it is rendering). Its own output and Blender's go to stderr."""
+    replies = os.fdopen(os.dup(sys.stdout.fileno()), "w", buffering=1)
+    sys.stdout.flush()
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
+
+    def reply(*words):
+        replies.write(" ".join([farm_task.PROTOCOL, *map(str, words)]) + "\n")
+
+    try:
+        cache.use_db(db)
+        scene = batch.open_scene(blend)
+        batch.choose_format(scene, output)
+        grooms = session.grooms(scene)
+    except Exception as exc:
+        reply("failed", json.dumps(str(exc) if isinstance(exc, batch.BatchError) else f"{type(exc).__name__}: {exc}"))
+        return 1
+    commands = queue.Queue()
+    threading.Thread(target=_read_commands, args=(commands,), name="satf-farm-commands", daemon=True).start()
+    reply("ready", os.getpid())
+    with batch.Signals() as signals:
+        last = time.monotonic()
+        while signals.received is None:
+            try:
+                line = commands.get(timeout=1.0)
+            except queue.Empty:
+                if farm_task.orphaned() or time.monotonic() - last > farm_task.IDLE:
+                    return 0
+                continue
+            if line is None or line.strip() == "quit":
+                return 0
+            word, _, rest = line.strip().partition(" ")
+            number, _, where = rest.partition(" ")
+            try:
+                if word != "render":
+                    raise ValueError(word)
+                frame, target = int(number), Path(json.loads(where))
+            except (ValueError, TypeError):
+                reply("failed", json.dumps(f"not a command: {line.strip()!r}"))
+                return 1
+            started = time.perf_counter()
+            try:
+                batch.check_output_folder(target.parent)
+                scene.frame_set(frame)  # the frame handler refreshes the maps where needed
+                batch._restored(grooms, frame)
+                batch._render_frame(scene, frame, target)
+                reply("done", frame, target.stat().st_size, farm_task.checksum(str(target)))
+            except batch.BatchError as exc:
+                reply("error", frame, json.dumps(str(exc)))
+            except Exception as exc:  # Blender's state is not known: a fresh renderer takes the next frame
+                reply("failed", json.dumps(f"frame {frame}: {type(exc).__name__}: {exc}"))
+                return 1
+            print(f"frame {frame} -> {target} ({time.perf_counter() - started:.2f} s)", flush=True)
+            last = time.monotonic()
+    return 128 + signals.received
+
+
+def _read_commands(commands: queue.Queue) -> None:
+    for line in sys.stdin:
+        commands.put(line)
+    commands.put(None)

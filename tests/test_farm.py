@@ -1,12 +1,17 @@
 """Render farms on Dask (issue 16): a LocalCluster of 2 worker processes renders
-the ponytail tail's 8 frames exactly as one process does; a worker SIGKILLed
-mid-job, every frame still rendered exactly once; --resume renders only the
-frames that are missing or corrupt; a frame that fails twice is reported; the
-DB is built once, by the client, and never by a worker."""
+the ponytail tail's 8 frames exactly as one process does, each worker on one
+renderer kept for the job (issue 31), the scheduler and the workers never
+importing bpy or this package; a worker SIGKILLed mid-job, or its renderer,
+every frame still rendered exactly once; a renderer opens the .blend again when
+it changed or a new job starts; --resume renders only the frames that are
+missing or corrupt; a frame that fails twice is reported; the DB is built once,
+by the client, and never by a worker."""
 
+import contextlib
 import os
 import signal
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -39,14 +44,45 @@ def farm():
     return module
 
 
+def _imports():
+    """Run on the scheduler and the workers (farm.by_value): what they imported of ours."""
+    import sys
+
+    return sorted(name for name in ("bpy", "satf_hair") if name in sys.modules)
+
+
 def test_two_workers_render_what_one_process_does(farm_blend, tmp_path):
+    """... each worker on one renderer for its two chunks (each chunk started its
+    own: bpy imported, the .blend opened, the DB loaded, and thrown away), and
+    neither the scheduler nor a worker imports bpy or satf_hair (Dask pickled the
+    task by reference first: both imported the package, and bpy with it)."""
+    from distributed import get_client
+
     single = run(["render", str(farm_blend), "--output", str(tmp_path / "one" / "####.png")], tmp_path)
     assert single.returncode == 0, single.stderr[-3000:]
-    lines = []
-    result = farm().run(str(farm_blend), None, str(tmp_path / "two" / "####.png"), workers=2, chunk=2, say=lines.append)
+    lines, imported = [], {}
+
+    def look(done, total, result):
+        if not imported:
+            client, probe = get_client(), farm().by_value(_imports)
+            imported.update(workers=client.run(probe), scheduler=client.run_on_scheduler(probe))
+            pid = next(iter(next(iter(result.renderers.values()))))
+            with contextlib.suppress(OSError):  # Linux: what the renderer runs under
+                environ = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+                imported["renderer"] = sorted(e.decode() for e in environ if e.endswith(b"_NUM_THREADS=1"))
+
+    out = tmp_path / "two" / "####.png"
+    result = farm().run(str(farm_blend), None, str(out), workers=2, chunk=2, say=lines.append, on_progress=look)
     assert not result.missing and sorted(result.rendered) == FRAMES and not result.reused, farm().summary(result)
     assert result.db_builds <= 1 and len(result.per_worker) == 2  # both workers took chunks
     assert sum(result.per_worker.values()) == len(FRAMES)
+    assert result.renderer_starts == 2 and sorted(result.renderers) == sorted(result.per_worker)
+    for worker, renderers in result.renderers.items():  # one renderer a worker rendered all its frames
+        assert len(renderers) == 1 and len(next(iter(renderers.values()))) == result.per_worker[worker]
+    assert imported["scheduler"] == [] and list(imported["workers"].values()) == [[], []], imported
+    assert imported.get("renderer", []) == [], imported  # not the OMP_NUM_THREADS=1 Dask sets for its workers
+    for worker, n in result.per_worker.items():
+        assert f"{worker}: {n} frame(s), 1 renderer(s)" in farm().summary(result)
     assert any(line.startswith("[farm] 8/8 frames") for line in lines)
     for f in FRAMES:
         np.testing.assert_array_equal(
@@ -76,6 +112,86 @@ def test_a_killed_worker_loses_no_frame_and_renders_none_twice(farm_blend, tmp_p
     # each once: a frame the killed worker finished is found whole by the retry, not rendered again
     assert sorted(result.rendered + result.reused) == FRAMES and sorted(result.frames) == FRAMES
     for f in FRAMES:
+        assert pixels(out.parent / f"{f:04d}.png").size
+
+
+def test_a_killed_renderer_is_replaced_and_no_frame_is_lost(farm_blend, tmp_path):
+    """SIGKILL the worker's kept renderer after the first chunk (idle, or mid-frame
+    on the next): the next frame goes to a new one, every frame is whole and was
+    rendered exactly once, no temporary is left."""
+    killed = []
+
+    def kill_renderer(done, total, result):
+        if not killed:
+            for renderers in result.renderers.values():
+                for pid in renderers:
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+
+    out = tmp_path / "renderer" / "####.png"
+    quiet = {"workers": 1, "chunk": 2, "say": lambda _: None}
+    result = farm().run(str(farm_blend), None, str(out), on_progress=kill_renderer, **quiet)
+    assert killed and not result.missing, farm().summary(result)
+    assert sorted(result.rendered + result.reused) == FRAMES and sorted(result.frames) == FRAMES
+    assert len(result.renderers) == 1  # one worker
+    renderers = next(iter(result.renderers.values()))
+    assert len(renderers) == 2 and set(killed) < set(renderers) and result.renderer_starts == 2, renderers
+    assert sorted(f for frames in renderers.values() for f in frames) == sorted(result.rendered)
+    assert not [p for p in out.parent.iterdir() if ".partial" in p.name]
+    for f in FRAMES:
+        assert pixels(out.parent / f"{f:04d}.png").size
+
+
+def _gone(pid, seconds=30.0) -> bool:
+    import time
+
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_a_renderer_is_kept_opened_again_for_a_changed_blend_or_a_new_job_and_replaced_when_killed(
+    farm_blend, tmp_path
+):
+    """A task as a worker runs it (farm_task.render_chunk, here in this process):
+    the renderer that rendered frame 1 renders frame 2 (bpy, the .blend and the DB
+    loaded once); killed while idle, a new one renders frame 3; the .blend saved
+    again (its mtime), frame 4 opens it again and the old renderer exits; a new
+    job's frame 5 opens its own; a job's end closes its renderers."""
+    from satf_hair.operators import farm_task
+
+    out = tmp_path / "kept" / "####.png"
+    jobs = [farm().prepare(str(farm_blend), FRAMES, str(out), say=lambda _: None)[0].as_task() for _ in range(2)]
+
+    def rendered_by(frames, job=jobs[0]):
+        done = farm_task.render_chunk(job, frames)
+        assert done["rendered"] == frames and not done["reused"], done
+        ((pid, by_it),) = done["renderers"].items()
+        assert by_it == frames
+        return pid, done["renderer_starts"]
+
+    try:
+        first, starts = rendered_by([1])
+        assert starts == 1 and rendered_by([2]) == (first, 0)
+        os.kill(first, signal.SIGKILL)
+        second, starts = rendered_by([3])
+        assert second != first and starts == 1
+        st = os.stat(farm_blend)
+        os.utime(farm_blend, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # saved again
+        third, starts = rendered_by([4])
+        assert third != second and starts == 1 and _gone(second)
+        fourth, starts = rendered_by([5], jobs[1])
+        assert fourth != third and starts == 1 and _gone(third)
+    finally:
+        for job in jobs:
+            farm_task.release(job["cancel"])
+    assert _gone(fourth)
+    for f in (1, 2, 3, 4, 5):
         assert pixels(out.parent / f"{f:04d}.png").size
 
 
