@@ -20,11 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from . import native
-from .native import ext as _hrirdb
 
-FORMAT_VERSION = _hrirdb.FORMAT_VERSION
-LOOKUP_MODES = {"nearest": _hrirdb.LOOKUP_NEAREST, "blend": _hrirdb.LOOKUP_BLEND}
-_DEFAULTS = _hrirdb.default_params()
+FORMAT_VERSION = native.FORMAT_VERSION
+LOOKUP_MODES = {"nearest": native.LOOKUP_NEAREST, "blend": native.LOOKUP_BLEND}
+_DEFAULTS = native.default_params()
 
 
 class DBError(Exception):
@@ -63,12 +62,12 @@ class BuildCancelled(DBError):
 
 # native status code -> exception
 _FILE_ERRORS = {
-    _hrirdb.STATUS_EFORMAT: CorruptDatabase,
-    _hrirdb.STATUS_ECHECKSUM: CorruptDatabase,
-    _hrirdb.STATUS_EVERSION: WrongVersion,
-    _hrirdb.STATUS_EENDIAN: WrongEndian,
-    _hrirdb.STATUS_ETRUNCATED: TruncatedDatabase,
-    _hrirdb.STATUS_ENOTDB: NotADatabase,
+    native.FILE_STATUS["EFORMAT"]: CorruptDatabase,
+    native.FILE_STATUS["ECHECKSUM"]: CorruptDatabase,
+    native.FILE_STATUS["EVERSION"]: WrongVersion,
+    native.FILE_STATUS["EENDIAN"]: WrongEndian,
+    native.FILE_STATUS["ETRUNCATED"]: TruncatedDatabase,
+    native.FILE_STATUS["ENOTDB"]: NotADatabase,
 }
 
 
@@ -114,7 +113,7 @@ class DBParams:
                 object.__setattr__(self, f.name, int(value))
             else:
                 object.__setattr__(self, f.name, float(value))
-        _hrirdb.check_params(self.as_dict())
+        native.check_params(self.as_dict())
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -126,7 +125,7 @@ class DBParams:
 
     def record_bytes(self) -> int:
         """Size of the file these parameters make, in bytes (exact)."""
-        return _hrirdb.file_bytes(self.as_dict())
+        return native.file_bytes(self.as_dict())
 
     def replace(self, **changes) -> DBParams:
         return dataclasses.replace(self, **changes)
@@ -135,9 +134,9 @@ class DBParams:
 def _wrap_native(call):
     try:
         return call()
-    except _hrirdb.FormatError as exc:
+    except native.FormatError as exc:
         raise _file_error(exc) from None
-    except _hrirdb.Cancelled as exc:
+    except native.Cancelled as exc:
         raise BuildCancelled(str(exc.args[0])) from None
 
 
@@ -260,14 +259,14 @@ def build(
     BuildCancelled (or that exception) is raised.
     """
     params = params or DBParams()
-    return HRIRDB(_wrap_native(lambda: _hrirdb.build(params.as_dict(), threads, progress)))
+    return HRIRDB(_wrap_native(lambda: native.build_db(params.as_dict(), threads, progress)))
 
 
 def load(path: str | os.PathLike) -> HRIRDB:
     """Read a DB file into memory and verify it; a bad one raises a DBFileError
     subclass naming the problem. Later changes to the file do not reach it."""
     path = Path(path)
-    return HRIRDB(_wrap_native(lambda: _hrirdb.load(os.fspath(path))), path)
+    return HRIRDB(_wrap_native(lambda: native.load_db(os.fspath(path))), path)
 
 
 def save(db: HRIRDB, path: str | os.PathLike) -> Path:
@@ -487,18 +486,18 @@ def clear_cache(folder: str | os.PathLike) -> dict:
 def sample(params: DBParams, index: int) -> tuple[np.ndarray, float, np.ndarray]:
     """Random sector `index` of the DB: density (G x G), mean strand width, τ."""
     out = np.empty((params.grid, params.grid), np.float64)
-    sigma, tau = _hrirdb.sample(params.as_dict(), index, out)
+    sigma, tau = native.sample_sector(params.as_dict(), index, out)
     return out, sigma, np.array(tau)
 
 
 def features_of(density) -> np.ndarray:
     """τ of a G x G density grid, by the native code."""
-    return np.array(_hrirdb.features_of(np.ascontiguousarray(density, np.float64)))
+    return np.array(native.features_of(np.ascontiguousarray(density, np.float64)))
 
 
 def trace(params: DBParams, density, sigma_mean: float, phi_v: float, phi_l: float):
     """One record of any density grid, by the native tracer: (e, alpha)."""
     e = np.empty(params.pixels, np.float32)
     a = np.empty(params.pixels, np.float32)
-    _hrirdb.trace(params.as_dict(), np.ascontiguousarray(density, np.float64), sigma_mean, phi_v, phi_l, e, a)
+    native.trace(params.as_dict(), np.ascontiguousarray(density, np.float64), sigma_mean, phi_v, phi_l, e, a)
     return e, a

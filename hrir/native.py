@@ -1,6 +1,8 @@
 """The door to the native library (native/, `satf_hair_native._hrirdb`): the
-only hrir module that imports it. hrir/db.py (the HRIR-DB) and hrir/composite.py
-(the CPU compositor's frame) sit on it.
+only hrir module that imports it, and the only one that reads its names. The
+rest of hrir/ calls the functions below: hrir/db.py (the HRIR-DB) the DB's,
+hrir/composite.py the frame, hrir/satf.py the update; the tests of the binding
+itself read `ext`.
 
 Where the library is missing or cannot load (no build for this platform, a
 binary the system blocks, one of another layout), `ext` is hrir/fallback.py,
@@ -26,6 +28,51 @@ except (ImportError, OSError) as exc:  # LibraryError is an ImportError
     PROBLEM = str(exc) or type(exc).__name__
 
 AVAILABLE = PROBLEM is None
+
+# The DB's part of the binding (hrir/db.py): its file format, look-up modes and the
+# status codes of its file errors, by name.
+FORMAT_VERSION = ext.FORMAT_VERSION
+LOOKUP_NEAREST, LOOKUP_BLEND = ext.LOOKUP_NEAREST, ext.LOOKUP_BLEND
+FILE_STATUS = {
+    name: getattr(ext, f"STATUS_{name}")
+    for name in ("EFORMAT", "ECHECKSUM", "EVERSION", "EENDIAN", "ETRUNCATED", "ENOTDB")
+}
+FormatError, Cancelled = ext.FormatError, ext.Cancelled
+UPDATE_MAX_LIGHTS = ext.MAX_LIGHTS  # lights one on-line update takes (native/src/update.h), not the planner's
+
+
+def default_params() -> dict:
+    return ext.default_params()
+
+
+def check_params(params: dict) -> dict:
+    return ext.check_params(params)
+
+
+def file_bytes(params: dict) -> int:
+    return ext.file_bytes(params)
+
+
+def build_db(params: dict, threads: int, progress):
+    """A built DB handle (FormatError, Cancelled)."""
+    return ext.build(params, threads, progress)
+
+
+def load_db(path: str):
+    """A loaded DB handle (FormatError naming the file's problem)."""
+    return ext.load(path)
+
+
+def sample_sector(params: dict, index: int, out) -> tuple:
+    return ext.sample(params, index, out)
+
+
+def features_of(density) -> tuple:
+    return ext.features_of(density)
+
+
+def trace(params: dict, density, sigma_mean: float, phi_v: float, phi_l: float, out_e, out_alpha) -> None:
+    ext.trace(params, density, sigma_mean, phi_v, phi_l, out_e, out_alpha)
 
 
 def status() -> str:

@@ -44,7 +44,7 @@ from .scene import Camera, Light
 from .sectors import TWO_PI, azimuths, sector_axes
 from .shells import Shells, hsv_texels, kept_sections
 
-MAX_LIGHTS = native.ext.MAX_LIGHTS  # the native update's (native/src/update.h; the fallback names the same)
+UPDATE_MAX_LIGHTS = native.UPDATE_MAX_LIGHTS  # lights one update takes (native/src/update.h; the fallback's the same)
 BACKENDS = ("native", "numpy")
 
 
@@ -384,8 +384,8 @@ class MapBuilder:
         and runs there."""
         if not (np.isfinite(kappa) and kappa >= 0):
             raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
-        if len(lights) > MAX_LIGHTS:
-            raise ValueError(f"{len(lights)} lights: the maps take at most {MAX_LIGHTS}")
+        if len(lights) > UPDATE_MAX_LIGHTS:
+            raise ValueError(f"{len(lights)} lights: the maps take at most {UPDATE_MAX_LIGHTS}")
         shown = self._checked_levels(lod, coarser, shown)
         form = None
         if shadow if shadow is not None else any(light.shadow for light in lights):
