@@ -328,8 +328,79 @@ typedef struct corner {
 } corner;
 
 /* One triangle's covered sub-samples, shaded once per pixel it touches. */
-static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, const corner *c,
-                           double spread, uint32_t tri, fragments *out)
+/* The light a fragment at p (tangent t, map coordinates uv) sends toward the
+ * eye, unpremultiplied (eq. 13): every lamp's fibre term times its share of the
+ * light (per channel) and the self-shadow where it casts, and the world's. */
+static void fragment_colour(const satf_frame *f, const satf_frame_inputs *in, const double p[3], double t[3],
+                            const double uv[2], double spread, double rgb[3])
+{
+    double v[3];
+    if (f->ortho) {
+        for (int i = 0; i < 3; ++i)
+            v[i] = -f->forward[i];
+    } else {
+        for (int i = 0; i < 3; ++i)
+            v[i] = f->position[i] - p[i];
+        normalize3(v, 1e-300);
+    }
+    normalize3(t, 1e-30);
+    const double sh = in->shadow ? sample(in->shadow, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
+    rgb[0] = rgb[1] = rgb[2] = 0;
+    for (int i = 0; i < in->n_lights; ++i) {
+        const satf_light *L = &in->lights[i];
+        double l[3], y[3];
+        const double strength = light_at(L, p, l);
+        shade(f, in, t, l, v, spread, y);
+        const double re = sample(in->reflectance[i], in->map_width, in->map_height, uv[0], uv[1]);
+        const double cast = L->shadow && in->shadow ? sh : 1.0;
+        for (int k = 0; k < 3; ++k)
+            rgb[k] += y[k] * strength * L->colour[k] * (tinted(re, f->tint[k]) * cast);
+    }
+    if (in->world) { /* shadowed by the layers as a casting lamp is */
+        double y[3];
+        shade_world(in, in->world, t, v, y);
+        const double lit = in->world_map ? sample(in->world_map, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
+        for (int k = 0; k < 3; ++k)
+            rgb[k] += y[k] * (sh * tinted(lit, f->tint[k]));
+    }
+}
+
+/* The sub-samples of pixel (px, py) inside the triangle (within its box x0..x1,
+ * y0..y1): their ids in `covered`, their perspective-correct barycentrics summed
+ * in `bary`; returns how many. */
+static int pixel_coverage(const satf_frame *f, const corner *c, double inv, const int box[4], int px, int py,
+                          uint32_t covered[64], double bary[3])
+{
+    const int s = f->samples, W = f->width * s;
+    const double e1x = c[1].xy[0] - c[0].xy[0], e1y = c[1].xy[1] - c[0].xy[1];
+    const double e2x = c[2].xy[0] - c[0].xy[0], e2y = c[2].xy[1] - c[0].xy[1];
+    int count = 0;
+    bary[0] = bary[1] = bary[2] = 0;
+    for (int sy = py * s; sy < (py + 1) * s; ++sy) {
+        if (sy < box[2] || sy > box[3])
+            continue;
+        for (int sx = px * s; sx < (px + 1) * s; ++sx) {
+            if (sx < box[0] || sx > box[1])
+                continue;
+            const double dx = sx + 0.5 - c[0].xy[0], dy = sy + 0.5 - c[0].xy[1];
+            const double l1 = (dx * e2y - dy * e2x) * inv;
+            const double l2 = (e1x * dy - e1y * dx) * inv;
+            if (l1 < -EDGE_SLACK || l2 < -EDGE_SLACK || l1 + l2 > 1.0 + EDGE_SLACK)
+                continue;
+            double b[3] = {(1.0 - l1 - l2) / c[0].w, l1 / c[1].w, l2 / c[2].w};
+            const double sum = b[0] + b[1] + b[2];
+            for (int k = 0; k < 3; ++k)
+                bary[k] += b[k] / sum;
+            covered[count++] = (uint32_t)sy * (uint32_t)W + (uint32_t)sx;
+        }
+    }
+    return count;
+}
+
+/* The sub-sample box of a triangle (x0, x1, y0, y1), or 0 when it covers none,
+ * faces away (one-sided), has a corner behind the eye, or is degenerate or NaN;
+ * `inv` the reciprocal of its signed area. */
+static int triangle_box(const satf_frame *f, const corner *c, int box[4], double *inv)
 {
     const int s = f->samples, W = f->width * s, H = f->height * s;
     const double e1x = c[1].xy[0] - c[0].xy[0], e1y = c[1].xy[1] - c[0].xy[1];
@@ -339,53 +410,43 @@ static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, con
         return 0; /* also drops NaN */
     if (!(c[0].w > 1e-9 && c[1].w > 1e-9 && c[2].w > 1e-9))
         return 0;
-    double lo[2], hi[2];
     for (int a = 0; a < 2; ++a) {
         const double mn = MIN(MIN(c[0].xy[a], c[1].xy[a]), c[2].xy[a]);
         const double mx = MAX(MAX(c[0].xy[a], c[1].xy[a]), c[2].xy[a]);
         const double limit = a ? H : W;
         if (!isfinite(mn) || !isfinite(mx) || mx < 0.5 || mn > limit - 0.5)
             return 0;
-        lo[a] = MAX(floor(mn - 0.5) + 1, 0);
-        hi[a] = MIN(floor(mx - 0.5), limit - 1);
-        if (hi[a] < lo[a])
+        const double lo = MAX(floor(mn - 0.5) + 1, 0), hi = MIN(floor(mx - 0.5), limit - 1);
+        if (hi < lo)
             return 0;
+        box[2 * a] = (int)lo, box[2 * a + 1] = (int)hi;
     }
-    const double inv = 1.0 / area;
-    const int x0 = (int)lo[0], x1 = (int)hi[0], y0 = (int)lo[1], y1 = (int)hi[1];
+    *inv = 1.0 / area;
+    return 1;
+}
+
+static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, const corner *c,
+                           double spread, uint32_t tri, fragments *out)
+{
+    const int s = f->samples;
+    int box[4];
+    double inv;
+    if (!triangle_box(f, c, box, &inv))
+        return 0;
     /* pixels (of the final image) the box touches, each with its covered sub-samples */
-    for (int py = y0 / s; py <= y1 / s; ++py)
-        for (int px = x0 / s; px <= x1 / s; ++px) {
+    for (int py = box[2] / s; py <= box[3] / s; ++py)
+        for (int px = box[0] / s; px <= box[1] / s; ++px) {
             uint32_t covered[64];
-            int count = 0;
-            double bary[3] = {0, 0, 0};
-            for (int sy = py * s; sy < (py + 1) * s; ++sy) {
-                if (sy < y0 || sy > y1)
-                    continue;
-                for (int sx = px * s; sx < (px + 1) * s; ++sx) {
-                    if (sx < x0 || sx > x1)
-                        continue;
-                    const double dx = sx + 0.5 - c[0].xy[0], dy = sy + 0.5 - c[0].xy[1];
-                    const double l1 = (dx * e2y - dy * e2x) * inv;
-                    const double l2 = (e1x * dy - e1y * dx) * inv;
-                    if (l1 < -EDGE_SLACK || l2 < -EDGE_SLACK || l1 + l2 > 1.0 + EDGE_SLACK)
-                        continue;
-                    double b[3] = {(1.0 - l1 - l2) / c[0].w, l1 / c[1].w, l2 / c[2].w};
-                    const double sum = b[0] + b[1] + b[2];
-                    for (int k = 0; k < 3; ++k)
-                        bary[k] += b[k] / sum;
-                    covered[count++] = (uint32_t)sy * (uint32_t)W + (uint32_t)sx;
-                }
-            }
+            double bary[3];
+            const int count = pixel_coverage(f, c, inv, box, px, py, covered, bary);
             if (!count)
                 continue;
-            double p[3] = {0, 0, 0}, t[3] = {0, 0, 0}, n[3] = {0, 0, 0}, uv[2] = {0, 0};
+            double p[3] = {0, 0, 0}, t[3] = {0, 0, 0}, uv[2] = {0, 0};
             for (int k = 0; k < 3; ++k) {
                 const double b = bary[k] / count;
                 for (int i = 0; i < 3; ++i) {
                     p[i] += b * c[k].pos[i];
                     t[i] += b * c[k].tan[i];
-                    n[i] += b * c[k].nor[i];
                 }
                 uv[0] += b * c[k].uv[0];
                 uv[1] += b * c[k].uv[1];
@@ -394,38 +455,8 @@ static int raster_triangle(const satf_frame *f, const satf_frame_inputs *in, con
             alpha = !(alpha > 0) ? 0 : (alpha > 1 ? 1 : alpha);
             if (alpha == 0)
                 continue; /* adds nothing and hides nothing: eq. 14 is the same without it */
-            double v[3];
-            if (f->ortho) {
-                for (int i = 0; i < 3; ++i)
-                    v[i] = -f->forward[i];
-            } else {
-                for (int i = 0; i < 3; ++i)
-                    v[i] = f->position[i] - p[i];
-                normalize3(v, 1e-300);
-            }
-            normalize3(t, 1e-30);
-            normalize3(n, 1e-30);
-            const double sh =
-                in->shadow ? sample(in->shadow, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
-            double rgb[3] = {0, 0, 0};
-            for (int i = 0; i < in->n_lights; ++i) {
-                const satf_light *L = &in->lights[i];
-                double l[3], y[3];
-                const double strength = light_at(L, p, l);
-                shade(f, in, t, l, v, spread, y);
-                const double re = sample(in->reflectance[i], in->map_width, in->map_height, uv[0], uv[1]);
-                const double s = L->shadow && in->shadow ? sh : 1.0;
-                for (int k = 0; k < 3; ++k)
-                    rgb[k] += y[k] * strength * L->colour[k] * (tinted(re, f->tint[k]) * s);
-            }
-            if (in->world) { /* shadowed by the layers as a casting lamp is */
-                double y[3];
-                shade_world(in, in->world, t, v, y);
-                const double lit =
-                    in->world_map ? sample(in->world_map, in->map_width, in->map_height, uv[0], uv[1]) : 1.0;
-                for (int k = 0; k < 3; ++k)
-                    rgb[k] += y[k] * (sh * tinted(lit, f->tint[k]));
-            }
+            double rgb[3];
+            fragment_colour(f, in, p, t, uv, spread, rgb);
             const double d[3] = {p[0] - f->position[0], p[1] - f->position[1], p[2] - f->position[2]};
             fragment frag = {0, tri, dot3(d, f->forward), (float)alpha,
                              {(float)(rgb[0] * alpha), (float)(rgb[1] * alpha), (float)(rgb[2] * alpha)}};
