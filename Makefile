@@ -26,7 +26,7 @@ demo: $(PKG)
 
 test: $(NATIVE) ctest ctest-asan platforms fuzz-smoke lint pytest
 
-# The quick loop for contributors (about a minute here once set up): ruff, the plain C suite, the
+# The quick loop for contributors (under two minutes here once set up): ruff, the plain C suite, the
 # tests that need no Blender, and a smoke of the bpy tier. `make test` stays the gate.
 SMOKE := tests/test_world_bpy.py tests/test_import_groom.py tests/test_batch.py
 check: $(PKG) lint ctest
