@@ -100,6 +100,45 @@ def grid_depth(points, mass, origin, basis, half: float, h: float, n: int, nativ
     return np.maximum((weight * above[index]).sum(0), 0.0)
 
 
+# _OWN_OUT: a sector's global shadow leaves its own cluster out: eq. 12's layers and the
+# strands' own α shade a cluster by itself. At the grid's cells (about a cluster's width at
+# the default 24) a cluster's mass spreads over the cells around it, so its near layers were
+# shadowed by its own inner layers and far side, twice over with eq. 12 [measured on the
+# TressFX ponytail, bench colour, a sun in front: black / brown / blonde at 0.61 / 0.67 /
+# 0.78 of Cycles' luminance, with the cluster left out 0.95 / 0.98 / 0.99; back-lit 0.42 /
+# 0.38 / 0.28 -> 0.52 / 0.46 / 0.30; leaving out only the sector's own radial column moved τ
+# by under 0.1 where the cluster's share reached 2.5]. [choice: a cluster's near side then
+# shades its own far side only as eq. 12 does.]
+
+
+def own_depth(points, mass, per: int, origin, basis, half: float, h: float, n: int) -> np.ndarray:
+    """The part of grid_depth's τ at each point that its own group's masses
+    make, the groups runs of `per` points (a cluster's sectors): the same splat
+    and read-back restricted to the group, each in the box of the grid's cells
+    it covers (so grid_depth − own_depth is every other group's mass, exactly),
+    the boxes padded to the largest and stacked: one bincount and one
+    cumulative sum for all."""
+    d = points - origin
+    g = d[:, 0:1] * basis[0] + d[:, 1:2] * basis[1]
+    g += d[:, 2:3] * basis[2]
+    g += half
+    g /= h
+    _, weight = _corners(g, n)  # its corners' order: dx, then dy, then dz, as below
+    base = np.minimum(np.clip(g, 0.0, n - 1.0).astype(np.int64), n - 2)  # _corners' base cell
+    count = len(points) // per
+    lo = base.reshape(count, per, 3).min(axis=1)
+    size = (base.reshape(count, per, 3).max(axis=1) - lo).max(axis=0) + 2  # a base cell and the one past it
+    local = base - np.repeat(lo, per, axis=0)
+    group = np.repeat(np.arange(count, dtype=np.int64), per)
+    flat = ((group * size[0] + local[:, 0]) * size[1] + local[:, 1]) * size[2] + local[:, 2]
+    steps = [(dx * size[1] + dy) * size[2] + dz for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)]
+    at = flat[None, :] + np.array(steps, np.int64)[:, None]  # 8 x M
+    cells = count * int(np.prod(size))
+    kappa = np.bincount(at.ravel(), (weight * mass).ravel(), cells).reshape(count, *size) / h**3
+    above = (np.cumsum(kappa[..., ::-1], axis=-1)[..., ::-1] - kappa).ravel() * h
+    return (weight * above[at]).sum(0)
+
+
 class GlobalShadow:
     """The sectors' extinction masses (static while the hair is), and per light
     the transmittance toward it at every sector."""
@@ -119,6 +158,7 @@ class GlobalShadow:
         self.cells = max(2, int(np.ceil(2 * self.half / voxel)) + 1)
         self.mass = sector_masses(shells, db_params).ravel()
         self.shape = self.axes.centres.shape[:-1]
+        self.own_out = shells.optical_depth is not None  # a cluster's shadow on itself is eq. 12's (_OWN_OUT)
         self._kept = {}  # (direction, k_shadow) -> transmittance, oldest first
 
     def optical_depth(self, light: Light, native: bool | None = None) -> np.ndarray:
@@ -131,7 +171,11 @@ class GlobalShadow:
         basis = np.stack([u, np.cross(w, u), w], axis=1)  # columns: u, v, w (w toward the light)
         n = self.cells
         h = 2 * self.half / (n - 1)
-        return grid_depth(self.centres, self.mass, self.centre, basis, self.half, h, n, native).reshape(self.shape)
+        tau = grid_depth(self.centres, self.mass, self.centre, basis, self.half, h, n, native)
+        if self.own_out:
+            per = len(self.centres) // self.shape[0]  # a cluster's sectors, in a run
+            tau = np.maximum(tau - own_depth(self.centres, self.mass, per, self.centre, basis, self.half, h, n), 0.0)
+        return tau.reshape(self.shape)
 
     def transmittance(self, light: Light, k_shadow: float, keep: bool = True) -> np.ndarray:
         """exp(−k_shadow τ) toward `light` at every sector centre (C x L x S x U),
