@@ -3,7 +3,7 @@
 
     render SCENE.blend --frames 1-48 --output DIR/####.png [--workers N | --scheduler ADDR] [--chunk K] [--resume]
     bake-db --preset NAME
-    farm-renderer SCENE.blend --output PATTERN --db PATH   (a farm worker's kept renderer: operators/farm_task.py)
+    farm-renderer SCENE.blend --output PATTERN --db PATH   (a farm worker's kept renderer: operators/jobs/farm_task.py)
     demo [--output DIR]
 """
 
@@ -35,14 +35,14 @@ def main(argv=None) -> int:
 
     from pathlib import Path
 
-    from .operators import farm_task
+    from .operators.jobs import farm_task
 
     farm_task.die_with_parent()  # a farm task's renderer goes with its worker
 
     import bpy
 
     from . import register
-    from .operators import batch
+    from .operators.jobs import batch
 
     if not hasattr(bpy.types, "SATF_OT_build_clusters"):  # not already enabled (blender -b with the extension)
         register()
@@ -54,18 +54,18 @@ def main(argv=None) -> int:
             if args.resume:
                 raise batch.BatchError("--resume is for farm jobs: give --workers N or --scheduler ADDRESS")
             if args.db is not None:
-                from .operators import cache
+                from .operators.adapters import cache
 
                 cache.use_db(args.db)
             batch.render(args.blend, frames, args.output)
         elif args.command == "farm-renderer":
-            from .operators import farm
+            from .operators.jobs import farm
 
             return farm.serve(args.blend, args.output, args.db)
         elif args.command == "bake-db":
             batch.bake_db(args.preset)
         else:
-            from .operators import demo
+            from .operators.jobs import demo
 
             demo.run(Path(args.output))
     except batch.Interrupted as exc:
@@ -81,10 +81,10 @@ def main(argv=None) -> int:
 
 
 def _farm(args, frames) -> int:
-    """A farm job (operators/farm.py): 0 when every frame is whole and recorded, 1
+    """A farm job (operators/jobs/farm.py): 0 when every frame is whole and recorded, 1
     with the missing ones listed (or the manifest unsaved), 128 + the signal when
     it was cancelled."""
-    from .operators import farm
+    from .operators.jobs import farm
 
     result = farm.run(args.blend, frames, args.output, args.workers, args.scheduler, args.chunk, args.resume)
     print(farm.summary(result))

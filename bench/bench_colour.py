@@ -101,8 +101,8 @@ def _run(bpy, addon):
 
     from hrir import fibre
 
-    demo = importlib.import_module("satf_hair.operators.demo")
-    visibility = importlib.import_module("satf_hair.operators.visibility")
+    demo = importlib.import_module("satf_hair.operators.jobs.demo")
+    visibility = importlib.import_module("satf_hair.operators.adapters.visibility")
     groom = demo.demo_groom()
     sc, obj = demo.build_scene(groom, SIZE)
     sun = sc.objects["Sun"]
@@ -116,8 +116,8 @@ def _run(bpy, addon):
     sc.eevee.taa_render_samples = 16
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
-    state = addon.operators.session.state_of(obj)
-    eevee = addon.operators.material.eevee_engine()
+    state = addon.operators.live.session.state_of(obj)
+    eevee = addon.operators.adapters.material.eevee_engine()
     grey, (sky, _) = sc.world, bench_scene.hdri_world(bpy, HDRI)
     lights = {"sun_front": (180.0, 30.0), "sun_behind": (160.0 - 180.0, 20.0), "hdri": None}
     figures, per_case = {}, {}
@@ -134,12 +134,12 @@ def _run(bpy, addon):
             case = f"{colour_name}_{light_name}"
             _set_material(node, melanin, redness, "MELANIN")
             bpy.context.view_layer.update()
-            addon.operators.online.refresh(sc, obj, force=True)
+            addon.operators.live.online.refresh(sc, obj, force=True)
             visibility.render_plain_curves(obj, False)
             ours, t_ours = bench_scene.render_image(bpy, sc, eevee)
             _set_material(node, melanin, redness, "COLOR", direct)
             bpy.context.view_layer.update()
-            addon.operators.online.refresh(sc, obj, force=True)
+            addon.operators.live.online.refresh(sc, obj, force=True)
             ours_direct, _ = bench_scene.render_image(bpy, sc, eevee)
             _set_material(node, melanin, redness, "MELANIN")
             visibility.render_plain_curves(obj, True)

@@ -34,12 +34,12 @@ def _frames(bpy, addon):
     import importlib
 
     ops = addon.operators
-    demo = importlib.import_module("satf_hair.operators.demo")
-    visibility = importlib.import_module("satf_hair.operators.visibility")
+    demo = importlib.import_module("satf_hair.operators.jobs.demo")
+    visibility = importlib.import_module("satf_hair.operators.adapters.visibility")
     sc, obj = demo.build_scene(demo.demo_groom(), SIZE)
     demo.principled_hair_material(obj)
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
-    sc.render.engine = ops.material.eevee_engine()
+    sc.render.engine = ops.adapters.material.eevee_engine()
     sc.eevee.taa_render_samples = SAMPLES
     shells = list(obj.satf.shells_collection.objects)
 
@@ -54,16 +54,16 @@ def _frames(bpy, addon):
     def plain_curves():
         visibility.render_plain_curves(obj, True)
 
-    state = ops.session.state_of(obj)
+    state = ops.live.session.state_of(obj)
     collection = obj.satf.shells_collection
 
     def shells_fine_meshes():  # the same maps, every cluster's fine mesh: what the level meshes save
         shells_without_hair_shadows()
-        ops.shell_mesh.show_levels(collection.objects, state.shells, None)
+        ops.adapters.shell_mesh.show_levels(collection.objects, state.shells, None)
 
     def shells_level_meshes():
         shells_without_hair_shadows()
-        ops.shell_mesh.show_levels(collection.objects, state.shells, state.levels)
+        ops.adapters.shell_mesh.show_levels(collection.objects, state.shells, state.levels)
 
     def shells_casting():  # before: no caster curves, the shells in the shadow maps
         shells_without_hair_shadows()
@@ -97,7 +97,7 @@ def _frames(bpy, addon):
         "level_meshes_vs_fine_meshes": min(meshes["level"]) / min(meshes["fine"]),
         "level_meshes_frame_s": meshes["level"],
         "fine_meshes_frame_s": meshes["fine"],
-        "faces_shown": ops.shell_mesh.show_levels(collection.objects, state.shells, state.levels),
+        "faces_shown": ops.adapters.shell_mesh.show_levels(collection.objects, state.shells, state.levels),
         "faces_fine": 2 * state.shells.hsv_count,
         "clusters_at_level": [int(n) for n in np.bincount(state.levels, minlength=3)],
         **{f"{name}_second_frame_s": s for name, s in second.items()},

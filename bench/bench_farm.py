@@ -46,7 +46,7 @@ def make_blends(folder: Path) -> tuple[Path, Path]:
 
 def single_process(blend: Path, frames: int, out: Path) -> float:
     """`python -m satf_hair render` without a farm: seconds for the frames."""
-    from satf_hair.operators import farm
+    from satf_hair.operators.jobs import farm
 
     argv, env = farm.child_command()
     started = time.perf_counter()
@@ -62,7 +62,7 @@ def single_process(blend: Path, frames: int, out: Path) -> float:
 
 
 def checked(result, frames: int):
-    from satf_hair.operators import farm
+    from satf_hair.operators.jobs import farm
 
     if result.missing or sorted(result.rendered) != list(range(1, frames + 1)) or result.reused:
         raise RuntimeError(farm.summary(result))
@@ -71,7 +71,7 @@ def checked(result, frames: int):
 
 def compare(blend: Path, frames: int, folder: Path) -> dict:
     """ROUNDS interleaved rounds of one process, 1 worker and 2 workers: medians."""
-    from satf_hair.operators import farm
+    from satf_hair.operators.jobs import farm
 
     quiet = {"say": lambda _: None}
     one, jobs, walls = [], {1: [], 2: []}, {1: [], 2: []}
@@ -116,7 +116,7 @@ def scheduler_cpu(workers: int) -> tuple[float, float]:
     seconds a task for NO_OPS tasks that do nothing (Dask's own cost, the idle
     share taken off)."""
     from distributed import wait
-    from satf_hair.operators import farm
+    from satf_hair.operators.jobs import farm
 
     client, cluster = farm._client(workers, None)
     try:
@@ -134,7 +134,7 @@ def scheduler_cpu(workers: int) -> tuple[float, float]:
 
 def large_farm(tiny: Path, folder: Path) -> dict:
     """LARGE_WORKERS workers, LARGE_FRAMES tiny frames, one a task: each frame once."""
-    from satf_hair.operators import farm
+    from satf_hair.operators.jobs import farm
 
     idle, per_task = scheduler_cpu(LARGE_WORKERS)
     started = time.perf_counter()
@@ -169,7 +169,8 @@ def main():
     folder = Path(tempfile.mkdtemp(prefix="satf-farm-"))
     with common.registered_addon():
         from satf_hair.hrir import db as hrir_db
-        from satf_hair.operators import cache, farm
+        from satf_hair.operators.adapters import cache
+        from satf_hair.operators.jobs import farm
 
         blend, tiny = make_blends(folder)
         hrir_db.clear_cache(cache.cache_folder())  # building the shells cached a DB: the first job builds it again

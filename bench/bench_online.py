@@ -39,24 +39,24 @@ def _blender_frames(bpy, addon, size):
     import importlib
     import tempfile
 
-    online = addon.operators.online
+    online = addon.operators.live.online
     bpy.ops.wm.read_homefile(app_template="")
     sc = bpy.context.scene
     for o in list(sc.objects):
         if o.type == "MESH":
             bpy.data.objects.remove(o)
     g = synthetic.scalp_groom(21000, 32)
-    obj = importlib.import_module("satf_hair.operators.curves").object_from_groom(bpy.context, g)
+    obj = importlib.import_module("satf_hair.operators.adapters.curves").object_from_groom(bpy.context, g)
     sc.camera.location = (0.0, -0.9, 0.05)
     sc.camera.rotation_euler = (1.57, 0.0, 0.0)
     obj.satf.strands_per_cluster = 525  # 40 clusters
     obj.satf.sections = PAPER_SECTIONS
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
-    st = addon.operators.session.state_of(obj)
+    st = addon.operators.live.session.state_of(obj)
     look = st.plan.appearance
     maps = st.builder.update(online.scene_read.camera_of(sc), st.plan.lights, kappa=look.kappa, shadow=st.plan.shadow)
-    upload = median_ms(lambda: addon.operators.map_images.write(obj.satf.groom_key, maps), runs=5)
-    sc.render.engine = addon.operators.material.eevee_engine()
+    upload = median_ms(lambda: addon.operators.live.map_images.write(obj.satf.groom_key, maps), runs=5)
+    sc.render.engine = addon.operators.adapters.material.eevee_engine()
     sc.render.resolution_x = sc.render.resolution_y = size
     sc.eevee.taa_render_samples = 1
     sc.render.filepath = tempfile.mktemp(suffix=".png")
@@ -66,7 +66,7 @@ def _blender_frames(bpy, addon, size):
 
     frame()  # compiles the shells' shaders
     shells_ms = min(frame() for _ in range(2))
-    addon.operators.visibility.render_plain_curves(obj, True)
+    addon.operators.adapters.visibility.render_plain_curves(obj, True)
     frame()
     curves_ms = min(frame() for _ in range(2))
     return {
@@ -168,7 +168,7 @@ def production(camera, key) -> dict:
             "groom100k_sections": big.clusters * big.sections,
             "groom100k_hidden_ms_1080p": median_ms(lambda: builder.hidden_sections(full_hd), runs=3),
             **_with_and_without_hidden(builder, lambda: builder.update(full_hd, [key], into=big_images, **session)),
-            # the viewport's update while its view moves (operators/viewport.py): every cluster's records at
+            # the viewport's update while its view moves (operators/live/viewport.py): every cluster's records at
             # the coarsest level, filling the rows of the meshes shown (those of the view at rest: level 0)
             "groom100k_update_ms_moving_1080p": median_ms(
                 lambda: builder.update(full_hd, [key], into=big_images, shown=shown, coarser=coarser, **session),
@@ -262,7 +262,7 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
     """How long the UI waits for one viewport update of a production-size groom
     in Blender (scalp_groom(strands, 32) at the default strands a cluster, the
     cluster cap lifted unless `capped`, the view at 1080p): the timer's update made on a worker thread
-    (operators/background_update.py: the UI waits for the look and the upload
+    (operators/live/background_update.py: the UI waits for the look and the upload
     alone) beside the same update made on the main thread, alternated; two views
     taken in turn, so every follow remakes the maps."""
     import importlib
@@ -271,14 +271,14 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
     import bpy
 
     with common.registered_addon() as addon:
-        viewport, jobs = addon.operators.viewport, addon.operators.background_update
+        viewport, jobs = addon.operators.live.viewport, addon.operators.live.background_update
         bpy.ops.wm.read_homefile(app_template="")
         sc = bpy.context.scene
         for o in list(sc.objects):
             if o.type == "MESH":
                 bpy.data.objects.remove(o)
         g = synthetic.scalp_groom(strands, 32)
-        obj = importlib.import_module("satf_hair.operators.curves").object_from_groom(bpy.context, g)
+        obj = importlib.import_module("satf_hair.operators.adapters.curves").object_from_groom(bpy.context, g)
         obj.satf.max_clusters = obj.satf.max_clusters if capped else 0  # 0: no cap
         sc.camera.location, sc.camera.rotation_euler = (0.0, -0.9, 0.05), (1.57, 0.0, 0.0)
         started = time.perf_counter()
@@ -302,7 +302,7 @@ def viewport_blocking(strands: int = 20000, runs: int = 5, capped: bool = True) 
             blocked["worker_wall"].append(made + upload)
         viewport.follow(sc, None, None, 0, 0)
         clusters = len(obj.satf.shells_collection.objects)
-        drag = {ui: _lamp_drag(sc, addon.operators.handlers, jobs, ui) for ui in (False, True)}
+        drag = {ui: _lamp_drag(sc, addon.operators.live.handlers, jobs, ui) for ui in (False, True)}
     ms = {k: 1e3 * statistics.median(v) for k, v in blocked.items()}
     name = f"viewport{strands // 1000}k"
     return {
@@ -325,7 +325,7 @@ def _rebuilds(addon, jobs) -> dict:
     and for the modal run the maps' wait after the operator and their upload."""
     import bpy
 
-    op, handlers = addon.operators.build_clusters.SATF_OT_build_clusters, addon.operators.handlers
+    op, handlers = addon.operators.build_clusters.SATF_OT_build_clusters, addon.operators.live.handlers
     first_maps, spent = op._first_maps, []
 
     def timed(self, context, obj):

@@ -119,8 +119,8 @@ def _psnr(ours, reference):
 def _run(bpy, addon):
     import importlib
 
-    demo = importlib.import_module("satf_hair.operators.demo")
-    visibility = importlib.import_module("satf_hair.operators.visibility")
+    demo = importlib.import_module("satf_hair.operators.jobs.demo")
+    visibility = importlib.import_module("satf_hair.operators.adapters.visibility")
     groom = demo.demo_groom()
     sc, obj = demo.build_scene(groom, SIZE)
     for o in [o for o in sc.objects if o.type == "LIGHT"]:
@@ -137,9 +137,9 @@ def _run(bpy, addon):
     sc.eevee.taa_render_samples = 16
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
-    eevee = addon.operators.material.eevee_engine()
+    eevee = addon.operators.adapters.material.eevee_engine()
     # lamps placed around the head and powered for an irradiance of LAMP_E at the hair's centre
-    hair = state_centre = addon.operators.session.state_of(obj).centre
+    hair = state_centre = addon.operators.live.session.state_of(obj).centre
     behind = centre + np.array([-1.5 * radius, 3.0 * radius, 0.2 * radius])  # the camera is at −y: back-left
     front = centre + np.array([2.5 * radius, -2.0 * radius, 1.5 * radius])
     d_spot, d_area = (float(np.linalg.norm(p - state_centre)) for p in (behind, front))
@@ -154,7 +154,7 @@ def _run(bpy, addon):
         sc.world = sky if name.startswith("hdri") else None  # (c) is the area lamp alone
         made = [_lamp(bpy, sc, kind, loc, tgt, energy, **kw) for kind, loc, tgt, energy, kw in lamps]
         bpy.context.view_layer.update()
-        addon.operators.online.refresh(sc, obj, force=True)
+        addon.operators.live.online.refresh(sc, obj, force=True)
         visibility.render_plain_curves(obj, False)
         ours, seconds[f"{name}_eevee_s"] = render_image(bpy, sc, eevee)
         visibility.render_plain_curves(obj, True)
@@ -169,7 +169,7 @@ def _run(bpy, addon):
         if name == "hdri_spot":  # the same hair with the head out of shadows
             head.visible_shadow = False
             bpy.context.view_layer.update()
-            addon.operators.online.refresh(sc, obj, force=True)
+            addon.operators.live.online.refresh(sc, obj, force=True)
             visibility.render_plain_curves(obj, False)
             ours_free, _ = render_image(bpy, sc, eevee)
             visibility.render_plain_curves(obj, True)
@@ -187,7 +187,7 @@ def _run(bpy, addon):
         for lamp in made:
             bpy.data.objects.remove(lamp)
     figures.update(seconds)
-    state = addon.operators.session.state_of(obj)
+    state = addon.operators.live.session.state_of(obj)
     settings = {
         "size": SIZE,
         "hdri": hdri.name,

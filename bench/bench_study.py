@@ -293,7 +293,7 @@ def cycles_study(g, camera, light, ours_default):
 
     parent = Path(tempfile.mkdtemp(prefix="satf-study-"))
     with common.registered_addon():
-        demo = importlib.import_module("satf_hair.operators.demo")
+        demo = importlib.import_module("satf_hair.operators.jobs.demo")
         sc, obj = demo.build_scene(g, SIZE)
         demo.principled_hair_material(obj)
         cam = sc.camera

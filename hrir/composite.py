@@ -18,7 +18,7 @@ doubles what a ray crosses and brought the study's coverage from 26 % below
 the exact reference's to within 2 % of it (bench_study: "near side only",
 −1.4 dB); its far side needs the shadow of its near side, which the planner
 gives it (hrir.effects: global shadows). The EEVEE meshes carry a
-reversed copy of each face for it (operators/shell_mesh.py).
+reversed copy of each face for it (operators/adapters/shell_mesh.py).
 
 Multisampling [choice]: the exact reference box-filters each pixel, as EEVEE
 and Cycles filter theirs, so one sample a pixel aliases the sub-pixel shells

@@ -362,7 +362,7 @@ class Slice:
         its nodes, columns φ on its nodes; and a last row holding the lobes'
         albedos at x = |sinθ_o| in three runs of TABLE_THETA texels (R's in A
         and the residual's in RGB, TT's RGB, TRT's RGB). The node material
-        samples it (operators/material.py) at the texel centres."""
+        samples it (operators/adapters/material.py) at the texel centres."""
         t, lb, n = self.terms, self.lobes, TABLE_THETA
         img = np.zeros((3 * n + 1, TABLE_PHI, 4), np.float32)
         img[:n, :, 0:3] = t[..., 7:10]

@@ -1,7 +1,7 @@
 """The fibre's tables where they are kept: baked natively once per (IOR, radial
 roughness) (hrir.native.fibre_bake; numpy's hrir.fibre.azimuthal_table where the
 library does not load), held in memory, and on disk in a folder the caller
-names (the DB cache's: operators/cache.py), content-hashed by what they depend
+names (the DB cache's: operators/adapters/cache.py), content-hashed by what they depend
 on (hrir.fibre.Fibre.table_key), written to a temporary name and renamed, and
 read back only when whole and finite (anything else is baked again)."""
 

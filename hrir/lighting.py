@@ -32,7 +32,7 @@ from . import fibre_cache
 @dataclasses.dataclass(frozen=True)
 class Appearance:
     """The shading settings of eq. 8–14: the fibre (the curves' material, read
-    by operators/hair_material.py) and the paper's own shadow and uniformity
+    by operators/adapters/hair_material.py) and the paper's own shadow and uniformity
     settings."""
 
     fibre: hrir_fibre.Fibre = hrir_fibre.DEFAULT

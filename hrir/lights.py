@@ -1,7 +1,7 @@
 """The light model, in one place (issue 12 §3): Blender's lamp kinds, their units,
 falloff, spot cone and blend, area size and facing, and reach. The numpy
 compositor, the exact reference, the maps and the planner read it here;
-native/src/frame.c (`light_at`) and the node material (operators/material.py,
+native/src/frame.c (`light_at`) and the node material (operators/adapters/material.py,
 `_light_vector`) repeat the same formulas, and tests/test_lights.py holds the
 three together per kind (and the rendered material in tests/test_render.py).
 

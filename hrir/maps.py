@@ -1,7 +1,7 @@
 """The maps an update makes (hrir.satf.MapBuilder) and the two images they live
 in for Blender: the one home of the images' channel layout, which the native
 update (native/src/update.c), the numpy path and the node material
-(operators/material.py) all read."""
+(operators/adapters/material.py) all read."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ IMAGE_LAYOUT = 2  # the images' layout version (materials made for another are r
 
 @dataclasses.dataclass(eq=False)
 class Images:
-    """The two RGBA float images the Blender material samples (operators/material.py),
+    """The two RGBA float images the Blender material samples (operators/adapters/material.py),
     as one buffer each, height x width x 4 with row 0 at the bottom: `opacity`
     holds α (R), the self-shadow (G; 1 without one), the world's light reaching
     the texel (B; 1 without a world) and light slot 0's reflectance (A);

@@ -38,7 +38,7 @@ from . import shadow as hrir_shadow
 from . import world as hrir_world
 from .global_shadow import GlobalShadow
 from .hidden import HiddenSections
-from .maps import IMAGE_LAYOUT, IMAGE_LIGHTS, Images, Maps  # noqa: F401 (IMAGE_LAYOUT: operators/online.py reads it here)
+from .maps import IMAGE_LAYOUT, IMAGE_LIGHTS, Images, Maps  # noqa: F401 (IMAGE_LAYOUT: operators/live/online.py reads it here)
 from .occluders import visibility
 from .scene import Camera, Light
 from .sectors import TWO_PI, azimuths, sector_axes
@@ -374,7 +374,7 @@ class MapBuilder:
         (lod_levels, hrir.shells.level_mesh; Maps.levels counts the clusters at
         each, Maps.cluster_levels names them); `coarser` raises
         every cluster's level by that many, at most to the coarsest (the
-        viewport's maps while its view moves, operators/viewport.py); `shown`
+        viewport's maps while its view moves, operators/live/viewport.py); `shown`
         (uint8 per cluster, with lod: the level of the mesh each cluster
         shows) has the maps fill that level's rows, records made at no finer
         a level and lerped between (eq. 7), so no mesh need change
@@ -848,7 +848,7 @@ def _view_fields(skip, levels, hidden, mesh_level) -> dict:
 FINE_SHARE = 0.9  # [choice] of the clusters at level 0 for update(cull=True) to look for hidden sections
 LOD_PIXELS = (4.0, 2.0)  # a section's length on screen under which a cluster drops to level 1, to level 2
 LEVELS = len(LOD_PIXELS) + 1  # levels of detail: 0 (every section) to 2 (every 4th; shells.kept_sections)
-# [choice] levels the viewport's maps drop while its view moves (operators/viewport.py): every cluster
+# [choice] levels the viewport's maps drop while its view moves (operators/live/viewport.py): every cluster
 # at the coarsest, made at its own levels once the view rests
 MOVING_COARSER = LEVELS - 1
 

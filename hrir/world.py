@@ -77,7 +77,7 @@ BLACK = World(np.zeros((SH_COUNT, 3)), "none")
 
 
 # Y_lm = SH_NORMS[k] × SH_FACTORS[k](x, y, z), in the order (0,0), (1,−1), (1,0), (1,1),
-# (2,−2), (2,−1), (2,0), (2,1), (2,2); the material (operators/material.py) reads both,
+# (2,−2), (2,−1), (2,0), (2,1), (2,2); the material (operators/adapters/material.py) reads both,
 # native/src/frame.c repeats them (held together by the render and frame tests).
 SH_NORMS = (
     0.28209479177387814,

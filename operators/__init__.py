@@ -1,18 +1,16 @@
-"""bpy operators and the bpy adapters they use; the method itself lives in hrir/."""
+"""Blender's side of the extension. This folder holds the bpy operators
+themselves (build_clusters, build_database, refresh_maps, remove_shells,
+clear_cache, import_groom) and registers them with the handlers and the
+viewport's timer; what they use lives in three rooms below them, each reading
+only the rooms under it: adapters/ (Blender data in and out) ← live/ (the
+session that keeps the maps in step) ← jobs/ (batch renders, the farm, the
+demo) ← the operators here. The method itself lives in hrir/."""
 
 import bpy
 
 from ..hrir import native
-from . import (
-    build_clusters,
-    build_database,
-    clear_cache,
-    handlers,
-    import_groom,
-    refresh_maps,
-    remove_shells,
-    viewport,
-)
+from . import build_clusters, build_database, clear_cache, import_groom, refresh_maps, remove_shells
+from .live import handlers, viewport
 
 CLASSES = (
     *build_database.CLASSES,

@@ -17,8 +17,9 @@ import bpy
 from ..hrir import db as hrir_db
 from ..hrir import satf
 from ..hrir.groom import GroomError
-from . import cache, curves, handlers, maps_job, online, ownership, pipeline, shell_mesh, visibility
-from .worker import WorkerOperator
+from .adapters import cache, curves, pipeline, shell_mesh, visibility
+from .live import handlers, maps_job, online, ownership
+from .live.worker import WorkerOperator
 
 FAILURES = (curves.NotHairCurves, GroomError, ValueError, FloatingPointError, hrir_db.DBError, OSError)
 STAGES = (
@@ -102,7 +103,7 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
 
     def _first_maps(self, context, obj) -> str:
         """The new shells' first maps. Run from the UI (modal), they are made off
-        the UI thread as the handlers' are (operators/maps_job.py; the viewport's
+        the UI thread as the handlers' are (operators/live/maps_job.py; the viewport's
         timer writes them): at 100 K strands they took ~6 s with the world's and
         the global shadows, the UI frozen meanwhile. A script or batch run gets
         them in step. Returns what the report adds."""

@@ -10,8 +10,8 @@ import time
 import bpy
 
 from ..hrir import db as hrir_db
-from . import cache
-from .worker import WorkerOperator
+from .adapters import cache
+from .live.worker import WorkerOperator
 
 
 class SATF_OT_build_database(WorkerOperator, bpy.types.Operator):

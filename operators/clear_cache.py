@@ -3,7 +3,7 @@
 import bpy
 
 from ..hrir import db as hrir_db
-from . import cache
+from .adapters import cache
 
 
 class SATF_OT_clear_cache(bpy.types.Operator):

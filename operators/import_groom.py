@@ -15,7 +15,7 @@ import numpy as np
 from bpy_extras.io_utils import ImportHelper, axis_conversion, orientation_helper
 
 from ..hrir import groom as hrir_groom
-from . import curves
+from .adapters import curves
 
 # The axes each format stores its points in, as Forward/Up pairs: TressFX is Y up (the reader
 # already turns it Z up, hrir/groom.py read_tfx), Cem Yuksel's HAIR format is Z up.

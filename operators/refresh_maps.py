@@ -3,7 +3,8 @@ the effects planner decided (the handlers do this by themselves on change)."""
 
 import bpy
 
-from . import curves, online, session
+from .adapters import curves
+from .live import online, session
 
 
 class SATF_OT_refresh_maps(bpy.types.Operator):

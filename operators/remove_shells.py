@@ -3,7 +3,8 @@ and show its curves in renders again if the shells had hidden them."""
 
 import bpy
 
-from . import curves, ownership
+from .adapters import curves
+from .live import ownership
 
 
 class SATF_OT_remove_shells(bpy.types.Operator):

@@ -6,7 +6,7 @@ import bpy
 
 from ..hrir import accuracy, native
 from ..hrir import db as hrir_db
-from ..operators import cache
+from ..operators.adapters import cache
 
 
 def draw_database(layout, scene):

@@ -4,7 +4,7 @@ import bpy
 from bpy.props import StringProperty
 
 from ..hrir import db as hrir_db
-from ..operators import cache
+from ..operators.adapters import cache
 
 
 class SATF_Preferences(bpy.types.AddonPreferences):

@@ -22,21 +22,22 @@ _L = hrir_lighting.Appearance()
 
 def _shading_changed(settings, context):
     """A slider that only changes shading: the material's values, nothing refitted."""
-    from ..operators import online
+    from ..operators.live import online
 
     online.appearance_changed(settings.id_data)
 
 
 def _maps_changed(settings, context):
     """κ, k_shadow, the shadow form or a toggle: the maps are remade, not the shells."""
-    from ..operators import online
+    from ..operators.live import online
 
     online.appearance_changed(settings.id_data, maps=True)
 
 
 def _casting_changed(settings, context):
     """Hair Casts Shadows toggled: the curves' stand-in visibility follows at once."""
-    from ..operators import ownership, visibility
+    from ..operators.adapters import visibility
+    from ..operators.live import ownership
 
     source = settings.id_data
     if ownership.owns(source):
@@ -264,10 +265,10 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     )
 
     def appearance(self) -> hrir_lighting.Appearance:
-        """The shading: the curves' own Principled Hair (operators/hair_material.py,
+        """The shading: the curves' own Principled Hair (operators/adapters/hair_material.py,
         read afresh: a Shader Editor edit reaches the shells on the next
         refresh) and these settings."""
-        from ..operators import hair_material
+        from ..operators.adapters import hair_material
 
         return hrir_lighting.Appearance(
             fibre=hair_material.fibre_of(self.id_data),
@@ -283,7 +284,7 @@ CLASSES = (SATF_SceneSettings, SATF_ObjectSettings)
 def attach():
     bpy.types.Scene.satf = PointerProperty(type=SATF_SceneSettings)
     bpy.types.Object.satf = PointerProperty(type=SATF_ObjectSettings)
-    # which hair object a shells collection was made for (operators/ownership.py)
+    # which hair object a shells collection was made for (operators/live/ownership.py)
     bpy.types.Collection.satf_owner = PointerProperty(
         name="SATF Owner", description="The hair object these shells were made for", type=bpy.types.Object
     )

@@ -6,7 +6,8 @@ import bpy
 import numpy as np
 
 from ..hrir import satf
-from ..operators import background_update, hair_material, ownership, pipeline, session, shell_mesh
+from ..operators.adapters import hair_material, pipeline, shell_mesh
+from ..operators.live import background_update, ownership, session
 from .database import draw_database
 
 MAPS = (

@@ -16,7 +16,7 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx" / "po
 def save_farm_blend(path: Path, frames: int = 8) -> Path:
     import bpy
     from mathutils import Vector
-    from satf_hair.operators.curves import object_from_groom
+    from satf_hair.operators.adapters.curves import object_from_groom
 
     g = hrir_groom.load(DATA) if DATA.exists() else synthetic.scalp_groom(300, 16, length=0.3)
     object_from_groom(bpy.context, g)

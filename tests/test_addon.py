@@ -61,7 +61,7 @@ import importlib
 native = importlib.import_module("bl_ext.user_default.satf_hair.hrir.native")
 # shells on a small groom: this Blender's mesh attributes (corners, UV map, custom normals) as written
 synthetic = importlib.import_module("bl_ext.user_default.satf_hair.hrir.synthetic")
-curves = importlib.import_module("bl_ext.user_default.satf_hair.operators.curves")
+curves = importlib.import_module("bl_ext.user_default.satf_hair.operators.adapters.curves")
 hair = curves.object_from_groom(bpy.context, synthetic.scalp_groom(60, 8, seed=3))
 shells = sorted(bpy.ops.satf.build_clusters())
 meshes = [o.data for o in hair.satf.shells_collection.objects]

@@ -1,5 +1,5 @@
 """bpy tier: the batch renderer's checks of its frames and output folder
-(operators/batch.py), made before any frame renders (issue 31)."""
+(operators/jobs/batch.py), made before any frame renders (issue 31)."""
 
 import pytest
 
@@ -8,7 +8,7 @@ pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
 
 
 def batch():
-    from satf_hair.operators import batch as module  # the package the addon fixture imported
+    from satf_hair.operators.jobs import batch as module  # the package the addon fixture imported
 
     return module
 

@@ -33,7 +33,7 @@ def activate(obj):
 class BlendOperations(RuleBasedStateMachine):
     def __init__(self):
         super().__init__()
-        from satf_hair.operators.curves import object_from_groom
+        from satf_hair.operators.adapters.curves import object_from_groom
 
         bpy.ops.wm.read_homefile(app_template="")
         self.saved = 0
@@ -106,7 +106,7 @@ class BlendOperations(RuleBasedStateMachine):
 
     @invariant()
     def ownership_holds(self):
-        from satf_hair.operators import ownership, session
+        from satf_hair.operators.live import ownership, session
 
         bpy.context.view_layer.update()  # the handlers see what the step did
         keys, collections = {}, {}

@@ -13,7 +13,7 @@ pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
 
 def curves_object(groom, name="Hair", location=(0.0, 0.0, 0.0)):
     """A hair Curves object holding the groom's strands, active and selected."""
-    from satf_hair.operators.curves import object_from_groom
+    from satf_hair.operators.adapters.curves import object_from_groom
 
     obj = object_from_groom(bpy.context, groom, name)
     obj.location = location
@@ -41,7 +41,7 @@ def test_operator_builds_what_the_api_builds():
     made = sorted(shell_objects(obj), key=lambda o: o["satf_cluster"])
     # the same as the scripts' API on the same strands, moved by the object's matrix, at the radius
     # the curves render at: they have no `radius` attribute, so the render engines' default (issue 29)
-    from satf_hair.operators.curves import DEFAULT_RADIUS
+    from satf_hair.operators.adapters.curves import DEFAULT_RADIUS
 
     moved = groom.points.astype(np.float64) + np.array([1.0, 2.0, 3.0])
     strands = hrir_groom.from_arrays(moved, groom.offsets, radii=np.full(len(moved), DEFAULT_RADIUS))
@@ -87,7 +87,7 @@ def test_every_level_mesh_has_the_outward_normals_at_every_corner():
     """The custom normals are the `satf_normal` attribute itself at each corner, on the far-side
     copies too (whose winding is reversed) and on every level's mesh. Through Blender's split
     normals (each corner's fan space) some corners of the two-sided faces bent by up to ~1.0."""
-    from satf_hair.operators import shell_mesh
+    from satf_hair.operators.adapters import shell_mesh
 
     obj = curves_object(synthetic.scalp_groom(200, 10, seed=2))
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}

@@ -18,7 +18,7 @@ from hrir import synthetic  # noqa: E402
 
 def object_from_groom(context, g):
     """The extension's own Curves writer (the addon fixture made `satf_hair` importable)."""
-    from satf_hair.operators.curves import object_from_groom as make
+    from satf_hair.operators.adapters.curves import object_from_groom as make
 
     return make(context, g)
 
@@ -108,7 +108,7 @@ def test_bake_db_caches_a_preset(tmp_path):
 
 
 def test_frames_and_output_patterns(tmp_path):
-    from satf_hair.operators import batch  # the package the addon fixture imported
+    from satf_hair.operators.jobs import batch  # the package the addon fixture imported
 
     assert batch.parse_frames("1-3,7,9-10") == [1, 2, 3, 7, 9, 10]
     assert str(batch.output_path("out/####.png", 7)) == "out/0007.png"

@@ -39,7 +39,7 @@ def pixels(path) -> np.ndarray:
 
 
 def farm():
-    from satf_hair.operators import farm as module
+    from satf_hair.operators.jobs import farm as module
 
     return module
 
@@ -163,7 +163,7 @@ def test_a_renderer_is_kept_opened_again_for_a_changed_blend_or_a_new_job_and_re
     loaded once); killed while idle, a new one renders frame 3; the .blend saved
     again (its mtime), frame 4 opens it again and the old renderer exits; a new
     job's frame 5 opens its own; a job's end closes its renderers."""
-    from satf_hair.operators import farm_task
+    from satf_hair.operators.jobs import farm_task
 
     out = tmp_path / "kept" / "####.png"
     jobs = [farm().prepare(str(farm_blend), FRAMES, str(out), say=lambda _: None)[0].as_task() for _ in range(2)]
@@ -292,7 +292,7 @@ def test_a_scheduler_address_renders_on_an_existing_cluster(farm_blend, tmp_path
 
 
 def test_chunks_and_arguments_are_checked(addon, tmp_path):
-    from satf_hair.operators import batch
+    from satf_hair.operators.jobs import batch
 
     assert farm().chunks([1, 2, 3, 4, 5], 2) == [[1, 2], [3, 4], [5]]
     with pytest.raises(batch.BatchError, match="--chunk 0"):
@@ -318,7 +318,7 @@ def test_repeated_frames_are_rendered_once_each_under_unique_task_keys(farm_blen
 
 
 def test_frames_outside_blenders_range_are_refused_before_the_farm_starts(farm_blend, tmp_path):
-    from satf_hair.operators import batch
+    from satf_hair.operators.jobs import batch
 
     for frame in (2_000_000, -1_048_575):
         with pytest.raises(batch.BatchError, match=f"frame {frame} is outside Blender's frame range"):
@@ -389,7 +389,7 @@ def test_resume_renders_frames_of_another_version_of_the_blend_again(farm_blend,
 def test_an_output_folder_that_cannot_be_written_is_refused_before_any_render(farm_blend, tmp_path):
     """Every chunk was tried twice, then the job ended on the manifest's
     PermissionError, raised in a `finally` (no summary, the cluster left open)."""
-    from satf_hair.operators import batch
+    from satf_hair.operators.jobs import batch
 
     (tmp_path / "taken").write_text("a file where the output folder would go")
     with pytest.raises(batch.BatchError, match=r"cannot write frames in .*taken: it is not a folder"):
@@ -424,7 +424,7 @@ def test_an_output_folder_lost_mid_job_still_ends_on_the_summary(farm_blend, tmp
 def test_a_rebuilt_db_is_not_said_to_be_cached(farm_blend, tmp_path):
     """A cached DB replaced by random bytes is rebuilt; the first line said "(cached)"."""
     import bpy
-    from satf_hair.operators import cache
+    from satf_hair.operators.adapters import cache
 
     bpy.ops.wm.open_mainfile(filepath=str(farm_blend))
     db = cache.hrir_db.cache_path(cache.cache_folder(), cache.scene_params(bpy.context.scene))

@@ -1,4 +1,4 @@
-"""bpy tier: the curves' Principled Hair BSDF read into values (operators/hair_material.py):
+"""bpy tier: the curves' Principled Hair BSDF read into values (operators/adapters/hair_material.py):
 no material, a plain hair node (model, parametrization and inputs changed), one behind
 a Mix / Add Shader, inside a node group, a material that is no hair material, inputs
 fed by a Color Ramp, a Value or an RGB node, Random linked, values that are not numbers
@@ -18,7 +18,7 @@ pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
 
 
 def hm():
-    from satf_hair.operators import hair_material
+    from satf_hair.operators.adapters import hair_material
 
     return hair_material
 

@@ -18,7 +18,7 @@ TRESSFX = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx"
 MOHAWK = TRESSFX / "ratboy_mohawk.tfx"  # TressFX 4
 PONYTAIL = [TRESSFX / f"ponytail_{part}.tfx" for part in ("side", "front_top", "back", "tail")]  # TressFX 3
 needs_data = pytest.mark.skipif(not MOHAWK.is_file(), reason="../shared/data is absent")
-DEFAULT_RADIUS = 0.005  # operators/curves.py: the radius the render engines draw curves at
+DEFAULT_RADIUS = 0.005  # operators/adapters/curves.py: the radius the render engines draw curves at
 
 
 def write_hair(path, strands, thickness=None):

@@ -186,7 +186,7 @@ def test_hidden_sections_are_kept_as_the_native_update_keeps_them(builders, groo
 
 
 def test_the_session_views_into_images_are_the_natives(builders):
-    """What the session asks (operators/online.py: into its Images, cull, lod, and while the view
+    """What the session asks (operators/live/online.py: into its Images, cull, lod, and while the view
     moves coarser records on the meshes shown): the same images on either backend."""
     fast = builders[0]
     shown = fast.update(MIXED, [SUN], lod=True).cluster_levels

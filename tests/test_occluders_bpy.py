@@ -56,8 +56,8 @@ def _points_instancer(location):
 def _read(addon, changed=None):
     ops = addon.operators
     scene = bpy.context.scene
-    return ops.scene_read.occluders_of(
-        scene, bpy.context.evaluated_depsgraph_get(), ops.shell_mesh.is_generated, changed
+    return ops.adapters.scene_read.occluders_of(
+        scene, bpy.context.evaluated_depsgraph_get(), ops.adapters.shell_mesh.is_generated, changed
     )
 
 
@@ -118,7 +118,7 @@ def test_every_kind_of_instance_and_evaluated_mesh_casts_and_the_exclusions_hold
 
 
 def groom_object(strands=150, points=10):
-    from satf_hair.operators.curves import object_from_groom
+    from satf_hair.operators.adapters.curves import object_from_groom
 
     obj = object_from_groom(bpy.context, synthetic.scalp_groom(strands, points, seed=4))
     scene = bpy.context.scene
@@ -132,7 +132,7 @@ def test_a_quad_in_an_instanced_collection_shadows_the_hair_as_the_plain_quad_do
     """A plate over the hair toward the sun darkens that light's map the same as a plain
     mesh and inside a collection an Empty instances; it follows the Empty and its flag."""
     obj = groom_object()
-    scene, online = bpy.context.scene, addon.operators.online
+    scene, online = bpy.context.scene, addon.operators.live.online
     _clear(scene)
     bpy.ops.object.light_add(type="SUN", location=(0, 0, 3))
     bpy.context.active_object.data.energy = 3.0
@@ -141,10 +141,10 @@ def test_a_quad_in_an_instanced_collection_shadows_the_hair_as_the_plain_quad_do
     bpy.context.view_layer.objects.active = obj
     obj.select_set(True)
     assert bpy.ops.satf.build_clusters() == {"FINISHED"}
-    st = addon.operators.session.state_of(obj)
+    st = addon.operators.live.session.state_of(obj)
 
     def reflectance():  # light slot 0: the opacity image's A (hrir.satf.Images)
-        img = bpy.data.images[addon.operators.session.image_names(obj.satf.groom_key)[1]]
+        img = bpy.data.images[addon.operators.live.session.image_names(obj.satf.groom_key)[1]]
         px = np.empty(len(img.pixels), np.float32)
         img.pixels.foreach_get(px)
         return float(px[3::4].sum())

@@ -13,7 +13,7 @@ from hrir import synthetic  # noqa: E402
 
 def object_from_groom(context, g):
     """The extension's own Curves writer (the addon fixture made `satf_hair` importable)."""
-    from satf_hair.operators.curves import object_from_groom as make
+    from satf_hair.operators.adapters.curves import object_from_groom as make
 
     return make(context, g)
 
@@ -32,7 +32,7 @@ def groom_object(strands=150, points=10):
 
 
 def state(addon, obj):
-    return addon.operators.session.state_of(obj)
+    return addon.operators.live.session.state_of(obj)
 
 
 def test_build_makes_maps_material_and_light_properties(addon):
@@ -60,7 +60,7 @@ def test_maps_refresh_only_when_camera_or_lights_change(addon):
     bpy.ops.satf.build_clusters()
     st = state(addon, obj)
     scene = bpy.context.scene
-    online = addon.operators.online
+    online = addon.operators.live.online
     assert not online.refresh(scene, obj)  # nothing moved since the build
     scene.camera.location.x += 0.05
     bpy.context.view_layer.update()  # the depsgraph handler refreshes
@@ -79,7 +79,7 @@ def test_lamp_colour_and_strength_change_the_material_not_the_maps(addon):
     """Only the light properties read them: a colour change remade every map before."""
     obj = groom_object()
     bpy.ops.satf.build_clusters()
-    st, scene, online = state(addon, obj), bpy.context.scene, addon.operators.online
+    st, scene, online = state(addon, obj), bpy.context.scene, addon.operators.live.online
     updates = st.updates
     light = next(o for o in scene.objects if o.type == "LIGHT")
     light.data.energy *= 2.0
@@ -93,7 +93,7 @@ def test_changing_a_lamp_type_in_place_remakes_the_maps_and_the_sun_flag(addon):
     """The same transform, another kind: it was not in the maps' key, so maps and flag went stale."""
     obj = groom_object()
     bpy.ops.satf.build_clusters()
-    st, scene, online = state(addon, obj), bpy.context.scene, addon.operators.online
+    st, scene, online = state(addon, obj), bpy.context.scene, addon.operators.live.online
     key = obj.satf.groom_key
     light = next(o for o in scene.objects if o.type == "LIGHT")
     assert scene[f"satf_{key}_l0_flags"][0] == 0.0
@@ -107,7 +107,7 @@ def test_changing_a_lamp_type_in_place_remakes_the_maps_and_the_sun_flag(addon):
 def test_a_negative_lamp_is_left_out_with_a_message_and_the_rest_still_lights(addon, capsys):
     obj = groom_object()
     bpy.ops.satf.build_clusters()
-    scene, online = bpy.context.scene, addon.operators.online
+    scene, online = bpy.context.scene, addon.operators.live.online
     bpy.ops.object.light_add(type="SUN", location=(0, -2, 2))
     bad = bpy.context.active_object
     bad.name = "Negative"
@@ -121,7 +121,7 @@ def test_a_negative_lamp_is_left_out_with_a_message_and_the_rest_still_lights(ad
 
 def hair_material(addon, obj, **inputs):
     """The curves' own Principled Hair (demo's: Chiang by melanin), inputs set by name."""
-    importlib.import_module("satf_hair.operators.demo").principled_hair_material(obj)
+    importlib.import_module("satf_hair.operators.jobs.demo").principled_hair_material(obj)
     node = next(n for n in obj.data.materials[0].node_tree.nodes if n.bl_idname == "ShaderNodeBsdfHairPrincipled")
     for name, value in inputs.items():
         node.inputs[name].default_value = value
@@ -142,7 +142,7 @@ def test_a_material_edit_reaches_the_shells_without_remaking_maps(addon):
     mat = bpy.data.materials[f"SATF Hair {obj.satf.groom_key}"]
     nodes = mat.node_tree.nodes
     assert nodes["v_R"].outputs[0].default_value == pytest.approx(float(fibre.variance(0.3)), rel=1e-6)
-    image = addon.operators.material.fibre_image_of(mat)
+    image = addon.operators.adapters.material.fibre_image_of(mat)
     before = np.empty(len(image.pixels), np.float32)
     image.pixels.foreach_get(before)
     node.inputs["Roughness"].default_value = 0.6
@@ -168,7 +168,7 @@ def test_the_panel_says_what_the_shells_shade_with(addon):
     bpy.ops.satf.build_clusters()
     mat = bpy.data.materials.new("Skin")
     obj.data.materials.append(mat)
-    hair_material_module = importlib.import_module("satf_hair.operators.hair_material")
+    hair_material_module = importlib.import_module("satf_hair.operators.adapters.hair_material")
     reading = hair_material_module.read(obj)
     notes = hair_material_module.notes_of(obj, reading)
     assert reading.fallback and any("Principled BSDF" in n and "default Principled Hair" in n for n in notes)
@@ -230,7 +230,7 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
     bpy.ops.wm.read_homefile(app_template="")
     bpy.ops.wm.open_mainfile(filepath=str(path))
-    assert addon.operators.session.state_of(bpy.data.objects["Hair"]) is None  # a new session
+    assert addon.operators.live.session.state_of(bpy.data.objects["Hair"]) is None  # a new session
     packed = bpy.data.images[f"SATF opacity {key}"]
     assert packed.packed_file is not None and packed.is_float  # the last maps travel in the file, as EXR
     saved = np.empty(packed.size[0] * packed.size[1] * 4, np.float32)
@@ -239,7 +239,7 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
     bpy.context.scene.camera.location.z += 0.01
     bpy.context.view_layer.update()  # the handler restores the shells' arrays and remakes the maps
     obj = bpy.data.objects["Hair"]
-    assert addon.operators.session.state_of(obj) is not None
+    assert addon.operators.live.session.state_of(obj) is not None
     opacity = bpy.data.images[f"SATF opacity {key}"]
     px = np.empty(opacity.size[0] * opacity.size[1] * 4, np.float32)
     opacity.pixels.foreach_get(px)
@@ -247,7 +247,7 @@ def test_maps_come_back_after_the_file_is_saved_and_opened(addon, tmp_path):
     mat = bpy.data.materials[f"SATF Hair {key}"]
     assert {n.image.name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"} == {
         f"SATF opacity {key}",  # one light: its reflectance is the opacity image's A (hrir.satf.Images)
-        f"SATF fibre {key}",  # the fibre's slice, sampled by hand (operators/material.py)
+        f"SATF fibre {key}",  # the fibre's slice, sampled by hand (operators/adapters/material.py)
     }
 
 
@@ -264,7 +264,7 @@ def test_the_same_view_gives_the_same_maps_before_and_after_a_save(addon, tmp_pa
     the saved ones): the render camera's maps, made in the session that built the
     shells and again after the file is saved and opened, are the same to the bit,
     at a size where the clusters take coarser levels (64²) and at level 0 (512²)."""
-    handlers = addon.operators.handlers
+    handlers = addon.operators.live.handlers
     obj = groom_object()
     bpy.context.scene.render.resolution_x = bpy.context.scene.render.resolution_y = size
     bpy.ops.satf.build_clusters()
@@ -283,7 +283,7 @@ def test_the_same_view_gives_the_same_maps_before_and_after_a_save(addon, tmp_pa
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
     bpy.ops.wm.read_homefile(app_template="")
     bpy.ops.wm.open_mainfile(filepath=str(path))
-    assert addon.operators.session.state_of(bpy.data.objects["Hair"]) is None  # a new session
+    assert addon.operators.live.session.state_of(bpy.data.objects["Hair"]) is None  # a new session
     np.testing.assert_array_equal(opacity_pixels(key), before)  # the packed maps
     after = render_maps()
     assert (before[0::4] > 0).sum() > 0
@@ -293,24 +293,24 @@ def test_the_same_view_gives_the_same_maps_before_and_after_a_save(addon, tmp_pa
 def test_moving_or_editing_the_hair_fits_the_shells_again(addon):
     obj = groom_object()
     bpy.ops.satf.build_clusters()
-    first = addon.operators.session.state_of(obj)
+    first = addon.operators.live.session.state_of(obj)
     bpy.context.view_layer.update()
-    assert addon.operators.session.state_of(obj) is first  # nothing changed: no refit
+    assert addon.operators.live.session.state_of(obj) is first  # nothing changed: no refit
     obj.location.z += 0.1
     bpy.context.view_layer.update()
-    moved = addon.operators.session.state_of(obj)
+    moved = addon.operators.live.session.state_of(obj)
     assert moved is not first  # the sector centres follow the hair
     np.testing.assert_allclose(moved.centre - first.centre, [0.0, 0.0, 0.1], atol=1e-5)
     assert moved.builder.sector_ids is first.builder.sector_ids  # a move keeps the DB neighbours
     # and equals a fit from scratch at the new place
-    fresh = addon.operators.pipeline.build_for_object(bpy.context, obj)[2]
+    fresh = addon.operators.adapters.pipeline.build_for_object(bpy.context, obj)[2]
     np.testing.assert_allclose(moved.shells.positions, fresh.positions, atol=1e-5)
     pts = np.empty(len(obj.data.points) * 3, np.float32)
     obj.data.position_data.foreach_get("vector", pts)
     obj.data.position_data.foreach_set("vector", pts * 1.1)
     obj.data.update_tag()
     bpy.context.view_layer.update()
-    refit = addon.operators.session.state_of(obj)
+    refit = addon.operators.live.session.state_of(obj)
     assert refit is not moved
     made = sorted(obj.satf.shells_collection.objects, key=lambda o: o["satf_cluster"])
     assert len(made) == refit.shells.clusters
@@ -386,12 +386,12 @@ def test_the_panels_draw_for_a_groom_with_shells(addon):
     assert any(t.startswith("Shaded as ") for t in layout.labels)
     assert any(t.startswith("self-shadow map: on") for t in layout.labels)
     # the cost of the settings, before a build: the HSVs its shells have, and the last update's time
-    hsvs = addon.operators.session.state_of(obj).shells.hsv_count
+    hsvs = addon.operators.live.session.state_of(obj).shells.hsv_count
     assert f"{hsvs:,} HSVs" in next(t for t in layout.labels if "MiB a map" in t)
     assert any(t.startswith("Last update") for t in layout.labels)
     faces = next(t for t in layout.labels if "faces shown" in t)  # the level meshes' triangles
     assert faces.endswith(f"of {2 * hsvs:,} (level of detail)")
-    st = addon.operators.session.state_of(obj)
+    st = addon.operators.live.session.state_of(obj)
     st.levels = np.full(st.shells.clusters, 2, np.uint8)
     layout = Layout()
     shells_panel.draw_shells(layout, obj)
@@ -437,7 +437,7 @@ def test_a_mesh_between_a_lamp_and_the_hair_shadows_it_and_follows_when_moved(ad
     """A plate over the hair toward the sun darkens that light's reflectance map; with
     the plate out of shadows it does not; moving the plate remakes the maps."""
     obj = groom_object()
-    scene, online = bpy.context.scene, addon.operators.online
+    scene, online = bpy.context.scene, addon.operators.live.online
     for o in [o for o in scene.objects if o.type in ("LIGHT", "MESH")]:
         bpy.data.objects.remove(o)
     bpy.ops.object.light_add(type="SUN", location=(0, 0, 3))
@@ -452,7 +452,7 @@ def test_a_mesh_between_a_lamp_and_the_hair_shadows_it_and_follows_when_moved(ad
     assert any("shadows of other objects from 'Sun': on" in str(d) for d in st.plan.decisions)
 
     def reflectance():  # light slot 0: the opacity image's A (hrir.satf.Images)
-        img = bpy.data.images[addon.operators.session.image_names(obj.satf.groom_key)[1]]
+        img = bpy.data.images[addon.operators.live.session.image_names(obj.satf.groom_key)[1]]
         px = np.empty(len(img.pixels), np.float32)
         img.pixels.foreach_get(px)
         return float(px[3::4].sum())
@@ -486,7 +486,7 @@ def test_lamps_at_the_edge_of_their_settings_are_said_and_still_render(addon):
     st = state(addon, obj)
     said = " | ".join(st.warnings)
     assert "180°" in said and "size 0" in said and "lights nothing" in said
-    for name in addon.operators.session.image_names(obj.satf.groom_key):
+    for name in addon.operators.live.session.image_names(obj.satf.groom_key):
         img = bpy.data.images[name]
         px = np.empty(len(img.pixels), np.float32)
         img.pixels.foreach_get(px)
@@ -522,7 +522,7 @@ def test_the_meshes_follow_the_level_of_detail_and_are_kept_with_the_file(addon,
     shown, faces = _levels_shown(obj)
     assert set(shown) == {2} and faces == st.shown and faces < hsvs  # a quarter of the sections (+ the last)
     assert st.levels.tolist() == shown
-    scene.render.engine = addon.operators.material.eevee_engine()
+    scene.render.engine = addon.operators.adapters.material.eevee_engine()
     scene.render.filepath = str(tmp_path / "far.png")
     bpy.ops.render.render(write_still=True)  # the render's refresh swaps meshes in render_pre: no crash
     assert (tmp_path / "far.png").exists()
@@ -554,8 +554,8 @@ def test_after_an_undo_the_objects_show_their_maps_level_again(addon):
     for o in obj.satf.shells_collection.objects:  # what an undo to before the last refresh would leave
         o.data = o["satf_level_0"]
     updates = st.updates
-    addon.operators.handlers.on_undo()
-    assert not addon.operators.online.refresh(scene, obj)  # the same key: no new maps
+    addon.operators.live.handlers.on_undo()
+    assert not addon.operators.live.online.refresh(scene, obj)  # the same key: no new maps
     assert st.updates == updates and set(_levels_shown(obj)[0]) == {2}
 
 
@@ -566,7 +566,7 @@ def test_a_cluster_out_of_view_keeps_its_level_with_its_maps(addon):
 
     from hrir import satf
 
-    levels_now = addon.operators.online._levels_now
+    levels_now = addon.operators.live.online._levels_now
     maps = satf.Maps(np.zeros((2, 2), np.float32), [], None, [], 0.0, 0, {})
     before = np.array([2, 2, 1, 0], np.uint8)
     made = dataclasses.replace(maps, cluster_levels=np.array([0, 1, 2, 2], np.uint8))
@@ -588,5 +588,5 @@ def test_a_fine_mesh_edited_by_hand_is_named_when_a_level_cannot_be_made_from_it
     fine = part.data
     fine.vertices.add(1)
     with pytest.raises(ValueError, match=fine.name):
-        addon.operators.shell_mesh.level_of(part, state(addon, obj).shells, 1)
+        addon.operators.adapters.shell_mesh.level_of(part, state(addon, obj).shells, 1)
     assert part.data == fine and part.get("satf_level_1") is None

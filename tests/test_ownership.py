@@ -16,7 +16,7 @@ pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
 
 def built(name="Hair", strands=120, seed=3):
     """A hair Curves object with shells, active and selected."""
-    from satf_hair.operators.curves import object_from_groom
+    from satf_hair.operators.adapters.curves import object_from_groom
 
     obj = object_from_groom(bpy.context, synthetic.scalp_groom(strands, 8, seed=seed), name)
     bpy.context.view_layer.update()
@@ -39,7 +39,7 @@ def shown(obj) -> bool:
 
 def snapshot(obj):
     """What the artist would see of a groom: its shells, their parent, material and maps."""
-    from satf_hair.operators import session
+    from satf_hair.operators.live import session
 
     coll = obj.satf.shells_collection
     key = obj.satf.groom_key
@@ -89,7 +89,7 @@ def test_building_and_removing_on_a_duplicate_leave_the_original_alone():
 @contextlib.contextmanager
 def handlers_off():
     """A change the handlers have not seen yet (a script between two updates)."""
-    from satf_hair.operators import handlers
+    from satf_hair.operators.live import handlers
 
     handlers.unregister_handlers()
     try:
@@ -141,7 +141,7 @@ def test_renaming_keeps_the_shells_and_a_rebuild_replaces_them():
 
 
 def test_deleting_the_shells_collection_by_hand_cleans_up_and_shows_the_curves():
-    from satf_hair.operators import session
+    from satf_hair.operators.live import session
 
     hair = built()
     key = hair.satf.groom_key
@@ -197,7 +197,7 @@ def test_removing_shells_keeps_what_the_artist_put_in_their_collection():
 
 
 def test_appending_a_groom_twice_gives_each_its_own_key_material_and_maps(tmp_path):
-    from satf_hair.operators import session
+    from satf_hair.operators.live import session
 
     built()
     path = tmp_path / "groom.blend"
@@ -226,7 +226,7 @@ def test_appending_a_groom_twice_gives_each_its_own_key_material_and_maps(tmp_pa
 def test_maps_are_still_written_after_a_save_copy(tmp_path):
     """File ▸ Save Copy left the maps as unpacked file images without pixels: the next
     refresh failed to write them (found by tests/test_blend_fuzz.py)."""
-    from satf_hair.operators import online, session
+    from satf_hair.operators.live import online, session
 
     hair = built()
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "copy.blend"), copy=True)
@@ -244,7 +244,7 @@ def test_a_linked_groom_is_read_only_and_nothing_in_its_library_changes(tmp_path
     error, the library file never written."""
     import hashlib
 
-    from satf_hair.operators import session
+    from satf_hair.operators.live import session
 
     built()
     path = tmp_path / "library.blend"

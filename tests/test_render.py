@@ -32,7 +32,7 @@ from hrir import groom as hrir_groom  # noqa: E402
 
 def object_from_groom(context, g):
     """The extension's own Curves writer (the addon fixture made `satf_hair` importable)."""
-    from satf_hair.operators.curves import object_from_groom as make
+    from satf_hair.operators.adapters.curves import object_from_groom as make
 
     return make(context, g)
 
@@ -89,8 +89,8 @@ def render(sc, engine, folder, name):
 
 
 def compositor(addon, sc, obj):
-    scene_read = addon.operators.scene_read
-    st = addon.operators.session.state_of(obj)
+    scene_read = addon.operators.adapters.scene_read
+    st = addon.operators.live.session.state_of(obj)
     look = st.plan.appearance
     camera = scene_read.camera_of(sc)
     maps = st.builder.update_planned(camera, st.plan)
@@ -108,7 +108,7 @@ def as_buf(pixels):
 def test_eevee_matches_the_cpu_compositor(addon, scene):
     sc, obj, folder, _ = scene
     sc.eevee.taa_render_samples = 1
-    eevee = render(sc, addon.operators.material.eevee_engine(), folder, "eevee").get_pixels(oiio.FLOAT)
+    eevee = render(sc, addon.operators.adapters.material.eevee_engine(), folder, "eevee").get_pixels(oiio.FLOAT)
     cpu = compositor(addon, sc, obj)
     peak = float(cpu[..., :3].max())
     assert peak > 0 and eevee[..., 3].max() > 0.5  # something was drawn by both
@@ -121,9 +121,9 @@ def test_eevee_matches_the_cpu_compositor(addon, scene):
 
 def test_cycles_principled_hair_agrees_in_footprint_and_hue(addon, scene):
     sc, obj, folder, _ = scene
-    visibility = importlib.import_module("satf_hair.operators.visibility")
+    visibility = importlib.import_module("satf_hair.operators.adapters.visibility")
     visibility.render_plain_curves(obj, True)
-    importlib.import_module("satf_hair.operators.demo").principled_hair_material(obj)
+    importlib.import_module("satf_hair.operators.jobs.demo").principled_hair_material(obj)
     sc.cycles.samples = 16
     sc.cycles.device = "CPU"
     cycles = render(sc, "CYCLES", folder, "cycles").get_pixels(oiio.FLOAT)
@@ -174,12 +174,12 @@ def test_eevee_shells_under_an_hdri_match_the_cpu_compositor(addon, scene):
     sc.world = sky_texture(folder / "sky.exr", strength=1.5)
     try:
         bpy.context.view_layer.update()
-        online = addon.operators.online
+        online = addon.operators.live.online
         online.refresh(sc, obj, force=True)
-        st = addon.operators.session.state_of(obj)
+        st = addon.operators.live.session.state_of(obj)
         assert st.plan.world is not None and not st.plan.lights
         assert "sky.exr" in st.plan.world.source
-        eevee = render(sc, addon.operators.material.eevee_engine(), folder, "eevee-sky").get_pixels(oiio.FLOAT)
+        eevee = render(sc, addon.operators.adapters.material.eevee_engine(), folder, "eevee-sky").get_pixels(oiio.FLOAT)
         cpu = compositor(addon, sc, obj)
         scale = float(cpu[..., :3].max())
         assert scale > 0.01  # the world lights the hair (it rendered black before)
@@ -214,15 +214,17 @@ def test_eevee_shells_match_the_cpu_compositor_for_every_lamp_kind(addon, scene,
     data.energy = 40.0 * size * size
     lamp = bpy.data.objects.new(kind, data)
     sc.collection.objects.link(lamp)
-    st = addon.operators.session.state_of(obj)
+    st = addon.operators.live.session.state_of(obj)
     centre = Vector(st.centre)
     lamp.location = centre + Vector((0.3 * size, -0.9 * size, 0.5 * size))
     lamp.rotation_euler = (centre - lamp.location).to_track_quat("-Z", "Y").to_euler()
     try:
         bpy.context.view_layer.update()
-        addon.operators.online.refresh(sc, obj, force=True)
+        addon.operators.live.online.refresh(sc, obj, force=True)
         assert [li.kind for li in st.plan.lights] == [kind]
-        eevee = render(sc, addon.operators.material.eevee_engine(), folder, f"eevee-{kind}").get_pixels(oiio.FLOAT)
+        eevee = render(sc, addon.operators.adapters.material.eevee_engine(), folder, f"eevee-{kind}").get_pixels(
+            oiio.FLOAT
+        )
         cpu = compositor(addon, sc, obj)
         peak = float(cpu[..., :3].max())
         assert peak > 0

@@ -17,7 +17,7 @@ def scene_b(addon):
     """Scene B (a groom, its camera, a sun, a plate shading part of it) beside the
     startup scene A, which stays the context's. Returns B's groom."""
     from mathutils import Vector
-    from satf_hair.operators.curves import object_from_groom
+    from satf_hair.operators.adapters.curves import object_from_groom
 
     window, a = bpy.context.window, bpy.context.scene
     b = bpy.data.scenes.new("B")
@@ -48,7 +48,7 @@ def scene_b(addon):
 def _render(addon, source, context_scene, fresh: bool = True) -> tuple:
     """Render B with `context_scene` as the context's: B's maps and light slot 0's flags.
     `fresh`: the groom's last key is dropped first, so that the render makes its own maps."""
-    session = addon.operators.session
+    session = addon.operators.live.session
     bpy.context.window.scene = context_scene
     state = session.state_of(source)
     updates = state.updates
@@ -72,7 +72,7 @@ def test_a_scene_rendered_from_another_scenes_context_gets_its_own_maps(addon, s
     own, own_flags = _render(addon, scene_b, b)
     other, other_flags = _render(addon, scene_b, a)
     assert own_flags == other_flags == (1.0, 1.0, 1.0)  # B's sun, lighting from slot 0
-    assert 0 in addon.operators.session.state_of(scene_b).plan.occluded  # and B's plate shading it
+    assert 0 in addon.operators.live.session.state_of(scene_b).plan.occluded  # and B's plate shading it
     assert np.isfinite(other).all() and other.max() > 0
     np.testing.assert_allclose(other, own, rtol=0, atol=1e-6)
 
@@ -90,7 +90,7 @@ def test_a_scene_rendered_from_another_scenes_context_gets_its_own_maps(addon, s
         np.testing.assert_allclose(moved, own_moved, rtol=0, atol=1e-6)
 
     bpy.context.window.scene = a
-    updates = addon.operators.session.state_of(scene_b).updates
+    updates = addon.operators.live.session.state_of(scene_b).updates
     scene_b.satf.k_shadow *= 0.5  # a map setting set by a script from A's context: refreshed in B
-    assert addon.operators.session.state_of(scene_b).updates == updates + 1
+    assert addon.operators.live.session.state_of(scene_b).updates == updates + 1
     assert f"satf_{scene_b.satf.groom_key}_l0_flags" not in a

@@ -1,4 +1,4 @@
-"""bpy tier: the maps follow a viewport's view (operators/viewport.py), driven
+"""bpy tier: the maps follow a viewport's view (operators/live/viewport.py), driven
 headless through its entry point with view and projection matrices: a view
 that is not the camera's remakes the maps for it, renders use the render
 camera, and odd views (1-pixel regions, a view inside the hair) stay finite."""
@@ -37,7 +37,7 @@ def view_matrix(eye, target):
 
 @pytest.fixture
 def groom(addon):
-    from satf_hair.operators.curves import object_from_groom
+    from satf_hair.operators.adapters.curves import object_from_groom
 
     obj = object_from_groom(bpy.context, synthetic.scalp_groom(150, 10, seed=4))
     scene = bpy.context.scene
@@ -49,7 +49,7 @@ def groom(addon):
 
 
 def test_a_view_is_read_from_its_matrices():
-    from satf_hair.operators import scene_read
+    from satf_hair.operators.adapters import scene_read
 
     cam = scene_read.camera_of_view(view_matrix((1.0, 2.0, 3.0), (0, 0, 0)), perspective(math.radians(50)), 64, 48)
     np.testing.assert_allclose(cam.position, [1.0, 2.0, 3.0], atol=1e-5)
@@ -63,7 +63,7 @@ def test_a_view_is_read_from_its_matrices():
 
 
 def test_the_maps_follow_the_view_and_renders_use_the_camera(addon, groom):
-    from satf_hair.operators import online, session, viewport
+    from satf_hair.operators.live import online, session, viewport
 
     scene = bpy.context.scene
     st = session.state_of(groom)
@@ -73,9 +73,9 @@ def test_the_maps_follow_the_view_and_renders_use_the_camera(addon, groom):
     assert st.updates == made + 1
     assert not online.refresh(scene, groom)  # nothing changed since: the view is kept
     assert viewport.follow(scene, side, perspective(math.radians(40)), 80, 60) == 0  # the same view: no work
-    addon.operators.handlers.on_render_pre(scene)  # a render: the camera's maps
+    addon.operators.live.handlers.on_render_pre(scene)  # a render: the camera's maps
     assert session.rendering() and st.updates == made + 2
-    addon.operators.handlers.on_render_done(scene)
+    addon.operators.live.handlers.on_render_done(scene)
     assert viewport.follow(scene, side, perspective(math.radians(40)), 80, 60) == 1  # the view's maps again
     assert viewport.follow(scene, None, None, 0, 0) == 1  # looking through the camera: its maps
     assert st.updates == made + 4
@@ -83,7 +83,7 @@ def test_the_maps_follow_the_view_and_renders_use_the_camera(addon, groom):
 
 def test_odd_views_give_finite_maps(addon, groom):
     """A view inside the hair and one along a cluster's axis: finite maps, no error."""
-    from satf_hair.operators import session, viewport
+    from satf_hair.operators.live import session, viewport
 
     scene = bpy.context.scene
     st = session.state_of(groom)
@@ -102,7 +102,7 @@ def test_a_moving_view_gets_coarser_maps_made_finer_at_rest(addon, groom):
     coarsest level, filling the rows of the meshes shown (none changes); the first look at rest
     makes the maps at their own levels."""
     from satf_hair.hrir import satf
-    from satf_hair.operators import session, viewport
+    from satf_hair.operators.live import session, viewport
 
     scene = bpy.context.scene
     st = session.state_of(groom)
@@ -134,7 +134,7 @@ def test_a_moving_view_gets_coarser_maps_made_finer_at_rest(addon, groom):
 
 
 def _opacity_pixels(groom) -> np.ndarray:
-    from satf_hair.operators import session
+    from satf_hair.operators.live import session
 
     img = bpy.data.images[session.image_names(groom.satf.groom_key)[1]]
     px = np.empty(len(img.pixels), np.float32)
@@ -145,7 +145,7 @@ def _opacity_pixels(groom) -> np.ndarray:
 def test_the_timers_maps_are_made_off_the_ui_thread_and_written_when_settled(addon, groom):
     """The timer's follow(background=True) makes the maps on a worker thread; they reach the
     images only when settled (on the main thread), the same maps a synchronous follow makes."""
-    from satf_hair.operators import background_update, session, viewport
+    from satf_hair.operators.live import background_update, session, viewport
 
     scene = bpy.context.scene
     st = session.state_of(groom)
@@ -168,23 +168,23 @@ def test_the_timers_maps_are_made_off_the_ui_thread_and_written_when_settled(add
 def test_anything_that_needs_the_state_settles_the_update_in_flight(addon, groom):
     """A refresh by the handlers (here a render's) waits for the update in flight and writes it
     first, then makes its own: the two never share the builder at once."""
-    from satf_hair.operators import background_update, session, viewport
+    from satf_hair.operators.live import background_update, session, viewport
 
     scene = bpy.context.scene
     st = session.state_of(groom)
     side = view_matrix((1.3, 0.0, 0.1), (0.0, 0.0, 0.05))
     made = st.updates
     assert viewport.follow(scene, side, perspective(math.radians(40)), 80, 60, background=True) == 1
-    addon.operators.handlers.on_render_pre(scene)  # the render camera's maps, after the view's
+    addon.operators.live.handlers.on_render_pre(scene)  # the render camera's maps, after the view's
     assert st.updates == made + 2 and background_update._JOB[0] is None
-    addon.operators.handlers.on_render_done(scene)
+    addon.operators.live.handlers.on_render_done(scene)
     viewport.follow(scene, None, None, 0, 0)
 
 
 def test_an_update_whose_state_went_away_is_dropped_and_faults_are_raised(addon, groom, monkeypatch, capsys):
     """Maps made for a state that was replaced meanwhile (a refit, a new file) are not written;
     a refusal in the worker is said like the synchronous path's; a fault is raised at settle."""
-    from satf_hair.operators import background_update, online, session, viewport
+    from satf_hair.operators.live import background_update, online, session, viewport
 
     scene = bpy.context.scene
     st = session.state_of(groom)
@@ -221,7 +221,8 @@ def test_an_update_whose_state_went_away_is_dropped_and_faults_are_raised(addon,
 def test_a_view_change_keeps_the_occluders_last_read(addon, groom, monkeypatch):
     """A view change moves no mesh: follow() takes the scene's occluders as last read, and reads
     them again once they were forgotten (a new file, an undo)."""
-    from satf_hair.operators import scene_read, viewport
+    from satf_hair.operators.adapters import scene_read
+    from satf_hair.operators.live import viewport
 
     scene = bpy.context.scene
     proj = perspective(math.radians(40))
@@ -233,7 +234,7 @@ def test_a_view_change_keeps_the_occluders_last_read(addon, groom, monkeypatch):
     monkeypatch.setattr(scene_read, "occluders_of", lambda *a, **k: reads.append(1) or real(*a, **k))
     assert viewport.follow(scene, view_matrix((0.9, -0.9, 0.3), (0.0, 0.0, 0.05)), proj, 80, 60) == 1
     assert not reads and scene_read.last_occluders(scene) is kept
-    addon.operators.handlers.on_undo()
+    addon.operators.live.handlers.on_undo()
     assert scene_read.last_occluders(scene) is None
     assert viewport.follow(scene, view_matrix((0.0, 1.3, 0.2), (0.0, 0.0, 0.05)), proj, 80, 60) == 1
     assert reads == [1] and scene_read.last_occluders(scene) is not None
@@ -243,7 +244,8 @@ def test_a_view_change_keeps_the_occluders_last_read(addon, groom, monkeypatch):
 def test_the_cluster_objects_are_walked_only_when_their_levels_change(addon, groom, monkeypatch):
     """An update at the levels the objects show already points no object at another mesh and
     walks none; other levels, an undo, or objects that came or went walk them again."""
-    from satf_hair.operators import shell_mesh, viewport
+    from satf_hair.operators.adapters import shell_mesh
+    from satf_hair.operators.live import viewport
 
     scene = bpy.context.scene
     proj = perspective(math.radians(40))
@@ -255,7 +257,7 @@ def test_the_cluster_objects_are_walked_only_when_their_levels_change(addon, gro
     assert viewport.follow(scene, view_matrix(near[1], (0.0, 0.0, 0.05)), proj, 800, 600) == 1
     assert walks == []  # the same levels: nothing to point anew
     assert viewport.follow(scene, far, proj, 80, 60) == 1 and walks == [1]  # every cluster coarser
-    addon.operators.handlers.on_undo()
+    addon.operators.live.handlers.on_undo()
     assert viewport.follow(scene, far, proj, 80, 60) == 0 and walks == [1, 1]  # the meshes set again
     viewport.follow(scene, None, None, 0, 0)
 
@@ -264,7 +266,7 @@ def test_the_panel_says_while_the_views_maps_are_being_made(addon, groom, monkey
     """While the update is in flight the panel says so; once written, it says the last update."""
     import threading
 
-    from satf_hair.operators import background_update, online, viewport
+    from satf_hair.operators.live import background_update, online, viewport
 
     class Layout:
         def __init__(self):
@@ -301,7 +303,7 @@ def test_a_view_change_in_the_middle_of_an_update(addon, groom, monkeypatch):
     view's maps, bit for bit the synchronous path's, and no update is lost or shown for another."""
     import threading
 
-    from satf_hair.operators import background_update, online, session, viewport
+    from satf_hair.operators.live import background_update, online, session, viewport
 
     scene = bpy.context.scene
     st = session.state_of(groom)
@@ -337,7 +339,7 @@ def _lamp_maps(groom, z: float) -> np.ndarray:
 def test_a_lamp_moved_in_the_ui_gets_its_maps_off_the_ui_thread(addon, groom, monkeypatch):
     """In the UI a depsgraph update's maps (a lamp moved) are made on the worker thread and
     written when settled: the same maps, bit for bit, as the handler makes in step."""
-    from satf_hair.operators import background_update, handlers, session
+    from satf_hair.operators.live import background_update, handlers, session
 
     st = session.state_of(groom)
     light = next(o for o in bpy.context.scene.objects if o.type == "LIGHT")
@@ -360,7 +362,9 @@ def test_shells_built_from_the_ui_get_their_first_maps_off_the_ui_thread(addon, 
     """Build Hair Shells run modal in the UI hands its first maps to the worker thread (at
     100 K strands they froze the UI ~6 s): the operator ends before they are written, says
     so, and once settled they are the maps the build makes in step, bit for bit."""
-    from satf_hair.operators import background_update, build_clusters, curves, handlers, session
+    from satf_hair.operators import build_clusters
+    from satf_hair.operators.adapters import curves
+    from satf_hair.operators.live import background_update, handlers, session
 
     obj = curves.object_from_groom(bpy.context, synthetic.scalp_groom(150, 10, seed=4))
     scene = bpy.context.scene
@@ -391,7 +395,7 @@ def test_a_lamp_dragged_while_maps_are_in_flight_gets_one_refresh_for_its_last_p
     last place (bit for bit the maps made in step there)."""
     import threading
 
-    from satf_hair.operators import background_update, handlers, online, session
+    from satf_hair.operators.live import background_update, handlers, online, session
 
     st = session.state_of(groom)
     light = next(o for o in bpy.context.scene.objects if o.type == "LIGHT")
@@ -420,7 +424,7 @@ def test_a_lamp_dragged_while_maps_are_in_flight_gets_one_refresh_for_its_last_p
 
 def test_a_refusal_in_the_handlers_worker_is_said_on_the_groom(addon, groom, monkeypatch, capsys):
     """A refresh refused on the worker thread names its reason on the groom (its panel), as in step."""
-    from satf_hair.operators import background_update, handlers, online, session
+    from satf_hair.operators.live import background_update, handlers, online, session
 
     def refused(pending):
         raise ValueError("a refusal")
@@ -444,7 +448,7 @@ def test_a_new_frame_in_the_ui_gets_its_maps_off_the_ui_thread(addon, groom, mon
     thread and written when settled, the same as the frame's maps made in step; and those are
     the frame's own camera's (the handler runs once the frame is evaluated: before it, as
     frame_change_pre, it read the camera where the last frame left it and the maps lagged one)."""
-    from satf_hair.operators import background_update, handlers, session
+    from satf_hair.operators.live import background_update, handlers, session
 
     scene = bpy.context.scene
     cam = scene.camera
@@ -470,7 +474,7 @@ def test_a_new_frame_in_the_ui_gets_its_maps_off_the_ui_thread(addon, groom, mon
 def test_refreshes_kept_for_later_wait_while_a_render_runs(addon, groom, monkeypatch):
     """A refresh kept while maps were in flight is not made during a render (its render_pre made
     the render's maps in step): the timer asks again, and makes it once the render is done."""
-    from satf_hair.operators import handlers
+    from satf_hair.operators.live import handlers
 
     scene = bpy.context.scene
     made = []
@@ -487,7 +491,7 @@ def test_an_idle_viewport_skips_the_scenes_walk_until_something_changes(addon, g
     the last full look, does not walk the scene (follow is not called); a depsgraph update, a
     render's end, an undo, a view that moved and came to rest, or FULL_LOOK seconds make the next
     look a full one again. The maps a change calls for are made at that look."""
-    from satf_hair.operators import background_update, handlers, session, viewport
+    from satf_hair.operators.live import background_update, handlers, session, viewport
 
     scene = bpy.context.scene
     looks = []
@@ -543,7 +547,8 @@ def test_one_walk_shares_the_objects_and_ends_where_objects_come_or_go(addon, gr
     """Inside one_walk every ask reads the objects of one walk, in scene.objects' order (the same
     as a walk of its own); shells replaced inside it (a refit deletes and makes the cluster
     objects) end what it holds, so nothing deleted is handed out."""
-    from satf_hair.operators import online, scene_walk, shell_mesh
+    from satf_hair.operators.adapters import scene_walk, shell_mesh
+    from satf_hair.operators.live import online
 
     scene = bpy.context.scene
 

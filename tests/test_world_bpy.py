@@ -1,4 +1,4 @@
-"""bpy tier: the scene's world read as light (operators/world_read.py): a colour, an
+"""bpy tier: the scene's world read as light (operators/adapters/world_read.py): a colour, an
 environment texture from a file or packed, a Mapping node's rotation, and worlds
 that cannot be evaluated or read, which fall back to the viewport colour with a
 message, never to black."""
@@ -17,7 +17,7 @@ pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
 
 
 def read(scene=None):
-    from satf_hair.operators import world_read
+    from satf_hair.operators.adapters import world_read
 
     return world_read.world_of(scene or bpy.context.scene)
 

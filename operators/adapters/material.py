@@ -5,7 +5,7 @@ slice image, `fibre_image`) for up to four lights and the world, times the
 reflectance and self-shadow maps; α from the α map (eq. 14 by EEVEE's
 blended transparency, faces in index order with back faces culled: each
 cluster's far-side copies outer layer first, then its near side inner layer
-first, operators/shell_mesh.py). `see_through` 0 makes the far-side copies
+first, operators/adapters/shell_mesh.py). `see_through` 0 makes the far-side copies
 clear; `satf_spread` widens the lobes as the cluster's strands turn (v + 4σ²,
 hrir.lighting).
 
@@ -22,11 +22,11 @@ import math
 import bpy
 import numpy as np
 
-from ..hrir import fibre as hrir_fibre
-from ..hrir import world as hrir_world
-from ..hrir.effects import MAX_LIGHTS
-from ..hrir.lighting import Appearance
-from ..hrir.satf import IMAGE_LAYOUT
+from ...hrir import fibre as hrir_fibre
+from ...hrir import world as hrir_world
+from ...hrir.effects import MAX_LIGHTS
+from ...hrir.lighting import Appearance
+from ...hrir.satf import IMAGE_LAYOUT
 
 GROUP = "SATF Fibre Lamp"  # renamed with its inputs: groups of older files keep their name
 ANGLES_GROUP = "SATF Fibre Angles"
@@ -544,7 +544,7 @@ def fibre_values(look: Appearance) -> dict:
     """The Value nodes' values: the fibre's lobe variances, its cuticle offset
     and the shares' per-channel powers (hrir.lighting.packed's order). The
     powers are hrir.lighting.share_tint's for shells with radii, which a
-    Blender groom's always have (operators/curves.py gives curves without a
+    Blender groom's always have (operators/adapters/curves.py gives curves without a
     radius attribute Cycles' default)."""
     values = [*look.fibre.lobe_variances, float(look.fibre.offset), *(float(p) for p in look.depth_tint())]
     return dict(zip(APPEARANCE, values, strict=True))

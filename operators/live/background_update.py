@@ -5,7 +5,7 @@ its maps are written into the images on the main thread once it is done, so
 the UI waits only for the upload. Anything else that would use a groom's
 session state first settles the update in flight (waits for it and writes its
 maps: at most one update's wait) or discards it (the state is going away).
-As in operators/worker.py, bpy is touched only by `finish`, on the main thread.
+As in operators/live/worker.py, bpy is touched only by `finish`, on the main thread.
 """
 
 import dataclasses

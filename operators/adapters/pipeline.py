@@ -2,7 +2,7 @@
 curves → Groom → clusters → shells (used by the operators, by the on-line
 phase when a file is opened, and by batch renders)."""
 
-from ..hrir import cluster, shells
+from ...hrir import cluster, shells
 from . import curves
 
 

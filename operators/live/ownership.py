@@ -13,7 +13,8 @@ and leaves it on the original when only the object is copied (whose
 
 import bpy
 
-from . import material, online, session, shell_mesh, visibility
+from ..adapters import material, shell_mesh, visibility
+from . import online, session
 
 
 def owner_of(collection):

@@ -10,7 +10,7 @@ records at the coarsest level of detail, filling the rows of the mesh it
 shows: no mesh changes; 0.64 of the update's time at 100 K strands, 1080p,
 measured), and made at their own levels on the first look that finds it at
 rest. The timer's maps are made off the UI thread
-(operators/background_update.py): the UI waits only for their upload, and the
+(operators/live/background_update.py): the UI waits only for their upload, and the
 next look is taken once they are written (POLL). A look that finds the view
 at rest, as the last one did, with nothing changed since the last full look
 (`idle`: a depsgraph update, a render, an undo or a new file count as
@@ -28,7 +28,8 @@ import traceback
 import bpy
 import numpy as np
 
-from . import background_update, maps_job, online, scene_read, scene_walk, session
+from ..adapters import scene_read, scene_walk
+from . import background_update, maps_job, online, session
 
 THROTTLE = 0.1  # seconds between two looks at the viewports
 POLL = 0.02  # seconds between two asks whether the update in flight is done

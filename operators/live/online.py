@@ -1,8 +1,8 @@
 """The on-line phase in Blender, one groom at a time: fit or restore its shells
-into the session (operators/session.py), plan the effects, shape the material,
+into the session (operators/live/session.py), plan the effects, shape the material,
 write the lights' and the world's properties it reads, and remake the maps
-into the groom's images (operators/map_images.py) when the view, the lights or
-the map settings changed, and only then. operators/handlers.py calls it.
+into the groom's images (operators/live/map_images.py) when the view, the lights or
+the map settings changed, and only then. operators/live/handlers.py calls it.
 """
 
 import contextlib
@@ -12,24 +12,13 @@ import time
 import bpy
 import numpy as np
 
-from ..hrir import db as hrir_db
-from ..hrir import effects, satf
-from ..hrir import shells as hrir_shells
-from ..hrir.effects import MAX_LIGHTS
-from ..hrir.shells import Shells
-from . import (
-    background_update,
-    cache,
-    curves,
-    map_images,
-    material,
-    pipeline,
-    scene_read,
-    scene_walk,
-    session,
-    shell_mesh,
-    world_read,
-)
+from ...hrir import db as hrir_db
+from ...hrir import effects, satf
+from ...hrir import shells as hrir_shells
+from ...hrir.effects import MAX_LIGHTS
+from ...hrir.shells import Shells
+from ..adapters import cache, curves, material, pipeline, scene_read, scene_walk, shell_mesh, world_read
+from . import background_update, map_images, session
 from .session import GroomState, fibre_image_name, hair_digest, image_names, material_name, state_of
 
 REFRESH_FAILURES = (ValueError, FloatingPointError, hrir_db.DBError, OSError)
@@ -220,7 +209,7 @@ def refresh(scene, source, force: bool = False, occluders=None, coarse: bool = F
     *Coarse While the View Moves* on, every cluster's records satf.MOVING_COARSER
     levels down, filling the rows of the mesh it shows (no mesh changes), remade
     at its own levels once the view rests. The viewport's update in flight
-    (operators/background_update.py) is settled first.
+    (operators/live/background_update.py) is settled first.
     `depsgraph`: the scene's own evaluated one (a render's); by default the
     scene's (scene_read.depsgraph_of). The handlers wait meanwhile (evaluating
     the depsgraph here calls them)."""
@@ -371,7 +360,7 @@ def _levels_now(before, maps, clusters: int):
 
 
 def _show_levels(source, state) -> None:
-    """Each cluster's object shows the mesh of its maps' level (operators/shell_mesh.py);
+    """Each cluster's object shows the mesh of its maps' level (operators/adapters/shell_mesh.py);
     nothing to do where they are the levels shown last and no undo came between
     (walking 3 998 cluster objects cost ~25 ms an update, measured)."""
     levels = b"" if state.levels is None else state.levels.tobytes()

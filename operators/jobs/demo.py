@@ -14,11 +14,12 @@ import bpy
 import numpy as np
 import OpenImageIO as oiio
 
-from ..hrir import groom as hrir_groom
-from ..hrir import synthetic
-from . import curves, material, session, visibility
+from ...hrir import groom as hrir_groom
+from ...hrir import synthetic
+from ..adapters import curves, material, visibility
+from ..live import session
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "tressfx"
 PARTS = ("ponytail_back", "ponytail_front_top", "ponytail_side", "ponytail_tail")
 
 
@@ -67,7 +68,7 @@ def build_scene(g: hrir_groom.Groom, size: int):
 
 def principled_hair_material(obj, melanin: float = 0.65, redness: float = 0.35) -> None:
     """The curves' own material, which all three renders show (the shells read it,
-    operators/hair_material.py): a Principled Hair (Chiang) by melanin, brown
+    operators/adapters/hair_material.py): a Principled Hair (Chiang) by melanin, brown
     by default (HAIR_SHADING §4.6's preset)."""
     hair = bpy.data.materials.new("Principled Hair")
     if bpy.app.version < (5, 0, 0):

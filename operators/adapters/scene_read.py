@@ -7,9 +7,9 @@ import math
 import bpy
 import numpy as np
 
-from ..hrir.lights import area_of
-from ..hrir.occluders import Occluders
-from ..hrir.scene import LIGHT_KINDS, Camera, Light
+from ...hrir.lights import area_of
+from ...hrir.occluders import Occluders
+from ...hrir.scene import LIGHT_KINDS, Camera, Light
 from . import scene_walk
 
 

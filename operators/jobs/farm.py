@@ -6,7 +6,7 @@ or `--scheduler tcp://HOST:8786` (an existing cluster: `dask scheduler` and
 The client opens the .blend, builds or finds the HRIR-DB once in the cache
 folder (content-hashed name, atomic writes, so many readers are safe), splits
 the frames into chunks of `--chunk` and submits one task a chunk
-(operators/farm_task.py, sent by value), retried once when it fails. Each
+(operators/jobs/farm_task.py, sent by value), retried once when it fails. Each
 worker keeps one renderer a job (`serve`: bpy imported, the .blend opened and
 the DB loaded once) and streams its tasks' frames to it; one that dies is
 replaced, and the job's renderers are closed when it ends. A worker killed
@@ -32,7 +32,9 @@ from pathlib import Path
 
 import bpy
 
-from . import batch, cache, farm_task, session
+from ..adapters import cache
+from ..live import session
+from . import batch, farm_task
 
 MANIFEST = ".satf-farm.json"
 
@@ -83,7 +85,7 @@ def child_command() -> tuple[list, dict]:
     """The renderer the client suggests to its tasks (a worker's SATF_HAIR_BLENDER or
     SATF_HAIR_PYTHON wins, farm_task.renderer): this Python with the PyPI bpy
     module and this package on its path, right for workers on this machine."""
-    package = Path(__file__).absolute().parents[1]  # the package as imported (a link keeps its name)
+    package = Path(__file__).absolute().parents[2]  # the package as imported (a link keeps its name)
     path = os.pathsep.join([str(package.parent), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     env = {"PYTHONPATH": path} if package.name == "satf_hair" else {}
     if "BLENDER_USER_RESOURCES" in os.environ:
@@ -439,7 +441,7 @@ def _cause(why: str) -> str:
 
 
 def serve(blend: str, output: str, db: str) -> int:
-    """The renderer a farm worker keeps (operators/farm_task.py, whose docstring
+    """The renderer a farm worker keeps (operators/jobs/farm_task.py, whose docstring
     has the protocol): the .blend opened and the DB loaded once, then each frame
     it is sent on stdin rendered as `render` renders it (maps refreshed where
     something moved, written under a temporary name and renamed) and answered on

@@ -4,7 +4,7 @@ and a Curves object made from a Groom."""
 import bpy
 import numpy as np
 
-from ..hrir import groom as hrir_groom
+from ...hrir import groom as hrir_groom
 
 # The radius Cycles and EEVEE draw a curve at where the Curves have no `radius` attribute (object
 # units; measured on bpy 5.0.1: five curves in an orthographic view covered 2 x 0.00500 each in both)

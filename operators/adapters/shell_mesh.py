@@ -22,9 +22,9 @@ its maps at, so the triangle count follows the screen as the maps' work does.
 import bpy
 import numpy as np
 
-from ..hrir import satf
-from ..hrir import shells as hrir_shells
-from ..hrir.shells import Shells
+from ...hrir import satf
+from ...hrir import shells as hrir_shells
+from ...hrir.shells import Shells
 from . import scene_walk, visibility
 
 COLLECTION_PREFIX = "SATF Shells"

@@ -4,7 +4,7 @@ load and save; and the repair of copies and hand deletions they run first.
 
 In Blender's UI a depsgraph update's maps (a lamp dragged, a slider, the
 camera moved, a new frame in playback) are made off the UI thread
-(operators/maps_job.py), as the viewport's are: the UI waits only for their
+(operators/live/maps_job.py), as the viewport's are: the UI waits only for their
 upload. Updates that come while maps are in flight are merged into one
 refresh, made once those are written (refresh_wanted, a timer), so a drag
 never queues a refresh a step. Renders and batch runs make theirs in step."""
@@ -13,7 +13,8 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
-from . import background_update, maps_job, online, scene_read, scene_walk, session
+from ..adapters import scene_read, scene_walk
+from . import background_update, maps_job, online, session
 
 
 def _refresh_all(scene, touched: set, changed=None, background: bool = False, depsgraph=None) -> None:
@@ -21,7 +22,7 @@ def _refresh_all(scene, touched: set, changed=None, background: bool = False, de
     have changed (then the digest decides whether to fit again); `changed` the
     objects the depsgraph updated (None: not known), so that other objects' meshes
     are not read again. The occluders are read once for all grooms.
-    `background`: the maps are made on the worker thread (operators/maps_job.py)
+    `background`: the maps are made on the worker thread (operators/live/maps_job.py)
     and written at the next settle; a fit again stays here. Everything is read
     from `depsgraph` (a render's, a frame's), else the scene's own, evaluated
     again after a fit: never the context's, which may be another scene's (issue

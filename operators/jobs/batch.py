@@ -16,8 +16,9 @@ from pathlib import Path
 
 import bpy
 
-from ..hrir import db as hrir_db
-from . import cache, session
+from ...hrir import db as hrir_db
+from ..adapters import cache
+from ..live import session
 
 
 class BatchError(Exception):

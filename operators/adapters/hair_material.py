@@ -567,7 +567,7 @@ def read(obj, view_layer=None) -> Reading:
 def _fibre_reading(reading: Reading):
     """(hrir.fibre.Fibre, notes) of a reading: Cycles' svm mapping (hrir.fibre.from_node)
     and what the shells take instead of what Cycles does."""
-    from ..hrir import fibre as hrir_fibre
+    from ...hrir import fibre as hrir_fibre
 
     values = dict(reading.values)
     notes = []

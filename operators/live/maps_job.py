@@ -1,5 +1,5 @@
 """The maps of every groom's refresh, made in step or off the UI thread as one
-job (operators/background_update.py): online.prepare's Pendings on the main
+job (operators/live/background_update.py): online.prepare's Pendings on the main
 thread, their maps made (online.make: no bpy) here or on the worker, each
 written by online.finish on the main thread. The viewport's follow and the
 handlers' refreshes (a lamp dragged, a slider) both make theirs here;

@@ -5,8 +5,8 @@ the groom."""
 
 import bpy
 
-from ..hrir import satf
-from . import material
+from ...hrir import satf
+from ..adapters import material
 from .session import fibre_image_name, image_names, material_name
 
 

@@ -10,9 +10,10 @@ import uuid
 
 import numpy as np
 
-from ..hrir import effects, satf
-from ..hrir.shells import Shells
-from . import background_update, scene_walk
+from ...hrir import effects, satf
+from ...hrir.shells import Shells
+from ..adapters import scene_walk
+from . import background_update
 
 
 @dataclasses.dataclass
@@ -40,7 +41,7 @@ class GroomState:
 
 
 _STATE: dict[str, GroomState] = {}
-_VIEW = [None]  # the viewport's view the maps follow (operators/viewport.py), or None: the scene camera
+_VIEW = [None]  # the viewport's view the maps follow (operators/live/viewport.py), or None: the scene camera
 _RENDERING = [False]  # between render_pre and render_post / render_cancel: the render camera wins
 _PROBLEMS: dict[str, str] = {}  # source name -> why its last refresh failed (panel, batch)
 _BUSY = [False]  # a refresh writes to the scene, which must not trigger another
@@ -56,7 +57,7 @@ def image_names(key: str) -> tuple[str, str]:
 
 
 def fibre_image_name(key: str) -> str:
-    """The groom's fibre slice image (operators/material.py, fibre_image)."""
+    """The groom's fibre slice image (operators/adapters/material.py, fibre_image)."""
     return f"SATF fibre {key}"
 
 

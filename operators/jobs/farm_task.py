@@ -1,4 +1,4 @@
-"""What a farm worker runs (operators/farm.py sends it by value, so a worker
+"""What a farm worker runs (operators/jobs/farm.py sends it by value, so a worker
 needs only Python, Dask and a way to run the renderer: it never imports bpy or
 this package itself).
 

@@ -17,7 +17,7 @@ import os
 import bpy
 import numpy as np
 
-from ..hrir import world as hrir_world
+from ...hrir import world as hrir_world
 
 PROJECTED = (256, 128)  # the environment is resized to this before projecting: degree 2 needs no more
 _PIXELS: dict[tuple, np.ndarray] = {}  # resized environment images by their file's path, size and time

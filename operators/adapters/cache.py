@@ -6,7 +6,7 @@ from pathlib import Path
 
 import bpy
 
-from ..hrir import db as hrir_db
+from ...hrir import db as hrir_db
 
 ADDON_PACKAGE = __package__.rpartition(".")[0]
 
