@@ -1,9 +1,12 @@
 """Global shadows (NOTES §7.4): the hair between a sector and the light darkens it."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from hrir import cluster, global_shadow, groom, native, shells, synthetic
+from hrir import db as hrir_db
 from hrir.scene import Light
 
 
@@ -130,3 +133,32 @@ def test_the_native_depth_refuses_bad_input_by_name():
     with pytest.raises(ValueError, match="mass"):
         depth(m=np.ones(2))
     assert len(depth(np.empty((0, 3)), np.empty(0), np.empty(0))) == 0
+
+
+def test_a_sectors_own_cluster_is_left_out_of_its_global_shadow():
+    """own_depth is grid_depth's splat restricted to each cluster, exactly (a grid a
+    cluster, the slow way), so a sector's τ is the other clusters' mass alone;
+    without radii (the DB's density model) nothing is left out."""
+    gs = global_shadow
+    g = synthetic.scalp_groom(400, 12, seed=1, radius=4e-4)
+    out = shells.build(cluster.build(g, clusters=8))
+    shadow = gs.GlobalShadow(out, hrir_db.PRESETS["draft"])
+    sun = Light("SUN", direction=[0.3, 0.5, -1.0])
+    w = shadow._towards(sun)
+    u = np.cross(w, np.eye(3)[np.argmin(np.abs(w))])
+    u /= np.linalg.norm(u)
+    basis = np.stack([u, np.cross(w, u), w], axis=1)
+    n, h = shadow.cells, 2 * shadow.half / (shadow.cells - 1)
+    per = len(shadow.centres) // out.clusters
+    own = gs.own_depth(shadow.centres, shadow.mass, per, shadow.centre, basis, shadow.half, h, n)
+    for c in range(out.clusters):
+        part = slice(c * per, (c + 1) * per)
+        alone = gs.grid_depth(shadow.centres[part], shadow.mass[part], shadow.centre, basis, shadow.half, h, n, False)
+        np.testing.assert_allclose(own[part], alone, rtol=1e-12, atol=1e-12)
+    total = gs.grid_depth(shadow.centres, shadow.mass, shadow.centre, basis, shadow.half, h, n)
+    assert own.max() > 0.1 * total.max()  # a cluster's own share is large: it was counted twice with eq. 12
+    np.testing.assert_allclose(shadow.optical_depth(sun).ravel(), np.maximum(total - own, 0.0), atol=1e-12)
+    assert (
+        shadow.own_out
+        and not gs.GlobalShadow(dataclasses.replace(out, optical_depth=None), hrir_db.PRESETS["draft"]).own_out
+    )
