@@ -32,8 +32,7 @@ TINY = 16  # pixels a side of the large farm's frames
 def make_blends(folder: Path) -> tuple[Path, Path]:
     """The farm scene of LONG frames, and a tiny one of LARGE_FRAMES."""
     import bpy
-
-    from tests.farm_scene import save_farm_blend  # the scene tests/test_farm.py renders
+    from satf_hair.operators.jobs.demo import save_farm_blend  # the scene tests/test_farm.py renders
 
     bpy.ops.wm.read_homefile(app_template="")
     blend = save_farm_blend(folder / "farm.blend", LONG)

@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from .farm_scene import save_farm_blend
 from .test_cli import interrupted, run
 
 pytest.importorskip("distributed")
@@ -27,7 +26,9 @@ FRAMES = list(range(1, 9))
 @pytest.fixture
 def farm_blend(addon, tmp_path):
     """The ponytail tail, 64², Cycles 1 sample, 8 frames of a camera moving round it."""
-    return save_farm_blend(tmp_path / "farm.blend", len(FRAMES))
+    from satf_hair.operators.jobs import demo
+
+    return demo.save_farm_blend(tmp_path / "farm.blend", len(FRAMES))
 
 
 def pixels(path) -> np.ndarray:

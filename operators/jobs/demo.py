@@ -135,3 +135,34 @@ def run(out: Path = Path("out"), size: int = 256, say=print) -> Path:
         raise RuntimeError(f"{target}: {sheet.geterror()}")
     say(f"wrote {target}: left to right " + ", ".join(f"{name} ({sec:.1f} s)" for name, (_, sec) in panels.items()))
     return target
+
+
+def save_farm_blend(path: Path, frames: int = 8) -> Path:
+    """The farm's scene (tests/test_farm.py, bench/bench_farm.py): the TressFX
+    ponytail tail (a procedural groom where ../shared/data is absent), 64²,
+    Cycles 1 sample, a camera moving round it over `frames` frames, its shells
+    built, saved to `path`."""
+    from mathutils import Vector
+
+    tail = DATA / "ponytail_tail.tfx"
+    g = hrir_groom.load(tail) if tail.exists() else synthetic.scalp_groom(300, 16, length=0.3)
+    curves.object_from_groom(bpy.context, g)
+    scene = bpy.context.scene
+    lo, hi = g.bounds()
+    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    cam = scene.camera
+    cam.data.clip_end = 100 * size
+    for frame, side in ((1, -0.6), (frames, 0.6)):
+        cam.location = Vector(centre + np.array([side * size, -1.6 * size, 0.2 * size]))
+        cam.rotation_euler = (Vector(centre) - cam.location).to_track_quat("-Z", "Y").to_euler()
+        cam.keyframe_insert("location", frame=frame)
+        cam.keyframe_insert("rotation_euler", frame=frame)
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.cycles.seed = 7
+    scene.render.resolution_x = scene.render.resolution_y = 64
+    scene.frame_start, scene.frame_end = 1, frames
+    if bpy.ops.satf.build_clusters() != {"FINISHED"}:
+        raise RuntimeError("the farm scene's shells could not be built")
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
