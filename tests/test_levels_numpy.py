@@ -11,6 +11,8 @@ from hrir import native as hrir_native
 from hrir import world as hrir_world
 from hrir.scene import Camera, Light
 
+from .test_update_native import assert_same_maps
+
 pytestmark = pytest.mark.skipif(not hrir_native.AVAILABLE, reason="compares with the native update")
 
 SUN = Light("SUN", direction=[-0.3, 0.5, -1.0], name="Sun")
@@ -35,24 +37,16 @@ def builders(groom_shells, online_db):
 
 
 def assert_same(a: satf.Maps, b: satf.Maps):
-    """The native maps `a` and the oracle's `b`: every map bit for bit, the same counts and levels."""
-    assert (a.backend, b.backend) == ("native", "numpy")
-    assert a.lights == b.lights and a.lookups == b.lookups and a.uniform == b.uniform
+    """The native maps `a` and the oracle's `b`: every map bit for bit
+    (test_update_native's check), the same counts, culling and levels."""
+    assert_same_maps(a, b)
+    assert a.uniform == b.uniform
     assert (a.skipped, a.levels, a.hidden) == (b.skipped, b.levels, b.hidden)
     for name in ("cluster_levels", "culled"):
         x, y = getattr(a, name), getattr(b, name)
         assert (x is None) == (y is None), name
         if x is not None:
             np.testing.assert_array_equal(x, y, err_msg=name)
-    for name in ("alpha", "shadow", "world"):
-        x, y = getattr(a, name), getattr(b, name)
-        assert (x is None) == (y is None), name
-        if x is not None:
-            assert np.isfinite(x).all(), name
-            np.testing.assert_array_equal(x, y, err_msg=name)
-    assert len(a.reflectance) == len(b.reflectance)
-    for n, (x, y) in enumerate(zip(a.reflectance, b.reflectance, strict=True)):
-        np.testing.assert_array_equal(x, y, err_msg=f"reflectance {n}")
 
 
 def both(builders, camera, lights, **settings):
