@@ -167,12 +167,12 @@ def main():
     os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="satf-farm-cache-")  # a fresh DB cache
     folder = Path(tempfile.mkdtemp(prefix="satf-farm-"))
     with common.registered_addon():
-        from satf_hair.hrir import db as hrir_db
+        from satf_hair.hrir import db_cache
         from satf_hair.operators.adapters import cache
         from satf_hair.operators.jobs import farm
 
         blend, tiny = make_blends(folder)
-        hrir_db.clear_cache(cache.cache_folder())  # building the shells cached a DB: the first job builds it again
+        db_cache.clear_cache(cache.cache_folder())  # building the shells cached a DB: the first job builds it again
         started = time.perf_counter()
         first = checked(farm.run(str(blend), None, str(folder / "first" / "####.png"), workers=2, chunk=CHUNK), LONG)
         first_wall = time.perf_counter() - started

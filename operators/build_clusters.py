@@ -15,7 +15,7 @@ import time
 import bpy
 
 from ..hrir import db as hrir_db
-from ..hrir import satf
+from ..hrir import db_cache, satf
 from ..hrir.groom import GroomError
 from .adapters import cache, curves, pipeline, shell_mesh, visibility
 from .live import handlers, maps_job, online, ownership
@@ -55,7 +55,7 @@ class SATF_OT_build_clusters(WorkerOperator, bpy.types.Operator):
         try:
             clusters, out = pipeline.fit(self._groom, self._settings, self._step)
             self._stage = 3
-            db = hrir_db.cached(*self._db_args, progress=lambda done, total: self._cancel, unsaved=cache.say_unsaved)
+            db = db_cache.cached(*self._db_args, progress=lambda done, total: self._cancel, unsaved=cache.say_unsaved)
             self._step(4)
             builder = satf.MapBuilder(out, db)  # its look-ups and the images' buffer here, not on the main thread
             self._result = (clusters, out, db, builder, satf.Images.new(builder.height, builder.width))

@@ -10,6 +10,7 @@ import time
 import bpy
 
 from ..hrir import db as hrir_db
+from ..hrir import db_cache
 from .adapters import cache
 from .live.worker import WorkerOperator
 
@@ -37,7 +38,7 @@ class SATF_OT_build_database(WorkerOperator, bpy.types.Operator):
 
     def _work(self):
         try:
-            self._result = hrir_db.cached(self._folder, self._params, progress=self._progress)
+            self._result = db_cache.cached(self._folder, self._params, progress=self._progress)
         except Exception as exc:  # reported on the main thread by _finish
             self._error = exc
 

@@ -2,7 +2,7 @@
 
 import bpy
 
-from ..hrir import db as hrir_db
+from ..hrir import db_cache
 from .adapters import cache
 
 
@@ -15,7 +15,7 @@ class SATF_OT_clear_cache(bpy.types.Operator):
     def execute(self, context):
         folder = cache.cache_folder()
         try:
-            gone = hrir_db.clear_cache(folder)
+            gone = db_cache.clear_cache(folder)
         except OSError as exc:
             self.report({"ERROR"}, f"cannot clear the HRIR cache in {folder}: {exc.strerror or exc}")
             return {"CANCELLED"}

@@ -4,7 +4,7 @@ Object properties' hair panel)."""
 
 import bpy
 
-from ..hrir import accuracy, native
+from ..hrir import accuracy, db_cache, native
 from ..hrir import db as hrir_db
 from ..operators.adapters import cache
 
@@ -27,7 +27,7 @@ def draw_database(layout, scene):
     except ValueError as exc:
         layout.label(text=str(exc), icon="ERROR")
         return
-    path = hrir_db.cache_path(cache.cache_folder(), params)
+    path = db_cache.cache_path(cache.cache_folder(), params)
     layout.label(text=f"Size: {params.record_bytes() / 2**20:.1f} MiB")
     layout.label(text=f"Build: about {hrir_db.estimate_seconds(params):.1f} s here")
     cached = path.exists()

@@ -3,7 +3,7 @@
 import bpy
 from bpy.props import StringProperty
 
-from ..hrir import db as hrir_db
+from ..hrir import db_cache
 from ..operators.adapters import cache
 
 
@@ -20,7 +20,7 @@ class SATF_Preferences(bpy.types.AddonPreferences):
         layout = self.layout
         layout.prop(self, "cache_dir")
         folder = cache.cache_folder()
-        use = hrir_db.cache_usage(folder)
+        use = db_cache.cache_usage(folder)
         stale = f" (+{use['stale']} unfinished save(s))" if use["stale"] else ""
         row = layout.row()
         row.label(text=f"{use['databases']} database(s){stale}, {use['bytes'] / 2**20:.1f} MiB in {folder}")

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from hrir import db
+from hrir import db, db_cache
 
 
 def test_a_loaded_db_does_not_follow_its_file(small_db, small_params, tmp_path):
@@ -52,7 +52,7 @@ def test_threads_saving_into_one_cache_never_collide(small_params, tmp_path):
 
     def ask():
         try:
-            results.append(db.cached(tmp_path, small_params, threads=1).checksum)
+            results.append(db_cache.cached(tmp_path, small_params, threads=1).checksum)
         except Exception as exc:  # collected, asserted below
             errors.append(exc)
 
@@ -85,8 +85,9 @@ def test_threads_saving_into_one_cache_never_collide(small_params, tmp_path):
 
 def _ask_cache(folder, params_dict, queue):
     from hrir import db as child_db
+    from hrir import db_cache as child_cache
 
-    queue.put(child_db.cached(folder, child_db.DBParams(**params_dict), threads=1).checksum)
+    queue.put(child_cache.cached(folder, child_db.DBParams(**params_dict), threads=1).checksum)
 
 
 def test_processes_sharing_a_cache_folder(small_params, tmp_path):
@@ -99,13 +100,13 @@ def test_processes_sharing_a_cache_folder(small_params, tmp_path):
         p.join(120)
     assert all(p.exitcode == 0 for p in procs)
     sums = {queue.get(timeout=5) for _ in procs}
-    assert len(sums) == 1 and db.load(db.cache_path(tmp_path, small_params)).checksum in sums
+    assert len(sums) == 1 and db.load(db_cache.cache_path(tmp_path, small_params)).checksum in sums
 
 
 def test_an_interrupted_save_is_found_counted_and_cleared(small_params, tmp_path):
     """A process killed while saving leaves its temporary: Clear Cache's count and
     size include it and it is removed; a save in progress (live, fresh) is not."""
-    target = str(db.cache_path(tmp_path, small_params))
+    target = str(db_cache.cache_path(tmp_path, small_params))
     code = (
         f"import sys, os; sys.path.insert(0, {os.getcwd()!r}); from hrir import db\n"
         f"d = db.build(db.DBParams(**{small_params.as_dict()!r}), threads=1)\n"
@@ -115,7 +116,7 @@ def test_an_interrupted_save_is_found_counted_and_cleared(small_params, tmp_path
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE)
     assert proc.stdout.readline() == b"ready\n"
     deadline = time.time() + 30
-    final = db.cache_path(tmp_path, small_params)
+    final = db_cache.cache_path(tmp_path, small_params)
     while not (final.exists() and list(tmp_path.glob("*.tmp-*"))) and time.time() < deadline:
         pass  # killed mid-save, once one save has landed
     proc.send_signal(signal.SIGKILL)
@@ -123,24 +124,24 @@ def test_an_interrupted_save_is_found_counted_and_cleared(small_params, tmp_path
     left = sorted(tmp_path.glob("*.tmp-*"))
     # a kill between the temporary's creation and its rename leaves one; make one if the kill missed
     if not left:
-        left = [tmp_path / f"{db.cache_path(tmp_path, small_params).name}.tmp-{proc.pid}-abc123"]
+        left = [tmp_path / f"{db_cache.cache_path(tmp_path, small_params).name}.tmp-{proc.pid}-abc123"]
         left[0].write_bytes(b"x" * 1000)
-    live = tmp_path / f"{db.cache_path(tmp_path, small_params).name}.tmp-{os.getpid()}-live00"
+    live = tmp_path / f"{db_cache.cache_path(tmp_path, small_params).name}.tmp-{os.getpid()}-live00"
     live.write_bytes(b"y" * 10)
-    assert db.stale_temporaries(tmp_path) == []  # too fresh: it could still be renamed
-    old = time.time() - 2 * db.STALE_SECONDS[0]
+    assert db_cache.stale_temporaries(tmp_path) == []  # too fresh: it could still be renamed
+    old = time.time() - 2 * db_cache.STALE_SECONDS[0]
     for f in [*left, live]:
         os.utime(f, (old, old))
-    assert db.stale_temporaries(tmp_path) == left  # this process is alive: its file is kept
-    use = db.cache_usage(tmp_path)
+    assert db_cache.stale_temporaries(tmp_path) == left  # this process is alive: its file is kept
+    use = db_cache.cache_usage(tmp_path)
     assert use["stale"] == len(left) and use["stale_bytes"] == sum(f.stat().st_size for f in left)
     assert use["databases"] == 1 and use["bytes"] > use["stale_bytes"]
-    gone = db.clear_cache(tmp_path)
+    gone = db_cache.clear_cache(tmp_path)
     assert gone["stale"] == len(left) and gone["databases"] == 1
     assert sorted(tmp_path.iterdir()) == [live]
-    ancient = time.time() - 2 * db.STALE_SECONDS[1]
+    ancient = time.time() - 2 * db_cache.STALE_SECONDS[1]
     os.utime(live, (ancient, ancient))  # untouched for hours: another machine's, long dead
-    assert db.stale_temporaries(tmp_path) == [live]
+    assert db_cache.stale_temporaries(tmp_path) == [live]
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
@@ -149,8 +150,8 @@ def test_a_read_only_cache_names_the_folder_and_the_cause(small_params, tmp_path
     folder.mkdir()
     folder.chmod(0o500)
     try:
-        with pytest.raises(db.CacheError, match=r"cannot write the HRIR-DB cache in .*ro: Permission denied"):
-            db.cached(folder, small_params, threads=1)
+        with pytest.raises(db_cache.CacheError, match=r"cannot write the HRIR-DB cache in .*ro: Permission denied"):
+            db_cache.cached(folder, small_params, threads=1)
     finally:
         folder.chmod(0o700)
 
@@ -159,6 +160,6 @@ def test_an_unwritable_cache_names_the_folder_and_the_cause(small_params, tmp_pa
     """A cache 'folder' that is a file (works as root too, unlike permissions)."""
     blocker = tmp_path / "not-a-folder"
     blocker.write_bytes(b"")
-    with pytest.raises(db.CacheError, match=r"cannot write the HRIR-DB cache in .*not-a-folder") as info:
-        db.cached(blocker / "cache", small_params, threads=1)
+    with pytest.raises(db_cache.CacheError, match=r"cannot write the HRIR-DB cache in .*not-a-folder") as info:
+        db_cache.cached(blocker / "cache", small_params, threads=1)
     assert isinstance(info.value, OSError)

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrir import db
+from hrir import db, db_cache
 
 
 @pytest.fixture()
@@ -72,14 +72,14 @@ def test_missing_file_is_an_os_error(tmp_path):
 
 
 def test_cache_rebuilds_a_corrupt_file_and_reuses_a_good_one(small_params, tmp_path):
-    first = db.cached(tmp_path, small_params)
-    path = db.cache_path(tmp_path, small_params)
+    first = db_cache.cached(tmp_path, small_params)
+    path = db_cache.cache_path(tmp_path, small_params)
     assert first.path == path and path.exists()
     mtime = os.stat(path).st_mtime_ns
-    again = db.cached(tmp_path, small_params)
+    again = db_cache.cached(tmp_path, small_params)
     assert again.checksum == first.checksum and os.stat(path).st_mtime_ns == mtime
     path.write_bytes(path.read_bytes()[:500])
-    rebuilt = db.cached(tmp_path, small_params)
+    rebuilt = db_cache.cached(tmp_path, small_params)
     assert rebuilt.checksum == first.checksum and len(path.read_bytes()) == small_params.record_bytes()
 
 

@@ -425,10 +425,11 @@ def test_an_output_folder_lost_mid_job_still_ends_on_the_summary(farm_blend, tmp
 def test_a_rebuilt_db_is_not_said_to_be_cached(farm_blend, tmp_path):
     """A cached DB replaced by random bytes is rebuilt; the first line said "(cached)"."""
     import bpy
+    from satf_hair.hrir import db_cache
     from satf_hair.operators.adapters import cache
 
     bpy.ops.wm.open_mainfile(filepath=str(farm_blend))
-    db = cache.hrir_db.cache_path(cache.cache_folder(), cache.scene_params(bpy.context.scene))
+    db = db_cache.cache_path(cache.cache_folder(), cache.scene_params(bpy.context.scene))
     db.parent.mkdir(parents=True, exist_ok=True)
     db.write_bytes(os.urandom(4096))
     for said, builds in (("built", 1), ("cached", 0)):

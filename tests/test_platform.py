@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrir import db, native
+from hrir import db, db_cache, native
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "native"))
@@ -56,31 +56,31 @@ def test_a_library_that_cannot_load_leaves_the_fallback_with_the_reason(tmp_path
 
 def test_a_cache_in_another_script_with_spaces(small_params, tmp_path):
     folder = tmp_path / "Users" / "Zoë Müller 山田" / "AppData" / "satf cache"
-    made = db.cached(folder, small_params, threads=1)
+    made = db_cache.cached(folder, small_params, threads=1)
     assert made.path.parent == folder and db.load(made.path).checksum == made.checksum
 
 
 def test_a_cache_path_over_260_characters(small_params, tmp_path):
     folder = tmp_path.joinpath(*[f"a-folder-name-of-forty-characters-{i:04d}" for i in range(7)])
-    made = db.cached(folder, small_params, threads=1)
+    made = db_cache.cached(folder, small_params, threads=1)
     assert len(str(made.path)) > 300 and db.load(made.path).checksum == made.checksum
 
 
 def test_windows_long_paths_get_the_prefix_and_short_ones_stay():
     long = "C:\\Users\\Zoë\\" + "\\".join(["x" * 40] * 7) + "\\hrir-0.hrirdb"
-    assert str(db.long_path(long, windows=True)) == "\\\\?\\" + long
+    assert str(db_cache.long_path(long, windows=True)) == "\\\\?\\" + long
     share = "\\\\server\\share\\" + "\\".join(["y" * 40] * 7)
-    assert str(db.long_path(share, windows=True)) == "\\\\?\\UNC\\server\\share\\" + "\\".join(["y" * 40] * 7)
-    assert str(db.long_path("C:\\short\\hrir.hrirdb", windows=True)) == "C:\\short\\hrir.hrirdb"
-    assert db.long_path("/" + "z" * 300) == Path("/" + "z" * 300)  # not Windows: unchanged
+    assert str(db_cache.long_path(share, windows=True)) == "\\\\?\\UNC\\server\\share\\" + "\\".join(["y" * 40] * 7)
+    assert str(db_cache.long_path("C:\\short\\hrir.hrirdb", windows=True)) == "C:\\short\\hrir.hrirdb"
+    assert db_cache.long_path("/" + "z" * 300) == Path("/" + "z" * 300)  # not Windows: unchanged
 
 
 def test_on_windows_a_saves_owner_is_asked_for_not_signalled(monkeypatch):
     """os.kill(pid, 0) ends the process on Windows: the stale check must not call it there."""
     monkeypatch.setattr(sys, "platform", "win32")
     monkeypatch.setattr(os, "kill", lambda *a: pytest.fail("os.kill on Windows terminates the process"))
-    monkeypatch.setattr(db, "_windows_process_alive", lambda pid: pid == 42)
-    assert db._process_alive(42) and not db._process_alive(43)
+    monkeypatch.setattr(db_cache, "_windows_process_alive", lambda pid: pid == 42)
+    assert db_cache._process_alive(42) and not db_cache._process_alive(43)
 
 
 def test_a_read_only_cache_keeps_the_db_in_memory_once(small_params, tmp_path):
@@ -88,12 +88,12 @@ def test_a_read_only_cache_keeps_the_db_in_memory_once(small_params, tmp_path):
     blocker = tmp_path / "not-a-folder"
     blocker.write_bytes(b"")
     said = []
-    first = db.cached(blocker / "cache", small_params, threads=1, unsaved=said.append)
-    again = db.cached(blocker / "cache", small_params, threads=1, unsaved=said.append)
+    first = db_cache.cached(blocker / "cache", small_params, threads=1, unsaved=said.append)
+    again = db_cache.cached(blocker / "cache", small_params, threads=1, unsaved=said.append)
     assert first is again and first.path is None and len(said) == 1
     assert "cannot write the HRIR-DB cache" in said[0] and "kept in memory" in said[0]
-    with pytest.raises(db.CacheError):  # without `unsaved`: refused, as the bake command wants
-        db.cached(blocker / "cache", small_params, threads=1)
+    with pytest.raises(db_cache.CacheError):  # without `unsaved`: refused, as the bake command wants
+        db_cache.cached(blocker / "cache", small_params, threads=1)
 
 
 def test_a_db_file_replaced_while_another_process_reads_it(small_params, tmp_path):

@@ -7,6 +7,7 @@ from pathlib import Path
 import bpy
 
 from ...hrir import db as hrir_db
+from ...hrir import db_cache
 
 ADDON_PACKAGE = __package__.rpartition(".")[0]
 
@@ -60,7 +61,7 @@ def scene_db(scene):
     scene's), else found in or built into the cache folder."""
     params = scene_params(scene)
     if _FIXED["path"] is None:
-        return hrir_db.cached(cache_folder(), params, unsaved=say_unsaved)
+        return db_cache.cached(cache_folder(), params, unsaved=say_unsaved)
     if _FIXED["db"] is None:
         _FIXED["db"] = hrir_db.load(_FIXED["path"])
     db = _FIXED["db"]

@@ -17,6 +17,7 @@ from pathlib import Path
 import bpy
 
 from ...hrir import db as hrir_db
+from ...hrir import db_cache
 from ..adapters import cache
 from ..live import session
 
@@ -274,7 +275,7 @@ def bake_db(preset: str, say=print) -> Path:
     except ValueError as exc:
         raise BatchError(str(exc)) from None
     folder = cache.cache_folder()
-    path = hrir_db.cache_path(folder, params)
+    path = db_cache.cache_path(folder, params)
     if path.exists():
         say(f"preset '{preset}': {path} is cached already")
     last = [0.0]
@@ -287,7 +288,7 @@ def bake_db(preset: str, say=print) -> Path:
         return False
 
     started = time.perf_counter()
-    db = hrir_db.cached(folder, params, progress=progress)
+    db = db_cache.cached(folder, params, progress=progress)
     size = db.path.stat().st_size / 2**20
     say(f"preset '{preset}': {db.path} ({size:.1f} MiB, {time.perf_counter() - started:.1f} s)")
     return db.path

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import bpy
 
+from ...hrir import db_cache
 from ..adapters import cache
 from ..live import session
 from . import batch, farm_task
@@ -130,10 +131,10 @@ def prepare(blend: str, frames: list[int] | None, output: str, say=print) -> tup
     paths = {f: str(batch.output_path(pattern, f, extension)) for f in frames}
     batch.check_output_folder(Path(paths[frames[0]]).parent)  # before the DB, the cluster and any frame
     folder = cache.cache_folder()
-    found = _file_id(cache.hrir_db.cache_path(folder, cache.scene_params(scene)))
+    found = _file_id(db_cache.cache_path(folder, cache.scene_params(scene)))
     db = cache.scene_db(scene)
     if db.path is None:  # the cache folder could not hold it: the workers could not read it
-        raise cache.hrir_db.CacheError(f"a farm's workers read the DB from the cache folder; {folder} cannot hold it")
+        raise db_cache.CacheError(f"a farm's workers read the DB from the cache folder; {folder} cannot hold it")
     cached = found is not None and found == _file_id(db.path)  # not rebuilt over a bad file
     say(f"{path.name}: {len(frames)} frame(s), {why}; DB {db.path} ({'cached' if cached else 'built'})")
     command, env = child_command()
