@@ -306,24 +306,16 @@ def run(
     """Render the frames across a Dask cluster; see the module's docstring.
     `on_progress(done, total, result)` is called after each finished chunk."""
     import cloudpickle
-    from distributed import Event, as_completed
+    from distributed import Event
 
     spec, frames, builds = prepare(blend, frames, output, say)
     manifest = manifest_path(spec)
-    recorded = load_manifest(manifest) if resume else {}
-    names = {f: Path(spec.paths[f]).name for f in frames}
-    again = {f: why_again(spec.paths[f], recorded.get(names[f]), spec.source) for f in frames} if resume else {}
-    skipped = [f for f in frames if resume and again[f] is None]
-    kept = {f: recorded[names[f]] for f in skipped}
+    kept, skipped, again = _whole_already(spec, frames, manifest, resume)
     whole_already = set(skipped)
     todo = [f for f in frames if f not in whole_already]
-    for f in todo:  # what each path holds now: a task's next try tells its own frames from these
-        with contextlib.suppress(OSError):
-            st = os.stat(spec.paths[f])
-            spec.before[f] = [st.st_size, st.st_mtime_ns]
+    _note_before(spec, todo)
     parts = chunks(todo, chunk)
     if resume:
-        again = {f: again[f] for f in todo}
         why = "".join(f", {len(fs)} {reason}" for reason, fs in sorted(_by_reason(again).items()))
         say(f"resume: {len(skipped)} frame(s) whole already, {len(todo)} to render{why}")
     cloudpickle.register_pickle_by_value(farm_task)  # workers need neither bpy nor this package
@@ -332,63 +324,123 @@ def run(
     result = FarmResult(kept, [], [], skipped, {}, {}, 0.0, 0.0, builds, again=again)
     try:
         event = Event(spec.cancel, client=client)
-        task = spec.as_task()
         cpu = _scheduler_cpu(client)
-        futures, render_chunk = {}, by_value(farm_task.render_chunk)
-        for n, part in enumerate(parts):
-            key = task_key(n, part, spec.cancel)
-            futures[client.submit(render_chunk, task, part, key=key, retries=1, pure=False)] = part
-        with batch.Signals(on_signal=lambda _: _cancel(client, event, spec.cancel)) as cancel:
-            pending = as_completed(futures, with_results=False)
-            done_frames = 0
-            for future in pending:
-                part = futures[future]
-                try:
-                    out = future.result()
-                except Exception as exc:  # a chunk that failed twice, or whose workers kept dying
-                    for f in part:
-                        if f not in result.frames:
-                            result.missing[f] = f"{type(exc).__name__}: {str(exc).strip()[-2000:]}"
-                    continue
-                for entry in out["frames"]:
-                    result.frames[entry["frame"]] = {
-                        **{k: entry[k] for k in ("frame", "path", "size", "sha256")},
-                        "source": spec.source,
-                    }
-                result.rendered += out["rendered"]
-                result.reused += out["reused"]
-                result.busy_seconds += out["seconds"]
-                result.per_worker[out["worker"]] = result.per_worker.get(out["worker"], 0) + len(out["rendered"])
-                for pid, done in out["renderers"].items():
-                    result.renderers.setdefault(out["worker"], {}).setdefault(pid, []).extend(done)
-                result.renderer_starts += out["renderer_starts"]
-                for f in part:
-                    if f not in result.frames:
-                        result.missing[f] = "cancelled" if out["cancelled"] else "not written"
-                _save(manifest, result)
-                done_frames += len(part)
-                elapsed = time.perf_counter() - started
-                eta = elapsed / done_frames * (len(todo) - done_frames)
-                workers_said = ", ".join(f"{w.rsplit('/', 1)[-1]}: {n}" for w, n in sorted(result.per_worker.items()))
-                say(f"[farm] {done_frames}/{len(todo)} frames ({workers_said}), ETA {eta:.0f} s")
-                if on_progress is not None:
-                    on_progress(done_frames, len(todo), result)
-                if cancel.received is not None and not any(not f.done() for f in futures):
-                    break
-            if cancel.received is not None:
-                result.interrupted = cancel.received
-                client.cancel(list(futures))
+        futures = _submit(client, spec, parts)
+        _collect(client, event, futures, spec, manifest, result, _Progress(len(todo), started, say, on_progress))
         now = _scheduler_cpu(client)
         result.scheduler_seconds = None if cpu is None or now is None else now - cpu
     finally:
         result.seconds = time.perf_counter() - started
         _save(manifest, result)
-        with contextlib.suppress(Exception):  # the job's renderers closed (one left idle also exits by itself)
-            client.run(by_value(farm_task.release), spec.cancel)
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        _close(client, cluster, spec.cancel)
     return result
+
+
+def _whole_already(spec: JobSpec, frames: list[int], manifest: Path, resume: bool) -> tuple[dict, list, dict]:
+    """With --resume, the frames the manifest vouches for (frame -> its record,
+    and the frames in order) and why each other frame is rendered again; none
+    without it."""
+    if not resume:
+        return {}, [], {}
+    recorded = load_manifest(manifest)
+    names = {f: Path(spec.paths[f]).name for f in frames}
+    again = {f: why_again(spec.paths[f], recorded.get(names[f]), spec.source) for f in frames}
+    skipped = [f for f in frames if again[f] is None]
+    kept = {f: recorded[names[f]] for f in skipped}
+    return kept, skipped, {f: why for f, why in again.items() if why is not None}
+
+
+def _note_before(spec: JobSpec, todo: list[int]) -> None:
+    """What each path holds now: a task's next try tells its own frames from these."""
+    for f in todo:
+        with contextlib.suppress(OSError):
+            st = os.stat(spec.paths[f])
+            spec.before[f] = [st.st_size, st.st_mtime_ns]
+
+
+def _submit(client, spec: JobSpec, parts: list[list[int]]) -> dict:
+    """One task a chunk, each retried once: future -> the chunk's frames."""
+    task = spec.as_task()
+    futures, render_chunk = {}, by_value(farm_task.render_chunk)
+    for n, part in enumerate(parts):
+        key = task_key(n, part, spec.cancel)
+        futures[client.submit(render_chunk, task, part, key=key, retries=1, pure=False)] = part
+    return futures
+
+
+@dataclasses.dataclass
+class _Progress:
+    """What a finished chunk tells: a line (frames done of `total`, per worker,
+    the ETA since `started`) to `say`, and on_progress(done, total, result)."""
+
+    total: int
+    started: float
+    say: object
+    on_progress: object
+
+    def chunk_done(self, done_frames: int, result: FarmResult) -> None:
+        elapsed = time.perf_counter() - self.started
+        eta = elapsed / done_frames * (self.total - done_frames)
+        workers_said = ", ".join(f"{w.rsplit('/', 1)[-1]}: {n}" for w, n in sorted(result.per_worker.items()))
+        self.say(f"[farm] {done_frames}/{self.total} frames ({workers_said}), ETA {eta:.0f} s")
+        if self.on_progress is not None:
+            self.on_progress(done_frames, self.total, result)
+
+
+def _collect(client, event, futures: dict, spec: JobSpec, manifest: Path, result: FarmResult, progress) -> None:
+    """Take each chunk into `result` as its task ends, saving the manifest and
+    telling the progress each time; SIGINT or SIGTERM cancels the job (its tasks
+    stop at a frame boundary)."""
+    from distributed import as_completed
+
+    with batch.Signals(on_signal=lambda _: _cancel(client, event, spec.cancel)) as cancel:
+        pending = as_completed(futures, with_results=False)
+        done_frames = 0
+        for future in pending:
+            part = futures[future]
+            try:
+                out = future.result()
+            except Exception as exc:  # a chunk that failed twice, or whose workers kept dying
+                for f in part:
+                    if f not in result.frames:
+                        result.missing[f] = f"{type(exc).__name__}: {str(exc).strip()[-2000:]}"
+                continue
+            _take_chunk(result, out, part, spec.source)
+            _save(manifest, result)
+            done_frames += len(part)
+            progress.chunk_done(done_frames, result)
+            if cancel.received is not None and not any(not f.done() for f in futures):
+                break
+        if cancel.received is not None:
+            result.interrupted = cancel.received
+            client.cancel(list(futures))
+
+
+def _take_chunk(result: FarmResult, out: dict, part: list[int], source: dict) -> None:
+    """A finished task's frames, counts and renderers into the job's result; a
+    frame of its chunk it did not write is missing, and why."""
+    for entry in out["frames"]:
+        result.frames[entry["frame"]] = {**{k: entry[k] for k in ("frame", "path", "size", "sha256")}, "source": source}
+    result.rendered += out["rendered"]
+    result.reused += out["reused"]
+    result.busy_seconds += out["seconds"]
+    result.per_worker[out["worker"]] = result.per_worker.get(out["worker"], 0) + len(out["rendered"])
+    for pid, done in out["renderers"].items():
+        result.renderers.setdefault(out["worker"], {}).setdefault(pid, []).extend(done)
+    result.renderer_starts += out["renderer_starts"]
+    for f in part:
+        if f not in result.frames:
+            result.missing[f] = "cancelled" if out["cancelled"] else "not written"
+
+
+def _close(client, cluster, job: str) -> None:
+    """The job's renderers closed (one left idle also exits by itself), then the
+    client and the cluster this job started, if it started one."""
+    with contextlib.suppress(Exception):
+        client.run(by_value(farm_task.release), job)
+    client.close()
+    if cluster is not None:
+        cluster.close()
 
 
 def _cancel(client, event, job: str) -> None:
