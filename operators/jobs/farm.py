@@ -530,30 +530,45 @@ def serve(blend: str, output: str, db: str) -> int:
                 continue
             if line is None or line.strip() == "quit":
                 return 0
-            word, _, rest = line.strip().partition(" ")
-            number, _, where = rest.partition(" ")
             try:
-                if word != "render":
-                    raise ValueError(word)
-                frame, target = int(number), Path(json.loads(where))
+                frame, target = _render_command(line)
             except (ValueError, TypeError):
                 reply("failed", json.dumps(f"not a command: {line.strip()!r}"))
                 return 1
-            started = time.perf_counter()
-            try:
-                batch.check_output_folder(target.parent)
-                scene.frame_set(frame)  # the frame handler refreshes the maps where needed
-                batch._restored(grooms, frame)
-                batch._render_frame(scene, frame, target)
-                reply("done", frame, target.stat().st_size, farm_task.checksum(str(target)))
-            except batch.BatchError as exc:
-                reply("error", frame, json.dumps(str(exc)))
-            except Exception as exc:  # Blender's state is not known: a fresh renderer takes the next frame
-                reply("failed", json.dumps(f"frame {frame}: {type(exc).__name__}: {exc}"))
+            if not _serve_frame(scene, grooms, frame, target, reply):
                 return 1
-            print(f"frame {frame} -> {target} ({time.perf_counter() - started:.2f} s)", flush=True)
             last = time.monotonic()
     return 128 + signals.received
+
+
+def _render_command(line: str) -> tuple[int, Path]:
+    """The frame and path of a `render FRAME "PATH"` line; ValueError or
+    TypeError for any other line."""
+    word, _, rest = line.strip().partition(" ")
+    number, _, where = rest.partition(" ")
+    if word != "render":
+        raise ValueError(word)
+    return int(number), Path(json.loads(where))
+
+
+def _serve_frame(scene, grooms, frame: int, target: Path, reply) -> bool:
+    """Render one frame as `render` does and answer it; False once Blender's
+    state is not known (a failure other than the frame's own): the renderer
+    ends and a fresh one takes the next frame."""
+    started = time.perf_counter()
+    try:
+        batch.check_output_folder(target.parent)
+        scene.frame_set(frame)  # the frame handler refreshes the maps where needed
+        batch._restored(grooms, frame)
+        batch._render_frame(scene, frame, target)
+        reply("done", frame, target.stat().st_size, farm_task.checksum(str(target)))
+    except batch.BatchError as exc:
+        reply("error", frame, json.dumps(str(exc)))
+    except Exception as exc:
+        reply("failed", json.dumps(f"frame {frame}: {type(exc).__name__}: {exc}"))
+        return False
+    print(f"frame {frame} -> {target} ({time.perf_counter() - started:.2f} s)", flush=True)
+    return True
 
 
 def _read_commands(commands: queue.Queue) -> None:

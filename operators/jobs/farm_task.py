@@ -400,6 +400,50 @@ def _remove_partial(path: str, pid: int) -> None:
                 os.unlink(os.path.join(folder, entry))
 
 
+def _render_on_kept(spec: dict, todo: list[int], paths: dict, written, threads: int) -> tuple:
+    """Render `todo` on this worker's kept renderer, looking for the job's cancel
+    at each frame boundary; a kept renderer gone while idle is replaced and its
+    frame tried again. (reported, failed, by_renderer, renderers started, cancelled)."""
+    reported, failed, by_renderer, starts, cancelled = {}, {}, {}, 0, False
+    renderers = kept()
+    key, argv, env = renderer_of(spec)
+    looked = time.monotonic()
+    current = renderers.take(key, argv, env, threads)
+    starts += current.fresh
+    try:
+        for f in todo:  # at each frame boundary: stop here when the job is cancelled
+            if spec["cancel"] in renderers.cancelled:
+                cancelled = True
+                break
+            if time.monotonic() - looked >= CHECK_EVERY:
+                looked = time.monotonic()
+                if _cancelled(spec["cancel"]):
+                    cancelled = True
+                    break
+            while True:
+                try:
+                    reported[f] = current.render(f, paths[f])
+                    by_renderer.setdefault(current.pid, []).append(f)
+                except FrameFailed as exc:
+                    failed[f] = str(exc)
+                except RendererGone as exc:
+                    _remove_partial(paths[f], current.pid)
+                    if current.fresh or current.served:
+                        raise FarmTaskError(f"frame {f}: {exc}") from None
+                    # a kept renderer gone while idle (killed, or its IDLE passed): replaced, the frame tried again
+                    stale, current = current, None
+                    renderers.give_back(stale)
+                    current = renderers.take(key, argv, env, threads)
+                    starts += 1
+                    if not written(f):  # (it went after renaming the frame into place: not rendered twice)
+                        continue
+                break
+    finally:
+        if current is not None:
+            renderers.give_back(current)
+    return reported, failed, by_renderer, starts, cancelled
+
+
 def render_chunk(spec: dict, frames: list[int]) -> dict:
     """Render `frames` of the job `spec` (farm.JobSpec.as_task()) on this worker's
     kept renderer and report them."""
@@ -415,42 +459,7 @@ def render_chunk(spec: dict, frames: list[int]) -> dict:
     reported, failed, by_renderer, starts = {}, {}, {}, 0
     cancelled = _cancelled(spec["cancel"])
     if todo and not cancelled:
-        renderers = kept()
-        key, argv, env = renderer_of(spec)
-        looked = time.monotonic()
-        current = renderers.take(key, argv, env, threads)
-        starts += current.fresh
-        try:
-            for f in todo:  # at each frame boundary: stop here when the job is cancelled
-                if spec["cancel"] in renderers.cancelled:
-                    cancelled = True
-                    break
-                if time.monotonic() - looked >= CHECK_EVERY:
-                    looked = time.monotonic()
-                    if _cancelled(spec["cancel"]):
-                        cancelled = True
-                        break
-                while True:
-                    try:
-                        reported[f] = current.render(f, paths[f])
-                        by_renderer.setdefault(current.pid, []).append(f)
-                    except FrameFailed as exc:
-                        failed[f] = str(exc)
-                    except RendererGone as exc:
-                        _remove_partial(paths[f], current.pid)
-                        if current.fresh or current.served:
-                            raise FarmTaskError(f"frame {f}: {exc}") from None
-                        # a kept renderer gone while idle (killed, or its IDLE passed): replaced, the frame tried again
-                        stale, current = current, None
-                        renderers.give_back(stale)
-                        current = renderers.take(key, argv, env, threads)
-                        starts += 1
-                        if not written(f):  # (it went after renaming the frame into place: not rendered twice)
-                            continue
-                    break
-        finally:
-            if current is not None:
-                renderers.give_back(current)
+        reported, failed, by_renderer, starts, cancelled = _render_on_kept(spec, todo, paths, written, threads)
     done = [f for f in frames if written(f)]
     missing = sorted(set(frames) - set(done))
     if missing and not cancelled:

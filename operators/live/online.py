@@ -260,23 +260,14 @@ def prepare(scene, source, force: bool = False, occluders=None, coarse: bool = F
 
 
 def _pending(scene, source, force: bool, occluders, coarse: bool, depsgraph) -> Pending | None:
+    """prepare()'s work, with the handlers held."""
     state = state_of(source)
     if state is None:
         if source.satf.shells_collection is None or not source.satf.groom_key:
             return None
         state = restore(scene, source, depsgraph)
     s = source.satf
-    view = session.view()
-    camera = view if view is not None else scene_read.camera_of(scene, depsgraph=depsgraph)
-    problems = []
-    lights = scene_read.lights_of(scene, problems, depsgraph)
-    world = world_read.world_of(scene)
-    if world.note:
-        problems.append(world.note)
-    if problems != state.warnings:  # said once, not every refresh
-        for line in problems:
-            print(f"SATF Hair: '{source.name}': {line}")
-        state.warnings = problems
+    camera, lights, world = _seen(scene, source, state, depsgraph)
     look = s.appearance()
     toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.global_shadows, s.see_through)
     lod = bool(s.level_of_detail)
@@ -292,7 +283,35 @@ def _pending(scene, source, force: bool, occluders, coarse: bool, depsgraph) -> 
     if mat is not None:
         mat = _reshape(source, mat, plan)
         material.set_appearance(mat, plan.appearance, s.see_through)
-    key = (
+    key = _maps_key(camera, plan, look, occluders, lod, coarse)
+    _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
+    _write_world(scene, s.groom_key, plan.world)
+    if key == state.last and not force:
+        _show_levels(source, state)  # after an undo: set again
+        return None
+    return Pending(state, key, camera, plan, occluders, _views(state, lod, coarse))
+
+
+def _seen(scene, source, state: GroomState, depsgraph) -> tuple:
+    """The camera (the viewport's view where it is not the camera's), the lights
+    and the world; what could not be read is said once, not every refresh."""
+    view = session.view()
+    camera = view if view is not None else scene_read.camera_of(scene, depsgraph=depsgraph)
+    problems = []
+    lights = scene_read.lights_of(scene, problems, depsgraph)
+    world = world_read.world_of(scene)
+    if world.note:
+        problems.append(world.note)
+    if problems != state.warnings:
+        for line in problems:
+            print(f"SATF Hair: '{source.name}': {line}")
+        state.warnings = problems
+    return camera, lights, world
+
+
+def _maps_key(camera, plan: effects.Plan, look, occluders, lod: bool, coarse: bool) -> tuple:
+    """What the maps are made from: a refresh with the last one's key keeps them."""
+    return (
         scene_read.view_key(camera, plan.lights),
         plan.shadow,
         plan.through,
@@ -306,11 +325,11 @@ def _pending(scene, source, force: bool, occluders, coarse: bool, depsgraph) -> 
         lod,
         coarse,
     )
-    _write_lights(scene, s.groom_key, plan.lights)  # colour and strength change no map
-    _write_world(scene, s.groom_key, plan.world)
-    if key == state.last and not force:
-        _show_levels(source, state)  # after an undo: set again
-        return None
+
+
+def _views(state: GroomState, lod: bool, coarse: bool) -> dict:
+    """The update's images (made again at the atlas's size when it changed) and
+    its culling and levels of detail."""
     builder = state.builder
     if state.images is None or state.images.opacity.shape[:2] != (builder.height, builder.width):
         state.images = satf.Images.new(builder.height, builder.width)
@@ -322,8 +341,7 @@ def _pending(scene, source, force: bool, occluders, coarse: bool, depsgraph) -> 
     shown = None
     if coarse:
         shown = state.levels if state.levels is not None else np.zeros(builder.shells.clusters, np.uint8)
-    views = {"into": state.images, "cull": True, "lod": lod, "coarser": coarser, "shown": shown}
-    return Pending(state, key, camera, plan, occluders, views)
+    return {"into": state.images, "cull": True, "lod": lod, "coarser": coarser, "shown": shown}
 
 
 def make(pending: Pending) -> satf.Maps:
