@@ -3,8 +3,10 @@ against Cycles' own render of the same curves and material (issue 29's colour su
 
 Cases: black, brown and blonde hair (HAIR_SHADING §4.6's melanin presets, and each
 one's absorption through Direct Coloring as well, which must give the same fibre)
-x a sun in front (behind the camera, 30° up), a sun behind (160° from the view, the
-hair back-lit) and an HDRI world alone (Blender's bundled forest.exr). Cycles'
+x a sun in front (on the camera's side, 20° from the view and 20° up), a sun behind
+(across the hair from the camera, 30° up: the hair back-lit) and an HDRI world alone
+(Blender's bundled forest.exr). (Before 2026-12-25 the two suns' names were swapped:
+`_sun_towards` aims at an angle from the direction to the camera, so 180° is behind.) Cycles'
 reference: REFERENCE samples, clamps off, glossy filter 0, 64 bounces of every kind,
 Chiang model, linear EXR; beside it Cycles at 16 and 64 samples (the noise of a
 quick render). All at SIZE², film transparent, filter 1.5 px.
@@ -119,7 +121,7 @@ def _run(bpy, addon):
     state = addon.operators.live.session.state_of(obj)
     eevee = addon.operators.adapters.material.eevee_engine()
     grey, (sky, _) = sc.world, bench_scene.hdri_world(bpy, HDRI)
-    lights = {"sun_front": (180.0, 30.0), "sun_behind": (160.0 - 180.0, 20.0), "hdri": None}
+    lights = {"sun_front": (-20.0, 20.0), "sun_behind": (180.0, 30.0), "hdri": None}
     figures, per_case = {}, {}
     shading, coverage, spread, psnr = [], [], [], []
     for colour_name, (melanin, redness) in PRESETS.items():
