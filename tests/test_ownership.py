@@ -217,8 +217,8 @@ def test_appending_a_groom_twice_gives_each_its_own_key_material_and_maps(tmp_pa
         assert mat.name == session.material_name(obj.satf.groom_key)
         images = [n.image.name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
         fibre = session.fibre_image_name(obj.satf.groom_key)  # the groom's own fibre slice, several taps of it
-        maps = [name for name in images if name != fibre]
-        assert fibre in images and maps == list(session.image_names(obj.satf.groom_key))[2 - len(maps) :]
+        maps = sorted({name for name in images if name != fibre})  # four bilinear taps of each map image
+        assert fibre in images and maps == sorted(session.image_names(obj.satf.groom_key)[2 - len(maps) :])
         attrs = {n.attribute_name for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeAttribute"}
         assert any(obj.satf.groom_key in a for a in attrs)
 

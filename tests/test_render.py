@@ -4,10 +4,10 @@ the Principled Hair BSDF on the original curves, compared with OpenImageIO.
 
 Thresholds, measured on this project's machine (Mesa software GL):
 - EEVEE vs the CPU compositor, both scaled by the compositor's brightest pixel:
-  PSNR ≥ 30 dB on RGB and on coverage. Measured ~36 / ~37 dB at 128². EEVEE
-  filters the maps with mipmaps where the compositor samples the full-size
-  map bilinearly; with nearest sampling (no mipmaps) the two agree to ~40 dB,
-  so what remains is texture filtering, not shading or compositing.
+  PSNR ≥ 30 dB on RGB and on coverage (measured 35 / 33 dB at 128²), and the
+  hair's mean brightness, which the PSNR let slip by 30 % while EEVEE's
+  mipmaps filtered the maps (test_eevee_brightness_matches_the_cpu_compositor_when_minified:
+  the material samples them bilinearly itself now).
 - Coverage (mean α) within 5 %: the shells, culling and eq. 14 agree.
 - Cycles renders another hair model (Chiang et al.'s Principled Hair on the
   strands themselves, not shells): only the footprint and the hue are expected
@@ -117,6 +117,33 @@ def test_eevee_matches_the_cpu_compositor(addon, scene):
     print(f"EEVEE vs CPU compositor: PSNR rgb {rgb.PSNR:.1f} dB, coverage {cov.PSNR:.1f} dB")
     assert rgb.PSNR >= 30.0 and cov.PSNR >= 30.0
     assert math.isclose(eevee[..., 3].mean(), cpu[..., 3].mean(), rel_tol=0.05)
+
+
+@pytest.mark.parametrize(("percent", "lowest"), [(100, 0.90), (40, 0.85)])
+def test_eevee_brightness_matches_the_cpu_compositor_when_minified(addon, scene, percent, lowest):
+    """The mean brightness of the hair (Σ premultiplied luminance ÷ Σ α), not only
+    the PSNR: EEVEE mipmaps an Image node's Linear look-ups, and a minified
+    cluster's then averaged its texels with the dead texels and padding around
+    them, whose reflectance is 0. Measured EEVEE ÷ compositor at 400 / 100 / 40 %
+    (512² / 128² / 51²): 0.94 / 0.88 / 0.74 with Linear look-ups (0.70 on the
+    TressFX ponytail at 128² while the PSNR above stayed ≥ 30), 0.95 / 0.94 / 0.90
+    with the material's own bilinear from Closest ones. What is left is the
+    blended draw order (EEVEE sorts objects, not fragments: Dithered, order-free,
+    reads 1.00 / 0.94 at 400 / 40 %) and, minified, sub-pixel coverage."""
+    sc, obj, folder, _ = scene
+    sc.render.resolution_percentage = percent
+    try:
+        sc.eevee.taa_render_samples = 4
+        addon.operators.live.online.refresh(sc, obj, force=True)
+        eevee = render(sc, addon.operators.adapters.material.eevee_engine(), folder, f"eevee-{percent}")
+        eevee = eevee.get_pixels(oiio.FLOAT)
+        cpu = compositor(addon, sc, obj)
+        y = np.array([0.2126, 0.7152, 0.0722])
+        mean = [float((im[..., :3] @ y).sum() / max(im[..., 3].sum(), 1e-9)) for im in (eevee, cpu)]
+        print(f"{percent} %: EEVEE {mean[0]:.4g}, CPU compositor {mean[1]:.4g} (ratio {mean[0] / mean[1]:.3f})")
+        assert mean[1] > 0 and lowest <= mean[0] / mean[1] <= 1.05
+    finally:
+        sc.render.resolution_percentage = 100
 
 
 def test_cycles_principled_hair_agrees_in_footprint_and_hue(addon, scene):

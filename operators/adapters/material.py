@@ -36,8 +36,10 @@ M_GROUP = "SATF Fibre M"
 APPEARANCE = ("v_R", "v_TT", "v_TRT", "v_res", "offset", "tint_r", "tint_g", "tint_b")
 # the shading model's version in the material (1: the paper's Kajiya-Kay; 2: re scaled by
 # the records' mean; 3: re the share lit; 4: the share per channel): a material of another
-# version is remade
-FIBRE_MODEL = 4
+# version is remade; 5: the maps sampled bilinearly by hand, without mipmaps
+FIBRE_MODEL = 5
+# the Value nodes holding the maps' atlas size in texels (set_map_size), for the hand-made bilinear look-up
+MAP_SIZE = ("map_width", "map_height")
 GRID = 180
 
 
@@ -510,22 +512,66 @@ IMAGE_ROLES = ("reflectance", "opacity")  # the texture nodes' names, in the ord
 
 def image_nodes(mat, names) -> list:
     """(texture node, image name) of a groom material for its images `names`
-    (reflectance, opacity): by the nodes' names, or in node order for older
+    (reflectance, opacity): every look-up of each (`_image_node`'s four, named
+    the role and the role with a corner), or in node order for older
     materials; a material with one light has no reflectance node."""
     textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
-    by_role = {n.name: n for n in textures if n.name in IMAGE_ROLES}
-    if by_role:
-        return [(by_role[role], name) for role, name in zip(IMAGE_ROLES, names, strict=True) if role in by_role]
-    return list(zip(textures, names, strict=False))
+    found = [
+        (n, name)
+        for role, name in zip(IMAGE_ROLES, names, strict=True)
+        for n in textures
+        if n.name == role or n.name.startswith(role + " ")
+    ]
+    return found or list(zip(textures, names, strict=False))
 
 
-def _image_node(g, image, uv, role: str):
-    # [UV Map] => [Image (linear, extend, non-colour)] => [Separate Color]
-    tex = g.node("ShaderNodeTexImage", image=image, interpolation="Linear", extension="EXTEND", name=role)
-    g.tree.links.new(uv, tex.inputs["Vector"])
+def set_map_size(mat, width: int, height: int) -> None:
+    """The maps' atlas size the material's bilinear look-ups divide by (MAP_SIZE's
+    Value nodes), where it changed."""
+    for name, texels in zip(MAP_SIZE, (width, height), strict=True):
+        node = mat.node_tree.nodes.get(name)
+        if node is not None and node.outputs[0].default_value != float(texels):
+            node.outputs[0].default_value = float(texels)
+
+
+def _map_texels(g, uv, image):
+    """The fragment's place among the maps' texels: (x₀, y₀, fx, fy) with
+    x = u·W − ½ and x₀ = ⌊x⌋, as hrir.composite.sample has it (W, H the atlas
+    size, MAP_SIZE's Value nodes)."""
+    size = []
+    for name, texels in zip(MAP_SIZE, image.size, strict=True):
+        node = g.node("ShaderNodeValue", label=name, name=name)
+        node.outputs[0].default_value = float(max(texels, 1))
+        size.append(node.outputs[0])
+    split = g.node("ShaderNodeSeparateXYZ")
+    g.tree.links.new(uv, split.inputs[0])
+    g.next_column()
+    x, y = (g.math("SUBTRACT", g.math("MULTIPLY", split.outputs[k], size[k]), 0.5) for k in (0, 1))
+    x0, y0 = g.math("FLOOR", x), g.math("FLOOR", y)
+    return x0, y0, g.math("SUBTRACT", x, x0), g.math("SUBTRACT", y, y0), size
+
+
+def _image_node(g, image, texels, role: str):
+    """A map image's four channels at the fragment, bilinear by hand from four
+    Closest look-ups at the texel centres around it (EXTEND clamps the edges as
+    hrir.composite.sample does). Not the Image node's Linear: EEVEE mipmaps it,
+    and a minified cluster's look-up then averaged its texels with the dead
+    texels and padding around them, whose reflectance is 0 (0.7 of the CPU
+    compositor's brightness on the TressFX ponytail at 128²; issue 29)."""
+    x0, y0, fx, fy, size = texels
+    got = []
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        u = g.math("DIVIDE", g.math("ADD", x0, dx + 0.5), size[0])
+        v = g.math("DIVIDE", g.math("ADD", y0, dy + 0.5), size[1])
+        name = role if not (dx or dy) else f"{role} {dx}{dy}"
+        tex = g.node("ShaderNodeTexImage", image=image, interpolation="Closest", extension="EXTEND", name=name)
+        g.tree.links.new(_combine(g, u, v), tex.inputs["Vector"])
+        got.append((tex.outputs["Color"], tex.outputs["Alpha"]))
+    colour = g.mix_vector(fy, g.mix_vector(fx, got[0][0], got[1][0]), g.mix_vector(fx, got[2][0], got[3][0]))
+    alpha = g.mix_float(fy, g.mix_float(fx, got[0][1], got[1][1]), g.mix_float(fx, got[2][1], got[3][1]))
     split = g.node("ShaderNodeSeparateColor")
-    g.tree.links.new(tex.outputs["Color"], split.inputs[0])
-    return [split.outputs[i] for i in range(3)] + [tex.outputs["Alpha"]]
+    g.tree.links.new(colour, split.inputs[0])
+    return [split.outputs[i] for i in range(3)] + [alpha]
 
 
 def shape_of(mat) -> tuple[int, int, bool, int]:
@@ -672,8 +718,9 @@ def groom_material(
     g = Graph(mat.node_tree)
     uv, inputs, far, settings, see = _shading_inputs(g, look)
     g.next_column()
-    alpha, shadow, world_lit, slot0 = _image_node(g, opacity, uv, "opacity")
-    re = [slot0, *_image_node(g, reflectance, uv, "reflectance")[:3]] if slots > 1 else [slot0]
+    texels = _map_texels(g, uv, opacity)
+    alpha, shadow, world_lit, slot0 = _image_node(g, opacity, texels, "opacity")
+    re = [slot0, *_image_node(g, reflectance, texels, "reflectance")[:3]] if slots > 1 else [slot0]
     g.next_column()
     total = None
     for slot in range(slots):

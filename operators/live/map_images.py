@@ -40,6 +40,9 @@ def relink(key: str) -> None:
         return
     for node, name in material.image_nodes(mat, image_names(key)):
         node.image = bpy.data.images[name]
+    opacity = bpy.data.images.get(image_names(key)[1])
+    if opacity is not None:
+        material.set_map_size(mat, *opacity.size)
 
 
 def write(key: str, maps: satf.Maps) -> None:
