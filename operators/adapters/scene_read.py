@@ -98,44 +98,67 @@ def lights_of(scene, problems: list | None = None, depsgraph=None) -> list[Light
     sun, W for the others), colour linear. A lamp that cannot be simulated (a
     negative strength) is left out and said in `problems`; the rest still light.
     With `depsgraph`: visible in its view layer and placed as it evaluated them
-    (without, the context's view layer, which may be another scene's)."""
+    (without, the context's view layer, which may be another scene's), and the
+    lamps it holds only as instances too (`_instanced_lamps`)."""
     out = []
     layer = depsgraph.view_layer if depsgraph is not None else None
     for obj in scene_walk.objects(scene, "LIGHT"):
         if obj.hide_render or not obj.visible_get(view_layer=layer):
             continue
         lamp = evaluated(obj, depsgraph)
-        data = lamp.data
-        m = np.array(lamp.matrix_world, np.float64)
-        kwargs = {
-            "position": m[:3, 3],
-            "direction": -m[:3, 2],
-            "colour": np.array(data.color, np.float64),
-            "strength": float(data.energy),
-            "shadow": bool(data.use_shadow),
-            "name": obj.name,
-        }
-        if data.type == "SPOT":
-            kwargs["spot_angle"] = float(data.spot_size)
-            kwargs["spot_blend"] = float(data.spot_blend)
-        if data.type == "AREA":
-            kwargs["area"] = area_of(data.shape, float(data.size), float(data.size_y))
-        if data.type in ("POINT", "SPOT"):
-            kwargs["radius"] = float(getattr(data, "shadow_soft_size", 0.0))
-        if data.type == "SUN":
-            kwargs["radius"] = float(getattr(data, "angle", 0.0))
-        if data.type != "SUN" and getattr(data, "use_custom_distance", False):
-            kwargs["cutoff"] = float(data.cutoff_distance)
-        try:
-            out.append(Light(data.type, **kwargs))
-        except ValueError as exc:
-            if problems is None:
-                raise
-            problems.append(f"{exc}; left out")
-            continue
-        if problems is not None:
-            problems.extend(_odd_lamp(obj.name, data, kwargs))
+        _add_light(out, lamp.data, np.array(lamp.matrix_world, np.float64), obj.name, problems)
+    if depsgraph is not None:
+        _instanced_lamps(depsgraph, out, problems)
     return out
+
+
+def _instanced_lamps(depsgraph, out: list, problems) -> None:
+    """The lamps that reach the render only as instances (in a collection an
+    Empty instances, or geometry nodes' instances), which EEVEE and Cycles light
+    with as they light with any lamp: each placed by its instance's matrix and
+    named by its instancer and itself ("Empty ▸ Lamp", numbered where one
+    instancer places it more than once)."""
+    count: dict[str, int] = {}
+    for inst in depsgraph.object_instances:
+        if not inst.is_instance or inst.object.type != "LIGHT" or inst.object.original.hide_render:
+            continue
+        parent = inst.parent.original.name if inst.parent is not None else "instance"
+        base = f"{parent} ▸ {inst.object.original.name}"
+        count[base] = count.get(base, 0) + 1
+        name = base if count[base] == 1 else f"{base} {count[base]}"
+        _add_light(out, inst.object.data, np.array(inst.matrix_world, np.float64), name, problems)
+
+
+def _add_light(out: list, data, m: np.ndarray, name: str, problems) -> None:
+    """One lamp (its light data, world matrix and name) as an hrir.scene.Light in `out`."""
+    kwargs = {
+        "position": m[:3, 3],
+        "direction": -m[:3, 2],
+        "colour": np.array(data.color, np.float64),
+        "strength": float(data.energy),
+        "shadow": bool(data.use_shadow),
+        "name": name,
+    }
+    if data.type == "SPOT":
+        kwargs["spot_angle"] = float(data.spot_size)
+        kwargs["spot_blend"] = float(data.spot_blend)
+    if data.type == "AREA":
+        kwargs["area"] = area_of(data.shape, float(data.size), float(data.size_y))
+    if data.type in ("POINT", "SPOT"):
+        kwargs["radius"] = float(getattr(data, "shadow_soft_size", 0.0))
+    if data.type == "SUN":
+        kwargs["radius"] = float(getattr(data, "angle", 0.0))
+    if data.type != "SUN" and getattr(data, "use_custom_distance", False):
+        kwargs["cutoff"] = float(data.cutoff_distance)
+    try:
+        out.append(Light(data.type, **kwargs))
+    except ValueError as exc:
+        if problems is None:
+            raise
+        problems.append(f"{exc}; left out")
+        return
+    if problems is not None:
+        problems.extend(_odd_lamp(name, data, kwargs))
 
 
 def _odd_lamp(name: str, data, kwargs: dict) -> list[str]:
