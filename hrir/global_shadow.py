@@ -104,11 +104,14 @@ def grid_depth(points, mass, origin, basis, half: float, h: float, n: int, nativ
 # strands' own α shade a cluster by itself. At the grid's cells (about a cluster's width at
 # the default 24) a cluster's mass spreads over the cells around it, so its near layers were
 # shadowed by its own inner layers and far side, twice over with eq. 12 [measured on the
-# TressFX ponytail, bench colour, a sun in front: black / brown / blonde at 0.61 / 0.67 /
-# 0.78 of Cycles' luminance, with the cluster left out 0.95 / 0.98 / 0.99; back-lit 0.42 /
-# 0.38 / 0.28 -> 0.52 / 0.46 / 0.30; leaving out only the sector's own radial column moved τ
-# by under 0.1 where the cluster's share reached 2.5]. [choice: a cluster's near side then
-# shades its own far side only as eq. 12 does.]
+# TressFX ponytail, bench colour's sun behind the hair (which it then named "in front"), black /
+# brown / blonde at 0.61 / 0.67 / 0.78 of Cycles' luminance, with the cluster left out 0.95 /
+# 0.98 / 0.99, both under EEVEE's mipmaps, since gone (1.16 / 1.23 / 1.23 without them); leaving
+# out only the sector's own radial column moved τ by under 0.1 where the cluster's share reached
+# 2.5]. [choice: a cluster's near side then shades its own far side only as eq. 12 does. Put
+# back exactly instead (the rings' chords toward the light, eq. 12 off), the Poisson depth made
+# black hair 0.62 / 0.72 of Cycles' single scattering in front / behind, against 0.71 / 1.30
+# left out and 0.65 / 0.99 through the grid: not taken.]
 
 
 def own_depth(points, mass, per: int, origin, basis, half: float, h: float, n: int) -> np.ndarray:

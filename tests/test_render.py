@@ -13,8 +13,7 @@ Thresholds, measured on this project's machine (Mesa software GL):
   strands themselves, not shells): only the footprint and the hue are expected
   to agree. Silhouette IoU ≥ 0.6 (measured ~0.8) and the mean colours'
   directions within 10° (both the same brown); brightness is reported, not
-  asserted (measured ~0.67 Cycles ÷ ours: the weights are calibrated on scenes with a head and an
-  HDRI, hrir/lighting.py).
+  asserted (bench colour measures it against Cycles, case by case).
 """
 
 import importlib
