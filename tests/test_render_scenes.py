@@ -94,3 +94,31 @@ def test_a_scene_rendered_from_another_scenes_context_gets_its_own_maps(addon, s
     scene_b.satf.k_shadow *= 0.5  # a map setting set by a script from A's context: refreshed in B
     assert addon.operators.live.session.state_of(scene_b).updates == updates + 1
     assert f"satf_{scene_b.satf.groom_key}_l0_flags" not in a
+
+
+def test_another_scenes_animated_world_is_read_at_the_frame_it_renders(addon, scene_b):
+    """B's world strength, keyed 1 at frame 1 and 4 at frame 10, rendered from A's
+    context at frame 10 (render(scene=...) renders the context scene's frame): the
+    render's depsgraph evaluates 4, while B's original world, which only an
+    evaluation of B as the active depsgraph writes back to, still holds 1."""
+    import math
+
+    a, b = bpy.data.scenes["Scene"], bpy.data.scenes["B"]
+    sky = bpy.data.worlds.new("Sky B")
+    b.world = sky
+    tree = sky.node_tree if bpy.app.version >= (5, 0, 0) else (setattr(sky, "use_nodes", True) or sky.node_tree)
+    background = tree.nodes.get("Background") or tree.nodes.new("ShaderNodeBackground")
+    background.inputs["Color"].default_value = (0.2, 0.3, 0.4, 1.0)
+    strength = background.inputs["Strength"]
+    for frame, value in ((1, 1.0), (10, 4.0)):
+        strength.default_value = value
+        strength.keyframe_insert("default_value", frame=frame)
+    strength.default_value = 1.0  # the original as frame 1 left it
+    a.frame_set(10)  # A's frame, which B's render takes; B itself is not evaluated
+    try:
+        _render(addon, scene_b, a)
+    finally:
+        a.frame_set(1)
+    world = addon.operators.live.session.state_of(scene_b).plan.world
+    assert world is not None and strength.default_value == 1.0
+    np.testing.assert_allclose(world.sh[0], np.array([0.2, 0.3, 0.4]) * 4.0 * 2.0 * math.sqrt(math.pi), rtol=1e-5)

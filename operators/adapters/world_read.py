@@ -12,6 +12,7 @@ World says why (the panel and the log show it). Never black without a message.
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 import bpy
@@ -107,11 +108,18 @@ def _background(world):
     return node
 
 
-def world_of(scene) -> hrir_world.World:
-    """The scene's world light (BLACK when there is no world)."""
+def world_of(scene, depsgraph=None) -> hrir_world.World:
+    """The scene's world light (BLACK when there is no world). With `depsgraph`
+    (a render's or a frame's), the world as it evaluated it: an animated
+    strength or colour at that depsgraph's frame, which the original holds only
+    for the context's own scene (a script rendering another scene read its
+    world as some earlier frame left it)."""
     world = scene.world
     if world is None:
         return hrir_world.BLACK
+    if depsgraph is not None:
+        with contextlib.suppress(RuntimeError):  # not in that depsgraph: its original is all there is
+            world = world.evaluated_get(depsgraph)
     tree = world.node_tree
     if bpy.app.version < (5, 0, 0) and not world.use_nodes:  # node trees are always on from 5.0
         tree = None

@@ -299,7 +299,7 @@ def _seen(scene, source, state: GroomState, depsgraph) -> tuple:
     camera = view if view is not None else scene_read.camera_of(scene, depsgraph=depsgraph)
     problems = []
     lights = scene_read.lights_of(scene, problems, depsgraph)
-    world = world_read.world_of(scene)
+    world = world_read.world_of(scene, depsgraph)
     if world.note:
         problems.append(world.note)
     if problems != state.warnings:
