@@ -413,15 +413,21 @@ static inline __attribute__((always_inline)) void weighted_sum(const float *cons
     }
 }
 
+/* alpha from its records (clamped to 1). */
+static inline __attribute__((always_inline)) void alpha_body(const hrirdb *db, const hrirdb_corners *c, float *oa)
+{
+    const uint32_t P = db->header->params.pixels;
+    weighted_sum(c->ra, c->wa, c->ma, P, P, oa);
+    for (uint32_t i = 0; i < P; ++i)
+        oa[i] = oa[i] > 1.0f ? 1.0f : oa[i];
+}
+
 /* e from its records, alpha from its own (clamped to 1). */
 static inline __attribute__((always_inline)) void blend_body(const hrirdb *db, const hrirdb_corners *c, float *oe,
                                                              float *oa)
 {
-    const uint32_t P = db->header->params.pixels;
-    weighted_sum(c->r, c->w, c->m, 0, P, oe);
-    weighted_sum(c->ra, c->wa, c->ma, P, P, oa);
-    for (uint32_t i = 0; i < P; ++i)
-        oa[i] = oa[i] > 1.0f ? 1.0f : oa[i];
+    weighted_sum(c->r, c->w, c->m, 0, db->header->params.pixels, oe);
+    alpha_body(db, c, oa);
 }
 
 /* On x86-64 an AVX2 copy of the same arithmetic (no FMA: the same bits),
@@ -438,6 +444,11 @@ static __attribute__((target("avx2"))) void blend_avx2(const hrirdb *db, const h
     blend_body(db, c, oe, oa);
 }
 
+static __attribute__((target("avx2"))) void alpha_avx2(const hrirdb *db, const hrirdb_corners *c, float *oa)
+{
+    alpha_body(db, c, oa);
+}
+
 static int cpu_has_avx2(void)
 {
     unsigned a, b, c, d;
@@ -451,21 +462,39 @@ static int cpu_has_avx2(void)
     return (b & bit_AVX2) != 0;
 }
 
-void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa)
+static int use_avx2(void)
 {
     static atomic_int avx2 = -1; /* -1 not asked yet; every thread finds the same answer */
     int has = atomic_load_explicit(&avx2, memory_order_relaxed);
     if (has < 0)
         atomic_store_explicit(&avx2, has = cpu_has_avx2(), memory_order_relaxed);
-    if (has)
+    return has;
+}
+
+void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa)
+{
+    if (use_avx2())
         blend_avx2(db, c, oe, oa);
     else
         blend_body(db, c, oe, oa);
+}
+
+void hrirdb_blend_alpha(const hrirdb *db, const hrirdb_corners *c, float *oa)
+{
+    if (use_avx2())
+        alpha_avx2(db, c, oa);
+    else
+        alpha_body(db, c, oa);
 }
 #else
 void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa)
 {
     blend_body(db, c, oe, oa);
+}
+
+void hrirdb_blend_alpha(const hrirdb *db, const hrirdb_corners *c, float *oa)
+{
+    alpha_body(db, c, oa);
 }
 #endif
 
@@ -475,6 +504,22 @@ void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const dou
     hrirdb_corners c;
     hrirdb_record_corners(db, k, ids, ws, phi_v, phi_l, &c);
     hrirdb_blend_corners(db, &c, oe, oa);
+}
+
+void hrirdb_blend_record_alpha(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
+                               float phi_l, float *oa)
+{
+    hrirdb_corners c;
+    hrirdb_record_corners(db, k, ids, ws, phi_v, phi_l, &c);
+    hrirdb_blend_alpha(db, &c, oa);
+}
+
+void hrirdb_prefetch_alpha(const hrirdb *db, const hrirdb_corners *c)
+{
+    const size_t P = db->header->params.pixels;
+    for (int q = 0; q < c->ma; ++q)
+        for (size_t line = 0; line < P; line += 16)
+            __builtin_prefetch(c->ra[q] + P + line);
 }
 
 void hrirdb_prefetch_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l)

@@ -110,8 +110,11 @@ typedef struct hrirdb_corners {
 void hrirdb_record_corners(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l,
                            hrirdb_corners *c);
 void hrirdb_blend_corners(const hrirdb *db, const hrirdb_corners *c, float *oe, float *oa);
-/* Ask for the memory of those records (a hint only), a few queries ahead. */
+/* Their α alone (the map update's: it reads no e), the same bits as hrirdb_blend_corners' α. */
+void hrirdb_blend_alpha(const hrirdb *db, const hrirdb_corners *c, float *oa);
+/* Ask for the memory of those records (a hint only), a few queries ahead: e and α, or α alone. */
 void hrirdb_prefetch_corners(const hrirdb *db, const hrirdb_corners *c);
+void hrirdb_prefetch_alpha(const hrirdb *db, const hrirdb_corners *c);
 /* One query's neighbours (HRIRDB_KMAX ids and weights) as the look-ups take them:
  * samples of this DB, then -1s of weight 0, weights in [0, 1]; their count, or
  * 0 for a query that breaks those rules (hrirdb_blend refuses it by name first). */
@@ -121,6 +124,8 @@ int hrirdb_query_neighbours32(const hrirdb *db, const int32_t *ids, const double
 /* Both steps: the arithmetic of hrirdb_blend for one query. */
 void hrirdb_blend_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
                          float phi_l, float *oe, float *oa);
+void hrirdb_blend_record_alpha(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v,
+                               float phi_l, float *oa);
 void hrirdb_prefetch_record(const hrirdb *db, int k, const uint32_t *ids, const double *ws, float phi_v, float phi_l);
 void hrirdb_index_free(hrirdb *db);
 

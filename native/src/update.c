@@ -82,7 +82,7 @@ static void prepare(const run_ctx *c, job *jb, const float *ang, hrirdb_corners 
     if (!jb->k)
         return;
     hrirdb_record_corners(c->db, jb->k, jb->id, jb->ws, ang[0], ang[1], corners);
-    hrirdb_prefetch_corners(c->db, corners);
+    hrirdb_prefetch_alpha(c->db, corners); /* the maps read no e (hrir.satf.lit_texels) */
 }
 
 /* A record's pixels into a map. Stride 1 in blocks of a fixed size, which the
@@ -160,14 +160,14 @@ static int write_record(const run_ctx *c, const scratch *w, const job *jb, const
     const int64_t also = jb->also >= 0 ? jb->also * (int64_t)P : -1;
     if (!jb->k)
         return HRIRDB_EINVAL;
-    float e[HRIRDB_MAX_PIXELS], a_n[HRIRDB_MAX_PIXELS], *a = w->alpha + at;
+    float a_n[HRIRDB_MAX_PIXELS], *a = w->alpha + at;
     const int passes = u->n_lights ? u->n_lights : 1;
     for (int n = 0; n < passes; ++n) {
         const float *an = a; /* this light's α: the map's, unless the DB keeps one per light bin */
-        if (n == 0)
-            hrirdb_blend_corners(c->db, corners, e, a);
+        if (n == 0) /* α alone: the records' e is not read (hrir.satf.lit_texels), half the lines */
+            hrirdb_blend_alpha(c->db, corners, a);
         else {
-            hrirdb_blend_record(c->db, jb->k, jb->id, jb->ws, phi[0], phi[1 + n], e, a_n);
+            hrirdb_blend_record_alpha(c->db, jb->k, jb->id, jb->ws, phi[0], phi[1 + n], a_n);
             an = a_n;
         }
         if (!u->n_lights)
