@@ -27,6 +27,7 @@ import numpy as np
 
 from . import fibre as hrir_fibre
 from . import fibre_cache
+from .shading_settings import BY_NAME, FRAME_FIELDS, PACKED, SETTINGS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,18 +37,13 @@ class Appearance:
     settings."""
 
     fibre: hrir_fibre.Fibre = hrir_fibre.DEFAULT
-    k_shadow: float = 0.6
-    shadow_form: str = "sum"  # "sum": eq. 12 clamped; "product": Π(1 − k α)
-    kappa: float = 0.05  # uniformity threshold of eq. 6
+    k_shadow: float = BY_NAME["k_shadow"].default
+    shadow_form: str = BY_NAME["shadow_form"].default  # "sum": eq. 12 clamped; "product": Π(1 − k α)
+    kappa: float = BY_NAME["kappa"].default  # uniformity threshold of eq. 6
 
     def __post_init__(self):
-        problems = [
-            f"{name} = {getattr(self, name)} must be a finite value >= 0"
-            for name in ("k_shadow", "kappa")
-            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0)
-        ]
-        if self.shadow_form not in ("sum", "product"):
-            problems.append(f"shadow_form = {self.shadow_form!r} must be 'sum' or 'product'")
+        """The declared settings' checks (hrir.shading_settings), then the fibre's."""
+        problems = [p for s in SETTINGS if (p := s.problem(getattr(self, s.name))) is not None]
         if not isinstance(self.fibre, hrir_fibre.Fibre):
             problems.append(f"fibre = {self.fibre!r} must be an hrir.fibre.Fibre")
         if problems:
@@ -118,12 +114,23 @@ def colour(t, l, v, light_colour, look: Appearance | None = None, spread=0.0, pi
     return hrir_fibre.bcsdf(piece, t, l, v, spread) * np.asarray(light_colour, np.float64)
 
 
+def shading_values(look: Appearance, background=(0.0, 0.0, 0.0), tint=(1.0, 1.0, 1.0)) -> dict:
+    """The native frame's shading settings by their declared names, in its
+    order (hrir.shading_settings.PACKED): the lobes' variances, the cuticle
+    offset, the shares' per-channel powers (share_tint) and the background."""
+    members = {
+        "lobe_v": look.fibre.lobe_variances,
+        "offset": (look.fibre.offset,),
+        "tint": tint,
+        "background": background,
+    }
+    values = [float(x) for field, _ in FRAME_FIELDS for x in members[field]]
+    return dict(zip((p.name for p in PACKED), values, strict=True))
+
+
 def packed(look: Appearance, background, tint=(1.0, 1.0, 1.0)) -> np.ndarray:
-    """The native frame's shading settings (native/src/frame.h): the lobes'
-    variances, the cuticle offset, the shares' per-channel powers (share_tint)
-    and the background."""
-    lobes = look.fibre.lobe_variances
-    values = [*lobes, float(look.fibre.offset), *(float(p) for p in tint), *(float(b) for b in background)]
+    """shading_values as the array the native frame reads (native/src/frame.h)."""
+    values = list(shading_values(look, background, tint).values())
     if not all(math.isfinite(x) for x in values):
         raise ValueError(f"the frame's shading settings hold NaN or Inf: {values}")
     return np.array(values, np.float64)

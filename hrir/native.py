@@ -86,7 +86,7 @@ def status() -> str:
 def frame(camera, sizes, look, mesh, maps, lights, out, world=None, world_map=None, fibre=None) -> np.ndarray:
     """The CPU compositor's frame by the native code (hrir.composite packs the
     arguments). camera f64[13], sizes (ortho, width, height, samples, two_sided,
-    threads), look f64[9] (hrir.lighting.packed), mesh (positions, tangents,
+    threads), look f64[11] (hrir.lighting.packed: hrir.shading_settings.PACKED's order), mesh (positions, tangents,
     normals, faces, uv, spread), maps (alpha, shadow, reflectance list), lights
     f64[N, 16] (hrir.lights.Light.packed), world f64[9, 3] SH radiance or None,
     world_map f32[H, W] (the world's light reaching each texel) or None, fibre

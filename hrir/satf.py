@@ -42,6 +42,7 @@ from .maps import IMAGE_LAYOUT, IMAGE_LIGHTS, Images, Maps  # noqa: F401 (IMAGE_
 from .occluders import visibility
 from .scene import Camera, Light
 from .sectors import TWO_PI, azimuths, sector_axes
+from .shading_settings import BY_NAME, SETTINGS
 from .shells import Shells, hsv_texels, kept_sections
 
 UPDATE_MAX_LIGHTS = native.UPDATE_MAX_LIGHTS  # lights one update takes (native/src/update.h; the fallback's the same)
@@ -331,9 +332,9 @@ class MapBuilder:
         self,
         camera: Camera,
         lights: list[Light],
-        kappa: float = 0.05,
-        k_shadow: float = 0.6,
-        shadow_form: str = "sum",
+        kappa: float = BY_NAME["kappa"].default,
+        k_shadow: float = BY_NAME["k_shadow"].default,
+        shadow_form: str = BY_NAME["shadow_form"].default,
         shadow: bool | None = None,
         through=None,
         through_lights: frozenset = frozenset(),
@@ -382,8 +383,8 @@ class MapBuilder:
         both make the same maps of the same rows (the numpy oracle's
         arithmetic, _numpy_maps); `path_length` is the numpy oracle's alone,
         and runs there."""
-        if not (np.isfinite(kappa) and kappa >= 0):
-            raise ValueError(f"kappa = {kappa} must be a finite value >= 0")
+        if problem := BY_NAME["kappa"].problem(kappa):
+            raise ValueError(problem)
         if len(lights) > UPDATE_MAX_LIGHTS:
             raise ValueError(f"{len(lights)} lights: the maps take at most {UPDATE_MAX_LIGHTS}")
         shown = self._checked_levels(lod, coarser, shown)
@@ -392,8 +393,8 @@ class MapBuilder:
             form = shadow_form
             if form not in hrir_shadow.FORMS:
                 raise ValueError(f"shadow form {form!r} is not one of {hrir_shadow.FORMS}")
-            if not (np.isfinite(k_shadow) and k_shadow >= 0):
-                raise ValueError(f"k_shadow = {k_shadow} must be a finite value >= 0")
+            if problem := BY_NAME["k_shadow"].problem(k_shadow):
+                raise ValueError(problem)
         start = time.perf_counter()
         k_through = k_shadow if through_k is None else through_k
         if not (np.isfinite(k_through) and k_through >= 0):
@@ -894,9 +895,7 @@ def _source(source) -> tuple[int, tuple]:
 def _planned_settings(plan, through, occluders=None) -> dict:
     look = plan.appearance
     return {
-        "kappa": look.kappa,
-        "k_shadow": look.k_shadow,
-        "shadow_form": look.shadow_form,
+        **{s.name: getattr(look, s.name) for s in SETTINGS},  # MapBuilder.update's names
         "shadow": plan.shadow,
         "through": through,
         "through_lights": plan.through,

@@ -15,16 +15,8 @@ from bpy.props import (
 from ..hrir import cluster as hrir_cluster
 from ..hrir import db as hrir_db
 from ..hrir import lighting as hrir_lighting
+from ..hrir import shading_settings
 from ..hrir import shells as hrir_shells
-
-_L = hrir_lighting.Appearance()
-
-
-def _shading_changed(settings, context):
-    """A slider that only changes shading: the material's values, nothing refitted."""
-    from ..operators.live import online
-
-    online.appearance_changed(settings.id_data)
 
 
 def _maps_changed(settings, context):
@@ -44,10 +36,16 @@ def _casting_changed(settings, context):
         visibility.stand_in(source)
 
 
-def _float(name, description, default, soft_max, update=_shading_changed, **kw):
-    return FloatProperty(
-        name=name, description=description, default=default, min=0.0, soft_max=soft_max, update=update, **kw
-    )
+def _setting(name: str):
+    """The slider or menu of a declared shading setting (hrir/shading_settings.py):
+    its label, description, default, range and unit from there; each remakes
+    the maps, whose key holds them all (operators/live/online.py)."""
+    s = shading_settings.BY_NAME[name]
+    common = {"name": s.label, "description": s.description, "default": s.default, "update": _maps_changed}
+    if s.choices:
+        return EnumProperty(items=list(s.choices), **common)
+    unit = {"": "NONE"}[s.unit]  # Blender's unit for the declared one
+    return FloatProperty(min=s.minimum, soft_max=s.soft_max, unit=unit, **common)
 
 
 _D = hrir_db.DBParams()
@@ -195,30 +193,9 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     groom_key: StringProperty(
         name="Groom Key", description="Names this groom's maps, material and light properties", default=""
     )
-    k_shadow: _float(
-        "Self-Shadow",
-        "k_shadow: strength of the layers' self-shadowing (eq. 12)",
-        _L.k_shadow,
-        2.0,
-        update=_maps_changed,
-    )
-    shadow_form: EnumProperty(
-        name="Shadow Form",
-        description="How eq. 12 combines the layers outside",
-        items=[
-            ("sum", "Clamped Sum", "The paper's form: clamp(1 − k Σ α, 0, 1)"),
-            ("product", "Product", "Π (1 − k α): never leaves [0, 1], softer where many layers overlap"),
-        ],
-        default=_L.shadow_form,
-        update=_maps_changed,
-    )
-    kappa: _float(
-        "Uniformity κ",
-        "κ of eq. 6: below it an HSV sweeps one record, above it blends two",
-        _L.kappa,
-        1.0,
-        update=_maps_changed,
-    )
+    k_shadow: _setting("k_shadow")
+    shadow_form: _setting("shadow_form")
+    kappa: _setting("kappa")
     use_lighting: BoolProperty(
         name="Lighting", default=True, description="Simulate the scene's lights", update=_maps_changed
     )
@@ -270,12 +247,8 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
         refresh) and these settings."""
         from ..operators.adapters import hair_material
 
-        return hrir_lighting.Appearance(
-            fibre=hair_material.fibre_of(self.id_data),
-            k_shadow=self.k_shadow,
-            shadow_form=self.shadow_form,
-            kappa=self.kappa,
-        )
+        own = {s.name: getattr(self, s.name) for s in shading_settings.SETTINGS}
+        return hrir_lighting.Appearance(fibre=hair_material.fibre_of(self.id_data), **own)
 
 
 CLASSES = (SATF_SceneSettings, SATF_ObjectSettings)

@@ -12,6 +12,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from hrir import db as hrir_db  # noqa: E402
+from hrir import shading_settings  # noqa: E402
 
 pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("fresh_file")]
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,6 +48,21 @@ def test_settings_survive_save_and_reload(addon, tmp_path):
     assert bpy.context.scene.satf.db_samples != 77
     bpy.ops.wm.open_mainfile(filepath=str(path))
     assert bpy.context.scene.satf.db_samples == 77 and bpy.context.scene.satf.db_pixels == 9
+
+
+def test_the_groom_settings_are_the_declared_ones(addon):
+    """Each declared shading setting (hrir/shading_settings.py) is a property
+    of Object.satf with its label, description, default, range and choices."""
+    props = bpy.types.Object.bl_rna.properties["satf"].fixed_type.properties
+    for s in shading_settings.SETTINGS:
+        p = props[s.name]
+        assert (p.name, p.description) == (s.label, s.description)
+        if s.choices:
+            assert p.default == s.default
+            assert [(i.identifier, i.name, i.description) for i in p.enum_items] == list(s.choices)
+        else:
+            assert p.default == pytest.approx(s.default) and p.soft_max == pytest.approx(s.soft_max)
+            assert p.hard_min == s.minimum and p.unit == "NONE"
 
 
 INSTALL = """

@@ -2,10 +2,12 @@
 the fibre's S̄ times the light, the tangent spread widens the lobes as
 jittered strands do, and hard directions stay finite and continuous."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from hrir import fibre, lighting
+from hrir import fibre, lighting, shading_settings, shadow
 
 RNG = np.random.default_rng(7)
 
@@ -103,6 +105,33 @@ def test_packed_is_what_the_native_frame_reads():
     np.testing.assert_allclose(p[4:], [-0.1, 1.5, 1.0, 0.5, 0.1, 0.2, 0.3])
     with pytest.raises(ValueError, match="NaN"):
         lighting.packed(look, (0, float("nan"), 0))
+
+
+def test_appearance_is_the_declared_settings_with_their_defaults():
+    """hrir/shading_settings.py is the settings' one home: Appearance's own
+    fields are its SETTINGS in order, with their defaults, and each default
+    passes its own check; the shadow form's choices are hrir.shadow's forms."""
+    own = [f for f in dataclasses.fields(lighting.Appearance) if f.name != "fibre"]
+    assert [f.name for f in own] == [s.name for s in shading_settings.SETTINGS]
+    assert [f.default for f in own] == [s.default for s in shading_settings.SETTINGS]
+    assert all(s.problem(s.default) is None for s in shading_settings.SETTINGS)
+    assert tuple(c[0] for c in shading_settings.BY_NAME["shadow_form"].choices) == shadow.FORMS
+
+
+def test_packed_follows_the_declared_order_and_ranges():
+    """packed's floats are shading_values' in PACKED's order; the default
+    look's lie in the ranges the native frame accepts; the material's Value
+    nodes are the declared ones."""
+    look = lighting.Appearance(fibre=fibre.Fibre(offset=0.05))
+    values = lighting.shading_values(look, (0.1, 0.2, 0.3), (1.5, 1.0, 0.5))
+    assert list(values) == [p.name for p in shading_settings.PACKED]
+    np.testing.assert_array_equal(lighting.packed(look, (0.1, 0.2, 0.3), (1.5, 1.0, 0.5)), list(values.values()))
+    assert all(p.accepts(values[p.name]) for p in shading_settings.PACKED)
+    assert shading_settings.BY_NAME["kappa"].problem(0.0) is None  # the range holds its end
+    assert "kappa" in shading_settings.BY_NAME["kappa"].problem(-1e-9)
+    assert not shading_settings.PACKED[0].accepts(0.0)  # a lobe's variance is > 0 (frame.c)
+    assert shading_settings.NODES == ("v_R", "v_TT", "v_TRT", "v_res", "offset", "tint_r", "tint_g", "tint_b")
+    assert sum(n for _, n in shading_settings.FRAME_FIELDS) == len(shading_settings.PACKED)
 
 
 @pytest.mark.parametrize("melanin", [0.0, 0.25, 0.65, 0.95, 1.0])

@@ -3,6 +3,7 @@ library it opens, every platform's binary carries the entry points it calls,
 and the file hard cases of issue 15 (paths in any script, long paths, a
 read-only cache, a file replaced while held open) on this machine."""
 
+import ctypes as ct
 import os
 import subprocess
 import sys
@@ -11,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrir import db, db_cache, native
+from hrir import db, db_cache, native, shading_settings
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "native"))
@@ -22,6 +23,22 @@ pytestmark = pytest.mark.skipif(not native.AVAILABLE, reason=f"native library: {
 
 def test_the_bindings_structs_are_the_librarys():
     assert native.ext.layout_mismatches() == []
+
+
+def test_the_frames_shading_members_are_the_declared_ones_in_order():
+    """satf_frame's members from lobe_v on are hrir/shading_settings.py's
+    FRAME_FIELDS, doubles back to back to the struct's end: the floats
+    hrir.lighting.packed lays out in that order land where the library reads
+    them (the binding's struct is held to the library's above)."""
+    fields = native.ext.Frame._fields_
+    first = [name for name, _ in fields].index(shading_settings.FRAME_FIELDS[0][0])
+    shading = fields[first:]
+    assert all((kind._type_ if issubclass(kind, ct.Array) else kind) is ct.c_double for _, kind in shading)
+    assert [(name, ct.sizeof(kind) // ct.sizeof(ct.c_double)) for name, kind in shading] == list(
+        shading_settings.FRAME_FIELDS
+    )
+    start = getattr(native.ext.Frame, shading[0][0]).offset
+    assert ct.sizeof(native.ext.Frame) - start == ct.sizeof(ct.c_double) * len(shading_settings.PACKED)
 
 
 def test_every_entry_point_the_binding_calls_is_exported_and_nothing_else():

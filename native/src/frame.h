@@ -37,6 +37,8 @@ typedef struct satf_frame {
     int samples;         /* sub-samples per pixel side, 1..8 */
     int two_sided;       /* 1: back faces too */
     int threads;         /* 0: one a core */
+    /* the shading settings, declared with their units and ranges in hrir/shading_settings.py (PACKED,
+     * in this order: tests/test_platform.py holds the two together) */
     double lobe_v[4];    /* the fibre's longitudinal variances v_R, v_TT, v_TRT, v_res (hrir.fibre) */
     double offset;       /* the cuticle tilt, radians (the node's Offset) */
     double tint[3];      /* the powers > 0 each channel raises the maps' shares to (hrir.lighting.share_tint) */

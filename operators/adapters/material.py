@@ -23,6 +23,8 @@ import bpy
 import numpy as np
 
 from ...hrir import fibre as hrir_fibre
+from ...hrir import lighting as hrir_lighting
+from ...hrir import shading_settings
 from ...hrir import world as hrir_world
 from ...hrir.effects import MAX_LIGHTS
 from ...hrir.lighting import Appearance
@@ -33,7 +35,10 @@ ANGLES_GROUP = "SATF Fibre Angles"
 LOBES_GROUP = "SATF Fibre Lobes"
 M_GROUP = "SATF Fibre M"
 # the Value nodes set_appearance writes: the fibre's lobe variances and offset, the shares' powers
-APPEARANCE = ("v_R", "v_TT", "v_TRT", "v_res", "offset", "tint_r", "tint_g", "tint_b")
+# (declared in hrir/shading_settings.py, in the native frame's order)
+APPEARANCE = shading_settings.NODES
+_FIBRE = tuple(p.name for p in shading_settings.PACKED if p.field in ("lobe_v", "offset"))  # the lobes group's
+_TINT = tuple(p.name for p in shading_settings.PACKED if p.field == "tint")  # combined into one vector
 # the shading model's version in the material (1: the paper's Kajiya-Kay; 2: re scaled by
 # the records' mean; 3: re the share lit; 4: the share per channel): a material of another
 # version is remade; 5: the maps sampled bilinearly by hand, without mipmaps
@@ -315,7 +320,7 @@ def shade_group():
     tree = bpy.data.node_groups.get(LOBES_GROUP)
     if tree is not None:
         return tree
-    ins = [("Sin I", _F), ("Sin O", _F), ("Spread", _F), *((f, _F) for f in APPEARANCE[:5])]
+    ins = [("Sin I", _F), ("Sin O", _F), ("Spread", _F), *((f, _F) for f in _FIBRE)]
     ins += [("R", "NodeSocketColor"), ("R Alpha", _F), ("TT", "NodeSocketColor"), ("TRT", "NodeSocketColor")]
     tree, g, inp = _new_group(LOBES_GROUP, ins, [("Colour", "NodeSocketColor")])
     g.next_column()
@@ -588,12 +593,13 @@ def shape_of(mat) -> tuple[int, int, bool, int]:
 
 def fibre_values(look: Appearance) -> dict:
     """The Value nodes' values: the fibre's lobe variances, its cuticle offset
-    and the shares' per-channel powers (hrir.lighting.packed's order). The
-    powers are hrir.lighting.share_tint's for shells with radii, which a
-    Blender groom's always have (operators/adapters/curves.py gives curves without a
-    radius attribute Cycles' default)."""
-    values = [*look.fibre.lobe_variances, float(look.fibre.offset), *(float(p) for p in look.depth_tint())]
-    return dict(zip(APPEARANCE, values, strict=True))
+    and the shares' per-channel powers (hrir.lighting.shading_values, by the
+    nodes' declared names). The powers are hrir.lighting.share_tint's for
+    shells with radii, which a Blender groom's always have
+    (operators/adapters/curves.py gives curves without a radius attribute
+    Cycles' default)."""
+    values = hrir_lighting.shading_values(look, tint=look.depth_tint())
+    return {name: values[name] for name in APPEARANCE}
 
 
 def fill_fibre_image(image, look: Appearance) -> bool:
@@ -660,7 +666,7 @@ def _light_term(g, key, slot, image, inputs, settings, reflectance, shadow):
         )
     lobes = g.node("ShaderNodeGroup", node_tree=shade_group(), label=f"fibre {slot}")
     links = {"Sin I": angles.outputs["Sin I"], "Sin O": angles.outputs["Sin O"], "Spread": inputs["Spread"]}
-    links.update({f: settings[f] for f in APPEARANCE[:5]})
+    links.update({f: settings[f] for f in _FIBRE})
     links.update({"R": tiles["R"][0], "R Alpha": tiles["R"][1], "TT": tiles["TT"][0], "TRT": tiles["TRT"][0]})
     for socket, source in links.items():
         g.tree.links.new(source, lobes.inputs[socket])
@@ -769,7 +775,7 @@ def _shading_inputs(g, look: Appearance):
         node.outputs[0].default_value = value
         settings[field] = node.outputs[0]
     tint = g.node("ShaderNodeCombineXYZ")
-    for k, channel in enumerate(("tint_r", "tint_g", "tint_b")):
+    for k, channel in enumerate(_TINT):
         g.tree.links.new(settings[channel], tint.inputs[k])
     settings["tint"] = tint.outputs[0]
     see = g.node("ShaderNodeValue", label="see_through", name="see_through")

@@ -13,7 +13,7 @@ import bpy
 import numpy as np
 
 from ...hrir import db as hrir_db
-from ...hrir import effects, satf
+from ...hrir import effects, satf, shading_settings
 from ...hrir import shells as hrir_shells
 from ...hrir.effects import MAX_LIGHTS
 from ...hrir.shells import Shells
@@ -315,9 +315,7 @@ def _maps_key(camera, plan: effects.Plan, look, occluders, lod: bool, coarse: bo
         scene_read.view_key(camera, plan.lights),
         plan.shadow,
         plan.through,
-        look.kappa,
-        look.k_shadow,
-        look.shadow_form,
+        *(getattr(look, s.name) for s in shading_settings.SETTINGS),  # κ, k_shadow, the shadow form
         plan.occluded,
         occluders.key() if plan.occluded or plan.world is not None else b"",
         plan.world.key() if plan.world is not None else b"",  # its shadows are in the maps
