@@ -86,18 +86,25 @@ def plan(
     eye=None,
     world=None,
     occluders: int = 0,
+    own_depth: bool = False,
 ) -> Plan:
     """Decide what runs. `animated` says which of "camera", "lights", "hair" move
     over the frame range (absent: nothing moves); `eye` is the camera position
     (for which lights are behind the hair); `world` an hrir.world.World (None:
-    none); `occluders` how many triangles of other objects cast shadows. Each
+    none); `occluders` how many triangles of other objects cast shadows;
+    `own_depth` whether the shells know their strands' optical depth (then a
+    cluster can shade itself in its global shadows, hrir.global_shadow). Each
     decision is one step below, in the order the panel lists them."""
     look = look or Appearance()
     toggles = toggles or Toggles()
     decisions = []
     used = _lights_used(lights, hair_centre, hair_radius, toggles, decisions)
     lit_by_world = _world_lights(world, toggles, decisions)
-    shadow = _self_shadow(used, lit_by_world, look, toggles, decisions)
+    later = []  # the global shadows' decisions, listed after the maps' own
+    through = _global_shadows(used, look, toggles, eye, hair_centre, later)
+    world_through = lit_by_world and _world_through(look, toggles, later)
+    own = own_depth and _all_through(used, through, lit_by_world, world_through)
+    shadow = _self_shadow(used, lit_by_world, look, toggles, decisions, own)
     moving = sorted(k for k, v in (animated or {}).items() if v)
     why = (
         f"{', '.join(moving)} move(s) over the frame range"
@@ -105,8 +112,7 @@ def plan(
         else "camera, lights and hair are static: maps made once"
     )
     decisions.append(Decision("maps every frame", bool(moving), why))
-    through = _global_shadows(used, look, toggles, eye, hair_centre, decisions)
-    world_through = lit_by_world and _world_through(look, toggles, decisions)
+    decisions.extend(later)
     occluded = _occluded(used, occluders, hair_centre, hair_radius, decisions)
     adjusted = dataclasses.replace(look, k_shadow=look.k_shadow if shadow else 0.0)
     return Plan(
@@ -158,9 +164,19 @@ def _world_lights(world, toggles: Toggles, decisions: list) -> bool:
     return True
 
 
-def _self_shadow(used, lit_by_world: bool, look: Appearance, toggles: Toggles, decisions: list) -> bool:
+def _all_through(used, through: set, lit_by_world: bool, world_through: bool) -> bool:
+    """Whether every shadow-casting light, and the world where it lights the hair,
+    goes through the global shadows (and at least one does)."""
+    casting = {n for n, li in enumerate(used) if li.shadow}
+    return (casting <= through) and (world_through or not lit_by_world) and bool(casting or world_through)
+
+
+def _self_shadow(used, lit_by_world: bool, look: Appearance, toggles: Toggles, decisions: list, own=False) -> bool:
     """Whether eq. 12's self-shadow map is made: a simulated light casts shadows
-    (the world's light is shadowed by the layers as a casting lamp's is)."""
+    (the world's light is shadowed by the layers as a casting lamp's is), and
+    not every one of them has its clusters shade themselves in its global
+    shadow (`own`: hrir.global_shadow's own section depth, which is eq. 12's
+    job done for each light's direction)."""
     casting = [repr(li.name) for li in used if li.shadow]
     if lit_by_world:
         casting.append("the world's light")
@@ -172,6 +188,8 @@ def _self_shadow(used, lit_by_world: bool, look: Appearance, toggles: Toggles, d
         shadow, why = False, "k_shadow is 0"
     elif not casting:
         shadow, why = False, "no simulated light casts shadows"
+    elif own:
+        shadow, why = False, "each cluster shades itself toward each light in its global shadow (the strands' radii)"
     else:
         shadow, why = True, f"cast by {', '.join(casting)}"
     decisions.append(Decision("self-shadow map", shadow, why))

@@ -142,6 +142,34 @@ def own_depth(points, mass, per: int, origin, basis, half: float, h: float, n: i
     return (weight * above[at]).sum(0)
 
 
+# _SHARED: where eq. 12 does not run (effects.plan: every shadow-casting light and the world go
+# through the global shadows), the grid keeps every cluster, a sector's own too, and the light's
+# ray is read from the end of the stretch it shares with the eye's: a fragment is drawn only where
+# the eye's ray reaches it, through the layers' α, and where the two rays run through the same
+# cells the light's finds the way the eye's found. Two rays from one point at the angle ψ (< 90°)
+# are d = s sin ψ apart a distance s along the light's, and two points d apart along one axis
+# share a cell of side h with the chance 1 − d / h, so the stretch shared is ∫ (1 − s sin ψ / h) ds
+# = h / (2 sin ψ); at ψ ≥ 90° the eye's ray leaves the other way and d = s, h / 2. The grid's read
+# already leaves each point's own cell out (grid_depth: half a cell on average), so what is skipped
+# beyond it is h / 2 (1 / sin ψ − 1) in front, none behind, the same at 90° [measured on the TressFX
+# ponytail against the strands themselves, 1 500 points on strands, the rays intersected with every
+# strand's cylinders: of the points the eye sees, a sun 31° from the eye lights 0.61, behind the
+# hair 0.13; the own cluster left out (eq. 12 not counted) gave 0.42 / 0.19, every cluster kept
+# and this stretch skipped 0.57 / 0.15. In EEVEE, black hair (bench colour's suns) ÷ Cycles' single
+# scattering: 0.71 / 1.30 with the own cluster left out and eq. 12, 0.96 / 0.99 so].
+
+
+def shared_stretch(towards: np.ndarray, view: np.ndarray, cell: float, reach: float) -> np.ndarray:
+    """The length of the ray toward the light (unit `towards`) that the ray toward
+    the eye (unit `view`, ... x 3) shares at each point through cells of side
+    `cell`, beyond the half cell the grid's read leaves out already:
+    cell / 2 (1 / sin ψ − 1) where ψ < 90°, at most `reach`; 0 elsewhere (_SHARED)."""
+    cos = np.einsum("...i,i->...", view, towards)
+    sin = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
+    ahead = 0.5 * cell * (1.0 / np.maximum(sin, 1e-12) - 1.0)
+    return np.where(cos > 0.0, np.clip(ahead, 0.0, reach), 0.0)
+
+
 class GlobalShadow:
     """The sectors' extinction masses (static while the hair is), and per light
     the transmittance toward it at every sector."""
@@ -162,7 +190,11 @@ class GlobalShadow:
         self.mass = sector_masses(shells, db_params).ravel()
         self.shape = self.axes.centres.shape[:-1]
         self.own_out = shells.optical_depth is not None  # a cluster's shadow on itself is eq. 12's (_OWN_OUT)
+        # eq. 12 off: every cluster kept, the stretch shared with the eye's ray skipped (_SHARED;
+        # MapBuilder.update_planned sets it)
+        self.shared = False
         self._kept = {}  # (direction, k_shadow) -> transmittance, oldest first
+        self._grids = {}  # direction -> (basis, the optical depth above every cell), oldest first
 
     def optical_depth(self, light: Light, native: bool | None = None) -> np.ndarray:
         """τ toward `light` at every sector centre (C x L x S x U). `native` False
@@ -180,12 +212,57 @@ class GlobalShadow:
             tau = np.maximum(tau - own_depth(self.centres, self.mass, per, self.centre, basis, self.half, h, n), 0.0)
         return tau.reshape(self.shape)
 
-    def transmittance(self, light: Light, k_shadow: float, keep: bool = True) -> np.ndarray:
+    def _basis(self, light: Light):
+        """The light-aligned grid's axes (columns u, v, w; w toward the light), its cell and its size."""
+        w = self._towards(light)
+        u = np.cross(w, np.eye(3)[np.argmin(np.abs(w))])
+        u /= np.linalg.norm(u)
+        return np.stack([u, np.cross(w, u), w], axis=1), 2 * self.half / (self.cells - 1), self.cells
+
+    def _grid_coords(self, points: np.ndarray, basis: np.ndarray, h: float) -> np.ndarray:
+        d = points - self.centre  # the products summed one axis after another, as grid_depth does
+        g = d[:, 0:1] * basis[0] + d[:, 1:2] * basis[1]
+        g += d[:, 2:3] * basis[2]
+        g += self.half
+        g /= h
+        return g
+
+    def _above(self, light: Light):
+        """(basis, h, n, τ above every cell toward the light, less the cell's own): every
+        cluster's masses splatted once a direction and kept for the last KEEP (_SHARED)."""
+        key = tuple(np.round(self._towards(light), 12).tolist())
+        got = self._grids.pop(key, None)
+        if got is None:
+            basis, h, n = self._basis(light)
+            index, weight = _corners(self._grid_coords(self.centres, basis, h), n)
+            kappa = np.bincount(index.ravel(), (weight * self.mass).ravel(), n**3).reshape(n, n, n) / h**3
+            above = (np.cumsum(kappa[:, :, ::-1], axis=2)[:, :, ::-1] - kappa).ravel() * h
+            got = (basis, h, n, above)
+        self._grids[key] = got
+        while len(self._grids) > KEEP:
+            self._grids.pop(next(iter(self._grids)))
+        return got
+
+    def seen_depth(self, light: Light, view=None) -> np.ndarray:
+        """τ toward `light` at every sector (C x L x S x U) through every cluster,
+        read where the ray leaves the stretch it shares with the ray toward the eye
+        (`view`: unit directions, C x L x S x U x 3; None: at the centres) (_SHARED)."""
+        basis, h, n, above = self._above(light)
+        points = self.centres
+        if view is not None:
+            w = basis[:, 2]
+            points = points + shared_stretch(w, np.reshape(view, (-1, 3)), h, 2 * self.half)[:, None] * w
+        index, weight = _corners(self._grid_coords(points, basis, h), n)
+        return np.maximum((weight * above[index]).sum(0), 0.0).reshape(self.shape)
+
+    def transmittance(self, light: Light, k_shadow: float, keep: bool = True, view=None) -> np.ndarray:
         """exp(−k_shadow τ) toward `light` at every sector centre (C x L x S x U),
         read-only: kept for the last KEEP directions and k_shadow, so an update
         for a new view (an orbit, the viewport) does not splat the same light
         again; `keep` False for a one-off (the world's directions, whose sum is
         kept instead), which then pushes no lamp's out."""
+        if self.shared:  # every cluster, the stretch shared with the eye's ray skipped (found each view)
+            return np.exp(-k_shadow * self.seen_depth(light, view))
         key = (tuple(np.round(self._towards(light), 12).tolist()), float(k_shadow))  # to 1e-12: the same ray
         kept = self._kept.get(key)
         if kept is None:
@@ -202,6 +279,7 @@ class GlobalShadow:
     def forget(self) -> None:
         """Drop the kept transmittances: the next one is splatted again (what a new light costs)."""
         self._kept.clear()
+        self._grids.clear()
 
     def _towards(self, light: Light) -> np.ndarray:
         """The unit direction the light's grid is aligned with: a sun's, else from the hair's centre to the light."""

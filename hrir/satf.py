@@ -230,6 +230,10 @@ class MapBuilder:
         the tests."""
         if through is None and (plan.through or plan.world_through):
             through = self.global_shadow
+        if through is not None:
+            # eq. 12 off: every cluster in the grid, the stretch shared with the eye's ray skipped
+            # (hrir.global_shadow._SHARED)
+            through.shared = bool(through.own_out and not plan.shadow)
         settings = _planned_settings(plan, through, occluders)
         settings["through_k"] = self.through_k(plan.appearance)
         views = {"into": into, "cull": cull, "lod": lod, "coarser": coarser, "shown": shown}
@@ -259,7 +263,8 @@ class MapBuilder:
         (hrir.world.directions), the hair's global shadow and the occluders'.
         Kept while the world, the hair, the occluders and k_shadow are the same
         (a camera move does not change it)."""
-        key = (world.key(), id(through), occluders.key() if occluders is not None else b"", float(k_shadow))
+        shared = getattr(through, "shared", False)
+        key = (world.key(), id(through), shared, occluders.key() if occluders is not None else b"", float(k_shadow))
         if self._world_lit is not None and self._world_lit[0] == key:
             return self._world_lit[1]
         dirs, weights = hrir_world.directions(world)
@@ -399,8 +404,11 @@ class MapBuilder:
         k_through = k_shadow if through_k is None else through_k
         if not (np.isfinite(k_through) and k_through >= 0):
             raise ValueError(f"through_k = {through_k} must be a finite value >= 0")
+        view = None
+        if through is not None and getattr(through, "shared", False):
+            view = camera.to_eye(self.axes.centres)  # the stretch of each light's ray the eye's shares
         shares = [
-            self._share(n, light, k_through, through, through_lights, occluders, occluded_lights)
+            self._share(n, light, k_through, through, through_lights, occluders, occluded_lights, view)
             for n, light in enumerate(lights)
         ]
         world_lit = None
@@ -446,12 +454,13 @@ class MapBuilder:
             levels = np.minimum(levels.astype(np.int64) + coarser, LEVELS - 1).astype(np.uint8)
         return levels if shown is None else np.maximum(levels, shown)
 
-    def _share(self, n, light, k_shadow, through, through_lights, occluders, occluded_lights):
-        """The share of light n past the hair (global shadows) and the other
-        objects at every sector (flat), or None where nothing shadows it."""
+    def _share(self, n, light, k_shadow, through, through_lights, occluders, occluded_lights, view=None):
+        """The share of light n past the hair (global shadows; `view` the unit
+        directions from the sectors to the eye) and the other objects at every
+        sector (flat), or None where nothing shadows it."""
         lit = None
         if through is not None and n in through_lights:
-            lit = through.transmittance(light, k_shadow).ravel()
+            lit = through.transmittance(light, k_shadow, view=view).ravel()
         if occluders is not None and n in occluded_lights:
             seen = self.occlusion(light, occluders)
             lit = seen if lit is None else lit * seen

@@ -111,3 +111,21 @@ def test_other_objects_shadows_are_planned_for_casting_lights_outside_the_hair()
     assert "shadows of other objects from 'Inside': off (it is inside the hair's bounds" in plan.report()
     plan = effects.plan([sun], np.zeros(3), 1.0)
     assert plan.occluded == frozenset() and "off (no other object casts shadows)" in plan.report()
+
+
+def test_with_the_strands_radii_each_cluster_shades_itself_in_its_global_shadows_and_eq_12_goes():
+    """The strands' own depth (own_depth) puts each cluster back into its global
+    shadows (hrir.global_shadow): eq. 12 is not made where every casting light and
+    the world go through them, and is where one does not (global shadows off)."""
+    from hrir import world
+
+    key, eye = Light("SUN", direction=[0.0, 1.0, 0.0], name="Key"), [0.0, -10.0, 0.0]
+    sky = world.from_colour((0.2, 0.3, 0.5))
+    own = effects.plan([key], CENTRE, RADIUS, eye=eye, world=sky, own_depth=True)
+    assert own.through == frozenset({0}) and own.world_through and not own.shadow
+    assert "shades itself" in decided(own, "self-shadow map").reason
+    assert effects.plan([key], CENTRE, RADIUS, eye=eye, world=sky).shadow  # without radii: eq. 12 as before
+    off = effects.Toggles(global_shadows="off")
+    assert effects.plan([key], CENTRE, RADIUS, eye=eye, toggles=off, own_depth=True).shadow
+    front_only = effects.Toggles(see_through=False)  # a front light's global shadow is not made: eq. 12 stays
+    assert effects.plan([key], CENTRE, RADIUS, eye=eye, toggles=front_only, own_depth=True).shadow

@@ -162,3 +162,35 @@ def test_a_sectors_own_cluster_is_left_out_of_its_global_shadow():
         shadow.own_out
         and not gs.GlobalShadow(dataclasses.replace(out, optical_depth=None), hrir_db.PRESETS["draft"]).own_out
     )
+
+
+def test_the_stretch_the_eyes_ray_shares_is_half_a_cell_over_sin_psi_in_front_less_the_cells_own():
+    w = np.array([0.0, 0.0, 1.0])
+    views = np.array([[np.sin(a), 0.0, np.cos(a)] for a in np.radians([0.0, 10.0, 30.0, 89.0, 90.0, 120.0, 180.0])])
+    got = global_shadow.shared_stretch(w, views, 2.0, 50.0)
+    want = [50.0, *(1.0 / np.sin(np.radians([10.0, 30.0, 89.0])) - 1.0), 0, 0, 0]  # half a cell = 1: left out already
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    assert np.all(np.isfinite(got))
+
+
+def test_where_eq_12_does_not_run_every_cluster_shades_and_the_eyes_stretch_is_skipped():
+    """shared: the grid keeps each sector's own cluster (τ ≥ the left-out one's), the
+    eye behind the sector (ψ ≥ 90°) reads it at the centre, the eye beside the
+    light reads it further on (less), and the transmittance is exp(−k τ) of it."""
+    g = synthetic.scalp_groom(400, 12, seed=1, radius=4e-4)
+    out = shells.build(cluster.build(g, clusters=8))
+    shadow = global_shadow.GlobalShadow(out, hrir_db.PRESETS["draft"])
+    sun = Light("SUN", direction=[0.3, 0.5, -1.0])
+    left_out = shadow.optical_depth(sun)
+    w = shadow._towards(sun)
+    behind = np.broadcast_to(-w, (*shadow.shape, 3))
+    beside = np.broadcast_to(w + 0.2 * np.cross(w, [1.0, 0.0, 0.0]), (*shadow.shape, 3))
+    beside = beside / np.linalg.norm(beside, axis=-1, keepdims=True)
+    at_centre = shadow.seen_depth(sun)
+    np.testing.assert_array_equal(shadow.seen_depth(sun, behind), at_centre)
+    assert np.all(at_centre >= left_out - 1e-9) and at_centre.sum() > left_out.sum()
+    skipped = shadow.seen_depth(sun, beside)
+    assert np.all(np.isfinite(skipped)) and skipped.sum() < 0.9 * at_centre.sum()
+    shadow.shared = True
+    np.testing.assert_allclose(shadow.transmittance(sun, 0.5, view=beside), np.exp(-0.5 * skipped), rtol=1e-12)
+    np.testing.assert_allclose(shadow.transmittance(sun, 0.5), np.exp(-0.5 * at_centre), rtol=1e-12)

@@ -384,7 +384,9 @@ def test_the_panels_draw_for_a_groom_with_shells(addon):
     assert any(t.startswith("Build: about") for t in layout.labels) and "satf.build_database" in layout.props
     assert "satf.build_clusters" in layout.props and "kappa" in layout.props
     assert any(t.startswith("Shaded as ") for t in layout.labels)
-    assert any(t.startswith("self-shadow map: on") for t in layout.labels)
+    # the planner's decisions: with the strands' radii each cluster shades itself in its global shadows
+    assert any(t.startswith("self-shadow map: off (each cluster shades itself") for t in layout.labels)
+    assert any(t.startswith("global shadow of ") for t in layout.labels)
     # the cost of the settings, before a build: the HSVs its shells have, and the last update's time
     hsvs = addon.operators.live.session.state_of(obj).shells.hsv_count
     assert f"{hsvs:,} HSVs" in next(t for t in layout.labels if "MiB a map" in t)

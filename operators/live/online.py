@@ -275,8 +275,9 @@ def _pending(scene, source, force: bool, occluders, coarse: bool, depsgraph) -> 
     moving = animated(scene, source)
     if occluders is None:
         occluders = scene_occluders(scene, depsgraph=depsgraph)
+    own = state.shells.optical_depth is not None  # the strands' radii: clusters shade themselves (effects.plan)
     plan = effects.plan(
-        lights, state.centre, state.radius, look, toggles, moving, camera.position, world, len(occluders)
+        lights, state.centre, state.radius, look, toggles, moving, camera.position, world, len(occluders), own
     )
     state.plan = plan
     mat = bpy.data.materials.get(material_name(s.groom_key))
