@@ -193,7 +193,7 @@ class GlobalShadow:
         # eq. 12 off: every cluster kept, the stretch shared with the eye's ray skipped (_SHARED;
         # MapBuilder.update_planned sets it)
         self.shared = False
-        self._kept = {}  # (direction, k_shadow) -> transmittance, oldest first
+        self._kept = {}  # (direction, k_shadow, shared) -> transmittance, oldest first
         self._grids = {}  # direction -> (basis, the optical depth above every cell), oldest first
 
     def optical_depth(self, light: Light, native: bool | None = None) -> np.ndarray:
@@ -261,12 +261,12 @@ class GlobalShadow:
         for a new view (an orbit, the viewport) does not splat the same light
         again; `keep` False for a one-off (the world's directions, whose sum is
         kept instead), which then pushes no lamp's out."""
-        if self.shared:  # every cluster, the stretch shared with the eye's ray skipped (found each view)
+        if self.shared and view is not None:  # the stretch shared with the eye's ray skipped: found each view
             return np.exp(-k_shadow * self.seen_depth(light, view))
-        key = (tuple(np.round(self._towards(light), 12).tolist()), float(k_shadow))  # to 1e-12: the same ray
+        key = (tuple(np.round(self._towards(light), 12).tolist()), float(k_shadow), self.shared)  # to 1e-12
         kept = self._kept.get(key)
         if kept is None:
-            kept = np.exp(-k_shadow * self.optical_depth(light))
+            kept = np.exp(-k_shadow * (self.seen_depth(light) if self.shared else self.optical_depth(light)))
             kept.setflags(write=False)
         if not keep:
             return kept

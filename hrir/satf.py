@@ -405,8 +405,10 @@ class MapBuilder:
         if not (np.isfinite(k_through) and k_through >= 0):
             raise ValueError(f"through_k = {through_k} must be a finite value >= 0")
         view = None
-        if through is not None and getattr(through, "shared", False):
-            view = camera.to_eye(self.axes.centres)  # the stretch of each light's ray the eye's shares
+        if through is not None and getattr(through, "shared", False) and not coarser:
+            # the stretch of each light's ray the eye's shares (a moving view's coarse maps take the
+            # centres' kept transmittance: ~31 ms a light at 307 K sectors spared while it moves)
+            view = camera.to_eye(self.axes.centres)
         shares = [
             self._share(n, light, k_through, through, through_lights, occluders, occluded_lights, view)
             for n, light in enumerate(lights)
