@@ -87,17 +87,37 @@ def grid_depth(points, mass, origin, basis, half: float, h: float, n: int, nativ
         out = np.empty(len(points))
         hrir_native.shadow_depth(points, mass, origin, basis, half, h, h**3, n, out)
         return out
-    d = points - origin  # the products summed one axis after another, as the native code does
+    index, weight, above = depth_above(grid_coords(points, origin, basis, half, h), mass, n, h)
+    return np.maximum((weight * above[index]).sum(0), 0.0)
+
+
+def light_basis(towards: np.ndarray) -> np.ndarray:
+    """A light-aligned grid's axes as columns u, v, w (w the unit direction toward the light)."""
+    u = np.cross(towards, np.eye(3)[np.argmin(np.abs(towards))])
+    u /= np.linalg.norm(u)
+    return np.stack([u, np.cross(towards, u), towards], axis=1)
+
+
+def grid_coords(points, origin, basis, half: float, h: float) -> np.ndarray:
+    """Points (M x 3) in grid cells, ((p − origin) · basis + half) / h, the
+    products summed one axis after another, as the native code does."""
+    d = points - origin
     g = d[:, 0:1] * basis[0] + d[:, 1:2] * basis[1]
     g += d[:, 2:3] * basis[2]
     g += half
     g /= h
+    return g
+
+
+def depth_above(g: np.ndarray, mass, n: int, h: float):
+    """The masses at grid points g splatted (trilinear) into the n³ grid: (their
+    corners' indices, weights, and the optical depth from the light (high w)
+    down to every cell, less the cell itself: its density is the layer's own α,
+    eq. 13 already has it)."""
     index, weight = _corners(g, n)
     kappa = np.bincount(index.ravel(), (weight * mass).ravel(), n**3).reshape(n, n, n) / h**3
-    # optical depth from the light (high w) down to each cell, less the cell
-    # itself (its density is the layer's own α: eq. 13 already has it)
     above = (np.cumsum(kappa[:, :, ::-1], axis=2)[:, :, ::-1] - kappa).ravel() * h
-    return np.maximum((weight * above[index]).sum(0), 0.0)
+    return index, weight, above
 
 
 # _OWN_OUT: a sector's global shadow leaves its own cluster out: eq. 12's layers and the
@@ -121,11 +141,7 @@ def own_depth(points, mass, per: int, origin, basis, half: float, h: float, n: i
     it covers (so grid_depth − own_depth is every other group's mass, exactly),
     the boxes padded to the largest and stacked: one bincount and one
     cumulative sum for all."""
-    d = points - origin
-    g = d[:, 0:1] * basis[0] + d[:, 1:2] * basis[1]
-    g += d[:, 2:3] * basis[2]
-    g += half
-    g /= h
+    g = grid_coords(points, origin, basis, half, h)
     _, weight = _corners(g, n)  # its corners' order: dx, then dy, then dz, as below
     base = np.minimum(np.clip(g, 0.0, n - 1.0).astype(np.int64), n - 2)  # _corners' base cell
     count = len(points) // per
@@ -200,10 +216,7 @@ class GlobalShadow:
         """τ toward `light` at every sector centre (C x L x S x U). `native` False
         runs the numpy path the native one (native/src/global_shadow.h, ~10x
         faster) is held to bit for bit (None: native where the library loaded)."""
-        w = self._towards(light)
-        u = np.cross(w, np.eye(3)[np.argmin(np.abs(w))])
-        u /= np.linalg.norm(u)
-        basis = np.stack([u, np.cross(w, u), w], axis=1)  # columns: u, v, w (w toward the light)
+        basis = light_basis(self._towards(light))  # columns: u, v, w (w toward the light)
         n = self.cells
         h = 2 * self.half / (n - 1)
         tau = grid_depth(self.centres, self.mass, self.centre, basis, self.half, h, n, native)
@@ -212,31 +225,15 @@ class GlobalShadow:
             tau = np.maximum(tau - own_depth(self.centres, self.mass, per, self.centre, basis, self.half, h, n), 0.0)
         return tau.reshape(self.shape)
 
-    def _basis(self, light: Light):
-        """The light-aligned grid's axes (columns u, v, w; w toward the light), its cell and its size."""
-        w = self._towards(light)
-        u = np.cross(w, np.eye(3)[np.argmin(np.abs(w))])
-        u /= np.linalg.norm(u)
-        return np.stack([u, np.cross(w, u), w], axis=1), 2 * self.half / (self.cells - 1), self.cells
-
-    def _grid_coords(self, points: np.ndarray, basis: np.ndarray, h: float) -> np.ndarray:
-        d = points - self.centre  # the products summed one axis after another, as grid_depth does
-        g = d[:, 0:1] * basis[0] + d[:, 1:2] * basis[1]
-        g += d[:, 2:3] * basis[2]
-        g += self.half
-        g /= h
-        return g
-
     def _above(self, light: Light):
         """(basis, h, n, τ above every cell toward the light, less the cell's own): every
         cluster's masses splatted once a direction and kept for the last KEEP (_SHARED)."""
         key = tuple(np.round(self._towards(light), 12).tolist())
         got = self._grids.pop(key, None)
         if got is None:
-            basis, h, n = self._basis(light)
-            index, weight = _corners(self._grid_coords(self.centres, basis, h), n)
-            kappa = np.bincount(index.ravel(), (weight * self.mass).ravel(), n**3).reshape(n, n, n) / h**3
-            above = (np.cumsum(kappa[:, :, ::-1], axis=2)[:, :, ::-1] - kappa).ravel() * h
+            basis, n = light_basis(self._towards(light)), self.cells
+            h = 2 * self.half / (n - 1)
+            _, _, above = depth_above(grid_coords(self.centres, self.centre, basis, self.half, h), self.mass, n, h)
             got = (basis, h, n, above)
         self._grids[key] = got
         while len(self._grids) > KEEP:
@@ -252,7 +249,7 @@ class GlobalShadow:
         if view is not None:
             w = basis[:, 2]
             points = points + shared_stretch(w, np.reshape(view, (-1, 3)), h, 2 * self.half)[:, None] * w
-        index, weight = _corners(self._grid_coords(points, basis, h), n)
+        index, weight = _corners(grid_coords(points, self.centre, basis, self.half, h), n)
         return np.maximum((weight * above[index]).sum(0), 0.0).reshape(self.shape)
 
     def transmittance(self, light: Light, k_shadow: float, keep: bool = True, view=None) -> np.ndarray:

@@ -230,9 +230,11 @@ def _texel_uv(g, column, row):
     )
 
 
-def _bilinear(g, image, column, row, fx, fy, name, rows=True):
-    """(RGB, alpha) of the slice image between texels (column, row) and the next
-    ones, by hand from Closest look-ups (`rows` False: along the columns only)."""
+def _bilinear(g, image, column, row, fx, fy, name, rows=True, texel_uv=_texel_uv):
+    """(RGB, alpha) of an image between texels (column, row) and the next ones,
+    by hand from Closest look-ups at their centres (`texel_uv`: a texel's UV;
+    the slice image's by default; `rows` False: along the columns only). Not
+    the Image node's Linear: EEVEE mipmaps it."""
     corners = [(0, 0), (1, 0), (0, 1), (1, 1)] if rows else [(0, 0), (1, 0)]
     got = []
     for dx, dy in corners:
@@ -240,7 +242,7 @@ def _bilinear(g, image, column, row, fx, fy, name, rows=True):
         r = g.math("ADD", row, float(dy)) if dy else row
         tex = g.node("ShaderNodeTexImage", image=image, interpolation="Closest", extension="EXTEND")
         tex.name = tex.label = f"{name} {dx}{dy}"
-        g.tree.links.new(_texel_uv(g, c, r), tex.inputs["Vector"])
+        g.tree.links.new(texel_uv(g, c, r), tex.inputs["Vector"])
         got.append((tex.outputs["Color"], tex.outputs["Alpha"]))
     colour = g.mix_vector(fx, got[0][0], got[1][0])
     alpha = g.mix_float(fx, got[0][1], got[1][1])
@@ -518,7 +520,7 @@ IMAGE_ROLES = ("reflectance", "opacity")  # the texture nodes' names, in the ord
 def image_nodes(mat, names) -> list:
     """(texture node, image name) of a groom material for its images `names`
     (reflectance, opacity): every look-up of each (`_image_node`'s four, named
-    the role and the role with a corner), or in node order for older
+    the role and a corner), or in node order for older
     materials; a material with one light has no reflectance node."""
     textures = [n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
     found = [
@@ -557,23 +559,20 @@ def _map_texels(g, uv, image):
 
 
 def _image_node(g, image, texels, role: str):
-    """A map image's four channels at the fragment, bilinear by hand from four
-    Closest look-ups at the texel centres around it (EXTEND clamps the edges as
-    hrir.composite.sample does). Not the Image node's Linear: EEVEE mipmaps it,
-    and a minified cluster's look-up then averaged its texels with the dead
-    texels and padding around them, whose reflectance is 0 (0.7 of the CPU
-    compositor's brightness on the TressFX ponytail at 128²; issue 29)."""
+    """A map image's four channels at the fragment, bilinear by hand (`_bilinear`,
+    EXTEND clamping the edges as hrir.composite.sample does). Not the Image
+    node's Linear: EEVEE mipmaps it, and a minified cluster's look-up then
+    averaged its texels with the dead texels and padding around them, whose
+    reflectance is 0 (0.7 of the CPU compositor's brightness on the TressFX
+    ponytail at 128²; issue 29)."""
     x0, y0, fx, fy, size = texels
-    got = []
-    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
-        u = g.math("DIVIDE", g.math("ADD", x0, dx + 0.5), size[0])
-        v = g.math("DIVIDE", g.math("ADD", y0, dy + 0.5), size[1])
-        name = role if not (dx or dy) else f"{role} {dx}{dy}"
-        tex = g.node("ShaderNodeTexImage", image=image, interpolation="Closest", extension="EXTEND", name=name)
-        g.tree.links.new(_combine(g, u, v), tex.inputs["Vector"])
-        got.append((tex.outputs["Color"], tex.outputs["Alpha"]))
-    colour = g.mix_vector(fy, g.mix_vector(fx, got[0][0], got[1][0]), g.mix_vector(fx, got[2][0], got[3][0]))
-    alpha = g.mix_float(fy, g.mix_float(fx, got[0][1], got[1][1]), g.mix_float(fx, got[2][1], got[3][1]))
+
+    def centre(g, column, row):  # a map texel's centre: ((x + ½) / W, (y + ½) / H)
+        return _combine(
+            g, g.math("DIVIDE", g.math("ADD", column, 0.5), size[0]), g.math("DIVIDE", g.math("ADD", row, 0.5), size[1])
+        )
+
+    colour, alpha = _bilinear(g, image, x0, y0, fx, fy, role, texel_uv=centre)
     split = g.node("ShaderNodeSeparateColor")
     g.tree.links.new(colour, split.inputs[0])
     return [split.outputs[i] for i in range(3)] + [alpha]
