@@ -13,6 +13,7 @@ import dataclasses
 
 import numpy as np
 
+from . import dual_scattering
 from .lighting import Appearance
 from .scene import Light
 
@@ -105,6 +106,7 @@ def plan(
     world_through = lit_by_world and _world_through(look, toggles, later)
     own = own_depth and _all_through(used, through, lit_by_world, world_through)
     shadow = _self_shadow(used, lit_by_world, look, toggles, decisions, own)
+    _scattering(used, lit_by_world, look, decisions)
     moving = sorted(k for k, v in (animated or {}).items() if v)
     why = (
         f"{', '.join(moving)} move(s) over the frame range"
@@ -169,6 +171,26 @@ def _all_through(used, through: set, lit_by_world: bool, world_through: bool) ->
     goes through the global shadows (and at least one does)."""
     casting = {n for n, li in enumerate(used) if li.shadow}
     return (casting <= through) and (world_through or not lit_by_world) and bool(casting or world_through)
+
+
+def _scattering(used, lit_by_world: bool, look: Appearance, decisions: list) -> None:
+    """The multiple scattering decision (hrir.dual_scattering), which the
+    appearance's slice carries: only said here, so that the panel and the log
+    tell what the shells shade with."""
+    if not used and not lit_by_world:
+        decisions.append(Decision("dual scattering", False, "no light is simulated"))
+    elif look.scattering != "dual":
+        decisions.append(Decision("dual scattering", False, "single scattering chosen"))
+    else:
+        share = dual_scattering.change(look.fibre_slice())
+        runs = share >= dual_scattering.NEGLIGIBLE
+        limit = f"{dual_scattering.NEGLIGIBLE:.0%}"
+        why = (
+            f"the strands' back-scatter between them adds {share:.1%} of their light"
+            if runs
+            else f"the strands' back-scatter between them adds {share:.2%} of their light, under {limit}"
+        )
+        decisions.append(Decision("dual scattering", runs, why))
 
 
 def _self_shadow(used, lit_by_world: bool, look: Appearance, toggles: Toggles, decisions: list, own=False) -> bool:

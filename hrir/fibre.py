@@ -341,19 +341,30 @@ class Slice:
         lb = self.lobes
         return lb[:, 0:1] + lb[:, 1:4] + lb[:, 4:7] + lb[:, 7:10]
 
-    @property
-    def forward_albedo(self) -> np.ndarray:
-        """ā_f (RGB): the share of light crossing a strand at θ = 0 that it
-        scatters into the forward half of the azimuths, |φ| > π/2 (Zinke et
-        al. 2008's forward scattering attenuation; HAIR_SHADING §6): the
-        R, TT and TRT terms integrated over those azimuths, the residual's
-        isotropic half."""
-        t = self.terms[0]  # |sinθ| = 0: light across the strand
+    def hemisphere_albedos(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ā_f, ā_b), each TABLE_THETA x 3 (RGB) at the θ rows: the share of
+        light crossing a strand that it scatters into the forward half of the
+        azimuths, |φ| > π/2, and into the backward half (Zinke et al. 2008's
+        forward and backward scattering attenuations; HAIR_SHADING §3.3): the
+        R, TT and TRT terms integrated over each half (trapezoids on the φ
+        nodes, the node at π/2 split between them), the residual's isotropic
+        half to each. ā_f + ā_b is the directional albedo."""
+        t = self.terms
         w = np.full(TABLE_PHI, math.pi / (TABLE_PHI - 1))
         w[[0, -1]] *= 0.5
-        w[np.arange(TABLE_PHI) < (TABLE_PHI - 1) / 2] = 0.0  # φ on its nodes, 0 to π: the back half out
-        lobe = 2.0 * (w @ t[:, :7])  # ∫ over both sides, |φ| in (π/2, π]
-        return lobe[0] + lobe[1:4] + lobe[4:7] + 0.5 * self.lobes[0, 7:10]
+        nodes = np.arange(TABLE_PHI) - (TABLE_PHI - 1) / 2
+        forward = np.where(nodes > 0, w, np.where(nodes == 0, 0.5 * w, 0.0))
+        halves = []
+        for half in (forward, w - forward):
+            lobe = 2.0 * np.einsum("tfk,f->tk", t[..., :7], half)  # ∫ over both sides of φ = 0
+            halves.append(lobe[:, 0:1] + lobe[:, 1:4] + lobe[:, 4:7] + 0.5 * self.lobes[:, 7:10])
+        return halves[0], halves[1]
+
+    @property
+    def forward_albedo(self) -> np.ndarray:
+        """ā_f (RGB) of light across the strand (θ = 0, hemisphere_albedos' first
+        row), what the global shadows pass on (hrir.satf.MapBuilder.through_k)."""
+        return self.hemisphere_albedos()[0][0]
 
     def packed(self) -> np.ndarray:
         """One float32 RGBA image, height 3·TABLE_THETA + 1, width TABLE_PHI,

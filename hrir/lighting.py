@@ -25,8 +25,8 @@ import math
 
 import numpy as np
 
+from . import dual_scattering, fibre_cache
 from . import fibre as hrir_fibre
-from . import fibre_cache
 from .shading_settings import BY_NAME, FRAME_FIELDS, PACKED, SETTINGS
 
 
@@ -40,6 +40,7 @@ class Appearance:
     k_shadow: float = BY_NAME["k_shadow"].default
     shadow_form: str = BY_NAME["shadow_form"].default  # "sum": eq. 12 clamped; "product": Π(1 − k α)
     kappa: float = BY_NAME["kappa"].default  # uniformity threshold of eq. 6
+    scattering: str = BY_NAME["scattering"].default  # "dual": hrir.dual_scattering's local term; "single"
 
     def __post_init__(self):
         """The declared settings' checks (hrir.shading_settings), then the fibre's."""
@@ -49,14 +50,27 @@ class Appearance:
         if problems:
             raise ValueError("; ".join(problems))
 
-    def slice(self) -> hrir_fibre.Slice:
-        """The fibre's slice of its table (baked once per (IOR, radial roughness), hrir.fibre_cache)."""
+    def fibre_slice(self) -> hrir_fibre.Slice:
+        """The fibre's own slice of its table, single scattering (baked once per
+        (IOR, radial roughness), hrir.fibre_cache)."""
         return fibre_cache.slice_of(self.fibre)
+
+    def slice(self) -> hrir_fibre.Slice:
+        """The slice every shading path samples: the fibre's own, with
+        hrir.dual_scattering's local term where `scattering` is "dual" and the
+        term matters (hrir.dual_scattering.matters)."""
+        piece = self.fibre_slice()
+        return dual_scattering.shading_slice(piece) if self.scattering == "dual" else piece
+
+    def local_scattering(self) -> bool:
+        """Whether slice() holds the local term (the planner's decision, hrir.effects)."""
+        return self.scattering == "dual" and dual_scattering.matters(self.fibre_slice())
 
     def forward_k(self) -> float:
         """k = 1 − ā_f (luminance): the share of the light that a strand it
-        crosses does not pass on forward (hrir.fibre.Slice.forward_albedo)."""
-        return float(1.0 - np.clip(self.slice().forward_albedo, 0.0, 1.0) @ LUMINANCE)
+        crosses does not pass on forward (hrir.fibre.Slice.forward_albedo, the
+        fibre's own)."""
+        return float(1.0 - np.clip(self.fibre_slice().forward_albedo, 0.0, 1.0) @ LUMINANCE)
 
     def depth_tint(self) -> np.ndarray:
         """(p_R, p_G, p_B): the powers each channel raises a map's share of the
@@ -70,7 +84,7 @@ class Appearance:
         object's shadow, 0 or 1, stays itself under any power > 0 (k_c is kept
         above 1e-6 for that). Ones where the strands pass on nothing of the
         light or nearly all of it (k below 1e-6)."""
-        k = np.maximum(1.0 - np.clip(self.slice().forward_albedo, 0.0, 1.0), 1e-6)
+        k = np.maximum(1.0 - np.clip(self.fibre_slice().forward_albedo, 0.0, 1.0), 1e-6)
         k_lum = self.forward_k()
         return k / k_lum if k_lum > 1e-6 else np.ones(3)
 

@@ -906,7 +906,7 @@ def _source(source) -> tuple[int, tuple]:
 def _planned_settings(plan, through, occluders=None) -> dict:
     look = plan.appearance
     return {
-        **{s.name: getattr(look, s.name) for s in SETTINGS},  # MapBuilder.update's names
+        **{s.name: getattr(look, s.name) for s in SETTINGS if s.maps},  # MapBuilder.update's names
         "shadow": plan.shadow,
         "through": through,
         "through_lights": plan.through,

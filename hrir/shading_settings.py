@@ -6,7 +6,8 @@ Two kinds:
   name, label, default, range, unit, description and, for a menu, its choices.
   Appearance takes its defaults and checks from them, panels/properties.py its
   sliders and menus, the maps' key (operators/live/online.py) and
-  hrir.satf.MapBuilder.update's defaults their names; each remakes the maps.
+  hrir.satf.MapBuilder.update's defaults their names; each marked `maps`
+  remakes the maps, the others the material's fibre image alone.
 - PACKED, the floats of the native frame's shading settings (native/src/frame.h,
   `satf_frame` from `lobe_v` on), in that struct's order: hrir.lighting.packed
   fills them in this order, the groom material's Value nodes are the ones
@@ -38,6 +39,7 @@ class Setting:
     soft_max: float | None = None  # where the slider stops; typed values may pass it
     unit: str = ""  # "" for a plain number
     choices: tuple[tuple[str, str, str], ...] = ()
+    maps: bool = True  # whether the maps depend on it (MapBuilder.update takes it); else the material alone
 
     def problem(self, value) -> str | None:
         """Why `value` is refused (the message names the setting), or None."""
@@ -77,6 +79,22 @@ SETTINGS = (
         0.05,
         minimum=0.0,
         soft_max=1.0,
+    ),
+    Setting(
+        "scattering",
+        "Scattering",
+        "Which light between the strands the shells shade with (hrir.dual_scattering)",
+        "dual",
+        choices=(
+            (
+                "dual",
+                "Dual Scattering",
+                "Each strand's own scattering and the light its neighbours scatter back (Zinke et al. 2008's "
+                "local term), where it changes the hair's light by 1 % or more",
+            ),
+            ("single", "Single Scattering", "Each strand's own scattering only (what Cycles gives with no bounces)"),
+        ),
+        maps=False,
     ),
 )
 BY_NAME = {s.name: s for s in SETTINGS}

@@ -26,6 +26,14 @@ def _maps_changed(settings, context):
     online.appearance_changed(settings.id_data, maps=True)
 
 
+def _shading_changed(settings, context):
+    """A setting the maps do not depend on (hrir.shading_settings.Setting.maps):
+    re-planned, the material written."""
+    from ..operators.live import online
+
+    online.appearance_changed(settings.id_data)
+
+
 def _casting_changed(settings, context):
     """Hair Casts Shadows toggled: the curves' stand-in visibility follows at once."""
     from ..operators.adapters import visibility
@@ -38,10 +46,11 @@ def _casting_changed(settings, context):
 
 def _setting(name: str):
     """The slider or menu of a declared shading setting (hrir/shading_settings.py):
-    its label, description, default, range and unit from there; each remakes
-    the maps, whose key holds them all (operators/live/online.py)."""
+    its label, description, default, range and unit from there; each marked
+    `maps` remakes the maps, whose key holds them all (operators/live/online.py)."""
     s = shading_settings.BY_NAME[name]
-    common = {"name": s.label, "description": s.description, "default": s.default, "update": _maps_changed}
+    update = _maps_changed if s.maps else _shading_changed
+    common = {"name": s.label, "description": s.description, "default": s.default, "update": update}
     if s.choices:
         return EnumProperty(items=list(s.choices), **common)
     unit = {"": "NONE"}[s.unit]  # Blender's unit for the declared one
@@ -196,6 +205,7 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     k_shadow: _setting("k_shadow")
     shadow_form: _setting("shadow_form")
     kappa: _setting("kappa")
+    scattering: _setting("scattering")
     use_lighting: BoolProperty(
         name="Lighting", default=True, description="Simulate the scene's lights", update=_maps_changed
     )

@@ -14,6 +14,7 @@ MAPS = (
     "k_shadow",
     "shadow_form",
     "kappa",
+    "scattering",
     "see_through",
     "global_shadows",
     "use_lighting",

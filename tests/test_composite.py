@@ -217,9 +217,12 @@ def test_the_native_frame_releases_its_buffers_when_it_refuses_threads():
     look.append(0.0)
 
 
-def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic(frame_groom):
+@pytest.mark.parametrize("melanin", [None, 0.25])
+def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic(frame_groom, melanin):
     """The world's SH light (hrir/world.py) alone and with a lamp, shadowed by the
-    self-shadow map: native and numpy agree, and a world lights hair no lamp reaches."""
+    self-shadow map: native and numpy agree, and a world lights hair no lamp reaches;
+    with the node's default fibre and a blonde one whose slice holds dual
+    scattering's local term (hrir.dual_scattering)."""
     from hrir import world as hrir_world
 
     _, out, db, _, _, camera = frame_groom
@@ -227,6 +230,9 @@ def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic(frame_groom
     sky = np.clip(0.3 + d[..., 2:3], 0.05, None) * np.array([0.6, 0.7, 1.0])  # brighter above
     sky_world = hrir_world.from_equirect(sky, strength=2.0)
     look = lighting.Appearance()
+    if melanin is not None:
+        look = lighting.Appearance(fibre=fibre.from_node({"Melanin": melanin}, "MELANIN")[0])
+        assert look.local_scattering()
     for lights in ([], [Light("SUN", direction=[0.3, 0.8, -0.5], strength=2.0)]):
         maps = satf.maps(out, db, camera, lights, shadow=True)
         fast = composite.render(out, maps, camera, lights, look, world=sky_world)

@@ -140,7 +140,7 @@ def test_each_channel_takes_the_light_its_strands_pass_on(melanin):
     map's exp(−k τ): brown hair's red passes deeper than its blue; 0 and 1
     (an object's shadow, a lit texel) stay themselves; finite at every melanin."""
     look = lighting.Appearance(fibre=fibre.from_node({**fibre.NODE_DEFAULTS, "Melanin": melanin}, "MELANIN")[0])
-    k_c = 1.0 - np.clip(look.slice().forward_albedo, 0.0, 1.0)
+    k_c = 1.0 - np.clip(look.fibre_slice().forward_albedo, 0.0, 1.0)
     k = look.forward_k()
     tint = look.depth_tint()
     assert np.isfinite(tint).all() and (tint > 0).all()

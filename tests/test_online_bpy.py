@@ -158,8 +158,22 @@ def test_a_material_edit_reaches_the_shells_without_remaking_maps(addon):
     bpy.context.view_layer.update()
     assert nodes["v_R"].outputs[0].default_value == pytest.approx(float(fibre.variance(0.2)), rel=1e-6)
     assert st.last is last  # the maps were not remade
+    # blonde holds dual scattering's local term; Single Scattering writes the fibre's own slice, maps kept
+    look = obj.satf.appearance()
+    assert look.local_scattering()
+    np.testing.assert_array_equal(pixels(image), look.slice().packed().ravel())
+    obj.satf.scattering = "single"
+    np.testing.assert_array_equal(pixels(image), look.fibre_slice().packed().ravel())
+    assert st.last is last
+    assert any(d.effect == "dual scattering" and not d.runs for d in st.plan.decisions)
     obj.satf.kappa = 0.5  # a map setting: remade
     assert st.last is not last
+
+
+def pixels(image) -> np.ndarray:
+    out = np.empty(len(image.pixels), np.float32)
+    image.pixels.foreach_get(out)
+    return out
 
 
 def test_the_panel_says_what_the_shells_shade_with(addon):

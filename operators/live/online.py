@@ -316,7 +316,7 @@ def _maps_key(camera, plan: effects.Plan, look, occluders, lod: bool, coarse: bo
         scene_read.view_key(camera, plan.lights),
         plan.shadow,
         plan.through,
-        *(getattr(look, s.name) for s in shading_settings.SETTINGS),  # κ, k_shadow, the shadow form
+        *(getattr(look, s.name) for s in shading_settings.SETTINGS if s.maps),  # κ, k_shadow, the shadow form
         plan.occluded,
         occluders.key() if plan.occluded or plan.world is not None else b"",
         plan.world.key() if plan.world is not None else b"",  # its shadows are in the maps
