@@ -206,9 +206,6 @@ class GlobalShadow:
         self.mass = sector_masses(shells, db_params).ravel()
         self.shape = self.axes.centres.shape[:-1]
         self.own_out = shells.optical_depth is not None  # a cluster's shadow on itself is eq. 12's (_OWN_OUT)
-        # eq. 12 off: every cluster kept, the stretch shared with the eye's ray skipped (_SHARED;
-        # MapBuilder.update_planned sets it)
-        self.shared = False
         self._kept = {}  # (direction, k_shadow, shared) -> transmittance, oldest first
         self._grids = {}  # direction -> (basis, the optical depth above every cell), oldest first
 
@@ -252,18 +249,23 @@ class GlobalShadow:
         index, weight = _corners(grid_coords(points, self.centre, basis, self.half, h), n)
         return np.maximum((weight * above[index]).sum(0), 0.0).reshape(self.shape)
 
-    def transmittance(self, light: Light, k_shadow: float, keep: bool = True, view=None) -> np.ndarray:
+    def transmittance(
+        self, light: Light, k_shadow: float, keep: bool = True, view=None, shared: bool = False
+    ) -> np.ndarray:
         """exp(−k_shadow τ) toward `light` at every sector centre (C x L x S x U),
         read-only: kept for the last KEEP directions and k_shadow, so an update
         for a new view (an orbit, the viewport) does not splat the same light
         again; `keep` False for a one-off (the world's directions, whose sum is
-        kept instead), which then pushes no lamp's out."""
-        if self.shared and view is not None:  # the stretch shared with the eye's ray skipped: found each view
+        kept instead), which then pushes no lamp's out. `shared` (where eq. 12
+        does not run): τ through every cluster, a sector's own too, read past the
+        stretch the light's ray shares with the eye's (`view`; at the centres
+        without one) (_SHARED); else each sector's own cluster left out (_OWN_OUT)."""
+        if shared and view is not None:  # the stretch shared with the eye's ray skipped: found each view
             return np.exp(-k_shadow * self.seen_depth(light, view))
-        key = (tuple(np.round(self._towards(light), 12).tolist()), float(k_shadow), self.shared)  # to 1e-12
+        key = (tuple(np.round(self._towards(light), 12).tolist()), float(k_shadow), bool(shared))  # to 1e-12
         kept = self._kept.get(key)
         if kept is None:
-            kept = np.exp(-k_shadow * (self.seen_depth(light) if self.shared else self.optical_depth(light)))
+            kept = np.exp(-k_shadow * (self.seen_depth(light) if shared else self.optical_depth(light)))
             kept.setflags(write=False)
         if not keep:
             return kept

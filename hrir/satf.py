@@ -230,11 +230,10 @@ class MapBuilder:
         the tests."""
         if through is None and (plan.through or plan.world_through):
             through = self.global_shadow
-        if through is not None:
-            # eq. 12 off: every cluster in the grid, the stretch shared with the eye's ray skipped
-            # (hrir.global_shadow._SHARED)
-            through.shared = bool(through.own_out and not plan.shadow)
         settings = _planned_settings(plan, through, occluders)
+        # eq. 12 off: every cluster in the grid, the stretch shared with the eye's ray skipped
+        # (hrir.global_shadow._SHARED)
+        settings["shared"] = bool(through is not None and through.own_out and not plan.shadow)
         settings["through_k"] = self.through_k(plan.appearance)
         views = {"into": into, "cull": cull, "lod": lod, "coarser": coarser, "shown": shown}
         return self.update(camera, plan.lights, **views, **settings)
@@ -257,13 +256,12 @@ class MapBuilder:
             return float(look.k_shadow)
         return look.forward_k()
 
-    def world_visibility(self, world, through, occluders, k_shadow: float) -> np.ndarray:
+    def world_visibility(self, world, through, occluders, k_shadow: float, shared: bool = False) -> np.ndarray:
         """How much of the world's light reaches each sector centre (flat, in
         [0, 1]): over directions weighted by where the world's light comes from
         (hrir.world.directions), the hair's global shadow and the occluders'.
         Kept while the world, the hair, the occluders and k_shadow are the same
         (a camera move does not change it)."""
-        shared = getattr(through, "shared", False)
         key = (world.key(), id(through), shared, occluders.key() if occluders is not None else b"", float(k_shadow))
         if self._world_lit is not None and self._world_lit[0] == key:
             return self._world_lit[1]
@@ -275,7 +273,7 @@ class MapBuilder:
             sun = Light("SUN", direction=-d, name="world")
             seen = np.ones_like(lit)
             if through is not None:
-                seen *= through.transmittance(sun, k_shadow, keep=False).ravel()  # the sum is kept
+                seen *= through.transmittance(sun, k_shadow, keep=False, shared=shared).ravel()  # the sum is kept
             if occluders is not None and len(occluders):
                 seen *= self.occlusion(sun, occluders)
             lit += w * seen
@@ -344,6 +342,7 @@ class MapBuilder:
         through=None,
         through_lights: frozenset = frozenset(),
         through_k: float | None = None,
+        shared: bool = False,
         path_length: bool = False,
         occluders=None,
         occluded_lights: frozenset = frozenset(),
@@ -361,6 +360,9 @@ class MapBuilder:
         `through` (an hrir.global_shadow.GlobalShadow) darkens the reflectance
         of the lights numbered in `through_lights` by the hair between each
         sector and the light, exp(−`through_k` τ) (None: k_shadow; MapBuilder.through_k);
+        `shared` (where eq. 12 does not run, update_planned's choice): τ through
+        every cluster, read past the stretch each light's ray shares with the
+        eye's (hrir.global_shadow.GlobalShadow.transmittance);
         `occluders` (hrir.occluders.Occluders) those numbered in
         `occluded_lights` by the other objects between them. With a `world`
         (hrir.world.World) the world atlas holds how much of its light reaches
@@ -405,18 +407,18 @@ class MapBuilder:
         if not (np.isfinite(k_through) and k_through >= 0):
             raise ValueError(f"through_k = {through_k} must be a finite value >= 0")
         view = None
-        if through is not None and getattr(through, "shared", False) and not coarser:
+        if through is not None and shared and not coarser:
             # the stretch of each light's ray the eye's shares (a moving view's coarse maps take the
             # centres' kept transmittance: ~31 ms a light at 307 K sectors spared while it moves)
             view = camera.to_eye(self.axes.centres)
         shares = [
-            self._share(n, light, k_through, through, through_lights, occluders, occluded_lights, view)
+            self._share(n, light, k_through, through, through_lights, occluders, occluded_lights, view, shared)
             for n, light in enumerate(lights)
         ]
         world_lit = None
         if world is not None and not world.dark:
             shading = through if world_through else None
-            world_lit = self.world_visibility(world, shading, occluders, k_through)
+            world_lit = self.world_visibility(world, shading, occluders, k_through, shared)
         seconds = {"shadows_of_objects": time.perf_counter() - start}
         args = (camera, lights, float(kappa), shares, world_lit, form, float(k_shadow))
         skip = ~camera.sees_spheres(*self.cluster_spheres) if cull else None
@@ -456,13 +458,13 @@ class MapBuilder:
             levels = np.minimum(levels.astype(np.int64) + coarser, LEVELS - 1).astype(np.uint8)
         return levels if shown is None else np.maximum(levels, shown)
 
-    def _share(self, n, light, k_shadow, through, through_lights, occluders, occluded_lights, view=None):
+    def _share(self, n, light, k_shadow, through, through_lights, occluders, occluded_lights, view=None, shared=False):
         """The share of light n past the hair (global shadows; `view` the unit
         directions from the sectors to the eye) and the other objects at every
         sector (flat), or None where nothing shadows it."""
         lit = None
         if through is not None and n in through_lights:
-            lit = through.transmittance(light, k_shadow, view=view).ravel()
+            lit = through.transmittance(light, k_shadow, view=view, shared=shared).ravel()
         if occluders is not None and n in occluded_lights:
             seen = self.occlusion(light, occluders)
             lit = seen if lit is None else lit * seen

@@ -191,6 +191,8 @@ def test_where_eq_12_does_not_run_every_cluster_shades_and_the_eyes_stretch_is_s
     assert np.all(at_centre >= left_out - 1e-9) and at_centre.sum() > left_out.sum()
     skipped = shadow.seen_depth(sun, beside)
     assert np.all(np.isfinite(skipped)) and skipped.sum() < 0.9 * at_centre.sum()
-    shadow.shared = True
-    np.testing.assert_allclose(shadow.transmittance(sun, 0.5, view=beside), np.exp(-0.5 * skipped), rtol=1e-12)
-    np.testing.assert_allclose(shadow.transmittance(sun, 0.5), np.exp(-0.5 * at_centre), rtol=1e-12)
+    np.testing.assert_allclose(
+        shadow.transmittance(sun, 0.5, view=beside, shared=True), np.exp(-0.5 * skipped), rtol=1e-12
+    )
+    np.testing.assert_allclose(shadow.transmittance(sun, 0.5, shared=True), np.exp(-0.5 * at_centre), rtol=1e-12)
+    np.testing.assert_allclose(shadow.transmittance(sun, 0.5), np.exp(-0.5 * left_out), rtol=1e-12)  # not shared
