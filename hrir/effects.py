@@ -16,6 +16,7 @@ import numpy as np
 from . import dual_scattering
 from .lighting import Appearance
 from .scene import Light
+from .shading_settings import TOGGLES
 
 MAX_LIGHTS = 4  # light slots in the node material
 
@@ -46,14 +47,22 @@ class Plan:
         return "\n".join(str(d) for d in self.decisions)
 
 
+_TOGGLE = {t.name: t for t in TOGGLES}
+
+
 @dataclasses.dataclass(frozen=True)
 class Toggles:
-    """What the user switched on (all on by default)."""
+    """What the user switched on (hrir.shading_settings.TOGGLES: their defaults)."""
 
-    lighting: bool = True
-    shadows: bool = True
-    global_shadows: str = "auto"  # "auto": where the layers' own shadow cannot do; "on"; "off"
-    see_through: bool = True  # both sides of each cluster's layers are drawn (hrir.composite)
+    lighting: bool = _TOGGLE["lighting"].default
+    shadows: bool = _TOGGLE["shadows"].default
+    global_shadows: str = _TOGGLE["global_shadows"].default  # "auto": where the layers' own shadow cannot do
+    see_through: bool = _TOGGLE["see_through"].default  # both sides of each cluster's layers drawn (hrir.composite)
+
+    @classmethod
+    def of(cls, settings) -> Toggles:
+        """The toggles an object's settings hold (their TOGGLES properties)."""
+        return cls(**{t.name: getattr(settings, t.prop) for t in TOGGLES})
 
 
 def reaches(light: Light, centre: np.ndarray, radius: float) -> tuple[bool, str]:

@@ -1,7 +1,9 @@
 """The shading settings, declared once (issue 32): every other place reads them
 from here instead of listing them again.
 
-Two kinds:
+Three kinds:
+- TOGGLES, the effects the artist switches on or off (hrir.effects.Toggles'
+  fields and defaults, panels/properties.py's checkboxes and menu).
 - SETTINGS, the artist's own (hrir.lighting.Appearance's besides the fibre):
   name, label, default, range, unit, description and, for a menu, its choices.
   Appearance takes its defaults and checks from them, panels/properties.py its
@@ -98,6 +100,51 @@ SETTINGS = (
     ),
 )
 BY_NAME = {s.name: s for s in SETTINGS}
+
+
+@dataclasses.dataclass(frozen=True)
+class Toggle:
+    """One of the effects the artist switches (hrir.effects.Toggles' field `name`,
+    the object's property `prop`, panels/properties.py): a checkbox, or with
+    `choices` a menu of (value, label, description). Each remakes the maps."""
+
+    name: str
+    prop: str
+    label: str
+    description: str
+    default: bool | str
+    choices: tuple[tuple[str, str, str], ...] = ()
+
+
+TOGGLES = (
+    Toggle("lighting", "use_lighting", "Lighting", "Simulate the scene's lights", True),
+    Toggle("shadows", "use_shadows", "Self-Shadows", "Make the self-shadow map", True),
+    Toggle(
+        "global_shadows",
+        "global_shadows",
+        "Global Shadows",
+        "Shadows cast through the hair toward each light (beyond eq. 12's layers)",
+        "auto",
+        choices=(
+            (
+                "auto",
+                "Auto",
+                "Where eq. 12 cannot darken the hair: every shadow-casting light while the clusters' far sides "
+                "show (See Through), else lights behind the hair",
+            ),
+            ("on", "On", "For every shadow-casting light"),
+            ("off", "Off", "Eq. 12's layer shadows only, as the paper"),
+        ),
+    ),
+    Toggle(
+        "see_through",
+        "see_through",
+        "See Through",
+        "Draw each cluster's far side through its near side (off: the near side only, as the paper's "
+        "eq. 14, with about a quarter less coverage than the strands have)",
+        True,
+    ),
+)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -57,6 +57,16 @@ def _setting(name: str):
     return FloatProperty(min=s.minimum, soft_max=s.soft_max, unit=unit, **common)
 
 
+def _toggle(prop: str):
+    """The checkbox or menu of a declared effect toggle (hrir.shading_settings.TOGGLES);
+    each remakes the maps."""
+    t = next(t for t in shading_settings.TOGGLES if t.prop == prop)
+    common = {"name": t.label, "description": t.description, "default": t.default, "update": _maps_changed}
+    if t.choices:
+        return EnumProperty(items=list(t.choices), **common)
+    return BoolProperty(**common)
+
+
 _D = hrir_db.DBParams()
 
 
@@ -206,28 +216,9 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     shadow_form: _setting("shadow_form")
     kappa: _setting("kappa")
     scattering: _setting("scattering")
-    use_lighting: BoolProperty(
-        name="Lighting", default=True, description="Simulate the scene's lights", update=_maps_changed
-    )
-    use_shadows: BoolProperty(
-        name="Self-Shadows", default=True, description="Make the self-shadow map", update=_maps_changed
-    )
-    global_shadows: EnumProperty(
-        name="Global Shadows",
-        description="Shadows cast through the hair toward each light (beyond eq. 12's layers)",
-        items=[
-            (
-                "auto",
-                "Auto",
-                "Where eq. 12 cannot darken the hair: every shadow-casting light while the clusters' far sides "
-                "show (See Through), else lights behind the hair",
-            ),
-            ("on", "On", "For every shadow-casting light"),
-            ("off", "Off", "Eq. 12's layer shadows only, as the paper"),
-        ],
-        default="auto",
-        update=_maps_changed,
-    )
+    use_lighting: _toggle("use_lighting")
+    use_shadows: _toggle("use_shadows")
+    global_shadows: _toggle("global_shadows")
     level_of_detail: BoolProperty(
         name="Level of Detail",
         default=True,
@@ -243,13 +234,7 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
         "detail (filling the rows of the meshes shown) and the full maps once it rests: about two thirds of "
         "the update's time at 100 K strands. Needs Level of Detail; renders are never coarse",
     )
-    see_through: BoolProperty(
-        name="See Through",
-        default=True,
-        description="Draw each cluster's far side through its near side (off: the near side only, as the paper's "
-        "eq. 14, with about a quarter less coverage than the strands have)",
-        update=_maps_changed,
-    )
+    see_through: _toggle("see_through")
 
     def appearance(self) -> hrir_lighting.Appearance:
         """The shading: the curves' own Principled Hair (operators/adapters/hair_material.py,

@@ -65,6 +65,27 @@ def test_the_groom_settings_are_the_declared_ones(addon):
             assert p.hard_min == s.minimum and p.unit == "NONE"
 
 
+def test_the_effect_toggles_are_the_declared_ones(addon):
+    """Each declared toggle (hrir.shading_settings.TOGGLES) is a property of
+    Object.satf with its label, description, default and choices, and
+    hrir.effects.Toggles is read from them with the same defaults."""
+    import dataclasses
+
+    from hrir import effects
+
+    props = bpy.types.Object.bl_rna.properties["satf"].fixed_type.properties
+    for t in shading_settings.TOGGLES:
+        p = props[t.prop]
+        assert (p.name, p.description, p.default) == (t.label, t.description, t.default)
+        if t.choices:
+            assert [(i.identifier, i.name, i.description) for i in p.enum_items] == list(t.choices)
+    fields = dataclasses.fields(effects.Toggles)
+    assert [(f.name, f.default) for f in fields] == [(t.name, t.default) for t in shading_settings.TOGGLES]
+    obj = bpy.data.objects.new("Toggled", bpy.data.hair_curves.new("Toggled"))
+    obj.satf.use_shadows, obj.satf.global_shadows = False, "off"
+    assert effects.Toggles.of(obj.satf) == effects.Toggles(shadows=False, global_shadows="off")
+
+
 INSTALL = """
 import bpy, json, sys
 zip_path, = sys.argv[1:]

@@ -269,7 +269,7 @@ def _pending(scene, source, force: bool, occluders, coarse: bool, depsgraph) -> 
     s = source.satf
     camera, lights, world = _seen(scene, source, state, depsgraph)
     look = s.appearance()
-    toggles = effects.Toggles(s.use_lighting, s.use_shadows, s.global_shadows, s.see_through)
+    toggles = effects.Toggles.of(s)
     lod = bool(s.level_of_detail)
     coarse = coarse and lod and bool(s.coarse_while_moving)  # the view moving: finer once it rests
     moving = animated(scene, source)
