@@ -12,8 +12,8 @@ local part, what the strands around it scatter back toward the eye.
   (hrir.satf.MapBuilder.through_k; the maps' shares with their per-channel
   powers, hrir.lighting.Appearance.depth_tint). Taken with Zinke's d_f = 1
   there and the forward-scattered light shaded by the strand's own S̄ (not
-  N_G's azimuthal average) [choice: measured within 0.86–1.13 of Cycles'
-  back-lit hair, bench colour].
+  N_G's azimuthal average) [choice: back-lit hair measured at 0.87–1.13 of
+  Cycles' luminance, bench colour at 1 024 samples].
 - **Local**: light that reaches a strand's neighbourhood goes back and forth
   between the strands there before it leaves toward the eye. Over a
   semi-infinite layer of locally parallel strands its albedo is (Zinke eq. 14)

@@ -62,7 +62,7 @@ class Toggles:
     @classmethod
     def of(cls, settings) -> Toggles:
         """The toggles an object's settings hold (their TOGGLES properties)."""
-        return cls(**{t.name: getattr(settings, t.prop) for t in TOGGLES})
+        return cls(**{t.name: getattr(settings, t.prop_name) for t in TOGGLES})
 
 
 def reaches(light: Light, centre: np.ndarray, radius: float) -> tuple[bool, str]:

@@ -62,10 +62,6 @@ class Appearance:
         piece = self.fibre_slice()
         return dual_scattering.shading_slice(piece) if self.scattering == "dual" else piece
 
-    def local_scattering(self) -> bool:
-        """Whether slice() holds the local term (the planner's decision, hrir.effects)."""
-        return self.scattering == "dual" and dual_scattering.matters(self.fibre_slice())
-
     def forward_k(self) -> float:
         """k = 1 − ā_f (luminance): the share of the light that a strand it
         crosses does not pass on forward (hrir.fibre.Slice.forward_albedo, the

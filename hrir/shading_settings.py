@@ -3,7 +3,8 @@ from here instead of listing them again.
 
 Three kinds:
 - TOGGLES, the effects the artist switches on or off (hrir.effects.Toggles'
-  fields and defaults, panels/properties.py's checkboxes and menu).
+  fields and defaults, panels/properties.py's checkboxes and menu), Settings
+  too.
 - SETTINGS, the artist's own (hrir.lighting.Appearance's besides the fibre):
   name, label, default, range, unit, description and, for a menu, its choices.
   Appearance takes its defaults and checks from them, panels/properties.py its
@@ -30,21 +31,31 @@ import numpy as np
 
 @dataclasses.dataclass(frozen=True)
 class Setting:
-    """One of the artist's settings: a slider (a float from `minimum` up) or,
-    with `choices`, a menu of (value, label, description)."""
+    """One of the artist's settings: a slider (a float from `minimum` up), a
+    checkbox (a bool default) or, with `choices`, a menu of (value, label,
+    description). `prop`: the object's property that holds it, where it is
+    not named `name` (panels/properties.py)."""
 
     name: str
     label: str
     description: str
-    default: float | str
+    default: float | str | bool
     minimum: float | None = None  # inclusive
     soft_max: float | None = None  # where the slider stops; typed values may pass it
     unit: str = ""  # "" for a plain number
     choices: tuple[tuple[str, str, str], ...] = ()
     maps: bool = True  # whether the maps depend on it (MapBuilder.update takes it); else the material alone
+    prop: str = ""
+
+    @property
+    def prop_name(self) -> str:
+        """The object's property that holds the setting."""
+        return self.prop or self.name
 
     def problem(self, value) -> str | None:
         """Why `value` is refused (the message names the setting), or None."""
+        if isinstance(self.default, bool):
+            return None if isinstance(value, bool) else f"{self.name} = {value!r} must be True or False"
         if self.choices:
             values = [c[0] for c in self.choices]
             if value not in values:
@@ -102,25 +113,11 @@ SETTINGS = (
 BY_NAME = {s.name: s for s in SETTINGS}
 
 
-@dataclasses.dataclass(frozen=True)
-class Toggle:
-    """One of the effects the artist switches (hrir.effects.Toggles' field `name`,
-    the object's property `prop`, panels/properties.py): a checkbox, or with
-    `choices` a menu of (value, label, description). Each remakes the maps."""
-
-    name: str
-    prop: str
-    label: str
-    description: str
-    default: bool | str
-    choices: tuple[tuple[str, str, str], ...] = ()
-
-
+# the effects the artist switches (hrir.effects.Toggles' fields, by `name`): each remakes the maps
 TOGGLES = (
-    Toggle("lighting", "use_lighting", "Lighting", "Simulate the scene's lights", True),
-    Toggle("shadows", "use_shadows", "Self-Shadows", "Make the self-shadow map", True),
-    Toggle(
-        "global_shadows",
+    Setting("lighting", "Lighting", "Simulate the scene's lights", True, prop="use_lighting"),
+    Setting("shadows", "Self-Shadows", "Make the self-shadow map", True, prop="use_shadows"),
+    Setting(
         "global_shadows",
         "Global Shadows",
         "Shadows cast through the hair toward each light (beyond eq. 12's layers)",
@@ -136,8 +133,7 @@ TOGGLES = (
             ("off", "Off", "Eq. 12's layer shadows only, as the paper"),
         ),
     ),
-    Toggle(
-        "see_through",
+    Setting(
         "see_through",
         "See Through",
         "Draw each cluster's far side through its near side (off: the near side only, as the paper's "

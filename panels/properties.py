@@ -44,27 +44,23 @@ def _casting_changed(settings, context):
         visibility.stand_in(source)
 
 
-def _setting(name: str):
-    """The slider or menu of a declared shading setting (hrir/shading_settings.py):
-    its label, description, default, range and unit from there; each marked
-    `maps` remakes the maps, whose key holds them all (operators/live/online.py)."""
-    s = shading_settings.BY_NAME[name]
+_DECLARED = {s.prop_name: s for s in (*shading_settings.SETTINGS, *shading_settings.TOGGLES)}
+
+
+def _declared(prop: str):
+    """The slider, checkbox or menu of the declared setting or toggle the
+    object's property `prop` holds (hrir/shading_settings.py): its label,
+    description, default, range and unit from there; each marked `maps`
+    remakes the maps, whose key holds them all (operators/live/online.py)."""
+    s = _DECLARED[prop]
     update = _maps_changed if s.maps else _shading_changed
     common = {"name": s.label, "description": s.description, "default": s.default, "update": update}
     if s.choices:
         return EnumProperty(items=list(s.choices), **common)
+    if isinstance(s.default, bool):
+        return BoolProperty(**common)
     unit = {"": "NONE"}[s.unit]  # Blender's unit for the declared one
     return FloatProperty(min=s.minimum, soft_max=s.soft_max, unit=unit, **common)
-
-
-def _toggle(prop: str):
-    """The checkbox or menu of a declared effect toggle (hrir.shading_settings.TOGGLES);
-    each remakes the maps."""
-    t = next(t for t in shading_settings.TOGGLES if t.prop == prop)
-    common = {"name": t.label, "description": t.description, "default": t.default, "update": _maps_changed}
-    if t.choices:
-        return EnumProperty(items=list(t.choices), **common)
-    return BoolProperty(**common)
 
 
 _D = hrir_db.DBParams()
@@ -212,13 +208,13 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
     groom_key: StringProperty(
         name="Groom Key", description="Names this groom's maps, material and light properties", default=""
     )
-    k_shadow: _setting("k_shadow")
-    shadow_form: _setting("shadow_form")
-    kappa: _setting("kappa")
-    scattering: _setting("scattering")
-    use_lighting: _toggle("use_lighting")
-    use_shadows: _toggle("use_shadows")
-    global_shadows: _toggle("global_shadows")
+    k_shadow: _declared("k_shadow")
+    shadow_form: _declared("shadow_form")
+    kappa: _declared("kappa")
+    scattering: _declared("scattering")
+    use_lighting: _declared("use_lighting")
+    use_shadows: _declared("use_shadows")
+    global_shadows: _declared("global_shadows")
     level_of_detail: BoolProperty(
         name="Level of Detail",
         default=True,
@@ -234,7 +230,7 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
         "detail (filling the rows of the meshes shown) and the full maps once it rests: about two thirds of "
         "the update's time at 100 K strands. Needs Level of Detail; renders are never coarse",
     )
-    see_through: _toggle("see_through")
+    see_through: _declared("see_through")
 
     def appearance(self) -> hrir_lighting.Appearance:
         """The shading: the curves' own Principled Hair (operators/adapters/hair_material.py,
@@ -242,7 +238,7 @@ class SATF_ObjectSettings(bpy.types.PropertyGroup):
         refresh) and these settings."""
         from ..operators.adapters import hair_material
 
-        own = {s.name: getattr(self, s.name) for s in shading_settings.SETTINGS}
+        own = {s.name: getattr(self, s.prop_name) for s in shading_settings.SETTINGS}
         return hrir_lighting.Appearance(fibre=hair_material.fibre_of(self.id_data), **own)
 
 

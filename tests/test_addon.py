@@ -75,7 +75,7 @@ def test_the_effect_toggles_are_the_declared_ones(addon):
 
     props = bpy.types.Object.bl_rna.properties["satf"].fixed_type.properties
     for t in shading_settings.TOGGLES:
-        p = props[t.prop]
+        p = props[t.prop_name]
         assert (p.name, p.description, p.default) == (t.label, t.description, t.default)
         if t.choices:
             assert [(i.identifier, i.name, i.description) for i in p.enum_items] == list(t.choices)

@@ -232,7 +232,7 @@ def test_the_world_light_in_the_native_frame_is_the_numpy_arithmetic(frame_groom
     look = lighting.Appearance()
     if melanin is not None:
         look = lighting.Appearance(fibre=fibre.from_node({"Melanin": melanin}, "MELANIN")[0])
-        assert look.local_scattering()
+        assert look.slice() is not look.fibre_slice()  # it holds the local term
     for lights in ([], [Light("SUN", direction=[0.3, 0.8, -0.5], strength=2.0)]):
         maps = satf.maps(out, db, camera, lights, shadow=True)
         fast = composite.render(out, maps, camera, lights, look, world=sky_world)

@@ -73,9 +73,9 @@ def test_the_planner_runs_it_where_it_matters_and_says_so():
     black, blonde = look_of(*PRESETS["black"]), look_of(*PRESETS["blonde"])
     d = decision(black)
     assert not d.runs and "under 1%" in d.reason
-    assert black.slice() is black.fibre_slice() and not black.local_scattering()
+    assert black.slice() is black.fibre_slice()
     d = decision(blonde)
-    assert d.runs and "adds" in d.reason and blonde.local_scattering()
+    assert d.runs and "adds" in d.reason and blonde.slice() is not blonde.fibre_slice()
     single = lighting.Appearance(fibre=blonde.fibre, scattering="single")
     assert not decision(single).runs and single.slice() is single.fibre_slice()
     assert "no light" in decision(blonde, []).reason
@@ -106,7 +106,8 @@ def test_the_global_shadows_keep_the_fibres_own_forward_albedo():
 def test_hard_cases_stay_finite(values):
     """Melanin 0 and 1, roughness and radial roughness at 0.001 and 1, IOR 1 and
     3: the shading slice finite and never negative."""
-    piece = look_of(**{"melanin": values.pop("Melanin"), **values}).slice()
+    rest = {k: v for k, v in values.items() if k != "Melanin"}
+    piece = look_of(values["Melanin"], **rest).slice()
     assert np.isfinite(piece.terms).all() and (piece.terms >= 0).all()
     assert np.isfinite(piece.lobes).all() and (piece.lobes >= 0).all()
 

@@ -160,7 +160,7 @@ def test_a_material_edit_reaches_the_shells_without_remaking_maps(addon):
     assert st.last is last  # the maps were not remade
     # blonde holds dual scattering's local term; Single Scattering writes the fibre's own slice, maps kept
     look = obj.satf.appearance()
-    assert look.local_scattering()
+    assert look.slice() is not look.fibre_slice()  # it holds the local term
     np.testing.assert_array_equal(pixels(image), look.slice().packed().ravel())
     obj.satf.scattering = "single"
     np.testing.assert_array_equal(pixels(image), look.fibre_slice().packed().ravel())
