@@ -8,7 +8,7 @@ HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE), str(HERE.parent)]
 
 BENCHES = ("db_build", "lookup", "binding", "clusters", "online", "frame", "eevee", "scene", "study", "study_scene")
-BENCHES += ("farm", "fallback", "colour")
+BENCHES += ("farm", "fallback", "colour", "colour_unseen")
 
 
 def main(names: list[str]) -> int:
